@@ -1,0 +1,1 @@
+"""System identification: ARX least squares, RLS with forgetting (Alg. 2), step-response fits."""

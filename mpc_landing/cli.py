@@ -1,0 +1,170 @@
+"""Command line: argument parsing only; every command calls library functions.
+
+Errors a user can cause end in one line on stderr naming the problem and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class UsageError(Exception):
+    """A problem with the user's input: reported in one line, exit code 2."""
+
+
+def _floats(text: str, name: str, count: int | None = None) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{name}: expected comma-separated numbers, got {text!r}") from None
+    if count is not None and len(values) != count:
+        raise UsageError(f"{name}: expected {count} comma-separated numbers, got "
+                         f"{len(values)} ({text!r})")
+    if not all(np.isfinite(values)):
+        raise UsageError(f"{name}: values must be finite, got {text!r}")
+    return values
+
+
+def _emit(obj: dict, as_json: bool, lines: list[str]) -> None:
+    if as_json:
+        print(json.dumps(obj))
+    else:
+        print("\n".join(lines))
+
+
+def cmd_tune_lqr(args) -> int:
+    from .control.tuning import dlqr
+    from .model import thesis_axis_model
+
+    q = _floats(args.q, "--q", 3)
+    r = _floats(args.r, "--r", 1)[0]
+    if min(q) < 0:
+        raise UsageError(f"--q: weights must be >= 0, got {args.q!r}")
+    if r <= 0:
+        raise UsageError(f"--r: must be > 0, got {args.r!r}")
+    model = thesis_axis_model()
+    K, _, poles = dlqr(model.F, model.G, np.diag(q), [[r]])
+    k = K.ravel()
+    out = {"K1": float(-k[2]), "K2": float(-k[1]), "K3": float(k[0]),
+           "poles": [[float(p.real), float(p.imag)] for p in poles],
+           "units": "navdata: K1 mdeg/mm, K2 mdeg/(mm/s), K3 mdeg/mdeg; u = K1 e - K2 v - K3 "
+                    "pitch (thesis model, Sect. 4.3)"}
+    _emit(out, args.json, [f"K1 = {out['K1']:.4f}  (position, mdeg/mm)",
+                           f"K2 = {out['K2']:.4f}  (velocity, mdeg/(mm/s))",
+                           f"K3 = {out['K3']:.4f}  (pitch)",
+                           "closed-loop poles: " + ", ".join(f"{complex(*p):.5g}"
+                                                             for p in out["poles"])])
+    return 0
+
+
+def cmd_tune_takahashi(args) -> int:
+    from .control.tuning import critical_parameters, critical_parameters_alg3, takahashi_gains
+    from .model import AxisModel, arx_polynomials, plant32, thesis_axis_model
+
+    if args.model == "plant32":
+        A, B = plant32()
+        T0 = 1.0  # the plant (32) is given per sample
+        cp = critical_parameters(A, B, T0)
+        method = "robust frequency crossing, T0 = 1 step"
+    else:
+        m = thesis_axis_model()
+        T0 = m.Ts
+        if args.model == "drone-2nd":
+            sub = AxisModel(m.F[:2, :2], m.G[:2], [[0.0, 1.0]], [[0.0]], m.Ts, "navdata")
+            A, B = arx_polynomials(sub)
+            cp = critical_parameters_alg3(A[1], A[2], -B[1], -B[2], T0)
+            method = "Alg. 3 on pitch -> velocity (reverse acting)"
+        else:
+            A, B = arx_polynomials(m)
+            cp = critical_parameters(A, -B, T0)
+            method = "robust frequency crossing on pitch -> position (reverse acting)"
+    g = takahashi_gains(cp.K_PK, cp.T_K, T0)
+    out = {"K_PK": cp.K_PK, "T_K": cp.T_K, "K_P": g.K_P, "T_I": g.T_I, "T_D": g.T_D,
+           "T0": T0, "model": args.model, "method": method}
+    _emit(out, args.json, [f"{args.model}: {method}",
+                           f"K_PK = {cp.K_PK:.5g}, T_K = {cp.T_K:.5g} s",
+                           f"K_P = {g.K_P:.5g}, T_I = {g.T_I:.5g} s, T_D = {g.T_D:.5g} s "
+                           "(eq. 25)"])
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import TABLES_5_6, reproduce
+
+    out = Path(args.out)
+    tables = Path(args.tables) if args.tables else TABLES_5_6
+    if not tables.is_file():
+        raise UsageError(f"--tables: {tables} not found (the thesis's Tables 5-6 CSV in "
+                         "../shared/thesis/)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
+    entries = reproduce(out, tables)
+    n_match = sum(e.match is True for e in entries)
+    differ = [e for e in entries if e.match is False]
+    summary = {"out": str(out), "entries": len(entries), "match": n_match,
+               "differ": [e.name for e in differ], "report": str(out / "REPORT.md")}
+    lines = [f"{len(entries)} entries: {n_match} match, {len(differ)} differ"]
+    lines += [f"  differs: {e.name}: thesis {e.thesis}, ours {e.ours} ({e.note})"
+              for e in differ]
+    lines.append(f"report: {out / 'REPORT.md'}")
+    _emit(summary, args.json, lines)
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    tune = sub.add_parser("tune", help="controller design on the thesis models")
+    tsub = tune.add_subparsers(dest="what", required=True)
+    lqr = tsub.add_parser("lqr", help="LQ gains K1, K2, K3 on the thesis model (navdata units)")
+    lqr.add_argument("--q", default="100,100,100", help="diagonal of Q: three numbers >= 0")
+    lqr.add_argument("--r", default="1", help="R > 0")
+    lqr.add_argument("--json", action="store_true")
+    lqr.set_defaults(func=cmd_tune_lqr)
+    tk = tsub.add_parser("takahashi", help="critical parameters and Takahashi PID (eq. 25)")
+    tk.add_argument("--model", required=True, choices=("drone", "drone-2nd", "plant32"))
+    tk.add_argument("--json", action="store_true")
+    tk.set_defaults(func=cmd_tune_takahashi)
+
+    rep = sub.add_parser("reproduce", help="recompute the thesis's tables and figures")
+    rep.add_argument("--out", default="report", help="output folder (default: report)")
+    rep.add_argument("--tables", help="Tables 5-6 CSV (default: ../shared/thesis/tables_5_6.csv)")
+    rep.add_argument("--json", action="store_true")
+    rep.set_defaults(func=cmd_reproduce)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed one line of usage error
+        return 2 if exc.code else 0
+    try:
+        return args.func(args)
+    except UsageError as exc:
+        print(f"mpc-landing: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""State feedback on ``[tilt, velocity, position]``: the LQ regulator and the lab's baseline.
+
+Both the LQ regulator (eq. 26-31) and the existing pole-placement position controller
+(Sect. 4.2, Fig. 16) are the law ``u = -K (x - x_ref)`` with ``x_ref = [0, 0, r]``; they differ
+only in how K is designed (:mod:`mpc_landing.control.tuning`).  In the thesis's words K1 is the
+position gain, K2 the velocity gain and K3 the pitch gain; with ``u = -K x`` in navdata units
+``K = [K3, -K2, -K1]`` (the drone's pitch -> velocity gain is negative there).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import AxisModel, si_gain_from_navdata, thesis_axis_model
+from .base import check_limits, clip
+from .tuning import dlqr, pole_placement_baseline
+
+
+@dataclass(frozen=True)
+class StateFeedbackDiagnostics:
+    error: np.ndarray  # x - x_ref, (n,)
+    u_unsaturated: float
+    u: float
+
+
+class StateFeedback:
+    """``u = -K (x - x_ref)``, ``x_ref = r`` on the output state (last element), saturated.
+
+    Parameters
+    ----------
+    K : (1, n) array
+        Gain in the units of the measurement.
+    u_min, u_max : float
+        Command limits (command units).
+    """
+
+    def __init__(self, K, u_min: float = -math.inf, u_max: float = math.inf):
+        K = np.atleast_2d(np.asarray(K, dtype=float))
+        if K.shape[0] != 1:
+            raise ValueError(f"K must be a single row, got shape {K.shape}")
+        check_limits(u_min, u_max)
+        self.K = K
+        self.u_min, self.u_max = u_min, u_max
+        self._diag = StateFeedbackDiagnostics(np.zeros(K.shape[1]), 0.0, 0.0)
+
+    def reset(self, t: float, measurement, command: float = 0.0) -> None:
+        """Static law: nothing to initialise (the command is a function of the state)."""
+
+    @property
+    def diagnostics(self) -> StateFeedbackDiagnostics:
+        return self._diag
+
+    def step(self, t: float, measurement, reference: float) -> float:
+        x = np.asarray(measurement, dtype=float)
+        err = x.copy()
+        err[-1] -= reference
+        u_raw = float(-(self.K @ err)[0])
+        u = clip(u_raw, self.u_min, self.u_max)
+        self._diag = StateFeedbackDiagnostics(err, u_raw, u)
+        return u
+
+
+@dataclass(frozen=True)
+class ThesisGains:
+    """K1 (position), K2 (velocity), K3 (pitch) in navdata units, as the thesis prints them."""
+
+    K1: float  # millideg per mm
+    K2: float  # millideg per mm/s
+    K3: float  # millideg per millideg
+
+    @classmethod
+    def from_K(cls, K) -> "ThesisGains":
+        k = np.ravel(K)
+        return cls(K1=float(-k[2]), K2=float(-k[1]), K3=float(k[0]))
+
+    def as_K(self) -> np.ndarray:
+        return np.array([[self.K3, -self.K2, -self.K1]])
+
+
+def thesis_lq_gains(q=(100.0, 100.0, 100.0), r: float = 1.0,
+                    model: AxisModel | None = None) -> ThesisGains:
+    """LQ gains on the thesis model in navdata units, ``Q = diag(q)``, ``R = r``."""
+    model = model or thesis_axis_model()
+    K, _, _ = dlqr(model.F, model.G, np.diag(np.asarray(q, dtype=float)), [[r]])
+    return ThesisGains.from_K(K)
+
+
+def thesis_baseline_gains(K1: float = 10.0, model: AxisModel | None = None) -> ThesisGains:
+    """The existing pole-placement controller, K1 = 10 (see tuning.pole_placement_baseline)."""
+    model = model or thesis_axis_model()
+    K, _ = pole_placement_baseline(model.F, model.G, K1)
+    return ThesisGains.from_K(K)
+
+
+def si_controller(gains: ThesisGains, axis: str = "x", tilt_max: float = math.inf
+                  ) -> StateFeedback:
+    """The navdata-unit design as an SI controller for the REP-103 ``axis`` ('x' or 'y')."""
+    return StateFeedback(si_gain_from_navdata(gains.as_K(), axis), -tilt_max, tilt_max)

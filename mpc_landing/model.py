@@ -1,0 +1,207 @@
+"""Identified linear models of the AR.Drone (thesis Sect. 4.2-4.3) and the test plant (32).
+
+Horizontal axis, thesis Sect. 4.3, state ``x = [tilt, velocity, position]``::
+
+    x(k+1) = M x(k) + N u(k),   M = [[p1, 0, 0], [p2, p3, 0], [0, Ts, 1]],   N = [p0, 0, 0]^T
+
+with p0 = 0.03, p1 = 0.97, p2 = -0.003, p3 = 0.99, Ts = 0.033 s (Krajník et al. 2011, identified
+by least squares from a pitch step, Fig. 15).  In navdata units (millideg, mm/s, mm) as the
+thesis prints it; :meth:`AxisModel.to_si` gives the same dynamics in SI/REP-103 (rad nose-down,
+m/s, m): about 17.2 m/s of steady speed per radian of pitch.
+
+The y axis is driven by roll by symmetry.  In navdata signs roll phi > 0 (right side down) moves
+the drone to the right, so its navdata model has +|p2|; in REP-103 (y left) the coupling is
+negative.
+
+Vertical speed and yaw rate are first-order responses to their commands with the time
+constants identified for the AR.Drone by Engel et al. (tum_ardrone, 2012: c7 = 1.4 1/s for the
+vertical speed, c5 = 10 1/s for the yaw rate), unit static gain (the onboard loops track the
+commanded vertical speed and yaw rate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .units import MDEG_PER_RAD, MM_PER_M
+
+THESIS_TS: float = 0.033  # s, sample period of the thesis model
+THESIS_P = (0.03, 0.97, -0.003, 0.99)  # p0, p1, p2, p3 (Sect. 4.2)
+VZ_TIME_CONSTANT: float = 1.0 / 1.4  # s, vertical-speed response (Engel et al. c7)
+YAW_RATE_TIME_CONSTANT: float = 1.0 / 10.0  # s, yaw-rate response (Engel et al. c5)
+
+# Third-order test plant of the thesis simulations, eq. (32): G = B(z^-1)/A(z^-1).
+PLANT32_A = (1.0, -2.277, 1.651, -0.3679)
+PLANT32_B = (0.0, 0.0013, 0.0041, 0.0008)
+
+
+def _frozen(a) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class AxisModel:
+    """Discrete linear model ``x(k+1) = F x(k) + G u(k)``, ``y = C x + D u``.
+
+    Parameters
+    ----------
+    F : (n, n) array
+    G : (n, 1) array
+    C : (1, n) array
+    D : (1, 1) array
+    Ts : float
+        Sample period (s), > 0.
+    units : str
+        ``"navdata"`` (millideg, mm/s, mm; thesis) or ``"si"`` (rad, m/s, m; REP-103).
+    """
+
+    F: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    D: np.ndarray = field(default_factory=lambda: np.zeros((1, 1)))
+    Ts: float = THESIS_TS
+    units: str = "si"
+
+    def __post_init__(self):
+        F = _frozen(self.F)
+        n = F.shape[0]
+        if F.shape != (n, n):
+            raise ValueError(f"F must be square, got shape {F.shape}")
+        G = _frozen(np.reshape(self.G, (n, -1)))
+        C = _frozen(np.reshape(self.C, (-1, n)))
+        D = _frozen(np.reshape(self.D, (C.shape[0], G.shape[1])))
+        if not self.Ts > 0:
+            raise ValueError(f"Ts must be > 0 s, got {self.Ts}")
+        if self.units not in ("navdata", "si"):
+            raise ValueError(f"units must be 'navdata' or 'si', got {self.units!r}")
+        for name, val in (("F", F), ("G", G), ("C", C), ("D", D)):
+            object.__setattr__(self, name, val)
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.F.shape[0]
+
+    def step(self, x, u):
+        """One sample: ``F x + G u`` (shapes (n,) and scalar or (m,))."""
+        return self.F @ np.asarray(x, dtype=float) + self.G @ np.atleast_1d(u)
+
+    def continuous(self):
+        """Continuous-time equivalent ``(A, B)`` under zero-order hold (matrix logarithm)."""
+        n, m = self.G.shape
+        aug = np.zeros((n + m, n + m))
+        aug[:n, :n] = self.F
+        aug[:n, n:] = self.G
+        aug[n:, n:] = np.eye(m)
+        L = np.real(scipy.linalg.logm(aug)) / self.Ts
+        return L[:n, :n], L[:n, n:]
+
+    def resample(self, dt: float) -> "AxisModel":
+        """The same continuous dynamics sampled at ``dt`` (s) with zero-order hold."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 s, got {dt}")
+        if abs(dt - self.Ts) < 1e-15:
+            return self
+        A, B = self.continuous()
+        n, m = B.shape
+        aug = np.zeros((n + m, n + m))
+        aug[:n, :n] = A
+        aug[:n, n:] = B
+        E = scipy.linalg.expm(aug * dt)
+        return AxisModel(E[:n, :n], E[:n, n:], self.C, self.D, dt, self.units)
+
+    def transform(self, state_scale, input_scale, units: str) -> "AxisModel":
+        """Change of units ``x' = S x``, ``u' = s_u u`` with ``S = diag(state_scale)``."""
+        S = np.diag(np.asarray(state_scale, dtype=float))
+        Si = np.linalg.inv(S)
+        su = float(input_scale)
+        return AxisModel(S @ self.F @ Si, S @ self.G / su, self.C @ Si, self.D / su, self.Ts,
+                         units)
+
+
+# Scale factors navdata -> SI for the horizontal axes, x' = S x, u' = s_u u.
+_X_AXIS_SCALE = ((-1.0 / MDEG_PER_RAD, 1.0 / MM_PER_M, 1.0 / MM_PER_M), -1.0 / MDEG_PER_RAD)
+_Y_AXIS_SCALE = ((1.0 / MDEG_PER_RAD, -1.0 / MM_PER_M, -1.0 / MM_PER_M), 1.0 / MDEG_PER_RAD)
+
+
+def thesis_axis_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
+    """The thesis's horizontal model (Sect. 4.3) in navdata units: pitch (mdeg) -> x (mm)."""
+    p0, p1, p2, p3 = (float(v) for v in p)
+    M = [[p1, 0.0, 0.0], [p2, p3, 0.0], [0.0, Ts, 1.0]]
+    return AxisModel(M, [[p0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], [[0.0]], Ts, "navdata")
+
+
+def thesis_roll_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
+    """The y axis in navdata units: roll phi (mdeg) -> lateral position (mm, to the right)."""
+    p0, p1, p2, p3 = (float(v) for v in p)
+    return thesis_axis_model((p0, p1, -p2, p3), Ts)
+
+
+def x_axis_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
+    """REP-103 x axis in SI: pitch (rad, nose down) -> forward position (m)."""
+    S, su = _X_AXIS_SCALE
+    return thesis_axis_model(p, Ts).transform(S, su, "si")
+
+
+def y_axis_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
+    """REP-103 y axis in SI: roll (rad, right side down) -> lateral position (m, left)."""
+    S, su = _Y_AXIS_SCALE
+    return thesis_roll_model(p, Ts).transform(S, su, "si")
+
+
+def si_gain_from_navdata(K_nav, axis: str = "x") -> np.ndarray:
+    """Convert a state-feedback gain ``u = -K x`` from navdata units to SI for an axis.
+
+    With ``x' = S x`` and ``u' = s_u u``: ``u' = -(s_u K S^-1) x'``.
+    """
+    S, su = _X_AXIS_SCALE if axis == "x" else _Y_AXIS_SCALE
+    return su * np.atleast_2d(K_nav) @ np.linalg.inv(np.diag(S))
+
+
+def first_order_model(time_constant: float, Ts: float = THESIS_TS) -> AxisModel:
+    """``y(k+1) = a y(k) + (1 - a) u(k)``, ``a = exp(-Ts / tau)``: unit-gain first order."""
+    if not time_constant > 0:
+        raise ValueError(f"time_constant must be > 0 s, got {time_constant}")
+    a = float(np.exp(-Ts / time_constant))
+    return AxisModel([[a]], [[1.0 - a]], [[1.0]], [[0.0]], Ts, "si")
+
+
+def vertical_model(Ts: float = THESIS_TS) -> AxisModel:
+    """Commanded vertical speed (m/s) -> vertical speed (m/s), first order."""
+    return first_order_model(VZ_TIME_CONSTANT, Ts)
+
+
+def yaw_rate_model(Ts: float = THESIS_TS) -> AxisModel:
+    """Commanded yaw rate (rad/s) -> yaw rate (rad/s), first order."""
+    return first_order_model(YAW_RATE_TIME_CONSTANT, Ts)
+
+
+def arx_polynomials(model: AxisModel):
+    """ARX polynomials ``(A, B)`` in z^-1 (eq. 20) of a SISO state-space model.
+
+    ``A = [1, a1, ..., an]`` and ``B = [0, b1, ..., bn]`` so that ``A(z^-1) y = B(z^-1) u``.
+    """
+    import control
+
+    sys = control.ss(model.F, model.G, model.C, model.D, model.Ts)
+    tf = control.tf(sys)
+    num = np.atleast_1d(np.squeeze(tf.num[0][0]))
+    den = np.atleast_1d(np.squeeze(tf.den[0][0]))
+    num = num / den[0]
+    den = den / den[0]
+    n = len(den) - 1
+    B = np.zeros(n + 1)
+    B[n + 1 - len(num):] = num  # right-align: a polynomial in z of degree < n
+    num_small = np.abs(B) < 1e-12 * max(1.0, np.max(np.abs(B)))
+    B[num_small] = 0.0
+    return den, B
+
+
+def plant32():
+    """ARX polynomials ``(A, B)`` of the third-order test plant, eq. (32)."""
+    return np.array(PLANT32_A), np.array(PLANT32_B)

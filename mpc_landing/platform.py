@@ -1,0 +1,130 @@
+"""Motion of the ground robot that carries the heliport.
+
+Each profile is a pure function of time, ``state(t) -> PlatformState``, in closed form (no
+integration error, no hidden state), so the pad can be predicted exactly by a test and sampled
+at any rate by the closed loop.  World frame REP-103, SI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlatformState:
+    """Pose and velocity of the heliport (world frame)."""
+
+    t: float  # s
+    position: np.ndarray  # m, (2,) world x, y of the pad centre
+    yaw: float  # rad, heading of the pad's x axis
+    velocity: np.ndarray  # m/s, (2,) world frame
+    yaw_rate: float  # rad/s
+
+
+def _heading(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw), math.sin(yaw)])
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Straight-line motion along ``yaw`` with a piecewise-linear speed ``v(t)``.
+
+    ``times`` (s, strictly increasing, first 0) and ``speeds`` (m/s) are the breakpoints; the
+    speed is held at its last value after the last breakpoint.  Distance is the exact integral
+    (trapezoids), so a piecewise-linear speed gives an exact position.
+    """
+
+    start: tuple[float, float] = (0.0, 0.0)  # m
+    yaw: float = 0.0  # rad
+    times: tuple[float, ...] = (0.0,)  # s
+    speeds: tuple[float, ...] = (0.0,)  # m/s
+
+    def __post_init__(self):
+        t = np.asarray(self.times, dtype=float)
+        if len(self.times) != len(self.speeds) or len(t) == 0:
+            raise ValueError("times and speeds must be non-empty and of equal length")
+        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+            raise ValueError("times must start at 0 s and increase strictly")
+
+    def speed(self, t: float) -> float:
+        return float(np.interp(t, self.times, self.speeds))
+
+    def distance(self, t: float) -> float:
+        times = np.asarray(self.times, dtype=float)
+        speeds = np.asarray(self.speeds, dtype=float)
+        k = int(np.searchsorted(times, t, side="right"))  # breakpoints <= t
+        tt = np.append(times[:k], t)
+        vv = np.append(speeds[:k], self.speed(t))
+        return float(np.sum(0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)))
+
+    def state(self, t: float) -> PlatformState:
+        h = _heading(self.yaw)
+        return PlatformState(t, np.asarray(self.start, dtype=float) + self.distance(t) * h,
+                             self.yaw, self.speed(t) * h, 0.0)
+
+
+def standing(start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:
+    """The robot stands still."""
+    return SpeedProfile(tuple(start), yaw)
+
+
+def constant_velocity(speed: float, start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:
+    """Constant speed (m/s) along ``yaw`` from t = 0."""
+    return SpeedProfile(tuple(start), yaw, (0.0,), (float(speed),))
+
+
+def accelerate_brake(cruise: float, accel: float, t_brake: float, decel: float | None = None,
+                     start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:
+    """Accelerate at ``accel`` (m/s^2) to ``cruise`` (m/s), brake at ``t_brake`` (s) to a stop."""
+    if not (accel > 0 and cruise > 0):
+        raise ValueError("accelerate_brake: cruise and accel must be > 0")
+    decel = accel if decel is None else decel
+    t_up = cruise / accel
+    if t_brake < t_up:
+        raise ValueError(f"accelerate_brake: t_brake must be >= {t_up:.3f} s (end of ramp)")
+    times, speeds = [0.0, t_up], [0.0, cruise]
+    if t_brake > t_up:
+        times.append(t_brake)
+        speeds.append(cruise)
+    times.append(t_brake + cruise / decel)
+    speeds.append(0.0)
+    return SpeedProfile(tuple(start), yaw, tuple(times), tuple(speeds))
+
+
+def stop_and_go(speed: float, go: float, stop: float, accel: float = 0.5,
+                duration: float = 600.0, start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:
+    """Repeated cycles: ramp up at ``accel``, drive ``go`` s, ramp down, stand ``stop`` s."""
+    if not (speed > 0 and go > 0 and stop > 0 and accel > 0):
+        raise ValueError("stop_and_go: speed, go, stop and accel must be > 0")
+    ramp = speed / accel
+    times, speeds, t = [0.0], [0.0], 0.0
+    while t < duration:
+        for dt_, v in ((ramp, speed), (go, speed), (ramp, 0.0), (stop, 0.0)):
+            t += dt_
+            times.append(t)
+            speeds.append(v)
+    return SpeedProfile(tuple(start), yaw, tuple(times), tuple(speeds))
+
+
+@dataclass(frozen=True)
+class ConstantTurn:
+    """Constant speed (m/s) and constant yaw rate (rad/s): an arc in closed form."""
+
+    speed: float
+    yaw_rate: float
+    start: tuple[float, float] = (0.0, 0.0)  # m
+    yaw: float = 0.0  # rad, initial heading
+
+    def state(self, t: float) -> PlatformState:
+        v, w, psi0 = self.speed, self.yaw_rate, self.yaw
+        psi = psi0 + w * t
+        if abs(w) < 1e-12:
+            offset = v * t * _heading(psi0)
+        else:
+            offset = (v / w) * np.array([math.sin(psi) - math.sin(psi0),
+                                         math.cos(psi0) - math.cos(psi)])
+        return PlatformState(t, np.asarray(self.start, dtype=float) + offset, psi,
+                             v * _heading(psi), w)
