@@ -115,13 +115,13 @@ class AxisModel:
         E = scipy.linalg.expm(aug * dt)
         return AxisModel(E[:n, :n], E[:n, n:], self.C, self.D, dt, self.units)
 
-    def transform(self, state_scale, input_scale, units: str) -> "AxisModel":
-        """Change of units ``x' = S x``, ``u' = s_u u`` with ``S = diag(state_scale)``."""
+    def transform(self, state_scale, input_scale, output_scale, units: str) -> "AxisModel":
+        """Change of units ``x' = S x``, ``u' = s_u u``, ``y' = s_y y``, ``S = diag(state_scale)``."""
         S = np.diag(np.asarray(state_scale, dtype=float))
         Si = np.linalg.inv(S)
-        su = float(input_scale)
-        return AxisModel(S @ self.F @ Si, S @ self.G / su, self.C @ Si, self.D / su, self.Ts,
-                         units)
+        su, sy = float(input_scale), float(output_scale)
+        return AxisModel(S @ self.F @ Si, S @ self.G / su, sy * self.C @ Si, sy * self.D / su,
+                         self.Ts, units)
 
 
 # Scale factors navdata -> SI for the horizontal axes, x' = S x, u' = s_u u.
@@ -145,13 +145,13 @@ def thesis_roll_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
 def x_axis_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
     """REP-103 x axis in SI: pitch (rad, nose down) -> forward position (m)."""
     S, su = _X_AXIS_SCALE
-    return thesis_axis_model(p, Ts).transform(S, su, "si")
+    return thesis_axis_model(p, Ts).transform(S, su, S[2], "si")
 
 
 def y_axis_model(p=THESIS_P, Ts: float = THESIS_TS) -> AxisModel:
     """REP-103 y axis in SI: roll (rad, right side down) -> lateral position (m, left)."""
     S, su = _Y_AXIS_SCALE
-    return thesis_roll_model(p, Ts).transform(S, su, "si")
+    return thesis_roll_model(p, Ts).transform(S, su, S[2], "si")
 
 
 def si_gain_from_navdata(K_nav, axis: str = "x") -> np.ndarray:

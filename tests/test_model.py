@@ -79,3 +79,8 @@ def test_plant32_static_gain():
 def test_bad_model():
     with pytest.raises(ValueError, match="Ts"):
         Mo.AxisModel(np.eye(2), [[1], [0]], [[1, 0]], Ts=0.0)
+
+
+def test_si_output_is_position_in_metres():
+    np.testing.assert_allclose(Mo.x_axis_model().C, [[0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(Mo.y_axis_model().C, [[0, 0, 1]], atol=1e-15)

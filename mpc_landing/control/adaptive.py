@@ -14,6 +14,12 @@ period ``T0(l)`` (a whole number of base samples; the command is held in between
 The noise variant, eq. (18), replaces ``sign(D2e)`` in the gain adaptation by
 ``sign(e(l) - 2e(l-2) + e(l-4))``.  mu (eq. 17) ranges over [0, 2]: 0 at the stability
 boundary, 2 aperiodic; mu_ref ~ 0.7 sets the shape of the response.
+
+Finding (tests/test_adaptive.py, REPORT.md): eq. (18) as printed is blind to an oscillation of
+period four algorithm steps.  For ``e = 1, 0, -1, 0, 1`` Alg. 1's indicator is
+``|0 + 0| = 0`` (gain decreases) but (18) gives ``|0 + sign(4)| = 1 > mu_ref`` (gain
+increases), so on the plant (32) with the thesis's settings the noise variant winds its gain up
+without bound.  We implement (18) as printed and report this rather than alter it.
 """
 
 from __future__ import annotations
@@ -100,7 +106,7 @@ class AdaptivePID:
                                                 self.u)
             return self.u
         y = s.action * float(np.ravel(measurement)[-1])
-        w = s.action * reference
+        w = s.action * float(reference)
         if self.w1 is None:  # take over: filter starts at the output, no differences
             self.w1 = y
         self.w1 += 0.5 * (w - self.w1)
@@ -112,11 +118,11 @@ class AdaptivePID:
         d2e = e - 2.0 * e1 + e2
         adapted = abs(e) > 0.01 * abs(w)
         if adapted:
-            self.h += s.c1 * self.h * np.sign(abs(d2e) - self.h * abs(de))
+            self.h += s.c1 * self.h * float(np.sign(abs(d2e) - self.h * abs(de)))
             curv = (e - 2.0 * e2 + e4) if s.noise_variant else d2e
-            mu = abs(np.sign(e1 + e3) + np.sign(curv))
+            mu = abs(float(np.sign(e1 + e3)) + float(np.sign(curv)))
             self.g += s.c2 * self.h * self.g * (mu - s.mu_ref)
-            self.T0 += 0.03 * self.T0 * np.sign(s.b * abs(de) - abs(d2e))
+            self.T0 += 0.03 * self.T0 * float(np.sign(s.b * abs(de) - abs(d2e)))
             self.T0 = min(max(self.T0, 1.0), s.T0_max_steps)
         u = self.u + self.g * (e + s.c * de + s.c * d2e)
         if not (math.isfinite(u) and math.isfinite(self.g) and math.isfinite(self.T0)):

@@ -76,8 +76,14 @@ class ThesisGains:
         k = np.ravel(K)
         return cls(K1=float(-k[2]), K2=float(-k[1]), K3=float(k[0]))
 
-    def as_K(self) -> np.ndarray:
-        return np.array([[self.K3, -self.K2, -self.K1]])
+    def as_K(self, axis: str = "x") -> np.ndarray:
+        """``K`` of ``u = -K x`` for the navdata model of ``axis``: the pitch model (x) has a
+        negative tilt -> velocity gain, the roll model (y, to the right) a positive one."""
+        if axis == "x":
+            return np.array([[self.K3, -self.K2, -self.K1]])
+        if axis == "y":
+            return np.array([[self.K3, self.K2, self.K1]])
+        raise ValueError(f"axis must be 'x' or 'y', got {axis!r}")
 
 
 def thesis_lq_gains(q=(100.0, 100.0, 100.0), r: float = 1.0,
@@ -98,4 +104,4 @@ def thesis_baseline_gains(K1: float = 10.0, model: AxisModel | None = None) -> T
 def si_controller(gains: ThesisGains, axis: str = "x", tilt_max: float = math.inf
                   ) -> StateFeedback:
     """The navdata-unit design as an SI controller for the REP-103 ``axis`` ('x' or 'y')."""
-    return StateFeedback(si_gain_from_navdata(gains.as_K(), axis), -tilt_max, tilt_max)
+    return StateFeedback(si_gain_from_navdata(gains.as_K(axis), axis), -tilt_max, tilt_max)

@@ -1,0 +1,58 @@
+import json
+
+import pytest
+
+from mpc_landing.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_tune_lqr_json(capsys):
+    code, out, _ = run(capsys, "tune", "lqr", "--q", "100,100,100", "--r", "1", "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert (round(d["K1"], 1), round(d["K2"], 1), round(d["K3"])) == (8.7, 22.1, 8)
+    assert len(d["poles"]) == 3
+
+
+@pytest.mark.parametrize("model, expect", [("drone", (2.31, 6.08, 1.529)),
+                                           ("drone-2nd", (256.2, 0.5, 0.1336))])
+def test_tune_takahashi_json(capsys, model, expect):
+    code, out, _ = run(capsys, "tune", "takahashi", "--model", model, "--json")
+    assert code == 0
+    d = json.loads(out)
+    for key, val in zip(("K_P", "T_I", "T_D"), expect):
+        assert d[key] == pytest.approx(val, rel=2e-3)
+    assert {"K_PK", "T_K"} <= d.keys()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (("tune", "lqr", "--q", "1,2"), "--q: expected 3"),
+    (("tune", "lqr", "--r", "-1"), "--r: must be > 0"),
+    (("tune", "lqr", "--q", "a,b,c"), "--q: expected comma-separated numbers"),
+    (("tune", "takahashi", "--model", "nope"), "invalid choice"),
+    (("reproduce", "--out", "/proc/forbidden/x"), "--out: cannot write"),
+])
+def test_bad_input_one_line_exit_2(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_reproduce_writes_report(capsys, tmp_path):
+    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
+    assert code == 0
+    summary = json.loads(out)
+    entries = json.loads((tmp_path / "reproduction.json").read_text())
+    assert {"name", "thesis", "ours", "unit", "match", "note"} <= entries[0].keys()
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "| quantity | thesis | ours |" in report
+    assert (tmp_path / "fig18_19_lq.png").stat().st_size > 10_000
+    # The only printed number we do not match is Table 3's foot-1 x mean (a lost sign).
+    assert summary["differ"] == ["Table 3 foot 1 x mean"]

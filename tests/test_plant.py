@@ -1,0 +1,124 @@
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.model import x_axis_model, y_axis_model
+from mpc_landing.plant import Command, PlantConfig, TruthPlant
+
+
+def run(plant, commands):
+    return [plant.step(c) for c in commands]
+
+
+def test_zero_yaw_x_axis_is_the_thesis_model():
+    plant = TruthPlant()
+    m = x_axis_model()
+    x = np.zeros(3)
+    u = [math.radians(3.0)] * 50 + [0.0] * 50
+    for uk in u:
+        plant.step(Command(pitch=uk))
+        x = m.step(x, uk)
+    s = plant.state
+    np.testing.assert_allclose([s.pitch, s.velocity_body[0], s.position[0]], x, rtol=1e-12)
+
+
+def test_y_axis_uses_roll_with_the_rep103_sign():
+    plant = TruthPlant()
+    m = y_axis_model()
+    x = np.zeros(3)
+    for _ in range(60):
+        plant.step(Command(roll=math.radians(4.0)))
+        x = m.step(x, math.radians(4.0))
+    assert plant.state.position[1] == pytest.approx(x[2], rel=1e-12)
+    assert plant.state.position[1] < 0  # right side down moves right, i.e. towards -y
+
+
+@pytest.mark.parametrize("delay_steps", [0, 1, 3, 8])
+def test_command_delay_exact_to_the_sample(delay_steps):
+    cfg = PlantConfig(command_delay=delay_steps * 0.033)
+    assert cfg.command_delay_steps == delay_steps
+    plant = TruthPlant(cfg)
+    pitches = [plant.step(Command(pitch=0.1 if k >= 5 else 0.0)).pitch for k in range(30)]
+    first = next(k for k, p in enumerate(pitches) if p != 0.0)
+    # The command of step 5 moves the state returned by that same step when undelayed.
+    assert first == 5 + delay_steps
+
+
+@pytest.mark.parametrize("delay_steps", [0, 2, 5])
+def test_measurement_delay_exact_to_the_sample(delay_steps):
+    plant = TruthPlant(PlantConfig(measurement_delay=delay_steps * 0.033))
+    nd = [plant.step(Command(pitch=0.1)) for _ in range(20)]
+    first = next(k for k, n in enumerate(nd) if n.pitch != 0.0)
+    assert first == delay_steps
+    assert nd[delay_steps].t == pytest.approx(0.033)  # the sample's own time stamp
+
+
+def test_saturation():
+    plant = TruthPlant()
+    for _ in range(1000):
+        plant.step(Command(pitch=1.0, roll=-1.0, vz=5.0, yaw_rate=10.0))
+    s = plant.state
+    assert s.pitch == pytest.approx(math.radians(12.0), rel=1e-6)
+    assert s.roll == pytest.approx(-math.radians(12.0), rel=1e-6)
+    assert s.vz == pytest.approx(0.7, rel=1e-6)
+    assert s.yaw_rate == pytest.approx(math.radians(100.0), rel=1e-6)
+
+
+def test_seeded_reproducibility():
+    cfg = PlantConfig(attitude_noise=0.01, velocity_noise=0.05, altitude_noise=0.02,
+                      turbulence_std=0.5, seed=42)
+    cmds = [Command(pitch=0.05, vz=0.2)] * 100
+    a = [n.velocity_body[0] for n in run(TruthPlant(cfg), cmds)]
+    b = [n.velocity_body[0] for n in run(TruthPlant(cfg), cmds)]
+    c = [n.velocity_body[0] for n in run(TruthPlant(PlantConfig(**{**cfg.__dict__,
+                                                                    "seed": 43})), cmds)]
+    assert a == b
+    assert a != c
+
+
+def test_steady_wind_closed_form():
+    # Zero tilt: v(k+1) = 0.99 v(k) + dt a  ->  v_inf = dt a / 0.01
+    plant = TruthPlant(PlantConfig(wind_accel=(0.2, 0.0)))
+    for _ in range(3000):
+        plant.step(Command())
+    assert plant.state.velocity_body[0] == pytest.approx(0.033 * 0.2 / 0.01, rel=1e-6)
+
+
+def test_battery_drift_lowers_the_gain():
+    def speed(drift):
+        plant = TruthPlant(PlantConfig(battery_drift=drift))
+        for _ in range(600):
+            plant.step(Command(pitch=0.05))
+        return plant.state.velocity_body[0]
+
+    v0, v1 = speed(0.0), speed(0.005)
+    t = 600 * 0.033
+    # After ~20 s the gain is 1 - 0.005 t; the speed follows within its time constant.
+    assert v1 / v0 == pytest.approx(1 - 0.005 * t, abs=0.02)
+
+
+def test_gain_mismatch_scales_steady_speed():
+    def speed(g):
+        plant = TruthPlant(PlantConfig(gain_mismatch=g))
+        for _ in range(2000):
+            plant.step(Command(pitch=0.05))
+        return plant.state.velocity_body[0]
+
+    assert speed(1.3) / speed(1.0) == pytest.approx(1.3, rel=1e-6)
+
+
+def test_yaw_rotates_the_motion():
+    plant = TruthPlant(yaw=math.pi / 2)  # nose north
+    for _ in range(100):
+        plant.step(Command(pitch=0.05))
+    p = plant.state.position
+    assert p[1] > 0.5 and abs(p[0]) < 1e-9
+
+
+@pytest.mark.parametrize("field, value", [("tilt_max", 0.0), ("dt", -1.0),
+                                          ("command_delay", -0.1), ("gain_mismatch", 0.0),
+                                          ("battery_drift", 1.0)])
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        PlantConfig(**{field: value})

@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from mpc_landing.axis_sim import simulate_arx, simulate_state_space
+from mpc_landing.control.stc import SelfTuningRegulator, STCSettings
+from mpc_landing.control.tuning import critical_parameters
+from mpc_landing.model import arx_polynomials, plant32, thesis_axis_model
+
+A, B = plant32()
+
+
+def test_stc_on_plant32_tracks_and_finds_the_critical_point():
+    theta0 = (-2.0, 1.0, -0.3, 0.01, 0.02, 0.01)
+    stc = SelfTuningRegulator(STCSettings(T0=1.0, theta0=theta0, lam=0.998))
+    ref = lambda k: np.where((k // 750) % 2 == 0, 1.0, 2.0)  # noqa: E731
+    r = simulate_arx(A, B, stc, ref, 3000)
+    ends = np.arange(749, 3000, 750)
+    np.testing.assert_allclose(r.y[ends], r.r[ends], atol=1e-3)
+    true = critical_parameters(A, B, 1.0)
+    d = stc.diagnostics
+    # Closed-loop data excite the plant mostly near the loop's crossover, which is where the
+    # critical point lies: its estimate is good even where individual parameters are not.
+    assert d.K_PK == pytest.approx(true.K_PK, rel=0.1)
+    assert d.T_K == pytest.approx(true.T_K, rel=0.1)
+    assert d.tuned
+
+
+def test_stc_alg3_on_a_second_order_plant():
+    A2, B2 = [1.0, -1.5, 0.7], [0.0, 0.1, 0.05]
+    stc = SelfTuningRegulator(STCSettings(T0=1.0, theta0=(-1.4, 0.6, 0.08, 0.06),
+                                          method="alg3", lam=0.995))
+    r = simulate_arx(A2, B2, stc, 1.0, 600)
+    assert abs(r.y[-1] - 1.0) < 1e-3
+
+
+def test_stc_on_the_drone_model_reverse_acting():
+    m = thesis_axis_model()
+    A3, B3 = arx_polynomials(m)
+    theta0 = tuple(np.concatenate([A3[1:], B3[1:] * 1.3]))  # gain 30 % off
+    stc = SelfTuningRegulator(STCSettings(T0=m.Ts, theta0=theta0, action=-1, lam=0.999,
+                                          P0=1e-6))
+    r = simulate_state_space(m, stc, 1000.0, int(120 / m.Ts))
+    assert abs(r.y[-1] - 1000.0) < 20.0  # mm, within 2 % after 2 minutes
+
+
+def test_bad_settings():
+    with pytest.raises(ValueError, match="alg3"):
+        STCSettings(T0=1.0, theta0=(0, 0, 0, 0, 0, 0), method="alg3")
