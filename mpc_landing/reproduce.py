@@ -125,10 +125,11 @@ def lq_section():
     designs = {"existing (K1=10)": base}
     for name, (q, r) in TABLE1.items():
         designs[name] = thesis_lq_gains(q, r, model)
+    designs["Q=100I, R=1 (Sect. 6.2)"] = g
     for name, gains in designs.items():
         responses[name] = simulate_state_space(model, StateFeedback(gains.as_K()), STEP_MM,
                                                steps)
-        if name != "existing (K1=10)":
+        if name in TABLE1:
             entries.append(Entry(f"Table 1 {name}: K1, K2, K3", None,
                                  f"{gains.K1:.4g}, {gains.K2:.4g}, {gains.K3:.4g}", "navdata",
                                  None, "the thesis prints Q and R but no gains" +
