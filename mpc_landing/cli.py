@@ -97,10 +97,6 @@ def cmd_reproduce(args) -> int:
     from .reproduce import TABLES_5_6, reproduce
 
     out = Path(args.out)
-    tables = Path(args.tables) if args.tables else TABLES_5_6
-    if not tables.is_file():
-        raise UsageError(f"--tables: {tables} not found (the thesis's Tables 5-6 CSV in "
-                         "../shared/thesis/)")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
@@ -108,6 +104,10 @@ def cmd_reproduce(args) -> int:
         probe.unlink()
     except OSError as exc:
         raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
+    tables = Path(args.tables) if args.tables else TABLES_5_6
+    if not tables.is_file():
+        raise UsageError(f"--tables: {tables} not found (the thesis's Tables 5-6 CSV; set "
+                         "MPC_LANDING_SHARED to the folder holding thesis/)")
     entries = reproduce(out, tables)
     n_match = sum(e.match is True for e in entries)
     differ = [e for e in entries if e.match is False]

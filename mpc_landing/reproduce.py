@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -32,7 +33,8 @@ from .model import (THESIS_P, THESIS_TS, AxisModel, arx_polynomials, plant32,
 from .plant import Command, PlantConfig, TruthPlant
 from .units import MDEG_PER_RAD, pitch_to_navdata
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = Path(os.environ.get("MPC_LANDING_SHARED",
+                            Path(__file__).resolve().parents[1].parent / "shared"))
 TABLES_5_6 = SHARED / "thesis" / "tables_5_6.csv"
 TABLE1 = {"QR1": ((1, 1, 1), 10), "QR2": ((1, 1, 1), 10), "QR3": ((10, 10, 10), 10),
           "QR4": ((1, 50, 50), 10)}
