@@ -129,6 +129,52 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def cmd_compare(args) -> int:
+    from .compare import compare, format_table, plot, scenarios, to_json
+
+    known = [sc.name for sc in scenarios()]
+    chosen = args.scenario or None
+    for name in chosen or []:
+        if name not in known:
+            raise UsageError(f"--scenario: unknown scenario {name!r} (one of {', '.join(known)})")
+    plots = Path(args.plots) if args.plots else None
+    if plots is not None:
+        try:
+            plots.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UsageError(f"--plots: cannot create {plots}: {exc.strerror}") from None
+    results, runs = compare(scenario_names=chosen, seed=args.seed)
+    if plots is not None:
+        import math
+
+        plot(runs, plots, math.radians(12.0))
+    print(to_json(results) if args.json else format_table(results))
+    return 0
+
+
+def cmd_bench_mpc(args) -> int:
+    from .bench import mpc_bench
+
+    if args.steps < 10:
+        raise UsageError(f"--steps: need at least 10 closed-loop steps, got {args.steps}")
+    out = mpc_bench(args.steps, args.do_mpc_steps)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    p = out["problem"]
+    print(f"landing MPC: {p['steps']}-step horizon ({p['horizon_s']} s), blocks {p['blocks']},"
+          f" {p['variables']} variables, {p['constraint_rows']} rows, {p['solver']}")
+    for key in ("mpc", "mpc_qp_call", "osqp", "do_mpc"):
+        r = out[key]
+        if "missing" in r:
+            print(f"  {key:<12} {r['missing']}")
+            continue
+        ratio = f"  ({r['ratio_to_mpc']:.0f}x ours)" if "ratio_to_mpc" in r else ""
+        print(f"  {key:<12} median {r['median_ms']:.4f} ms  p99 {r['p99_ms']:.4f} ms  over "
+              f"{r['steps']} steps{ratio}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -150,6 +196,23 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--tables", help="Tables 5-6 CSV (default: ../shared/thesis/tables_5_6.csv)")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=cmd_reproduce)
+
+    cmp_ = sub.add_parser("compare", help="every controller on the same truth plant")
+    cmp_.add_argument("--json", action="store_true")
+    cmp_.add_argument("--plots", help="folder for the figures")
+    cmp_.add_argument("--scenario", action="append", help="run only this scenario (repeat)")
+    cmp_.add_argument("--seed", type=int, default=0)
+    cmp_.set_defaults(func=cmd_compare)
+
+    bench = sub.add_parser("bench", help="speed benchmarks")
+    bsub = bench.add_subparsers(dest="what", required=True)
+    bm = bsub.add_parser("mpc", help="per-step MPC solve time against OSQP and do-mpc")
+    bm.add_argument("--steps", type=int, default=1200, help="closed-loop steps (>= 1000 for "
+                    "the issue's figures)")
+    bm.add_argument("--do-mpc-steps", type=int, default=None,
+                    help="closed-loop steps for do-mpc (default: --steps)")
+    bm.add_argument("--json", action="store_true")
+    bm.set_defaults(func=cmd_bench_mpc)
     return p
 
 

@@ -1,0 +1,109 @@
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.control.mpc import (LandingMPC, LandingReference, LandingState, MPCSettings,
+                                     default_blocks, lq_gains)
+from mpc_landing.control.tuning import dlqr
+from mpc_landing.model import x_axis_model
+
+
+def test_first_move_equals_lq_without_active_constraints():
+    N = 40
+    s = MPCSettings(horizon=N * 0.033, blocks=(1,) * N, tilt_max=0.5, vz_max=2.0,
+                    yaw_rate_max=6.0)
+    mpc = LandingMPC(s)
+    state = LandingState(tilt=(0.01, -0.02), velocity_body=(0.1, 0.2),
+                         rel_position=(0.3, -0.2), height=1.5, vz=0.1, yaw_rate=0.2,
+                         yaw_offset=0.3)
+    ref = LandingReference(height=1.2, fov=False, cone=False)
+    u = mpc.step(0.0, state, ref).as_array()
+    x0 = mpc.frame_state(state)
+    xr = np.zeros(10)
+    xr[7] = 1.2
+    # Reference LQ gains from python-control, axis by axis (independent of lq_gains).
+    m = x_axis_model()
+    Kx, _, _ = dlqr(m.F, m.G, np.diag([s.q_tilt, s.q_vel, s.q_pos]), [[s.r_tilt]])
+    assert u[0] == pytest.approx(float((-Kx @ x0[:3])[0]), rel=1e-6)
+    K_all, _ = lq_gains(s, mpc.F, mpc.G)
+    np.testing.assert_allclose(u, -K_all @ (x0 - xr), rtol=1e-6)
+    assert mpc.diagnostics.ok and not mpc.diagnostics.fallback
+
+
+def test_tilt_limit_is_respected_and_a_far_pad_saturates():
+    mpc = LandingMPC(MPCSettings())
+    cmd = mpc.step(0.0, LandingState(rel_position=(5.0, -5.0), height=2.0),
+                   LandingReference(height=2.0, fov=False, cone=False))
+    lim = math.radians(12.0)
+    assert abs(cmd.pitch) <= lim + 1e-12 and abs(cmd.roll) <= lim + 1e-12
+    assert cmd.pitch == pytest.approx(-lim)  # pad behind: nose up, full tilt
+    assert cmd.roll == pytest.approx(-lim)  # pad to the left (+y): right side up
+
+
+def test_field_of_view_and_cone_are_softened_not_infeasible():
+    mpc = LandingMPC(MPCSettings())
+    # 1 m off at 0.5 m height: the FOV (0.21 m) and the cone (0.35 m) are violated now.
+    cmd = mpc.step(0.0, LandingState(rel_position=(1.0, 0.0), height=0.5),
+                   LandingReference(height=0.2))
+    d = mpc.diagnostics
+    assert d.ok and d.slack_fov > 0.3 and d.slack_cone > 0.3
+    assert cmd.vz > 0  # it climbs to bring the pad back into view instead of descending
+
+
+def test_descent_waits_for_the_horizontal_error():
+    mpc = LandingMPC(MPCSettings())
+    ref = LandingReference(height=0.3)
+    vz = [mpc.step(0.0, LandingState(rel_position=(e, 0.0), height=1.0), ref).vz
+          for e in (0.0, 0.5, 0.6)]
+    # Over the pad it descends at the limit; near the cone's edge (0.1 + 0.5 h = 0.6 m at
+    # 1 m) it slows, and at the edge it holds its height until the error has shrunk.
+    assert vz[0] == pytest.approx(-0.7)
+    assert vz[0] < vz[1] - 0.1
+    assert abs(vz[2]) < 0.05
+
+
+def test_moving_pad_is_followed_with_feed_forward():
+    mpc = LandingMPC(MPCSettings())
+    ref = LandingReference(height=1.0, fov=False, cone=False)
+    # Drone over the pad, moving with it at 1 m/s at the steady tilt: keep that tilt.
+    kx, _ = mpc.steady_tilt_per_speed()
+    state = LandingState(tilt=(kx * 1.0, 0.0), velocity_body=(1.0, 0.0), height=1.0,
+                         pad_velocity=(1.0, 0.0))
+    cmd = mpc.step(0.0, state, ref)
+    assert cmd.pitch == pytest.approx(kx * 1.0, abs=2e-3)
+
+
+def test_yaw_frame():
+    mpc = LandingMPC(MPCSettings())
+    # Pad 1 m north of a drone facing north: the pad is straight ahead in the body frame.
+    st = LandingState(rel_position=(0.0, -1.0), yaw=math.pi / 2, height=2.0)
+    x = mpc.frame_state(st)
+    assert x[2] == pytest.approx(-1.0) and x[5] == pytest.approx(0.0, abs=1e-12)
+    cmd = mpc.step(0.0, st, LandingReference(height=2.0, fov=False, cone=False))
+    assert cmd.pitch > 0 and abs(cmd.roll) < 1e-6
+
+
+def test_delay_compensation_uses_the_commands_in_flight():
+    s = MPCSettings(command_delay=0.1)
+    assert s.delay_steps == 3
+    mpc = LandingMPC(s)
+    ref = LandingReference(height=1.0, fov=False, cone=False)
+    st = LandingState(rel_position=(1.0, 0.0), height=1.0)
+    u1 = mpc.step(0.0, st, ref)
+    assert len(mpc._pending) == 3 and mpc._pending[-1][0] == pytest.approx(u1.pitch)
+
+
+def test_default_blocks_cover_the_horizon():
+    b = default_blocks(121)
+    assert sum(b) == 121 and b[:3] == (1, 1, 2)
+
+
+@pytest.mark.parametrize("field, kw", [("tilt_max", dict(tilt_max=0.0)),
+                                       ("horizon", dict(horizon=0.0)),
+                                       ("q_pos", dict(q_pos=-1.0)),
+                                       ("r_tilt", dict(r_tilt=0.0)),
+                                       ("blocks", dict(blocks=(1, 2)))])
+def test_infeasible_settings_name_the_field(field, kw):
+    with pytest.raises(ValueError, match=field):
+        MPCSettings(**kw)
