@@ -199,7 +199,7 @@ def simulate(scenario: Scenario, controller) -> Run:
 
 
 def metrics(scenario: Scenario, run: Run, tilt_max: float) -> dict:
-    dt = scenario.plant.dt
+    dt = float(run.t[1] - run.t[0]) if len(run.t) > 1 else scenario.plant.dt
     e = run.x - run.r
     n = len(e)
     tail = e[int(0.75 * n):]
