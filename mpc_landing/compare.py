@@ -17,7 +17,8 @@ Metrics (per scenario and controller), all SI:
 ``effort_rad2_s``    integral of the commanded pitch squared
 ``tracking_rms_m``   RMS of e (tracking scenarios: after the first 10 s)
 ``stable``           nothing diverged and, over the last quarter of the run, |e| stays
-                     below |step| + 1 m and the commanded pitch does not keep oscillating
+                     below |step| + 1 m (tracking: does not grow, at most 1.2x its third-
+                     quarter peak + 0.1 m) and the commanded pitch does not keep oscillating
                      (peak to peak < half the tilt limit, plus +-3 sigma of the command that
                      rejecting the turbulence takes, sigma_a / 5.2 m/s^2 per rad); a steady
                      offset or a tracking lag is allowed (it shows in the other metrics)
@@ -206,7 +207,11 @@ def metrics(scenario: Scenario, run: Run, tilt_max: float) -> dict:
     u_tail = run.u[int(0.75 * n):]
     accel_per_rad = x_axis_model().F[1, 0] / scenario.plant.dt  # m/s^2 per rad of tilt
     u_band = 0.5 * tilt_max + 6.0 * scenario.plant.turbulence_std / accel_per_rad
-    ok = bool(np.max(np.abs(tail)) < abs(scenario.step) + 1.0 and np.ptp(u_tail) < u_band)
+    if scenario.tracking:
+        bounded = np.max(np.abs(tail)) <= 1.2 * np.max(np.abs(e[n // 2:int(0.75 * n)])) + 0.1
+    else:
+        bounded = np.max(np.abs(tail)) < abs(scenario.step) + 1.0
+    ok = bool(bounded and np.ptp(u_tail) < u_band)
     if scenario.tracking:
         track = e[run.t >= 10.0]
         overshoot = settling = None
