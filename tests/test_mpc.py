@@ -107,3 +107,16 @@ def test_default_blocks_cover_the_horizon():
 def test_infeasible_settings_name_the_field(field, kw):
     with pytest.raises(ValueError, match=field):
         MPCSettings(**kw)
+
+
+def test_turning_pad_is_anticipated():
+    mpc = LandingMPC(MPCSettings())
+    ref = LandingReference(height=1.0, fov=False, cone=False)
+    kx, _ = mpc.steady_tilt_per_speed()
+    base = dict(tilt=(kx, 0.0), velocity_body=(1.0, 0.0), height=1.0, pad_velocity=(1.0, 0.0))
+    straight = mpc.step(0.0, LandingState(**base), ref)
+    left = mpc.step(0.0, LandingState(**base, pad_yaw_rate=0.3), ref)
+    # The pad curves towards +y (left): the drone rolls left (REP-103 roll < 0) ahead of it.
+    assert abs(straight.roll) < 1e-6
+    assert left.roll < -1e-3
+    assert left.yaw_rate > 0.05  # and turns with it
