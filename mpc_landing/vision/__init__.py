@@ -1,0 +1,1 @@
+"""Bottom-camera model, synthetic images of the heliport, and pad detectors (OpenCV)."""

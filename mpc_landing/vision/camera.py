@@ -1,0 +1,172 @@
+"""The AR.Drone bottom camera: intrinsics, distortion, eq. (4) and exact ray casting.
+
+Frames.  The camera sits at the body origin looking down.  Its optical frame (OpenCV: x right
+in the image, y down in the image, z along the optical axis) in body (REP-103 FLU) axes:
+x_opt = -y_body (image right is the drone's right), y_opt = -x_body (image down is backwards,
+so the image top is the drone's front), z_opt = -z_body (down).
+
+Intrinsics (``../shared/notes/ardrone.md``):
+
+* AR.Drone 2, 640x360 (the published calibration): fx 700.49, fy 701.65, cx 319.51,
+  cy 218.74, plumb-bob distortion [0.0182, 0.0520, 0.0065, 0.00018, 0];
+* AR.Drone 1, 176x144: no calibration is published; we take the thesis's 64 deg field of view
+  (Sect. 2) as the *diagonal* one, square pixels, centred principal point, no distortion.
+
+Eq. (4) of the thesis (after Krajník et al. 2011) maps a pixel to the ground with a small-angle
+attitude correction; :func:`eq4` implements it (signs in REP-103: pitch nose-down shifts the
+image centre backwards, roll right-down shifts it left), :meth:`CameraModel.pixel_to_ground`
+is the exact inverse of :meth:`CameraModel.ground_to_pixel`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Optical frame axes expressed in the body frame (columns): v_body = R_BC @ v_opt.
+R_BC = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def rotation_world_body(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """REP-103 ZYX Euler angles -> rotation matrix (body to world)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Camera (drone) pose in the world: position (m) and REP-103 attitude (rad)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 1.0  # m, height of the camera
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z])
+
+    @property
+    def R_wc(self) -> np.ndarray:
+        """Optical frame -> world."""
+        return rotation_world_body(self.roll, self.pitch, self.yaw) @ R_BC
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole camera with OpenCV plumb-bob distortion ``(k1, k2, p1, p2, k3)``."""
+
+    name: str
+    width: int  # px
+    height: int  # px
+    fx: float  # px
+    fy: float  # px
+    cx: float  # px
+    cy: float  # px
+    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def half_fov(self) -> tuple[float, float]:
+        """Half field of view (rad), horizontal and vertical, of the undistorted model."""
+        return (math.atan(max(self.cx, self.width - self.cx) / self.fx),
+                math.atan(max(self.cy, self.height - self.cy) / self.fy))
+
+    # --- normalised <-> pixel ----------------------------------------------------------
+    def distort(self, xn: np.ndarray) -> np.ndarray:
+        """Ideal normalised coordinates (N, 2) -> distorted normalised coordinates."""
+        k1, k2, p1, p2, k3 = self.dist
+        x, y = xn[:, 0], xn[:, 1]
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        return np.column_stack([xd, yd])
+
+    def undistort(self, xd: np.ndarray, iterations: int = 30, tol: float = 1e-12) -> np.ndarray:
+        """Inverse of :meth:`distort` by fixed-point iteration (converges for these lenses)."""
+        if not any(self.dist):
+            return xd.copy()
+        x = xd.copy()
+        for _ in range(iterations):
+            err = self.distort(x) - xd
+            x = x - err
+            if np.max(np.abs(err)) < tol:
+                break
+        return x
+
+    def normalized_to_pixel(self, xn) -> np.ndarray:
+        xd = self.distort(np.atleast_2d(np.asarray(xn, dtype=float)))
+        return np.column_stack([self.fx * xd[:, 0] + self.cx, self.fy * xd[:, 1] + self.cy])
+
+    def pixel_to_normalized(self, px) -> np.ndarray:
+        px = np.atleast_2d(np.asarray(px, dtype=float))
+        xd = np.column_stack([(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy])
+        return self.undistort(xd)
+
+    def in_image(self, px, margin: float = 0.0) -> np.ndarray:
+        px = np.atleast_2d(px)
+        return ((px[:, 0] >= margin) & (px[:, 0] <= self.width - 1 - margin)
+                & (px[:, 1] >= margin) & (px[:, 1] <= self.height - 1 - margin))
+
+    # --- world <-> pixel ---------------------------------------------------------------
+    def world_to_pixel(self, points, pose: Pose):
+        """World points (N, 3) -> pixels (N, 2) and a mask of the points in front."""
+        P = np.atleast_2d(np.asarray(points, dtype=float))
+        v = (P - pose.position) @ pose.R_wc  # optical coordinates, rows
+        front = v[:, 2] > 1e-9
+        xn = v[:, :2] / np.where(front, v[:, 2], np.nan)[:, None]
+        return self.normalized_to_pixel(xn), front
+
+    def ground_to_pixel(self, xy, pose: Pose, plane_z: float = 0.0):
+        """Points (N, 2) on the plane ``z = plane_z`` -> pixels (N, 2), front mask."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        return self.world_to_pixel(np.column_stack([xy, np.full(len(xy), plane_z)]), pose)
+
+    def pixel_to_ground(self, px, pose: Pose, plane_z: float = 0.0) -> np.ndarray:
+        """Exact ray cast of pixels (N, 2) onto the plane ``z = plane_z`` -> (N, 2) world x, y.
+
+        Raises ``ValueError`` when a ray does not reach the plane (pointing above it)."""
+        xn = self.pixel_to_normalized(px)
+        rays = np.column_stack([xn, np.ones(len(xn))]) @ pose.R_wc.T
+        dz = plane_z - pose.z
+        if np.any(rays[:, 2] * np.sign(dz) <= 1e-12) or dz == 0:
+            raise ValueError("pixel ray does not reach the plane (camera below it or level)")
+        t = dz / rays[:, 2]
+        return pose.position[:2] + t[:, None] * rays[:, :2]
+
+
+def eq4(u, v, pose: Pose, camera: CameraModel, plane_z: float = 0.0) -> np.ndarray:
+    """Thesis eq. (4): pixel (u, v) -> ground (x0, y0), small-angle attitude correction.
+
+    ``[x0, y0] = Rot(yaw) ([[0, k_u], [k_v, 0]] [c_u - u, c_v - v] + [-sin(pitch), sin(roll)])
+    * z + [x, y]`` with ``k_u = 1/f_y``, ``k_v = 1/f_x`` (the matrix maps the image row offset
+    to the forward axis and the column offset to the left axis) and ``z`` the camera height
+    above the plane.  Signs of the attitude terms follow REP-103 (the thesis's own angle signs
+    are not printed).  Ignores distortion; exact at zero attitude.
+    """
+    z = pose.z - plane_z
+    k_u, k_v = 1.0 / camera.fy, 1.0 / camera.fx
+    body = (np.array([[0.0, k_u], [k_v, 0.0]]) @ np.array([camera.cx - u, camera.cy - v])
+            + np.array([-math.sin(pose.pitch), math.sin(pose.roll)]))
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return np.array([[c, -s], [s, c]]) @ body * z + np.array([pose.x, pose.y])
+
+
+AR_DRONE2_BOTTOM = CameraModel("ardrone2-bottom", 640, 360, 700.49, 701.65, 319.51, 218.74,
+                               (0.0182, 0.0520, 0.0065, 0.00018, 0.0))
+_F1 = math.hypot(88.0, 72.0) / math.tan(math.radians(32.0))  # 64 deg diagonal FOV
+AR_DRONE1_BOTTOM = CameraModel("ardrone1-bottom", 176, 144, _F1, _F1, 88.0, 72.0)
+CAMERAS = {c.name: c for c in (AR_DRONE2_BOTTOM, AR_DRONE1_BOTTOM)}

@@ -1,0 +1,383 @@
+"""Pad detectors: the thesis's colour blobs, and nested ArUco fiducials.
+
+Both return a :class:`PadFix` (or ``None``): the pad centre in the image, the pad's yaw
+relative to the camera (None when the visible markers cannot tell it), a pixel covariance and
+the markers used.  Geometry is computed in undistorted normalised coordinates, so lens
+distortion costs no accuracy.
+
+Yaw convention: the angle of the pad's +x axis in the drone's level body frame, counter-
+clockwise (REP-103), i.e. ``pad yaw - drone yaw``.  The image top is the drone's front and
+the image left the drone's left (see :mod:`mpc_landing.vision.camera`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import AR_DRONE2_BOTTOM, CameraModel
+from .render import PadLayout
+
+
+@dataclass(frozen=True)
+class PadFix:
+    """One detection of the pad."""
+
+    t: float  # s, time the frame was taken
+    center_px: np.ndarray  # (2,) pixel of the pad centre (distorted image)
+    yaw: float | None  # rad, pad yaw relative to the drone
+    cov_px: np.ndarray  # (2, 2) px^2, covariance of center_px
+    yaw_var: float | None  # rad^2
+    markers: tuple[str, ...]  # which markers were used
+    detector: str
+
+    def to_dict(self) -> dict:
+        return {"found": True, "t": self.t, "center_px": [float(v) for v in self.center_px],
+                "yaw_rad": self.yaw, "cov_px": self.cov_px.tolist(), "yaw_var": self.yaw_var,
+                "markers": list(self.markers), "detector": self.detector}
+
+
+def _image_yaw(d_img: np.ndarray) -> float:
+    """Direction (du, dv) of the pad's +x axis in the image -> yaw in the body frame."""
+    return math.atan2(-d_img[0], -d_img[1])
+
+
+def _check_image(image: np.ndarray, camera: CameraModel):
+    if image is None or image.ndim not in (2, 3):
+        raise ValueError("image: expected a 2-D grey or 3-channel colour image")
+    h, w = image.shape[:2]
+    if (w, h) != (camera.width, camera.height):
+        raise ValueError(f"image: {w}x{h} does not match the camera "
+                         f"{camera.name} ({camera.width}x{camera.height})")
+
+
+class FiducialDetector:
+    """Nested ArUco markers: every visible marker's corners fit one plane homography."""
+
+    name = "fiducial"
+
+    def __init__(self, camera: CameraModel = AR_DRONE2_BOTTOM,
+                 layout: PadLayout = PadLayout()):
+        self.camera, self.layout = camera, layout
+        params = cv2.aruco.DetectorParameters()
+        # Few threshold scales: the markers are high-contrast on a matte black pad.
+        params.adaptiveThreshWinSizeMin = 7
+        params.adaptiveThreshWinSizeMax = 23
+        params.adaptiveThreshWinSizeStep = 16
+        params.minMarkerPerimeterRate = 0.08  # >= 13 px sides at 640 px
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementWinSize = 3
+        dic = cv2.aruco.getPredefinedDictionary(layout.dictionary)
+        self._detector = cv2.aruco.ArucoDetector(dic, params)
+        self._corners = {m.id: layout.marker_corners(m) for m in layout.markers}
+        self._side = 0.0  # px, smallest marker side seen in the last frame
+
+    def reset(self):
+        self._side = 0.0
+
+    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
+        _check_image(image, self.camera)
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        # Large markers (seen in the last frame): find them at half resolution, refine the
+        # corners at full resolution.
+        half = self._side > 40.0
+        if half:
+            small = cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2),
+                               interpolation=cv2.INTER_AREA)
+            corners, ids, _ = self._detector.detectMarkers(small)
+        else:
+            corners, ids, _ = self._detector.detectMarkers(grey)
+        if ids is None and half:  # lost at half resolution: try the full image
+            corners, ids, _ = self._detector.detectMarkers(grey)
+            half = False
+        if ids is None:
+            self._side = 0.0
+            return None
+        obj, img, used = [], [], []
+        for c, i in zip(corners, ids.ravel()):
+            if int(i) in self._corners:
+                obj.append(self._corners[int(i)])
+                img.append(c.reshape(4, 2))
+                used.append(f"aruco{int(i)}")
+        if not used:
+            self._side = 0.0
+            return None
+        obj = np.concatenate(obj)
+        img_px = np.concatenate(img).astype(np.float32)
+        if half:
+            img_px = img_px * 2.0 + 0.5
+            img_px = cv2.cornerSubPix(grey, img_px.reshape(-1, 1, 2), (3, 3), (-1, -1),
+                                      (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20,
+                                       0.01)).reshape(-1, 2)
+        img_px = img_px.astype(np.float64)
+        self._side = float(np.min(np.linalg.norm(img_px[1::4] - img_px[0::4], axis=1)))
+        xn = self.camera.pixel_to_normalized(img_px)
+        H = _homography(obj, xn)
+        proj = _apply(H, obj)
+        centre_n, ahead_n = _apply(H, np.array([[0.0, 0.0], [0.1, 0.0]]))
+        centre, ahead = self.camera.normalized_to_pixel(np.array([centre_n, ahead_n]))
+        # Residual in pixels -> covariance of the centre (n points, 8 homography dof).
+        res_px = (proj - xn) * np.array([self.camera.fx, self.camera.fy])
+        n = len(obj)
+        s2 = max(float(np.sum(res_px ** 2)) / max(2 * n - 8, 1), 0.05)
+        cov = np.eye(2) * s2 * 8.0 / (2 * n)
+        d = ahead - centre
+        yaw_var = s2 / max(float(d @ d), 1e-9)
+        return PadFix(t, centre, _image_yaw(d), cov, yaw_var, tuple(used), self.name)
+
+
+def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2)."""
+    def norm(p):
+        c = p.mean(0)
+        s = math.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-12)
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+
+    Ts, Td = norm(src), norm(dst)
+    a = src @ Ts[:2, :2].T + Ts[:2, 2]
+    b = dst @ Td[:2, :2].T + Td[:2, 2]
+    n = len(a)
+    M = np.zeros((2 * n, 9))
+    M[0::2, 0:2], M[0::2, 2] = a, 1.0
+    M[0::2, 6:8] = -b[:, :1] * a
+    M[0::2, 8] = -b[:, 0]
+    M[1::2, 3:5], M[1::2, 5] = a, 1.0
+    M[1::2, 6:8] = -b[:, 1:] * a
+    M[1::2, 8] = -b[:, 1]
+    H = np.linalg.svd(M)[2][-1].reshape(3, 3)
+    H = np.linalg.inv(Td) @ H @ Ts
+    return H / H[2, 2]
+
+
+def _apply(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    q = p @ H[:2, :2].T + H[:2, 2]
+    w = p @ H[2, :2] + H[2, 2]
+    return q / w[:, None]
+
+
+@dataclass
+class _Adaptation:
+    level: float | None = None  # the detector's idea of the scene brightness (grey levels)
+
+
+@dataclass(frozen=True)
+class BlobSettings:
+    """Colour classification (OpenCV HSV: H 0-179) and lighting adaptation."""
+
+    hues: tuple = (("red", 170, 8), ("yellow", 22, 38), ("green", 45, 80),
+                   ("blue", 100, 125), ("magenta", 140, 160))
+    min_saturation: int = 120  # 0-255
+    value_factor: float = 1.05  # a blob's brightness must exceed factor x scene level
+    adaptation: float = 0.15  # per frame, how fast the scene level follows the image
+    min_area_px: int = 6  # at the working (half) resolution
+    min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
+    scale: int = 2  # work on the image downscaled by this factor (speed)
+    strict: bool = True  # False: the thesis's plain blob finding (largest blob per colour)
+
+
+def _fit_circle(points: np.ndarray):
+    """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius."""
+    x, y = points[:, 0], points[:, 1]
+    A = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    (c0, c1, c2), *_ = np.linalg.lstsq(A, b, rcond=None)
+    cx, cy = c0 / 2, c1 / 2
+    return np.array([cx, cy]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
+
+
+class BlobDetector:
+    """The thesis's approach: colour classification + connected components, adapting its
+    brightness threshold to the lighting with a first-order lag (so a lighting step makes it
+    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).
+
+    Discs: at least two, of the right colours at the right places for their apparent size
+    (similarity fit), give the centre and the yaw.  The ring: a least-squares circle through
+    its outer contour (points on the image border left out), so a ring the image cuts still
+    gives its centre; it gives no yaw.
+    """
+
+    name = "blob"
+
+    def __init__(self, camera: CameraModel = AR_DRONE2_BOTTOM,
+                 layout: PadLayout = PadLayout(), settings: BlobSettings = BlobSettings()):
+        self.camera, self.layout, self.settings = camera, layout, settings
+        self._state = _Adaptation()
+        self._discs = {d.colour: d for d in layout.discs}
+        lut = np.zeros(256, np.uint8)
+        for index, (_, lo, hi) in enumerate(settings.hues, start=1):
+            h = np.arange(256)
+            lut[((h >= lo) | (h <= hi)) if lo > hi else ((h >= lo) & (h <= hi))] = index
+        self._lut = lut
+
+    def reset(self):
+        self._state = _Adaptation()
+
+    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
+        _check_image(image, self.camera)
+        if image.ndim != 3:
+            raise ValueError("image: the colour detector needs a colour image")
+        s, k = self.settings, self.settings.scale
+        small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
+                           interpolation=cv2.INTER_AREA) if k > 1 else image
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        level = float(cv2.mean(hsv)[2])
+        st = self._state
+        st.level = level if st.level is None else st.level + s.adaptation * (level - st.level)
+        vmin = int(min(254, s.value_factor * st.level))
+        # Colour index of every saturated, bright pixel (a hue LUT), one labelling of them
+        # all; a component's colour is the index of its first pixel on its top row.
+        mask = cv2.inRange(hsv, (0, s.min_saturation, vmin), (179, 255, 255))
+        cidx = cv2.LUT(hsv[..., 0], self._lut)
+        n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
+            mask, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        found: dict = {}
+        best: dict = {}
+        names = [c for c, _, _ in s.hues]
+        for i in range(1, n):
+            x, y, w, h, area = stats[i]
+            if area < s.min_area_px or not 0.5 < w / h < 2.0:
+                continue
+            j = x + int(np.argmax(labels[y, x:x + w] == i))
+            ci = int(cidx[y, j])
+            if ci == 0:
+                continue
+            colour = names[ci - 1]
+            fill = area / (w * h)
+            ok = fill < 0.6 if colour == "magenta" else fill >= s.min_fill
+            if ok:
+                best.setdefault(colour, []).append((area, i))
+        for colour, cands in best.items():
+            cands.sort(reverse=True)
+            if colour == "magenta":
+                for area, i in cands[:3]:
+                    ring = self._ring(labels == i, k)
+                    if ring is not None:
+                        found["ring"] = ring
+                        break
+            else:
+                found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)
+                                 for area, i in cands[:3]]
+        return self._fit(found, t)
+
+    def _ring(self, mask: np.ndarray, k: int):
+        """Centre (px, full resolution) of a ring from its outer contour, or None."""
+        contours, hierarchy = cv2.findContours(mask.astype(np.uint8), cv2.RETR_CCOMP,
+                                               cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            return None
+        outer = max(contours, key=len).reshape(-1, 2).astype(float)
+        h, w = mask.shape
+        inside = ((outer[:, 0] > 1) & (outer[:, 0] < w - 2) & (outer[:, 1] > 1)
+                  & (outer[:, 1] < h - 2))
+        pts = outer[inside]
+        if len(pts) < 12:
+            return None
+        full = pts * k + (k - 1) / 2
+        centre, radius = _fit_circle(full)
+        # A ring the image cuts has one contour along both its arcs: keep the outer arc.
+        dist = np.linalg.norm(full - centre, axis=1)
+        outer_arc = full[dist > radius]
+        if len(outer_arc) >= 12 and np.ptp(dist) > 0.1 * radius:
+            centre, radius = _fit_circle(outer_arc)
+            full = outer_arc
+        resid = np.abs(np.linalg.norm(full - centre, axis=1) - radius)
+        # the outer contour of a ring is a circle; anything else is not our ring
+        if radius < 4 or np.median(resid) > 0.1 * radius + 1.0:
+            return None
+        # a ring has a hole: some pixels around the centre are not magenta
+        c = np.round((centre - (k - 1) / 2) / k).astype(int)
+        if 0 <= c[1] < h and 0 <= c[0] < w and mask[c[1], c[0]]:
+            return None
+        return centre
+
+    def _similarity(self, obj, img):
+        """Least-squares similarity ``img = scale R obj + c`` (proper rotation)."""
+        oc, ic = obj.mean(0), img.mean(0)
+        U, S_, Vt = np.linalg.svd((img - ic).T @ (obj - oc))
+        D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
+        R = U @ D @ Vt
+        scale = float(np.trace(np.diag(S_) @ D) / np.sum((obj - oc) ** 2))
+        return scale, R, ic - scale * oc @ R.T
+
+    def _discs_fit(self, found: dict):
+        """Choose one candidate per colour consistent with the layout: every pair of
+        candidates of two colours proposes a similarity, the one that explains most
+        candidates (position and apparent size) wins, refitted on its inliers.  Thesis mode
+        (``strict=False``): the largest blob of each colour, no checks."""
+        cam = self.camera
+        # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
+        # after which pad -> image is a proper similarity.
+        obj = {c: np.array([-d.center[1], -d.center[0]]) for c, d in self._discs.items()}
+        flat = [(c, px, area) for c in self._discs if c in found for px, area in found[c]]
+        if len(flat) < 2:
+            return None
+        xns = cam.pixel_to_normalized(np.array([px for _, px, _ in flat]))
+        cands = [(c, xn, math.sqrt(area / math.pi) / cam.fx)
+                 for (c, _, area), xn in zip(flat, xns)]
+        if not self.settings.strict:
+            first = {}
+            for c, xn, r in cands:
+                first.setdefault(c, (c, xn, r))
+            chosen = list(first.values())
+            if len(chosen) < 2:
+                return None
+            return self._similarity(np.array([obj[c] for c, _, _ in chosen]),
+                                    np.array([xn for _, xn, _ in chosen])), \
+                [c for c, _, _ in chosen]
+        # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}).
+        cc = np.array([c for c, _, _ in cands])
+        oz = np.array([complex(*obj[c]) for c in cc])
+        iz = np.array([complex(*xn) for _, xn, _ in cands])
+        rr = np.array([r for _, _, r in cands])
+        rad = np.array([self._discs[c].radius for c in cc])
+        best = None
+        for i in range(len(cands)):
+            for j in range(i + 1, len(cands)):
+                if cc[i] == cc[j]:
+                    continue
+                z = (iz[j] - iz[i]) / (oz[j] - oz[i])
+                scale = abs(z)
+                err = np.abs(z * oz + (iz[i] - z * oz[i]) - iz)
+                ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
+                inl = {}
+                for k_ in np.nonzero(ok)[0]:
+                    c = cc[k_]
+                    if c not in inl or err[k_] < inl[c][1]:
+                        inl[c] = (cands[k_][1], err[k_])
+                if len(inl) >= 2 and (best is None or len(inl) > len(best)):
+                    best = inl
+        if best is None:
+            return None
+        colours = list(best)
+        fit = self._similarity(np.array([obj[c] for c in colours]),
+                               np.array([best[c][0] for c in colours]))
+        return fit, colours
+
+    def _fit(self, found: dict, t: float) -> PadFix | None:
+        cam = self.camera
+        centre_px = yaw = None
+        used: list[str] = []
+        discs = self._discs_fit(found)
+        if discs is not None:
+            (scale, R, centre_n), colours = discs
+            centre_px = cam.normalized_to_pixel(centre_n)[0]
+            ahead = cam.normalized_to_pixel(centre_n + scale * np.array([0.0, -0.1]) @ R.T)[0]
+            yaw = _image_yaw(ahead - centre_px)
+            used = colours
+        if "ring" in found:
+            ring_px = np.asarray(found["ring"], dtype=float)
+            # near the centre the ring is the better measurement
+            centre_px = ring_px if centre_px is None else 0.5 * (centre_px + ring_px)
+            used = used + ["ring"]
+        if centre_px is None:
+            return None
+        var = 0.5 if len(used) > 1 else 1.0  # px^2 (see the calibration in measurement.py)
+        yaw_var = math.radians(3.0) ** 2 if yaw is not None else None
+        return PadFix(t, np.asarray(centre_px, dtype=float), yaw, np.eye(2) * var, yaw_var,
+                      tuple(used), self.name)
+
+
+DETECTORS = {"blob": BlobDetector, "fiducial": FiducialDetector}
