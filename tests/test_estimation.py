@@ -1,0 +1,179 @@
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import predict as fp_predict
+from filterpy.kalman import update as fp_update
+from scipy.stats import chi2
+
+from mpc_landing.estimation import (GATE_CHI2, EstimatorSettings, Measurement, PadEstimator,
+                                    fix_to_measurement, kf_predict, kf_update)
+from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
+from mpc_landing.vision.detect import PadFix
+
+DT = 1 / 30
+
+
+def test_math_agrees_with_filterpy():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=6)
+    A = rng.normal(size=(6, 6))
+    P = A @ A.T + np.eye(6)
+    F = np.eye(6) + 0.1 * rng.normal(size=(6, 6))
+    Q = np.diag(rng.uniform(0.01, 0.1, 6))
+    u = rng.normal(size=6)
+    x1, P1 = kf_predict(x, P, F, Q, u)
+    x2, P2 = fp_predict(x, P, F, Q, u=u)
+    np.testing.assert_allclose(x1, x2, atol=1e-12)
+    np.testing.assert_allclose(P1, P2, atol=1e-12)
+    H = rng.normal(size=(3, 6))
+    R = np.diag([0.1, 0.2, 0.3])
+    z = rng.normal(size=3)
+    xa, Pa, y, S, nis = kf_update(x1, P1, z, R, H)
+    xb, Pb, yb, K, Sb, _ = fp_update(x1, P1, z, R, H, return_all=True)
+    np.testing.assert_allclose(xa, xb, atol=1e-12)
+    np.testing.assert_allclose(Pa, Pb, atol=1e-10)
+    np.testing.assert_allclose(S, Sb, atol=1e-12)
+    assert nis == pytest.approx(float(yb @ np.linalg.solve(Sb, yb)))
+
+
+def _fix(t, r, sigma, rng, psi=None):
+    return Measurement(t, r + rng.normal(0, sigma, 2), np.eye(2) * sigma ** 2, psi,
+                       None if psi is None else 0.01 ** 2)
+
+
+def test_tracks_a_constant_velocity_pad():
+    rng = np.random.default_rng(1)
+    v_pad = np.array([0.5, -0.2])
+    est = PadEstimator()
+    r0 = np.array([1.0, 0.5])
+    for k in range(1, 601):
+        t = k * DT
+        est.predict(t, (0.0, 0.0), 0.0)
+        if k % 2 == 0:  # 15 Hz fixes
+            est.update_camera(_fix(t, r0 + v_pad * t, 0.03, rng, psi=0.3))
+    truth = np.concatenate([r0 + v_pad * 600 * DT, v_pad])
+    err = est.x[:4] - truth
+    sd = np.sqrt(np.diag(est.P)[:4])
+    assert np.all(np.abs(err) < 4 * sd), (err, sd)
+    assert np.linalg.norm(est.x[2:4] - v_pad) < 0.1
+    assert est.x[4] == pytest.approx(0.3, abs=0.01)
+    assert est.status == "tracking"
+
+
+def test_late_fixes_cost_no_accuracy():
+    rng = np.random.default_rng(2)
+    fixes = {}
+    for k in range(2, 301, 2):
+        t = k * DT
+        fixes[k] = _fix(t, np.array([0.8 - 0.3 * t, 0.1 * t]), 0.02, rng)
+    on_time, late = PadEstimator(), PadEstimator()
+    delay = 3  # steps (100 ms)
+    for k in range(1, 301 + delay):
+        t = k * DT
+        vd = (0.3 * math.sin(t), 0.1)
+        on_time.predict(t, vd, 0.0)
+        late.predict(t, vd, 0.0)
+        if k in fixes and k <= 300:
+            on_time.update_camera(fixes[k])
+        if k - delay in fixes:
+            d = late.update_camera(fixes[k - delay])
+            assert d.delay == pytest.approx(delay * DT)
+    np.testing.assert_allclose(late.x, on_time.x, atol=1e-9)
+    np.testing.assert_allclose(late.P, on_time.P, atol=1e-9)
+
+
+def test_gate_rejects_injected_outliers():
+    rng = np.random.default_rng(3)
+    gated, open_ = PadEstimator(), PadEstimator(EstimatorSettings(gate=False))
+    bad = []
+    for k in range(1, 401):
+        t = k * DT
+        for e in (gated, open_):
+            e.predict(t, (0.0, 0.0), 0.0)
+        if k % 2 == 0:
+            m = _fix(t, np.array([0.2, -0.1]), 0.02, rng)
+            if k % 40 == 0:  # an outlier every 1.3 s: 1.5 m off
+                m = Measurement(t, m.r + np.array([1.5, 0.0]), m.R_r)
+            dg = gated.update_camera(m)
+            open_.update_camera(m)
+            if k % 40 == 0:
+                bad.append(dg)
+    assert bad and not any(d.accepted for d in bad)
+    assert all(d.nis > GATE_CHI2[2] for d in bad)
+    assert np.linalg.norm(gated.x[:2] - [0.2, -0.1]) < 0.02
+    assert np.linalg.norm(open_.x[:2] - [0.2, -0.1]) > np.linalg.norm(gated.x[:2] - [0.2, -0.1])
+
+
+def test_target_lost_after_timeout_and_reacquired():
+    est = PadEstimator(EstimatorSettings(lost_after=2.0))
+    rng = np.random.default_rng(4)
+    est.predict(DT, (0, 0), 0)
+    est.update_camera(_fix(DT, np.array([0.5, 0.5]), 0.02, rng))
+    for k in range(2, 100):
+        est.predict(k * DT, (0, 0), 0)
+    assert est.status == "lost"
+    d = est.update_camera(_fix(99 * DT, np.array([-1.0, 2.0]), 0.02, rng))
+    assert d.reinitialised and est.status == "tracking"
+    assert np.linalg.norm(est.x[:2] - [-1.0, 2.0]) < 0.1
+
+
+def test_nees_and_nis_within_95_percent_bounds():
+    """Truth drawn from the filter's own model: a consistent filter has E[NEES] = 6 and
+    E[NIS] = dof; averaged over M seeded runs the means fall in the chi^2 95 % bounds."""
+    s = EstimatorSettings()
+    M, steps, sigma = 40, 240, 0.03
+    nees, nis = [], []
+    for run in range(M):
+        rng = np.random.default_rng(100 + run)
+        est = PadEstimator(s)
+        r = np.array([0.5, -0.3])
+        v = np.array([0.3, 0.1])
+        psi, om = 0.2, 0.0
+        run_nis = []
+        for k in range(1, steps + 1):
+            vd_true = np.array([0.2 * math.sin(0.5 * k * DT), 0.1])
+            rd_true = 0.05
+            # truth propagates exactly as the filter's model
+            a = rng.normal(0, s.pad_accel_std, 2)
+            al = rng.normal(0, s.pad_yaw_accel_std)
+            r = r + DT * (v - vd_true) + 0.5 * DT * DT * a
+            v = v + DT * a
+            psi = psi + DT * (om - rd_true) + 0.5 * DT * DT * al
+            om = om + DT * al
+            vd_meas = vd_true + rng.normal(0, s.odometry_velocity_std, 2)
+            rd_meas = rd_true + rng.normal(0, s.odometry_yaw_rate_std)
+            est.predict(k * DT, vd_meas, rd_meas)
+            m = Measurement(k * DT, r + rng.normal(0, sigma, 2), np.eye(2) * sigma ** 2,
+                            psi + rng.normal(0, 0.02), 0.02 ** 2)
+            d = est.update_camera(m)
+            if k > 30 and not d.reinitialised:
+                run_nis.append(d.nis)
+        e = np.array([r[0], r[1], v[0], v[1], psi, om]) - est.x
+        nees.append(float(e @ np.linalg.solve(est.P, e)))
+        nis.extend(run_nis)
+    lo, hi = chi2.ppf([0.025, 0.975], M * 6) / M
+    assert lo < np.mean(nees) < hi, np.mean(nees)
+    n = len(nis)
+    lo, hi = chi2.ppf([0.025, 0.975], n * 3) / n
+    assert lo < np.mean(nis) < hi, np.mean(nis)
+
+
+def test_fix_to_measurement_inverts_the_camera():
+    cam = AR_DRONE2_BOTTOM
+    r_true = np.array([0.3, -0.2])
+    pose = Pose(0, 0, 1.5, 0.05, -0.03, 0.7)
+    px, _ = cam.ground_to_pixel([r_true], pose)
+    fix = PadFix(1.0, px[0], 0.4, np.eye(2) * 0.5, 0.01, ("ring",), "blob")
+    m = fix_to_measurement(fix, cam, 1.5, 0.05, -0.03, 0.7)
+    np.testing.assert_allclose(m.r, r_true, atol=1e-9)
+    assert m.psi == 0.4 and m.t == 1.0
+    # about (0.7 px at 1.5 m / 700 px) per axis
+    assert 0.5e-3 < math.sqrt(m.R_r[0, 0]) < 20e-3
+
+
+def test_predict_refuses_time_going_back():
+    est = PadEstimator()
+    est.predict(1.0, (0, 0), 0)
+    with pytest.raises(ValueError, match="backwards"):
+        est.predict(0.5, (0, 0), 0)
