@@ -194,7 +194,7 @@ class BlobDetector:
     misjudge for a few frames, as in the thesis's flights, Sect. 6.2).
 
     Discs: at least two, of the right colours at the right places for their apparent size
-    (similarity fit), give the centre and the yaw.  The ring: a least-squares circle through
+    (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a least-squares circle through
     its outer contour (points on the image border left out), so a ring the image cuts still
     gives its centre; it gives no yaw.
     """
@@ -246,6 +246,9 @@ class BlobDetector:
                 continue
             colour = names[ci - 1]
             fill = area / (w * h)
+            if colour != "magenta" and (x == 0 or y == 0 or x + w >= mask.shape[1]
+                                        or y + h >= mask.shape[0]):
+                continue  # a disc the image cuts has a biased centroid
             ok = fill < 0.6 if colour == "magenta" else fill >= s.min_fill
             if ok:
                 best.setdefault(colour, []).append((area, i))
@@ -260,7 +263,7 @@ class BlobDetector:
             else:
                 found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)
                                  for area, i in cands[:3]]
-        return self._fit(found, t)
+        return self._fit(found, t, hsv[..., 2], k)
 
     def _ring(self, mask: np.ndarray, k: int):
         """Centre (px, full resolution) of a ring from its outer contour, or None."""
@@ -276,17 +279,21 @@ class BlobDetector:
         if len(pts) < 12:
             return None
         full = pts * k + (k - 1) / 2
-        centre, radius = _fit_circle(full)
+        # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
+        # focal length scaled to pixels so the tolerances below stay in pixels.
+        xn = self.camera.pixel_to_normalized(full) * self.camera.fx
+        centre, radius = _fit_circle(xn)
         # A ring the image cuts has one contour along both its arcs: keep the outer arc.
-        dist = np.linalg.norm(full - centre, axis=1)
-        outer_arc = full[dist > radius]
+        dist = np.linalg.norm(xn - centre, axis=1)
+        outer_arc = xn[dist > radius]
         if len(outer_arc) >= 12 and np.ptp(dist) > 0.1 * radius:
             centre, radius = _fit_circle(outer_arc)
-            full = outer_arc
-        resid = np.abs(np.linalg.norm(full - centre, axis=1) - radius)
+            xn = outer_arc
+        resid = np.abs(np.linalg.norm(xn - centre, axis=1) - radius)
         # the outer contour of a ring is a circle; anything else is not our ring
         if radius < 4 or np.median(resid) > 0.1 * radius + 1.0:
             return None
+        centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
         # a ring has a hole: some pixels around the centre are not magenta
         c = np.round((centre - (k - 1) / 2) / k).astype(int)
         if 0 <= c[1] < h and 0 <= c[0] < w and mask[c[1], c[0]]:
@@ -356,11 +363,24 @@ class BlobDetector:
                                np.array([best[c][0] for c in colours]))
         return fit, colours
 
-    def _fit(self, found: dict, t: float) -> PadFix | None:
+    def _fit(self, found: dict, t: float, value: np.ndarray, k: int) -> PadFix | None:
         cam = self.camera
         centre_px = yaw = None
         used: list[str] = []
         discs = self._discs_fit(found)
+        if discs is not None and "ring" not in found and len(discs[1]) == 2:
+            # Two discs and no ring: only a pad whose centre is out of view (else the ring
+            # would be seen) with its black paint between the two discs.
+            (scale, R, centre_n), colours = discs
+            c_px = cam.normalized_to_pixel(centre_n)[0]
+            pa, pb = (np.array([-self._discs[c].center[1], -self._discs[c].center[0]])
+                      for c in colours)
+            mid = cam.normalized_to_pixel(centre_n + scale * (0.5 * (pa + pb)) @ R.T)[0]
+            mu, mv = (np.round((mid - (k - 1) / 2) / k)).astype(int)
+            dark = (0 <= mv < value.shape[0] and 0 <= mu < value.shape[1]
+                    and value[mv, mu] < 0.6 * self._state.level)
+            if cam.in_image(c_px, 10.0)[0] or not dark:
+                discs = None
         if discs is not None:
             (scale, R, centre_n), colours = discs
             centre_px = cam.normalized_to_pixel(centre_n)[0]
@@ -368,9 +388,9 @@ class BlobDetector:
             yaw = _image_yaw(ahead - centre_px)
             used = colours
         if "ring" in found:
-            ring_px = np.asarray(found["ring"], dtype=float)
-            # near the centre the ring is the better measurement
-            centre_px = ring_px if centre_px is None else 0.5 * (centre_px + ring_px)
+            # The ring sits at the centre: its fit is exact where the discs' similarity fit
+            # ignores perspective (a few px at 5 deg of tilt); the discs then give the yaw.
+            centre_px = np.asarray(found["ring"], dtype=float)
             used = used + ["ring"]
         if centre_px is None:
             return None

@@ -1,0 +1,118 @@
+"""A fast camera measurement model for long simulations, calibrated on renderer + detector.
+
+Instead of rendering and detecting every frame, :class:`CameraFixModel` draws a pad fix from
+the true geometry: the pad centre's pixel (camera model, with the drone's attitude) plus
+Gaussian pixel noise ``sigma(h) = a + b h`` (so the error in metres grows faster than the
+height), a drop-out probability that depends on the height, rare outliers, a latency, and the
+field of view (no fix when the centre is outside the image margin or the height outside the
+detector's range).
+
+:func:`calibrate` measures those parameters on rendered frames with the real detectors:
+``mpc-landing vision calibrate [--json]``.  The defaults of :class:`FixModelParams` are its
+results for the fiducial detector (seed 0, 40 frames per height); see the issue note.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import AR_DRONE2_BOTTOM, CameraModel, Pose
+from .detect import PadFix
+
+
+@dataclass(frozen=True)
+class FixModelParams:
+    sigma_px_a: float = 0.41  # px, pixel noise std, extrapolated to zero height
+    sigma_px_b: float = -0.09  # px per m of height (large markers close up: larger px error)
+    dropout_low: float = 0.15  # probability of no fix at min_height
+    dropout_high: float = 0.0  # probability of no fix at max_height (linear in between)
+    outlier_rate: float = 0.0  # probability that a fix is an outlier
+    outlier_std_px: float = 40.0  # px, spread of an outlier
+    latency: float = 0.075  # s, video latency (notes/ardrone.md, tum_ardrone)
+    latency_jitter: float = 0.01  # s, std
+    frame_rate: float = 15.0  # Hz
+    min_height: float = 0.3  # m, below: the markers fill more than the image
+    max_height: float = 3.0  # m
+    margin_px: float = 20.0  # the centre must be this far inside the image
+    yaw_std: float = math.radians(0.5)  # rad
+
+
+@dataclass
+class CameraFixModel:
+    """Draws delayed, noisy :class:`PadFix` es from the truth."""
+
+    params: FixModelParams
+    camera: CameraModel
+    rng: np.random.Generator
+
+    def fix(self, t: float, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
+        """A fix of the frame taken at ``t``, or None.  ``drone`` is the camera's world pose,
+        ``pad_top`` the height of the pad's top (m).  Returns ``(arrival_time, PadFix)``."""
+        p, cam, rng = self.params, self.camera, self.rng
+        h = drone.z - pad_top
+        if not p.min_height <= h <= p.max_height:
+            return None
+        pose = Pose(drone.x, drone.y, h, drone.roll, drone.pitch, drone.yaw)
+        px, front = cam.ground_to_pixel([pad_xy], pose)
+        if not front[0] or not cam.in_image(px, p.margin_px)[0]:
+            return None
+        frac = (h - p.min_height) / (p.max_height - p.min_height)
+        if rng.random() < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
+            return None
+        sigma = p.sigma_px_a + p.sigma_px_b * h
+        centre = px[0] + rng.normal(0.0, sigma, 2)
+        if p.outlier_rate > 0 and rng.random() < p.outlier_rate:
+            centre = centre + rng.normal(0.0, p.outlier_std_px, 2)
+        yaw = float((pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std) + math.pi)
+                    % (2 * math.pi) - math.pi)
+        fix = PadFix(t, centre, yaw, np.eye(2) * sigma ** 2, p.yaw_std ** 2, ("model",),
+                     "model")
+        arrival = t + max(0.0, p.latency + rng.normal(0.0, p.latency_jitter))
+        return arrival, fix
+
+
+def calibrate(detector: str = "fiducial", per_height: int = 40,
+              heights=(0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0), seed: int = 0,
+              camera: CameraModel = AR_DRONE2_BOTTOM) -> dict:
+    """Render ``per_height`` frames per height (random offsets inside the view, attitude up to
+    5 deg, any yaw, sensor noise 2 grey levels, slight blur) and measure the detector.
+
+    Returns per height the detection rate, RMS and 99th-percentile pixel error, the outlier
+    rate (> 5 px), and the fitted ``sigma_px = a + b h``.
+    """
+    from .detect import DETECTORS
+    from .render import RenderSettings, render, true_center_px
+
+    rng = np.random.default_rng(seed)
+    settings = RenderSettings(camera=camera)
+    rows = []
+    for h in heights:
+        det = DETECTORS[detector](camera)
+        errs, found = [], 0
+        hx, hy = camera.half_fov
+        for _ in range(per_height):
+            pose = Pose(rng.uniform(-0.5, 0.5) * h * math.tan(hy), rng.uniform(-0.5, 0.5) * h *
+                        math.tan(hy), h, rng.uniform(-0.087, 0.087), rng.uniform(-0.087, 0.087),
+                        rng.uniform(-math.pi, math.pi))
+            img = render(pose, settings, noise_std=2.0, blur_sigma=0.5, rng=rng)
+            if hasattr(det, "reset"):
+                det.reset()
+            f = det.detect(img)
+            if f is not None:
+                found += 1
+                errs.append(float(np.linalg.norm(f.center_px - true_center_px(pose, camera))))
+        e = np.array(errs) if errs else np.array([np.nan])
+        rows.append({"height_m": h, "detection_rate": found / per_height,
+                     "rms_px": float(np.sqrt(np.mean(e ** 2))),
+                     "p99_px": float(np.percentile(e, 99)),
+                     "outlier_rate": float(np.mean(e > 5.0)) if errs else math.nan})
+    good = [r for r in rows if np.isfinite(r["rms_px"])]
+    hs = np.array([r["height_m"] for r in good])
+    # per-axis sigma from the 2-D RMS: rms^2 = 2 sigma^2
+    sig = np.array([r["rms_px"] for r in good]) / math.sqrt(2.0)
+    b, a = np.polyfit(hs, sig, 1)
+    return {"detector": detector, "frames_per_height": per_height, "seed": seed,
+            "heights": rows, "sigma_px_a": float(a), "sigma_px_b": float(b)}

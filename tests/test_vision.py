@@ -1,0 +1,110 @@
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
+from mpc_landing.vision.detect import BlobDetector, BlobSettings, FiducialDetector
+from mpc_landing.vision.fixmodel import CameraFixModel, FixModelParams
+from mpc_landing.vision.render import Lighting, RenderSettings, render, true_center_px
+
+CAM = AR_DRONE2_BOTTOM
+
+
+def poses(seed, heights=(3.0, 2.0, 1.0, 0.6, 0.3), per=6):
+    rng = np.random.default_rng(seed)
+    _, hy = CAM.half_fov
+    for h in heights:
+        for _ in range(per):
+            yield Pose(rng.uniform(-0.3, 0.3) * h * math.tan(hy),
+                       rng.uniform(-0.3, 0.3) * h * math.tan(hy), h,
+                       rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05),
+                       rng.uniform(-math.pi, math.pi))
+
+
+@pytest.mark.parametrize("Det", [FiducialDetector, BlobDetector])
+def test_centre_within_2_px_from_3_m_to_0_3_m(Det):
+    rng = np.random.default_rng(11)
+    errs, missed = [], 0
+    for pose in poses(5):
+        det = Det()
+        fix = det.detect(render(pose, noise_std=2.0, rng=rng))
+        if fix is None:
+            missed += 1
+            continue
+        errs.append(np.linalg.norm(fix.center_px - true_center_px(pose)))
+    assert missed <= 2
+    assert max(errs) < 2.0, max(errs)
+
+
+def test_fiducial_yaw():
+    pose = Pose(0.05, -0.02, 1.2, 0.02, -0.01, 0.8)
+    fix = FiducialDetector().detect(render(pose))
+    # the pad's yaw relative to the drone is -0.8 rad (pad yaw 0)
+    assert fix.yaw == pytest.approx(-0.8, abs=math.radians(1.0))
+    blob = BlobDetector().detect(render(pose))
+    assert blob.yaw == pytest.approx(-0.8, abs=math.radians(2.0))
+
+
+def test_no_pad_no_fix_on_1000_frames():
+    rng = np.random.default_rng(7)
+    fid, blob = FiducialDetector(), BlobDetector()
+    false = 0
+    for i in range(1000):
+        pose = Pose(rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(0.3, 3.0),
+                    rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-3, 3))
+        img = render(pose, with_pad=False, noise_std=2.0, rng=rng,
+                     lighting=Lighting(gain=rng.uniform(0.6, 1.6)))
+        false += (fid.detect(img) is not None) + (blob.detect(img) is not None)
+    assert false == 0
+
+
+def test_partial_pad_and_occlusion():
+    # Pad centre near the image edge, a dark band over half the image: still found or None,
+    # never a wrong centre.
+    pose = Pose(0.0, 0.0, 1.0)
+    img = render(pose, occlusions=((0.0, 0.0, 0.45, 1.0),))
+    for det in (FiducialDetector(), BlobDetector()):
+        fix = det.detect(img)
+        if fix is not None:
+            assert np.linalg.norm(fix.center_px - true_center_px(pose)) < 2.0
+
+
+def test_wrong_colours_are_not_a_pad():
+    pose = Pose(0.0, 0.0, 1.5)
+    img = render(pose)
+    swapped = img[..., ::-1].copy()  # BGR <-> RGB: red and blue trade places, hues shift
+    fix = BlobDetector().detect(swapped)
+    # the ring is magenta either way; the discs are now in the wrong corners
+    assert fix is None or fix.yaw is None or "ring" in fix.markers
+
+
+def test_bad_images():
+    with pytest.raises(ValueError, match="does not match"):
+        FiducialDetector().detect(np.zeros((240, 320, 3), np.uint8))
+    with pytest.raises(ValueError, match="colour"):
+        BlobDetector().detect(np.zeros((360, 640), np.uint8))
+
+
+def test_renderer_is_deterministic_and_rejects_impossible_poses():
+    a = render(Pose(0, 0, 1.0), noise_std=3.0, rng=np.random.default_rng(1))
+    b = render(Pose(0, 0, 1.0), noise_std=3.0, rng=np.random.default_rng(1))
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="height"):
+        render(Pose(0, 0, -1.0))
+
+
+def test_fix_model_field_of_view_noise_and_latency():
+    model = CameraFixModel(FixModelParams(dropout_low=0.0), CAM, np.random.default_rng(0))
+    # pad far outside the view: nothing
+    assert model.fix(0.0, Pose(0, 0, 1.35), (3.0, 0.0), 0.0, 0.35) is None
+    # too high: nothing
+    assert model.fix(0.0, Pose(0, 0, 5.0), (0.0, 0.0), 0.0, 0.35) is None
+    errs = []
+    for i in range(500):
+        arrival, fix = model.fix(i * 0.1, Pose(0, 0, 1.35), (0.05, 0.0), 0.3, 0.35)
+        assert arrival > fix.t
+        errs.append(fix.center_px - true_center_px(Pose(-0.05, 0, 1.0)))
+    sigma = FixModelParams().sigma_px_a + FixModelParams().sigma_px_b * 1.0
+    assert np.std(np.array(errs)[:, 0]) == pytest.approx(sigma, rel=0.15)
