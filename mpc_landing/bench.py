@@ -269,3 +269,69 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
         if "median_ms" in out[key]:
             out[key]["ratio_to_mpc"] = out[key]["median_ms"] / out["mpc"]["median_ms"]
     return out
+
+
+def vision_bench(frames: int = 200, seed: int = 0) -> dict:
+    """Median and p99 ms per frame of each detector on a rendered descent (3 m -> 0.3 m) at
+    the AR.Drone 1 video size (320x240) and the AR.Drone 2 bottom size (640x360)."""
+    import math as _m
+
+    from .vision.camera import AR_DRONE2_BOTTOM, CameraModel, Pose
+    from .vision.detect import DETECTORS
+    from .vision.render import RenderSettings, render
+
+    c2 = AR_DRONE2_BOTTOM
+    s = 0.5  # the same lens at half size
+    c320 = CameraModel("320x240", 320, 240, c2.fx * s, c2.fy * s, 160.0, 120.0, c2.dist)
+    rng = np.random.default_rng(seed)
+    out = {}
+    for cam in (c320, c2):
+        imgs = [render(Pose(rng.uniform(-0.1, 0.1) * h, rng.uniform(-0.1, 0.1) * h, h,
+                            rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05),
+                            rng.uniform(-_m.pi, _m.pi)), RenderSettings(camera=cam),
+                       noise_std=2.0, rng=rng)
+                for h in np.linspace(3.0, 0.3, frames)]
+        size = f"{cam.width}x{cam.height}"
+        for name, Det in DETECTORS.items():
+            det = Det(cam)
+            ts, hits = [], 0
+            for img in imgs:
+                t0 = time.perf_counter()
+                hits += det.detect(img) is not None
+                ts.append(time.perf_counter() - t0)
+            out[f"{name}_{size}"] = {**Timing.of(ts).__dict__, "detection_rate": hits / frames}
+    return out
+
+
+def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
+    """Microseconds per predict and per camera update of :class:`PadEstimator`."""
+    from .estimation import Measurement, PadEstimator
+
+    rng = np.random.default_rng(seed)
+    est = PadEstimator()
+    tp, tu = [], []
+    dt = 1 / 30
+    for k in range(1, steps + 1):
+        t = k * dt
+        v = (0.1 * rng.normal(), 0.1 * rng.normal())
+        t0 = time.perf_counter()
+        est.predict(t, v, 0.01)
+        tp.append(time.perf_counter() - t0)
+        m = Measurement(t, np.array([0.2, -0.1]) + 0.02 * rng.normal(size=2),
+                        np.eye(2) * 4e-4, 0.1 + 0.01 * rng.normal(), 1e-4)
+        t0 = time.perf_counter()
+        est.update_camera(m)
+        tu.append(time.perf_counter() - t0)
+    # late fixes (3 steps = 100 ms) exercise the replay
+    tl = []
+    for k in range(steps + 1, 2 * steps + 1):
+        t = k * dt
+        est.predict(t, (0.0, 0.0), 0.0)
+        m = Measurement(t - 3 * dt, np.array([0.2, -0.1]) + 0.02 * rng.normal(size=2),
+                        np.eye(2) * 4e-4)
+        t0 = time.perf_counter()
+        est.update_camera(m)
+        tl.append(time.perf_counter() - t0)
+    us = lambda ts: {"median_us": float(np.median(ts[1:]) * 1e6),  # noqa: E731
+                     "p99_us": float(np.percentile(ts[1:], 99) * 1e6)}
+    return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl)}

@@ -307,9 +307,76 @@ def delay_section():
     return entries, margins, delays, rho
 
 
+def glitch_section(seed: int = 0):
+    """Sect. 6.2, Fig. 27: a lighting step (passing a window) makes the detector jump.
+
+    The drone hovers 2 m above the pad while the robot drives at 0.3 m/s; the light brightens
+    by 70 % at t = 4 s and returns at t = 7 s.  The thesis-style blob finding (the largest blob
+    of each colour, the centre of the blobs found) adapts its brightness threshold with a lag,
+    so for a few frames a dull floor patch passes as a disc and the fix jumps; our strict
+    detector (pattern fit) does not; the Kalman filter's chi^2 gate rejects the jumps.
+    """
+    from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+    from .vision.camera import AR_DRONE2_BOTTOM, Pose
+    from .vision.detect import BlobDetector, BlobSettings
+    from .vision.render import Lighting, render
+
+    cam = AR_DRONE2_BOTTOM
+    thesis = BlobDetector(cam, settings=BlobSettings(strict=False))
+    strict = BlobDetector(cam)
+    gated, open_ = PadEstimator(), PadEstimator(EstimatorSettings(gate=False))
+    rows = []
+    y_floor = -0.8  # m, the robot's lane on the seeded floor
+    for k in range(180):  # 12 s at 15 fps
+        t = k / 15.0
+        off = np.array([0.05 * math.sin(t), 0.03 * math.cos(0.7 * t)])  # drone - pad, m
+        v_drone = np.array([0.3 + 0.05 * math.cos(t), -0.021 * math.sin(0.7 * t)])
+        att = (0.01 * math.sin(2 * t), 0.01 * math.cos(2 * t))
+        pose = Pose(off[0], off[1], 2.0, att[0], att[1], 0.0)
+        gain = 1.7 if 4.0 <= t < 7.0 else 1.0
+        img = render(pose, pad_world=(-1.8 + 0.3 * t, y_floor, 0.0),
+                     lighting=Lighting(gain=gain), noise_std=2.0,
+                     rng=np.random.default_rng(seed + k))
+        raw = thesis.detect(img, t)
+        ours = strict.detect(img, t)
+        for est in (gated, open_):
+            est.predict(t, v_drone, 0.0)
+        row = {"t": t, "truth": -off[0], "raw": math.nan, "strict": math.nan,
+               "gated": math.nan, "open": math.nan, "accepted": True}
+        if raw is not None:
+            m = fix_to_measurement(raw, cam, 2.0, att[0], att[1], 0.0)
+            row["raw"] = m.r[0]
+            row["accepted"] = gated.update_camera(m).accepted
+            open_.update_camera(m)
+        if ours is not None:
+            row["strict"] = fix_to_measurement(ours, cam, 2.0, att[0], att[1], 0.0).r[0]
+        row["gated"], row["open"] = gated.x[0], open_.x[0]
+        rows.append(row)
+    cols = {key: np.array([r[key] for r in rows]) for key in rows[0]}
+    err = lambda a: float(np.nanmax(np.abs(a - cols["truth"])))  # noqa: E731
+    after = cols["t"] > 1.0  # after the filter has converged
+    summary = {"raw_max_error_m": err(cols["raw"]), "strict_max_error_m": err(cols["strict"]),
+               "gated_max_error_m": float(np.max(np.abs(cols["gated"] - cols["truth"])[after])),
+               "ungated_max_error_m": float(np.max(np.abs(cols["open"] - cols["truth"])[after])),
+               "rejected": int(np.sum(~cols["accepted"]))}
+    entries = [
+        Entry("lighting step: largest jump of the thesis-style detector (Fig. 27)",
+              "two large deviations", round(summary["raw_max_error_m"], 3), "m", None,
+              "70 % brighter at t = 4 s: the lagging threshold passes a floor patch as a disc"),
+        Entry("lighting step: largest error of our pattern-fit detector", None,
+              round(summary["strict_max_error_m"], 4), "m", None, ""),
+        Entry("lighting step: largest error of the gated Kalman estimate", None,
+              round(summary["gated_max_error_m"], 4), "m", None,
+              f"{summary['rejected']} fixes rejected by the chi2 gate; without the gate "
+              f"{summary['ungated_max_error_m']:.3f} m"),
+    ]
+    return entries, cols, summary
+
+
 # --- output ------------------------------------------------------------------------------
 
-def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay) -> list[tuple[str, str]]:
+def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch
+             ) -> list[tuple[str, str]]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -389,6 +456,20 @@ def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay) -> list[tup
     ax.set_ylabel("closed-loop spectral radius")
     ax.legend(fontsize=8)
     save(fig, "delay_study.png", "Sect. 6.2: stability against transport delay")
+
+    g = glitch
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.axvspan(4.0, 7.0, color="0.9", label="bright (window)")
+    ax.plot(g["t"], g["truth"], "k-", lw=1, label="truth")
+    ax.plot(g["t"], g["raw"], ".", ms=3, label="thesis-style blob fixes")
+    ax.plot(g["t"], g["strict"], "x", ms=3, label="pattern-fit fixes")
+    ax.plot(g["t"], g["open"], "-", lw=1, label="Kalman, no gate")
+    ax.plot(g["t"], g["gated"], "-", lw=1.5, label="Kalman, chi2 gate")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("pad - drone, x [m]")
+    ax.legend(fontsize=7)
+    save(fig, "fig27_lighting_glitch.png", "Fig. 27: a lighting step, raw fixes and the gated "
+         "estimate")
     return figs
 
 
@@ -435,10 +516,12 @@ def reproduce(out: Path | None = None, tables: Path = TABLES_5_6) -> list[Entry]
     adaptive = adaptive_section()
     stc = stc_section()
     delay = delay_section()
-    entries = (ident_entries + lq_entries + tk_entries + table3_section(tables) + delay[0])
+    glitch_entries, glitch, _ = glitch_section()
+    entries = (ident_entries + lq_entries + tk_entries + table3_section(tables) + delay[0]
+               + glitch_entries)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        figs = _figures(out, ident, lq_resp, fig17, adaptive, stc, delay)
+        figs = _figures(out, ident, lq_resp, fig17, adaptive, stc, delay, glitch)
         (out / "reproduction.json").write_text(json.dumps([asdict(e) for e in entries],
                                                           indent=1) + "\n")
         (out / "REPORT.md").write_text(_report(entries, figs, designs))

@@ -56,3 +56,41 @@ def test_reproduce_writes_report(capsys, tmp_path):
     assert (tmp_path / "fig18_19_lq.png").stat().st_size > 10_000
     # The only printed number we do not match is Table 3's foot-1 x mean (a lost sign).
     assert summary["differ"] == ["Table 3 foot 1 x mean"]
+
+
+def test_vision_render_and_detect(capsys, tmp_path):
+    img = tmp_path / "img.png"
+    code, out, _ = run(capsys, "vision", "render", "--pose", "0.1,0,1.5,0.3", "--out", str(img),
+                       "--json")
+    assert code == 0
+    centre = json.loads(out)["center_px"]
+    code, out, _ = run(capsys, "vision", "detect", str(img), "--json")
+    d = json.loads(out)
+    assert code == 0 and d["found"]
+    assert abs(d["center_px"][0] - centre[0]) < 2 and abs(d["center_px"][1] - centre[1]) < 2
+    assert d["yaw_rad"] == pytest.approx(-0.3, abs=0.02)
+    assert {"markers"} <= d.keys()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (("vision", "detect", "/nonexistent.png"), "not found"),
+    (("vision", "render", "--pose", "0,0,0,0", "--out", "/tmp/x.png"), "outside the camera"),
+    (("vision", "render", "--pose", "0,0,1", "--out", "/tmp/x.png"), "expected 4"),
+])
+def test_vision_bad_input(capsys, argv, needle):
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_vision_detect_rejects_text_and_wrong_size(capsys, tmp_path):
+    import cv2
+    import numpy as np
+
+    txt = tmp_path / "a.png"
+    txt.write_text("not an image")
+    code, _, err = run(capsys, "vision", "detect", str(txt))
+    assert code == 2 and "not a readable image" in err
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((10, 10, 3), np.uint8))
+    code, _, err = run(capsys, "vision", "detect", str(small))
+    assert code == 2 and "does not match" in err

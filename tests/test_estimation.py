@@ -166,7 +166,7 @@ def test_fix_to_measurement_inverts_the_camera():
     px, _ = cam.ground_to_pixel([r_true], pose)
     fix = PadFix(1.0, px[0], 0.4, np.eye(2) * 0.5, 0.01, ("ring",), "blob")
     m = fix_to_measurement(fix, cam, 1.5, 0.05, -0.03, 0.7)
-    np.testing.assert_allclose(m.r, r_true, atol=1e-9)
+    np.testing.assert_allclose(m.r, r_true, atol=1e-6)  # interpolated undistortion table
     assert m.psi == 0.4 and m.t == 1.0
     # about (0.7 px at 1.5 m / 700 px) per axis
     assert 0.5e-3 < math.sqrt(m.R_r[0, 0]) < 20e-3

@@ -254,7 +254,10 @@ class BlobDetector:
                 best.setdefault(colour, []).append((area, i))
         for colour, cands in best.items():
             cands.sort(reverse=True)
-            if colour == "magenta":
+            if not s.strict:  # the thesis's blob finding: the largest blob of each colour
+                area, i = cands[0]
+                found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)]
+            elif colour == "magenta":
                 for area, i in cands[:3]:
                     ring = self._ring(labels == i, k)
                     if ring is not None:
@@ -312,8 +315,7 @@ class BlobDetector:
     def _discs_fit(self, found: dict):
         """Choose one candidate per colour consistent with the layout: every pair of
         candidates of two colours proposes a similarity, the one that explains most
-        candidates (position and apparent size) wins, refitted on its inliers.  Thesis mode
-        (``strict=False``): the largest blob of each colour, no checks."""
+        candidates (position and apparent size) wins, refitted on its inliers."""
         cam = self.camera
         # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
         # after which pad -> image is a proper similarity.
@@ -324,16 +326,6 @@ class BlobDetector:
         xns = cam.pixel_to_normalized(np.array([px for _, px, _ in flat]))
         cands = [(c, xn, math.sqrt(area / math.pi) / cam.fx)
                  for (c, _, area), xn in zip(flat, xns)]
-        if not self.settings.strict:
-            first = {}
-            for c, xn, r in cands:
-                first.setdefault(c, (c, xn, r))
-            chosen = list(first.values())
-            if len(chosen) < 2:
-                return None
-            return self._similarity(np.array([obj[c] for c, _, _ in chosen]),
-                                    np.array([xn for _, xn, _ in chosen])), \
-                [c for c, _, _ in chosen]
         # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}).
         cc = np.array([c for c, _, _ in cands])
         oz = np.array([complex(*obj[c]) for c in cc])
@@ -365,6 +357,12 @@ class BlobDetector:
 
     def _fit(self, found: dict, t: float, value: np.ndarray, k: int) -> PadFix | None:
         cam = self.camera
+        if not self.settings.strict:
+            # The thesis: the centre pixel of the blobs found, no model of the pattern.
+            if not found:
+                return None
+            centre_px = np.mean([c[0][0] for c in found.values()], axis=0)
+            return PadFix(t, centre_px, None, np.eye(2), None, tuple(found), self.name)
         centre_px = yaw = None
         used: list[str] = []
         discs = self._discs_fit(found)
