@@ -1,0 +1,11 @@
+# The simulated-MCU harness (C on libsimavr).  Needs: simavr, libsimavr-dev.
+CC      ?= gcc
+CFLAGS  = -O2 -Wall -Wextra -I/usr/include/simavr -I/usr/include/simavr/parts
+LDLIBS  = -lsimavrparts -lsimavr -lpthread -lutil
+
+heliport_sim: heliport_sim.c
+	$(CC) $(CFLAGS) -o $@ $< $(LDLIBS)
+
+.PHONY: clean
+clean:
+	rm -f heliport_sim

@@ -1,0 +1,1 @@
+"""The cooperative heliport: serial protocol, driver, simulated MCU, firmware model."""
