@@ -6,9 +6,21 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= report
 
-.PHONY: demo test venv clean
+.PHONY: demo test venv avr clean
 
 venv: $(STAMP)
+
+# The AVR toolchain and simavr (Debian packages) for the firmware and its simulated MCU.
+AVR_OK = command -v avr-gcc >/dev/null && test -f /usr/lib/avr/include/avr/io.h \
+         && test -f /usr/include/simavr/sim_avr.h && test -f /usr/include/simavr/parts/uart_pty.h
+avr:
+	@$(AVR_OK) || { echo "installing gcc-avr avr-libc simavr libsimavr-dev"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq gcc-avr avr-libc simavr libsimavr-dev >/dev/null; }
+	@$(AVR_OK) || { echo "the AVR toolchain or simavr is still missing" >&2; exit 1; }
+	$(MAKE) -s -C firmware
+	$(MAKE) -s -C firmware/sim
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,8 +32,10 @@ demo: $(STAMP)
 	$(VENV)/bin/mpc-landing reproduce --out $(OUT)
 	@echo "Report: $(OUT)/REPORT.md"
 
-test: $(STAMP)
+test: $(STAMP) avr
 	$(PY) -m pytest -q
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
+	$(MAKE) -s -C firmware clean
+	$(MAKE) -s -C firmware/sim clean

@@ -1,0 +1,145 @@
+"""An in-process model of the heliport firmware, for fast simulations.
+
+It mirrors ``firmware/heliport.c`` frame by frame (20 ms): the same commands, the same
+motion (36 us of pulse per frame), the same Fig. 21 sequence, the same integer rounding.  A
+differential test runs it against the real firmware on the simulated MCU over random
+command sequences (``tests/test_heliport_firmware.py``), which keeps it honest.
+
+It speaks bytes like the real thing: ``write(data)`` queues bytes, ``read()`` returns the
+replies, ``advance(dt)`` lets simulated time pass.
+"""
+
+from __future__ import annotations
+
+from .protocol import PULSE_MAX_US, PULSE_MIN_US, position_to_pulse, pulse_to_position
+
+FRAME = 0.020  # s
+STEP_US = 36
+I_TIMEOUT_FRAMES = 5
+IDLE, OPENING, CLOSING, MOVING, SEQUENCE = range(5)
+
+
+class FirmwareModel:
+    def __init__(self):
+        self.pos = [PULSE_MIN_US] * 4  # us
+        self.target = list(self.pos)
+        self.attached = True
+        self.mode = IDLE
+        self.phase = 0
+        self.i_count = 0
+        self.i_frames = 0
+        self.i_bytes: list[int] = []
+        self._out = bytearray()
+        self._time = 0.0
+        self._start_sequence()  # power-up: the Fig. 21 sequence
+
+    # --- byte interface -----------------------------------------------------------------
+    def write(self, data: bytes) -> None:
+        for c in data:
+            self._handle(c)
+
+    def read(self) -> bytes:
+        out, self._out = bytes(self._out), bytearray()
+        return out
+
+    def advance(self, dt: float) -> None:
+        """Let ``dt`` seconds pass (whole 20 ms frames)."""
+        self._time += dt
+        while self._time >= FRAME - 1e-12:
+            self._time -= FRAME
+            self._frame()
+
+    def settle(self, max_frames: int = 1000) -> int:
+        """Run frames until nothing moves; returns the frames it took."""
+        n = 0
+        while self._status() == "B" and n < max_frames:
+            self._frame()
+            n += 1
+        return n
+
+    # --- what the firmware shows -----------------------------------------------------------
+    @property
+    def status(self) -> str:
+        return self._status()
+
+    @property
+    def positions(self) -> tuple[int, int, int, int]:
+        return tuple(pulse_to_position(p) for p in self.pos)  # type: ignore[return-value]
+
+    @property
+    def pulse_widths(self) -> tuple[int, ...] | None:
+        """us per flap, or None while detached (no pulses)."""
+        return tuple(min(PULSE_MAX_US, max(PULSE_MIN_US, p)) for p in self.pos) \
+            if self.attached else None
+
+    # --- firmware logic (see heliport.c) --------------------------------------------------
+    def _at_targets(self) -> bool:
+        return self.pos == self.target
+
+    def _status(self) -> str:
+        if self.mode != IDLE or not self._at_targets():
+            return "B"
+        if all(p == PULSE_MAX_US for p in self.pos):
+            return "C"
+        if all(p == PULSE_MIN_US for p in self.pos):
+            return "O"
+        return "I"
+
+    def _start_sequence(self) -> None:
+        self.mode, self.phase = SEQUENCE, 0
+        self.target = [PULSE_MAX_US, PULSE_MAX_US, self.pos[2], self.pos[3]]
+
+    def _frame(self) -> None:
+        if self.i_count:
+            self.i_frames += 1
+            if self.i_frames > I_TIMEOUT_FRAMES:
+                self.i_count = 0
+        for i in range(4):
+            p, t = self.pos[i], self.target[i]
+            if p < t:
+                p = p + STEP_US if t - p > STEP_US else t
+            elif p > t:
+                p = p - STEP_US if p - t > STEP_US else t
+            self.pos[i] = p
+        if self._at_targets():
+            if self.mode == SEQUENCE and self.phase == 0:
+                self.phase = 1
+                self.target = [PULSE_MIN_US, PULSE_MIN_US, PULSE_MAX_US, PULSE_MAX_US]
+            elif self.mode == SEQUENCE and self.phase == 1:
+                self.phase = 2
+                self.target = [PULSE_MAX_US] * 4
+            else:
+                self.mode = IDLE
+
+    def _handle(self, c: int) -> None:
+        if self.i_count:
+            self.i_bytes.append(c)
+            self.i_count += 1
+            if self.i_count > 4:
+                self.i_count = 0
+                self.target = [position_to_pulse(x) for x in self.i_bytes]
+                self.mode = MOVING
+                self.attached = True
+            return
+        ch = chr(c)
+        if ch == "S":
+            self._out += self._status().encode()
+        elif ch == "P":
+            self._out += bytes(self.positions)
+        elif ch == "O":
+            self.target = [PULSE_MIN_US] * 4
+            self.mode = OPENING
+            self.attached = True
+        elif ch == "C":
+            if self.mode in (OPENING, SEQUENCE, CLOSING) or self._status() == "C":
+                return
+            self.attached = True
+            if self._status() == "O":
+                self._start_sequence()
+            else:
+                self.target = [PULSE_MAX_US] * 4
+                self.mode = CLOSING
+        elif ch == "I":
+            self.i_count, self.i_frames, self.i_bytes = 1, 0, []
+        elif ch == "D":
+            self.attached = False

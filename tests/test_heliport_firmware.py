@@ -1,0 +1,188 @@
+"""The real firmware on a simulated ATmega8 (simavr), driven through pyserial."""
+
+import os
+import random
+import subprocess
+import time
+
+import pytest
+
+from mpc_landing.heliport.client import HeliportClient, HeliportTimeout
+from mpc_landing.heliport.emulator import FirmwareModel
+from mpc_landing.heliport.firmware import FIRMWARE_DIR, SimulatedHeliport, build
+from mpc_landing.heliport.protocol import Status, position_to_pulse
+
+SPEED = 4.0  # simulated seconds per wall second
+
+
+@pytest.fixture
+def heliport():
+    with SimulatedHeliport(speed=SPEED) as sim:
+        with HeliportClient(sim.port, timeout=3.0) as client:
+            yield sim, client
+
+
+def settle(client, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        s = client.status()
+        if s != Status.BUSY:
+            return s
+        assert time.monotonic() < deadline, "heliport still busy"
+        time.sleep(0.02)
+
+
+def test_firmware_fits_the_atmega8():
+    build()
+    out = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "size"], capture_output=True,
+                         text=True, check=True).stdout
+    import re
+
+    prog = int(re.search(r"Program:\s+(\d+) bytes", out).group(1))
+    data = int(re.search(r"Data:\s+(\d+) bytes", out).group(1))
+    assert prog <= 8192 and data <= 1024 - 128  # leave room for the stack
+
+
+def test_power_up_sequence_then_closed(heliport):
+    sim, h = heliport
+    assert h.status() == Status.BUSY
+    assert settle(h) == Status.CLOSED
+    assert h.positions() == (255, 255, 255, 255)
+
+
+def test_every_command(heliport):
+    sim, h = heliport
+    settle(h)
+    h.open()
+    assert h.status() == Status.BUSY
+    h.close()  # ignored while opening
+    assert settle(h) == Status.OPEN and h.positions() == (0, 0, 0, 0)
+    h.set_positions(10, 100, 200, 255)
+    assert settle(h) == Status.AT_POSITIONS
+    assert h.positions() == (10, 100, 200, 255)
+    h.close()  # from I: constant speed
+    assert settle(h) == Status.CLOSED
+    h.open()
+    time.sleep(0.3 / SPEED)
+    h.close()  # ignored: still opening
+    assert settle(h) == Status.OPEN
+    h.close()  # from O: the Fig. 21 sequence
+    time.sleep(0.2 / SPEED)
+    h.open()  # opening wins over a closing in progress
+    assert settle(h) == Status.OPEN
+
+
+def test_garbage_ignored_and_i_timeout(heliport):
+    sim, h = heliport
+    settle(h)
+    h._s.write(b"\x00zq\xff#")
+    assert h.status() == Status.CLOSED
+    h._s.write(b"I\x10\x20")  # two of four bytes, then nothing
+    time.sleep(0.5 / SPEED + 0.2)  # > 100 ms of simulated time
+    assert h.status() == Status.CLOSED  # S is a command again, not a position byte
+
+
+def test_pulses_range_rate_and_fig21_order(heliport):
+    sim, h = heliport
+    settle(h)
+    h.open()
+    settle(h)
+    time.sleep(0.1)  # the pulses take the new widths at the next frame
+    sim.clear_pulses()
+    time.sleep(0.3 / SPEED + 0.1)
+    open_w = {p.width_us for p in sim.pulses()}
+    assert open_w == {600.0}
+    h.close()  # Fig. 21 from open
+    settle(h)
+    time.sleep(0.2)
+    pulses = sim.pulses()
+    assert all(600.0 - 0.125 <= p.width_us <= 2400.0 + 0.125 for p in pulses)
+    assert max(p.width_us for p in pulses) == 2400.0
+    # 50 Hz per servo
+    t0 = [p.t_us for p in pulses if p.servo == 0]
+    periods = {round(b - a, 3) for a, b in zip(t0, t0[1:])}
+    assert periods == {20000.0}
+    # order: flaps 1, 2 reach 2400 while 3, 4 are still at 600; then 3, 4 at 2400 with 1, 2
+    # back at 600; then all at 2400
+    frames = {}
+    for p in pulses:
+        frames.setdefault(int(p.t_us // 20000), {})[p.servo] = p.width_us
+    seq = [tuple(f[i] for i in range(4)) for _, f in sorted(frames.items()) if len(f) == 4]
+    i1 = next(i for i, w in enumerate(seq) if w[0] == w[1] == 2400.0)
+    assert seq[i1][2] == seq[i1][3] == 600.0
+    i2 = next(i for i, w in enumerate(seq) if i > i1 and w[2] == w[3] == 2400.0)
+    assert seq[i2][0] == seq[i2][1] == 600.0
+    assert seq[-1] == (2400.0,) * 4
+
+
+def test_pulse_widths_follow_the_formula(heliport):
+    sim, h = heliport
+    settle(h)
+    h.set_positions(0, 85, 170, 255)
+    settle(h)
+    time.sleep(0.1)
+    sim.clear_pulses()
+    time.sleep(0.2 / SPEED + 0.1)
+    last = {p.servo: p.width_us for p in sim.pulses()}
+    for servo, x in enumerate((0, 85, 170, 255)):
+        assert last[servo] == pytest.approx(position_to_pulse(x), abs=0.125)  # one cycle
+
+
+def test_detach_stops_the_pulses(heliport):
+    sim, h = heliport
+    settle(h)
+    h.detach()
+    time.sleep(0.1)
+    sim.clear_pulses()
+    time.sleep(0.3)
+    assert sim.pulses() == []
+    assert h.status() == Status.CLOSED and h.positions() == (255,) * 4
+    h.open()
+    time.sleep(0.2)
+    assert sim.pulses()
+
+
+def test_differential_against_the_model(heliport):
+    """Random command sequences: the firmware and the in-process model give the same replies
+    at rest and the same positions (exactly: both use the firmware's integer rounding)."""
+    sim, h = heliport
+    model = FirmwareModel()
+    rng = random.Random(5)
+    settle(h)
+    model.settle()
+    for step in range(14):
+        cmd = rng.choice(["O", "C", "I", "D", "junk"])
+        if cmd == "I":
+            vals = [rng.randrange(256) for _ in range(4)]
+            data = bytes([73] + vals)
+        elif cmd == "junk":
+            data = bytes([rng.choice([0, 0x41, 0x7A, 0xFF])])
+        else:
+            data = cmd.encode()
+        h._s.write(data)
+        model.write(data)
+        s_fw = settle(h)
+        model.settle()
+        assert s_fw.letter == model.status, (step, cmd)
+        assert h.positions() == model.positions, (step, cmd)
+
+
+def test_no_process_left_behind_even_on_failure():
+    with pytest.raises(RuntimeError, match="boom"):
+        with SimulatedHeliport(speed=SPEED) as sim:
+            pid = sim._proc.pid
+            raise RuntimeError("boom")
+    time.sleep(0.1)
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+def test_client_reports_a_silent_heliport():
+    master, slave = os.openpty()
+    try:
+        with HeliportClient(os.ttyname(slave), timeout=0.2, retries=1) as h:
+            with pytest.raises(HeliportTimeout, match="did not answer S.*2 tries"):
+                h.status()
+    finally:
+        os.close(master)
+        os.close(slave)
