@@ -259,7 +259,7 @@ class BlobDetector:
                 found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)]
             elif colour == "magenta":
                 for area, i in cands[:3]:
-                    ring = self._ring(labels == i, k)
+                    ring = self._ring(labels, stats[i], i, k)
                     if ring is not None:
                         found["ring"] = ring
                         break
@@ -268,14 +268,15 @@ class BlobDetector:
                                  for area, i in cands[:3]]
         return self._fit(found, t, hsv[..., 2], k)
 
-    def _ring(self, mask: np.ndarray, k: int):
+    def _ring(self, labels: np.ndarray, stat, label: int, k: int):
         """Centre (px, full resolution) of a ring from its outer contour, or None."""
-        contours, hierarchy = cv2.findContours(mask.astype(np.uint8), cv2.RETR_CCOMP,
-                                               cv2.CHAIN_APPROX_NONE)
+        x0, y0, bw, bh = (int(v) for v in stat[:4])
+        sub = (labels[y0:y0 + bh, x0:x0 + bw] == label).astype(np.uint8)
+        contours, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not contours:
             return None
-        outer = max(contours, key=len).reshape(-1, 2).astype(float)
-        h, w = mask.shape
+        outer = max(contours, key=len).reshape(-1, 2).astype(float) + (x0, y0)
+        h, w = labels.shape
         inside = ((outer[:, 0] > 1) & (outer[:, 0] < w - 2) & (outer[:, 1] > 1)
                   & (outer[:, 1] < h - 2))
         pts = outer[inside]
@@ -299,7 +300,7 @@ class BlobDetector:
         centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
         # a ring has a hole: some pixels around the centre are not magenta
         c = np.round((centre - (k - 1) / 2) / k).astype(int)
-        if 0 <= c[1] < h and 0 <= c[0] < w and mask[c[1], c[0]]:
+        if 0 <= c[1] < h and 0 <= c[0] < w and labels[c[1], c[0]] == label:
             return None
         return centre
 
