@@ -21,6 +21,9 @@
  *                wp = round(120/17 x + 600); the four bytes must follow within 100 ms
  *   D            detach: no more pulses (the servos go limp and save energy, as the thesis's
  *                conclusion proposes); positions and status are kept; O, C or I re-attach
+ *   M m          centering mode for the next C from state O: m = 0 the Fig. 21 sequence
+ *                (default), m = 1 our improved sequence (larger working space at 20-30 deg
+ *                of yaw); the byte must follow within 100 ms, other values are ignored
  * Anything else is ignored.  On power-up the Fig. 21 sequence runs, even if the flaps were
  * closed.  No pulse is ever shorter than 600 us or longer than 2400 us.
  */
@@ -118,8 +121,27 @@ static uint16_t target[N_SERVO]; /* us */
 
 enum { IDLE, OPENING, CLOSING, MOVING, SEQUENCE };
 static uint8_t mode = IDLE;
-static uint8_t seq_phase; /* Fig. 21: 0 corner (1,2) closes, 1 corner (3,4) closes while (1,2)
-                             opens, 2 corner (1,2) closes again */
+
+/* Closing sequences, phase by phase, per flap: K closed, P open, X stays where it is. */
+#define K 1
+#define P 0
+#define X 2
+static const uint8_t seq_fig21[][N_SERVO] = { /* thesis Fig. 21 (mode 0) */
+    {K, K, X, X}, /* the corner of flaps 1 and 2 closes */
+    {P, P, K, K}, /* the opposite corner closes while the first opens */
+    {K, K, K, K}, /* the first corner closes again */
+};
+static const uint8_t seq_improved[][N_SERVO] = { /* ours (mode 1): Fig. 21's corner */
+    {K, K, X, X},                                 /* alternation twice, then all close; */
+    {P, P, K, K},                                 /* the second pass turns a hull that  */
+    {K, K, P, P},                                 /* is still misaligned (20-30 deg)    */
+    {P, P, K, K},                                 /* into the corner before the final   */
+    {K, K, K, K},                                 /* squeeze (heliport/study.py search) */
+};
+static const uint8_t (*const seq_table[])[N_SERVO] = {seq_fig21, seq_improved};
+static const uint8_t seq_len[] = {sizeof seq_fig21 / N_SERVO, sizeof seq_improved / N_SERVO};
+static uint8_t seq_mode;  /* 0: Fig. 21, 1: improved (command M) */
+static uint8_t seq_phase;
 
 static uint16_t x_to_wp(uint8_t x) { return (uint16_t)(WP_MIN + (120u * x + 8u) / 17u); }
 
@@ -137,11 +159,18 @@ static void set_targets(uint16_t a, uint16_t b, uint16_t c, uint16_t d)
     target[3] = d;
 }
 
+static void phase_targets(void)
+{
+    const uint8_t *ph = seq_table[seq_mode][seq_phase];
+    for (uint8_t i = 0; i < N_SERVO; i++)
+        target[i] = ph[i] == X ? pos[i] : ph[i] == K ? WP_MAX : WP_MIN;
+}
+
 static void start_sequence(void)
 {
     mode = SEQUENCE;
     seq_phase = 0;
-    set_targets(WP_MAX, WP_MAX, pos[2], pos[3]);
+    phase_targets();
 }
 
 static uint8_t at_targets(void)
@@ -160,12 +189,9 @@ static void motion_step(void) /* every 20 ms */
         pos[i] = p;
     }
     if (at_targets()) {
-        if (mode == SEQUENCE && seq_phase == 0) {
-            seq_phase = 1;
-            set_targets(WP_MIN, WP_MIN, WP_MAX, WP_MAX);
-        } else if (mode == SEQUENCE && seq_phase == 1) {
-            seq_phase = 2;
-            set_targets(WP_MAX, WP_MAX, WP_MAX, WP_MAX);
+        if (mode == SEQUENCE && seq_phase + 1 < seq_len[seq_mode]) {
+            seq_phase++;
+            phase_targets();
         } else {
             mode = IDLE;
         }
@@ -189,11 +215,17 @@ static uint8_t status(void)
 
 /* ---- command parser ----------------------------------------------------------------------- */
 static uint8_t i_bytes[N_SERVO];
+static uint8_t m_wait;    /* an M command waits for its mode byte */
 static uint8_t i_count;   /* 0: not in an I command; 1..5: waiting for byte i_count-1 */
 static uint8_t i_frames;  /* frames since the I command started */
 
 static void handle(uint8_t c)
 {
+    if (m_wait) {
+        m_wait = 0;
+        if (c < sizeof seq_len) seq_mode = c; /* other values: ignored */
+        return;
+    }
     if (i_count) {
         i_bytes[i_count - 1] = c;
         if (++i_count > N_SERVO) {
@@ -236,6 +268,10 @@ static void handle(uint8_t c)
     case 'D':
         attached = 0;
         break;
+    case 'M':
+        m_wait = 1;
+        i_frames = 0;
+        break;
     default:
         break; /* unknown bytes are ignored */
     }
@@ -266,7 +302,8 @@ int main(void)
         while ((c = rx_get()) >= 0) handle((uint8_t)c);
         if (frame_tick) {
             frame_tick = 0;
-            if (i_count && ++i_frames > I_TIMEOUT_FRAMES) i_count = 0; /* I timed out */
+            if ((i_count || m_wait) && ++i_frames > I_TIMEOUT_FRAMES)
+                i_count = m_wait = 0; /* I or M timed out */
             motion_step();
         }
         cli();

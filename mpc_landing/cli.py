@@ -336,6 +336,24 @@ def cmd_heliport(args) -> int:
     return 0
 
 
+def cmd_heliport_workspace(args) -> int:
+    from .heliport.mechanics import MechanicsParams
+    from .heliport.study import workspace_table
+
+    rows = workspace_table(MechanicsParams(), sequence="thesis")
+    rows += workspace_table(MechanicsParams(), sequence="improved")
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print("simulated working space (hull centre, first attempt) against Table 2")
+    print("sequence   yaw deg   side mm   thesis mm   difference")
+    for r in rows:
+        print(f"{r['sequence']:<9}  {r['yaw_deg']:7d}   {r['side_mm']:7.0f}   "
+              f"{r['thesis_mm']:9.0f}   "
+              f"{100 * (r['side_mm'] - r['thesis_mm']) / r['thesis_mm']:+9.1f} %")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -412,6 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
     hs = hsub.add_parser("sim", help="run the firmware on a simulated ATmega8; prints PORT")
     hs.add_argument("--speed", type=float, default=1.0, help="times real time")
     hs.set_defaults(func=cmd_heliport_sim)
+    hw = hsub.add_parser("workspace", help="simulated working space per yaw (Table 2)")
+    hw.add_argument("--json", action="store_true")
+    hw.set_defaults(func=cmd_heliport_workspace)
     for action in ("status", "positions", "open", "close", "detach", "set"):
         ha = hsub.add_parser(action, help=f"{action} (serial command)")
         if action == "set":

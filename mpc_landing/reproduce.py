@@ -373,9 +373,42 @@ def glitch_section(seed: int = 0):
     return entries, cols, summary
 
 
+def heliport_section(tables: Path = TABLES_5_6):
+    """Table 2 (working space) and Tables 5-6 / 3 (precision) in the MuJoCo simulation."""
+    from .heliport.mechanics import MechanicsParams
+    from .heliport.study import simulate_tables_5_6, table3, workspace_table
+
+    params = MechanicsParams()
+    ws = workspace_table(params)
+    improved = workspace_table(params, sequence="improved")
+    entries = [Entry(f"Table 2 working space at {r['yaw_deg']} deg (simulated)", r["thesis_mm"],
+                     r["side_mm"], "mm", _relative(r["thesis_mm"], r["side_mm"], 0.10),
+                     "MuJoCo, dimensions and frictions calibrated to Table 2 "
+                     "(heliport/study.calibrate); tolerance 10 %") for r in ws]
+    entries += [Entry(f"working space at {r['yaw_deg']} deg, our improved sequence (M 1)",
+                      None, r["side_mm"], "mm", None,
+                      f"thesis sequence: {w['side_mm']:.0f} mm")
+                for r, w in zip(improved, ws)]
+    placements = simulate_tables_5_6(tables, params)
+    n_ok = sum(p.success for p in placements)
+    entries.append(Entry("Tables 5-6: placements centred at the first attempt (simulated)",
+                         32.0, float(n_ok), "of 32", n_ok == 32,
+                         "the thesis lists 32 successful placements"))
+    sim3 = table3(placements, simulated=True)
+    thesis_std = {"foot 1 x": 8.0, "foot 1 y": 10.0, "foot 2 x": 10.0, "foot 2 y": 11.0}
+    for key, st in sim3.items():
+        entries.append(Entry(
+            f"Table 3 {key} std (simulated centering)", thesis_std[key], round(st["std"], 1),
+            "mm", abs(st["std"] - thesis_std[key]) <= 3.0,
+            f"mean {st['mean']:.1f}, min {st['minimum']:.0f}, max {st['maximum']:.0f} mm; "
+            "tolerance 3 mm (the sample std of 32 values scatters by ~1.3 mm); the spread "
+            "is the base's clearance around the hull; servo backlash is not modelled"))
+    return entries, ws, placements
+
+
 # --- output ------------------------------------------------------------------------------
 
-def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch
+def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, heliport
              ) -> list[tuple[str, str]]:
     import matplotlib
 
@@ -470,6 +503,31 @@ def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch
     ax.legend(fontsize=7)
     save(fig, "fig27_lighting_glitch.png", "Fig. 27: a lighting step, raw fixes and the gated "
          "estimate")
+
+    from .heliport.mechanics import MechanicsParams
+    from .heliport.study import feet_to_pose
+
+    ws, placements = heliport
+    base = MechanicsParams().base
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.add_patch(plt.Rectangle((-base / 2, -base / 2), base, base, fill=False, color="b"))
+    for r, style in zip(ws, ("b--", "m-", "m-", "m-")):
+        h = r["side_mm"] / 2000
+        ax.plot([-h, h, h, -h, -h], [-h, -h, h, h, -h], style, lw=1,
+                label=f"{r['yaw_deg']} deg: {r['side_mm']:.0f} mm (thesis {r['thesis_mm']:.0f})")
+    for p in placements:
+        x0, y0, yaw0 = feet_to_pose(*p.before)
+        x1, y1, _ = feet_to_pose(*p.after_sim)
+        ax.annotate("", (x1, y1), (x0, y0), arrowprops=dict(arrowstyle="->", lw=0.6,
+                                                            color="g" if p.success else "r"))
+        ax.plot([x0, x0 + 0.03 * math.cos(yaw0)], [y0, y0 + 0.03 * math.sin(yaw0)], "k-",
+                lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=7, loc="upper right")
+    save(fig, "fig25_working_space.png", "Fig. 25: simulated working space and the 32 "
+         "placements of Tables 5-6 (hull centre before -> after)")
     return figs
 
 
@@ -517,11 +575,13 @@ def reproduce(out: Path | None = None, tables: Path = TABLES_5_6) -> list[Entry]
     stc = stc_section()
     delay = delay_section()
     glitch_entries, glitch, _ = glitch_section()
+    heli_entries, ws, placements = heliport_section(tables)
     entries = (ident_entries + lq_entries + tk_entries + table3_section(tables) + delay[0]
-               + glitch_entries)
+               + glitch_entries + heli_entries)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        figs = _figures(out, ident, lq_resp, fig17, adaptive, stc, delay, glitch)
+        figs = _figures(out, ident, lq_resp, fig17, adaptive, stc, delay, glitch,
+                        (ws, placements))
         (out / "reproduction.json").write_text(json.dumps([asdict(e) for e in entries],
                                                           indent=1) + "\n")
         (out / "REPORT.md").write_text(_report(entries, figs, designs))

@@ -150,9 +150,11 @@ def test_differential_against_the_model(heliport):
     rng = random.Random(5)
     settle(h)
     model.settle()
-    for step in range(14):
-        cmd = rng.choice(["O", "C", "I", "D", "junk"])
-        if cmd == "I":
+    for step in range(18):
+        cmd = rng.choice(["O", "C", "I", "D", "M", "junk"])
+        if cmd == "M":
+            data = bytes([77, rng.choice([0, 1, 7])])
+        elif cmd == "I":
             vals = [rng.randrange(256) for _ in range(4)]
             data = bytes([73] + vals)
         elif cmd == "junk":
@@ -186,3 +188,26 @@ def test_client_reports_a_silent_heliport():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_improved_mode_runs_its_longer_sequence(heliport):
+    sim, h = heliport
+    settle(h)
+    h.open()
+    settle(h)
+    h._s.write(b"M\x01")
+    time.sleep(0.1)
+    t0 = time.monotonic()
+    h.close()
+    assert settle(h) == Status.CLOSED
+    t_improved = time.monotonic() - t0
+    h.open()
+    settle(h)
+    h._s.write(b"M\x00")
+    time.sleep(0.1)
+    t0 = time.monotonic()
+    h.close()
+    assert settle(h) == Status.CLOSED
+    t_thesis = time.monotonic() - t0
+    # five phases of one second against three (simulated time runs SPEED times faster)
+    assert t_improved > 1.4 * t_thesis

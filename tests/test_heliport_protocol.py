@@ -78,3 +78,17 @@ def test_model_i_timeout():
     m.advance(0.2)  # the other two bytes never come
     m.write(b"S")  # a command again, not a position byte
     assert m.read() == b"C"
+
+
+def test_model_mode_command_selects_the_sequence():
+    m = FirmwareModel()
+    m.settle()
+    m.write(b"O")
+    m.settle()
+    m.write(b"M\x01C")
+    assert m.seq_mode == 1 and m.status == "B"
+    frames = m.settle()
+    assert frames > 200 and m.status == "C"  # five one-second phases
+    m.write(b"OM\x07")  # an unknown mode is ignored
+    m.settle()
+    assert m.seq_mode == 1

@@ -17,10 +17,17 @@ FRAME = 0.020  # s
 STEP_US = 36
 I_TIMEOUT_FRAMES = 5
 IDLE, OPENING, CLOSING, MOVING, SEQUENCE = range(5)
+# Closing sequences, phase by phase: 1 = flap closed, 0 = open, None = stays where it is.
+FIG21 = ((1, 1, None, None), (0, 0, 1, 1), (1, 1, 1, 1))  # the thesis's sequence (mode 0)
+# Ours (mode 1, command M 1): Fig. 21's corner alternation twice, then all close.
+CORNER_TWICE = ((1, 1, None, None), (0, 0, 1, 1), (1, 1, 0, 0), (0, 0, 1, 1), (1, 1, 1, 1))
+SEQUENCES = {0: FIG21, 1: CORNER_TWICE}
 
 
 class FirmwareModel:
-    def __init__(self):
+    def __init__(self, sequences: dict | None = None):
+        self.sequences = dict(SEQUENCES if sequences is None else sequences)
+        self.seq_mode = 0
         self.pos = [PULSE_MIN_US] * 4  # us
         self.target = list(self.pos)
         self.attached = True
@@ -29,6 +36,7 @@ class FirmwareModel:
         self.i_count = 0
         self.i_frames = 0
         self.i_bytes: list[int] = []
+        self.m_wait = False
         self._out = bytearray()
         self._time = 0.0
         self._start_sequence()  # power-up: the Fig. 21 sequence
@@ -85,15 +93,20 @@ class FirmwareModel:
             return "O"
         return "I"
 
+    def _phase_targets(self) -> list[int]:
+        phase = self.sequences[self.seq_mode][self.phase]
+        return [self.pos[i] if v is None else (PULSE_MAX_US if v else PULSE_MIN_US)
+                for i, v in enumerate(phase)]
+
     def _start_sequence(self) -> None:
         self.mode, self.phase = SEQUENCE, 0
-        self.target = [PULSE_MAX_US, PULSE_MAX_US, self.pos[2], self.pos[3]]
+        self.target = self._phase_targets()
 
     def _frame(self) -> None:
-        if self.i_count:
+        if self.i_count or self.m_wait:
             self.i_frames += 1
             if self.i_frames > I_TIMEOUT_FRAMES:
-                self.i_count = 0
+                self.i_count, self.m_wait = 0, False
         for i in range(4):
             p, t = self.pos[i], self.target[i]
             if p < t:
@@ -102,16 +115,19 @@ class FirmwareModel:
                 p = p - STEP_US if p - t > STEP_US else t
             self.pos[i] = p
         if self._at_targets():
-            if self.mode == SEQUENCE and self.phase == 0:
-                self.phase = 1
-                self.target = [PULSE_MIN_US, PULSE_MIN_US, PULSE_MAX_US, PULSE_MAX_US]
-            elif self.mode == SEQUENCE and self.phase == 1:
-                self.phase = 2
-                self.target = [PULSE_MAX_US] * 4
+            if (self.mode == SEQUENCE
+                    and self.phase + 1 < len(self.sequences[self.seq_mode])):
+                self.phase += 1
+                self.target = self._phase_targets()
             else:
                 self.mode = IDLE
 
     def _handle(self, c: int) -> None:
+        if self.m_wait:
+            self.m_wait = False
+            if c in self.sequences:
+                self.seq_mode = c
+            return
         if self.i_count:
             self.i_bytes.append(c)
             self.i_count += 1
@@ -143,3 +159,5 @@ class FirmwareModel:
             self.i_count, self.i_frames, self.i_bytes = 1, 0, []
         elif ch == "D":
             self.attached = False
+        elif ch == "M":
+            self.m_wait, self.i_frames = True, 0

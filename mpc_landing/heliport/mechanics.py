@@ -1,0 +1,213 @@
+"""Physics of centering (MuJoCo): the hull pushed to the pad's centre by four flaps.
+
+Model (pad frame, z up, SI):
+
+* the base: a static plywood square of side ``base`` (8 mm thick), top at z = 0;
+* four flaps of ``flap_length`` x ``base`` (3 mm plywood) hinged on the base's edges; a flap
+  lies at ``open_angle`` above horizontal when open (600 us) and stands vertical when closed
+  (2400 us); each hinge is a position servo following the commanded angle, with the servo's
+  torque limit ``servo_torque`` (HS-485HB, ~5 kg cm at 5 V, through the rod) and damping;
+* the drone: a 530 mm square hull (thesis Sect. 5.1), ``hull_height`` tall, 420 g, sliding
+  with friction ``friction_base`` on the base and ``friction_flap`` on the flaps.
+
+The flaps follow the *firmware's own* commands: :class:`~mpc_landing.heliport.emulator.
+FirmwareModel` is sent ``C`` from the open state and its pulse widths, 20 ms frame by frame,
+drive the servos (so the Fig. 21 sequence and its speed come from the firmware).
+
+A centering succeeds when, after the sequence, the hull lies flat on the base with its centre
+within ``tolerance`` of the pad centre and its edges aligned with the flaps within
+``yaw_tolerance`` (modulo 90 deg).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import numpy as np
+
+from .emulator import FirmwareModel
+from .protocol import PULSE_MAX_US, PULSE_MIN_US
+
+HULL_SIDE = 0.530  # m, thesis Sect. 5.1
+HULL_MASS = 0.42  # kg, AR.Drone with the indoor hull
+
+
+@dataclass(frozen=True)
+class MechanicsParams:
+    """Geometry and physics of the heliport (the thesis gives only the hull and the servo)."""
+
+    # Calibrated to Table 2 with study.calibrate: 120 uniform trials, then local searches
+    # (+-15 %, +-12 %) around the best; the largest error over the four yaw bins is 6.4 %.
+    # Kept at full precision: the success region's edge is ragged at 30 deg, and rounding
+    # these to four digits moves that bin from 267 to 122 mm (see the issue note).
+    base: float = 0.5600568060240078  # m, side of the base (hinge to hinge)
+    flap_length: float = 0.2027729823437759  # m, hinge to tip
+    open_angle: float = 0.2446688225643726  # rad (14.0 deg) above horizontal when open ("nearly flat")
+    servo_torque: float = 0.7266521302852331  # N m, at the hinge
+    servo_kp: float = 20.0  # N m / rad
+    servo_damping: float = 0.05  # N m s / rad
+    friction_base: float = 0.531980916831197  # hull on the painted plywood base
+    friction_flap: float = 0.4260446226833065  # hull on the flaps
+    hull_height: float = 0.08  # m, of the collision box
+    tolerance: float = 0.03  # m, success: centre within this of the pad centre
+    yaw_tolerance: float = math.radians(6.0)  # rad, and edges aligned to this
+    timestep: float = 0.002  # s
+
+    def __post_init__(self):
+        if not self.base > HULL_SIDE:
+            raise ValueError(f"base must exceed the hull ({HULL_SIDE} m), got {self.base}")
+        for name in ("flap_length", "servo_torque", "servo_kp", "hull_height", "tolerance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class CenteringResult:
+    success: bool
+    final: tuple[float, float, float]  # x (m), y (m), yaw (rad) of the hull
+    duration: float  # s, until the flaps had closed and the hull came to rest
+    tilt: float  # rad, hull tilt at the end (jammed on a flap if large)
+
+
+def _mjcf(p: MechanicsParams) -> str:
+    h = p.base / 2
+    t = 0.003  # flap thickness
+    flaps = []
+    # (name, hinge position, axis, direction the open flap extends)
+    for name, pos, axis, out in (("f1", (h, 0), (0, -1, 0), (1, 0)),
+                                 ("f2", (0, h), (1, 0, 0), (0, 1)),
+                                 ("f3", (-h, 0), (0, 1, 0), (-1, 0)),
+                                 ("f4", (0, -h), (-1, 0, 0), (0, -1))):
+        cx, cy = out[0] * p.flap_length / 2, out[1] * p.flap_length / 2
+        sx = p.flap_length / 2 if out[0] else h
+        sy = p.flap_length / 2 if out[1] else h
+        flaps.append(f"""
+    <body name="{name}" pos="{pos[0]} {pos[1]} 0">
+      <joint name="{name}" type="hinge" axis="{axis[0]} {axis[1]} {axis[2]}"
+             range="-0.2 1.8" damping="{p.servo_damping}" armature="0.002"/>
+      <geom type="box" pos="{cx} {cy} {-t / 2}" size="{sx} {sy} {t / 2}" mass="0.15"
+            friction="{p.friction_flap} 0.005 0.0001" contype="2" conaffinity="1"/>
+    </body>""")
+    acts = "\n".join(
+        f'    <position joint="f{i}" kp="{p.servo_kp}" forcerange="-{p.servo_torque} '
+        f'{p.servo_torque}" ctrlrange="-0.2 1.8"/>' for i in range(1, 5))
+    s = HULL_SIDE / 2
+    hz = p.hull_height / 2
+    return f"""
+<mujoco model="heliport">
+  <compiler angle="radian"/>
+  <option timestep="{p.timestep}" gravity="0 0 -9.81" integrator="implicitfast"/>
+  <worldbody>
+    <geom name="base" type="box" pos="0 0 -0.004" size="{h} {h} 0.004"
+          friction="{p.friction_base} 0.005 0.0001" contype="2" conaffinity="1"/>
+    <geom name="floor" type="plane" pos="0 0 -0.40" size="3 3 0.1" contype="2" conaffinity="1"/>
+    {''.join(flaps)}
+    <body name="hull" pos="0 0 {hz + 0.001}">
+      <freejoint name="hull"/>
+      <geom type="box" size="{s} {s} {hz}" mass="{HULL_MASS}" contype="1" conaffinity="2"
+            friction="{p.friction_base} 0.005 0.0001"/>
+    </body>
+  </worldbody>
+  <actuator>
+{acts}
+  </actuator>
+</mujoco>"""
+
+
+@lru_cache(maxsize=16)
+def _model(p: MechanicsParams):
+    import mujoco
+
+    return mujoco.MjModel.from_xml_string(_mjcf(p))
+
+
+def _angle(p: MechanicsParams, wp: float) -> float:
+    """Commanded flap angle (rad, 0 flat, pi/2 vertical) for a pulse width (us)."""
+    frac = (wp - PULSE_MIN_US) / (PULSE_MAX_US - PULSE_MIN_US)
+    return p.open_angle + frac * (math.pi / 2 - p.open_angle)
+
+
+def _yaw_of(q) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _aligned(yaw: float) -> float:
+    """Yaw modulo the hull's 90 deg symmetry, in [-45, 45) deg."""
+    q = math.pi / 2
+    return (yaw + q / 2) % q - q / 2
+
+
+def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsParams(),
+           settle: float = 0.8, sequence: bytes = b"C") -> CenteringResult:
+    """Put the hull down at (x, y, yaw) on the open pad, run the firmware's closing, and
+    report where it ends up."""
+    import mujoco
+
+    p = params
+    model = _model(p)
+    data = mujoco.MjData(model)
+    hz = p.hull_height / 2
+    # hull resting on the base/open flaps: start slightly above, let it settle
+    data.qpos[4:7] = (x, y, hz + 0.02)
+    data.qpos[7:11] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    # joints: f1..f4 at qpos[0:4] (declared before the hull's freejoint)
+    fw = FirmwareModel()
+    fw.write(b"O")
+    fw.settle()
+    open_a = _angle(p, PULSE_MIN_US)
+    data.qpos[0:4] = open_a
+    data.ctrl[:] = open_a
+    steps_frame = int(round(0.02 / p.timestep))
+    for _ in range(int(0.3 / p.timestep)):  # the drone lands and settles on the open pad
+        mujoco.mj_step(model, data)
+    fw.write(sequence)
+    t = 0.0
+    frames = 0
+    while fw.status == "B" and frames < 1000:
+        fw.advance(0.02)
+        frames += 1
+        data.ctrl[:] = [_angle(p, w) for w in fw.pulse_widths]
+        for _ in range(steps_frame):
+            mujoco.mj_step(model, data)
+        t += 0.02
+    for _ in range(int(settle / p.timestep)):
+        mujoco.mj_step(model, data)
+    hx, hy, hzz = data.qpos[4:7]
+    q = data.qpos[7:11]
+    yaw_f = _yaw_of(q)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    tilt = math.acos(max(-1.0, min(1.0, R[8])))
+    ok = (math.hypot(hx, hy) <= p.tolerance and abs(_aligned(yaw_f)) <= p.yaw_tolerance
+          and tilt < math.radians(3.0) and abs(hzz - hz) < 0.01)
+    return CenteringResult(bool(ok), (float(hx), float(hy), float(yaw_f)), t + settle,
+                           float(tilt))
+
+
+def working_space(yaw: float, params: MechanicsParams = MechanicsParams(),
+                  d_max: float = 0.30, tol: float = 0.004, grid: int = 5,
+                  sequence: bytes = b"C") -> float:
+    """Side (m) of the largest centred square of touchdown points (hull centre) from which
+    centering succeeds at this yaw at the first attempt: every point of a ``grid`` x
+    ``grid`` lattice over the square (its boundary included) must succeed; bisected to
+    ``tol``."""
+    def ok(d):
+        g = np.linspace(-d, d, grid)
+        # the boundary first: it fails first
+        pts = sorted(((px, py) for px in g for py in g), key=lambda q: -max(map(abs, q)))
+        return all(centre(px, py, yaw, params, sequence=sequence).success for px, py in pts)
+
+    lo, hi = 0.0, d_max
+    if not ok(lo):
+        return 0.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return 2.0 * lo
+
+
+def with_params(params: MechanicsParams, **changes) -> MechanicsParams:
+    return replace(params, **changes)
