@@ -87,11 +87,10 @@ def test_pulses_range_rate_and_fig21_order(heliport):
     settle(h)
     h.open()
     settle(h)
-    time.sleep(0.1)  # the pulses take the new widths at the next frame
-    sim.clear_pulses()
-    time.sleep(0.3 / SPEED + 0.1)
-    open_w = {p.width_us for p in sim.pulses()}
+    time.sleep(0.4)  # the pulses take the new widths at the next frame; let the reader catch up
+    open_w = {p.width_us for p in sim.pulses()[-12:]}  # the last three frames
     assert open_w == {600.0}
+    sim.clear_pulses()
     h.close()  # Fig. 21 from open
     settle(h)
     time.sleep(0.2)
@@ -120,10 +119,8 @@ def test_pulse_widths_follow_the_formula(heliport):
     settle(h)
     h.set_positions(0, 85, 170, 255)
     settle(h)
-    time.sleep(0.1)
-    sim.clear_pulses()
-    time.sleep(0.2 / SPEED + 0.1)
-    last = {p.servo: p.width_us for p in sim.pulses()}
+    time.sleep(0.4)
+    last = {p.servo: p.width_us for p in sim.pulses()[-8:]}
     for servo, x in enumerate((0, 85, 170, 255)):
         assert last[servo] == pytest.approx(position_to_pulse(x), abs=0.125)  # one cycle
 
@@ -132,9 +129,9 @@ def test_detach_stops_the_pulses(heliport):
     sim, h = heliport
     settle(h)
     h.detach()
-    time.sleep(0.1)
+    time.sleep(0.4)
     sim.clear_pulses()
-    time.sleep(0.3)
+    time.sleep(0.4)
     assert sim.pulses() == []
     assert h.status() == Status.CLOSED and h.positions() == (255,) * 4
     h.open()
