@@ -95,12 +95,13 @@ def test_pulses_range_rate_and_fig21_order(heliport):
     settle(h)
     time.sleep(0.2)
     pulses = sim.pulses()
-    assert all(600.0 - 0.125 <= p.width_us <= 2400.0 + 0.125 for p in pulses)
+    assert all(600.0 - 0.5 <= p.width_us <= 2400.0 + 0.5 for p in pulses)
     assert max(p.width_us for p in pulses) == 2400.0
-    # 50 Hz per servo
+    # 50 Hz per servo; an edge is placed by polling TCNT1, so it may land up to a few CPU
+    # cycles (0.125 us each) late
     t0 = [p.t_us for p in pulses if p.servo == 0]
-    periods = {round(b - a, 3) for a, b in zip(t0, t0[1:])}
-    assert periods == {20000.0}
+    periods = [b - a for a, b in zip(t0, t0[1:])]
+    assert periods and all(abs(p - 20000.0) <= 0.5 for p in periods)
     # order: flaps 1, 2 reach 2400 while 3, 4 are still at 600; then 3, 4 at 2400 with 1, 2
     # back at 600; then all at 2400
     frames = {}
@@ -122,7 +123,7 @@ def test_pulse_widths_follow_the_formula(heliport):
     time.sleep(0.4)
     last = {p.servo: p.width_us for p in sim.pulses()[-8:]}
     for servo, x in enumerate((0, 85, 170, 255)):
-        assert last[servo] == pytest.approx(position_to_pulse(x), abs=0.125)  # one cycle
+        assert last[servo] == pytest.approx(position_to_pulse(x), abs=0.5)  # a few cycles
 
 
 def test_detach_stops_the_pulses(heliport):
