@@ -59,7 +59,8 @@ static uint8_t next_port;                /* PORTC level of the segment the next 
 ISR(TIMER1_COMPA_vect)
 {
     /* Both edges of a pulse are written at the same timer count after their match (TCNT1
-     * restarts at 0 on every match in CTC mode), whatever the interrupt latency was. */
+     * restarts at 0 on every match in CTC mode), whatever the interrupt latency was; the
+     * polling loop leaves at most 5 cycles (0.6 us) of jitter on an edge. */
     while (TCNT1 < EDGE_TICK)
         ;
     PORTC = next_port;

@@ -88,15 +88,15 @@ def test_pulses_range_rate_and_fig21_order(heliport):
     h.open()
     settle(h)
     time.sleep(0.4)  # the pulses take the new widths at the next frame; let the reader catch up
-    open_w = {p.width_us for p in sim.pulses()[-12:]}  # the last three frames
-    assert open_w == {600.0}
+    open_w = {round(p.width_us) for p in sim.pulses()[-12:]}  # the last three frames
+    assert open_w == {600}
     sim.clear_pulses()
     h.close()  # Fig. 21 from open
     settle(h)
     time.sleep(0.2)
     pulses = sim.pulses()
     assert all(600.0 - 0.5 <= p.width_us <= 2400.0 + 0.5 for p in pulses)
-    assert max(p.width_us for p in pulses) == 2400.0
+    assert round(max(p.width_us for p in pulses)) == 2400
     # 50 Hz per servo; an edge is placed by polling TCNT1, so it may land up to a few CPU
     # cycles (0.125 us each) late
     t0 = [p.t_us for p in pulses if p.servo == 0]
@@ -106,13 +106,13 @@ def test_pulses_range_rate_and_fig21_order(heliport):
     # back at 600; then all at 2400
     frames = {}
     for p in pulses:
-        frames.setdefault(int(p.t_us // 20000), {})[p.servo] = p.width_us
+        frames.setdefault(int(p.t_us // 20000), {})[p.servo] = round(p.width_us)
     seq = [tuple(f[i] for i in range(4)) for _, f in sorted(frames.items()) if len(f) == 4]
-    i1 = next(i for i, w in enumerate(seq) if w[0] == w[1] == 2400.0)
-    assert seq[i1][2] == seq[i1][3] == 600.0
-    i2 = next(i for i, w in enumerate(seq) if i > i1 and w[2] == w[3] == 2400.0)
-    assert seq[i2][0] == seq[i2][1] == 600.0
-    assert seq[-1] == (2400.0,) * 4
+    i1 = next(i for i, w in enumerate(seq) if w[0] == w[1] == 2400)
+    assert seq[i1][2] == seq[i1][3] == 600
+    i2 = next(i for i, w in enumerate(seq) if i > i1 and w[2] == w[3] == 2400)
+    assert seq[i2][0] == seq[i2][1] == 600
+    assert seq[-1] == (2400,) * 4
 
 
 def test_pulse_widths_follow_the_formula(heliport):
