@@ -202,6 +202,17 @@ class PadEstimator:
         return self._update(t, np.asarray(pad_velocity_world, dtype=float), R, H, "odometry",
                             None)
 
+    def prior(self, t: float, r, v=(0.0, 0.0), r_std: float = 0.3, v_std: float = 0.5) -> None:
+        """Start from a prior (e.g. the robot's reported position relative to the drone):
+        the filter predicts from it, but the target counts as not yet seen (``searching``),
+        and the first camera fix re-initialises it."""
+        self.reset(t)
+        self.x[:2], self.x[2:4] = r, v
+        self.P = np.diag([r_std ** 2, r_std ** 2, v_std ** 2, v_std ** 2, math.pi ** 2,
+                          self.settings.init_yaw_rate_std ** 2])
+        self.initialised = True
+        self._hist.append(_Record(t, self.x.copy(), self.P.copy()))
+
     @property
     def lost(self) -> bool:
         """No accepted fix for ``lost_after`` seconds (or none yet)."""

@@ -1,0 +1,457 @@
+"""The closed loop: truth plant + ground robot + camera + estimator + controller + sequencer +
+heliport + centering physics -- the same short loop whatever is simulated.
+
+Per plant step (``dt`` = 33 ms)::
+
+    pad   = robot.state(t)
+    fixes = camera(t, truth) -> (late) estimator.update_camera
+    estimator.predict(t, navdata velocity, yaw rate)
+    out   = sequencer.step(t, inputs from estimator, navdata, heliport replies)
+    reply = heliport.<request>()                     (model, or the firmware through pyserial)
+    cmd   = controller.step(t, state, reference)     (MPC by default)
+    nav   = plant.step(cmd)
+
+At touchdown the centering physics (MuJoCo, :mod:`mpc_landing.heliport.mechanics`) takes the
+touchdown pose on the pad; a jam (the hull not centred) holds a flap short of closed in the
+heliport model, so ``S`` keeps answering ``B`` -- the sequencer then times out instead of
+claiming success.  (The real firmware reports commanded, not measured, flap positions: a
+jam cannot be seen through it; see the issue note.)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from .control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
+from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+from .heliport.client import HeliportError
+from .heliport.emulator import FirmwareModel
+from .heliport.mechanics import MechanicsParams, centre
+from .plant import Command, PlantConfig, TruthPlant
+from .platform import ConstantTurn, constant_velocity, standing
+from .sequencer import Inputs, Sequencer, SequencerSettings, State
+from .units import wrap_angle
+from .vision.camera import AR_DRONE2_BOTTOM, Pose
+from .vision.fixmodel import CameraFixModel, FixModelParams
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+PAD_HEIGHT = 0.35  # m, the pad's top above the floor (the robot)
+PAD_BASE = MechanicsParams().base  # m
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A landing scenario (``experiments/*.toml``)."""
+
+    name: str = "static"
+    duration: float = 90.0  # s, hard limit of the simulation
+    robot: str = "standing"  # "standing", "constant_velocity", "turn"
+    robot_speed: float = 0.0  # m/s
+    robot_yaw_rate: float = 0.0  # rad/s (turn)
+    robot_heading: float = 0.0  # rad
+    start: tuple[float, float, float] = (-1.0, 0.6, 0.4)  # m, drone world position (z: floor)
+    start_yaw: float = 0.4  # rad
+    pad_yaw: float = 0.0  # rad, the robot's initial heading of the pad's x axis
+    command_delay: float = 0.1  # s
+    measurement_delay: float = 0.033  # s (navdata)
+    attitude_noise: float = 0.002  # rad
+    velocity_noise: float = 0.03  # m/s
+    altitude_noise: float = 0.01  # m
+    turbulence: float = 0.05  # m/s^2
+    camera_latency: float = 0.075  # s
+    camera_outliers: float = 0.01  # probability
+    blackout: tuple[float, float] | None = None  # (from, to) heights (m) with no fixes
+
+    @classmethod
+    def load(cls, name_or_path: str) -> "Scenario":
+        path = Path(name_or_path)
+        if not path.suffix:
+            path = EXPERIMENTS / f"{name_or_path}.toml"
+        if not path.is_file():
+            known = ", ".join(sorted(p.stem for p in EXPERIMENTS.glob("*.toml")))
+            raise ScenarioError(f"scenario {name_or_path!r} not found (known: {known})")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ScenarioError(f"{path}: unknown field(s) {', '.join(sorted(unknown))}")
+        for k in ("start", "blackout"):
+            if k in data and data[k] is not None:
+                data[k] = tuple(float(v) for v in data[k])
+        return cls(**data)
+
+    def robot_profile(self):
+        if self.robot == "standing":
+            return standing((0.0, 0.0), self.pad_yaw)
+        if self.robot == "constant_velocity":
+            return constant_velocity(self.robot_speed, (0.0, 0.0), self.robot_heading)
+        if self.robot == "turn":
+            return ConstantTurn(self.robot_speed, self.robot_yaw_rate, (0.0, 0.0),
+                                self.robot_heading)
+        raise ScenarioError(f"robot: unknown motion {self.robot!r}")
+
+
+class ModelHeliport:
+    """The in-process firmware model behind the driver's interface; time advances with the
+    simulation.  ``stuck_flap`` holds one flap (0..3) short of closed (a jam)."""
+
+    def __init__(self):
+        self.fw = FirmwareModel()
+        self.fw.settle()
+        self.stuck_flap: int | None = None
+        self.silent = False
+
+    def advance(self, dt: float) -> None:
+        self.fw.advance(dt)
+        if self.stuck_flap is not None:
+            i = self.stuck_flap
+            self.fw.pos[i] = min(self.fw.pos[i], 1800)
+
+    def _ask(self, data: bytes, n: int) -> bytes:
+        if self.silent:
+            raise HeliportError(f"heliport did not answer {data.decode()} (silent)")
+        self.fw.write(data)
+        return self.fw.read()[:n]
+
+    def status(self) -> str:
+        return self._ask(b"S", 1).decode()
+
+    def positions(self) -> tuple[int, ...]:
+        return tuple(self._ask(b"P", 4))
+
+    def open(self) -> None:
+        if self.silent:
+            return
+        self.fw.write(b"O")
+
+    def close(self) -> None:
+        if self.silent:
+            return
+        self.fw.write(b"C")
+
+
+class FirmwareHeliport:
+    """The firmware on the simulated MCU through the real driver; the MCU runs in wall time
+    (``speed`` x), so while it is busy the loop waits for it."""
+
+    def __init__(self, client, speed: float):
+        self.client, self.speed = client, speed
+
+    def advance(self, dt: float) -> None:
+        pass
+
+    def status(self) -> str:
+        return self.client.status().letter
+
+    def positions(self) -> tuple[int, ...]:
+        return self.client.positions()
+
+    def open(self) -> None:
+        self.client.open()
+
+    def close(self) -> None:
+        self.client.close()
+
+
+@dataclass
+class LandingResult:
+    """Time series, transitions and outcome of one landing."""
+
+    scenario: str
+    controller: str
+    t: np.ndarray
+    drone: np.ndarray  # (n, 3) world position
+    pad: np.ndarray  # (n, 2)
+    rel_est: np.ndarray  # (n, 2) estimated drone - pad
+    tilt: np.ndarray  # (n, 2) pitch, roll commanded
+    height: np.ndarray  # (n,) above the pad
+    states: list  # (t, state, reason)
+    success: bool
+    centered: bool
+    touchdown_error_m: float | None
+    yaw_offset_deg: float | None
+    duration_s: float
+    failure: str | None
+    tilt_max: float = math.radians(12.0)
+
+    def summary(self) -> dict:
+        return {"success": self.success, "centered": self.centered,
+                "touchdown_error_m": self.touchdown_error_m,
+                "yaw_offset_deg": self.yaw_offset_deg, "duration_s": self.duration_s,
+                "failure": self.failure,
+                "events": [{"t": round(t, 3), "state": s, "reason": r}
+                           for t, s, r in self.states]}
+
+    def to_dataframe(self):
+        import pandas as pd
+
+        return pd.DataFrame({"t": self.t, "x": self.drone[:, 0], "y": self.drone[:, 1],
+                             "z": self.drone[:, 2], "pad_x": self.pad[:, 0],
+                             "pad_y": self.pad[:, 1], "rel_est_x": self.rel_est[:, 0],
+                             "rel_est_y": self.rel_est[:, 1], "pitch_cmd": self.tilt[:, 0],
+                             "roll_cmd": self.tilt[:, 1], "height": self.height})
+
+    def plot(self, path) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+        a = ax[0, 0]
+        a.plot(self.pad[:, 0], self.pad[:, 1], "k-", label="pad")
+        a.plot(self.drone[:, 0], self.drone[:, 1], "-", label="drone")
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_title("top view (world, m)")
+        a.legend(fontsize=8)
+        a = ax[0, 1]
+        a.plot(self.t, self.height)
+        a.set_ylabel("height above the pad [m]")
+        a = ax[1, 0]
+        a.plot(self.t, np.degrees(self.tilt[:, 0]), label="pitch cmd")
+        a.plot(self.t, np.degrees(self.tilt[:, 1]), label="roll cmd")
+        for sg in (1, -1):
+            a.axhline(sg * math.degrees(self.tilt_max), color="k", ls=":", lw=0.8)
+        a.set_ylabel("tilt [deg]")
+        a.legend(fontsize=8)
+        a = ax[1, 1]
+        order = [s.value for s in State]
+        ts = [e[0] for e in self.states] + [self.duration_s]
+        for i, (t0, s, _) in enumerate(self.states):
+            a.barh(order.index(s), ts[i + 1] - t0, left=t0)
+        a.set_yticks(range(len(order)), order, fontsize=7)
+        a.set_xlabel("t [s]")
+        a.set_title("state timeline")
+        for a in ax.flat:
+            if a is not ax[0, 0]:
+                a.set_xlabel("t [s]")
+        fig.suptitle(f"{self.scenario} / {self.controller}: "
+                     f"{'centered' if self.centered else self.failure or 'not centered'}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+
+
+class _AxisPair:
+    """A single-axis thesis controller on x (pitch) and y (roll), yaw-aligned frame, with P
+    loops on height and yaw: the non-MPC controllers in the full loop."""
+
+    def __init__(self, make_x, make_y, tilt_max: float):
+        self.cx, self.cy = make_x(), make_y()
+        self.tilt_max = tilt_max
+        self.cx.reset(0.0, np.zeros(3), 0.0)
+        self.cy.reset(0.0, np.zeros(3), 0.0)
+
+    def step(self, t, st: LandingState, ref: LandingReference) -> Command:
+        c, s = math.cos(st.yaw), math.sin(st.yaw)
+        ex, ey = st.rel_position
+        e_b = (c * ex + s * ey, -s * ex + c * ey)
+        px = self.cx.step(t, np.array([st.tilt[0], st.velocity_body[0], e_b[0]]), 0.0)
+        py = self.cy.step(t, np.array([st.tilt[1], st.velocity_body[1], e_b[1]]), 0.0)
+        lim = self.tilt_max
+        vz = float(np.clip(1.2 * (ref.height - st.height), -0.7, 0.7))
+        r = float(np.clip(2.0 * float(wrap_angle(ref.yaw_offset - st.yaw_offset)), -1.7, 1.7))
+        return Command(float(np.clip(px, -lim, lim)), float(np.clip(py, -lim, lim)), vz, r)
+
+
+def make_controller(name: str, tilt_max: float, command_delay: float):
+    """The landing controller by name (mpc, lqr, lqr-k3, pole, pid, adaptive, stc)."""
+    from .compare import controllers
+    from .control.lqr import ThesisGains, si_controller, thesis_baseline_gains, thesis_lq_gains
+
+    if name == "mpc":
+        mpc = LandingMPC(MPCSettings(tilt_max=tilt_max, command_delay=command_delay))
+        return mpc
+    lq = thesis_lq_gains((100, 100, 100), 1.0)
+    sf = {"lqr": lq, "lqr-k3": ThesisGains(lq.K1, lq.K2, 1.0),
+          "pole": thesis_baseline_gains(10.0)}
+    if name in sf:
+        g = sf[name]
+        return _AxisPair(lambda: si_controller(g, "x"), lambda: si_controller(g, "y"),
+                         tilt_max)
+    facs = controllers(tilt_max, command_delay)
+    if name not in facs:
+        raise ValueError(f"controller: unknown {name!r} (mpc, lqr, lqr-k3, pole, pid, "
+                         "adaptive, stc)")
+    # SISO controllers: the y axis (roll -> y) has the opposite sign in REP-103.
+    return _AxisPair(facs[name], lambda: _mirrored(facs[name]()), tilt_max)
+
+
+class _mirrored:
+    """A SISO controller for the y axis: the same law on the negated axis."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def reset(self, t, m, c=0.0):
+        self.inner.reset(t, -np.asarray(m), -c)
+
+    def step(self, t, m, r):
+        return -self.inner.step(t, -np.asarray(m), -r)
+
+
+def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
+                heliport=None, mechanics: str = "physics",
+                sequencer: SequencerSettings = SequencerSettings(),
+                firmware_speed: float | None = None) -> LandingResult:
+    """Fly one landing; ``heliport`` defaults to the in-process model."""
+    sc = scenario
+    rng = np.random.default_rng(seed)
+    plant_cfg = PlantConfig(command_delay=sc.command_delay,
+                            measurement_delay=sc.measurement_delay,
+                            attitude_noise=sc.attitude_noise, velocity_noise=sc.velocity_noise,
+                            altitude_noise=sc.altitude_noise, turbulence_std=sc.turbulence,
+                            seed=int(rng.integers(1 << 31)))
+    plant = TruthPlant(plant_cfg, position=sc.start, yaw=sc.start_yaw)
+    dt = plant_cfg.dt
+    robot = sc.robot_profile()
+    camera = CameraFixModel(replace(FixModelParams(), latency=sc.camera_latency,
+                                    outlier_rate=sc.camera_outliers),
+                            AR_DRONE2_BOTTOM, np.random.default_rng(int(rng.integers(1 << 31))))
+    est = PadEstimator(EstimatorSettings())
+    ctl = make_controller(controller, plant_cfg.tilt_max, sc.command_delay)
+    seq = Sequencer(sequencer)
+    link = heliport if heliport is not None else ModelHeliport()
+    pending: list = []
+    frame_period = 1.0 / camera.params.frame_rate
+    next_frame = 0.0
+    nav = plant._measure()
+    replies: dict = {"status": None, "positions": None, "error": None}
+    n = int(round(sc.duration / dt))
+    T, D, PD, RE, TL, H = [], [], [], [], [], []
+    on_ground, crashed = False, False
+    touchdown = None
+    centering = None
+    # Cooperative prior: the robot reports where it is; the drone knows that to ~0.3 m.
+    pad0 = robot.state(0.0)
+    est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
+              tuple(pad0.velocity))
+    seq.start(0.0)
+    for k in range(n):
+        t = k * dt
+        pad = robot.state(t)
+        s = plant.state
+        h_pad = s.position[2] - PAD_HEIGHT
+        # --- camera: frames at 15 fps, fixes arrive late --------------------------------
+        if t >= next_frame - 1e-9 and not on_ground:
+            next_frame += frame_period
+            blocked = sc.blackout is not None and sc.blackout[0] >= h_pad >= sc.blackout[1]
+            fx = None if blocked else camera.fix(
+                t, Pose(s.position[0], s.position[1], s.position[2], s.roll, s.pitch, s.yaw),
+                pad.position, pad.yaw, PAD_HEIGHT)
+            if fx is not None:
+                pending.append((fx[0], fx[1], nav))
+        # --- estimator: odometry, then the fixes that have arrived ------------------------
+        c, sn = math.cos(nav.yaw), math.sin(nav.yaw)
+        vb = nav.velocity_body
+        est.predict(t, (c * vb[0] - sn * vb[1], sn * vb[0] + c * vb[1]), plant.state.yaw_rate)
+        for item in [p for p in pending if p[0] <= t]:
+            pending.remove(item)
+            _, fix, nv = item
+            m = fix_to_measurement(fix, AR_DRONE2_BOTTOM, max(nv.altitude - PAD_HEIGHT, 0.05),
+                                   nv.roll, nv.pitch, nv.yaw)
+            est.update_camera(m)
+        # --- sequencer ---------------------------------------------------------------------
+        P2 = est.P[:2, :2]
+        inp = Inputs(height=nav.altitude - PAD_HEIGHT,
+                     tracking=est.status == "tracking" or (seq.state == State.FINAL),
+                     rel=(-est.x[0], -est.x[1]), rel_std=float(math.sqrt(max(
+                         np.linalg.eigvalsh(P2).max(), 0.0))),
+                     yaw_offset=float(wrap_angle(-est.x[4])), on_ground=on_ground,
+                     battery=plant.battery_gain(), heliport_status=replies["status"],
+                     heliport_positions=replies["positions"], heliport_error=replies["error"])
+        out = seq.step(t, inp)
+        # --- heliport ----------------------------------------------------------------------
+        link.advance(dt)
+        try:
+            if out.heliport == "open":
+                link.open()
+                replies["status"] = None
+            elif out.heliport == "close":
+                link.close()
+                replies.update(status=None, positions=None)
+            elif out.heliport == "status":
+                replies["status"] = link.status()
+                if replies["status"] == "B" and firmware_speed:
+                    time.sleep(dt / firmware_speed)  # the MCU lives in wall time
+            elif out.heliport == "positions":
+                replies["positions"] = link.positions()
+        except HeliportError as exc:
+            replies["error"] = str(exc)
+        # --- record ------------------------------------------------------------------------
+        T.append(t)
+        D.append(s.position.copy())
+        PD.append(pad.position.copy())
+        RE.append((-est.x[0], -est.x[1]))
+        H.append(h_pad)
+        if seq.done:
+            TL.append((0.0, 0.0))
+            break
+        # --- controller and plant ----------------------------------------------------------
+        if on_ground:
+            TL.append((0.0, 0.0))
+            continue
+        if out.mode == "track" and (inp.tracking or est.initialised):
+            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=tuple(vb),
+                              rel_position=inp.rel, yaw=nav.yaw, vz=nav.vz,
+                              height=inp.height, yaw_rate=plant.state.yaw_rate,
+                              pad_velocity=(est.x[2], est.x[3]), pad_yaw_rate=est.x[5],
+                              yaw_offset=inp.yaw_offset)
+            cmd = ctl.step(t, st, LandingReference(out.height_ref, out.yaw_offset_ref,
+                                                   out.fov, out.cone))
+        elif out.mode == "land":
+            cmd = Command(0.0, 0.0, -0.7, 0.0)
+        else:  # climb / hover on the drone's own loops
+            cmd = Command(0.0, 0.0, float(np.clip(1.2 * (out.height_ref - inp.height),
+                                                  -0.7, 0.7)), 0.0)
+        TL.append((cmd.pitch, cmd.roll))
+        nav = plant.step(cmd)
+        s = plant.state
+        # --- contact -----------------------------------------------------------------------
+        rel_w = s.position[:2] - robot.state(t + dt).position
+        cp, sp = math.cos(robot.state(t + dt).yaw), math.sin(robot.state(t + dt).yaw)
+        rel_pad = (cp * rel_w[0] + sp * rel_w[1], -sp * rel_w[0] + cp * rel_w[1])
+        if s.position[2] <= PAD_HEIGHT and max(map(abs, rel_pad)) < PAD_BASE / 2:
+            on_ground = True
+            yaw_off = float(wrap_angle(s.yaw - robot.state(t + dt).yaw))
+            touchdown = (rel_pad[0], rel_pad[1], yaw_off)
+            if mechanics == "physics":
+                centering = centre(rel_pad[0], rel_pad[1], yaw_off).success
+            else:
+                from .sequencer import workspace_half_side
+                centering = max(map(abs, rel_pad)) <= workspace_half_side(yaw_off)
+            if not centering and isinstance(link, ModelHeliport):
+                link.stuck_flap = 0  # a jammed hull holds a flap short of closed
+        elif s.position[2] <= 0.0:
+            crashed = True
+            seq._go(t, State.FAILED, "touched down off the pad")
+            break
+    success = seq.state == State.DONE
+    err = yaw_deg = None
+    if touchdown is not None:
+        err = float(math.hypot(touchdown[0], touchdown[1]))
+        q = math.pi / 2
+        yaw_deg = float(math.degrees((touchdown[2] + q / 2) % q - q / 2))
+    while len(TL) < len(T):
+        TL.append((0.0, 0.0))
+    return LandingResult(sc.name, controller, np.array(T), np.array(D), np.array(PD),
+                         np.array(RE), np.array(TL), np.array(H),
+                         [(e.t, e.state.value, e.reason) for e in seq.events], success,
+                         bool(success and centering), err, yaw_deg,
+                         float(T[-1]) if T else 0.0,
+                         None if success else (seq.failure or ("crashed" if crashed else
+                                                              "did not finish")),
+                         plant_cfg.tilt_max)

@@ -1,0 +1,274 @@
+"""The landing state machine: approach, align, descend only when it is safe, touch down,
+centre, and verify the centering before reporting success.
+
+States (PX4's precision-land structure, extended with the cooperative heliport)::
+
+    IDLE -> TAKEOFF -> OPEN -> ACQUIRE -> APPROACH -> ALIGN -> DESCEND -> FINAL -> TOUCHDOWN
+         -> CENTER -> DONE                      (FAILED from anywhere, with a reason)
+
+Guards, one per transition, are plain functions of :class:`Inputs` (unit-tested).  The
+descent is a go/no-go on the *predicted touchdown error* -- the estimate's 2-sigma horizontal
+uncertainty plus the present tracking error -- against the heliport's working space for the
+present yaw offset (Table 2, recomputed by the centering physics), not a fixed radius.
+Recoveries: a lost target climbs and re-acquires (bounded retries); a pad running away during
+the descent triggers a go-around; every state has a timeout; a silent or faulty heliport, or a
+centering whose status and flap positions do not verify, ends in FAILED -- never "centered"
+without ``S -> C`` and ``P -> 255 255 255 255``.
+
+The clock is injected (``t`` of every :meth:`Sequencer.step`); entry times are kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+
+class State(Enum):
+    IDLE = "idle"
+    TAKEOFF = "takeoff"
+    OPEN = "open"
+    ACQUIRE = "acquire"
+    APPROACH = "approach"
+    ALIGN = "align"
+    DESCEND = "descend"
+    FINAL = "final"
+    TOUCHDOWN = "touchdown"
+    CENTER = "center"
+    DONE = "done"
+    FAILED = "failed"
+
+
+# Working space (hull centre, half side, m) per yaw offset (deg), from the centering physics
+# with the thesis's sequence (mpc-landing heliport workspace); beyond the last bin: no-go.
+WORKSPACE_HALF = ((0.0, 0.197), (10.0, 0.162), (20.0, 0.138), (30.0, 0.134))
+
+
+def workspace_half_side(yaw_offset: float) -> float:
+    """Half side (m) of the working space for a yaw offset (rad, folded by the hull's 90 deg
+    symmetry); 0 beyond 30 deg."""
+    a = abs(math.degrees((yaw_offset + math.pi / 4) % (math.pi / 2) - math.pi / 4))
+    ys, ds = zip(*WORKSPACE_HALF)
+    return 0.0 if a > ys[-1] else float(np.interp(a, ys, ds))
+
+
+@dataclass(frozen=True)
+class SequencerSettings:
+    approach_height: float = 1.5  # m above the pad
+    search_climb: float = 0.7  # m, climb on target loss
+    takeoff_height: float = 1.0  # m above the pad
+    final_height: float = 0.35  # m: below it the camera no longer sees the pad
+    acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
+    approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ...
+    approach_hold: float = 1.0  # s ... held that long
+    align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN
+    go_margin: float = 0.7  # descend while predicted error < margin x working space
+    go_around_factor: float = 2.0  # go around when the error exceeds this x working space ...
+    go_around_time: float = 1.5  # s ... that long
+    max_retries: int = 3  # target-lost climbs and go-arounds together
+    timeouts: dict = field(default_factory=lambda: {
+        State.TAKEOFF: 10.0, State.OPEN: 10.0, State.ACQUIRE: 15.0, State.APPROACH: 25.0,
+        State.ALIGN: 10.0, State.DESCEND: 30.0, State.FINAL: 8.0, State.TOUCHDOWN: 2.0,
+        State.CENTER: 12.0})
+    min_battery: float = 0.15  # fraction: below it, fail safe (land where it is)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the sequencer sees at one step."""
+
+    height: float  # m above the pad
+    tracking: bool  # the estimator tracks the pad
+    rel: tuple[float, float]  # m, drone - pad, estimated
+    rel_std: float  # m, horizontal 1-sigma of the estimate (sqrt of the largest eigenvalue)
+    yaw_offset: float  # rad, drone - pad, estimated
+    on_ground: bool = False  # touched down
+    battery: float = 1.0  # fraction
+    heliport_status: str | None = None  # last S reply (C, O, I, B), None if none yet
+    heliport_positions: tuple[int, ...] | None = None  # last P reply
+    heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the sequencer asks for."""
+
+    mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off)
+    height_ref: float  # m above the pad
+    yaw_offset_ref: float  # rad
+    fov: bool  # impose the field-of-view constraint
+    cone: bool  # impose the descent cone
+    heliport: str | None = None  # request: "open", "close", "status", "positions"
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    state: State
+    reason: str
+
+
+# --- guards ---------------------------------------------------------------------------------
+
+def predicted_touchdown_error(inp: Inputs) -> float:
+    """2-sigma of the estimate plus the present horizontal error (m)."""
+    return 2.0 * inp.rel_std + math.hypot(*inp.rel)
+
+
+def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:
+    return predicted_touchdown_error(inp) < s.go_margin * workspace_half_side(inp.yaw_offset)
+
+
+def pad_ran_away(inp: Inputs, s: SequencerSettings) -> bool:
+    return math.hypot(*inp.rel) > s.go_around_factor * max(
+        workspace_half_side(inp.yaw_offset), 0.1)
+
+
+def aligned(inp: Inputs, s: SequencerSettings) -> bool:
+    a = (inp.yaw_offset + math.pi / 4) % (math.pi / 2) - math.pi / 4
+    return abs(a) <= s.align_tolerance
+
+
+def centering_verified(inp: Inputs) -> bool:
+    return inp.heliport_status == "C" and inp.heliport_positions == (255, 255, 255, 255)
+
+
+def nearest_alignment(yaw_offset: float) -> float:
+    """The yaw offset (multiple of 90 deg) the square hull aligns to with the least turn."""
+    q = math.pi / 2
+    return round(yaw_offset / q) * q
+
+
+# --- the machine ----------------------------------------------------------------------------
+
+class Sequencer:
+    def __init__(self, settings: SequencerSettings = SequencerSettings()):
+        self.s = settings
+        self.state = State.IDLE
+        self.entered = 0.0
+        self.events: list[Event] = []
+        self.retries = 0
+        self.failure: str | None = None
+        self._since: dict[str, float | None] = {}
+        self._hold_height: float | None = None
+        self._yaw_target = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.state in (State.DONE, State.FAILED)
+
+    def _go(self, t: float, state: State, reason: str) -> None:
+        self.state, self.entered = state, t
+        self.events.append(Event(t, state, reason))
+        self._since = {}
+        if state == State.FAILED:
+            self.failure = reason
+
+    def _held(self, key: str, cond: bool, t: float, duration: float) -> bool:
+        """``cond`` has held continuously for ``duration`` s."""
+        if not cond:
+            self._since[key] = None
+            return False
+        if self._since.get(key) is None:
+            self._since[key] = t
+        return t - self._since[key] >= duration
+
+    def _retry(self, t: float, reason: str, inp: Inputs) -> None:
+        self.retries += 1
+        if self.retries > self.s.max_retries:
+            self._go(t, State.FAILED, f"{reason}; {self.s.max_retries} retries used")
+        else:
+            self._hold_height = inp.height + self.s.search_climb
+            self._go(t, State.ACQUIRE, f"{reason}: climb and re-acquire "
+                     f"(retry {self.retries}/{self.s.max_retries})")
+
+    def start(self, t: float) -> None:
+        self._go(t, State.TAKEOFF, "start")
+
+    def step(self, t: float, inp: Inputs) -> Outputs:
+        s, st = self.s, self.state
+        if not self.done and st != State.IDLE:
+            if inp.heliport_error is not None:
+                self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
+            elif inp.battery < s.min_battery and st not in (State.TOUCHDOWN, State.CENTER):
+                self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
+            elif st in s.timeouts and t - self.entered > s.timeouts[st]:
+                self._go(t, State.FAILED, f"timeout in {st.value} after "
+                         f"{s.timeouts[st]:.0f} s")
+        st = self.state
+        req = None
+        if st == State.TAKEOFF:
+            if inp.height >= s.takeoff_height - 0.05:
+                self._go(t, State.OPEN, f"at {inp.height:.2f} m")
+                req = "open"
+        elif st == State.OPEN:
+            if inp.heliport_status == "O":
+                self._hold_height = None
+                self._go(t, State.ACQUIRE, "heliport open")
+            else:
+                req = "status"
+        elif st == State.ACQUIRE:
+            if self._held("track", inp.tracking, t, s.acquire_fixes_time):
+                self._hold_height = None
+                self._go(t, State.APPROACH, "target acquired")
+        elif st in (State.APPROACH, State.ALIGN, State.DESCEND):
+            if not inp.tracking:
+                self._retry(t, "target lost", inp)
+            elif st == State.APPROACH:
+                if self._held("near", math.hypot(*inp.rel) < s.approach_radius, t,
+                              s.approach_hold):
+                    self._yaw_target = nearest_alignment(inp.yaw_offset)
+                    self._go(t, State.ALIGN, f"within {s.approach_radius} m")
+            elif st == State.ALIGN:
+                if aligned(inp, s):
+                    self._go(t, State.DESCEND, f"yaw offset "
+                             f"{math.degrees(inp.yaw_offset - self._yaw_target):.1f} deg")
+            elif st == State.DESCEND:
+                if self._held("away", pad_ran_away(inp, s), t, s.go_around_time):
+                    self._retry(t, "pad ran away: go around", inp)
+                elif inp.height <= s.final_height:
+                    if go_for_descent(inp, s):
+                        self._go(t, State.FINAL, f"predicted touchdown error "
+                                 f"{predicted_touchdown_error(inp):.3f} m")
+        elif st == State.FINAL:
+            if inp.on_ground:
+                self._go(t, State.TOUCHDOWN, "contact")
+        elif st == State.TOUCHDOWN:
+            if inp.on_ground:
+                self._go(t, State.CENTER, "motors off; close the flaps")
+                req = "close"
+        elif st == State.CENTER:
+            if inp.heliport_status == "C" and inp.heliport_positions is None:
+                req = "positions"
+            elif inp.heliport_status == "C":
+                if centering_verified(inp):
+                    self._go(t, State.DONE, "centered: S = C, P = 255 255 255 255")
+                else:
+                    self._go(t, State.FAILED, f"centering not verified: P = "
+                             f"{inp.heliport_positions}")
+            else:
+                req = "status"
+        return self._outputs(inp, req)
+
+    def _outputs(self, inp: Inputs, req: str | None) -> Outputs:
+        s, st = self.s, self.state
+        if st in (State.IDLE, State.TAKEOFF, State.OPEN):
+            return Outputs("climb", s.takeoff_height, 0.0, False, False, req)
+        if st == State.ACQUIRE:
+            h = self._hold_height if self._hold_height is not None else s.approach_height
+            # fly to where the pad is expected (the estimate, from a prior until a fix)
+            return Outputs("track", h, inp.yaw_offset, False, False, req)
+        if st == State.APPROACH:
+            return Outputs("track", s.approach_height, inp.yaw_offset, True, False, req)
+        if st == State.ALIGN:
+            return Outputs("track", s.approach_height, self._yaw_target, True, False, req)
+        if st == State.DESCEND:
+            go = go_for_descent(inp, s)
+            h = max(s.final_height - 0.05, inp.height - 0.5) if go else inp.height
+            return Outputs("track", h, self._yaw_target, True, True, req)
+        if st == State.FINAL:
+            return Outputs("track", -0.2, self._yaw_target, False, False, req)
+        return Outputs("land", 0.0, self._yaw_target, False, False, req)
