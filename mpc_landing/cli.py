@@ -354,6 +354,53 @@ def cmd_heliport_workspace(args) -> int:
     return 0
 
 
+def cmd_land(args) -> int:
+    from .heliport.client import HeliportClient, HeliportError
+    from .heliport.firmware import FirmwareError, SimulatedHeliport
+    from .heliport.protocol import Status
+    from .loop import FirmwareHeliport, Scenario, ScenarioError, run_landing
+
+    try:
+        scenario = Scenario.load(args.scenario)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    if args.camera == "render":
+        raise UsageError("--camera render: the rendered-image camera is not in the loop yet "
+                         "(use --camera model)")
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None and not plot.parent.is_dir():
+        raise UsageError(f"--plot: folder {plot.parent} does not exist")
+    try:
+        if args.heliport == "firmware":
+            speed = 4.0
+            with SimulatedHeliport(speed=speed) as sim:
+                with HeliportClient(sim.port, timeout=3.0) as client:
+                    client.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+                    result = run_landing(scenario, args.controller, args.seed,
+                                         heliport=FirmwareHeliport(client, speed))
+        else:
+            result = run_landing(scenario, args.controller, args.seed)
+    except (FirmwareError, HeliportError) as exc:
+        raise UsageError(f"heliport: {exc}") from None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if plot is not None:
+        result.plot(plot)
+    summ = result.summary()
+    lines = [f"{scenario.name} / {args.controller} / heliport {args.heliport} / seed {args.seed}"]
+    lines += [f"  {e['t']:7.2f} s  {e['state']:<9}  {e['reason']}" for e in summ["events"]]
+    err, yaw = summ["touchdown_error_m"], summ["yaw_offset_deg"]
+    err_s = "-" if err is None else f"{1000 * err:.0f} mm"
+    yaw_s = "-" if yaw is None else f"{yaw:.1f} deg"
+    fail_s = f", failure: {summ['failure']}" if summ["failure"] else ""
+    lines.append(f"success {summ['success']}, centered {summ['centered']}, touchdown error "
+                 f"{err_s}, yaw offset {yaw_s}, {summ['duration_s']:.1f} s{fail_s}")
+    if plot is not None:
+        lines.append(f"figure: {plot}")
+    _emit(summ, args.json, lines)
+    return 0 if result.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -430,6 +477,17 @@ def build_parser() -> argparse.ArgumentParser:
     hs = hsub.add_parser("sim", help="run the firmware on a simulated ATmega8; prints PORT")
     hs.add_argument("--speed", type=float, default=1.0, help="times real time")
     hs.set_defaults(func=cmd_heliport_sim)
+    ld = sub.add_parser("land", help="fly one simulated landing")
+    ld.add_argument("--controller", default="mpc",
+                    choices=("mpc", "lqr", "lqr-k3", "pid", "adaptive", "stc", "pole"))
+    ld.add_argument("--scenario", default="moving", help="experiments/NAME.toml or a path")
+    ld.add_argument("--seed", type=int, default=0)
+    ld.add_argument("--camera", choices=("model", "render"), default="model")
+    ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
+    ld.add_argument("--plot", help="write the figure here (.png)")
+    ld.add_argument("--json", action="store_true")
+    ld.set_defaults(func=cmd_land)
+
     hw = hsub.add_parser("workspace", help="simulated working space per yaw (Table 2)")
     hw.add_argument("--json", action="store_true")
     hw.set_defaults(func=cmd_heliport_workspace)

@@ -144,14 +144,20 @@ class ModelHeliport:
 
 
 class FirmwareHeliport:
-    """The firmware on the simulated MCU through the real driver; the MCU runs in wall time
-    (``speed`` x), so while it is busy the loop waits for it."""
+    """The firmware on the simulated MCU through the real driver.  The MCU lives in wall time
+    (``speed`` x real time), so the loop is paced to it: simulated time never runs ahead of
+    ``speed`` x the wall time elapsed."""
 
     def __init__(self, client, speed: float):
         self.client, self.speed = client, speed
+        self._t = 0.0
+        self._wall0 = time.monotonic()
 
     def advance(self, dt: float) -> None:
-        pass
+        self._t += dt
+        ahead = self._t / self.speed - (time.monotonic() - self._wall0)
+        if ahead > 0:
+            time.sleep(ahead)
 
     def status(self) -> str:
         return self.client.status().letter
@@ -305,8 +311,7 @@ class _mirrored:
 
 def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 heliport=None, mechanics: str = "physics",
-                sequencer: SequencerSettings = SequencerSettings(),
-                firmware_speed: float | None = None) -> LandingResult:
+                sequencer: SequencerSettings = SequencerSettings()) -> LandingResult:
     """Fly one landing; ``heliport`` defaults to the in-process model."""
     sc = scenario
     rng = np.random.default_rng(seed)
@@ -385,8 +390,6 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 replies.update(status=None, positions=None)
             elif out.heliport == "status":
                 replies["status"] = link.status()
-                if replies["status"] == "B" and firmware_speed:
-                    time.sleep(dt / firmware_speed)  # the MCU lives in wall time
             elif out.heliport == "positions":
                 replies["positions"] = link.positions()
         except HeliportError as exc:

@@ -70,7 +70,7 @@ class SequencerSettings:
     go_around_time: float = 1.5  # s ... that long
     max_retries: int = 3  # target-lost climbs and go-arounds together
     timeouts: dict = field(default_factory=lambda: {
-        State.TAKEOFF: 10.0, State.OPEN: 10.0, State.ACQUIRE: 15.0, State.APPROACH: 25.0,
+        State.TAKEOFF: 10.0, State.OPEN: 10.0, State.ACQUIRE: 30.0, State.APPROACH: 30.0,
         State.ALIGN: 10.0, State.DESCEND: 30.0, State.FINAL: 8.0, State.TOUCHDOWN: 2.0,
         State.CENTER: 12.0})
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is)

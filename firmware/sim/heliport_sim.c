@@ -12,7 +12,8 @@
  * paces the simulation to K times real time (the firmware's own timeouts scale with it).
  * Traps worked around (../../../shared/notes/simavr.md): the UART's poll-sleep flag is
  * cleared; repeated same-level pin notifications (any PORTC write re-raises every pin) are
- * ignored; exit with _exit (uart_pty_stop hangs with a signal handler).
+ * ignored; exit with _exit (uart_pty_stop hangs with a signal handler); simavr's own
+ * real-time sleep is replaced by this pacing.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -66,6 +67,14 @@ static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param)
     }
 }
 
+/* simavr's default sleep callback usleep()s the simulated sleep time, which pins the
+ * simulation to real time; the pacing below does that job (and honours --speed). */
+static void no_sleep(struct avr_t *a, avr_cycle_count_t howlong)
+{
+    (void)a;
+    (void)howlong;
+}
+
 static void on_term(int sig)
 {
     (void)sig;
@@ -104,6 +113,7 @@ int main(int argc, char **argv)
     avr_init(avr);
     avr->frequency = F_CPU; /* the ELF carries no mmcu section */
     avr_load_firmware(avr, &fw);
+    avr->sleep = no_sleep;
 
     uart_pty_init(avr, &pty);
     uart_pty_connect(&pty, '0');
