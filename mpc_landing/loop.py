@@ -253,7 +253,10 @@ class LandingResult:
 
 class _AxisPair:
     """A single-axis thesis controller on x (pitch) and y (roll), yaw-aligned frame, with P
-    loops on height and yaw: the non-MPC controllers in the full loop."""
+    loops on height and yaw: the non-MPC controllers in the full loop.  They see the error
+    state: the position relative to the pad and the velocity relative to the pad's estimated
+    velocity (the thesis's camera gives relative positions; without the relative velocity a
+    state feedback lags a pad at 0.5 m/s by ~1.7 m, out of the camera's view)."""
 
     def __init__(self, make_x, make_y, tilt_max: float):
         self.cx, self.cy = make_x(), make_y()
@@ -265,8 +268,11 @@ class _AxisPair:
         c, s = math.cos(st.yaw), math.sin(st.yaw)
         ex, ey = st.rel_position
         e_b = (c * ex + s * ey, -s * ex + c * ey)
-        px = self.cx.step(t, np.array([st.tilt[0], st.velocity_body[0], e_b[0]]), 0.0)
-        py = self.cy.step(t, np.array([st.tilt[1], st.velocity_body[1], e_b[1]]), 0.0)
+        vpx, vpy = st.pad_velocity
+        vr = (st.velocity_body[0] - (c * vpx + s * vpy),
+              st.velocity_body[1] - (-s * vpx + c * vpy))
+        px = self.cx.step(t, np.array([st.tilt[0], vr[0], e_b[0]]), 0.0)
+        py = self.cy.step(t, np.array([st.tilt[1], vr[1], e_b[1]]), 0.0)
         lim = self.tilt_max
         vz = float(np.clip(1.2 * (ref.height - st.height), -0.7, 0.7))
         r = float(np.clip(2.0 * float(wrap_angle(ref.yaw_offset - st.yaw_offset)), -1.7, 1.7))

@@ -1,0 +1,65 @@
+"""The full landing loop: success paths, repeatability, and the abort paths."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mpc_landing.loop import ModelHeliport, Scenario, ScenarioError, run_landing
+
+
+@pytest.mark.parametrize("name", ["static", "moving"])
+def test_mpc_lands_and_the_heliport_centres(name):
+    r = run_landing(Scenario.load(name), "mpc", seed=1)
+    assert r.success and r.centered, r.summary()
+    assert r.touchdown_error_m < 0.15
+    assert r.summary()["events"][-1]["reason"].startswith("centered: S = C")
+    assert np.max(np.abs(r.tilt)) <= np.radians(12.0) + 1e-9
+
+
+def test_a_seeded_run_is_bit_for_bit_repeatable():
+    a = run_landing(Scenario.load("moving"), "mpc", seed=3, mechanics="surrogate")
+    b = run_landing(Scenario.load("moving"), "mpc", seed=3, mechanics="surrogate")
+    assert np.array_equal(a.drone, b.drone) and a.states == b.states
+
+
+def test_camera_blackout_at_1_m_never_reports_success():
+    sc = replace(Scenario.load("static"), blackout=(1.0, -1.0))
+    r = run_landing(sc, "mpc", seed=2, mechanics="surrogate")
+    assert not r.success and not r.centered
+    assert "target lost" in r.failure or "timeout" in r.failure
+
+
+def test_silent_heliport_is_reported():
+    link = ModelHeliport()
+    link.silent = True
+    r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=link,
+                    mechanics="surrogate")
+    assert not r.success and "heliport" in r.failure and "did not answer" in r.failure
+
+
+def test_a_stuck_flap_is_a_failure_not_a_success():
+    link = ModelHeliport()
+    link.stuck_flap = 2
+    r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=link,
+                    mechanics="surrogate")
+    assert not r.success and not r.centered
+    assert "timeout in center" in r.failure
+    assert any(e[1] == "center" for e in r.states)
+
+
+def test_result_frame_and_figure(tmp_path):
+    r = run_landing(Scenario.load("static"), "mpc", seed=1, mechanics="surrogate")
+    df = r.to_dataframe()
+    assert len(df) == len(r.t) and {"x", "y", "z", "pad_x", "height"} <= set(df.columns)
+    r.plot(tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+
+
+def test_bad_scenario(tmp_path):
+    with pytest.raises(ScenarioError, match="not found"):
+        Scenario.load("no-such-scenario")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("speed_of_light = 3\n")
+    with pytest.raises(ScenarioError, match="unknown field"):
+        Scenario.load(str(bad))

@@ -1,0 +1,122 @@
+import math
+
+import pytest
+
+from mpc_landing.sequencer import (Inputs, Sequencer, SequencerSettings, State, aligned,
+                                   centering_verified, go_for_descent, nearest_alignment,
+                                   pad_ran_away, predicted_touchdown_error,
+                                   workspace_half_side)
+
+S = SequencerSettings()
+
+
+def inp(**kw):
+    base = dict(height=1.5, tracking=True, rel=(0.0, 0.0), rel_std=0.01, yaw_offset=0.0)
+    base.update(kw)
+    return Inputs(**base)
+
+
+def test_workspace_half_side_follows_the_simulated_table_2():
+    assert workspace_half_side(0.0) == pytest.approx(0.197)
+    assert workspace_half_side(math.radians(30)) == pytest.approx(0.134)
+    assert workspace_half_side(math.radians(90)) == pytest.approx(0.197)  # square hull
+    assert workspace_half_side(math.radians(35)) == 0.0
+
+
+def test_go_no_go_uses_uncertainty_and_error_against_the_working_space():
+    assert predicted_touchdown_error(inp(rel=(0.03, 0.04), rel_std=0.01)) == pytest.approx(0.07)
+    assert go_for_descent(inp(rel=(0.05, 0.0), rel_std=0.02), S)  # 0.09 < 0.7 x 0.197
+    assert not go_for_descent(inp(rel=(0.05, 0.0), rel_std=0.05), S)  # 0.15: too uncertain
+    # the same error is a no-go at 30 deg of yaw (smaller working space)
+    assert go_for_descent(inp(rel=(0.1, 0.0), rel_std=0.01), S)
+    assert not go_for_descent(inp(rel=(0.1, 0.0), rel_std=0.01, yaw_offset=math.radians(30)), S)
+
+
+def test_guards():
+    assert pad_ran_away(inp(rel=(0.5, 0.0)), S) and not pad_ran_away(inp(rel=(0.2, 0.0)), S)
+    assert aligned(inp(yaw_offset=math.radians(92)), S)
+    assert not aligned(inp(yaw_offset=math.radians(20)), S)
+    assert nearest_alignment(math.radians(80)) == pytest.approx(math.pi / 2)
+    assert centering_verified(inp(heliport_status="C", heliport_positions=(255,) * 4))
+    assert not centering_verified(inp(heliport_status="C", heliport_positions=(255, 255, 250,
+                                                                              255)))
+    assert not centering_verified(inp(heliport_status="B", heliport_positions=(255,) * 4))
+
+
+def run(seq, t, i):
+    out = seq.step(t, i)
+    return out, seq.state
+
+
+def test_a_full_pass_with_an_injected_clock():
+    seq = Sequencer()
+    seq.start(0.0)
+    out, st = run(seq, 0.1, inp(height=1.0))
+    assert st == State.OPEN and out.heliport == "open"
+    out, st = run(seq, 0.2, inp(heliport_status="B"))
+    assert st == State.OPEN and out.heliport == "status"
+    _, st = run(seq, 0.3, inp(heliport_status="O"))
+    assert st == State.ACQUIRE
+    for k in range(40):
+        _, st = run(seq, 0.4 + 0.05 * k, inp())
+    assert st == State.APPROACH
+    for k in range(30):
+        _, st = run(seq, 3.0 + 0.05 * k, inp(yaw_offset=0.3))
+    assert st == State.ALIGN
+    _, st = run(seq, 5.0, inp(yaw_offset=0.02))
+    assert st == State.DESCEND
+    out, st = run(seq, 5.1, inp(height=1.0))
+    assert out.cone and out.fov and out.height_ref < 1.0
+    _, st = run(seq, 8.0, inp(height=0.3))
+    assert st == State.FINAL
+    _, st = run(seq, 9.0, inp(height=0.0, on_ground=True))
+    assert st == State.TOUCHDOWN
+    out, st = run(seq, 9.1, inp(height=0.0, on_ground=True))
+    assert st == State.CENTER and out.heliport == "close"
+    out, st = run(seq, 9.2, inp(on_ground=True, heliport_status="C"))
+    assert out.heliport == "positions"
+    _, st = run(seq, 9.3, inp(on_ground=True, heliport_status="C",
+                              heliport_positions=(255,) * 4))
+    assert st == State.DONE
+    assert [e.state for e in seq.events][:3] == [State.TAKEOFF, State.OPEN, State.ACQUIRE]
+    assert seq.events[-1].t == 9.3
+
+
+def test_descent_waits_while_no_go():
+    seq = Sequencer()
+    seq.state, seq.entered = State.DESCEND, 0.0
+    out = seq.step(1.0, inp(height=0.3, rel=(0.12, 0.0), rel_std=0.02))
+    assert seq.state == State.DESCEND and out.height_ref == pytest.approx(0.3)
+
+
+def test_timeouts_battery_heliport_silence_and_bad_positions():
+    for st, t in ((State.OPEN, 11.0), (State.CENTER, 13.0)):
+        seq = Sequencer()
+        seq.state, seq.entered = st, 0.0
+        seq.step(t, inp())
+        assert seq.state == State.FAILED and "timeout" in seq.failure
+    seq = Sequencer()
+    seq.state, seq.entered = State.APPROACH, 0.0
+    seq.step(1.0, inp(battery=0.1))
+    assert seq.state == State.FAILED and "battery" in seq.failure
+    seq = Sequencer()
+    seq.state, seq.entered = State.CENTER, 0.0
+    seq.step(1.0, inp(heliport_error="heliport did not answer S"))
+    assert seq.state == State.FAILED and "did not answer" in seq.failure
+    seq = Sequencer()
+    seq.state, seq.entered = State.CENTER, 0.0
+    seq.step(1.0, inp(heliport_status="C", heliport_positions=(255, 0, 255, 255)))
+    assert seq.state == State.FAILED and "not verified" in seq.failure
+
+
+def test_target_loss_retries_are_bounded():
+    seq = Sequencer(SequencerSettings(max_retries=2))
+    seq.state, seq.entered = State.APPROACH, 0.0
+    t = 0.0
+    for k in range(3):
+        t += 1.0
+        seq.step(t, inp(tracking=False))
+        if k < 2:
+            assert seq.state == State.ACQUIRE
+            seq.state = State.APPROACH
+    assert seq.state == State.FAILED and "retries" in seq.failure
