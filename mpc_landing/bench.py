@@ -335,3 +335,24 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
     us = lambda ts: {"median_us": float(np.median(ts[1:]) * 1e6),  # noqa: E731
                      "p99_us": float(np.percentile(ts[1:], 99) * 1e6)}
     return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl)}
+
+
+def loop_bench(seconds: float = 60.0, seed: int = 0) -> dict:
+    """Simulated seconds per wall second of a landing on the driving robot (model camera,
+    in-process heliport, the centering surrogate), with the MPC and with LQ (K3 = 1).  The
+    scenario is held in the air (no descent) so that every run simulates ``seconds``."""
+    from dataclasses import replace as _replace
+
+    from .loop import Scenario, run_landing
+    from .sequencer import SequencerSettings
+
+    sc = _replace(Scenario.load("moving"), duration=seconds)
+    hold = SequencerSettings(final_height=-1.0)  # never goes FINAL: flies the full time
+    out = {}
+    for ctl in ("mpc", "lqr-k3"):
+        t0 = time.perf_counter()
+        r = run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)
+        wall = time.perf_counter() - t0
+        out[ctl] = {"simulated_s": r.duration_s, "wall_s": wall,
+                    "realtime_factor": r.duration_s / wall}
+    return out

@@ -401,6 +401,15 @@ def cmd_land(args) -> int:
     return 0 if result.success else 1
 
 
+def cmd_bench_loop(args) -> int:
+    from .bench import loop_bench
+
+    out = loop_bench(args.seconds)
+    _emit(out, args.json, [f"{k:<7} {v['simulated_s']:.1f} s simulated in {v['wall_s']:.2f} s: "
+                           f"{v['realtime_factor']:.0f}x real time" for k, v in out.items()])
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -447,6 +456,11 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--steps", type=int, default=5000)
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_estimator)
+
+    bl = bsub.add_parser("loop", help="simulated seconds per wall second of the full loop")
+    bl.add_argument("--seconds", type=float, default=60.0)
+    bl.add_argument("--json", action="store_true")
+    bl.set_defaults(func=cmd_bench_loop)
 
     vis = sub.add_parser("vision", help="bottom-camera images and pad detection")
     vsub = vis.add_subparsers(dest="what", required=True)

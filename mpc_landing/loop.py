@@ -351,9 +351,10 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
               tuple(pad0.velocity))
     seq.start(0.0)
+    pad_next = robot.state(0.0)
     for k in range(n):
         t = k * dt
-        pad = robot.state(t)
+        pad = pad_next
         s = plant.state
         h_pad = s.position[2] - PAD_HEIGHT
         # --- camera: frames at 15 fps, fixes arrive late --------------------------------
@@ -412,6 +413,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         # --- controller and plant ----------------------------------------------------------
         if on_ground:
             TL.append((0.0, 0.0))
+            pad_next = robot.state(t + dt)
             continue
         if out.mode == "track" and (inp.tracking or est.initialised):
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=tuple(vb),
@@ -430,12 +432,13 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         nav = plant.step(cmd)
         s = plant.state
         # --- contact -----------------------------------------------------------------------
-        rel_w = s.position[:2] - robot.state(t + dt).position
-        cp, sp = math.cos(robot.state(t + dt).yaw), math.sin(robot.state(t + dt).yaw)
+        pad_next = robot.state(t + dt)
+        rel_w = s.position[:2] - pad_next.position
+        cp, sp = math.cos(pad_next.yaw), math.sin(pad_next.yaw)
         rel_pad = (cp * rel_w[0] + sp * rel_w[1], -sp * rel_w[0] + cp * rel_w[1])
         if s.position[2] <= PAD_HEIGHT and max(map(abs, rel_pad)) < PAD_BASE / 2:
             on_ground = True
-            yaw_off = float(wrap_angle(s.yaw - robot.state(t + dt).yaw))
+            yaw_off = float(wrap_angle(s.yaw - pad_next.yaw))
             touchdown = (rel_pad[0], rel_pad[1], yaw_off)
             if mechanics == "physics":
                 centering = centre(rel_pad[0], rel_pad[1], yaw_off).success

@@ -50,9 +50,13 @@ class SpeedProfile:
             raise ValueError("times must start at 0 s and increase strictly")
 
     def speed(self, t: float) -> float:
+        if len(self.times) == 1:
+            return float(self.speeds[0])
         return float(np.interp(t, self.times, self.speeds))
 
     def distance(self, t: float) -> float:
+        if len(self.times) == 1:  # constant speed
+            return float(self.speeds[0]) * t
         times = np.asarray(self.times, dtype=float)
         speeds = np.asarray(self.speeds, dtype=float)
         k = int(np.searchsorted(times, t, side="right"))  # breakpoints <= t
