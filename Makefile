@@ -28,9 +28,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) avr
+	@mkdir -p $(OUT)
+	$(VENV)/bin/mpc-landing land --scenario moving --heliport firmware --plot $(OUT)/landing.png
 	$(VENV)/bin/mpc-landing reproduce --out $(OUT)
-	@echo "Report: $(OUT)/REPORT.md"
+	@echo "Landing figure: $(OUT)/landing.png   Report: $(OUT)/REPORT.md"
 
 test: $(STAMP) avr
 	$(PY) -m pytest -q

@@ -58,6 +58,7 @@ def workspace_half_side(yaw_offset: float) -> float:
 @dataclass(frozen=True)
 class SequencerSettings:
     approach_height: float = 1.5  # m above the pad
+    search_height: float = 2.3  # m above the pad, where ACQUIRE looks for it
     search_climb: float = 0.7  # m, climb on target loss
     takeoff_height: float = 1.0  # m above the pad
     final_height: float = 0.35  # m: below it the camera no longer sees the pad
@@ -258,7 +259,8 @@ class Sequencer:
         if st in (State.IDLE, State.TAKEOFF, State.OPEN):
             return Outputs("climb", s.takeoff_height, 0.0, False, False, req)
         if st == State.ACQUIRE:
-            h = self._hold_height if self._hold_height is not None else s.approach_height
+            # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
+            h = self._hold_height if self._hold_height is not None else s.search_height
             # fly to where the pad is expected (the estimate, from a prior until a fix)
             return Outputs("track", h, inp.yaw_offset, False, False, req)
         if st == State.APPROACH:
