@@ -448,19 +448,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="closed-loop steps for do-mpc (default: --steps)")
     bm.add_argument("--json", action="store_true")
     bm.set_defaults(func=cmd_bench_mpc)
-    bv = bsub.add_parser("vision", help="ms per frame of each detector")
-    bv.add_argument("--frames", type=int, default=200)
-    bv.add_argument("--json", action="store_true")
-    bv.set_defaults(func=cmd_bench_vision)
-    be = bsub.add_parser("estimator", help="us per predict and update of the pad filter")
-    be.add_argument("--steps", type=int, default=5000)
-    be.add_argument("--json", action="store_true")
-    be.set_defaults(func=cmd_bench_estimator)
-
-    bl = bsub.add_parser("loop", help="simulated seconds per wall second of the full loop")
-    bl.add_argument("--seconds", type=float, default=60.0)
-    bl.add_argument("--json", action="store_true")
-    bl.set_defaults(func=cmd_bench_loop)
+    for name, helptext, opt, kind, default, func in (
+            ("vision", "ms per frame of each detector", "--frames", int, 200,
+             cmd_bench_vision),
+            ("estimator", "us per predict and update of the pad filter", "--steps", int, 5000,
+             cmd_bench_estimator),
+            ("loop", "simulated seconds per wall second of the full loop", "--seconds", float,
+             60.0, cmd_bench_loop)):
+        b = bsub.add_parser(name, help=helptext)
+        b.add_argument(opt, type=kind, default=default)
+        b.add_argument("--json", action="store_true")
+        b.set_defaults(func=func)
 
     vis = sub.add_parser("vision", help="bottom-camera images and pad detection")
     vsub = vis.add_subparsers(dest="what", required=True)

@@ -191,21 +191,16 @@ def test_client_reports_a_silent_heliport():
 def test_improved_mode_runs_its_longer_sequence(heliport):
     sim, h = heliport
     settle(h)
-    h.open()
-    settle(h)
-    h._s.write(b"M\x01")
-    time.sleep(0.1)
-    t0 = time.monotonic()
-    h.close()
-    assert settle(h) == Status.CLOSED
-    t_improved = time.monotonic() - t0
-    h.open()
-    settle(h)
-    h._s.write(b"M\x00")
-    time.sleep(0.1)
-    t0 = time.monotonic()
-    h.close()
-    assert settle(h) == Status.CLOSED
-    t_thesis = time.monotonic() - t0
+
+    def close_in_mode(mode: int) -> float:
+        h.open()
+        settle(h)
+        h._s.write(bytes([ord("M"), mode]))
+        time.sleep(0.1)
+        t0 = time.monotonic()
+        h.close()
+        assert settle(h) == Status.CLOSED
+        return time.monotonic() - t0
+
     # five phases of one second against three (simulated time runs SPEED times faster)
-    assert t_improved > 1.4 * t_thesis
+    assert close_in_mode(1) > 1.4 * close_in_mode(0)

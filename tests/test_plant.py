@@ -85,27 +85,23 @@ def test_steady_wind_closed_form():
     assert plant.state.velocity_body[0] == pytest.approx(0.033 * 0.2 / 0.01, rel=1e-6)
 
 
-def test_battery_drift_lowers_the_gain():
-    def speed(drift):
-        plant = TruthPlant(PlantConfig(battery_drift=drift))
-        for _ in range(600):
-            plant.step(Command(pitch=0.05))
-        return plant.state.velocity_body[0]
+def _speed_after(steps, **config):
+    plant = TruthPlant(PlantConfig(**config))
+    for _ in range(steps):
+        plant.step(Command(pitch=0.05))
+    return plant.state.velocity_body[0]
 
-    v0, v1 = speed(0.0), speed(0.005)
+
+def test_battery_drift_lowers_the_gain():
+    v0, v1 = _speed_after(600, battery_drift=0.0), _speed_after(600, battery_drift=0.005)
     t = 600 * 0.033
     # After ~20 s the gain is 1 - 0.005 t; the speed follows within its time constant.
     assert v1 / v0 == pytest.approx(1 - 0.005 * t, abs=0.02)
 
 
 def test_gain_mismatch_scales_steady_speed():
-    def speed(g):
-        plant = TruthPlant(PlantConfig(gain_mismatch=g))
-        for _ in range(2000):
-            plant.step(Command(pitch=0.05))
-        return plant.state.velocity_body[0]
-
-    assert speed(1.3) / speed(1.0) == pytest.approx(1.3, rel=1e-6)
+    ratio = _speed_after(2000, gain_mismatch=1.3) / _speed_after(2000, gain_mismatch=1.0)
+    assert ratio == pytest.approx(1.3, rel=1e-6)
 
 
 def test_yaw_rotates_the_motion():
