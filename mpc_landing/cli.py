@@ -364,9 +364,6 @@ def cmd_land(args) -> int:
         scenario = Scenario.load(args.scenario)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
-    if args.camera == "render":
-        raise UsageError("--camera render: the rendered-image camera is not in the loop yet "
-                         "(use --camera model)")
     plot = Path(args.plot) if args.plot else None
     if plot is not None and not plot.parent.is_dir():
         raise UsageError(f"--plot: folder {plot.parent} does not exist")
@@ -377,9 +374,10 @@ def cmd_land(args) -> int:
                 with HeliportClient(sim.port, timeout=3.0) as client:
                     client.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
                     result = run_landing(scenario, args.controller, args.seed,
-                                         heliport=FirmwareHeliport(client, speed))
+                                         heliport=FirmwareHeliport(client, speed),
+                                         camera=args.camera)
         else:
-            result = run_landing(scenario, args.controller, args.seed)
+            result = run_landing(scenario, args.controller, args.seed, camera=args.camera)
     except (FirmwareError, HeliportError) as exc:
         raise UsageError(f"heliport: {exc}") from None
     except ValueError as exc:

@@ -251,6 +251,36 @@ class LandingResult:
         plt.close(fig)
 
 
+class RenderedCamera:
+    """Rendered bottom-camera frames through the fiducial detector, for the loop: the same
+    ``fix(t, drone, pad_xy, pad_yaw, pad_top)`` as :class:`CameraFixModel` (slow, but every
+    fix comes from an image)."""
+
+    def __init__(self, latency: float, rng: np.random.Generator, frame_rate: float = 15.0,
+                 noise_std: float = 2.0):
+        from .vision.detect import FiducialDetector
+
+        self.params = replace(FixModelParams(), latency=latency, frame_rate=frame_rate)
+        self.detector = FiducialDetector(AR_DRONE2_BOTTOM)
+        self.rng, self.noise_std = rng, noise_std
+
+    def fix(self, t, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
+        from .vision.render import render
+
+        h = drone.z - pad_top
+        if not 0.05 < h < 5.0:
+            return None
+        # the drone's pose in the pad's frame (the renderer's)
+        c, s = math.cos(pad_yaw), math.sin(pad_yaw)
+        dx, dy = drone.x - pad_xy[0], drone.y - pad_xy[1]
+        pose = Pose(c * dx + s * dy, -s * dx + c * dy, h, drone.roll, drone.pitch,
+                    drone.yaw - pad_yaw)
+        img = render(pose, pad_world=(float(pad_xy[0]), float(pad_xy[1]), pad_yaw),
+                     noise_std=self.noise_std, rng=self.rng)
+        fix = self.detector.detect(img, t)
+        return None if fix is None else (t + self.params.latency, fix)
+
+
 class _AxisPair:
     """A single-axis thesis controller on x (pitch) and y (roll), yaw-aligned frame, with P
     loops on height and yaw: the non-MPC controllers in the full loop.  They see the error
@@ -317,8 +347,11 @@ class _mirrored:
 
 def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 heliport=None, mechanics: str = "physics",
-                sequencer: SequencerSettings = SequencerSettings()) -> LandingResult:
-    """Fly one landing; ``heliport`` defaults to the in-process model."""
+                sequencer: SequencerSettings = SequencerSettings(),
+                camera: str = "model") -> LandingResult:
+    """Fly one landing; ``heliport`` defaults to the in-process model; ``camera`` is the
+    calibrated measurement model ("model") or rendered frames through the fiducial detector
+    ("render")."""
     sc = scenario
     rng = np.random.default_rng(seed)
     plant_cfg = PlantConfig(command_delay=sc.command_delay,
@@ -329,9 +362,15 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     plant = TruthPlant(plant_cfg, position=sc.start, yaw=sc.start_yaw)
     dt = plant_cfg.dt
     robot = sc.robot_profile()
-    camera = CameraFixModel(replace(FixModelParams(), latency=sc.camera_latency,
-                                    outlier_rate=sc.camera_outliers),
-                            AR_DRONE2_BOTTOM, np.random.default_rng(int(rng.integers(1 << 31))))
+    cam_rng = np.random.default_rng(int(rng.integers(1 << 31)))
+    if camera == "model":
+        camera = CameraFixModel(replace(FixModelParams(), latency=sc.camera_latency,
+                                        outlier_rate=sc.camera_outliers), AR_DRONE2_BOTTOM,
+                                cam_rng)
+    elif camera == "render":
+        camera = RenderedCamera(sc.camera_latency, cam_rng)
+    else:
+        raise ValueError(f"camera: 'model' or 'render', got {camera!r}")
     est = PadEstimator(EstimatorSettings())
     ctl = make_controller(controller, plant_cfg.tilt_max, sc.command_delay)
     seq = Sequencer(sequencer)

@@ -63,3 +63,20 @@ def test_bad_scenario(tmp_path):
     bad.write_text("speed_of_light = 3\n")
     with pytest.raises(ScenarioError, match="unknown field"):
         Scenario.load(str(bad))
+
+
+def test_rendered_frames_through_the_detector_land_too():
+    r = run_landing(Scenario.load("moving"), "mpc", seed=1, camera="render",
+                    mechanics="surrogate")
+    assert r.success and r.centered and r.touchdown_error_m < 0.15
+
+
+def test_land_cli_json(capsys):
+    import json
+
+    from mpc_landing.cli import main
+
+    code = main(["land", "--scenario", "static", "--seed", "1", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"] and out["centered"]
+    assert {"touchdown_error_m", "yaw_offset_deg", "duration_s", "events"} <= out.keys()
