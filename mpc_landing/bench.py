@@ -350,6 +350,8 @@ def loop_bench(seconds: float = 60.0, seed: int = 0) -> dict:
     hold = SequencerSettings(final_height=-1.0)  # never goes FINAL: flies the full time
     out = {}
     for ctl in ("mpc", "lqr-k3"):
+        # warm up: imports, the undistortion table, OpenCV and CasADi start-up
+        run_landing(_replace(sc, duration=3.0), ctl, seed, mechanics="surrogate")
         t0 = time.perf_counter()
         r = run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)
         wall = time.perf_counter() - t0

@@ -314,14 +314,11 @@ def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, ya
 
     pose = Pose(0.0, 0.0, height, roll, pitch, yaw)
     px = np.asarray(fix.center_px, dtype=float)
-    r = camera.pixel_to_ground([px], pose)[0]
-    J = np.zeros((2, 2))
-    h = 0.5
-    for i in range(2):
-        d = np.zeros(2)
-        d[i] = h
-        J[:, i] = (camera.pixel_to_ground([px + d], pose)[0]
-                   - camera.pixel_to_ground([px - d], pose)[0]) / (2 * h)
+    h = 0.5  # px, central differences for the Jacobian, all five rays cast at once
+    pts = camera.pixel_to_ground(px + np.array([[0, 0], [h, 0], [-h, 0], [0, h], [0, -h]]),
+                                 pose)
+    r = pts[0]
+    J = np.column_stack([pts[1] - pts[2], pts[3] - pts[4]]) / (2 * h)
     cov_px = np.asarray(fix.cov_px, dtype=float) + np.eye(2) * pixel_std_floor ** 2
     R = J @ cov_px @ J.T + np.eye(2) * (height * attitude_std) ** 2 \
         + np.outer(r, r) * (height_std / height) ** 2

@@ -416,11 +416,11 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                                    nv.roll, nv.pitch, nv.yaw)
             est.update_camera(m)
         # --- sequencer ---------------------------------------------------------------------
-        P2 = est.P[:2, :2]
+        a, b, c2 = est.P[0, 0], est.P[0, 1], est.P[1, 1]
+        lam = 0.5 * (a + c2) + math.sqrt(0.25 * (a - c2) ** 2 + b * b)  # largest eigenvalue
         inp = Inputs(height=nav.altitude - PAD_HEIGHT,
                      tracking=est.status == "tracking" or (seq.state == State.FINAL),
-                     rel=(-est.x[0], -est.x[1]), rel_std=float(math.sqrt(max(
-                         np.linalg.eigvalsh(P2).max(), 0.0))),
+                     rel=(-est.x[0], -est.x[1]), rel_std=math.sqrt(max(lam, 0.0)),
                      yaw_offset=float(wrap_angle(-est.x[4])), on_ground=on_ground,
                      battery=plant.battery_gain(), heliport_status=replies["status"],
                      heliport_positions=replies["positions"], heliport_error=replies["error"])
