@@ -367,6 +367,20 @@ def cmd_land(args) -> int:
     plot = Path(args.plot) if args.plot else None
     if plot is not None and not plot.parent.is_dir():
         raise UsageError(f"--plot: folder {plot.parent} does not exist")
+    if args.seeds is not None:
+        from .loop import seed_study
+
+        if args.seeds < 1 or args.heliport != "model":
+            raise UsageError("--seeds: a positive count, with the model heliport")
+        out = seed_study(scenario, args.controller, args.seeds, camera=args.camera)
+        err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
+        _emit(out, args.json, [
+            f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
+            f"verified, {out['centered']} centered; touchdown error median "
+            f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, worst "
+            f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
+            "failures: " + ("; ".join(out["failures"]) or "none")])
+        return 0
     try:
         if args.heliport == "firmware":
             speed = 4.0
@@ -495,6 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
     ld.add_argument("--camera", choices=("model", "render"), default="model")
     ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
     ld.add_argument("--plot", help="write the figure here (.png)")
+    ld.add_argument("--seeds", type=int, help="fly seeds 0..N-1 and print the statistics")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(func=cmd_land)
 

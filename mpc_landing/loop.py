@@ -506,3 +506,15 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                          None if success else (seq.failure or ("crashed" if crashed else
                                                               "did not finish")),
                          plant_cfg.tilt_max)
+
+
+def seed_study(scenario: Scenario, controller: str, seeds: int, **kw) -> dict:
+    """``seeds`` landings (seeds 0..N-1): success and centering counts, touchdown errors."""
+    rs = [run_landing(scenario, controller, seed, **kw) for seed in range(seeds)]
+    errs = [r.touchdown_error_m for r in rs if r.touchdown_error_m is not None]
+    return {"scenario": scenario.name, "controller": controller, "seeds": seeds,
+            "success": sum(r.success for r in rs), "centered": sum(r.centered for r in rs),
+            "touchdowns": len(errs),
+            "touchdown_error_median_m": float(np.median(errs)) if errs else None,
+            "touchdown_error_worst_m": float(np.max(errs)) if errs else None,
+            "failures": sorted({r.failure for r in rs if r.failure})}
