@@ -74,28 +74,43 @@ class FiducialDetector:
         self._detector = cv2.aruco.ArucoDetector(dic, params)
         self._corners = {m.id: layout.marker_corners(m) for m in layout.markers}
         self._side = 0.0  # px, smallest marker side seen in the last frame
+        self._roi = None  # where to look first in the next frame
 
     def reset(self):
         self._side = 0.0
+        self._roi = None
 
-    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
-        _check_image(image, self.camera)
-        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        # Large markers (seen in the last frame): find them at half resolution, refine the
-        # corners at full resolution.
-        half = self._side > 40.0
+    def _set_roi(self, corners_px: np.ndarray, shape) -> None:
+        self._roi = _roi_around(corners_px, shape)
+
+    def _find(self, grey: np.ndarray, half: bool):
+        """Markers in ``grey`` (at half resolution when they are large): corners, ids."""
         if half:
             small = cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2),
                                interpolation=cv2.INTER_AREA)
             corners, ids, _ = self._detector.detectMarkers(small)
-        else:
-            corners, ids, _ = self._detector.detectMarkers(grey)
-        if ids is None and half:  # lost at half resolution: try the full image
-            corners, ids, _ = self._detector.detectMarkers(grey)
-            half = False
+            if ids is not None and len(ids):
+                return [c * 2.0 + 0.5 for c in corners], ids, True
+        corners, ids, _ = self._detector.detectMarkers(grey)
+        return corners, (ids if ids is not None and len(ids) else None), False
+
+    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
+        _check_image(image, self.camera)
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        # Search first where the pad was in the last frame (a disc around it, so any yaw
+        # fits), and at half resolution when the markers were large; else the whole frame.
+        corners, ids, half, off = None, None, False, (0, 0)
+        if self._roi is not None:
+            x0, y0, x1, y1 = self._roi
+            corners, ids, half = self._find(grey[y0:y1, x0:x1], self._side > 40.0)
+            off = (x0, y0)
         if ids is None:
-            self._side = 0.0
+            corners, ids, half = self._find(grey, self._side > 40.0)
+            off = (0, 0)
+        if ids is None:
+            self._side, self._roi = 0.0, None
             return None
+        corners = [c + np.array(off, dtype=np.float32) for c in corners]
         obj, img, used = [], [], []
         for c, i in zip(corners, ids.ravel()):
             if int(i) in self._corners:
@@ -108,12 +123,12 @@ class FiducialDetector:
         obj = np.concatenate(obj)
         img_px = np.concatenate(img).astype(np.float32)
         if half:
-            img_px = img_px * 2.0 + 0.5
             img_px = cv2.cornerSubPix(grey, img_px.reshape(-1, 1, 2), (3, 3), (-1, -1),
                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20,
                                        0.01)).reshape(-1, 2)
         img_px = img_px.astype(np.float64)
         self._side = float(np.min(np.linalg.norm(img_px[1::4] - img_px[0::4], axis=1)))
+        self._set_roi(img_px, grey.shape)
         xn = self.camera.pixel_to_normalized(img_px)
         H = _homography(obj, xn)
         proj = _apply(H, obj)
@@ -127,6 +142,18 @@ class FiducialDetector:
         d = ahead - centre
         yaw_var = s2 / max(float(d @ d), 1e-9)
         return PadFix(t, centre, _image_yaw(d), cov, yaw_var, tuple(used), self.name)
+
+
+def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0):
+    """A square window (x0, y0, x1, y1) holding a disc around the points' centre."""
+    c = points.mean(0)
+    r = grow * float(np.max(np.linalg.norm(points - c, axis=1))) + pad
+    h, w = shape[:2]
+    x0, y0 = max(0, int(c[0] - r)), max(0, int(c[1] - r))
+    x1, y1 = min(w, int(c[0] + r) + 1), min(h, int(c[1] + r) + 1)
+    if (x1 - x0) * (y1 - y0) > 0.6 * w * h:  # hardly smaller than the frame: no gain
+        return None
+    return x0, y0, x1, y1
 
 
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
