@@ -378,7 +378,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     pending: list = []
     frame_period = 1.0 / camera.params.frame_rate
     next_frame = 0.0
-    nav = plant._measure()
+    nav = plant.measure()
     replies: dict = {"status": None, "positions": None, "error": None}
     n = int(round(sc.duration / dt))
     T, D, PD, RE, TL, H = [], [], [], [], [], []
@@ -488,7 +488,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 link.stuck_flap = 0  # a jammed hull holds a flap short of closed
         elif s.position[2] <= 0.0:
             crashed = True
-            seq._go(t, State.FAILED, "touched down off the pad")
+            seq.fail(t, "touched down off the pad")
             break
     success = seq.state == State.DONE
     err = yaw_deg = None

@@ -173,7 +173,7 @@ class TruthPlant:
         self._s = _State(x=np.zeros(4), pos=np.array(position, dtype=float), vz=0.0,
                          yaw=float(yaw), yaw_rate=0.0)
         self._commands = deque([np.zeros(4)] * c.command_delay_steps)
-        first = self._measure()
+        first = self.measure()
         self._measurements = deque([first] * c.measurement_delay_steps)
 
     # ----------------------------------------------------------------------------------
@@ -226,10 +226,11 @@ class TruthPlant:
         s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u[3]
         s.x = np.array([px, vx, py, vy])
         self.t += c.dt
-        self._measurements.append(self._measure())
+        self._measurements.append(self.measure())
         return self._measurements.popleft()
 
-    def _measure(self) -> Navdata:
+    def measure(self) -> Navdata:
+        """A navdata sample of the present true state (draws the sensor noise)."""
         c, s, r = self.config, self._s, self._rng
         att = c.attitude_noise * r.standard_normal(3) if c.attitude_noise > 0 else np.zeros(3)
         vel = c.velocity_noise * r.standard_normal(3) if c.velocity_noise > 0 else np.zeros(3)

@@ -79,7 +79,7 @@ def identification_section(seed: int = 1):
     plant = TruthPlant(cfg)
     steps = 300  # 9.9 s
     u = np.full(steps, math.radians(5.0))  # rad, 5 deg nose-down step
-    first = plant._measure()
+    first = plant.measure()
     pitch, vel = [first.pitch], [first.velocity_body[0]]
     for k in range(steps - 1):
         nd = plant.step(Command(pitch=float(u[k])))

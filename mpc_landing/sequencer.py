@@ -189,6 +189,10 @@ class Sequencer:
     def start(self, t: float) -> None:
         self._go(t, State.TAKEOFF, "start")
 
+    def fail(self, t: float, reason: str) -> None:
+        """An outside failure (e.g. the vehicle came down off the pad)."""
+        self._go(t, State.FAILED, reason)
+
     def step(self, t: float, inp: Inputs) -> Outputs:
         s, st = self.s, self.state
         if not self.done and st != State.IDLE:

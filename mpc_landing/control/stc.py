@@ -89,7 +89,6 @@ class SelfTuningRegulator:
         self.pid = PID(PIDSettings(K_P, T_I, T_D, s.T0, form="takahashi", u_min=s.u_min,
                                    u_max=s.u_max, action=s.action))
         self.pid.reset(t, measurement, command)
-        self._last_u = float(command)
         self._diag = None
 
     def _gains(self, theta):

@@ -22,7 +22,7 @@ within ``tolerance`` of the pad centre and its edges aligned with the flaps with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -207,7 +207,3 @@ def working_space(yaw: float, params: MechanicsParams = MechanicsParams(),
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return 2.0 * lo
-
-
-def with_params(params: MechanicsParams, **changes) -> MechanicsParams:
-    return replace(params, **changes)
