@@ -206,13 +206,15 @@ class BlobSettings:
 
 
 def _fit_circle(points: np.ndarray):
-    """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius."""
-    x, y = points[:, 0], points[:, 1]
+    """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
+    Solved by its 3x3 normal equations, in coordinates centred on the points' mean."""
+    m = points.mean(0)
+    x, y = points[:, 0] - m[0], points[:, 1] - m[1]
     A = np.column_stack([x, y, np.ones_like(x)])
     b = x * x + y * y
-    (c0, c1, c2), *_ = np.linalg.lstsq(A, b, rcond=None)
+    c0, c1, c2 = np.linalg.solve(A.T @ A, A.T @ b)
     cx, cy = c0 / 2, c1 / 2
-    return np.array([cx, cy]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
+    return np.array([cx + m[0], cy + m[1]]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
 
 
 class BlobDetector:
@@ -248,7 +250,7 @@ class BlobDetector:
             raise ValueError("image: the colour detector needs a colour image")
         s, k = self.settings, self.settings.scale
         small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
-                           interpolation=cv2.INTER_AREA) if k > 1 else image
+                           interpolation=cv2.INTER_LINEAR) if k > 1 else image
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
         level = float(cv2.mean(hsv)[2])
         st = self._state
@@ -309,6 +311,8 @@ class BlobDetector:
         pts = outer[inside]
         if len(pts) < 12:
             return None
+        if len(pts) > 240:  # a large ring: a subsample of its contour fits as well
+            pts = pts[:: len(pts) // 240 + 1]
         full = pts * k + (k - 1) / 2
         # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
         # focal length scaled to pixels so the tolerances below stay in pixels.
