@@ -71,7 +71,7 @@ class SparseOSQP:
         self.mpc = mpc
         s = mpc.settings
         N, nb = s.steps, mpc.n_blocks
-        F, G, E = mpc.F, mpc.G, mpc.E
+        F, G = mpc.F, mpc.G
         from .control.mpc import _weights, lq_gains
 
         Q, R = _weights(s)

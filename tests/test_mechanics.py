@@ -1,11 +1,10 @@
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mpc_landing.heliport.mechanics import MechanicsParams, centre
-from mpc_landing.heliport.study import (THESIS_TABLE2, Surrogate, feet_to_pose, pose_to_feet,
+from mpc_landing.heliport.study import (Surrogate, feet_to_pose, pose_to_feet,
                                         read_tables_5_6, simulate_tables_5_6, workspace_table)
 from mpc_landing.reproduce import TABLES_5_6
 

@@ -3,7 +3,6 @@ import math
 import control
 import numpy as np
 import pytest
-import scipy.linalg
 
 from mpc_landing.control import tuning as T
 from mpc_landing.control.lqr import thesis_baseline_gains, thesis_lq_gains

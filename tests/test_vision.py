@@ -1,13 +1,12 @@
 import math
 
-import cv2
 import numpy as np
 import pytest
 
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
-from mpc_landing.vision.detect import BlobDetector, BlobSettings, FiducialDetector
+from mpc_landing.vision.detect import BlobDetector, FiducialDetector
 from mpc_landing.vision.fixmodel import CameraFixModel, FixModelParams
-from mpc_landing.vision.render import Lighting, RenderSettings, render, true_center_px
+from mpc_landing.vision.render import Lighting, render, true_center_px
 
 CAM = AR_DRONE2_BOTTOM
 
