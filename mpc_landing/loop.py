@@ -455,8 +455,9 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
             pad_next = robot.state(t + dt)
             continue
         if out.mode == "track" and (inp.tracking or est.initialised):
+            rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=tuple(vb),
-                              rel_position=inp.rel, yaw=nav.yaw, vz=nav.vz,
+                              rel_position=rel, yaw=nav.yaw, vz=nav.vz,
                               height=inp.height, yaw_rate=plant.state.yaw_rate,
                               pad_velocity=(est.x[2], est.x[3]), pad_yaw_rate=est.x[5],
                               yaw_offset=inp.yaw_offset)

@@ -59,6 +59,9 @@ def workspace_half_side(yaw_offset: float) -> float:
 class SequencerSettings:
     approach_height: float = 1.5  # m above the pad
     search_height: float = 2.3  # m above the pad, where ACQUIRE looks for it
+    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search starts
+    search_growth: float = 0.08  # m/s, growth of the search spiral's radius
+    search_rate: float = 0.4  # rad/s, angular rate around the spiral
     search_climb: float = 0.7  # m, climb on target loss
     takeoff_height: float = 1.0  # m above the pad
     final_height: float = 0.35  # m: below it the camera no longer sees the pad
@@ -103,6 +106,7 @@ class Outputs:
     fov: bool  # impose the field-of-view constraint
     cone: bool  # impose the descent cone
     heliport: str | None = None  # request: "open", "close", "status", "positions"
+    offset: tuple[float, float] = (0.0, 0.0)  # m, fly this far from the pad estimate (search)
 
 
 @dataclass(frozen=True)
@@ -156,6 +160,7 @@ class Sequencer:
         self._since: dict[str, float | None] = {}
         self._hold_height: float | None = None
         self._yaw_target = 0.0
+        self._now = 0.0
 
     @property
     def done(self) -> bool:
@@ -186,6 +191,19 @@ class Sequencer:
             self._go(t, State.ACQUIRE, f"{reason}: climb and re-acquire "
                      f"(retry {self.retries}/{self.s.max_retries})")
 
+    def _search_offset(self, inp: Inputs) -> tuple[float, float]:
+        s = self.s
+        if inp.tracking:
+            self._since["search"] = None
+            return (0.0, 0.0)
+        if self._since.get("search") is None:
+            self._since["search"] = self._now
+        dt = self._now - self._since["search"] - s.search_delay
+        if dt <= 0:
+            return (0.0, 0.0)
+        r, a = s.search_growth * dt, s.search_rate * dt
+        return (r * math.cos(a), r * math.sin(a))
+
     def start(self, t: float) -> None:
         self._go(t, State.TAKEOFF, "start")
 
@@ -195,6 +213,7 @@ class Sequencer:
 
     def step(self, t: float, inp: Inputs) -> Outputs:
         s, st = self.s, self.state
+        self._now = t
         if not self.done and st != State.IDLE:
             if inp.heliport_error is not None:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
@@ -265,8 +284,10 @@ class Sequencer:
         if st == State.ACQUIRE:
             # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
             h = self._hold_height if self._hold_height is not None else s.search_height
-            # fly to where the pad is expected (the estimate, from a prior until a fix)
-            return Outputs("track", h, inp.yaw_offset, False, False, req)
+            # fly to where the pad is expected (the estimate, from a prior until a fix), and
+            # when nothing is seen there, spiral out around it
+            return Outputs("track", h, inp.yaw_offset, False, False, req,
+                           self._search_offset(inp))
         if st == State.APPROACH:
             return Outputs("track", s.approach_height, inp.yaw_offset, True, False, req)
         if st == State.ALIGN:

@@ -120,3 +120,14 @@ def test_target_loss_retries_are_bounded():
             assert seq.state == State.ACQUIRE
             seq.state = State.APPROACH
     assert seq.state == State.FAILED and "retries" in seq.failure
+
+
+def test_acquire_spirals_out_when_nothing_is_seen():
+    seq = Sequencer()
+    seq.state, seq.entered = State.ACQUIRE, 0.0
+    assert seq.step(1.0, inp(tracking=False)).offset == (0.0, 0.0)
+    out = seq.step(10.0, inp(tracking=False))
+    r = math.hypot(*out.offset)
+    # radius grows at search_growth after search_delay
+    assert r == pytest.approx(S.search_growth * (10.0 - 1.0 - S.search_delay))
+    assert seq.step(10.1, inp(tracking=True)).offset == (0.0, 0.0)
