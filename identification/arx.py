@@ -32,8 +32,8 @@ class ArxModel:
         theta = np.ravel(theta)
         return cls(tuple(float(v) for v in theta[:na]), tuple(float(v) for v in theta[na:]))
 
-    def simulate(self, u, y0=None) -> np.ndarray:
-        """Noise-free output for input ``u`` (zero initial conditions unless ``y0``)."""
+    def simulate(self, u) -> np.ndarray:
+        """Noise-free output for input ``u`` (zero initial conditions)."""
         from scipy.signal import lfilter
 
         return lfilter(self.B, self.A, np.asarray(u, dtype=float))
