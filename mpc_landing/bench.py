@@ -340,14 +340,18 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
 def loop_bench(seconds: float = 60.0, seed: int = 0) -> dict:
     """Simulated seconds per wall second of a landing on the driving robot (model camera,
     in-process heliport, the centering surrogate), with the MPC and with LQ (K3 = 1).  The
-    scenario is held in the air (no descent) so that every run simulates ``seconds``."""
+    sequencer is held in APPROACH (tracking the driving pad at approach height with the camera,
+    the filter and the field-of-view constraint: the costliest phase) so that every run
+    simulates ``seconds``."""
     from dataclasses import replace as _replace
 
     from .loop import Scenario, run_landing
-    from .sequencer import SequencerSettings
+    from .sequencer import SequencerSettings, State
 
     sc = _replace(Scenario.load("moving"), duration=seconds)
-    hold = SequencerSettings(final_height=-1.0)  # never goes FINAL: flies the full time
+    base = SequencerSettings()
+    hold = _replace(base, approach_radius=0.0, max_retries=1000,  # flies the full time
+                    timeouts={**base.timeouts, State.APPROACH: math.inf})
     out = {}
     for ctl in ("mpc", "lqr-k3"):
         # warm up: imports, the undistortion table, OpenCV and CasADi start-up

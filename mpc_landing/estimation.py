@@ -34,13 +34,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 # chi^2 quantiles (99 %) for 1, 2, 3 degrees of freedom: the gate of a measurement update.
 GATE_CHI2 = {1: 6.635, 2: 9.210, 3: 11.345}
 NX = 6
+# camera measurement matrices: z = [rx, ry] or [rx, ry, psi]
+_H_CAMERA = {2: np.eye(NX)[[0, 1]], 3: np.eye(NX)[[0, 1, 4]]}
+for _h in _H_CAMERA.values():
+    _h.flags.writeable = False
 
 
 def kf_predict(x, P, F, Q, Bu=None):
@@ -57,15 +61,28 @@ def kf_update(x, P, z, R, H, wrap=None):
     """
     y = z - H @ x
     if wrap is not None:
-        y[wrap] = (y[wrap] + math.pi) % (2 * math.pi) - math.pi
+        for i in wrap:
+            y[i] = (y[i] + math.pi) % (2 * math.pi) - math.pi
     PHt = P @ H.T
     S = H @ PHt + R
     Sinv = np.linalg.inv(S)
     K = PHt @ Sinv
     x = x + K @ y
-    I_KH = np.eye(len(x)) - K @ H
+    I_KH = _identity(len(x)) - K @ H
     P = I_KH @ P @ I_KH.T + K @ R @ K.T
     return x, P, y, S, float(y @ Sinv @ y)
+
+
+_EYES: dict = {}
+
+
+def _identity(n: int) -> np.ndarray:
+    """A read-only identity matrix (cached: the update runs at every fix)."""
+    e = _EYES.get(n)
+    if e is None:
+        e = _EYES[n] = np.eye(n)
+        e.flags.writeable = False
+    return e
 
 
 @dataclass(frozen=True)
@@ -124,7 +141,7 @@ class _Record:
     x: np.ndarray
     P: np.ndarray
     dt: float = 0.0  # the prediction that led here
-    u: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [vdx, vdy, r_drone]
+    u: tuple = (0.0, 0.0, 0.0)  # [vdx, vdy, r_drone]
 
 
 class PadEstimator:
@@ -132,6 +149,7 @@ class PadEstimator:
 
     def __init__(self, settings: EstimatorSettings = EstimatorSettings()):
         self.settings = settings
+        self._fq_cache: dict = {}
         self.reset()
 
     def reset(self, t: float = 0.0) -> None:
@@ -144,7 +162,11 @@ class PadEstimator:
         self._hist: deque[_Record] = deque()
 
     # --- model ----------------------------------------------------------------------
-    def _FQB(self, dt: float, u: np.ndarray):
+    def _FQ(self, dt: float):
+        """Transition and process noise over ``dt`` (cached: the loop's steps repeat)."""
+        hit = self._fq_cache.get(dt)
+        if hit is not None:
+            return hit
         s = self.settings
         F = np.eye(NX)
         F[0, 2] = F[1, 3] = F[4, 5] = dt
@@ -158,12 +180,15 @@ class PadEstimator:
         Q[4, 4] = g1 * g1 * qy + (dt * s.odometry_yaw_rate_std) ** 2
         Q[4, 5] = Q[5, 4] = g1 * g2 * qy
         Q[5, 5] = g2 * g2 * qy
-        Bu = np.array([-dt * u[0], -dt * u[1], 0.0, 0.0, -dt * u[2], 0.0])
-        return F, Q, Bu
+        if len(self._fq_cache) > 64:
+            self._fq_cache.clear()
+        self._fq_cache[dt] = F, Q
+        return F, Q
 
     def _predict(self, x, P, dt, u):
-        F, Q, Bu = self._FQB(dt, u)
-        x, P = kf_predict(x, P, F, Q, Bu)
+        F, Q = self._FQ(dt)
+        x, P = kf_predict(x, P, F, Q, np.array([-dt * u[0], -dt * u[1], 0.0, 0.0,
+                                                 -dt * u[2], 0.0]))
         x[4] = (x[4] + math.pi) % (2 * math.pi) - math.pi
         return x, P
 
@@ -173,7 +198,8 @@ class PadEstimator:
         dt = t - self.t
         if dt < 0:
             raise ValueError(f"predict: time went backwards ({t} < {self.t})")
-        u = np.array([drone_velocity_world[0], drone_velocity_world[1], drone_yaw_rate])
+        u = (float(drone_velocity_world[0]), float(drone_velocity_world[1]),
+             float(drone_yaw_rate))
         if self.initialised and dt > 0:
             self.x, self.P = self._predict(self.x, self.P, dt, u)
         self.t = t
@@ -185,14 +211,11 @@ class PadEstimator:
         """Fuse a (possibly late) camera fix."""
         has_yaw = m.psi is not None
         z = np.array([m.r[0], m.r[1], m.psi]) if has_yaw else np.asarray(m.r, dtype=float)
-        H = np.zeros((len(z), NX))
-        H[0, 0] = H[1, 1] = 1.0
         R = np.zeros((len(z), len(z)))
         R[:2, :2] = m.R_r
         if has_yaw:
-            H[2, 4] = 1.0
             R[2, 2] = m.var_psi
-        return self._update(m.t, z, R, H, "camera", [2] if has_yaw else None)
+        return self._update(m.t, z, R, _H_CAMERA[len(z)], "camera", [2] if has_yaw else None)
 
     def update_robot_odometry(self, t: float, pad_velocity_world) -> UpdateDiagnostics:
         """Fuse the robot's own velocity (world frame, m/s)."""
@@ -227,7 +250,8 @@ class PadEstimator:
 
     def state_at(self, t: float) -> np.ndarray:
         """The estimate predicted (without odometry) to ``t`` >= now."""
-        x, _ = self._predict(self.x.copy(), self.P.copy(), max(0.0, t - self.t), np.zeros(3))
+        x, _ = self._predict(self.x.copy(), self.P.copy(), max(0.0, t - self.t),
+                             (0.0, 0.0, 0.0))
         return x
 
     # --- internals ------------------------------------------------------------------
@@ -270,7 +294,9 @@ class PadEstimator:
         hist = list(self._hist)
         idx = None
         if delay > 1e-9 and hist and hist[0].t <= t:
-            idx = max(i for i, r in enumerate(hist) if r.t <= t + 1e-9)
+            idx = len(hist) - 1  # the last record at or before t (late fixes: near the end)
+            while hist[idx].t > t + 1e-9:
+                idx -= 1
         if idx is None:
             x, P = self.x.copy(), self.P.copy()
         else:
@@ -307,20 +333,24 @@ def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, ya
 
     The pixel is cast onto the pad's plane with the camera model and the drone's attitude and
     height *at the time of the frame*; its covariance is the pixel covariance (floored at
-    ``pixel_std_floor`` px) pushed through the Jacobian, plus the attitude error (``height x
-    attitude_std`` per axis) and the height error (relative: ``|r| height_std / height``).
+    ``pixel_std_floor`` px) pushed through the ray cast's exact Jacobian, plus the attitude
+    error (``height x attitude_std`` per axis) and the height error (relative: ``|r|
+    height_std / height``).
     """
     from .vision.camera import Pose
 
     pose = Pose(0.0, 0.0, height, roll, pitch, yaw)
-    px = np.asarray(fix.center_px, dtype=float)
-    h = 0.5  # px, central differences for the Jacobian, all five rays cast at once
-    pts = camera.pixel_to_ground(px + np.array([[0, 0], [h, 0], [-h, 0], [0, h], [0, -h]]),
-                                 pose)
-    r = pts[0]
-    J = np.column_stack([pts[1] - pts[2], pts[3] - pts[4]]) / (2 * h)
-    cov_px = np.asarray(fix.cov_px, dtype=float) + np.eye(2) * pixel_std_floor ** 2
-    R = J @ cov_px @ J.T + np.eye(2) * (height * attitude_std) ** 2 \
-        + np.outer(r, r) * (height_std / height) ** 2
+    (rx, ry), ((a, b), (c, d)) = camera.pixel_to_ground_jacobian(
+        float(fix.center_px[0]), float(fix.center_px[1]), pose)
+    (p, q), (_, w) = np.asarray(fix.cov_px, dtype=float).tolist()  # symmetric
+    p, w = p + pixel_std_floor ** 2, w + pixel_std_floor ** 2
+    # R = J C J' + (height attitude_std)^2 I + r r' (height_std / height)^2, 2x2 by hand
+    ja = (a * p + b * q, a * q + b * w)  # first row of J C
+    jc = (c * p + d * q, c * q + d * w)
+    e2, k2 = (height * attitude_std) ** 2, (height_std / height) ** 2
+    r01 = ja[0] * c + ja[1] * d + rx * ry * k2
+    R = np.array([[ja[0] * a + ja[1] * b + e2 + rx * rx * k2, r01],
+                  [r01, jc[0] * c + jc[1] * d + e2 + ry * ry * k2]])
+    r = np.array([rx, ry])
     psi = None if fix.yaw is None else float(fix.yaw)
     return Measurement(fix.t, r, R, psi, fix.yaw_var)

@@ -297,16 +297,16 @@ class _AxisPair:
     def step(self, t, st: LandingState, ref: LandingReference) -> Command:
         c, s = math.cos(st.yaw), math.sin(st.yaw)
         ex, ey = st.rel_position
-        e_b = (c * ex + s * ey, -s * ex + c * ey)
         vpx, vpy = st.pad_velocity
-        vr = (st.velocity_body[0] - (c * vpx + s * vpy),
-              st.velocity_body[1] - (-s * vpx + c * vpy))
-        px = self.cx.step(t, np.array([st.tilt[0], vr[0], e_b[0]]), 0.0)
-        py = self.cy.step(t, np.array([st.tilt[1], vr[1], e_b[1]]), 0.0)
+        px = self.cx.step(t, (st.tilt[0], st.velocity_body[0] - (c * vpx + s * vpy),
+                              c * ex + s * ey), 0.0)
+        py = self.cy.step(t, (st.tilt[1], st.velocity_body[1] - (-s * vpx + c * vpy),
+                              -s * ex + c * ey), 0.0)
         lim = self.tilt_max
-        vz = float(np.clip(1.2 * (ref.height - st.height), -0.7, 0.7))
-        r = float(np.clip(2.0 * float(wrap_angle(ref.yaw_offset - st.yaw_offset)), -1.7, 1.7))
-        return Command(float(np.clip(px, -lim, lim)), float(np.clip(py, -lim, lim)), vz, r)
+        vz = min(max(1.2 * (ref.height - st.height), -0.7), 0.7)
+        dyaw = (ref.yaw_offset - st.yaw_offset + math.pi) % (2 * math.pi) - math.pi
+        r = min(max(2.0 * dyaw, -1.7), 1.7)
+        return Command(min(max(px, -lim), lim), min(max(py, -lim), lim), vz, r)
 
 
 def make_controller(name: str, tilt_max: float, command_delay: float):
@@ -390,61 +390,86 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
               tuple(pad0.velocity))
     seq.start(0.0)
-    pad_next = robot.state(0.0)
+    cam_pose = AR_DRONE2_BOTTOM
     for k in range(n):
         t = k * dt
-        pad = pad_next
+        pad = robot.state(t)
         s = plant.state
-        h_pad = s.position[2] - PAD_HEIGHT
+        px_, py_, pz_ = s.position.tolist()
+        # --- contact (the state the last step reached) ---------------------------------
+        if k and not on_ground:
+            rx, ry = px_ - pad.position[0], py_ - pad.position[1]
+            cp, sp = math.cos(pad.yaw), math.sin(pad.yaw)
+            rel_pad = (cp * rx + sp * ry, -sp * rx + cp * ry)
+            if pz_ <= PAD_HEIGHT and max(abs(rel_pad[0]), abs(rel_pad[1])) < PAD_BASE / 2:
+                on_ground = True
+                yaw_off = float(wrap_angle(s.yaw - pad.yaw))
+                touchdown = (rel_pad[0], rel_pad[1], yaw_off)
+                if mechanics == "physics":
+                    centering = centre(rel_pad[0], rel_pad[1], yaw_off).success
+                else:
+                    from .sequencer import workspace_half_side
+                    centering = max(map(abs, rel_pad)) <= workspace_half_side(yaw_off)
+                if not centering and isinstance(link, ModelHeliport):
+                    link.stuck_flap = 0  # a jammed hull holds a flap short of closed
+            elif pz_ <= 0.0:
+                crashed = True
+                seq.fail(t - dt, "touched down off the pad")
+                break
+        h_pad = pz_ - PAD_HEIGHT
         # --- camera: frames at 15 fps, fixes arrive late --------------------------------
         if t >= next_frame - 1e-9 and not on_ground:
             next_frame += frame_period
             blocked = sc.blackout is not None and sc.blackout[0] >= h_pad >= sc.blackout[1]
             fx = None if blocked else camera.fix(
-                t, Pose(s.position[0], s.position[1], s.position[2], s.roll, s.pitch, s.yaw),
-                pad.position, pad.yaw, PAD_HEIGHT)
+                t, Pose(px_, py_, pz_, s.roll, s.pitch, s.yaw), pad.position, pad.yaw,
+                PAD_HEIGHT)
             if fx is not None:
                 pending.append((fx[0], fx[1], nav))
         # --- estimator: odometry, then the fixes that have arrived ------------------------
         c, sn = math.cos(nav.yaw), math.sin(nav.yaw)
         vb = nav.velocity_body
-        est.predict(t, (c * vb[0] - sn * vb[1], sn * vb[0] + c * vb[1]), plant.state.yaw_rate)
-        for item in [p for p in pending if p[0] <= t]:
-            pending.remove(item)
-            _, fix, nv = item
-            m = fix_to_measurement(fix, AR_DRONE2_BOTTOM, max(nv.altitude - PAD_HEIGHT, 0.05),
+        est.predict(t, (c * vb[0] - sn * vb[1], sn * vb[0] + c * vb[1]), s.yaw_rate)
+        ready = [p for p in pending if p[0] <= t] if pending else ()
+        if ready:
+            pending = [p for p in pending if p[0] > t]
+        for _, fix, nv in ready:
+            m = fix_to_measurement(fix, cam_pose, max(nv.altitude - PAD_HEIGHT, 0.05),
                                    nv.roll, nv.pitch, nv.yaw)
             est.update_camera(m)
         # --- sequencer ---------------------------------------------------------------------
-        a, b, c2 = est.P[0, 0], est.P[0, 1], est.P[1, 1]
+        x_est, P = est.x.tolist(), est.P
+        a, b, c2 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
         lam = 0.5 * (a + c2) + math.sqrt(0.25 * (a - c2) ** 2 + b * b)  # largest eigenvalue
         inp = Inputs(height=nav.altitude - PAD_HEIGHT,
                      tracking=est.status == "tracking" or (seq.state == State.FINAL),
-                     rel=(-est.x[0], -est.x[1]), rel_std=math.sqrt(max(lam, 0.0)),
-                     yaw_offset=float(wrap_angle(-est.x[4])), on_ground=on_ground,
-                     battery=plant.battery_gain(), heliport_status=replies["status"],
+                     rel=(-x_est[0], -x_est[1]), rel_std=math.sqrt(max(lam, 0.0)),
+                     yaw_offset=(math.pi - x_est[4]) % (2 * math.pi) - math.pi,
+                     on_ground=on_ground, battery=plant.battery_gain(),
+                     heliport_status=replies["status"],
                      heliport_positions=replies["positions"], heliport_error=replies["error"])
         out = seq.step(t, inp)
         # --- heliport ----------------------------------------------------------------------
         link.advance(dt)
-        try:
-            if out.heliport == "open":
-                link.open()
-                replies["status"] = None
-            elif out.heliport == "close":
-                link.close()
-                replies.update(status=None, positions=None)
-            elif out.heliport == "status":
-                replies["status"] = link.status()
-            elif out.heliport == "positions":
-                replies["positions"] = link.positions()
-        except HeliportError as exc:
-            replies["error"] = str(exc)
+        if out.heliport is not None:
+            try:
+                if out.heliport == "open":
+                    link.open()
+                    replies["status"] = None
+                elif out.heliport == "close":
+                    link.close()
+                    replies.update(status=None, positions=None)
+                elif out.heliport == "status":
+                    replies["status"] = link.status()
+                elif out.heliport == "positions":
+                    replies["positions"] = link.positions()
+            except HeliportError as exc:
+                replies["error"] = str(exc)
         # --- record ------------------------------------------------------------------------
         T.append(t)
-        D.append(s.position.copy())
-        PD.append(pad.position.copy())
-        RE.append((-est.x[0], -est.x[1]))
+        D.append(s.position)
+        PD.append(pad.position)
+        RE.append(inp.rel)
         H.append(h_pad)
         if seq.done:
             TL.append((0.0, 0.0))
@@ -452,45 +477,23 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         # --- controller and plant ----------------------------------------------------------
         if on_ground:
             TL.append((0.0, 0.0))
-            pad_next = robot.state(t + dt)
             continue
         if out.mode == "track" and (inp.tracking or est.initialised):
             rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=tuple(vb),
                               rel_position=rel, yaw=nav.yaw, vz=nav.vz,
-                              height=inp.height, yaw_rate=plant.state.yaw_rate,
-                              pad_velocity=(est.x[2], est.x[3]), pad_yaw_rate=est.x[5],
+                              height=inp.height, yaw_rate=s.yaw_rate,
+                              pad_velocity=(x_est[2], x_est[3]), pad_yaw_rate=x_est[5],
                               yaw_offset=inp.yaw_offset)
             cmd = ctl.step(t, st, LandingReference(out.height_ref, out.yaw_offset_ref,
                                                    out.fov, out.cone))
         elif out.mode == "land":
             cmd = Command(0.0, 0.0, -0.7, 0.0)
         else:  # climb / hover on the drone's own loops
-            cmd = Command(0.0, 0.0, float(np.clip(1.2 * (out.height_ref - inp.height),
-                                                  -0.7, 0.7)), 0.0)
+            cmd = Command(0.0, 0.0, min(max(1.2 * (out.height_ref - inp.height), -0.7), 0.7),
+                          0.0)
         TL.append((cmd.pitch, cmd.roll))
         nav = plant.step(cmd)
-        s = plant.state
-        # --- contact -----------------------------------------------------------------------
-        pad_next = robot.state(t + dt)
-        rel_w = s.position[:2] - pad_next.position
-        cp, sp = math.cos(pad_next.yaw), math.sin(pad_next.yaw)
-        rel_pad = (cp * rel_w[0] + sp * rel_w[1], -sp * rel_w[0] + cp * rel_w[1])
-        if s.position[2] <= PAD_HEIGHT and max(map(abs, rel_pad)) < PAD_BASE / 2:
-            on_ground = True
-            yaw_off = float(wrap_angle(s.yaw - pad_next.yaw))
-            touchdown = (rel_pad[0], rel_pad[1], yaw_off)
-            if mechanics == "physics":
-                centering = centre(rel_pad[0], rel_pad[1], yaw_off).success
-            else:
-                from .sequencer import workspace_half_side
-                centering = max(map(abs, rel_pad)) <= workspace_half_side(yaw_off)
-            if not centering and isinstance(link, ModelHeliport):
-                link.stuck_flap = 0  # a jammed hull holds a flap short of closed
-        elif s.position[2] <= 0.0:
-            crashed = True
-            seq.fail(t, "touched down off the pad")
-            break
     success = seq.state == State.DONE
     err = yaw_deg = None
     if touchdown is not None:

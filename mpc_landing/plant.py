@@ -27,7 +27,6 @@ import numpy as np
 
 from .model import (THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model,
                     yaw_rate_model)
-from .units import wrap_angle
 
 
 def _check(cond: bool, name: str, msg: str):
@@ -125,21 +124,24 @@ class Navdata:
     pitch: float  # rad
     roll: float  # rad
     yaw: float  # rad
-    velocity_body: np.ndarray  # m/s, (2,)
+    velocity_body: tuple[float, float]  # m/s, body x, y
     vz: float  # m/s
     altitude: float  # m
 
 
 @dataclass
 class _State:
-    """Internal mutable integration state (private to :class:`TruthPlant`)."""
+    """Internal mutable integration state (private to :class:`TruthPlant`), plain floats."""
 
-    x: np.ndarray  # [pitch, vbx, roll, vby]
-    pos: np.ndarray  # (3,)
+    pitch: float
+    vbx: float
+    roll: float
+    vby: float
+    pos: list  # [x, y, z]
     vz: float
     yaw: float
     yaw_rate: float
-    turbulence: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    turbulence: tuple = (0.0, 0.0)
 
 
 class TruthPlant:
@@ -162,17 +164,20 @@ class TruthPlant:
         mx = x_axis_model(p).resample(c.dt)
         my = y_axis_model(p).resample(c.dt)
         # Tilt and body-velocity rows of the axis models; position integrated in world frame.
-        self._Fx, self._Gx = mx.F[:2, :2].copy(), mx.G[:2, 0].copy()
-        self._Fy, self._Gy = my.F[:2, :2].copy(), my.G[:2, 0].copy()
+        self._Fx = (float(mx.F[0, 0]), float(mx.F[1, 0]), float(mx.F[1, 1]))
+        self._Gx = (float(mx.G[0, 0]), float(mx.G[1, 0]))
+        self._Fy = (float(my.F[0, 0]), float(my.F[1, 0]), float(my.F[1, 1]))
+        self._Gy = (float(my.G[0, 0]), float(my.G[1, 0]))
         self._az = float(vertical_model(c.dt).F[0, 0])
         self._ar = float(yaw_rate_model(c.dt).F[0, 0])
         self._turb_a = math.exp(-c.dt / c.turbulence_tau)
         self._turb_b = c.turbulence_std * math.sqrt(1.0 - self._turb_a ** 2)
         self._rng = np.random.default_rng(c.seed)
+        self._lim = (c.tilt_max, c.tilt_max, c.vz_max, c.yaw_rate_max)
         self.t = 0.0
-        self._s = _State(x=np.zeros(4), pos=np.array(position, dtype=float), vz=0.0,
-                         yaw=float(yaw), yaw_rate=0.0)
-        self._commands = deque([np.zeros(4)] * c.command_delay_steps)
+        self._s = _State(0.0, 0.0, 0.0, 0.0, [float(v) for v in position], 0.0,
+                         float(yaw), 0.0)
+        self._commands = deque([(0.0, 0.0, 0.0, 0.0)] * c.command_delay_steps)
         first = self.measure()
         self._measurements = deque([first] * c.measurement_delay_steps)
 
@@ -181,61 +186,64 @@ class TruthPlant:
     def state(self) -> VehicleState:
         """The true state now."""
         s = self._s
-        return VehicleState(self.t, s.pos.copy(), np.array([s.x[1], s.x[3]]), s.vz,
-                            float(s.x[0]), float(s.x[2]), float(s.yaw), s.yaw_rate)
+        return VehicleState(self.t, np.array(s.pos), np.array([s.vbx, s.vby]), s.vz,
+                            s.pitch, s.roll, s.yaw, s.yaw_rate)
 
     def battery_gain(self, t: float | None = None) -> float:
         """Relative actuator gain at flight time ``t`` (s): 1 falling linearly, floor 0.5."""
         t = self.t if t is None else t
         return max(0.5, 1.0 - self.config.battery_drift * t)
 
-    def saturate(self, u: np.ndarray) -> np.ndarray:
+    def saturate(self, u) -> np.ndarray:
         """Clip ``[pitch, roll, vz, yaw_rate]`` to the configured limits."""
-        c = self.config
-        lim = np.array([c.tilt_max, c.tilt_max, c.vz_max, c.yaw_rate_max])
-        return np.clip(u, -lim, lim)
+        lim = np.array(self._lim)
+        return np.clip(np.asarray(u, dtype=float), -lim, lim)
 
     def step(self, command: Command) -> Navdata:
         """Apply ``command`` (delayed, saturated) for one step; return the delayed navdata."""
-        c = self.config
-        self._commands.append(command.as_array())
-        u = self.saturate(self._commands.popleft())
+        c, dt = self.config, self.config.dt
+        self._commands.append((command.pitch, command.roll, command.vz, command.yaw_rate))
+        u0, u1, u2, u3 = (min(max(v, -m), m) for v, m in zip(self._commands.popleft(),
+                                                              self._lim))
         s = self._s
         g = self.battery_gain()
         # Horizontal, body frame: the axis models, with the tilt->velocity coupling scaled by
         # the gain mismatch and the battery drift.
         k = c.gain_mismatch * g
-        vx_old, vy_old = s.x[1], s.x[3]
-        px = self._Fx[0, 0] * s.x[0] + self._Gx[0] * u[0]
-        vx = k * (self._Fx[1, 0] * s.x[0] + self._Gx[1] * u[0]) + self._Fx[1, 1] * vx_old
-        py = self._Fy[0, 0] * s.x[2] + self._Gy[0] * u[1]
-        vy = k * (self._Fy[1, 0] * s.x[2] + self._Gy[1] * u[1]) + self._Fy[1, 1] * vy_old
+        Fx, Gx, Fy, Gy = self._Fx, self._Gx, self._Fy, self._Gy
+        vx_old, vy_old = s.vbx, s.vby
+        px = Fx[0] * s.pitch + Gx[0] * u0
+        vx = k * (Fx[1] * s.pitch + Gx[1] * u0) + Fx[2] * vx_old
+        py = Fy[0] * s.roll + Gy[0] * u1
+        vy = k * (Fy[1] * s.roll + Gy[1] * u1) + Fy[2] * vy_old
         # Wind: world-frame acceleration rotated into the body frame.
-        wind = np.asarray(c.wind_accel, dtype=float) + s.turbulence
+        wx, wy = c.wind_accel[0] + s.turbulence[0], c.wind_accel[1] + s.turbulence[1]
         cy, sy = math.cos(s.yaw), math.sin(s.yaw)
-        vx += c.dt * (cy * wind[0] + sy * wind[1])
-        vy += c.dt * (-sy * wind[0] + cy * wind[1])
+        vx += dt * (cy * wx + sy * wy)
+        vy += dt * (-sy * wx + cy * wy)
         if c.turbulence_std > 0:
-            s.turbulence = self._turb_a * s.turbulence + self._turb_b * self._rng.standard_normal(2)
+            n0, n1 = self._rng.standard_normal(2).tolist()
+            a, b = self._turb_a, self._turb_b
+            s.turbulence = (a * s.turbulence[0] + b * n0, a * s.turbulence[1] + b * n1)
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).
-        s.pos[0] += c.dt * (cy * vx_old - sy * vy_old)
-        s.pos[1] += c.dt * (sy * vx_old + cy * vy_old)
-        s.pos[2] = max(0.0, s.pos[2] + c.dt * s.vz)
-        s.vz = self._az * s.vz + (1.0 - self._az) * g * u[2]
-        s.yaw = float(wrap_angle(s.yaw + c.dt * s.yaw_rate))
-        s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u[3]
-        s.x = np.array([px, vx, py, vy])
-        self.t += c.dt
+        pos = s.pos
+        pos[0] += dt * (cy * vx_old - sy * vy_old)
+        pos[1] += dt * (sy * vx_old + cy * vy_old)
+        pos[2] = max(0.0, pos[2] + dt * s.vz)
+        s.vz = self._az * s.vz + (1.0 - self._az) * g * u2
+        s.yaw = (s.yaw + dt * s.yaw_rate + math.pi) % (2.0 * math.pi) - math.pi
+        s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u3
+        s.pitch, s.vbx, s.roll, s.vby = px, vx, py, vy
+        self.t += dt
         self._measurements.append(self.measure())
         return self._measurements.popleft()
 
     def measure(self) -> Navdata:
         """A navdata sample of the present true state (draws the sensor noise)."""
-        c, s, r = self.config, self._s, self._rng
-        att = c.attitude_noise * r.standard_normal(3) if c.attitude_noise > 0 else np.zeros(3)
-        vel = c.velocity_noise * r.standard_normal(3) if c.velocity_noise > 0 else np.zeros(3)
-        alt = c.altitude_noise * r.standard_normal() if c.altitude_noise > 0 else 0.0
-        return Navdata(t=self.t, pitch=float(s.x[0] + att[0]), roll=float(s.x[2] + att[1]),
-                       yaw=float(wrap_angle(s.yaw + att[2])),
-                       velocity_body=np.array([s.x[1] + vel[0], s.x[3] + vel[1]]),
-                       vz=float(s.vz + vel[2]), altitude=float(s.pos[2] + alt))
+        c, s = self.config, self._s
+        n = self._rng.standard_normal(7).tolist()
+        na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
+        return Navdata(t=self.t, pitch=s.pitch + na * n[0], roll=s.roll + na * n[1],
+                       yaw=(s.yaw + na * n[2] + math.pi) % (2.0 * math.pi) - math.pi,
+                       velocity_body=(s.vbx + nv * n[3], s.vby + nv * n[4]),
+                       vz=s.vz + nv * n[5], altitude=s.pos[2] + nh * n[6])

@@ -65,9 +65,10 @@ class SpeedProfile:
         return float(np.sum(0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)))
 
     def state(self, t: float) -> PlatformState:
-        h = _heading(self.yaw)
-        return PlatformState(t, np.asarray(self.start, dtype=float) + self.distance(t) * h,
-                             self.yaw, self.speed(t) * h, 0.0)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        d, v = self.distance(t), self.speed(t)
+        return PlatformState(t, np.array([self.start[0] + d * c, self.start[1] + d * s]),
+                             self.yaw, np.array([v * c, v * s]), 0.0)
 
 
 def standing(start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:

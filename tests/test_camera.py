@@ -23,6 +23,35 @@ def test_projection_matches_opencv():
     np.testing.assert_allclose(ours, ref.reshape(-1, 2), atol=1e-6)
 
 
+def _cv_ground(u, v, pose):
+    """Reference ray cast: OpenCV's undistortion, then the plane intersection by hand."""
+    xn = cv2.undistortPoints(np.array([[[u, v]]]), CAM.K, np.array(CAM.dist),
+                             criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100,
+                                       1e-15)).reshape(2)
+    ray = pose.R_wc @ np.array([xn[0], xn[1], 1.0])
+    return pose.position[:2] + (0.0 - pose.z) / ray[2] * ray[:2]
+
+
+def test_single_point_paths_match_opencv():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        pose = Pose(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0.3, 3.0),
+                    rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-3, 3))
+        u, v = rng.uniform(0, CAM.width - 1), rng.uniform(0, CAM.height - 1)
+        (gx, gy), J = CAM.pixel_to_ground_jacobian(u, v, pose)
+        np.testing.assert_allclose((gx, gy), _cv_ground(u, v, pose), atol=1e-9)
+        h = 1e-3  # px, central differences of the OpenCV reference
+        Jn = np.column_stack([(_cv_ground(u + h, v, pose) - _cv_ground(u - h, v, pose)) / (2 * h),
+                              (_cv_ground(u, v + h, pose) - _cv_ground(u, v - h, pose)) / (2 * h)])
+        np.testing.assert_allclose(J, Jn, rtol=1e-5, atol=1e-10)
+        R_cw = pose.R_wc.T
+        ref, _ = cv2.projectPoints(np.array([[gx, gy, 0.0]]), cv2.Rodrigues(R_cw)[0],
+                                   -R_cw @ pose.position, CAM.K, np.array(CAM.dist))
+        np.testing.assert_allclose(CAM.ground_point_to_pixel(gx, gy, pose), ref.reshape(2),
+                                   atol=1e-6)
+    assert CAM.ground_point_to_pixel(0.0, 0.0, Pose(0, 0, -1.0)) is None  # behind the camera
+
+
 def test_undistort_matches_opencv():
     px = np.array([[10.0, 10.0], [320.0, 200.0], [630.0, 350.0]])
     ours = CAM.pixel_to_normalized(px)

@@ -166,10 +166,17 @@ def test_fix_to_measurement_inverts_the_camera():
     px, _ = cam.ground_to_pixel([r_true], pose)
     fix = PadFix(1.0, px[0], 0.4, np.eye(2) * 0.5, 0.01, ("ring",), "blob")
     m = fix_to_measurement(fix, cam, 1.5, 0.05, -0.03, 0.7)
-    np.testing.assert_allclose(m.r, r_true, atol=1e-6)  # interpolated undistortion table
+    np.testing.assert_allclose(m.r, r_true, atol=1e-9)
     assert m.psi == 0.4 and m.t == 1.0
     # about (0.7 px at 1.5 m / 700 px) per axis
     assert 0.5e-3 < math.sqrt(m.R_r[0, 0]) < 20e-3
+    # the covariance, from a Jacobian by central differences of the vectorised ray cast
+    h = 1e-3
+    g = [cam.pixel_to_ground([px[0] + d], pose)[0] for d in ([h, 0], [-h, 0], [0, h], [0, -h])]
+    J = np.column_stack([g[0] - g[1], g[2] - g[3]]) / (2 * h)
+    R = J @ (np.eye(2) * 0.5 + np.eye(2) * 0.25) @ J.T + np.eye(2) * (1.5 * 0.005) ** 2 \
+        + np.outer(r_true, r_true) * (0.02 / 1.5) ** 2
+    np.testing.assert_allclose(m.R_r, R, rtol=1e-4)
 
 
 def test_predict_refuses_time_going_back():

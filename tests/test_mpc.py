@@ -90,8 +90,11 @@ def test_delay_compensation_uses_the_commands_in_flight():
     mpc = LandingMPC(s)
     ref = LandingReference(height=1.0, fov=False, cone=False)
     st = LandingState(rel_position=(1.0, 0.0), height=1.0)
+    assert np.all(mpc.pending == 0.0) and mpc.pending.shape == (3, 4)
     u1 = mpc.step(0.0, st, ref)
-    assert len(mpc._pending) == 3 and mpc._pending[-1][0] == pytest.approx(u1.pitch)
+    u2 = mpc.step(0.033, st, ref)
+    assert mpc.pending[-2][0] == pytest.approx(u1.pitch)
+    assert mpc.pending[-1][0] == pytest.approx(u2.pitch) and np.all(mpc.pending[0] == 0.0)
 
 
 def test_default_blocks_cover_the_horizon():

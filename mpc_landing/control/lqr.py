@@ -43,23 +43,27 @@ class StateFeedback:
             raise ValueError(f"K must be a single row, got shape {K.shape}")
         check_limits(u_min, u_max)
         self.K = K
+        self._k = tuple(float(v) for v in K[0])
         self.u_min, self.u_max = u_min, u_max
-        self._diag = StateFeedbackDiagnostics(np.zeros(K.shape[1]), 0.0, 0.0)
+        self._last = (np.zeros(K.shape[1]), 0.0, 0.0, 0.0)
 
     def reset(self, t: float, measurement, command: float = 0.0) -> None:
         """Static law: nothing to initialise (the command is a function of the state)."""
 
     @property
     def diagnostics(self) -> StateFeedbackDiagnostics:
-        return self._diag
+        x, r, u_raw, u = self._last
+        err = np.array(x, dtype=float)
+        err[-1] -= r
+        return StateFeedbackDiagnostics(err, u_raw, u)
 
     def step(self, t: float, measurement, reference: float) -> float:
-        x = np.asarray(measurement, dtype=float)
-        err = x.copy()
-        err[-1] -= reference
-        u_raw = float(-(self.K @ err)[0])
+        k, x = self._k, tuple(map(float, measurement))
+        if len(x) != len(k):
+            raise ValueError(f"measurement has {len(x)} elements, K {len(k)}")
+        u_raw = k[-1] * reference - sum(a * b for a, b in zip(k, x))
         u = clip(u_raw, self.u_min, self.u_max)
-        self._diag = StateFeedbackDiagnostics(err, u_raw, u)
+        self._last = (x, reference, u_raw, u)
         return u
 
 

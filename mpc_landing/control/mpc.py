@@ -49,7 +49,6 @@ import scipy.linalg
 
 from ..model import THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model, yaw_rate_model
 from ..plant import Command
-from ..units import wrap_angle
 from .tuning import dlqr_scipy
 
 NX, NU = 10, 4  # stacked state [tx, vx, ex, ty, vy, ey, vz, h, r, psi], inputs [px, py, vz, r]
@@ -223,208 +222,256 @@ def lq_gains(s: MPCSettings, F, G):
     return K, P
 
 
+def steady_tilt_per_speed(F, G) -> tuple[float, float]:
+    """Tilt (rad) per m/s of steady body speed on the x and y axes of the stacked model."""
+    return ((1.0 - F[1, 1]) / (F[1, 0] + G[1, 0]), (1.0 - F[4, 4]) / (F[4, 3] + G[4, 1]))
+
+
+class _Problem:
+    """What a :class:`LandingMPC` needs that depends on its settings only: the model, the
+    LQ fallback and the CasADi function (built once per settings, shared by instances)."""
+
+
+def _build(s: MPCSettings) -> _Problem:
+    p = _Problem()
+    p.F, p.G, p.E = _stacked_model(s)
+    p.K_lq, P = lq_gains(s, p.F, p.G)
+    N, d = s.steps, s.delay_steps
+    blocks = s.move_blocks
+    nb = len(blocks)
+    p.n_blocks = nb
+    # Blocking: u_k = U[block(k)], U ordered block-major [b0: px py vz r, b1: ...].
+    Tb = np.zeros((N * NU, nb * NU))
+    k = 0
+    for j, b in enumerate(blocks):
+        for _ in range(b):
+            Tb[k * NU:(k + 1) * NU, j * NU:(j + 1) * NU] = np.eye(NU)
+            k += 1
+    # Prediction x_1..x_N = Phi x0 + Gam u + Gw w (w stacked per step).
+    Phi = np.zeros((N * NX, NX))
+    Gam = np.zeros((N * NX, N * NU))
+    Gw = np.zeros((N * NX, N * 3))
+    powers = [np.eye(NX)]
+    for i in range(N):
+        powers.append(powers[-1] @ p.F)
+    for i in range(N):
+        Phi[i * NX:(i + 1) * NX] = powers[i + 1]
+        for j in range(i + 1):
+            Gam[i * NX:(i + 1) * NX, j * NU:(j + 1) * NU] = powers[i - j] @ p.G
+            Gw[i * NX:(i + 1) * NX, j * 3:(j + 1) * 3] = powers[i - j] @ p.E
+    Q, R = _weights(s)
+    Qbar = scipy.linalg.block_diag(*([Q] * (N - 1) + [P if s.terminal == "dare" else Q]))
+    Rbar = scipy.linalg.block_diag(*([R] * N))
+    GT = Gam @ Tb
+    n = nb * NU + 2  # + slacks (fov, cone)
+    H = np.zeros((n, n))
+    H[:nb * NU, :nb * NU] = 2.0 * (GT.T @ Qbar @ GT + Tb.T @ Rbar @ Tb)
+    H[nb * NU:, nb * NU:] = 2.0 * s.slack_weight * np.eye(2)
+    H = 0.5 * (H + H.T)
+    # Constraint rows at points of the horizon (after the delay, the prediction starts).
+    pts = np.unique(np.round(np.geomspace(1, N, s.constraint_points)).astype(int)) - 1
+    rows, sl = [], []
+    tan = math.tan(s.fov_half_angle)
+    for i in pts:
+        base = i * NX
+        for ax in (2, 5):
+            for sign in (1.0, -1.0):
+                for fam, slope in ((0, tan), (1, s.cone_slope)):
+                    r = np.zeros(NX * N)
+                    r[base + ax] = sign
+                    r[base + 7] = -slope
+                    rows.append(r)
+                    sl.append(fam)
+    S = np.array(rows)  # (m, N*NX) selects sign*e - slope*h at the points
+    m = S.shape[0]
+    A = np.zeros((m, n))
+    A[:, :nb * NU] = S @ GT
+    A[np.arange(m), nb * NU + np.array(sl)] = -1.0
+    # Row bounds: S (Phi x0 + Gw w) + A u <= c_row
+    c_row = np.array([-s.fov_margin if f == 0 else s.cone_radius for f in sl])
+    p._pts, p._m, p._n = pts, m, n
+    p._A, p._S = A, S
+
+    # ---- the CasADi function: parameters -> QP data -> first move -----------------
+    # Everything parameter-dependent is linear in x_d (the state after the delay), the
+    # pad-velocity sequences vx(k), vy(k) (k = 0..N, yaw-aligned frame), r_pad, href and
+    # yref, so all the big products are precomputed here and the Function only does
+    # small matrix-vector products.
+    kx, ky = steady_tilt_per_speed(p.F, p.G)
+    # w_k = [vx(k), vy(k), r_pad] for k = 0..N-1; x_ref at step k+1 uses v(k+1).
+    Wx = np.kron(np.eye(N, N + 1), [[1.0], [0.0], [0.0]])  # (3N, N+1): W from vx(0..N)
+    Wy = np.kron(np.eye(N, N + 1), [[0.0], [1.0], [0.0]])
+    Wr = np.tile([0.0, 0.0, 1.0], N)
+    shift = np.eye(N, N + 1, k=1)  # picks v(1..N)
+    Xx = np.kron(shift, np.array([[kx, 1, 0, 0, 0, 0, 0, 0, 0, 0]]).T)  # (N*NX, N+1)
+    Xy = np.kron(shift, np.array([[0, 0, 0, ky, 1, 0, 0, 0, 0, 0]]).T)
+    Xh = np.tile(np.eye(NX)[7], N)
+    Xrr = np.tile(np.eye(NX)[8], N)
+    Xy_aw = np.tile(np.eye(NX)[9], N)
+    Ux = np.kron(np.eye(N, N + 1), np.array([[kx, 0, 0, 0]]).T)  # input ref (N*NU, N+1)
+    Uy = np.kron(np.eye(N, N + 1), np.array([[0, ky, 0, 0]]).T)
+    Urr = np.tile([0.0, 0.0, 0.0, 1.0], N)
+    Mq = 2.0 * GT.T @ Qbar  # (nb*NU, N*NX)
+    Mr = 2.0 * Tb.T @ Rbar  # (nb*NU, N*NU)
+    Gx = Mq @ Phi
+    Gvx = Mq @ (Gw @ Wx - Xx) - Mr @ Ux
+    Gvy = Mq @ (Gw @ Wy - Xy) - Mr @ Uy
+    Grp = Mq @ (Gw @ Wr - Xrr) - Mr @ Urr
+    Gh = -Mq @ Xh
+    Gyaw = -Mq @ Xy_aw
+    Sx, Svx, Svy, Srp = S @ Phi, S @ Gw @ Wx, S @ Gw @ Wy, S @ Gw @ Wr
+    # Delay: x_d = F^d x0 + sum_j F^(d-1-j) (G u_j + E w_j), pad velocity rotating.
+    Fd = np.linalg.matrix_power(p.F, d)
+    Dp = np.hstack([np.linalg.matrix_power(p.F, d - 1 - j) @ p.G for j in range(d)]) \
+        if d else np.zeros((NX, NU))
+    De = [np.linalg.matrix_power(p.F, d - 1 - j) @ p.E for j in range(d)]
+
+    x0 = ca.MX.sym("x0", NX)  # measured state in the yaw-aligned frame
+    pend = ca.MX.sym("pending", max(d, 1) * NU)  # commands sent but not yet applied
+    vp = ca.MX.sym("vp", 2)  # pad velocity, yaw-aligned frame, now
+    rp = ca.MX.sym("rp")  # pad yaw rate
+    href = ca.MX.sym("href")
+    yref = ca.MX.sym("yref")
+    enable = ca.MX.sym("enable", 2)  # fov, cone
+    xd = ca.mtimes(ca.DM(Fd), x0)
+    if d:
+        xd = xd + ca.mtimes(ca.DM(Dp), pend)
+        for j in range(d):
+            c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
+            w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
+            xd = xd + ca.mtimes(ca.DM(De[j]), w)
+    ang = rp * s.Ts * ca.DM(np.arange(d, d + N + 1))
+    vx = ca.cos(ang) * vp[0] - ca.sin(ang) * vp[1]
+    vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
+    g_u = (ca.mtimes(ca.DM(Gx), xd) + ca.mtimes(ca.DM(Gvx), vx) + ca.mtimes(ca.DM(Gvy), vy)
+           + ca.DM(Grp) * rp + ca.DM(Gh) * href + ca.DM(Gyaw) * yref)
+    g = ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear]))
+    fam = np.array(sl)
+    relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
+    uba = (ca.DM(c_row) - ca.mtimes(ca.DM(Sx), xd) - ca.mtimes(ca.DM(Svx), vx)
+           - ca.mtimes(ca.DM(Svy), vy) - ca.DM(Srp) * rp + relax)
+    lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
+    lbx = np.concatenate([-lim, [0.0, 0.0]])
+    ubx = np.concatenate([lim, [np.inf, np.inf]])
+    opts = {"error_on_fail": False}
+    if s.qp_solver == "qpoases":
+        opts.update(printLevel="none")
+    elif s.qp_solver == "osqp":
+        opts.update(osqp={"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7})
+    solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
+                                          "a": ca.DM(A).sparsity()}, opts)
+    z0 = ca.MX.sym("z0", n)
+    sol = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
+                 ubx=ca.DM(ubx), x0=z0)
+    z = sol["x"]
+    # the checks of the solution, inside the function: the largest violation of a row or a
+    # bound, and a sum that is finite only when every element is
+    viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
+    p.function = ca.Function("landing_mpc",
+                             [x0, pend, vp, rp, href, yref, enable, z0],
+                             [z, ca.vertcat(viol, ca.sum1(z)), xd])
+    p.H, p.lbx, p.ubx = H, lbx, ubx
+    return p
+
+
+_PROBLEMS: dict = {}
+
+
+def _problem(s: MPCSettings) -> _Problem:
+    """The built problem of ``s``, cached: a seed study or a benchmark builds it once."""
+    try:
+        hit = _PROBLEMS.get(s)
+    except TypeError:  # unhashable settings (e.g. blocks given as a list): no cache
+        return _build(s)
+    if hit is None:
+        if len(_PROBLEMS) >= 16:
+            _PROBLEMS.clear()
+        hit = _PROBLEMS[s] = _build(s)
+    return hit
+
+
 class LandingMPC:
     """The landing MPC behind the controller protocol: ``step(t, state, reference)``."""
 
     def __init__(self, settings: MPCSettings = MPCSettings()):
         self.settings = s = settings
-        self.F, self.G, self.E = _stacked_model(s)
-        self.K_lq, P = lq_gains(s, self.F, self.G)
-        N, d = s.steps, s.delay_steps
-        blocks = s.move_blocks
-        nb = len(blocks)
-        self.n_blocks = nb
-        # Blocking: u_k = U[block(k)], U ordered block-major [b0: px py vz r, b1: ...].
-        Tb = np.zeros((N * NU, nb * NU))
-        k = 0
-        for j, b in enumerate(blocks):
-            for _ in range(b):
-                Tb[k * NU:(k + 1) * NU, j * NU:(j + 1) * NU] = np.eye(NU)
-                k += 1
-        # Prediction x_1..x_N = Phi x0 + Gam u + Gw w (w stacked per step).
-        Phi = np.zeros((N * NX, NX))
-        Gam = np.zeros((N * NX, N * NU))
-        Gw = np.zeros((N * NX, N * 3))
-        powers = [np.eye(NX)]
-        for i in range(N):
-            powers.append(powers[-1] @ self.F)
-        for i in range(N):
-            Phi[i * NX:(i + 1) * NX] = powers[i + 1]
-            for j in range(i + 1):
-                Gam[i * NX:(i + 1) * NX, j * NU:(j + 1) * NU] = powers[i - j] @ self.G
-                Gw[i * NX:(i + 1) * NX, j * 3:(j + 1) * 3] = powers[i - j] @ self.E
-        Q, R = _weights(s)
-        Qbar = scipy.linalg.block_diag(*([Q] * (N - 1) + [P if s.terminal == "dare" else Q]))
-        Rbar = scipy.linalg.block_diag(*([R] * N))
-        GT = Gam @ Tb
-        n = nb * NU + 2  # + slacks (fov, cone)
-        H = np.zeros((n, n))
-        H[:nb * NU, :nb * NU] = 2.0 * (GT.T @ Qbar @ GT + Tb.T @ Rbar @ Tb)
-        H[nb * NU:, nb * NU:] = 2.0 * s.slack_weight * np.eye(2)
-        H = 0.5 * (H + H.T)
-        # Constraint rows at points of the horizon (after the delay, the prediction starts).
-        pts = np.unique(np.round(np.geomspace(1, N, s.constraint_points)).astype(int)) - 1
-        rows, sl = [], []
-        tan = math.tan(s.fov_half_angle)
-        for i in pts:
-            base = i * NX
-            for ax in (2, 5):
-                for sign in (1.0, -1.0):
-                    for fam, slope in ((0, tan), (1, s.cone_slope)):
-                        r = np.zeros(NX * N)
-                        r[base + ax] = sign
-                        r[base + 7] = -slope
-                        rows.append(r)
-                        sl.append(fam)
-        S = np.array(rows)  # (m, N*NX) selects sign*e - slope*h at the points
-        m = S.shape[0]
-        A = np.zeros((m, n))
-        A[:, :nb * NU] = S @ GT
-        A[np.arange(m), nb * NU + np.array(sl)] = -1.0
-        # Row bounds: S (Phi x0 + Gw w) + A u <= c_row
-        c_row = np.array([-s.fov_margin if f == 0 else s.cone_radius for f in sl])
-        self._pts, self._m, self._n = pts, m, n
-        self._A, self._S = A, S
-
-        # ---- the CasADi function: parameters -> QP data -> first move -----------------
-        # Everything parameter-dependent is linear in x_d (the state after the delay), the
-        # pad-velocity sequences vx(k), vy(k) (k = 0..N, yaw-aligned frame), r_pad, href and
-        # yref, so all the big products are precomputed here and the Function only does
-        # small matrix-vector products.
-        kx, ky = self.steady_tilt_per_speed()
-        # w_k = [vx(k), vy(k), r_pad] for k = 0..N-1; x_ref at step k+1 uses v(k+1).
-        Wx = np.kron(np.eye(N, N + 1), [[1.0], [0.0], [0.0]])  # (3N, N+1): W from vx(0..N)
-        Wy = np.kron(np.eye(N, N + 1), [[0.0], [1.0], [0.0]])
-        Wr = np.tile([0.0, 0.0, 1.0], N)
-        shift = np.eye(N, N + 1, k=1)  # picks v(1..N)
-        Xx = np.kron(shift, np.array([[kx, 1, 0, 0, 0, 0, 0, 0, 0, 0]]).T)  # (N*NX, N+1)
-        Xy = np.kron(shift, np.array([[0, 0, 0, ky, 1, 0, 0, 0, 0, 0]]).T)
-        Xh = np.tile(np.eye(NX)[7], N)
-        Xrr = np.tile(np.eye(NX)[8], N)
-        Xy_aw = np.tile(np.eye(NX)[9], N)
-        Ux = np.kron(np.eye(N, N + 1), np.array([[kx, 0, 0, 0]]).T)  # input ref (N*NU, N+1)
-        Uy = np.kron(np.eye(N, N + 1), np.array([[0, ky, 0, 0]]).T)
-        Urr = np.tile([0.0, 0.0, 0.0, 1.0], N)
-        Mq = 2.0 * GT.T @ Qbar  # (nb*NU, N*NX)
-        Mr = 2.0 * Tb.T @ Rbar  # (nb*NU, N*NU)
-        Gx = Mq @ Phi
-        Gvx = Mq @ (Gw @ Wx - Xx) - Mr @ Ux
-        Gvy = Mq @ (Gw @ Wy - Xy) - Mr @ Uy
-        Grp = Mq @ (Gw @ Wr - Xrr) - Mr @ Urr
-        Gh = -Mq @ Xh
-        Gyaw = -Mq @ Xy_aw
-        Sx, Svx, Svy, Srp = S @ Phi, S @ Gw @ Wx, S @ Gw @ Wy, S @ Gw @ Wr
-        # Delay: x_d = F^d x0 + sum_j F^(d-1-j) (G u_j + E w_j), pad velocity rotating.
-        Fd = np.linalg.matrix_power(self.F, d)
-        Dp = np.hstack([np.linalg.matrix_power(self.F, d - 1 - j) @ self.G for j in range(d)]) \
-            if d else np.zeros((NX, NU))
-        De = [np.linalg.matrix_power(self.F, d - 1 - j) @ self.E for j in range(d)]
-
-        x0 = ca.MX.sym("x0", NX)  # measured state in the yaw-aligned frame
-        pend = ca.MX.sym("pending", max(d, 1) * NU)  # commands sent but not yet applied
-        vp = ca.MX.sym("vp", 2)  # pad velocity, yaw-aligned frame, now
-        rp = ca.MX.sym("rp")  # pad yaw rate
-        href = ca.MX.sym("href")
-        yref = ca.MX.sym("yref")
-        enable = ca.MX.sym("enable", 2)  # fov, cone
-        xd = ca.mtimes(ca.DM(Fd), x0)
-        if d:
-            xd = xd + ca.mtimes(ca.DM(Dp), pend)
-            for j in range(d):
-                c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
-                w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
-                xd = xd + ca.mtimes(ca.DM(De[j]), w)
-        ang = rp * s.Ts * ca.DM(np.arange(d, d + N + 1))
-        vx = ca.cos(ang) * vp[0] - ca.sin(ang) * vp[1]
-        vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
-        g_u = (ca.mtimes(ca.DM(Gx), xd) + ca.mtimes(ca.DM(Gvx), vx) + ca.mtimes(ca.DM(Gvy), vy)
-               + ca.DM(Grp) * rp + ca.DM(Gh) * href + ca.DM(Gyaw) * yref)
-        g = ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear]))
-        fam = np.array(sl)
-        relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
-        uba = (ca.DM(c_row) - ca.mtimes(ca.DM(Sx), xd) - ca.mtimes(ca.DM(Svx), vx)
-               - ca.mtimes(ca.DM(Svy), vy) - ca.DM(Srp) * rp + relax)
-        lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
-        lbx = np.concatenate([-lim, [0.0, 0.0]])
-        ubx = np.concatenate([lim, [np.inf, np.inf]])
-        opts = {"error_on_fail": False}
-        if s.qp_solver == "qpoases":
-            opts.update(printLevel="none")
-        elif s.qp_solver == "osqp":
-            opts.update(osqp={"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7})
-        solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
-                                              "a": ca.DM(A).sparsity()}, opts)
-        z0 = ca.MX.sym("z0", n)
-        sol = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
-                     ubx=ca.DM(ubx), x0=z0)
-        self.function = ca.Function("landing_mpc",
-                                    [x0, pend, vp, rp, href, yref, enable, z0],
-                                    [sol["x"], uba, xd])
-        self._H, self._lbx, self._ubx = H, lbx, ubx
+        p = _problem(s)
+        self.F, self.G, self.E, self.K_lq = p.F, p.G, p.E, p.K_lq
+        self.n_blocks, self.function = p.n_blocks, p.function
+        self._pts, self._m, self._n, self._A, self._S = p._pts, p._m, p._n, p._A, p._S
+        self._H, self._lbx, self._ubx = p.H, p.lbx, p.ubx
+        n, m, d = p._n, p._m, s.delay_steps
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
                     np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(n)]
-        self._out = [np.zeros(n), np.zeros(m), np.zeros(NX)]
+        self._out = [np.zeros(n), np.zeros(2), np.zeros(NX)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
         for i, a in enumerate(self._out):
             self._buf.set_res(i, memoryview(a))
+        self._lim = (s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max)
         self.reset(0.0, LandingState())
 
     def steady_tilt_per_speed(self) -> tuple[float, float]:
         """Tilt (rad) per m/s of steady body speed on the x and y axes of the design model."""
-        F, G = self.F, self.G
-        return ((1.0 - F[1, 1]) / (F[1, 0] + G[1, 0]), (1.0 - F[4, 4]) / (F[4, 3] + G[4, 1]))
+        return steady_tilt_per_speed(self.F, self.G)
 
     # ----------------------------------------------------------------------------------
     def reset(self, t: float, state: LandingState, command: Command = Command()) -> None:
         """Forget the plan; the commands in flight are taken to equal ``command``."""
-        d = self.settings.delay_steps
-        self._pending = [command.as_array()] * d
+        if self.settings.delay_steps:
+            self._in[1][:] = np.tile(command.as_array(), self.settings.delay_steps)
         self._in[7][:] = 0.0
-        self._diag = MPCDiagnostics(True, False, 0.0, 0.0, 0.0, np.zeros((self.n_blocks, NU)))
+        self._last = (True, 0.0, None)
+
+    @property
+    def pending(self) -> np.ndarray:
+        """The commands sent but not yet applied, ``(delay_steps, 4)``, oldest first."""
+        return self._in[1][:self.settings.delay_steps * NU].reshape(-1, NU).copy()
 
     @property
     def diagnostics(self) -> MPCDiagnostics:
-        return self._diag
+        ok, dt, z = self._last
+        if z is None:
+            return MPCDiagnostics(ok, not ok, dt, math.nan if not ok else 0.0,
+                                  math.nan if not ok else 0.0,
+                                  np.zeros((self.n_blocks, NU)) if ok else self._fallback_blocks)
+        return MPCDiagnostics(ok, False, dt, float(z[-2]), float(z[-1]),
+                              z[:self.n_blocks * NU].reshape(self.n_blocks, NU))
 
     def frame_state(self, state: LandingState) -> np.ndarray:
         """The stacked state in the yaw-aligned level frame."""
         c, sn = math.cos(state.yaw), math.sin(state.yaw)
         ex, ey = state.rel_position
-        e_b = (c * ex + sn * ey, -sn * ex + c * ey)
-        return np.array([state.tilt[0], state.velocity_body[0], e_b[0],
-                         state.tilt[1], state.velocity_body[1], e_b[1],
+        return np.array([state.tilt[0], state.velocity_body[0], c * ex + sn * ey,
+                         state.tilt[1], state.velocity_body[1], -sn * ex + c * ey,
                          state.vz, state.height, state.yaw_rate,
-                         float(wrap_angle(state.yaw_offset))])
+                         (state.yaw_offset + math.pi) % (2 * math.pi) - math.pi])
 
     def step(self, t: float, state: LandingState, reference: LandingReference) -> Command:
         s = self.settings
-        x0 = self.frame_state(state)
+        inp = self._in
+        x0 = inp[0]
+        x0[:] = self.frame_state(state)
         c, sn = math.cos(state.yaw), math.sin(state.yaw)
         vpx, vpy = state.pad_velocity
-        inp = self._in
-        inp[0][:] = x0
-        if s.delay_steps:
-            inp[1][:] = np.concatenate(self._pending)
-        inp[2][:] = (c * vpx + sn * vpy, -sn * vpx + c * vpy)
+        inp[2][0], inp[2][1] = c * vpx + sn * vpy, -sn * vpx + c * vpy
         inp[3][0] = state.pad_yaw_rate
         inp[4][0] = reference.height
         # yaw offset target, unwrapped next to the current offset
-        inp[5][0] = x0[9] + float(wrap_angle(reference.yaw_offset - x0[9]))
-        inp[6][:] = (float(reference.fov), float(reference.cone))
+        psi = float(x0[9])
+        inp[5][0] = psi + (reference.yaw_offset - psi + math.pi) % (2 * math.pi) - math.pi
+        inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
         t0 = time.perf_counter()
         self._trigger()
         dt = time.perf_counter() - t0
         z = self._out[0]
-        ok = bool(np.all(np.isfinite(z))
-                  and np.all(z >= self._lbx - 1e-6) and np.all(z <= self._ubx + 1e-6)
-                  and np.max(self._A @ z - self._out[1]) <= 1e-5)
-        if ok:
-            u = z[:NU].copy()
+        viol, total = self._out[1]
+        lim = self._lim
+        if math.isfinite(total) and viol <= 1e-5:
+            u = [min(max(float(v), -m), m) for v, m in zip(z[:NU], lim)]
             inp[7][:] = z  # warm start for solvers that take one
-            blocks = z[:self.n_blocks * NU].reshape(self.n_blocks, NU)
-            slack = z[-2:]
+            self._last = (True, dt, z.copy())
         else:
             kx, ky = self.steady_tilt_per_speed()
             vx, vy = inp[2]
@@ -432,12 +479,11 @@ class LandingMPC:
                               state.pad_yaw_rate, inp[5][0]])
             u_ref = np.array([kx * vx, ky * vy, 0.0, state.pad_yaw_rate])
             u = u_ref - self.K_lq @ (self._out[2] - x_ref)
-            blocks = np.tile(u, (self.n_blocks, 1))
-            slack = (math.nan, math.nan)
-        lim = np.array([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max])
-        u = np.clip(u, -lim, lim)
-        self._diag = MPCDiagnostics(ok, not ok, dt, float(slack[0]), float(slack[1]), blocks)
-        if s.delay_steps:
-            self._pending = self._pending[1:] + [u]
-        return Command(pitch=float(u[0]), roll=float(u[1]), vz=float(u[2]),
-                       yaw_rate=float(u[3]))
+            u = [min(max(float(v), -m), m) for v, m in zip(u, lim)]
+            self._fallback_blocks = np.tile(u, (self.n_blocks, 1))
+            self._last = (False, dt, None)
+        if s.delay_steps:  # the commands in flight, oldest first
+            pend = inp[1]
+            pend[:-NU] = pend[NU:].copy()
+            pend[-NU:] = u
+        return Command(pitch=u[0], roll=u[1], vz=u[2], yaw_rate=u[3])

@@ -41,6 +41,19 @@ def rotation_world_body(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
+def _optical_axes(roll: float, pitch: float, yaw: float):
+    """The optical axes in the world (the columns of ``Pose.R_wc``) as three float triples:
+    the scalar fast path of the single-point methods."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # R_wb = Rz Ry Rx; R_wc = R_wb R_BC = [-b1, -b0, -b2] with b_i the body axes in the world
+    b0 = (cy * cp, sy * cp, -sp)
+    b1 = (cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr)
+    b2 = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+    return ((-b1[0], -b1[1], -b1[2]), (-b0[0], -b0[1], -b0[2]), (-b2[0], -b2[1], -b2[2]))
+
+
 @dataclass(frozen=True)
 class Pose:
     """Camera (drone) pose in the world: position (m) and REP-103 attitude (rad)."""
@@ -133,6 +146,76 @@ class CameraModel:
         px = np.atleast_2d(px)
         return ((px[:, 0] >= margin) & (px[:, 0] <= self.width - 1 - margin)
                 & (px[:, 1] >= margin) & (px[:, 1] <= self.height - 1 - margin))
+
+    # --- single points, scalar (the hot path of long simulations) -------------------
+    def distort_point(self, x: float, y: float) -> tuple[float, float]:
+        """:meth:`distort` of one point."""
+        k1, k2, p1, p2, k3 = self.dist
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+
+    def _distortion_jacobian(self, x: float, y: float):
+        """d(distorted)/d(ideal) at (x, y): ``(a, b, c, d)`` of ``[[a, b], [c, d]]``."""
+        k1, k2, p1, p2, k3 = self.dist
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+        return (radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x,
+                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+                radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x)
+
+    def undistort_point(self, xd: float, yd: float) -> tuple[float, float]:
+        """:meth:`undistort` of one point, by Newton's method (quadratic convergence)."""
+        if not any(self.dist):
+            return xd, yd
+        x, y = xd, yd
+        for _ in range(20):
+            ex, ey = self.distort_point(x, y)
+            ex, ey = ex - xd, ey - yd
+            if abs(ex) < 1e-15 and abs(ey) < 1e-15:
+                break
+            a, b, c, d = self._distortion_jacobian(x, y)
+            det = a * d - b * c
+            x -= (d * ex - b * ey) / det
+            y -= (a * ey - c * ex) / det
+        return x, y
+
+    def ground_point_to_pixel(self, gx: float, gy: float, pose: Pose, plane_z: float = 0.0):
+        """:meth:`ground_to_pixel` of one point: ``(u, v)``, or None behind the camera."""
+        c0, c1, c2 = _optical_axes(pose.roll, pose.pitch, pose.yaw)
+        dx, dy, dz = gx - pose.x, gy - pose.y, plane_z - pose.z
+        zc = c2[0] * dx + c2[1] * dy + c2[2] * dz
+        if zc <= 1e-9:
+            return None
+        xd, yd = self.distort_point((c0[0] * dx + c0[1] * dy + c0[2] * dz) / zc,
+                                    (c1[0] * dx + c1[1] * dy + c1[2] * dz) / zc)
+        return self.fx * xd + self.cx, self.fy * yd + self.cy
+
+    def pixel_to_ground_jacobian(self, u: float, v: float, pose: Pose, plane_z: float = 0.0):
+        """:meth:`pixel_to_ground` of one pixel and its exact Jacobian d(x, y)/d(u, v):
+        ``((x, y), ((dx/du, dx/dv), (dy/du, dy/dv)))``.  Raises ``ValueError`` like it."""
+        xn, yn = self.undistort_point((u - self.cx) / self.fx, (v - self.cy) / self.fy)
+        c0, c1, c2 = _optical_axes(pose.roll, pose.pitch, pose.yaw)
+        ray = [c0[i] * xn + c1[i] * yn + c2[i] for i in range(3)]
+        dz = plane_z - pose.z
+        if dz == 0 or ray[2] * dz <= 1e-12 * abs(dz):
+            raise ValueError("pixel ray does not reach the plane (camera below it or level)")
+        t = dz / ray[2]
+        gx, gy = pose.x + t * ray[0], pose.y + t * ray[1]
+        # d g / d(xn, yn): t (c_xy - ray_xy c_z / ray_z), for c = c0, c1
+        g_x = [t * (c[0] - ray[0] * c[2] / ray[2]) for c in (c0, c1)]
+        g_y = [t * (c[1] - ray[1] * c[2] / ray[2]) for c in (c0, c1)]
+        # d(xn, yn) / d(u, v) = D^-1 diag(1/fx, 1/fy), D the distortion Jacobian
+        a, b, c, d = self._distortion_jacobian(xn, yn)
+        det = a * d - b * c
+        iu = ((d / det) / self.fx, (-c / det) / self.fx)  # d(xn, yn)/du
+        iv = ((-b / det) / self.fy, (a / det) / self.fy)  # d(xn, yn)/dv
+        J = ((g_x[0] * iu[0] + g_x[1] * iu[1], g_x[0] * iv[0] + g_x[1] * iv[1]),
+             (g_y[0] * iu[0] + g_y[1] * iu[1], g_y[0] * iv[0] + g_y[1] * iv[1]))
+        return (gx, gy), J
 
     # --- world <-> pixel ---------------------------------------------------------------
     def world_to_pixel(self, points, pose: Pose):

@@ -56,14 +56,15 @@ class CameraFixModel:
         if not p.min_height <= h <= p.max_height:
             return None
         pose = Pose(drone.x, drone.y, h, drone.roll, drone.pitch, drone.yaw)
-        px, front = cam.ground_to_pixel([pad_xy], pose)
-        if not front[0] or not cam.in_image(px, p.margin_px)[0]:
+        px = cam.ground_point_to_pixel(float(pad_xy[0]), float(pad_xy[1]), pose)
+        if (px is None or not p.margin_px <= px[0] <= cam.width - 1 - p.margin_px
+                or not p.margin_px <= px[1] <= cam.height - 1 - p.margin_px):
             return None
         frac = (h - p.min_height) / (p.max_height - p.min_height)
         if rng.random() < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
             return None
         sigma = p.sigma_px_a + p.sigma_px_b * h
-        centre = px[0] + rng.normal(0.0, sigma, 2)
+        centre = np.array(px) + rng.normal(0.0, sigma, 2)
         if p.outlier_rate > 0 and rng.random() < p.outlier_rate:
             centre = centre + rng.normal(0.0, p.outlier_std_px, 2)
         yaw = float((pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std) + math.pi)
