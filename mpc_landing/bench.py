@@ -337,12 +337,13 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
     return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl)}
 
 
-def loop_bench(seconds: float = 60.0, seed: int = 0) -> dict:
+def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     """Simulated seconds per wall second of a landing on the driving robot (model camera,
     in-process heliport, the centering surrogate), with the MPC and with LQ (K3 = 1).  The
     sequencer is held in APPROACH (tracking the driving pad at approach height with the camera,
     the filter and the field-of-view constraint: the costliest phase) so that every run
-    simulates ``seconds``."""
+    simulates ``seconds``.  Each controller flies ``repeats`` times (the same seeded run);
+    the median and the best wall time are reported (this machine is shared)."""
     from dataclasses import replace as _replace
 
     from .loop import Scenario, run_landing
@@ -354,11 +355,17 @@ def loop_bench(seconds: float = 60.0, seed: int = 0) -> dict:
                     timeouts={**base.timeouts, State.APPROACH: math.inf})
     out = {}
     for ctl in ("mpc", "lqr-k3"):
-        # warm up: imports, the undistortion table, OpenCV and CasADi start-up
+        # warm up: imports, OpenCV and CasADi start-up, the MPC's problem
         run_landing(_replace(sc, duration=3.0), ctl, seed, mechanics="surrogate")
-        t0 = time.perf_counter()
-        r = run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)
-        wall = time.perf_counter() - t0
-        out[ctl] = {"simulated_s": r.duration_s, "wall_s": wall,
-                    "realtime_factor": r.duration_s / wall}
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            r = run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)
+            walls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
+        out[ctl] = {"simulated_s": r.duration_s, "steps": len(r.t), "repeats": repeats,
+                    "wall_s": wall, "wall_best_s": min(walls),
+                    "us_per_step": 1e6 * wall / len(r.t),
+                    "realtime_factor": r.duration_s / wall,
+                    "realtime_factor_best": r.duration_s / min(walls)}
     return out

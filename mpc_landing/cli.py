@@ -417,8 +417,10 @@ def cmd_bench_loop(args) -> int:
     from .bench import loop_bench
 
     out = loop_bench(args.seconds)
-    _emit(out, args.json, [f"{k:<7} {v['simulated_s']:.1f} s simulated in {v['wall_s']:.2f} s: "
-                           f"{v['realtime_factor']:.0f}x real time" for k, v in out.items()])
+    _emit(out, args.json, [f"{k:<7} {v['simulated_s']:.1f} s simulated in {v['wall_s']:.3f} s "
+                           f"(median of {v['repeats']}, {v['us_per_step']:.0f} us per step): "
+                           f"{v['realtime_factor']:.0f}x real time (best run "
+                           f"{v['realtime_factor_best']:.0f}x)" for k, v in out.items()])
     return 0
 
 
