@@ -65,12 +65,29 @@ def kf_update(x, P, z, R, H, wrap=None):
             y[i] = (y[i] + math.pi) % (2 * math.pi) - math.pi
     PHt = P @ H.T
     S = H @ PHt + R
-    Sinv = np.linalg.inv(S)
+    Sinv = _inv_spd(S)
     K = PHt @ Sinv
     x = x + K @ y
     I_KH = _identity(len(x)) - K @ H
     P = I_KH @ P @ I_KH.T + K @ R @ K.T
     return x, P, y, S, float(y @ Sinv @ y)
+
+
+def _inv_spd(S: np.ndarray) -> np.ndarray:
+    """Inverse of a small symmetric positive-definite matrix: closed form (adjugate) up to
+    3x3, where ``numpy.linalg.inv``'s call overhead is most of an update; LAPACK beyond."""
+    n = S.shape[0]
+    if n == 2:
+        (a, b), (_, d) = S.tolist()
+        det = a * d - b * b
+        return np.array([[d, -b], [-b, a]]) / det
+    if n == 3:
+        (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+        A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+        det = a * A + b * B + c * C
+        return np.array([[A, B, C], [B, a * f - c * c, b * c - a * e],
+                         [C, b * c - a * e, a * d - b * b]]) / det
+    return np.linalg.inv(S)
 
 
 _EYES: dict = {}

@@ -7,7 +7,7 @@ from filterpy.kalman import update as fp_update
 from scipy.stats import chi2
 
 from mpc_landing.estimation import (GATE_CHI2, EstimatorSettings, Measurement, PadEstimator,
-                                    fix_to_measurement, kf_predict, kf_update)
+                                    _inv_spd, fix_to_measurement, kf_predict, kf_update)
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
 from mpc_landing.vision.detect import PadFix
 
@@ -184,3 +184,12 @@ def test_predict_refuses_time_going_back():
     est.predict(1.0, (0, 0), 0)
     with pytest.raises(ValueError, match="backwards"):
         est.predict(0.5, (0, 0), 0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_small_spd_inverse_matches_lapack(n):
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        M = rng.normal(size=(n, n))
+        S = M @ M.T + 1e-3 * np.eye(n)
+        np.testing.assert_allclose(_inv_spd(S), np.linalg.inv(S), rtol=1e-8, atol=1e-10)

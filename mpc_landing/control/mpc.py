@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
 from ..model import THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model, yaw_rate_model
 from ..plant import Command
@@ -222,6 +223,15 @@ def lq_gains(s: MPCSettings, F, G):
     return K, P
 
 
+def _sparse(M) -> ca.DM:
+    """A constant for the CasADi function with its exact zeros structural, so that the
+    products skip them (the axes are decoupled: most of each matrix is zero)."""
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    if M.shape[0] == 1 and M.shape[1] > 1:
+        M = M.T  # the vectors are columns
+    return ca.DM(scipy.sparse.csc_matrix(M))
+
+
 def steady_tilt_per_speed(F, G) -> tuple[float, float]:
     """Tilt (rad) per m/s of steady body speed on the x and y axes of the stacked model."""
     return ((1.0 - F[1, 1]) / (F[1, 0] + G[1, 0]), (1.0 - F[4, 4]) / (F[4, 3] + G[4, 1]))
@@ -333,23 +343,24 @@ def _build(s: MPCSettings) -> _Problem:
     href = ca.MX.sym("href")
     yref = ca.MX.sym("yref")
     enable = ca.MX.sym("enable", 2)  # fov, cone
-    xd = ca.mtimes(ca.DM(Fd), x0)
+    xd = ca.mtimes(_sparse(Fd), x0)
     if d:
-        xd = xd + ca.mtimes(ca.DM(Dp), pend)
+        xd = xd + ca.mtimes(_sparse(Dp), pend)
         for j in range(d):
             c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
             w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
-            xd = xd + ca.mtimes(ca.DM(De[j]), w)
+            xd = xd + ca.mtimes(_sparse(De[j]), w)
     ang = rp * s.Ts * ca.DM(np.arange(d, d + N + 1))
     vx = ca.cos(ang) * vp[0] - ca.sin(ang) * vp[1]
     vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
-    g_u = (ca.mtimes(ca.DM(Gx), xd) + ca.mtimes(ca.DM(Gvx), vx) + ca.mtimes(ca.DM(Gvy), vy)
-           + ca.DM(Grp) * rp + ca.DM(Gh) * href + ca.DM(Gyaw) * yref)
-    g = ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear]))
+    g_u = (ca.mtimes(_sparse(Gx), xd) + ca.mtimes(_sparse(Gvx), vx)
+           + ca.mtimes(_sparse(Gvy), vy) + _sparse(Grp) * rp + _sparse(Gh) * href
+           + _sparse(Gyaw) * yref)
+    g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
     fam = np.array(sl)
     relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
-    uba = (ca.DM(c_row) - ca.mtimes(ca.DM(Sx), xd) - ca.mtimes(ca.DM(Svx), vx)
-           - ca.mtimes(ca.DM(Svy), vy) - ca.DM(Srp) * rp + relax)
+    uba = ca.densify(ca.DM(c_row) - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
+                     - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp + relax)
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
     lbx = np.concatenate([-lim, [0.0, 0.0]])
     ubx = np.concatenate([lim, [np.inf, np.inf]])
