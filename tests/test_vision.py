@@ -107,3 +107,43 @@ def test_fix_model_field_of_view_noise_and_latency():
         errs.append(fix.center_px - true_center_px(Pose(-0.05, 0, 1.0)))
     sigma = FixModelParams().sigma_px_a + FixModelParams().sigma_px_b * 1.0
     assert np.std(np.array(errs)[:, 0]) == pytest.approx(sigma, rel=0.15)
+
+
+def test_similarity_fit_matches_umeyama():
+    """The closed-form complex least-squares similarity against Umeyama's SVD solution."""
+    rng = np.random.default_rng(5)
+    det = BlobDetector(AR_DRONE2_BOTTOM)
+    for _ in range(50):
+        n = int(rng.integers(2, 6))
+        obj = rng.normal(size=(n, 2))
+        img = obj @ rng.normal(size=(2, 2)) + rng.normal(size=2) + 0.1 * rng.normal(size=(n, 2))
+        oc, ic = obj.mean(0), img.mean(0)
+        U, S, Vt = np.linalg.svd((img - ic).T @ (obj - oc))
+        D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
+        R = U @ D @ Vt
+        scale = np.trace(np.diag(S) @ D) / np.sum((obj - oc) ** 2)
+        s2, R2, c2 = det._similarity(obj, img)
+        np.testing.assert_allclose([s2], [scale], rtol=1e-10)
+        np.testing.assert_allclose(R2, R, atol=1e-10)
+        np.testing.assert_allclose(c2, ic - scale * oc @ R.T, atol=1e-10)
+
+
+def test_blob_pixel_count_from_boundaries_is_exact():
+    """Pick's theorem on the traced boundaries against counting the pixels."""
+    import cv2
+
+    from mpc_landing.vision.detect import _pixel_count
+
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        img = np.zeros((120, 160), np.uint8)
+        c = (int(rng.integers(40, 120)), int(rng.integers(40, 80)))
+        r = int(rng.integers(6, 30))
+        cv2.circle(img, c, r, 255, -1)
+        if rng.random() < 0.5:  # a ring
+            cv2.circle(img, c, int(r * rng.uniform(0.3, 0.7)), 0, -1)
+        contours, hier = cv2.findContours(img, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        outer = [i for i in range(len(contours)) if hier[0, i, 3] == -1]
+        assert len(outer) == 1
+        holes = [contours[i] for i in range(len(contours)) if hier[0, i, 3] == outer[0]]
+        assert _pixel_count(contours[outer[0]], holes) == np.count_nonzero(img)

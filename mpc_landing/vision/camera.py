@@ -26,6 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 
+_FEW = 16  # up to this many points, the per-point scalar paths are faster than numpy's
 # Optical frame axes expressed in the body frame (columns): v_body = R_BC @ v_opt.
 R_BC = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
@@ -122,14 +123,26 @@ class CameraModel:
         return x
 
     def normalized_to_pixel(self, xn) -> np.ndarray:
-        xd = self.distort(np.atleast_2d(np.asarray(xn, dtype=float)))
+        xn = np.atleast_2d(np.asarray(xn, dtype=float))
+        if len(xn) <= _FEW:
+            return np.array([self._n2p(x, y) for x, y in xn.tolist()]).reshape(-1, 2)
+        xd = self.distort(xn)
         return np.column_stack([self.fx * xd[:, 0] + self.cx, self.fy * xd[:, 1] + self.cy])
 
+    def _n2p(self, x: float, y: float) -> tuple[float, float]:
+        xd, yd = self.distort_point(x, y)
+        return self.fx * xd + self.cx, self.fy * yd + self.cy
+
+    def _p2n(self, u: float, v: float) -> tuple[float, float]:
+        return self.undistort_point((u - self.cx) / self.fx, (v - self.cy) / self.fy)
+
     def pixel_to_normalized(self, px) -> np.ndarray:
-        """Pixels (N, 2) -> ideal normalised coordinates.  Inside the image: bilinear
-        interpolation of a per-pixel table of the exact inverse (error < 1e-8, the distortion
-        being smooth); outside: the iteration."""
+        """Pixels (N, 2) -> ideal normalised coordinates.  A few points: Newton's method on
+        each; many inside the image: bilinear interpolation of a per-pixel table of the exact
+        inverse (error < 1e-8, the distortion being smooth); else the fixed-point iteration."""
         px = np.atleast_2d(np.asarray(px, dtype=float))
+        if len(px) <= _FEW:
+            return np.array([self._p2n(u, v) for u, v in px.tolist()]).reshape(-1, 2)
         if any(self.dist):
             u, v = px[:, 0], px[:, 1]
             if (u.min() >= 0 and v.min() >= 0 and u.max() < self.width - 1

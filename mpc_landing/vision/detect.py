@@ -201,8 +201,19 @@ class BlobSettings:
     adaptation: float = 0.15  # per frame, how fast the scene level follows the image
     min_area_px: int = 6  # at the working (half) resolution
     min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
-    scale: int = 2  # work on the image downscaled by this factor (speed)
+    scale: int = 2  # work on the image subsampled by this factor (nearest pixel; speed)
     strict: bool = True  # False: the thesis's plain blob finding (largest blob per colour)
+
+
+def _pixel_count(outer: np.ndarray, holes) -> float:
+    """Pixels of a blob from its boundaries (``findContours``, ``CHAIN_APPROX_NONE``), by
+    Pick's theorem: ``A + B/2 + 1`` on and inside the outer boundary (polygon area A, B
+    boundary pixels), less ``A - B/2 + 1`` strictly inside each hole's boundary.  Exact for
+    blobs whose boundaries are simple polygons (no one-pixel-thin parts)."""
+    n = cv2.contourArea(outer) + len(outer) / 2 + 1
+    for h in holes:
+        n -= cv2.contourArea(h) - len(h) / 2 + 1
+    return n
 
 
 def _fit_circle(points: np.ndarray):
@@ -220,12 +231,14 @@ def _fit_circle(points: np.ndarray):
 class BlobDetector:
     """The thesis's approach: colour classification + connected components, adapting its
     brightness threshold to the lighting with a first-order lag (so a lighting step makes it
-    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).
+    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).  The components are
+    found by tracing their boundaries (``findContours``, with their holes) on the image
+    subsampled by ``scale``: a blob's size, fill and centroid come from its boundary.
 
     Discs: at least two, of the right colours at the right places for their apparent size
-    (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a least-squares circle through
-    its outer contour (points on the image border left out), so a ring the image cuts still
-    gives its centre; it gives no yaw.
+    (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a
+    least-squares circle through its outer boundary (points on the image border left out),
+    so a ring the image cuts still gives its centre; it gives no yaw.
     """
 
     name = "blob"
@@ -235,6 +248,11 @@ class BlobDetector:
         self.camera, self.layout, self.settings = camera, layout, settings
         self._state = _Adaptation()
         self._discs = {d.colour: d for d in layout.discs}
+        # per disc colour: index, centre in image-oriented pad axes (complex), radius
+        self._colour_index = {c: n for n, c in enumerate(self._discs)}
+        self._obj_z = np.array([complex(-d.center[1], -d.center[0])
+                                for d in self._discs.values()])
+        self._radius = np.array([d.radius for d in self._discs.values()])
         lut = np.zeros(256, np.uint8)
         for index, (_, lo, hi) in enumerate(settings.hues, start=1):
             h = np.arange(256)
@@ -249,100 +267,113 @@ class BlobDetector:
         if image.ndim != 3:
             raise ValueError("image: the colour detector needs a colour image")
         s, k = self.settings, self.settings.scale
+        # nearest-neighbour subsampling: working pixel (i, j) is full pixel (k i, k j)
         small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
-                           interpolation=cv2.INTER_LINEAR) if k > 1 else image
+                           interpolation=cv2.INTER_NEAREST) if k > 1 else image
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
         level = float(cv2.mean(hsv)[2])
         st = self._state
         st.level = level if st.level is None else st.level + s.adaptation * (level - st.level)
         vmin = int(min(254, s.value_factor * st.level))
-        # Colour index of every saturated, bright pixel (a hue LUT), one labelling of them
-        # all; a component's colour is the index of its first pixel on its top row.
+        # Colour index of every saturated, bright pixel (a hue LUT); the blobs are the outer
+        # boundaries of the mask (with their holes); a blob's colour is the index of its
+        # first pixel in raster order, where its boundary starts.
         mask = cv2.inRange(hsv, (0, s.min_saturation, vmin), (179, 255, 255))
         cidx = cv2.LUT(hsv[..., 0], self._lut)
-        n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
-            mask, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         found: dict = {}
         best: dict = {}
         names = [c for c, _, _ in s.hues]
-        for i in range(1, n):
-            x, y, w, h, area = stats[i]
-            if area < s.min_area_px or not 0.5 < w / h < 2.0:
+        H, W = mask.shape
+        for i, cnt in enumerate(contours):
+            if hier[0, i, 3] != -1:
+                continue  # a hole
+            x, y, w, h = cv2.boundingRect(cnt)
+            if not 0.5 < w / h < 2.0:
                 continue
-            j = x + int(np.argmax(labels[y, x:x + w] == i))
-            ci = int(cidx[y, j])
+            holes = []
+            child = hier[0, i, 2]
+            while child != -1:
+                holes.append(contours[child])
+                child = hier[0, child, 0]
+            area = _pixel_count(cnt, holes)
+            if area < s.min_area_px:
+                continue
+            ci = int(cidx[cnt[0, 0, 1], cnt[0, 0, 0]])
             if ci == 0:
                 continue
             colour = names[ci - 1]
             fill = area / (w * h)
-            if colour != "magenta" and (x == 0 or y == 0 or x + w >= mask.shape[1]
-                                        or y + h >= mask.shape[0]):
+            if colour != "magenta" and (x == 0 or y == 0 or x + w >= W or y + h >= H):
                 continue  # a disc the image cuts has a biased centroid
             ok = fill < 0.6 if colour == "magenta" else fill >= s.min_fill
             if ok:
-                best.setdefault(colour, []).append((area, i))
+                best.setdefault(colour, []).append((area, i, holes))
         for colour, cands in best.items():
-            cands.sort(reverse=True)
-            if not s.strict:  # the thesis's blob finding: the largest blob of each colour
-                area, i = cands[0]
-                found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)]
-            elif colour == "magenta":
-                for area, i in cands[:3]:
-                    ring = self._ring(labels, stats[i], i, k)
+            cands.sort(key=lambda c: -c[0])
+            if colour == "magenta" and s.strict:
+                for area, i, holes in cands[:3]:
+                    ring = self._ring(contours[i], holes, (W, H), k)
                     if ring is not None:
                         found["ring"] = ring
                         break
-            else:
-                found[colour] = [(cents[i] * k + (k - 1) / 2, area * k * k)
-                                 for area, i in cands[:3]]
+            else:  # the thesis's blob finding (not strict): the largest blob of each colour
+                found[colour] = [(self._centroid(contours[i]) * k, area * k * k)
+                                 for area, i, _ in cands[:3 if s.strict else 1]]
         return self._fit(found, t, hsv[..., 2], k)
 
-    def _ring(self, labels: np.ndarray, stat, label: int, k: int):
-        """Centre (px, full resolution) of a ring from its outer contour, or None."""
-        x0, y0, bw, bh = (int(v) for v in stat[:4])
-        sub = (labels[y0:y0 + bh, x0:x0 + bw] == label).astype(np.uint8)
-        contours, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        if not contours:
-            return None
-        outer = max(contours, key=len).reshape(-1, 2).astype(float) + (x0, y0)
-        h, w = labels.shape
-        inside = ((outer[:, 0] > 1) & (outer[:, 0] < w - 2) & (outer[:, 1] > 1)
-                  & (outer[:, 1] < h - 2))
-        pts = outer[inside]
+    @staticmethod
+    def _centroid(cnt: np.ndarray) -> np.ndarray:
+        """Centroid of a blob from its boundary polygon (a disc's, to a fraction of a px)."""
+        m = cv2.moments(cnt)
+        if m["m00"] <= 0:  # a blob one pixel thin: its boundary points
+            return cnt.reshape(-1, 2).mean(0)
+        return np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+
+    def _ring(self, outer: np.ndarray, holes: list, size, k: int):
+        """Centre (px, full resolution) of a ring from its outer boundary, or None."""
+        w, h = size
+        outer = outer.reshape(-1, 2)
+        u, v = outer[:, 0], outer[:, 1]
+        pts = outer[(u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)]  # not on the image border
         if len(pts) < 12:
             return None
         if len(pts) > 240:  # a large ring: a subsample of its contour fits as well
             pts = pts[:: len(pts) // 240 + 1]
-        full = pts * k + (k - 1) / 2
         # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
         # focal length scaled to pixels so the tolerances below stay in pixels.
-        xn = self.camera.pixel_to_normalized(full) * self.camera.fx
+        xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
         centre, radius = _fit_circle(xn)
         # A ring the image cuts has one contour along both its arcs: keep the outer arc.
-        dist = np.linalg.norm(xn - centre, axis=1)
+        d = xn - centre
+        dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
         outer_arc = xn[dist > radius]
-        if len(outer_arc) >= 12 and np.ptp(dist) > 0.1 * radius:
+        if len(outer_arc) >= 12 and dist.max() - dist.min() > 0.1 * radius:
             centre, radius = _fit_circle(outer_arc)
-            xn = outer_arc
-        resid = np.abs(np.linalg.norm(xn - centre, axis=1) - radius)
-        # the outer contour of a ring is a circle; anything else is not our ring
-        if radius < 4 or np.median(resid) > 0.1 * radius + 1.0:
+            d = outer_arc - centre
+            dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+        # the outer boundary of a ring is a circle; anything else is not our ring
+        if radius < 4 or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0:
             return None
         centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
-        # a ring has a hole: some pixels around the centre are not magenta
-        c = np.round((centre - (k - 1) / 2) / k).astype(int)
-        if 0 <= c[1] < h and 0 <= c[0] < w and labels[c[1], c[0]] == label:
+        # a ring has a hole: the centre is not on the blob (inside a hole, or outside the
+        # outer boundary when the image cuts the ring open)
+        c = (float(centre[0]) / k, float(centre[1]) / k)
+        if (cv2.pointPolygonTest(outer, c, False) > 0
+                and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
             return None
         return centre
 
     def _similarity(self, obj, img):
-        """Least-squares similarity ``img = scale R obj + c`` (proper rotation)."""
-        oc, ic = obj.mean(0), img.mean(0)
-        U, S_, Vt = np.linalg.svd((img - ic).T @ (obj - oc))
-        D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
-        R = U @ D @ Vt
-        scale = float(np.trace(np.diag(S_) @ D) / np.sum((obj - oc) ** 2))
-        return scale, R, ic - scale * oc @ R.T
+        """Least-squares similarity ``img = scale R obj + c`` (proper rotation): in complex
+        numbers ``img = z obj + c``, whose least-squares ``z`` is closed form."""
+        o = obj[:, 0] + 1j * obj[:, 1]
+        q = img[:, 0] + 1j * img[:, 1]
+        om, qm = o.mean(), q.mean()
+        z = complex(np.vdot(o - om, q - qm) / np.vdot(o - om, o - om).real)
+        scale, cz, sz = abs(z), z.real / abs(z), z.imag / abs(z)
+        c = qm - z * om
+        return scale, np.array([[cz, -sz], [sz, cz]]), np.array([c.real, c.imag])
 
     def _discs_fit(self, found: dict):
         """Choose one candidate per colour consistent with the layout: every pair of
@@ -356,32 +387,32 @@ class BlobDetector:
         if len(flat) < 2:
             return None
         xns = cam.pixel_to_normalized(np.array([px for _, px, _ in flat]))
-        cands = [(c, xn, math.sqrt(area / math.pi) / cam.fx)
-                 for (c, _, area), xn in zip(flat, xns)]
-        # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}).
-        cc = np.array([c for c, _, _ in cands])
-        oz = np.array([complex(*obj[c]) for c in cc])
-        iz = np.array([complex(*xn) for _, xn, _ in cands])
-        rr = np.array([r for _, _, r in cands])
-        rad = np.array([self._discs[c].radius for c in cc])
-        best = None
-        for i in range(len(cands)):
-            for j in range(i + 1, len(cands)):
-                if cc[i] == cc[j]:
-                    continue
-                z = (iz[j] - iz[i]) / (oz[j] - oz[i])
-                scale = abs(z)
-                err = np.abs(z * oz + (iz[i] - z * oz[i]) - iz)
-                ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
-                inl = {}
-                for k_ in np.nonzero(ok)[0]:
-                    c = cc[k_]
-                    if c not in inl or err[k_] < inl[c][1]:
-                        inl[c] = (cands[k_][1], err[k_])
-                if len(inl) >= 2 and (best is None or len(inl) > len(best)):
-                    best = inl
-        if best is None:
+        # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}), all
+        # pairs of candidates of two colours at once.
+        ci = np.array([self._colour_index[c] for c, _, _ in flat])
+        oz = self._obj_z[ci]
+        iz = xns[:, 0] + 1j * xns[:, 1]
+        rr = np.sqrt(np.array([a for _, _, a in flat]) / math.pi) / cam.fx
+        rad = self._radius[ci]
+        I, J = np.triu_indices(len(flat), 1)
+        keep = ci[I] != ci[J]
+        I, J = I[keep], J[keep]
+        if not len(I):
             return None
+        z = (iz[J] - iz[I]) / (oz[J] - oz[I])
+        scale = np.abs(z)[:, None]
+        err = np.abs(z[:, None] * oz + (iz[I] - z * oz[I])[:, None] - iz)  # (pairs, cands)
+        ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
+        # colours explained by each pair; the first pair explaining the most wins
+        n_col = ((ok @ (ci[:, None] == np.arange(len(self._colour_index)))) > 0).sum(1)
+        p_best = int(np.argmax(n_col))
+        if n_col[p_best] < 2:
+            return None
+        best: dict = {}
+        for k_ in np.nonzero(ok[p_best])[0]:
+            c = flat[k_][0]
+            if c not in best or err[p_best, k_] < best[c][1]:
+                best[c] = (xns[k_], err[p_best, k_])
         colours = list(best)
         fit = self._similarity(np.array([obj[c] for c in colours]),
                                np.array([best[c][0] for c in colours]))
@@ -406,7 +437,7 @@ class BlobDetector:
             pa, pb = (np.array([-self._discs[c].center[1], -self._discs[c].center[0]])
                       for c in colours)
             mid = cam.normalized_to_pixel(centre_n + scale * (0.5 * (pa + pb)) @ R.T)[0]
-            mu, mv = (np.round((mid - (k - 1) / 2) / k)).astype(int)
+            mu, mv = np.round(mid / k).astype(int)
             dark = (0 <= mv < value.shape[0] and 0 <= mu < value.shape[1]
                     and value[mv, mu] < 0.6 * self._state.level)
             if cam.in_image(c_px, 10.0)[0] or not dark:
