@@ -147,3 +147,21 @@ def test_blob_pixel_count_from_boundaries_is_exact():
         assert len(outer) == 1
         holes = [contours[i] for i in range(len(contours)) if hier[0, i, 3] == outer[0]]
         assert _pixel_count(contours[outer[0]], holes) == np.count_nonzero(img)
+
+
+def test_homography_matches_opencv():
+    import cv2
+
+    from mpc_landing.vision.detect import _apply, _homography
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        n = int(rng.integers(4, 30))
+        src = rng.uniform(-0.3, 0.3, (n, 2))
+        H0 = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+        dst = _apply(H0, src)
+        np.testing.assert_allclose(_homography(src, dst), H0 / H0[2, 2], atol=1e-7)
+        noisy = dst + 1e-4 * rng.normal(size=(n, 2))
+        ref = cv2.findHomography(src, noisy, 0)[0]
+        np.testing.assert_allclose(_apply(_homography(src, noisy), src), _apply(ref, src),
+                                   atol=2e-5)

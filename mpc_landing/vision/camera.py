@@ -26,7 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 
-_FEW = 16  # up to this many points, the per-point scalar paths are faster than numpy's
+_FEW = 8  # up to this many points, the per-point scalar paths are faster than numpy's
 # Optical frame axes expressed in the body frame (columns): v_body = R_BC @ v_opt.
 R_BC = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 

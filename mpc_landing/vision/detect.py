@@ -96,21 +96,23 @@ class FiducialDetector:
 
     def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
         _check_image(image, self.camera)
-        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        full = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         # Search first where the pad was in the last frame (a disc around it, so any yaw
-        # fits), and at half resolution when the markers were large; else the whole frame.
-        corners, ids, half, off = None, None, False, (0, 0)
+        # fits), at half resolution when the markers were large; else the whole frame, at
+        # half resolution first (the search costs in proportion to the area searched; the
+        # corners are refined at full resolution).
+        corners, ids, half, off, grey = None, None, False, (0, 0), full
         if self._roi is not None:
             x0, y0, x1, y1 = self._roi
-            corners, ids, half = self._find(grey[y0:y1, x0:x1], self._side > 40.0)
+            grey = full[y0:y1, x0:x1]
+            corners, ids, half = self._find(grey, self._side > 40.0)
             off = (x0, y0)
         if ids is None:
-            corners, ids, half = self._find(grey, self._side > 40.0)
-            off = (0, 0)
+            grey, off = full, (0, 0)
+            corners, ids, half = self._find(grey, True)
         if ids is None:
             self._side, self._roi = 0.0, None
             return None
-        corners = [c + np.array(off, dtype=np.float32) for c in corners]
         obj, img, used = [], [], []
         for c, i in zip(corners, ids.ravel()):
             if int(i) in self._corners:
@@ -121,14 +123,15 @@ class FiducialDetector:
             self._side = 0.0
             return None
         obj = np.concatenate(obj)
-        img_px = np.concatenate(img).astype(np.float32)
+        img_px = np.concatenate(img).astype(np.float32)  # in the searched part
         if half:
             img_px = cv2.cornerSubPix(grey, img_px.reshape(-1, 1, 2), (3, 3), (-1, -1),
                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20,
                                        0.01)).reshape(-1, 2)
-        img_px = img_px.astype(np.float64)
-        self._side = float(np.min(np.linalg.norm(img_px[1::4] - img_px[0::4], axis=1)))
-        self._set_roi(img_px, grey.shape)
+        img_px = img_px.astype(np.float64) + off
+        side = img_px[1::4] - img_px[0::4]
+        self._side = math.sqrt(float(np.min(side[:, 0] ** 2 + side[:, 1] ** 2)))
+        self._set_roi(img_px, image.shape)
         xn = self.camera.pixel_to_normalized(img_px)
         H = _homography(obj, xn)
         proj = _apply(H, obj)
@@ -157,15 +160,17 @@ def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0)
 
 
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2)."""
+    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
+    null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
+    the smallest eigenvalue (well conditioned after the normalisation)."""
     def norm(p):
         c = p.mean(0)
-        s = math.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-12)
-        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+        d = p - c
+        s = math.sqrt(2.0) / max(float(np.mean(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
+        return d * s, s, c
 
-    Ts, Td = norm(src), norm(dst)
-    a = src @ Ts[:2, :2].T + Ts[:2, 2]
-    b = dst @ Td[:2, :2].T + Td[:2, 2]
+    a, sa, ca_ = norm(src)
+    b, sb, cb = norm(dst)
     n = len(a)
     M = np.zeros((2 * n, 9))
     M[0::2, 0:2], M[0::2, 2] = a, 1.0
@@ -174,8 +179,11 @@ def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     M[1::2, 3:5], M[1::2, 5] = a, 1.0
     M[1::2, 6:8] = -b[:, 1:] * a
     M[1::2, 8] = -b[:, 1]
-    H = np.linalg.svd(M)[2][-1].reshape(3, 3)
-    H = np.linalg.inv(Td) @ H @ Ts
+    H = np.linalg.eigh(M.T @ M)[1][:, 0].reshape(3, 3)
+    # undo the normalisations: H = Td^-1 H Ts, Ts = [[sa, 0, -sa ca], [0, sa, ...], [0, 0, 1]]
+    Ts = np.array([[sa, 0.0, -sa * ca_[0]], [0.0, sa, -sa * ca_[1]], [0.0, 0.0, 1.0]])
+    Td_inv = np.array([[1.0 / sb, 0.0, cb[0]], [0.0, 1.0 / sb, cb[1]], [0.0, 0.0, 1.0]])
+    H = Td_inv @ H @ Ts
     return H / H[2, 2]
 
 
