@@ -165,3 +165,33 @@ def test_homography_matches_opencv():
         ref = cv2.findHomography(src, noisy, 0)[0]
         np.testing.assert_allclose(_apply(_homography(src, noisy), src), _apply(ref, src),
                                    atol=2e-5)
+
+
+def test_fiducial_covariance_matches_its_errors():
+    """The reported centre covariance and yaw variance against the errors on rendered frames
+    (1 to 5 markers seen, pad anywhere in view, tilt up to 4.6 deg): normalised errors
+    squared average near their degrees of freedom, with no 5-sigma outliers."""
+    from mpc_landing.vision.render import RenderSettings
+
+    rng = np.random.default_rng(21)
+    det = FiducialDetector(AR_DRONE2_BOTTOM)
+    hy = AR_DRONE2_BOTTOM.half_fov[1]
+    zc, zy = [], []
+    for _ in range(150):
+        h = rng.uniform(0.4, 3.0)
+        pose = Pose(rng.uniform(-0.9, 0.9) * h * math.tan(hy),
+                    rng.uniform(-0.9, 0.9) * h * math.tan(hy), h, rng.uniform(-0.08, 0.08),
+                    rng.uniform(-0.08, 0.08), rng.uniform(-math.pi, math.pi))
+        img = render(pose, RenderSettings(camera=AR_DRONE2_BOTTOM), noise_std=2.0,
+                     blur_sigma=0.5, rng=rng)
+        det.reset()
+        f = det.detect(img)
+        if f is None:
+            continue
+        e = f.center_px - true_center_px(pose, AR_DRONE2_BOTTOM)
+        zc.append(float(e @ np.linalg.solve(f.cov_px, e)))
+        ey = (f.yaw + pose.yaw + math.pi) % (2 * math.pi) - math.pi  # pad yaw 0
+        zy.append(ey * ey / f.yaw_var)
+    assert len(zc) > 100
+    assert 0.5 < np.mean(zc) / 2 < 2.0 and max(zc) < 25.0
+    assert 0.4 < np.mean(zy) < 2.0 and max(zy) < 25.0

@@ -54,6 +54,15 @@ def _check_image(image: np.ndarray, camera: CameraModel):
                          f"{camera.name} ({camera.width}x{camera.height})")
 
 
+# Prior of the fiducial corners' noise (px, per axis) and its weight in pseudo-dof; floors
+# of the fix's errors that do not average out over corners (the yaw is measured in the image,
+# which the attitude tilts): measured on rendered frames (see the issue note).
+CORNER_STD_PX = 0.5
+CORNER_PRIOR_DOF = 8
+CENTRE_FLOOR_PX = 0.15
+YAW_FLOOR = math.radians(0.5)
+
+
 class FiducialDetector:
     """Nested ArUco markers: every visible marker's corners fit one plane homography."""
 
@@ -84,7 +93,7 @@ class FiducialDetector:
         self._roi = _roi_around(corners_px, shape)
 
     def _find(self, grey: np.ndarray, half: bool):
-        """Markers in ``grey`` (at half resolution when they are large): corners, ids."""
+        """Markers in ``grey`` (at half resolution first if ``half``): corners, ids."""
         if half:
             small = cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2),
                                interpolation=cv2.INTER_AREA)
@@ -137,14 +146,21 @@ class FiducialDetector:
         proj = _apply(H, obj)
         centre_n, ahead_n = _apply(H, np.array([[0.0, 0.0], [0.1, 0.0]]))
         centre, ahead = self.camera.normalized_to_pixel(np.array([centre_n, ahead_n]))
-        # Residual in pixels -> covariance of the centre (n points, 8 homography dof).
+        # Corner noise: the fit's residual (2n - 8 dof) pooled with a prior (few corners
+        # leave few or no dof), then propagated as for a similarity fit with isotropic
+        # noise: translation s2/n, rotation and scale s2/sum(r^2), r the corners' distances
+        # from their centroid; the centre, D away from that centroid, adds D^2 x both.
         res_px = (proj - xn) * np.array([self.camera.fx, self.camera.fy])
         n = len(obj)
-        s2 = max(float(np.sum(res_px ** 2)) / max(2 * n - 8, 1), 0.05)
-        cov = np.eye(2) * s2 * 8.0 / (2 * n)
-        d = ahead - centre
-        yaw_var = s2 / max(float(d @ d), 1e-9)
-        return PadFix(t, centre, _image_yaw(d), cov, yaw_var, tuple(used), self.name)
+        dof = 2 * n - 8
+        s2 = ((float(np.sum(res_px ** 2)) + CORNER_PRIOR_DOF * CORNER_STD_PX ** 2)
+              / (dof + CORNER_PRIOR_DOF))
+        r = img_px - img_px.mean(0)
+        sr2 = float(np.sum(r ** 2))
+        D = centre - img_px.mean(0)
+        cov = np.eye(2) * (s2 * (1.0 / n + 2.0 * float(D @ D) / sr2) + CENTRE_FLOOR_PX ** 2)
+        return PadFix(t, centre, _image_yaw(ahead - centre), cov,
+                      s2 / sr2 + YAW_FLOOR ** 2, tuple(used), self.name)
 
 
 def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0):

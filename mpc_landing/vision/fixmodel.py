@@ -25,8 +25,8 @@ from .detect import PadFix
 
 @dataclass(frozen=True)
 class FixModelParams:
-    sigma_px_a: float = 0.41  # px, pixel noise std, extrapolated to zero height
-    sigma_px_b: float = -0.09  # px per m of height (large markers close up: larger px error)
+    sigma_px_a: float = 0.45  # px, pixel noise std, extrapolated to zero height
+    sigma_px_b: float = -0.10  # px per m of height (large markers close up: larger px error)
     dropout_low: float = 0.15  # probability of no fix at min_height
     dropout_high: float = 0.0  # probability of no fix at max_height (linear in between)
     outlier_rate: float = 0.0  # probability that a fix is an outlier
