@@ -195,3 +195,25 @@ def test_fiducial_covariance_matches_its_errors():
     assert len(zc) > 100
     assert 0.5 < np.mean(zc) / 2 < 2.0 and max(zc) < 25.0
     assert 0.4 < np.mean(zy) < 2.0 and max(zy) < 25.0
+
+
+def test_concentric_circles_give_the_projected_centre_under_tilt():
+    """Two concentric circles on a tilted plane, projected by OpenCV: the two-conic centre is
+    the image of the circles' centre exactly; a circle fit through the outer image is not."""
+    import cv2
+
+    from mpc_landing.vision.detect import _concentric_centre, _fit_circle
+
+    rng = np.random.default_rng(4)
+    a = np.linspace(0, 2 * math.pi, 200, endpoint=False)
+    circle_err = []
+    for _ in range(20):
+        rvec = np.array([math.pi + rng.normal(0, 0.15), rng.normal(0, 0.15), rng.uniform(-3, 3)])
+        tvec = np.array([rng.normal(0, 0.05), rng.normal(0, 0.05), 0.3])
+        proj = lambda P: cv2.projectPoints(P, rvec, tvec, np.eye(3), None)[0].reshape(-1, 2)  # noqa: E731
+        ring = lambda r: np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)])  # noqa: E731
+        outer, inner = proj(ring(0.05)) * 700.0, proj(ring(0.04)) * 700.0
+        centre = proj(np.zeros((1, 3)))[0] * 700.0
+        np.testing.assert_allclose(_concentric_centre(outer, inner), centre, atol=1e-6)
+        circle_err.append(np.linalg.norm(_fit_circle(outer)[0] - centre))
+    assert max(circle_err) > 1.0  # px: the perspective error the two conics remove

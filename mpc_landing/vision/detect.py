@@ -240,6 +240,42 @@ def _pixel_count(outer: np.ndarray, holes) -> float:
     return n
 
 
+def _fit_conic(points: np.ndarray) -> np.ndarray | None:
+    """Algebraic least-squares conic through points (N, 2) (Hartley-normalised): the 3x3
+    symmetric matrix ``C`` of ``[x y 1] C [x y 1]' = 0``, or None unless an ellipse."""
+    m = points.mean(0)
+    d = points - m
+    sc = math.sqrt(2.0) / max(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
+    x, y = d[:, 0] * sc, d[:, 1] * sc
+    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    a, b, c, dd, e, f = np.linalg.eigh(D.T @ D)[1][:, 0]
+    if b * b - 4.0 * a * c >= 0.0:
+        return None
+    Cn = np.array([[a, b / 2, dd / 2], [b / 2, c, e / 2], [dd / 2, e / 2, f]])
+    T = np.array([[sc, 0.0, -sc * m[0]], [0.0, sc, -sc * m[1]], [0.0, 0.0, 1.0]])
+    return T.T @ Cn @ T
+
+
+def _concentric_centre(outer: np.ndarray, inner: np.ndarray) -> np.ndarray | None:
+    """Image of the common centre of two concentric circles from points on their images.
+
+    With conics ``C1`` (outer) and ``C2`` (inner), the centre's image is the eigenvector of
+    ``C2^-1 C1`` of its simple eigenvalue (the other two are equal): it has the same polar
+    line, the image of the line at infinity of the circles' plane, for both conics."""
+    C1, C2 = _fit_conic(outer), _fit_conic(inner)
+    if C1 is None or C2 is None:
+        return None
+    w, V = np.linalg.eig(np.linalg.solve(C2, C1))
+    if np.max(np.abs(w.imag)) > 1e-9 * np.max(np.abs(w)):
+        return None
+    w = w.real
+    i = int(np.argmax([abs(w[j] - 0.5 * (w[(j + 1) % 3] + w[(j + 2) % 3])) for j in range(3)]))
+    v = V[:, i].real
+    if abs(v[2]) < 1e-12:
+        return None
+    return v[:2] / v[2]
+
+
 def _fit_circle(points: np.ndarray):
     """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
     Solved by its 3x3 normal equations, in coordinates centred on the points' mean."""
@@ -368,7 +404,7 @@ class BlobDetector:
         # focal length scaled to pixels so the tolerances below stay in pixels.
         xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
         centre, radius = _fit_circle(xn)
-        # A ring the image cuts has one contour along both its arcs: keep the outer arc.
+        # A ring the image cuts open has one boundary along both its arcs: keep the outer.
         d = xn - centre
         dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
         outer_arc = xn[dist > radius]
@@ -376,9 +412,23 @@ class BlobDetector:
             centre, radius = _fit_circle(outer_arc)
             d = outer_arc - centre
             dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+        else:
+            outer_arc = xn
         # the outer boundary of a ring is a circle; anything else is not our ring
         if radius < 4 or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0:
             return None
+        # With its hole, the two concentric boundaries give the image of the ring's centre
+        # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
+        # 0.3 m and 5 deg of tilt, growing with the radius squared).  Only for a large ring:
+        # a small one's conics are too noisy (and its circle is good); a ring cut open
+        # leaves two short arcs, too little for two conics: its circle stands.
+        hole = max(holes, key=len).reshape(-1, 2) if holes and radius >= 60.0 else ()
+        if len(hole) >= 24:
+            hole = hole[:: len(hole) // 240 + 1]
+            c2 = _concentric_centre(
+                outer_arc, self.camera.pixel_to_normalized(hole * float(k)) * self.camera.fx)
+            if c2 is not None and np.hypot(*(c2 - centre)) < 0.1 * radius + 2.0:
+                centre = c2
         centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
         # a ring has a hole: the centre is not on the blob (inside a hole, or outside the
         # outer boundary when the image cuts the ring open)
