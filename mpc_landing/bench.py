@@ -337,6 +337,20 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
     return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl)}
 
 
+def loop_bench_setup(seconds: float = 60.0):
+    """The benchmark's scenario (the driving robot, ``seconds`` long) and sequencer settings
+    (held in APPROACH for the whole time)."""
+    from dataclasses import replace as _replace
+
+    from .loop import Scenario
+    from .sequencer import SequencerSettings, State
+
+    base = SequencerSettings()
+    return (_replace(Scenario.load("moving"), duration=seconds),
+            _replace(base, approach_radius=0.0, max_retries=1000,
+                     timeouts={**base.timeouts, State.APPROACH: math.inf}))
+
+
 def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     """Simulated seconds per wall second of a landing on the driving robot (model camera,
     in-process heliport, the centering surrogate), with the MPC and with LQ (K3 = 1).  The
@@ -346,13 +360,9 @@ def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     the median and the best wall time are reported (this machine is shared)."""
     from dataclasses import replace as _replace
 
-    from .loop import Scenario, run_landing
-    from .sequencer import SequencerSettings, State
+    from .loop import run_landing
 
-    sc = _replace(Scenario.load("moving"), duration=seconds)
-    base = SequencerSettings()
-    hold = _replace(base, approach_radius=0.0, max_retries=1000,  # flies the full time
-                    timeouts={**base.timeouts, State.APPROACH: math.inf})
+    sc, hold = loop_bench_setup(seconds)
     out = {}
     for ctl in ("mpc", "lqr-k3"):
         # warm up: imports, OpenCV and CasADi start-up, the MPC's problem
