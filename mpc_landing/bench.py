@@ -358,15 +358,14 @@ def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     the filter and the field-of-view constraint: the costliest phase) so that every run
     simulates ``seconds``.  Each controller flies ``repeats`` times (the same seeded run);
     the median and the best wall time are reported (this machine is shared)."""
-    from dataclasses import replace as _replace
-
     from .loop import run_landing
 
     sc, hold = loop_bench_setup(seconds)
     out = {}
     for ctl in ("mpc", "lqr-k3"):
-        # warm up: imports, OpenCV and CasADi start-up, the MPC's problem
-        run_landing(_replace(sc, duration=3.0), ctl, seed, mechanics="surrogate")
+        # warm up (one untimed run): imports, OpenCV and CasADi start-up, the MPC's problem,
+        # the processor's caches and clock
+        run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()
