@@ -3,7 +3,7 @@ heliport + centering physics -- the same short loop whatever is simulated.
 
 Per plant step (``dt`` = 33 ms)::
 
-    pad   = robot.state(t)
+    pad   = robot.state(t);  contact of the state the last step reached
     fixes = camera(t, truth) -> (late) estimator.update_camera
     estimator.predict(t, navdata velocity, yaw rate)
     out   = sequencer.step(t, inputs from estimator, navdata, heliport replies)
@@ -390,7 +390,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
               tuple(pad0.velocity))
     seq.start(0.0)
-    cam_pose = AR_DRONE2_BOTTOM
+    cam_model = AR_DRONE2_BOTTOM
     for k in range(n):
         t = k * dt
         pad = robot.state(t)
@@ -434,7 +434,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         if ready:
             pending = [p for p in pending if p[0] > t]
         for _, fix, nv in ready:
-            m = fix_to_measurement(fix, cam_pose, max(nv.altitude - PAD_HEIGHT, 0.05),
+            m = fix_to_measurement(fix, cam_model, max(nv.altitude - PAD_HEIGHT, 0.05),
                                    nv.roll, nv.pitch, nv.yaw)
             est.update_camera(m)
         # --- sequencer ---------------------------------------------------------------------
