@@ -56,7 +56,8 @@ def _check_image(image: np.ndarray, camera: CameraModel):
 
 # Prior of the fiducial corners' noise (px, per axis) and its weight in pseudo-dof; floors
 # of the fix's errors that do not average out over corners (the yaw is measured in the image,
-# which the attitude tilts): measured on rendered frames (see the issue note).
+# which the attitude tilts).  Measured on rendered frames; the reported covariance is checked
+# against the errors by tests/test_vision.py::test_fiducial_covariance_matches_its_errors.
 CORNER_STD_PX = 0.5
 CORNER_PRIOR_DOF = 8
 CENTRE_FLOOR_PX = 0.15
