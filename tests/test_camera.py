@@ -52,13 +52,17 @@ def test_single_point_paths_match_opencv():
     assert CAM.ground_point_to_pixel(0.0, 0.0, Pose(0, 0, -1.0)) is None  # behind the camera
 
 
-def test_undistort_matches_opencv():
-    px = np.array([[10.0, 10.0], [320.0, 200.0], [630.0, 350.0]])
+@pytest.mark.parametrize("n", [3, 500])  # per-point Newton / the interpolated table
+def test_undistort_matches_opencv(n):
+    rng = np.random.default_rng(n)
+    px = np.vstack([[[10.0, 10.0], [320.0, 200.0], [630.0, 350.0]],
+                    rng.uniform((0, 0), (CAM.width - 1.01, CAM.height - 1.01), (n - 3, 2))])
     ours = CAM.pixel_to_normalized(px)
     ref = cv2.undistortPoints(px.reshape(-1, 1, 2), CAM.K, np.array(CAM.dist),
                               criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100,
                                         1e-12)).reshape(-1, 2)
     np.testing.assert_allclose(ours, ref, atol=1e-7)
+    np.testing.assert_allclose(CAM.normalized_to_pixel(ours), px, atol=1e-6)
 
 
 @pytest.mark.parametrize("pose", [Pose(0, 0, 1.0), Pose(1.0, -2.0, 3.0, 0.1, -0.15, 2.0),
