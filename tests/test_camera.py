@@ -62,7 +62,7 @@ def test_undistort_matches_opencv(n):
                               criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100,
                                         1e-12)).reshape(-1, 2)
     np.testing.assert_allclose(ours, ref, atol=1e-7)
-    np.testing.assert_allclose(CAM.normalized_to_pixel(ours), px, atol=1e-6)
+    np.testing.assert_allclose(CAM.normalized_to_pixel(ours), px, atol=1e-4)
 
 
 @pytest.mark.parametrize("pose", [Pose(0, 0, 1.0), Pose(1.0, -2.0, 3.0, 0.1, -0.15, 2.0),

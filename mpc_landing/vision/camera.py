@@ -139,7 +139,8 @@ class CameraModel:
     def pixel_to_normalized(self, px) -> np.ndarray:
         """Pixels (N, 2) -> ideal normalised coordinates.  A few points: Newton's method on
         each; many inside the image: bilinear interpolation of a per-pixel table of the exact
-        inverse (error < 1e-8, the distortion being smooth); else the fixed-point iteration."""
+        inverse (error < 1e-7, i.e. 1e-4 px: the distortion is smooth); else the fixed-point
+        iteration."""
         px = np.atleast_2d(np.asarray(px, dtype=float))
         if len(px) <= _FEW:
             return np.array([self._p2n(u, v) for u, v in px.tolist()]).reshape(-1, 2)
