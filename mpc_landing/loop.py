@@ -363,12 +363,13 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     dt = plant_cfg.dt
     robot = sc.robot_profile()
     cam_rng = np.random.default_rng(int(rng.integers(1 << 31)))
+    cam: CameraFixModel | RenderedCamera
     if camera == "model":
-        camera = CameraFixModel(replace(FixModelParams(), latency=sc.camera_latency,
+        cam = CameraFixModel(replace(FixModelParams(), latency=sc.camera_latency,
                                         outlier_rate=sc.camera_outliers), AR_DRONE2_BOTTOM,
                                 cam_rng)
     elif camera == "render":
-        camera = RenderedCamera(sc.camera_latency, cam_rng)
+        cam = RenderedCamera(sc.camera_latency, cam_rng)
     else:
         raise ValueError(f"camera: 'model' or 'render', got {camera!r}")
     est = PadEstimator(EstimatorSettings())
@@ -376,7 +377,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     seq = Sequencer(sequencer)
     link = heliport if heliport is not None else ModelHeliport()
     pending: list = []
-    frame_period = 1.0 / camera.params.frame_rate
+    frame_period = 1.0 / cam.params.frame_rate
     next_frame = 0.0
     nav = plant.measure()
     replies: dict = {"status": None, "positions": None, "error": None}
@@ -421,7 +422,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         if t >= next_frame - 1e-9 and not on_ground:
             next_frame += frame_period
             blocked = sc.blackout is not None and sc.blackout[0] >= h_pad >= sc.blackout[1]
-            fx = None if blocked else camera.fix(
+            fx = None if blocked else cam.fix(
                 t, Pose(px_, py_, pz_, s.roll, s.pitch, s.yaw), pad.position, pad.yaw,
                 PAD_HEIGHT)
             if fx is not None:
@@ -480,7 +481,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
             continue
         if out.mode == "track" and (inp.tracking or est.initialised):
             rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
-            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=tuple(vb),
+            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=(vb[0], vb[1]),
                               rel_position=rel, yaw=nav.yaw, vz=nav.vz,
                               height=inp.height, yaw_rate=s.yaw_rate,
                               pad_velocity=(x_est[2], x_est[3]), pad_yaw_rate=x_est[5],

@@ -178,9 +178,10 @@ class Sequencer:
         if not cond:
             self._since[key] = None
             return False
-        if self._since.get(key) is None:
-            self._since[key] = t
-        return t - self._since[key] >= duration
+        since = self._since.get(key)
+        if since is None:
+            since = self._since[key] = t
+        return t - since >= duration
 
     def _retry(self, t: float, reason: str, inp: Inputs) -> None:
         self.retries += 1
@@ -196,9 +197,10 @@ class Sequencer:
         if inp.tracking:
             self._since["search"] = None
             return (0.0, 0.0)
-        if self._since.get("search") is None:
-            self._since["search"] = self._now
-        dt = self._now - self._since["search"] - s.search_delay
+        since = self._since.get("search")
+        if since is None:
+            since = self._since["search"] = self._now
+        dt = self._now - since - s.search_delay
         if dt <= 0:
             return (0.0, 0.0)
         r, a = s.search_growth * dt, s.search_rate * dt

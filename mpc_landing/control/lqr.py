@@ -45,7 +45,7 @@ class StateFeedback:
         self.K = K
         self._k = tuple(float(v) for v in K[0])
         self.u_min, self.u_max = u_min, u_max
-        self._last = (np.zeros(K.shape[1]), 0.0, 0.0, 0.0)
+        self._last: tuple = ((0.0,) * K.shape[1], 0.0, 0.0, 0.0)  # x, r, u_raw, u
 
     def reset(self, t: float, measurement, command: float = 0.0) -> None:
         """Static law: nothing to initialise (the command is a function of the state)."""
