@@ -35,7 +35,7 @@ from .heliport.emulator import FirmwareModel
 from .heliport.mechanics import MechanicsParams, centre
 from .plant import Command, PlantConfig, TruthPlant
 from .platform import ConstantTurn, constant_velocity, standing
-from .sequencer import Inputs, Sequencer, SequencerSettings, State
+from .sequencer import Inputs, Sequencer, SequencerSettings, State, workspace_half_side
 from .units import wrap_angle
 from .vision.camera import AR_DRONE2_BOTTOM, Pose
 from .vision.fixmodel import CameraFixModel, FixModelParams
@@ -391,7 +391,6 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
               tuple(pad0.velocity))
     seq.start(0.0)
-    cam_model = AR_DRONE2_BOTTOM
     for k in range(n):
         t = k * dt
         pad = robot.state(t)
@@ -409,7 +408,6 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 if mechanics == "physics":
                     centering = centre(rel_pad[0], rel_pad[1], yaw_off).success
                 else:
-                    from .sequencer import workspace_half_side
                     centering = max(map(abs, rel_pad)) <= workspace_half_side(yaw_off)
                 if not centering and isinstance(link, ModelHeliport):
                     link.stuck_flap = 0  # a jammed hull holds a flap short of closed
@@ -435,7 +433,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         if ready:
             pending = [p for p in pending if p[0] > t]
         for _, fix, nv in ready:
-            m = fix_to_measurement(fix, cam_model, max(nv.altitude - PAD_HEIGHT, 0.05),
+            m = fix_to_measurement(fix, AR_DRONE2_BOTTOM, max(nv.altitude - PAD_HEIGHT, 0.05),
                                    nv.roll, nv.pitch, nv.yaw)
             est.update_camera(m)
         # --- sequencer ---------------------------------------------------------------------

@@ -194,11 +194,6 @@ class TruthPlant:
         t = self.t if t is None else t
         return max(0.5, 1.0 - self.config.battery_drift * t)
 
-    def saturate(self, u) -> np.ndarray:
-        """Clip ``[pitch, roll, vz, yaw_rate]`` to the configured limits."""
-        lim = np.array(self._lim)
-        return np.clip(np.asarray(u, dtype=float), -lim, lim)
-
     def step(self, command: Command) -> Navdata:
         """Apply ``command`` (delayed, saturated) for one step; return the delayed navdata."""
         c, dt = self.config, self.config.dt

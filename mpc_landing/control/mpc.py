@@ -433,7 +433,7 @@ class LandingMPC:
         if self.settings.delay_steps:
             self._in[1][:] = np.tile(command.as_array(), self.settings.delay_steps)
         self._in[7][:] = 0.0
-        self._last = (True, 0.0, None)
+        self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
     @property
     def pending(self) -> np.ndarray:
@@ -443,11 +443,7 @@ class LandingMPC:
     @property
     def diagnostics(self) -> MPCDiagnostics:
         ok, dt, z = self._last
-        if z is None:
-            return MPCDiagnostics(ok, not ok, dt, math.nan if not ok else 0.0,
-                                  math.nan if not ok else 0.0,
-                                  np.zeros((self.n_blocks, NU)) if ok else self._fallback_blocks)
-        return MPCDiagnostics(ok, False, dt, float(z[-2]), float(z[-1]),
+        return MPCDiagnostics(ok, not ok, dt, float(z[-2]), float(z[-1]),
                               z[:self.n_blocks * NU].reshape(self.n_blocks, NU))
 
     def frame_state(self, state: LandingState) -> np.ndarray:
@@ -491,8 +487,8 @@ class LandingMPC:
             u_ref = np.array([kx * vx, ky * vy, 0.0, state.pad_yaw_rate])
             u = u_ref - self.K_lq @ (self._out[2] - x_ref)
             u = [min(max(float(v), -m), m) for v, m in zip(u, lim)]
-            self._fallback_blocks = np.tile(u, (self.n_blocks, 1))
-            self._last = (False, dt, None)
+            self._last = (False, dt, np.concatenate([np.tile(u, self.n_blocks),
+                                                      [math.nan, math.nan]]))
         if s.delay_steps:  # the commands in flight, oldest first
             pend = inp[1]
             pend[:-NU] = pend[NU:].copy()

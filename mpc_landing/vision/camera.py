@@ -176,9 +176,8 @@ class CameraModel:
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-        return (radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x,
-                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
-                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+        off = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y  # symmetric
+        return (radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x, off, off,
                 radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x)
 
     def undistort_point(self, xd: float, yd: float) -> tuple[float, float]:
