@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -129,8 +130,7 @@ class EstimatorSettings:
             raise ValueError("history must be >= 0 s")
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):
     """A camera fix in the filter's terms."""
 
     t: float  # s, time the frame was taken
@@ -140,8 +140,7 @@ class Measurement:
     var_psi: float | None = None  # rad^2
 
 
-@dataclass(frozen=True)
-class UpdateDiagnostics:
+class UpdateDiagnostics(NamedTuple):
     t: float  # s, time of the measurement
     kind: str  # "camera" or "odometry"
     innovation: np.ndarray

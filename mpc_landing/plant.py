@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -83,8 +84,7 @@ class PlantConfig:
         return int(round(self.measurement_delay / self.dt))
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """Command to the drone, REP-103, SI: the AR.Drone's four pilot inputs."""
 
     pitch: float = 0.0  # rad, nose down > 0 (forward)
@@ -96,8 +96,7 @@ class Command:
         return np.array([self.pitch, self.roll, self.vz, self.yaw_rate])
 
 
-@dataclass(frozen=True)
-class VehicleState:
+class VehicleState(NamedTuple):
     """True state of the drone (world frame REP-103, SI)."""
 
     t: float  # s
@@ -116,8 +115,7 @@ class VehicleState:
         return np.array([c * vx - s * vy, s * vx + c * vy, self.vz])
 
 
-@dataclass(frozen=True)
-class Navdata:
+class Navdata(NamedTuple):
     """What the drone reports (delayed and noisy), converted to SI/REP-103 at the boundary."""
 
     t: float  # s, time the sample was taken on the drone

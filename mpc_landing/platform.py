@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class PlatformState:
+class PlatformState(NamedTuple):
     """Pose and velocity of the heliport (world frame)."""
 
     t: float  # s

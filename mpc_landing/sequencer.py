@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,8 +81,7 @@ class SequencerSettings:
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is)
 
 
-@dataclass(frozen=True)
-class Inputs:
+class Inputs(NamedTuple):
     """What the sequencer sees at one step."""
 
     height: float  # m above the pad
@@ -96,8 +96,7 @@ class Inputs:
     heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
 
 
-@dataclass(frozen=True)
-class Outputs:
+class Outputs(NamedTuple):
     """What the sequencer asks for."""
 
     mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off)
@@ -109,8 +108,7 @@ class Outputs:
     offset: tuple[float, float] = (0.0, 0.0)  # m, fly this far from the pad estimate (search)
 
 
-@dataclass(frozen=True)
-class Event:
+class Event(NamedTuple):
     t: float
     state: State
     reason: str

@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -142,8 +143,7 @@ class MPCSettings:
         return tuple(self.blocks) if self.blocks is not None else default_blocks(self.steps)
 
 
-@dataclass(frozen=True)
-class LandingState:
+class LandingState(NamedTuple):
     """What the controller knows (estimated), world frame REP-103, SI."""
 
     tilt: tuple[float, float] = (0.0, 0.0)  # rad, (pitch, roll)
@@ -158,8 +158,7 @@ class LandingState:
     yaw_offset: float = 0.0  # rad, drone yaw - pad yaw (modulo the hull's 90 deg symmetry)
 
 
-@dataclass(frozen=True)
-class LandingReference:
+class LandingReference(NamedTuple):
     """What the sequencer asks for."""
 
     height: float = 1.0  # m, above the pad
@@ -411,7 +410,7 @@ class LandingMPC:
         self.n_blocks, self.function = p.n_blocks, p.function
         self._pts, self._m, self._n, self._A, self._S = p._pts, p._m, p._n, p._A, p._S
         self._H, self._lbx, self._ubx = p.H, p.lbx, p.ubx
-        n, m, d = p._n, p._m, s.delay_steps
+        n, d = p._n, s.delay_steps
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
                     np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(n)]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,8 +56,7 @@ def _optical_axes(roll: float, pitch: float, yaw: float):
     return ((-b1[0], -b1[1], -b1[2]), (-b0[0], -b0[1], -b0[2]), (-b2[0], -b2[1], -b2[2]))
 
 
-@dataclass(frozen=True)
-class Pose:
+class Pose(NamedTuple):
     """Camera (drone) pose in the world: position (m) and REP-103 attitude (rad)."""
 
     x: float = 0.0

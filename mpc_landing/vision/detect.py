@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -22,8 +23,7 @@ from .camera import AR_DRONE2_BOTTOM, CameraModel
 from .render import PadLayout
 
 
-@dataclass(frozen=True)
-class PadFix:
+class PadFix(NamedTuple):
     """One detection of the pad."""
 
     t: float  # s, time the frame was taken
