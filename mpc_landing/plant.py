@@ -35,6 +35,9 @@ def _check(cond: bool, name: str, msg: str):
         raise ValueError(f"{name}: {msg}")
 
 
+_BLOCK = 1024  # standard normals drawn per Generator call
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Settings of the truth plant; every field in SI with its range."""
@@ -171,11 +174,13 @@ class TruthPlant:
         self._turb_a = math.exp(-c.dt / c.turbulence_tau)
         self._turb_b = c.turbulence_std * math.sqrt(1.0 - self._turb_a ** 2)
         self._rng = np.random.default_rng(c.seed)
+        self._normals: list[float] = []  # drawn ahead in blocks; consumed in order
+        self._ni = 0
         self._lim = (c.tilt_max, c.tilt_max, c.vz_max, c.yaw_rate_max)
         self.t = 0.0
         self._s = _State(0.0, 0.0, 0.0, 0.0, [float(v) for v in position], 0.0,
                          float(yaw), 0.0)
-        self._commands = deque([(0.0, 0.0, 0.0, 0.0)] * c.command_delay_steps)
+        self._commands: deque = deque([Command()] * c.command_delay_steps)
         first = self.measure()
         self._measurements = deque([first] * c.measurement_delay_steps)
 
@@ -192,12 +197,28 @@ class TruthPlant:
         t = self.t if t is None else t
         return max(0.5, 1.0 - self.config.battery_drift * t)
 
+    def _draw(self, k: int) -> list[float]:
+        """The next ``k`` standard normals of the plant's Generator.  Drawn ahead in blocks:
+        the Generator fills an array in the order single draws would come, so the stream is
+        the same as drawing ``k`` at a time."""
+        i = self._ni
+        if i + k > len(self._normals):
+            self._normals = self._normals[i:] + self._rng.standard_normal(_BLOCK).tolist()
+            i = 0
+        self._ni = i + k
+        return self._normals[i:i + k]
+
     def step(self, command: Command) -> Navdata:
         """Apply ``command`` (delayed, saturated) for one step; return the delayed navdata."""
         c, dt = self.config, self.config.dt
-        self._commands.append((command.pitch, command.roll, command.vz, command.yaw_rate))
-        u0, u1, u2, u3 = (min(max(v, -m), m) for v, m in zip(self._commands.popleft(),
-                                                              self._lim))
+        cmds = self._commands
+        cmds.append(command)
+        u = cmds.popleft()
+        tl, zl, rl = self._lim[0], self._lim[2], self._lim[3]
+        u0 = min(max(u[0], -tl), tl)
+        u1 = min(max(u[1], -tl), tl)
+        u2 = min(max(u[2], -zl), zl)
+        u3 = min(max(u[3], -rl), rl)
         s = self._s
         g = self.battery_gain()
         # Horizontal, body frame: the axis models, with the tilt->velocity coupling scaled by
@@ -215,7 +236,7 @@ class TruthPlant:
         vx += dt * (cy * wx + sy * wy)
         vy += dt * (-sy * wx + cy * wy)
         if c.turbulence_std > 0:
-            n0, n1 = self._rng.standard_normal(2).tolist()
+            n0, n1 = self._draw(2)
             a, b = self._turb_a, self._turb_b
             s.turbulence = (a * s.turbulence[0] + b * n0, a * s.turbulence[1] + b * n1)
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).
@@ -234,9 +255,9 @@ class TruthPlant:
     def measure(self) -> Navdata:
         """A navdata sample of the present true state (draws the sensor noise)."""
         c, s = self.config, self._s
-        n = self._rng.standard_normal(7).tolist()
+        n = self._draw(7)
         na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
-        return Navdata(t=self.t, pitch=s.pitch + na * n[0], roll=s.roll + na * n[1],
-                       yaw=(s.yaw + na * n[2] + math.pi) % (2.0 * math.pi) - math.pi,
-                       velocity_body=(s.vbx + nv * n[3], s.vby + nv * n[4]),
-                       vz=s.vz + nv * n[5], altitude=s.pos[2] + nh * n[6])
+        return Navdata(self.t, s.pitch + na * n[0], s.roll + na * n[1],
+                       (s.yaw + na * n[2] + math.pi) % (2.0 * math.pi) - math.pi,
+                       (s.vbx + nv * n[3], s.vby + nv * n[4]), s.vz + nv * n[5],
+                       s.pos[2] + nh * n[6])
