@@ -49,10 +49,11 @@ def approach_states(mpc_like, steps: int, seed: int = 0):
     for k in range(steps):
         t = k * plant.config.dt
         s, p = plant.state, pad.state(t)
-        state = LandingState(tilt=(s.pitch, s.roll), velocity_body=tuple(s.velocity_body),
-                             rel_position=tuple(s.position[:2] - p.position), yaw=s.yaw,
+        state = LandingState(tilt=(s.pitch, s.roll), velocity_body=s.velocity_body,
+                             rel_position=(s.position[0] - p.position[0],
+                                           s.position[1] - p.position[1]), yaw=s.yaw,
                              vz=s.vz, height=s.position[2], yaw_rate=s.yaw_rate,
-                             pad_velocity=tuple(p.velocity), yaw_offset=s.yaw - p.yaw)
+                             pad_velocity=p.velocity, yaw_offset=s.yaw - p.yaw)
         ref = LandingReference(height=max(0.4, 2.0 - 0.05 * t))
         t0 = time.perf_counter()
         cmd = mpc_like(state, ref)

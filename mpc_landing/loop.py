@@ -389,13 +389,13 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     # Cooperative prior: the robot reports where it is; the drone knows that to ~0.3 m.
     pad0 = robot.state(0.0)
     est.prior(0.0, pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2),
-              tuple(pad0.velocity))
+              pad0.velocity)
     seq.start(0.0)
     for k in range(n):
         t = k * dt
         pad = robot.state(t)
         s = plant.state
-        px_, py_, pz_ = s.position.tolist()
+        px_, py_, pz_ = s.position
         # --- contact (the state the last step reached) ---------------------------------
         if k and not on_ground:
             rx, ry = px_ - pad.position[0], py_ - pad.position[1]

@@ -103,8 +103,8 @@ class VehicleState(NamedTuple):
     """True state of the drone (world frame REP-103, SI)."""
 
     t: float  # s
-    position: np.ndarray  # m, (3,) world x, y, z (z = height above the floor)
-    velocity_body: np.ndarray  # m/s, (2,) body x (forward), y (left)
+    position: tuple[float, float, float]  # m, world x, y, z (z = height above the floor)
+    velocity_body: tuple[float, float]  # m/s, body x (forward), y (left)
     vz: float  # m/s, vertical speed, up > 0
     pitch: float  # rad
     roll: float  # rad
@@ -189,7 +189,7 @@ class TruthPlant:
     def state(self) -> VehicleState:
         """The true state now."""
         s = self._s
-        return VehicleState(self.t, np.array(s.pos), np.array([s.vbx, s.vby]), s.vz,
+        return VehicleState(self.t, (s.pos[0], s.pos[1], s.pos[2]), (s.vbx, s.vby), s.vz,
                             s.pitch, s.roll, s.yaw, s.yaw_rate)
 
     def battery_gain(self, t: float | None = None) -> float:

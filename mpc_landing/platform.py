@@ -18,14 +18,10 @@ class PlatformState(NamedTuple):
     """Pose and velocity of the heliport (world frame)."""
 
     t: float  # s
-    position: np.ndarray  # m, (2,) world x, y of the pad centre
+    position: tuple[float, float]  # m, world x, y of the pad centre
     yaw: float  # rad, heading of the pad's x axis
-    velocity: np.ndarray  # m/s, (2,) world frame
+    velocity: tuple[float, float]  # m/s, world frame
     yaw_rate: float  # rad/s
-
-
-def _heading(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw), math.sin(yaw)])
 
 
 @dataclass(frozen=True)
@@ -67,8 +63,8 @@ class SpeedProfile:
     def state(self, t: float) -> PlatformState:
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         d, v = self.distance(t), self.speed(t)
-        return PlatformState(t, np.array([self.start[0] + d * c, self.start[1] + d * s]),
-                             self.yaw, np.array([v * c, v * s]), 0.0)
+        return PlatformState(t, (self.start[0] + d * c, self.start[1] + d * s), self.yaw,
+                             (v * c, v * s), 0.0)
 
 
 def standing(start=(0.0, 0.0), yaw: float = 0.0) -> SpeedProfile:
@@ -127,9 +123,9 @@ class ConstantTurn:
         v, w, psi0 = self.speed, self.yaw_rate, self.yaw
         psi = psi0 + w * t
         if abs(w) < 1e-12:
-            offset = v * t * _heading(psi0)
+            ox, oy = v * t * math.cos(psi0), v * t * math.sin(psi0)
         else:
-            offset = (v / w) * np.array([math.sin(psi) - math.sin(psi0),
-                                         math.cos(psi0) - math.cos(psi)])
-        return PlatformState(t, np.asarray(self.start, dtype=float) + offset, psi,
-                             v * _heading(psi), w)
+            ox = (v / w) * (math.sin(psi) - math.sin(psi0))
+            oy = (v / w) * (math.cos(psi0) - math.cos(psi))
+        return PlatformState(t, (self.start[0] + ox, self.start[1] + oy), psi,
+                             (v * math.cos(psi), v * math.sin(psi)), w)
