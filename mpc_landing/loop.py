@@ -437,8 +437,8 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                                    nv.roll, nv.pitch, nv.yaw)
             est.update_camera(m)
         # --- sequencer ---------------------------------------------------------------------
-        x_est, P = est.x.tolist(), est.P
-        a, b, c2 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+        x_est = est.mean
+        a, b, c2 = est.position_cov
         lam = 0.5 * (a + c2) + math.sqrt(0.25 * (a - c2) ** 2 + b * b)  # largest eigenvalue
         inp = Inputs(height=nav.altitude - PAD_HEIGHT,
                      tracking=est.status == "tracking" or (seq.state == State.FINAL),

@@ -7,34 +7,90 @@ from filterpy.kalman import update as fp_update
 from scipy.stats import chi2
 
 from mpc_landing.estimation import (GATE_CHI2, EstimatorSettings, Measurement, PadEstimator,
-                                    _inv_spd, fix_to_measurement, kf_predict, kf_update)
+                                    blocks_to_matrix, cv_predict, cv_update, fix_to_measurement)
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
 from mpc_landing.vision.detect import PadFix
 
 DT = 1 / 30
 
 
-def test_math_agrees_with_filterpy():
+def _random_blocks(rng):
+    """A random covariance with the filter's structure: the position quartet and the yaw pair
+    uncorrelated, each block a random SPD matrix."""
+    M = rng.normal(size=(4, 4))
+    Pr = M @ M.T + 0.1 * np.eye(4)
+    N = rng.normal(size=(2, 2))
+    Py = N @ N.T + 0.1 * np.eye(2)
+    p = (Pr[0, 0], Pr[0, 1], Pr[1, 1], Pr[0, 2], Pr[0, 3], Pr[1, 2], Pr[1, 3], Pr[2, 2],
+         Pr[2, 3], Pr[3, 3], Py[0, 0], Py[0, 1], Py[1, 1])
+    return tuple(float(v) for v in p)
+
+
+def test_predict_agrees_with_filterpy():
+    """cv_predict against filterpy's full-matrix predict with F = I + dt E, B u, Q."""
     rng = np.random.default_rng(0)
-    x = rng.normal(size=6)
-    A = rng.normal(size=(6, 6))
-    P = A @ A.T + np.eye(6)
-    F = np.eye(6) + 0.1 * rng.normal(size=(6, 6))
-    Q = np.diag(rng.uniform(0.01, 0.1, 6))
-    u = rng.normal(size=6)
-    x1, P1 = kf_predict(x, P, F, Q, u)
-    x2, P2 = fp_predict(x, P, F, Q, u=u)
-    np.testing.assert_allclose(x1, x2, atol=1e-12)
-    np.testing.assert_allclose(P1, P2, atol=1e-12)
-    H = rng.normal(size=(3, 6))
-    R = np.diag([0.1, 0.2, 0.3])
-    z = rng.normal(size=3)
-    xa, Pa, y, S, nis = kf_update(x1, P1, z, R, H)
-    xb, Pb, yb, K, Sb, _ = fp_update(x1, P1, z, R, H, return_all=True)
-    np.testing.assert_allclose(xa, xb, atol=1e-12)
-    np.testing.assert_allclose(Pa, Pb, atol=1e-10)
-    np.testing.assert_allclose(S, Sb, atol=1e-12)
-    assert nis == pytest.approx(float(yb @ np.linalg.solve(Sb, yb)))
+    for _ in range(20):
+        x = tuple(float(v) for v in rng.normal(scale=0.5, size=6))
+        p = _random_blocks(rng)
+        dt = float(rng.uniform(0.01, 0.2))
+        u = tuple(float(v) for v in rng.normal(size=3))
+        q = tuple(float(v) for v in rng.uniform(0.001, 0.01, 6))
+        F = np.eye(6)
+        F[0, 2] = F[1, 3] = F[4, 5] = dt
+        Q = np.zeros((6, 6))
+        for i, j in ((0, 2), (1, 3)):
+            Q[i, i], Q[i, j], Q[j, i], Q[j, j] = q[0], q[1], q[1], q[2]
+        Q[4, 4], Q[4, 5], Q[5, 4], Q[5, 5] = q[3], q[4], q[4], q[5]
+        Bu = -dt * np.array([u[0], u[1], 0.0, 0.0, u[2], 0.0])
+        xr, Pr = fp_predict(np.array(x), blocks_to_matrix(p), F, Q, u=Bu)
+        x1, p1 = cv_predict(x, p, dt, u, q)
+        np.testing.assert_allclose(x1, xr, atol=1e-12)
+        np.testing.assert_allclose(blocks_to_matrix(p1), Pr, atol=1e-12)
+
+
+@pytest.mark.parametrize("with_yaw", [False, True])
+def test_update_agrees_with_filterpy(with_yaw):
+    """cv_update against filterpy's full-matrix update (Joseph form), H selecting r (and psi);
+    the NIS against y' S^-1 y."""
+    rng = np.random.default_rng(1)
+    rows = [0, 1, 4] if with_yaw else [0, 1]
+    for _ in range(20):
+        x = tuple(float(v) for v in rng.normal(scale=0.5, size=6))
+        p = _random_blocks(rng)
+        M = rng.normal(size=(2, 2))
+        Rr = M @ M.T * 0.1 + 0.01 * np.eye(2)
+        z = tuple(float(v) for v in rng.normal(scale=0.5, size=2))
+        zp, vp = float(rng.normal(scale=0.3)), float(rng.uniform(0.01, 0.1))
+        H = np.eye(6)[rows]
+        R = np.zeros((len(rows), len(rows)))
+        R[:2, :2] = Rr
+        zz = list(z)
+        if with_yaw:
+            R[2, 2] = vp
+            zz.append(zp)
+        xr, Pr, y, _, S, _ = fp_update(np.array(x), blocks_to_matrix(p), np.array(zz), R, H,
+                                       return_all=True)
+        x1, p1, y1, nis = cv_update(x, p, z, (Rr[0, 0], Rr[0, 1], Rr[1, 1]),
+                                    zp if with_yaw else None, vp if with_yaw else None)
+        np.testing.assert_allclose(x1, xr, atol=1e-12)
+        np.testing.assert_allclose(blocks_to_matrix(p1), Pr, atol=1e-10)
+        np.testing.assert_allclose(y1, y, atol=1e-12)
+        assert nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
+
+
+def test_robot_odometry_update_agrees_with_filterpy():
+    """The velocity update (the position update on the r <-> v swapped state)."""
+    est = PadEstimator()
+    est.prior(0.0, (0.4, -0.2), (0.3, 0.1))
+    for k in range(1, 10):
+        est.predict(k * DT, (0.1, 0.0), 0.02)
+    x0, P0 = est.x, est.P
+    R = np.eye(2) * est.settings.robot_odometry_std ** 2
+    d = est.update_robot_odometry(est.t, (0.5, 0.0))
+    xr, Pr = fp_update(x0, P0, np.array([0.5, 0.0]), R, np.eye(6)[[2, 3]])
+    assert d.accepted
+    np.testing.assert_allclose(est.x, xr, atol=1e-12)
+    np.testing.assert_allclose(est.P, Pr, atol=1e-12)
 
 
 def _fix(t, r, sigma, rng, psi=None):
@@ -169,7 +225,7 @@ def test_fix_to_measurement_inverts_the_camera():
     np.testing.assert_allclose(m.r, r_true, atol=1e-9)
     assert m.psi == 0.4 and m.t == 1.0
     # about (0.7 px at 1.5 m / 700 px) per axis
-    assert 0.5e-3 < math.sqrt(m.R_r[0, 0]) < 20e-3
+    assert 0.5e-3 < math.sqrt(m.R_r[0][0]) < 20e-3
     # the covariance, from a Jacobian by central differences of the vectorised ray cast
     h = 1e-3
     g = [cam.pixel_to_ground([px[0] + d], pose)[0] for d in ([h, 0], [-h, 0], [0, h], [0, -h])]
@@ -184,12 +240,3 @@ def test_predict_refuses_time_going_back():
     est.predict(1.0, (0, 0), 0)
     with pytest.raises(ValueError, match="backwards"):
         est.predict(0.5, (0, 0), 0)
-
-
-@pytest.mark.parametrize("n", [1, 2, 3, 4])
-def test_small_spd_inverse_matches_lapack(n):
-    rng = np.random.default_rng(n)
-    for _ in range(50):
-        M = rng.normal(size=(n, n))
-        S = M @ M.T + 1e-3 * np.eye(n)
-        np.testing.assert_allclose(_inv_spd(S), np.linalg.inv(S), rtol=1e-8, atol=1e-10)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 
@@ -61,7 +62,7 @@ class StateFeedback:
         k, x = self._k, tuple(map(float, measurement))
         if len(x) != len(k):
             raise ValueError(f"measurement has {len(x)} elements, K {len(k)}")
-        u_raw = k[-1] * reference - sum(a * b for a, b in zip(k, x))
+        u_raw = k[-1] * reference - sum(map(mul, k, x))
         u = clip(u_raw, self.u_min, self.u_max)
         self._last = (x, reference, u_raw, u)
         return u

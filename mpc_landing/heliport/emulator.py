@@ -55,7 +55,8 @@ class FirmwareModel:
         self._time += dt
         while self._time >= FRAME - 1e-12:
             self._time -= FRAME
-            self._frame()
+            if self.mode != IDLE or self.i_count or self.m_wait or self.pos != self.target:
+                self._frame()  # (an idle frame at the targets changes nothing)
 
     def settle(self, max_frames: int = 1000) -> int:
         """Run frames until nothing moves; returns the frames it took."""
