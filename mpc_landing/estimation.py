@@ -404,7 +404,8 @@ def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, ya
     pose = Pose(0.0, 0.0, height, roll, pitch, yaw)
     (rx, ry), ((a, b), (c, d)) = camera.pixel_to_ground_jacobian(
         float(fix.center_px[0]), float(fix.center_px[1]), pose)
-    (p, q), (_, w) = np.asarray(fix.cov_px, dtype=float).tolist()  # symmetric
+    cov = fix.cov_px
+    (p, q), (_, w) = cov.tolist() if isinstance(cov, np.ndarray) else cov  # symmetric
     p, w = p + pixel_std_floor ** 2, w + pixel_std_floor ** 2
     # R = J C J' + (height attitude_std)^2 I + r r' (height_std / height)^2, 2x2 by hand
     ja = (a * p + b * q, a * q + b * w)  # first row of J C

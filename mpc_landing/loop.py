@@ -397,7 +397,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         s = plant.state
         px_, py_, pz_ = s.position
         # --- contact (the state the last step reached) ---------------------------------
-        if k and not on_ground:
+        if k and not on_ground and pz_ <= PAD_HEIGHT:
             rx, ry = px_ - pad.position[0], py_ - pad.position[1]
             cp, sp = math.cos(pad.yaw), math.sin(pad.yaw)
             rel_pad = (cp * rx + sp * ry, -sp * rx + cp * ry)

@@ -170,14 +170,17 @@ class CameraModel:
         return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
                 y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
 
-    def _distortion_jacobian(self, x: float, y: float):
-        """d(distorted)/d(ideal) at (x, y): ``(a, b, c, d)`` of ``[[a, b], [c, d]]``."""
+    def _distort_with_jacobian(self, x: float, y: float):
+        """:meth:`distort_point` at (x, y) and its Jacobian d(distorted)/d(ideal):
+        ``(xd, yd, a, b, d)`` with ``[[a, b], [b, d]]`` (symmetric)."""
         k1, k2, p1, p2, k3 = self.dist
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-        off = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y  # symmetric
-        return (radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x, off, off,
+        return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+                radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x,
+                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
                 radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x)
 
     def undistort_point(self, xd: float, yd: float) -> tuple[float, float]:
@@ -186,14 +189,13 @@ class CameraModel:
             return xd, yd
         x, y = xd, yd
         for _ in range(20):
-            ex, ey = self.distort_point(x, y)
+            ex, ey, a, b, d = self._distort_with_jacobian(x, y)
             ex, ey = ex - xd, ey - yd
             if abs(ex) < 1e-15 and abs(ey) < 1e-15:
                 break
-            a, b, c, d = self._distortion_jacobian(x, y)
-            det = a * d - b * c
+            det = a * d - b * b
             x -= (d * ex - b * ey) / det
-            y -= (a * ey - c * ex) / det
+            y -= (a * ey - b * ex) / det
         return x, y
 
     def ground_point_to_pixel(self, gx: float, gy: float, pose: Pose, plane_z: float = 0.0):
@@ -212,19 +214,21 @@ class CameraModel:
         ``((x, y), ((dx/du, dx/dv), (dy/du, dy/dv)))``.  Raises ``ValueError`` like it."""
         xn, yn = self.undistort_point((u - self.cx) / self.fx, (v - self.cy) / self.fy)
         c0, c1, c2 = _optical_axes(pose.roll, pose.pitch, pose.yaw)
-        ray = [c0[i] * xn + c1[i] * yn + c2[i] for i in range(3)]
+        r0 = c0[0] * xn + c1[0] * yn + c2[0]
+        r1 = c0[1] * xn + c1[1] * yn + c2[1]
+        r2 = c0[2] * xn + c1[2] * yn + c2[2]
         dz = plane_z - pose.z
-        if dz == 0 or ray[2] * dz <= 1e-12 * abs(dz):
+        if dz == 0 or r2 * dz <= 1e-12 * abs(dz):
             raise ValueError("pixel ray does not reach the plane (camera below it or level)")
-        t = dz / ray[2]
-        gx, gy = pose.x + t * ray[0], pose.y + t * ray[1]
+        t = dz / r2
+        gx, gy = pose.x + t * r0, pose.y + t * r1
         # d g / d(xn, yn): t (c_xy - ray_xy c_z / ray_z), for c = c0, c1
-        g_x = [t * (c[0] - ray[0] * c[2] / ray[2]) for c in (c0, c1)]
-        g_y = [t * (c[1] - ray[1] * c[2] / ray[2]) for c in (c0, c1)]
+        g_x = (t * (c0[0] - r0 * c0[2] / r2), t * (c1[0] - r0 * c1[2] / r2))
+        g_y = (t * (c0[1] - r1 * c0[2] / r2), t * (c1[1] - r1 * c1[2] / r2))
         # d(xn, yn) / d(u, v) = D^-1 diag(1/fx, 1/fy), D the distortion Jacobian
-        a, b, c, d = self._distortion_jacobian(xn, yn)
-        det = a * d - b * c
-        iu = ((d / det) / self.fx, (-c / det) / self.fx)  # d(xn, yn)/du
+        _, _, a, b, d = self._distort_with_jacobian(xn, yn)
+        det = a * d - b * b
+        iu = ((d / det) / self.fx, (-b / det) / self.fx)  # d(xn, yn)/du
         iv = ((-b / det) / self.fy, (a / det) / self.fy)  # d(xn, yn)/dv
         J = ((g_x[0] * iu[0] + g_x[1] * iu[1], g_x[0] * iv[0] + g_x[1] * iv[1]),
              (g_y[0] * iu[0] + g_y[1] * iu[1], g_y[0] * iv[0] + g_y[1] * iv[1]))

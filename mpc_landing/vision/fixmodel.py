@@ -64,12 +64,15 @@ class CameraFixModel:
         if rng.random() < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
             return None
         sigma = p.sigma_px_a + p.sigma_px_b * h
-        centre = np.array(px) + rng.normal(0.0, sigma, 2)
+        n0, n1 = rng.normal(0.0, sigma, 2).tolist()
+        cu, cv = px[0] + n0, px[1] + n1
         if p.outlier_rate > 0 and rng.random() < p.outlier_rate:
-            centre = centre + rng.normal(0.0, p.outlier_std_px, 2)
+            n0, n1 = rng.normal(0.0, p.outlier_std_px, 2).tolist()
+            cu, cv = cu + n0, cv + n1
         yaw = float((pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std) + math.pi)
                     % (2 * math.pi) - math.pi)
-        fix = PadFix(t, centre, yaw, np.eye(2) * sigma ** 2, p.yaw_std ** 2, ("model",),
+        var = sigma ** 2
+        fix = PadFix(t, (cu, cv), yaw, ((var, 0.0), (0.0, var)), p.yaw_std ** 2, ("model",),
                      "model")
         arrival = t + max(0.0, p.latency + rng.normal(0.0, p.latency_jitter))
         return arrival, fix
