@@ -440,13 +440,12 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         x_est = est.mean
         a, b, c2 = est.position_cov
         lam = 0.5 * (a + c2) + math.sqrt(0.25 * (a - c2) ** 2 + b * b)  # largest eigenvalue
-        inp = Inputs(height=nav.altitude - PAD_HEIGHT,
-                     tracking=est.status == "tracking" or (seq.state == State.FINAL),
-                     rel=(-x_est[0], -x_est[1]), rel_std=math.sqrt(max(lam, 0.0)),
-                     yaw_offset=(math.pi - x_est[4]) % (2 * math.pi) - math.pi,
-                     on_ground=on_ground, battery=plant.battery_gain(),
-                     heliport_status=replies["status"],
-                     heliport_positions=replies["positions"], heliport_error=replies["error"])
+        inp = Inputs(nav.altitude - PAD_HEIGHT,  # (positional: the loop's hot path)
+                     est.status == "tracking" or (seq.state == State.FINAL),  # tracking
+                     (-x_est[0], -x_est[1]), math.sqrt(max(lam, 0.0)),  # rel, rel_std
+                     (math.pi - x_est[4]) % (2 * math.pi) - math.pi,  # yaw_offset
+                     on_ground, plant.battery_gain(), replies["status"], replies["positions"],
+                     replies["error"])
         out = seq.step(t, inp)
         # --- heliport ----------------------------------------------------------------------
         link.advance(dt)
@@ -479,11 +478,10 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
             continue
         if out.mode == "track" and (inp.tracking or est.initialised):
             rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
-            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=(vb[0], vb[1]),
-                              rel_position=rel, yaw=nav.yaw, vz=nav.vz,
-                              height=inp.height, yaw_rate=s.yaw_rate,
-                              pad_velocity=(x_est[2], x_est[3]), pad_yaw_rate=x_est[5],
-                              yaw_offset=inp.yaw_offset)
+            # tilt, velocity_body, rel_position, yaw, vz, height, yaw_rate, pad_velocity,
+            # pad_yaw_rate, yaw_offset (positional: the hot path)
+            st = LandingState((nav.pitch, nav.roll), vb, rel, nav.yaw, nav.vz, inp.height,
+                              s.yaw_rate, (x_est[2], x_est[3]), x_est[5], inp.yaw_offset)
             cmd = ctl.step(t, st, LandingReference(out.height_ref, out.yaw_offset_ref,
                                                    out.fov, out.cone))
         elif out.mode == "land":

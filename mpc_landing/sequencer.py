@@ -152,6 +152,7 @@ class Sequencer:
         self.s = settings
         self.state = State.IDLE
         self.entered = 0.0
+        self._timeout: float | None = settings.timeouts.get(State.IDLE)
         self.events: list[Event] = []
         self.retries = 0
         self.failure: str | None = None
@@ -166,6 +167,7 @@ class Sequencer:
 
     def _go(self, t: float, state: State, reason: str) -> None:
         self.state, self.entered = state, t
+        self._timeout = self.s.timeouts.get(state)
         self.events.append(Event(t, state, reason))
         self._since = {}
         if state == State.FAILED:
@@ -219,9 +221,9 @@ class Sequencer:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in (State.TOUCHDOWN, State.CENTER):
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
-            elif st in s.timeouts and t - self.entered > s.timeouts[st]:
+            elif self._timeout is not None and t - self.entered > self._timeout:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
-                         f"{s.timeouts[st]:.0f} s")
+                         f"{self._timeout:.0f} s")
         st = self.state
         req = None
         if st == State.TAKEOFF:

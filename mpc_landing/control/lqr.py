@@ -59,7 +59,8 @@ class StateFeedback:
         return StateFeedbackDiagnostics(err, u_raw, u)
 
     def step(self, t: float, measurement, reference: float) -> float:
-        k, x = self._k, tuple(map(float, measurement))
+        k = self._k
+        x = measurement if type(measurement) is tuple else tuple(map(float, measurement))
         if len(x) != len(k):
             raise ValueError(f"measurement has {len(x)} elements, K {len(k)}")
         u_raw = k[-1] * reference - sum(map(mul, k, x))
