@@ -152,7 +152,7 @@ class Sequencer:
         self.s = settings
         self.state = State.IDLE
         self.entered = 0.0
-        self._timeout: float | None = settings.timeouts.get(State.IDLE)
+        self._timeout_of: tuple[State | None, float | None] = (None, None)  # state, its timeout
         self.events: list[Event] = []
         self.retries = 0
         self.failure: str | None = None
@@ -167,11 +167,16 @@ class Sequencer:
 
     def _go(self, t: float, state: State, reason: str) -> None:
         self.state, self.entered = state, t
-        self._timeout = self.s.timeouts.get(state)
         self.events.append(Event(t, state, reason))
         self._since = {}
         if state == State.FAILED:
             self.failure = reason
+
+    def _timeout(self, st: State) -> float | None:
+        """The state's timeout (cached: an Enum-keyed lookup is a Python-level hash call)."""
+        if self._timeout_of[0] is not st:
+            self._timeout_of = (st, self.s.timeouts.get(st))
+        return self._timeout_of[1]
 
     def _held(self, key: str, cond: bool, t: float, duration: float) -> bool:
         """``cond`` has held continuously for ``duration`` s."""
@@ -221,9 +226,9 @@ class Sequencer:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in (State.TOUCHDOWN, State.CENTER):
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
-            elif self._timeout is not None and t - self.entered > self._timeout:
+            elif self._timeout(st) is not None and t - self.entered > self._timeout(st):
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
-                         f"{self._timeout:.0f} s")
+                         f"{self._timeout(st):.0f} s")
         st = self.state
         req = None
         if st == State.TAKEOFF:
