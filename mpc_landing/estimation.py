@@ -42,6 +42,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .vision.camera import Pose
+
 # chi^2 quantiles (99 %) for 1, 2, 3 degrees of freedom: the gate of a measurement update.
 GATE_CHI2 = {1: 6.635, 2: 9.210, 3: 11.345}
 NX = 6
@@ -399,8 +401,6 @@ def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, ya
     error (``height x attitude_std`` per axis) and the height error (relative: ``|r|
     height_std / height``).
     """
-    from .vision.camera import Pose
-
     pose = Pose(0.0, 0.0, height, roll, pitch, yaw)
     (rx, ry), ((a, b), (c, d)) = camera.pixel_to_ground_jacobian(
         float(fix.center_px[0]), float(fix.center_px[1]), pose)

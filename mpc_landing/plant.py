@@ -235,10 +235,12 @@ class TruthPlant:
         cy, sy = math.cos(s.yaw), math.sin(s.yaw)
         vx += dt * (cy * wx + sy * wy)
         vy += dt * (-sy * wx + cy * wy)
-        if c.turbulence_std > 0:
-            n0, n1 = self._draw(2)
+        if c.turbulence_std > 0:  # this step's 2 turbulence normals, then the navdata's 7
+            n = self._draw(9)
             a, b = self._turb_a, self._turb_b
-            s.turbulence = (a * s.turbulence[0] + b * n0, a * s.turbulence[1] + b * n1)
+            s.turbulence = (a * s.turbulence[0] + b * n[0], a * s.turbulence[1] + b * n[1])
+        else:
+            n = [0.0, 0.0, *self._draw(7)]
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).
         pos = s.pos
         pos[0] += dt * (cy * vx_old - sy * vy_old)
@@ -249,15 +251,18 @@ class TruthPlant:
         s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u3
         s.pitch, s.vbx, s.roll, s.vby = px, vx, py, vy
         self.t += dt
-        self._measurements.append(self.measure())
+        self._measurements.append(self._navdata(n, 2))
         return self._measurements.popleft()
 
     def measure(self) -> Navdata:
         """A navdata sample of the present true state (draws the sensor noise)."""
+        return self._navdata(self._draw(7), 0)
+
+    def _navdata(self, n: list[float], i: int) -> Navdata:
+        """The navdata of the present true state with the normals ``n[i:i + 7]``."""
         c, s = self.config, self._s
-        n = self._draw(7)
         na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
-        return Navdata(self.t, s.pitch + na * n[0], s.roll + na * n[1],
-                       (s.yaw + na * n[2] + math.pi) % (2.0 * math.pi) - math.pi,
-                       (s.vbx + nv * n[3], s.vby + nv * n[4]), s.vz + nv * n[5],
-                       s.pos[2] + nh * n[6])
+        return Navdata(self.t, s.pitch + na * n[i], s.roll + na * n[i + 1],
+                       (s.yaw + na * n[i + 2] + math.pi) % (2.0 * math.pi) - math.pi,
+                       (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
+                       s.pos[2] + nh * n[i + 6])

@@ -56,6 +56,12 @@ def workspace_half_side(yaw_offset: float) -> float:
     return 0.0 if a > ys[-1] else float(np.interp(a, ys, ds))
 
 
+# state groups (module constants: the step runs every plant step)
+_ENDED = (State.DONE, State.FAILED)
+_ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are off
+_OVER_PAD = (State.APPROACH, State.ALIGN, State.DESCEND)  # need the target tracked
+_CLIMB = (State.IDLE, State.TAKEOFF, State.OPEN)  # vertical only
+
 @dataclass(frozen=True)
 class SequencerSettings:
     approach_height: float = 1.5  # m above the pad
@@ -163,7 +169,7 @@ class Sequencer:
 
     @property
     def done(self) -> bool:
-        return self.state in (State.DONE, State.FAILED)
+        return self.state in _ENDED
 
     def _go(self, t: float, state: State, reason: str) -> None:
         self.state, self.entered = state, t
@@ -224,7 +230,7 @@ class Sequencer:
         if not self.done and st != State.IDLE:
             if inp.heliport_error is not None:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
-            elif inp.battery < s.min_battery and st not in (State.TOUCHDOWN, State.CENTER):
+            elif inp.battery < s.min_battery and st not in _ON_PAD:
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
             elif self._timeout(st) is not None and t - self.entered > self._timeout(st):
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
@@ -245,7 +251,7 @@ class Sequencer:
             if self._held("track", inp.tracking, t, s.acquire_fixes_time):
                 self._hold_height = None
                 self._go(t, State.APPROACH, "target acquired")
-        elif st in (State.APPROACH, State.ALIGN, State.DESCEND):
+        elif st in _OVER_PAD:
             if not inp.tracking:
                 self._retry(t, "target lost", inp)
             elif st == State.APPROACH:
@@ -286,7 +292,7 @@ class Sequencer:
 
     def _outputs(self, inp: Inputs, req: str | None) -> Outputs:
         s, st = self.s, self.state
-        if st in (State.IDLE, State.TAKEOFF, State.OPEN):
+        if st in _CLIMB:
             return Outputs("climb", s.takeoff_height, 0.0, False, False, req)
         if st == State.ACQUIRE:
             # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
