@@ -24,6 +24,7 @@ import math
 import time
 import tomllib
 from dataclasses import dataclass, fields, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -309,19 +310,31 @@ class _AxisPair:
         return Command(min(max(px, -lim), lim), min(max(py, -lim), lim), vz, r)
 
 
+_STATE_FEEDBACK = ("lqr", "lqr-k3", "pole")
+
+
+@lru_cache(maxsize=None)
+def _state_feedback_gains(name: str):
+    """The thesis's state-feedback designs on its model (a Riccati equation or a root search:
+    milliseconds, so designed once per process)."""
+    from .control.lqr import ThesisGains, thesis_baseline_gains, thesis_lq_gains
+
+    if name == "pole":
+        return thesis_baseline_gains(10.0)
+    lq = thesis_lq_gains((100, 100, 100), 1.0)
+    return lq if name == "lqr" else ThesisGains(lq.K1, lq.K2, 1.0)
+
+
 def make_controller(name: str, tilt_max: float, command_delay: float):
     """The landing controller by name (mpc, lqr, lqr-k3, pole, pid, adaptive, stc)."""
     from .compare import controllers
-    from .control.lqr import ThesisGains, si_controller, thesis_baseline_gains, thesis_lq_gains
+    from .control.lqr import si_controller
 
     if name == "mpc":
         mpc = LandingMPC(MPCSettings(tilt_max=tilt_max, command_delay=command_delay))
         return mpc
-    lq = thesis_lq_gains((100, 100, 100), 1.0)
-    sf = {"lqr": lq, "lqr-k3": ThesisGains(lq.K1, lq.K2, 1.0),
-          "pole": thesis_baseline_gains(10.0)}
-    if name in sf:
-        g = sf[name]
+    if name in _STATE_FEEDBACK:
+        g = _state_feedback_gains(name)
         return _AxisPair(lambda: si_controller(g, "x"), lambda: si_controller(g, "y"),
                          tilt_max)
     facs = controllers(tilt_max, command_delay)
