@@ -303,11 +303,15 @@ class _AxisPair:
                               c * ex + s * ey), 0.0)
         py = self.cy.step(t, (st.tilt[1], st.velocity_body[1] - (-s * vpx + c * vpy),
                               -s * ex + c * ey), 0.0)
+        # (conditional expressions: a min/max pair costs 0.2 us, 30x these)
         lim = self.tilt_max
-        vz = min(max(1.2 * (ref.height - st.height), -0.7), 0.7)
-        dyaw = (ref.yaw_offset - st.yaw_offset + math.pi) % (2 * math.pi) - math.pi
-        r = min(max(2.0 * dyaw, -1.7), 1.7)
-        return Command(min(max(px, -lim), lim), min(max(py, -lim), lim), vz, r)
+        px = lim if px > lim else -lim if px < -lim else px
+        py = lim if py > lim else -lim if py < -lim else py
+        vz = 1.2 * (ref.height - st.height)
+        vz = 0.7 if vz > 0.7 else -0.7 if vz < -0.7 else vz
+        r = 2.0 * ((ref.yaw_offset - st.yaw_offset + math.pi) % (2 * math.pi) - math.pi)
+        r = 1.7 if r > 1.7 else -1.7 if r < -1.7 else r
+        return Command(px, py, vz, r)
 
 
 _STATE_FEEDBACK = ("lqr", "lqr-k3", "pole")

@@ -194,8 +194,8 @@ class TruthPlant:
 
     def battery_gain(self, t: float | None = None) -> float:
         """Relative actuator gain at flight time ``t`` (s): 1 falling linearly, floor 0.5."""
-        t = self.t if t is None else t
-        return max(0.5, 1.0 - self.config.battery_drift * t)
+        g = 1.0 - self.config.battery_drift * (self.t if t is None else t)
+        return g if g > 0.5 else 0.5
 
     def _draw(self, k: int) -> list[float]:
         """The next ``k`` standard normals of the plant's Generator.  Drawn ahead in blocks:
@@ -214,11 +214,13 @@ class TruthPlant:
         cmds = self._commands
         cmds.append(command)
         u = cmds.popleft()
+        # saturation (conditional expressions: a min/max pair costs 0.2 us, 30x these)
         tl, zl, rl = self._lim[0], self._lim[2], self._lim[3]
-        u0 = min(max(u[0], -tl), tl)
-        u1 = min(max(u[1], -tl), tl)
-        u2 = min(max(u[2], -zl), zl)
-        u3 = min(max(u[3], -rl), rl)
+        u0, u1, u2, u3 = u
+        u0 = tl if u0 > tl else -tl if u0 < -tl else u0
+        u1 = tl if u1 > tl else -tl if u1 < -tl else u1
+        u2 = zl if u2 > zl else -zl if u2 < -zl else u2
+        u3 = rl if u3 > rl else -rl if u3 < -rl else u3
         s = self._s
         g = self.battery_gain()
         # Horizontal, body frame: the axis models, with the tilt->velocity coupling scaled by
@@ -245,7 +247,8 @@ class TruthPlant:
         pos = s.pos
         pos[0] += dt * (cy * vx_old - sy * vy_old)
         pos[1] += dt * (sy * vx_old + cy * vy_old)
-        pos[2] = max(0.0, pos[2] + dt * s.vz)
+        z = pos[2] + dt * s.vz
+        pos[2] = z if z > 0.0 else 0.0
         s.vz = self._az * s.vz + (1.0 - self._az) * g * u2
         s.yaw = (s.yaw + dt * s.yaw_rate + math.pi) % (2.0 * math.pi) - math.pi
         s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u3
