@@ -26,6 +26,7 @@ import scipy.sparse as sp
 from .control.mpc import NU, NX, LandingMPC, LandingReference, LandingState, MPCSettings
 from .plant import Command, PlantConfig, TruthPlant
 from .platform import constant_velocity
+from .units import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ class SparseOSQP:
         c, s = math.cos(state.yaw), math.sin(state.yaw)
         vp = (c * state.pad_velocity[0] + s * state.pad_velocity[1],
               -s * state.pad_velocity[0] + c * state.pad_velocity[1])
-        yref = x0[9] + float((ref.yaw_offset - x0[9] + math.pi) % (2 * math.pi) - math.pi)
+        yref = x0[9] + float(wrap_angle(ref.yaw_offset - x0[9]))
         l, u, q = self._vectors(x0, vp, state.pad_yaw_rate, ref.height, yref,
                                 (float(ref.fov), float(ref.cone)))
         self.prob.update(q=q, l=l, u=u)
@@ -222,8 +223,7 @@ def _do_mpc_controller(mpc: LandingMPC):
         vy = -sn * state.pad_velocity[0] + c * state.pad_velocity[1]
         current["w"] = np.array([vx, vy, 0.0])
         current["xr"] = np.array([kx * vx, vx, 0, ky * vy, vy, 0, 0, ref.height, 0,
-                                  x0[9] + ((ref.yaw_offset - x0[9] + math.pi) % (2 * math.pi)
-                                           - math.pi)])
+                                  x0[9] + wrap_angle(ref.yaw_offset - x0[9])])
         current["ur"] = np.array([kx * vx, ky * vy, 0.0, 0.0])
         if not initialised[0]:
             ctl.x0 = x0

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .control.adaptive import AdaptivePID, AdaptivePIDSettings
-from .control.lqr import ThesisGains, si_controller, thesis_baseline_gains, thesis_lq_gains
+from .control.lqr import si_controller, thesis_design
 from .control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
 from .control.pid import PID, PIDSettings
 from .control.stc import SelfTuningRegulator, STCSettings
@@ -143,11 +143,10 @@ def _stc_si():
 
 def controllers(tilt_max: float = math.radians(12.0), command_delay: float = 0.0):
     """Factories of every compared controller, by name (a fresh controller per run)."""
-    lq = thesis_lq_gains((100, 100, 100), 1.0)
     return {
-        "pole": lambda: si_controller(thesis_baseline_gains(10.0), "x"),
-        "lqr": lambda: si_controller(lq, "x"),
-        "lqr-k3": lambda: si_controller(ThesisGains(lq.K1, lq.K2, 1.0), "x"),
+        "pole": lambda: si_controller(thesis_design("pole"), "x"),
+        "lqr": lambda: si_controller(thesis_design("lqr"), "x"),
+        "lqr-k3": lambda: si_controller(thesis_design("lqr-k3"), "x"),
         "pid": lambda: _takahashi_si(tilt_max),
         "stc": _stc_si,
         # Alg. 1 with constants found by a grid search on the nominal 1 m step (lowest IAE

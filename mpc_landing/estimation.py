@@ -42,12 +42,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .units import wrap_angle
 from .vision.camera import Pose
 
 # chi^2 quantiles (99 %) for 1, 2, 3 degrees of freedom: the gate of a measurement update.
 GATE_CHI2 = {1: 6.635, 2: 9.210, 3: 11.345}
 NX = 6
-_TWO_PI = 2.0 * math.pi
 
 # The filter's numbers, all plain floats:
 #   x = (rx, ry, vx, vy, psi, omega)
@@ -55,10 +55,6 @@ _TWO_PI = 2.0 * math.pi
 # with A = [[a0, a1], [a1, a2]] = cov(r), B = [[b00, b01], [b10, b11]] = cov(r, v),
 # C = [[c0, c1], [c1, c2]] = cov(v), Y = [[y0, y1], [y1, y2]] = cov(psi, omega).
 # q = (qrr, qrv, qvv, qyy, qyw, qww): the process noise of one prediction, per axis.
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
@@ -69,7 +65,7 @@ def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple
     qrr, qrv, qvv, qyy, qyw, qww = q
     d2 = dt * dt
     x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), vx, vy,
-         _wrap(psi + dt * (om - u[2])), om)
+         wrap_angle(psi + dt * (om - u[2])), om)
     p = (a0 + 2.0 * dt * b00 + d2 * c0 + qrr, a1 + dt * (b01 + b10) + d2 * c1,
          a2 + 2.0 * dt * b11 + d2 * c2 + qrr,
          b00 + dt * c0 + qrv, b01 + dt * c1, b10 + dt * c1, b11 + dt * c2 + qrv,
@@ -128,14 +124,14 @@ def cv_update(x: tuple, p: tuple, z: tuple, R: tuple, z_psi: float | None = None
         return ((rx, ry, vx, vy, psi, om),
                 (A0, A1, A2, B00, B01, B10, B11, C0, C1, C2, y0, y1, y2), (e0, e1), nis)
     # the yaw pair, a scalar measurement of psi
-    e = _wrap(z_psi - psi)
+    e = wrap_angle(z_psi - psi)
     sy = y0 + var_psi
     h0, h1 = y0 / sy, y1 / sy
     m = 1.0 - h0
     Y0 = m * m * y0 + h0 * h0 * var_psi
     Y1 = m * (y1 - y0 * h1) + h0 * var_psi * h1
     Y2 = y2 - 2.0 * h1 * y1 + h1 * h1 * sy
-    return ((rx, ry, vx, vy, _wrap(psi + h0 * e), om + h1 * e),
+    return ((rx, ry, vx, vy, wrap_angle(psi + h0 * e), om + h1 * e),
             (A0, A1, A2, B00, B01, B10, B11, C0, C1, C2, Y0, Y1, Y2), (e0, e1, e),
             nis + e * e / sy)
 

@@ -24,7 +24,6 @@ import math
 import time
 import tomllib
 from dataclasses import dataclass, fields, replace
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -309,36 +308,20 @@ class _AxisPair:
         py = lim if py > lim else -lim if py < -lim else py
         vz = 1.2 * (ref.height - st.height)
         vz = 0.7 if vz > 0.7 else -0.7 if vz < -0.7 else vz
-        r = 2.0 * ((ref.yaw_offset - st.yaw_offset + math.pi) % (2 * math.pi) - math.pi)
+        r = 2.0 * wrap_angle(ref.yaw_offset - st.yaw_offset)
         r = 1.7 if r > 1.7 else -1.7 if r < -1.7 else r
         return Command(px, py, vz, r)
-
-
-_STATE_FEEDBACK = ("lqr", "lqr-k3", "pole")
-
-
-@lru_cache(maxsize=None)
-def _state_feedback_gains(name: str):
-    """The thesis's state-feedback designs on its model (a Riccati equation or a root search:
-    milliseconds, so designed once per process)."""
-    from .control.lqr import ThesisGains, thesis_baseline_gains, thesis_lq_gains
-
-    if name == "pole":
-        return thesis_baseline_gains(10.0)
-    lq = thesis_lq_gains((100, 100, 100), 1.0)
-    return lq if name == "lqr" else ThesisGains(lq.K1, lq.K2, 1.0)
 
 
 def make_controller(name: str, tilt_max: float, command_delay: float):
     """The landing controller by name (mpc, lqr, lqr-k3, pole, pid, adaptive, stc)."""
     from .compare import controllers
-    from .control.lqr import si_controller
+    from .control.lqr import STATE_FEEDBACK, si_controller, thesis_design
 
     if name == "mpc":
-        mpc = LandingMPC(MPCSettings(tilt_max=tilt_max, command_delay=command_delay))
-        return mpc
-    if name in _STATE_FEEDBACK:
-        g = _state_feedback_gains(name)
+        return LandingMPC(MPCSettings(tilt_max=tilt_max, command_delay=command_delay))
+    if name in STATE_FEEDBACK:
+        g = thesis_design(name)
         return _AxisPair(lambda: si_controller(g, "x"), lambda: si_controller(g, "y"),
                          tilt_max)
     facs = controllers(tilt_max, command_delay)
@@ -418,9 +401,9 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
             rx, ry = px_ - pad.position[0], py_ - pad.position[1]
             cp, sp = math.cos(pad.yaw), math.sin(pad.yaw)
             rel_pad = (cp * rx + sp * ry, -sp * rx + cp * ry)
-            if pz_ <= PAD_HEIGHT and max(abs(rel_pad[0]), abs(rel_pad[1])) < PAD_BASE / 2:
+            if max(abs(rel_pad[0]), abs(rel_pad[1])) < PAD_BASE / 2:
                 on_ground = True
-                yaw_off = float(wrap_angle(s.yaw - pad.yaw))
+                yaw_off = wrap_angle(s.yaw - pad.yaw)
                 touchdown = (rel_pad[0], rel_pad[1], yaw_off)
                 if mechanics == "physics":
                     centering = centre(rel_pad[0], rel_pad[1], yaw_off).success
@@ -460,7 +443,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         inp = Inputs(nav.altitude - PAD_HEIGHT,  # (positional: the loop's hot path)
                      est.status == "tracking" or (seq.state == State.FINAL),  # tracking
                      (-x_est[0], -x_est[1]), math.sqrt(max(lam, 0.0)),  # rel, rel_std
-                     (math.pi - x_est[4]) % (2 * math.pi) - math.pi,  # yaw_offset
+                     wrap_angle(-x_est[4]),  # yaw_offset
                      on_ground, plant.battery_gain(), replies["status"], replies["positions"],
                      replies["error"])
         out = seq.step(t, inp)

@@ -28,6 +28,7 @@ import numpy as np
 
 from .model import (THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model,
                     yaw_rate_model)
+from .units import wrap_angle
 
 
 def _check(cond: bool, name: str, msg: str):
@@ -250,7 +251,7 @@ class TruthPlant:
         z = pos[2] + dt * s.vz
         pos[2] = z if z > 0.0 else 0.0
         s.vz = self._az * s.vz + (1.0 - self._az) * g * u2
-        s.yaw = (s.yaw + dt * s.yaw_rate + math.pi) % (2.0 * math.pi) - math.pi
+        s.yaw = wrap_angle(s.yaw + dt * s.yaw_rate)
         s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u3
         s.pitch, s.vbx, s.roll, s.vby = px, vx, py, vy
         self.t += dt
@@ -266,6 +267,6 @@ class TruthPlant:
         c, s = self.config, self._s
         na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
         return Navdata(self.t, s.pitch + na * n[i], s.roll + na * n[i + 1],
-                       (s.yaw + na * n[i + 2] + math.pi) % (2.0 * math.pi) - math.pi,
+                       wrap_angle(s.yaw + na * n[i + 2]),
                        (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
                        s.pos[2] + nh * n[i + 6])

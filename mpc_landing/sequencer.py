@@ -42,6 +42,10 @@ class State(Enum):
     DONE = "done"
     FAILED = "failed"
 
+    # Members are singletons compared by identity: hash them so too (Enum's own hash is a
+    # Python-level call; the timeouts are looked up by state every step).
+    __hash__ = object.__hash__
+
 
 # Working space (hull centre, half side, m) per yaw offset (deg), from the centering physics
 # with the thesis's sequence (mpc-landing heliport workspace); beyond the last bin: no-go.
@@ -158,7 +162,6 @@ class Sequencer:
         self.s = settings
         self.state = State.IDLE
         self.entered = 0.0
-        self._timeout_of: tuple[State | None, float | None] = (None, None)  # state, its timeout
         self.events: list[Event] = []
         self.retries = 0
         self.failure: str | None = None
@@ -177,12 +180,6 @@ class Sequencer:
         self._since = {}
         if state == State.FAILED:
             self.failure = reason
-
-    def _timeout(self, st: State) -> float | None:
-        """The state's timeout (cached: an Enum-keyed lookup is a Python-level hash call)."""
-        if self._timeout_of[0] is not st:
-            self._timeout_of = (st, self.s.timeouts.get(st))
-        return self._timeout_of[1]
 
     def _held(self, key: str, cond: bool, t: float, duration: float) -> bool:
         """``cond`` has held continuously for ``duration`` s."""
@@ -232,9 +229,9 @@ class Sequencer:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in _ON_PAD:
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
-            elif self._timeout(st) is not None and t - self.entered > self._timeout(st):
+            elif st in s.timeouts and t - self.entered > s.timeouts[st]:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
-                         f"{self._timeout(st):.0f} s")
+                         f"{s.timeouts[st]:.0f} s")
         st = self.state
         req = None
         if st == State.TAKEOFF:

@@ -30,11 +30,14 @@ import numpy as np
 
 MDEG_PER_RAD: float = 180_000.0 / math.pi  # millidegrees per radian
 MM_PER_M: float = 1000.0  # millimetres per metre
+_TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(angle):
-    """Wrap an angle (rad, scalar or array) to [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+    """Wrap an angle (rad, scalar or array) to [-pi, pi); a float stays a float."""
+    if isinstance(angle, float):  # the scalar hot path: no array round trip
+        return (angle + math.pi) % _TWO_PI - math.pi
+    return (np.asarray(angle) + math.pi) % _TWO_PI - math.pi
 
 
 # --- navdata (drone -> host) -------------------------------------------------------------

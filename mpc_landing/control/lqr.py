@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from operator import mul
 
 import numpy as np
@@ -105,6 +106,23 @@ def thesis_baseline_gains(K1: float = 10.0, model: AxisModel | None = None) -> T
     model = model or thesis_axis_model()
     K, _ = pole_placement_baseline(model.F, model.G, K1)
     return ThesisGains.from_K(K)
+
+
+STATE_FEEDBACK = ("pole", "lqr", "lqr-k3")
+
+
+@lru_cache(maxsize=None)
+def thesis_design(name: str) -> ThesisGains:
+    """The compared state-feedback designs on the thesis model, by name: ``"lqr"`` (Q =
+    diag(100, 100, 100), R = 1), ``"lqr-k3"`` (its K1, K2 with K3 = 1) and ``"pole"`` (the
+    lab's baseline, K1 = 10).  A Riccati equation or a root search: designed once per
+    process."""
+    if name == "pole":
+        return thesis_baseline_gains(10.0)
+    if name not in STATE_FEEDBACK:
+        raise ValueError(f"state feedback: unknown design {name!r} ({', '.join(STATE_FEEDBACK)})")
+    lq = thesis_lq_gains((100, 100, 100), 1.0)
+    return lq if name == "lqr" else ThesisGains(lq.K1, lq.K2, 1.0)
 
 
 def si_controller(gains: ThesisGains, axis: str = "x", tilt_max: float = math.inf

@@ -51,6 +51,7 @@ import scipy.sparse
 
 from ..model import THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model, yaw_rate_model
 from ..plant import Command
+from ..units import wrap_angle
 from .tuning import dlqr_scipy
 
 NX, NU = 10, 4  # stacked state [tx, vx, ex, ty, vy, ey, vz, h, r, psi], inputs [px, py, vz, r]
@@ -452,7 +453,7 @@ class LandingMPC:
         return np.array([state.tilt[0], state.velocity_body[0], c * ex + sn * ey,
                          state.tilt[1], state.velocity_body[1], -sn * ex + c * ey,
                          state.vz, state.height, state.yaw_rate,
-                         (state.yaw_offset + math.pi) % (2 * math.pi) - math.pi])
+                         wrap_angle(state.yaw_offset)])
 
     def step(self, t: float, state: LandingState, reference: LandingReference) -> Command:
         s = self.settings
@@ -466,7 +467,7 @@ class LandingMPC:
         inp[4][0] = reference.height
         # yaw offset target, unwrapped next to the current offset
         psi = float(x0[9])
-        inp[5][0] = psi + (reference.yaw_offset - psi + math.pi) % (2 * math.pi) - math.pi
+        inp[5][0] = psi + wrap_angle(reference.yaw_offset - psi)
         inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
         t0 = time.perf_counter()
         self._trigger()

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import wrap_angle
 from .camera import AR_DRONE2_BOTTOM, CameraModel, Pose
 from .detect import PadFix
 
@@ -69,8 +70,7 @@ class CameraFixModel:
         if p.outlier_rate > 0 and rng.random() < p.outlier_rate:
             n0, n1 = rng.normal(0.0, p.outlier_std_px, 2).tolist()
             cu, cv = cu + n0, cv + n1
-        yaw = float((pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std) + math.pi)
-                    % (2 * math.pi) - math.pi)
+        yaw = float(wrap_angle(pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std)))
         var = sigma ** 2
         fix = PadFix(t, (cu, cv), yaw, ((var, 0.0), (0.0, var)), p.yaw_std ** 2, ("model",),
                      "model")
