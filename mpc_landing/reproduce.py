@@ -423,6 +423,18 @@ def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, hel
         plt.close(fig)
         figs.append((name, caption))
 
+    def step_responses(responses, name, caption):
+        """Position and pitch command of 1 m step responses, one line per controller."""
+        fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        for label, r in responses.items():
+            ax[0].plot(r.t, r.y, label=label)
+            ax[1].plot(r.t, r.u, label=label)
+        ax[0].set_ylabel("position [mm]")
+        ax[1].set_ylabel("pitch command [mdeg]")
+        ax[1].set_xlabel("t [s]")
+        ax[0].legend(fontsize=8)
+        save(fig, name, caption)
+
     fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     ax[0].plot(ident["t"], ident["pitch"], ".", ms=2, label="measured")
     ax[0].plot(ident["t"], ident["pitch_sim"], label="identified model")
@@ -434,25 +446,10 @@ def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, hel
     ax[0].legend()
     save(fig, "fig15_identification.png", "Fig. 15: model validation on a pitch step")
 
-    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for name, r in lq_resp.items():
-        ax[0].plot(r.t, r.y, label=name)
-        ax[1].plot(r.t, r.u, label=name)
-    ax[0].set_ylabel("position [mm]")
-    ax[1].set_ylabel("pitch command [mdeg]")
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(fontsize=8)
-    save(fig, "fig18_19_lq.png", "Figs. 18-19: LQ (Table 1) vs the existing controller, 1 m step")
-
-    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for name, r in fig17.items():
-        ax[0].plot(r.t, r.y, label=name)
-        ax[1].plot(r.t, r.u, label=name)
-    ax[0].set_ylabel("position [mm]")
-    ax[1].set_ylabel("pitch command [mdeg]")
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(fontsize=8)
-    save(fig, "fig17_takahashi.png", "Fig. 17: Takahashi PID vs the existing controller")
+    step_responses(lq_resp, "fig18_19_lq.png",
+                   "Figs. 18-19: LQ (Table 1) vs the existing controller, 1 m step")
+    step_responses(fig17, "fig17_takahashi.png",
+                   "Fig. 17: Takahashi PID vs the existing controller")
 
     res, log = adaptive
     fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
