@@ -94,6 +94,7 @@ def cmd_tune_takahashi(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    from .heliport.study import TablesError, read_tables_5_6
     from .reproduce import TABLES_5_6, reproduce
 
     out = Path(args.out)
@@ -105,9 +106,10 @@ def cmd_reproduce(args) -> int:
     except OSError as exc:
         raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
     tables = Path(args.tables) if args.tables else TABLES_5_6
-    if not tables.is_file():
-        raise UsageError(f"--tables: {tables} not found (the thesis's Tables 5-6 CSV; set "
-                         "MPC_LANDING_SHARED to the folder holding thesis/)")
+    try:  # read before the minute of work that needs it
+        read_tables_5_6(tables)
+    except TablesError as exc:
+        raise UsageError(f"--tables: {exc}") from None
     entries = reproduce(out, tables)
     n_match = sum(e.match is True for e in entries)
     differ = [e for e in entries if e.match is False]
@@ -442,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="recompute the thesis's tables and figures")
     rep.add_argument("--out", default="report", help="output folder (default: report)")
-    rep.add_argument("--tables", help="Tables 5-6 CSV (default: ../shared/thesis/tables_5_6.csv)")
+    rep.add_argument("--tables", help="Tables 5-6 CSV (default: the copy in the package, mpc_landing/data/)")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=cmd_reproduce)
 

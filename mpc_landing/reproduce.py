@@ -8,10 +8,8 @@ so and why; nothing is tuned to agree.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -21,6 +19,7 @@ from identification.rls import RLS
 from identification.arx import regressor
 from identification.stepfit import fit_axis_step
 
+from . import DATA
 from .axis_sim import simulate_arx, simulate_state_space
 from .control.adaptive import AdaptivePID, AdaptivePIDSettings
 from .control.lqr import StateFeedback, ThesisGains, thesis_baseline_gains, thesis_lq_gains
@@ -33,9 +32,7 @@ from .model import (THESIS_P, THESIS_TS, AxisModel, arx_polynomials, plant32,
 from .plant import Command, PlantConfig, TruthPlant
 from .units import MDEG_PER_RAD, pitch_to_navdata
 
-SHARED = Path(os.environ.get("MPC_LANDING_SHARED",
-                            Path(__file__).resolve().parents[1].parent / "shared"))
-TABLES_5_6 = SHARED / "thesis" / "tables_5_6.csv"
+TABLES_5_6 = DATA / "tables_5_6.csv"  # the thesis's Tables 5-6 (data/README.md)
 TABLE1 = {"QR1": ((1, 1, 1), 10), "QR2": ((1, 1, 1), 10), "QR3": ((10, 10, 10), 10),
           "QR4": ((1, 50, 50), 10)}
 STEP_MM = 1000.0  # the thesis's 1 m step (Figs. 17-19), navdata units
@@ -256,17 +253,19 @@ def stc_section():
 
 def table3_section(path: Path = TABLES_5_6):
     """Table 3 from Tables 5-6: statistics of the feet after centering."""
+    from .heliport.study import read_tables_5_6  # (MuJoCo: imported when needed)
+
     thesis = {  # Table 3: min, max, mean, median, variance, std
         "foot 1 x": (-20, 10, 5, -5, 71, 8), "foot 1 y": (-20, 10, -8, -10, 108, 10),
         "foot 2 x": (-20, 15, 1, 0, 107, 10), "foot 2 y": (-22, 10, -8, -10, 112, 11)}
-    with open(path, newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r["when"] == "after"]
-    cols = {"foot 1 x": ("foot1_x_mm", 0.0), "foot 1 y": ("foot1_y_mm", 0.0),
-            "foot 2 x": ("foot2_x_mm", 0.0), "foot 2 y": ("foot2_y_mm", 225.0)}
+    after = np.array([np.concatenate(rec["after"]) for _, rec in
+                      sorted(read_tables_5_6(path).items())]) * 1000  # mm, (32, 4)
+    cols = {"foot 1 x": (0, 0.0), "foot 1 y": (1, 0.0), "foot 2 x": (2, 0.0),
+            "foot 2 y": (3, 225.0)}
     entries = []
     names = ("minimum", "maximum", "mean", "median", "variance", "std")
     for key, (col, ref) in cols.items():
-        a = np.array([float(r[col]) for r in rows]) - ref
+        a = after[:, col] - ref
         ours = (a.min(), a.max(), a.mean(), np.median(a), a.var(ddof=1), a.std(ddof=1))
         for stat, th, us in zip(names, thesis[key], ours):
             ok = _printed(th, us, 0)

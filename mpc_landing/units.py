@@ -8,7 +8,7 @@ Inside the package every quantity is SI (m, m/s, rad, rad/s, s) in ROS REP-103 f
   (accelerates forward), positive roll is *right side down* (accelerates to the right,
   i.e. towards -y), positive yaw is counter-clockwise seen from above.
 
-The AR.Drone reports and accepts (``../shared/notes/ardrone.md``):
+The AR.Drone reports and accepts (``docs/ardrone.md``):
 
 * navdata attitude theta (pitch), phi (roll), psi (yaw) in millidegrees, in the drone's
   aeronautical body frame (x forward, y right, z down): theta > 0 nose up, phi > 0 right side

@@ -10,7 +10,7 @@
  * Dies with its parent (PR_SET_PDEATHSIG) and on a closed stdout (EPIPE), so a test that
  * fails leaves nothing behind.  --fast runs flat out instead of at real time; --speed K
  * paces the simulation to K times real time (the firmware's own timeouts scale with it).
- * Traps worked around (../../../shared/notes/simavr.md): the UART's poll-sleep flag is
+ * Traps worked around (docs/heliport.md): the UART's poll-sleep flag is
  * cleared; repeated same-level pin notifications (any PORTC write re-raises every pin) are
  * ignored; exit with _exit (uart_pty_stop hangs with a signal handler); simavr's own
  * real-time sleep is replaced by this pacing.

@@ -1,7 +1,7 @@
 """Studies on the centering physics: Table 2 (working space), Tables 5-6 and 3 (precision),
 Fig. 25 (the map), the calibration of the unknown dimensions, and a fast surrogate.
 
-Tables 5-6 (``../shared/thesis/tables_5_6.csv``) give feet 1 and 2 in the pad frame of
+Tables 5-6 (``mpc_landing/data/tables_5_6.csv``) give feet 1 and 2 in the pad frame of
 Fig. 24, before and after centering.  The two feet are 225 mm apart in every row (checked in
 the tests), so they are two adjacent feet of the AR.Drone's 225 mm foot square; the hull centre
 is 112.5 mm to the right of the foot-1 -> foot-2 line's midpoint (an assumption: the thesis's
@@ -64,13 +64,40 @@ class Placement:
     success: bool
 
 
-def read_tables_5_6(path: Path):
-    rows = list(csv.DictReader(open(path, newline="")))
-    out = {}
-    for r in rows:
-        f = (np.array([float(r["foot1_x_mm"]), float(r["foot1_y_mm"])]) / 1000,
-             np.array([float(r["foot2_x_mm"]), float(r["foot2_y_mm"])]) / 1000)
-        out.setdefault(int(r["placement"]), {})[r["when"]] = f
+class TablesError(ValueError):
+    """A Tables 5-6 file that cannot be used."""
+
+
+_COLUMNS = ("placement", "when", "foot1_x_mm", "foot1_y_mm", "foot2_x_mm", "foot2_y_mm")
+
+
+def read_tables_5_6(path: Path) -> dict:
+    """Tables 5-6 (CSV, ``mpc_landing/data/README.md``): ``{placement: {"before" | "after":
+    (foot1, foot2)}}``, feet in m.  Every row is checked; a bad file raises
+    :class:`TablesError` naming the row and the field."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TablesError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}"
+                          ) from None
+    rows = csv.DictReader(text.splitlines())
+    if rows.fieldnames is None or any(c not in rows.fieldnames for c in _COLUMNS):
+        raise TablesError(f"{path}: needs the columns {', '.join(_COLUMNS)}")
+    out: dict = {}
+    for line, r in enumerate(rows, start=2):
+        try:
+            n = int(r["placement"])
+            feet = [float(r[c]) for c in _COLUMNS[2:]]
+        except (TypeError, ValueError):
+            raise TablesError(f"{path}, line {line}: placement must be an integer and the "
+                              "feet numbers (mm)") from None
+        if r["when"] not in ("before", "after") or not all(map(math.isfinite, feet)):
+            raise TablesError(f"{path}, line {line}: 'when' must be before or after, the "
+                              "feet finite (mm)")
+        out.setdefault(n, {})[r["when"]] = (np.array(feet[:2]) / 1000,
+                                           np.array(feet[2:]) / 1000)
+    if not out or any(len(rec) != 2 for rec in out.values()):
+        raise TablesError(f"{path}: every placement needs one 'before' and one 'after' row")
     return out
 
 

@@ -5,7 +5,7 @@ in the image, y down in the image, z along the optical axis) in body (REP-103 FL
 x_opt = -y_body (image right is the drone's right), y_opt = -x_body (image down is backwards,
 so the image top is the drone's front), z_opt = -z_body (down).
 
-Intrinsics (``../shared/notes/ardrone.md``):
+Intrinsics (``docs/ardrone.md``):
 
 * AR.Drone 2, 640x360 (the published calibration): fx 700.49, fy 701.65, cx 319.51,
   cy 218.74, plumb-bob distortion [0.0182, 0.0520, 0.0065, 0.00018, 0];
