@@ -14,10 +14,10 @@ from collections import Counter
 import mpc_landing.loop as loop
 from mpc_landing.bench import loop_bench_setup
 from mpc_landing.control.mpc import LandingMPC
-from mpc_landing.estimation import PadEstimator
-from mpc_landing.platform import SpeedProfile
-from mpc_landing.plant import TruthPlant
-from mpc_landing.sequencer import Sequencer
+from mpc_landing.onboard.estimation import PadEstimator
+from mpc_landing.sim.platform import SpeedProfile
+from mpc_landing.sim.plant import TruthPlant
+from mpc_landing.onboard.sequencer import Sequencer
 from mpc_landing.vision.fixmodel import CameraFixModel
 
 SPOTS = [(TruthPlant, "step", "plant"), (PadEstimator, "predict", "filter predict"),

@@ -24,8 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .control.mpc import NU, NX, LandingMPC, LandingReference, LandingState, MPCSettings
-from .plant import Command, PlantConfig, TruthPlant
-from .platform import constant_velocity
+from .sim.plant import Command, PlantConfig, TruthPlant
+from .sim.platform import constant_velocity
 from .units import wrap_angle
 
 
@@ -306,7 +306,7 @@ def vision_bench(frames: int = 200, seed: int = 0) -> dict:
 
 def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
     """Microseconds per predict and per camera update of :class:`PadEstimator`."""
-    from .estimation import Measurement, PadEstimator
+    from .onboard.estimation import Measurement, PadEstimator
 
     rng = np.random.default_rng(seed)
     est = PadEstimator()
@@ -344,7 +344,7 @@ def loop_bench_setup(seconds: float = 60.0):
     from dataclasses import replace as _replace
 
     from .loop import Scenario
-    from .sequencer import SequencerSettings, State
+    from .onboard.sequencer import SequencerSettings, State
 
     base = SequencerSettings()
     return (_replace(Scenario.load("moving"), duration=seconds),

@@ -95,7 +95,7 @@ def cmd_tune_takahashi(args) -> int:
 
 def cmd_reproduce(args) -> int:
     from .heliport.study import TablesError, read_tables_5_6
-    from .reproduce import TABLES_5_6, reproduce
+    from .thesis.reproduce import TABLES_5_6, reproduce
 
     out = Path(args.out)
     try:
@@ -132,7 +132,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def cmd_compare(args) -> int:
-    from .compare import compare, format_table, plot, scenarios, to_json
+    from .thesis.compare import compare, format_table, plot, scenarios, to_json
 
     known = [sc.name for sc in scenarios()]
     chosen = args.scenario or None

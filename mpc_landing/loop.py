@@ -29,13 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from .control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
-from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+from .onboard.estimation import EstimatorSettings, PadEstimator, fix_to_measurement
 from .heliport.client import HeliportError
 from .heliport.emulator import FirmwareModel
 from .heliport.mechanics import MechanicsParams, centre
-from .plant import Command, PlantConfig, TruthPlant
-from .platform import ConstantTurn, constant_velocity, standing
-from .sequencer import Inputs, Sequencer, SequencerSettings, State, workspace_half_side
+from .sim.plant import Command, PlantConfig, TruthPlant
+from .sim.platform import ConstantTurn, constant_velocity, standing
+from .onboard.sequencer import Inputs, Sequencer, SequencerSettings, State, workspace_half_side
 from .units import wrap_angle
 from .vision.camera import AR_DRONE2_BOTTOM, Pose
 from .vision.fixmodel import CameraFixModel, FixModelParams
@@ -315,7 +315,7 @@ class _AxisPair:
 
 def make_controller(name: str, tilt_max: float, command_delay: float):
     """The landing controller by name (mpc, lqr, lqr-k3, pole, pid, adaptive, stc)."""
-    from .compare import controllers
+    from .thesis.compare import controllers
     from .control.lqr import STATE_FEEDBACK, si_controller, thesis_design
 
     if name == "mpc":

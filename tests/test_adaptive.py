@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mpc_landing.axis_sim import simulate_arx
+from mpc_landing.thesis.axis_sim import simulate_arx
 from mpc_landing.control.adaptive import AdaptivePID, AdaptivePIDSettings
 from mpc_landing.model import plant32
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.compare import Run, Scenario, compare, metrics, scenarios, to_json
+from mpc_landing.thesis.compare import Run, Scenario, compare, metrics, scenarios, to_json
 
 TILT = math.radians(12.0)
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.axis_sim import simulate_state_space
+from mpc_landing.thesis.axis_sim import simulate_state_space
 from mpc_landing.control.lqr import StateFeedback, ThesisGains, si_controller, thesis_lq_gains
 from mpc_landing.model import thesis_axis_model, x_axis_model, y_axis_model
 

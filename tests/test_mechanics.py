@@ -6,7 +6,7 @@ import pytest
 from mpc_landing.heliport.mechanics import MechanicsParams, centre
 from mpc_landing.heliport.study import (Surrogate, feet_to_pose, pose_to_feet,
                                         read_tables_5_6, simulate_tables_5_6, workspace_table)
-from mpc_landing.reproduce import TABLES_5_6
+from mpc_landing.thesis.reproduce import TABLES_5_6
 
 
 def test_feet_are_225_mm_apart_in_every_row():

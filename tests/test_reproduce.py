@@ -1,6 +1,6 @@
 import pytest
 
-from mpc_landing.reproduce import delay_section, table3_section
+from mpc_landing.thesis.reproduce import delay_section, table3_section
 
 
 def test_table3_against_the_thesis():

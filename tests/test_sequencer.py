@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from mpc_landing.sequencer import (Inputs, Sequencer, SequencerSettings, State, aligned,
+from mpc_landing.onboard.sequencer import (Inputs, Sequencer, SequencerSettings, State, aligned,
                                    centering_verified, go_for_descent, nearest_alignment,
                                    pad_ran_away, predicted_touchdown_error,
                                    workspace_half_side)

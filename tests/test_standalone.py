@@ -63,7 +63,7 @@ def test_the_scan_catches_an_outside_reference(tmp_path):
 def test_package_carries_the_thesis_tables():
     from mpc_landing import DATA
     from mpc_landing.heliport.study import read_tables_5_6
-    from mpc_landing.reproduce import TABLES_5_6
+    from mpc_landing.thesis.reproduce import TABLES_5_6
 
     assert TABLES_5_6.parent == DATA and ROOT / "mpc_landing" in TABLES_5_6.parents
     tables = read_tables_5_6(TABLES_5_6)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mpc_landing.axis_sim import simulate_arx, simulate_state_space
+from mpc_landing.thesis.axis_sim import simulate_arx, simulate_state_space
 from mpc_landing.control.stc import SelfTuningRegulator, STCSettings
 from mpc_landing.control.tuning import critical_parameters
 from mpc_landing.model import arx_polynomials, plant32, thesis_axis_model

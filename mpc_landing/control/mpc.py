@@ -50,7 +50,7 @@ import scipy.linalg
 import scipy.sparse
 
 from ..model import THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model, yaw_rate_model
-from ..plant import Command
+from ..sim.plant import Command
 from ..units import wrap_angle
 from .tuning import dlqr_scipy
 

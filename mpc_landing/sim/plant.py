@@ -26,9 +26,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import (THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model,
+from ..model import (THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model,
                     yaw_rate_model)
-from .units import wrap_angle
+from ..units import wrap_angle
 
 
 def _check(cond: bool, name: str, msg: str):

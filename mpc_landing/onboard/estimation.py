@@ -42,8 +42,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .units import wrap_angle
-from .vision.camera import Pose
+from ..units import wrap_angle
+from ..vision.camera import Pose
 
 # chi^2 quantiles (99 %) for 1, 2, 3 degrees of freedom: the gate of a measurement update.
 GATE_CHI2 = {1: 6.635, 2: 9.210, 3: 11.345}

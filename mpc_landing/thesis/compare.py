@@ -33,16 +33,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .control.adaptive import AdaptivePID, AdaptivePIDSettings
-from .control.lqr import si_controller, thesis_design
-from .control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
-from .control.pid import PID, PIDSettings
-from .control.stc import SelfTuningRegulator, STCSettings
-from .control.tuning import critical_parameters, takahashi_gains
-from .model import THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model
-from .plant import Command, PlantConfig, TruthPlant
-from .platform import accelerate_brake
-from .units import MDEG_PER_RAD, MM_PER_M
+from ..control.adaptive import AdaptivePID, AdaptivePIDSettings
+from ..control.lqr import si_controller, thesis_design
+from ..control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
+from ..control.pid import PID, PIDSettings
+from ..control.stc import SelfTuningRegulator, STCSettings
+from ..control.tuning import critical_parameters, takahashi_gains
+from ..model import THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model
+from ..sim.plant import Command, PlantConfig, TruthPlant
+from ..sim.platform import accelerate_brake
+from ..units import MDEG_PER_RAD, MM_PER_M
 
 TS = THESIS_TS
 HOVER_HEIGHT = 1.5  # m, height the MPC holds in the horizontal comparison

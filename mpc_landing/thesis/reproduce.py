@@ -19,18 +19,18 @@ from identification.rls import RLS
 from identification.arx import regressor
 from identification.stepfit import fit_axis_step
 
-from . import DATA
+from .. import DATA
 from .axis_sim import simulate_arx, simulate_state_space
-from .control.adaptive import AdaptivePID, AdaptivePIDSettings
-from .control.lqr import StateFeedback, ThesisGains, thesis_baseline_gains, thesis_lq_gains
-from .control.pid import PID, PIDSettings
-from .control.stc import SelfTuningRegulator, STCSettings
-from .control.tuning import (critical_parameters, critical_parameters_alg3, delay_margin,
+from ..control.adaptive import AdaptivePID, AdaptivePIDSettings
+from ..control.lqr import StateFeedback, ThesisGains, thesis_baseline_gains, thesis_lq_gains
+from ..control.pid import PID, PIDSettings
+from ..control.stc import SelfTuningRegulator, STCSettings
+from ..control.tuning import (critical_parameters, critical_parameters_alg3, delay_margin,
                              takahashi_gains)
-from .model import (THESIS_P, THESIS_TS, AxisModel, arx_polynomials, plant32,
+from ..model import (THESIS_P, THESIS_TS, AxisModel, arx_polynomials, plant32,
                     thesis_axis_model, x_axis_model)
-from .plant import Command, PlantConfig, TruthPlant
-from .units import MDEG_PER_RAD, pitch_to_navdata
+from ..sim.plant import Command, PlantConfig, TruthPlant
+from ..units import MDEG_PER_RAD, pitch_to_navdata
 
 TABLES_5_6 = DATA / "tables_5_6.csv"  # the thesis's Tables 5-6 (data/README.md)
 TABLE1 = {"QR1": ((1, 1, 1), 10), "QR2": ((1, 1, 1), 10), "QR3": ((10, 10, 10), 10),
@@ -253,7 +253,7 @@ def stc_section():
 
 def table3_section(path: Path = TABLES_5_6):
     """Table 3 from Tables 5-6: statistics of the feet after centering."""
-    from .heliport.study import read_tables_5_6  # (MuJoCo: imported when needed)
+    from ..heliport.study import read_tables_5_6  # (MuJoCo: imported when needed)
 
     thesis = {  # Table 3: min, max, mean, median, variance, std
         "foot 1 x": (-20, 10, 5, -5, 71, 8), "foot 1 y": (-20, 10, -8, -10, 108, 10),
@@ -298,7 +298,7 @@ def delay_section():
               round(1e3 * margins["existing (K1=10)"], 1), "ms", None, ""),
     ]
     delays = np.linspace(0.0, 1.0, 121)
-    from .control.tuning import delayed_closed_loop
+    from ..control.tuning import delayed_closed_loop
 
     rho = {name: [float(np.max(np.abs(np.linalg.eigvals(
         delayed_closed_loop(A_c, B_c, model.Ts, g.as_K(), d))))) for d in delays]
@@ -315,10 +315,10 @@ def glitch_section(seed: int = 0):
     so for a few frames a dull floor patch passes as a disc and the fix jumps; our strict
     detector (pattern fit) does not; the Kalman filter's chi^2 gate rejects the jumps.
     """
-    from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
-    from .vision.camera import AR_DRONE2_BOTTOM, Pose
-    from .vision.detect import BlobDetector, BlobSettings
-    from .vision.render import Lighting, render
+    from ..onboard.estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+    from ..vision.camera import AR_DRONE2_BOTTOM, Pose
+    from ..vision.detect import BlobDetector, BlobSettings
+    from ..vision.render import Lighting, render
 
     cam = AR_DRONE2_BOTTOM
     thesis = BlobDetector(cam, settings=BlobSettings(strict=False))
@@ -374,8 +374,8 @@ def glitch_section(seed: int = 0):
 
 def heliport_section(tables: Path = TABLES_5_6):
     """Table 2 (working space) and Tables 5-6 / 3 (precision) in the MuJoCo simulation."""
-    from .heliport.mechanics import MechanicsParams
-    from .heliport.study import simulate_tables_5_6, table3, workspace_table
+    from ..heliport.mechanics import MechanicsParams
+    from ..heliport.study import simulate_tables_5_6, table3, workspace_table
 
     params = MechanicsParams()
     ws = workspace_table(params)
@@ -500,8 +500,8 @@ def _figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, hel
     save(fig, "fig27_lighting_glitch.png", "Fig. 27: a lighting step, raw fixes and the gated "
          "estimate")
 
-    from .heliport.mechanics import MechanicsParams
-    from .heliport.study import feet_to_pose
+    from ..heliport.mechanics import MechanicsParams
+    from ..heliport.study import feet_to_pose
 
     ws, placements = heliport
     base = MechanicsParams().base

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import AxisModel
+from ..model import AxisModel
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""The simulated world: truth plant, ground robot, camera, contact, wind, centering."""

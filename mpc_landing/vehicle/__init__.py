@@ -1,0 +1,1 @@
+"""Vehicles behind one interface: the types (base.py) and the live links."""
