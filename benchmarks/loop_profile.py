@@ -4,28 +4,31 @@
     .venv/bin/python benchmarks/loop_profile.py [--controller mpc|lqr-k3] [--seconds 60]
 
 Each component's public entry point is wrapped with a timer for one run (the wrappers cost
-about 0.3 us a call); "loop body" is the rest: the glue in ``run_landing``.
+about 0.3 us a call); "loop body" is the rest: the glue in the loop, the lander and the world.
 """
 
 import argparse
 import time
 from collections import Counter
 
-import mpc_landing.loop as loop
+import mpc_landing.onboard.lander as lander
 from mpc_landing.bench import loop_bench_setup
+from mpc_landing.control.axes import AxisPair
 from mpc_landing.control.mpc import LandingMPC
+from mpc_landing.heliport.link import ModelHeliport
+from mpc_landing.loop import run_landing
 from mpc_landing.onboard.estimation import PadEstimator
+from mpc_landing.onboard.sequencer import Sequencer
 from mpc_landing.sim.platform import SpeedProfile
 from mpc_landing.sim.plant import TruthPlant
-from mpc_landing.onboard.sequencer import Sequencer
 from mpc_landing.vision.fixmodel import CameraFixModel
 
 SPOTS = [(TruthPlant, "step", "plant"), (PadEstimator, "predict", "filter predict"),
          (PadEstimator, "update_camera", "filter update (with replay)"),
-         (loop, "fix_to_measurement", "fix -> measurement"), (Sequencer, "step", "sequencer"),
-         (CameraFixModel, "fix", "camera model"), (LandingMPC, "step", "MPC"),
-         (loop._AxisPair, "step", "LQ"), (SpeedProfile, "state", "robot"),
-         (loop.ModelHeliport, "advance", "heliport model")]
+         (lander, "fix_to_measurement", "fix -> measurement"), (Sequencer, "step", "sequencer"),
+         (CameraFixModel, "fix", "camera model"),
+         (LandingMPC, "step", "MPC"), (AxisPair, "step", "LQ"),
+         (SpeedProfile, "state", "robot"), (ModelHeliport, "advance", "heliport model")]
 
 
 def main() -> None:
@@ -48,11 +51,11 @@ def main() -> None:
     for owner, name, label in SPOTS:
         setattr(owner, name, timed(getattr(owner, name), label))
     sc, hold = loop_bench_setup(args.seconds)
-    loop.run_landing(sc, args.controller, 0, mechanics="surrogate", sequencer=hold)  # warm up
+    run_landing(sc, args.controller, 0, mechanics="surrogate", sequencer=hold)  # warm up
     spent.clear()
     calls.clear()
     t0 = time.perf_counter()
-    r = loop.run_landing(sc, args.controller, 0, mechanics="surrogate", sequencer=hold)
+    r = run_landing(sc, args.controller, 0, mechanics="surrogate", sequencer=hold)
     wall = time.perf_counter() - t0
     n = len(r.t)
     print(f"{args.controller}: {n} steps, {1e6 * wall / n:.1f} us per step "

@@ -59,7 +59,7 @@ def approach_states(mpc_like, steps: int, seed: int = 0):
         t0 = time.perf_counter()
         cmd = mpc_like(state, ref)
         times.append(time.perf_counter() - t0)
-        cmds.append(cmd.as_array())
+        cmds.append(np.array(cmd, dtype=float))
         plant.step(cmd)
     return times, np.array(cmds)
 
@@ -343,13 +343,13 @@ def loop_bench_setup(seconds: float = 60.0):
     (held in APPROACH for the whole time)."""
     from dataclasses import replace as _replace
 
-    from .loop import Scenario
+    from .sim.scenario import Scenario
     from .onboard.sequencer import SequencerSettings, State
 
     base = SequencerSettings()
     return (_replace(Scenario.load("moving"), duration=seconds),
-            _replace(base, approach_radius=0.0, max_retries=1000,
-                     timeouts={**base.timeouts, State.APPROACH: math.inf}))
+            _replace(base, approach_radius=0.0, max_retries=1000).with_timeout(State.APPROACH,
+                                                                               math.inf))
 
 
 def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:

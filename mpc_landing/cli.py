@@ -360,7 +360,9 @@ def cmd_land(args) -> int:
     from .heliport.client import HeliportClient, HeliportError
     from .heliport.firmware import FirmwareError, SimulatedHeliport
     from .heliport.protocol import Status
-    from .loop import FirmwareHeliport, Scenario, ScenarioError, run_landing
+    from .heliport.link import SerialHeliport
+    from .loop import run_landing
+    from .sim.scenario import Scenario, ScenarioError
 
     try:
         scenario = Scenario.load(args.scenario)
@@ -390,7 +392,7 @@ def cmd_land(args) -> int:
                 with HeliportClient(sim.port, timeout=3.0) as client:
                     client.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
                     result = run_landing(scenario, args.controller, args.seed,
-                                         heliport=FirmwareHeliport(client, speed),
+                                         heliport=SerialHeliport(client, speed),
                                          camera=args.camera)
         else:
             result = run_landing(scenario, args.controller, args.seed, camera=args.camera)

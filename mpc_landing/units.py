@@ -105,3 +105,26 @@ def command_from_pcmd(roll_frac, pitch_frac, gaz_frac, yaw_frac, *, tilt_max, vz
     """PCMD fractions -> REP-103 command ``(pitch, roll, vz, yaw_rate)`` in SI."""
     return np.array([-pitch_frac * tilt_max, roll_frac * tilt_max, gaz_frac * vz_max,
                      -yaw_frac * yaw_rate_max])
+
+
+# --- rotations and the hull's symmetry ------------------------------------------------------
+
+def world_to_body(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """A world-frame horizontal vector in the frame rotated by ``yaw`` (rad): body (FLU)
+    axes for the drone's yaw, the pad's axes for the pad's."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x + s * y, -s * x + c * y
+
+
+def body_to_world(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """Inverse of :func:`world_to_body`."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y
+
+
+_QUARTER = math.pi / 2
+
+
+def fold_quarter(angle: float) -> float:
+    """A yaw offset (rad) folded by the square hull's 90 deg symmetry to [-pi/4, pi/4)."""
+    return (angle + _QUARTER / 2) % _QUARTER - _QUARTER / 2

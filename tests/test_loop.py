@@ -5,7 +5,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mpc_landing.loop import ModelHeliport, Scenario, ScenarioError, run_landing
+from mpc_landing.heliport.link import ModelHeliport
+from mpc_landing.loop import run_landing
+from mpc_landing.sim.scenario import Scenario, ScenarioError
 
 
 @pytest.mark.parametrize("name", ["static", "moving"])
@@ -40,7 +42,7 @@ def test_silent_heliport_is_reported():
 
 def test_a_stuck_flap_is_a_failure_not_a_success():
     link = ModelHeliport()
-    link.stuck_flap = 2
+    link.jam(2)
     r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=link,
                     mechanics="surrogate")
     assert not r.success and not r.centered

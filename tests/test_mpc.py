@@ -18,7 +18,7 @@ def test_first_move_equals_lq_without_active_constraints():
                          rel_position=(0.3, -0.2), height=1.5, vz=0.1, yaw_rate=0.2,
                          yaw_offset=0.3)
     ref = LandingReference(height=1.2, fov=False, cone=False)
-    u = mpc.step(0.0, state, ref).as_array()
+    u = np.array(mpc.step(0.0, state, ref), dtype=float)
     x0 = mpc.frame_state(state)
     xr = np.zeros(10)
     xr[7] = 1.2

@@ -1,4 +1,8 @@
-"""The one small protocol every single-axis controller follows (DESIGN.md).
+"""The controller protocols (``docs/conventions.md``).
+
+:class:`LandingController` is what the lander flies: ``reset``, ``step(t, state, reference) ->
+Command`` and ``diagnostics``; every registered controller (:mod:`.registry`) follows it.
+:class:`Controller` is the single-axis protocol of the thesis's controllers:
 
 ``measurement`` is a 1-D array whose *last* element is the controlled output (for the drone
 axes the state ``[tilt, velocity, position]``; for a SISO test plant just ``[y]``).
@@ -9,9 +13,11 @@ Diagnostics of the last step are available beside the command as ``controller.di
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
+
+from ..vehicle.base import Command
 
 
 @runtime_checkable
@@ -22,6 +28,43 @@ class Controller(Protocol):
 
     def step(self, t: float, measurement: np.ndarray, reference: float) -> float:
         """One sample: the command for the next sample period."""
+
+    @property
+    def diagnostics(self) -> Any:
+        """Diagnostics of the last :meth:`step`."""
+
+
+class LandingState(NamedTuple):
+    """What the controller knows (estimated), world frame REP-103, SI."""
+
+    tilt: tuple[float, float] = (0.0, 0.0)  # rad, (pitch, roll)
+    velocity_body: tuple[float, float] = (0.0, 0.0)  # m/s, body x, y
+    rel_position: tuple[float, float] = (0.0, 0.0)  # m, drone - pad, world x, y
+    yaw: float = 0.0  # rad, drone yaw (world)
+    vz: float = 0.0  # m/s
+    height: float = 1.0  # m, above the pad
+    yaw_rate: float = 0.0  # rad/s
+    pad_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, world
+    pad_yaw_rate: float = 0.0  # rad/s
+    yaw_offset: float = 0.0  # rad, drone yaw - pad yaw (modulo the hull's 90 deg symmetry)
+
+
+class LandingReference(NamedTuple):
+    """What the sequencer asks for."""
+
+    height: float = 1.0  # m, above the pad
+    yaw_offset: float = 0.0  # rad, target drone yaw - pad yaw
+    fov: bool = True  # impose the field-of-view rows
+    cone: bool = True  # impose the descent-cone rows
+
+
+@runtime_checkable
+class LandingController(Protocol):
+    def reset(self, t: float, state: LandingState, command: Command = Command()) -> None:
+        """Take over at ``t`` (s) in ``state`` with ``command`` applied, without a jump."""
+
+    def step(self, t: float, state: LandingState, reference: LandingReference) -> Command:
+        """One control period: the command for the next."""
 
     @property
     def diagnostics(self) -> Any:

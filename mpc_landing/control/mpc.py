@@ -42,7 +42,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -50,7 +49,8 @@ import scipy.linalg
 import scipy.sparse
 
 from ..model import THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model, yaw_rate_model
-from ..sim.plant import Command
+from ..vehicle.base import Command
+from .base import LandingReference, LandingState
 from ..units import wrap_angle
 from .tuning import dlqr_scipy
 
@@ -142,30 +142,6 @@ class MPCSettings:
     @property
     def move_blocks(self) -> tuple[int, ...]:
         return tuple(self.blocks) if self.blocks is not None else default_blocks(self.steps)
-
-
-class LandingState(NamedTuple):
-    """What the controller knows (estimated), world frame REP-103, SI."""
-
-    tilt: tuple[float, float] = (0.0, 0.0)  # rad, (pitch, roll)
-    velocity_body: tuple[float, float] = (0.0, 0.0)  # m/s, body x, y
-    rel_position: tuple[float, float] = (0.0, 0.0)  # m, drone - pad, world x, y
-    yaw: float = 0.0  # rad, drone yaw (world)
-    vz: float = 0.0  # m/s
-    height: float = 1.0  # m, above the pad
-    yaw_rate: float = 0.0  # rad/s
-    pad_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, world
-    pad_yaw_rate: float = 0.0  # rad/s
-    yaw_offset: float = 0.0  # rad, drone yaw - pad yaw (modulo the hull's 90 deg symmetry)
-
-
-class LandingReference(NamedTuple):
-    """What the sequencer asks for."""
-
-    height: float = 1.0  # m, above the pad
-    yaw_offset: float = 0.0  # rad, target drone yaw - pad yaw
-    fov: bool = True  # impose the field-of-view rows
-    cone: bool = True  # impose the descent-cone rows
 
 
 @dataclass(frozen=True)
@@ -431,7 +407,7 @@ class LandingMPC:
     def reset(self, t: float, state: LandingState, command: Command = Command()) -> None:
         """Forget the plan; the commands in flight are taken to equal ``command``."""
         if self.settings.delay_steps:
-            self._in[1][:] = np.tile(command.as_array(), self.settings.delay_steps)
+            self._in[1][:] = np.tile(np.array(command, dtype=float), self.settings.delay_steps)
         self._in[7][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 

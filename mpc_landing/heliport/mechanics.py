@@ -27,6 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..units import fold_quarter
 from .emulator import FirmwareModel
 from .protocol import PULSE_MAX_US, PULSE_MIN_US
 
@@ -134,12 +135,6 @@ def _yaw_of(q) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def _aligned(yaw: float) -> float:
-    """Yaw modulo the hull's 90 deg symmetry, in [-45, 45) deg."""
-    q = math.pi / 2
-    return (yaw + q / 2) % q - q / 2
-
-
 def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsParams(),
            settle: float = 0.8, sequence: bytes = b"C") -> CenteringResult:
     """Put the hull down at (x, y, yaw) on the open pad, run the firmware's closing, and
@@ -181,7 +176,7 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, q)
     tilt = math.acos(max(-1.0, min(1.0, R[8])))
-    ok = (math.hypot(hx, hy) <= p.tolerance and abs(_aligned(yaw_f)) <= p.yaw_tolerance
+    ok = (math.hypot(hx, hy) <= p.tolerance and abs(fold_quarter(yaw_f)) <= p.yaw_tolerance
           and tilt < math.radians(3.0) and abs(hzz - hz) < 0.01)
     return CenteringResult(bool(ok), (float(hx), float(hy), float(yaw_f)), t + settle,
                            float(tilt))

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..units import fold_quarter
 from .mechanics import MechanicsParams, centre, working_space
 
 THESIS_TABLE2 = {0: 370.0, 10: 328.0, 20: 295.0, 30: 273.0}  # yaw deg -> side mm
@@ -142,7 +143,7 @@ class Surrogate:
     table: np.ndarray  # (n_yaw, n, n) of 0/1, [yaw, ix (x), iy (y)]
 
     def success(self, x: float, y: float, yaw: float) -> bool:
-        a = abs(math.degrees((yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4))
+        a = abs(math.degrees(fold_quarter(yaw)))
         if a > self.yaw_deg[-1] or max(abs(x), abs(y)) > self.extent:
             return False
         n = self.table.shape[1]

@@ -21,11 +21,13 @@ The clock is injected (``t`` of every :meth:`Sequencer.step`); entry times are k
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import NamedTuple
 
 import numpy as np
+
+from ..units import fold_quarter
 
 
 class State(Enum):
@@ -55,7 +57,7 @@ WORKSPACE_HALF = ((0.0, 0.197), (10.0, 0.162), (20.0, 0.138), (30.0, 0.134))
 def workspace_half_side(yaw_offset: float) -> float:
     """Half side (m) of the working space for a yaw offset (rad, folded by the hull's 90 deg
     symmetry); 0 beyond 30 deg."""
-    a = abs(math.degrees((yaw_offset + math.pi / 4) % (math.pi / 2) - math.pi / 4))
+    a = abs(math.degrees(fold_quarter(yaw_offset)))
     ys, ds = zip(*WORKSPACE_HALF)
     return 0.0 if a > ys[-1] else float(np.interp(a, ys, ds))
 
@@ -66,29 +68,61 @@ _ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are of
 _OVER_PAD = (State.APPROACH, State.ALIGN, State.DESCEND)  # need the target tracked
 _CLIMB = (State.IDLE, State.TAKEOFF, State.OPEN)  # vertical only
 
+_TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
+             (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
+             (State.FINAL, 8.0), (State.TOUCHDOWN, 2.0), (State.CENTER, 12.0))
+
+
 @dataclass(frozen=True)
 class SequencerSettings:
-    approach_height: float = 1.5  # m above the pad
-    search_height: float = 2.3  # m above the pad, where ACQUIRE looks for it
-    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search starts
-    search_growth: float = 0.08  # m/s, growth of the search spiral's radius
+    """Heights, times and tolerances of the landing (SI); checked on construction."""
+
+    approach_height: float = 1.5  # m above the pad, > 0
+    search_height: float = 2.3  # m above the pad, where ACQUIRE looks for it, > 0
+    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0
+    search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
     search_rate: float = 0.4  # rad/s, angular rate around the spiral
-    search_climb: float = 0.7  # m, climb on target loss
-    takeoff_height: float = 1.0  # m above the pad
-    final_height: float = 0.35  # m: below it the camera no longer sees the pad
+    search_climb: float = 0.7  # m, climb on target loss, >= 0
+    takeoff_height: float = 1.0  # m above the pad, > 0
+    final_height: float = 0.35  # m: below it the camera no longer sees the pad, > 0
     acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
-    approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ...
-    approach_hold: float = 1.0  # s ... held that long
-    align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN
-    go_margin: float = 0.7  # descend while predicted error < margin x working space
+    approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ... (>= 0)
+    approach_hold: float = 1.0  # s ... held that long, >= 0
+    align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN, (0, pi/4]
+    go_margin: float = 0.7  # descend while predicted error < margin x working space, (0, 1]
     go_around_factor: float = 2.0  # go around when the error exceeds this x working space ...
     go_around_time: float = 1.5  # s ... that long
-    max_retries: int = 3  # target-lost climbs and go-arounds together
-    timeouts: dict = field(default_factory=lambda: {
-        State.TAKEOFF: 10.0, State.OPEN: 10.0, State.ACQUIRE: 30.0, State.APPROACH: 30.0,
-        State.ALIGN: 10.0, State.DESCEND: 30.0, State.FINAL: 8.0, State.TOUCHDOWN: 2.0,
-        State.CENTER: 12.0})
-    min_battery: float = 0.15  # fraction: below it, fail safe (land where it is)
+    max_retries: int = 3  # target-lost climbs and go-arounds together, >= 0
+    timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
+    min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
+
+    def __post_init__(self):
+        def need(name, ok, what):
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+        for name in ("approach_height", "search_height", "takeoff_height", "final_height"):
+            v = getattr(self, name)
+            need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
+        for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
+                     "approach_radius", "approach_hold", "go_around_time"):
+            v = getattr(self, name)
+            need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
+        need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
+        need("align_tolerance", 0 < self.align_tolerance <= math.pi / 4, "in (0, pi/4] rad")
+        need("go_margin", 0 < self.go_margin <= 1, "in (0, 1]")
+        need("go_around_factor", 1 <= self.go_around_factor < math.inf, "finite and >= 1")
+        need("max_retries", isinstance(self.max_retries, int) and self.max_retries >= 0,
+             "an integer >= 0")
+        need("min_battery", 0 <= self.min_battery < 1, "in [0, 1)")
+        need("timeouts", isinstance(self.timeouts, tuple) and all(
+            isinstance(st, State) and v > 0 for st, v in self.timeouts),
+            "a tuple of (State, seconds > 0) pairs")
+
+    def with_timeout(self, state: State, seconds: float) -> "SequencerSettings":
+        """A copy with ``state``'s timeout set to ``seconds`` (``math.inf``: none)."""
+        rest = tuple(p for p in self.timeouts if p[0] != state)
+        return replace(self, timeouts=rest + ((state, float(seconds)),))
 
 
 class Inputs(NamedTuple):
@@ -141,7 +175,7 @@ def pad_ran_away(inp: Inputs, s: SequencerSettings) -> bool:
 
 
 def aligned(inp: Inputs, s: SequencerSettings) -> bool:
-    a = (inp.yaw_offset + math.pi / 4) % (math.pi / 2) - math.pi / 4
+    a = fold_quarter(inp.yaw_offset)
     return abs(a) <= s.align_tolerance
 
 
@@ -160,6 +194,7 @@ def nearest_alignment(yaw_offset: float) -> float:
 class Sequencer:
     def __init__(self, settings: SequencerSettings = SequencerSettings()):
         self.s = settings
+        self._timeouts = dict(settings.timeouts)
         self.state = State.IDLE
         self.entered = 0.0
         self.events: list[Event] = []
@@ -229,9 +264,9 @@ class Sequencer:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in _ON_PAD:
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
-            elif st in s.timeouts and t - self.entered > s.timeouts[st]:
+            elif st in self._timeouts and t - self.entered > self._timeouts[st]:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
-                         f"{s.timeouts[st]:.0f} s")
+                         f"{self._timeouts[st]:.0f} s")
         st = self.state
         req = None
         if st == State.TAKEOFF:

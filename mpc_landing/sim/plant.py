@@ -29,6 +29,7 @@ import numpy as np
 from ..model import (THESIS_P, THESIS_TS, vertical_model, x_axis_model, y_axis_model,
                     yaw_rate_model)
 from ..units import wrap_angle
+from ..vehicle.base import Command, ControlState, Navdata
 
 
 def _check(cond: bool, name: str, msg: str):
@@ -57,6 +58,7 @@ class PlantConfig:
     turbulence_tau: float = 2.0  # s, correlation time of the turbulence, > 0
     battery_drift: float = 0.0  # 1/s, relative gain loss per second of flight, [0, 0.01]
     gain_mismatch: float = 1.0  # -, truth/design ratio of the tilt->velocity gain, (0, 3]
+    endurance: float = 720.0  # s, flight time on a full charge (AR.Drone 2: ~12 min), > 0
     model_p: tuple[float, float, float, float] = THESIS_P  # p0..p3 of the axis model
     seed: int = 0  # seed of the plant's numpy Generator
 
@@ -76,6 +78,7 @@ class PlantConfig:
         _check(0 < self.gain_mismatch <= 3, "gain_mismatch",
                f"must be in (0, 3], got {self.gain_mismatch}")
         _check(len(self.wind_accel) == 2, "wind_accel", "must have two components (x, y)")
+        _check(self.endurance > 0, "endurance", f"must be > 0 s, got {self.endurance}")
 
     @property
     def command_delay_steps(self) -> int:
@@ -86,18 +89,6 @@ class PlantConfig:
     def measurement_delay_steps(self) -> int:
         """Measurement delay in whole plant steps."""
         return int(round(self.measurement_delay / self.dt))
-
-
-class Command(NamedTuple):
-    """Command to the drone, REP-103, SI: the AR.Drone's four pilot inputs."""
-
-    pitch: float = 0.0  # rad, nose down > 0 (forward)
-    roll: float = 0.0  # rad, right side down > 0 (to the right)
-    vz: float = 0.0  # m/s, up > 0
-    yaw_rate: float = 0.0  # rad/s, counter-clockwise > 0
-
-    def as_array(self) -> np.ndarray:
-        return np.array([self.pitch, self.roll, self.vz, self.yaw_rate])
 
 
 class VehicleState(NamedTuple):
@@ -117,18 +108,6 @@ class VehicleState(NamedTuple):
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         vx, vy = self.velocity_body
         return np.array([c * vx - s * vy, s * vx + c * vy, self.vz])
-
-
-class Navdata(NamedTuple):
-    """What the drone reports (delayed and noisy), converted to SI/REP-103 at the boundary."""
-
-    t: float  # s, time the sample was taken on the drone
-    pitch: float  # rad
-    roll: float  # rad
-    yaw: float  # rad
-    velocity_body: tuple[float, float]  # m/s, body x, y
-    vz: float  # m/s
-    altitude: float  # m
 
 
 @dataclass
@@ -266,7 +245,9 @@ class TruthPlant:
         """The navdata of the present true state with the normals ``n[i:i + 7]``."""
         c, s = self.config, self._s
         na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
+        battery = 1.0 - self.t / c.endurance
         return Navdata(self.t, s.pitch + na * n[i], s.roll + na * n[i + 1],
                        wrap_angle(s.yaw + na * n[i + 2]),
                        (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
-                       s.pos[2] + nh * n[i + 6])
+                       s.pos[2] + nh * n[i + 6], s.yaw_rate, ControlState.FLYING,
+                       battery if battery > 0.0 else 0.0)

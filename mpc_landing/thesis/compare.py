@@ -33,19 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.adaptive import AdaptivePID, AdaptivePIDSettings
-from ..control.lqr import si_controller, thesis_design
-from ..control.mpc import LandingMPC, LandingReference, LandingState, MPCSettings
-from ..control.pid import PID, PIDSettings
-from ..control.stc import SelfTuningRegulator, STCSettings
-from ..control.tuning import critical_parameters, takahashi_gains
-from ..model import THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model
-from ..sim.plant import Command, PlantConfig, TruthPlant
+from ..control.registry import CONTROLLERS
+from ..model import THESIS_TS, x_axis_model
+from ..sim.plant import PlantConfig, TruthPlant
 from ..sim.platform import accelerate_brake
-from ..units import MDEG_PER_RAD, MM_PER_M
+from ..vehicle.base import Command
 
 TS = THESIS_TS
-HOVER_HEIGHT = 1.5  # m, height the MPC holds in the horizontal comparison
 
 
 @dataclass(frozen=True)
@@ -83,79 +77,6 @@ def scenarios(seed: int = 0) -> list[Scenario]:
                  plant=replace(base, gain_mismatch=0.7)),
         Scenario("f_gusty_wind", "(f) 1 m step in gusty wind", 30.0, step=1.0, plant=gust),
     ]
-
-
-# --- controllers, single x axis, SI ------------------------------------------------------
-
-class AxisMPC:
-    """:class:`LandingMPC` flying the x axis only, holding its height and yaw.
-
-    It sees what the other controllers see -- the drone's state and the reference -- and
-    estimates the reference's velocity itself (first-order filtered differences; a jump faster
-    than ``v_gate`` is a set-point step, not motion, and is not differentiated).
-    """
-
-    def __init__(self, settings: MPCSettings, v_gate: float = 3.0, tau: float = 0.3):
-        self.mpc = LandingMPC(settings)
-        self.v_gate, self.alpha = v_gate, math.exp(-settings.Ts / tau)
-        self.reset(0.0, np.zeros(3))
-
-    def reset(self, t, measurement, command: float = 0.0):
-        self.mpc.reset(t, LandingState(height=HOVER_HEIGHT), Command(pitch=command))
-        self.r_prev, self.v_ref = None, 0.0
-
-    @property
-    def diagnostics(self):
-        return self.mpc.diagnostics
-
-    def step(self, t, measurement, reference):
-        Ts = self.mpc.settings.Ts
-        if self.r_prev is not None:
-            rate = (reference - self.r_prev) / Ts
-            if abs(rate) <= self.v_gate:
-                self.v_ref = self.alpha * self.v_ref + (1 - self.alpha) * rate
-        self.r_prev = reference
-        pitch, vel, pos = (float(v) for v in measurement)
-        state = LandingState(tilt=(pitch, 0.0), velocity_body=(vel, 0.0),
-                             rel_position=(pos - reference, 0.0), height=HOVER_HEIGHT,
-                             pad_velocity=(self.v_ref, 0.0))
-        cmd = self.mpc.step(t, state, LandingReference(height=HOVER_HEIGHT, fov=False,
-                                                       cone=False))
-        return cmd.pitch
-
-
-def _takahashi_si(tilt_max: float):
-    """Takahashi PID from the critical parameters of the full model (thesis Fig. 17), in SI."""
-    m = thesis_axis_model()
-    A, B = arx_polynomials(m)
-    cp = critical_parameters(A, -B, m.Ts)
-    g = takahashi_gains(cp.K_PK, cp.T_K, m.Ts)
-    k_si = g.K_P * MM_PER_M / MDEG_PER_RAD  # mdeg/mm -> rad/m (sign absorbed by REP-103)
-    return PID(PIDSettings(k_si, g.T_I, g.T_D, TS, form="takahashi"))
-
-
-def _stc_si():
-    """Self-tuning regulator on the SI x axis: ARX(3,3), robust critical parameters."""
-    A, B = arx_polynomials(x_axis_model())
-    theta0 = tuple(np.concatenate([A[1:], 1.3 * B[1:]]))  # prior with a 30 % gain error
-    return SelfTuningRegulator(STCSettings(T0=TS, theta0=theta0, lam=0.999, P0=1e-6))
-
-
-def controllers(tilt_max: float = math.radians(12.0), command_delay: float = 0.0):
-    """Factories of every compared controller, by name (a fresh controller per run)."""
-    return {
-        "pole": lambda: si_controller(thesis_design("pole"), "x"),
-        "lqr": lambda: si_controller(thesis_design("lqr"), "x"),
-        "lqr-k3": lambda: si_controller(thesis_design("lqr-k3"), "x"),
-        "pid": lambda: _takahashi_si(tilt_max),
-        "stc": _stc_si,
-        # Alg. 1 with constants found by a grid search on the nominal 1 m step (lowest IAE
-        # among the stable settings with < 10 % overshoot), as the thesis tuned it for the
-        # plant (32) by repeated simulation; gain in rad per m per algorithm period.
-        "adaptive": lambda: AdaptivePID(AdaptivePIDSettings(g0=0.002, h0=0.3, T0_steps=30.0,
-                                                            c=20.0, T0_max_steps=200)),
-        "mpc": lambda: AxisMPC(MPCSettings(tilt_max=tilt_max, command_delay=command_delay)),
-    }
 
 
 # --- simulation and metrics --------------------------------------------------------------
@@ -243,12 +164,11 @@ def compare(names: list[str] | None = None, scenario_names: list[str] | None = N
     for sc in scenarios(seed):
         if scenario_names and sc.name not in scenario_names:
             continue
-        facs = controllers(sc.plant.tilt_max, sc.plant.command_delay)
         results[sc.name], runs[sc.name] = {}, {}
-        for name, make in facs.items():
+        for name, spec in CONTROLLERS.items():
             if names and name not in names:
                 continue
-            run = simulate(sc, make())
+            run = simulate(sc, spec.axis(sc.plant.tilt_max, sc.plant.command_delay))
             results[sc.name][name] = metrics(sc, run, sc.plant.tilt_max)
             runs[sc.name][name] = run
     return results, runs

@@ -1,0 +1,104 @@
+"""The one registry of controllers, used by the landing loop, the thesis comparison and the CLI.
+
+Each entry builds, for a tilt limit (rad) and a command delay (s), the controller in two
+forms: ``axis`` (the x axis alone, ``step(t, [pitch, velocity, position], reference) ->
+pitch``, SI: the thesis's single-axis comparison) and ``landing`` (a
+:class:`~.base.LandingController` for the full landing).  The thesis's designs (navdata units)
+are converted to SI here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..model import THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model
+from ..units import MDEG_PER_RAD, MM_PER_M
+from .adaptive import AdaptivePID, AdaptivePIDSettings
+from .axes import AxisMPC, AxisPair, AxisPairSettings, MirroredAxis
+from .lqr import si_controller, thesis_design
+from .mpc import LandingMPC, MPCSettings
+from .pid import PID, PIDSettings
+from .stc import SelfTuningRegulator, STCSettings
+from .tuning import critical_parameters, takahashi_gains
+
+
+def _takahashi_si() -> PID:
+    """Takahashi PID from the critical parameters of the full model (thesis Fig. 17), in SI."""
+    m = thesis_axis_model()
+    A, B = arx_polynomials(m)
+    cp = critical_parameters(A, -B, m.Ts)
+    g = takahashi_gains(cp.K_PK, cp.T_K, m.Ts)
+    k_si = g.K_P * MM_PER_M / MDEG_PER_RAD  # mdeg/mm -> rad/m (sign absorbed by REP-103)
+    return PID(PIDSettings(k_si, g.T_I, g.T_D, THESIS_TS, form="takahashi"))
+
+
+def _stc_si() -> SelfTuningRegulator:
+    """Self-tuning regulator on the SI x axis: ARX(3,3), robust critical parameters."""
+    A, B = arx_polynomials(x_axis_model())
+    theta0 = tuple(np.concatenate([A[1:], 1.3 * B[1:]]))  # prior with a 30 % gain error
+    return SelfTuningRegulator(STCSettings(T0=THESIS_TS, theta0=theta0, lam=0.999, P0=1e-6))
+
+
+def _adaptive() -> AdaptivePID:
+    # Alg. 1 with constants found by a grid search on the nominal 1 m step (lowest IAE among
+    # the stable settings with < 10 % overshoot), as the thesis tuned it for the plant (32)
+    # by repeated simulation; gain in rad per m per algorithm period.
+    return AdaptivePID(AdaptivePIDSettings(g0=0.002, h0=0.3, T0_steps=30.0, c=20.0,
+                                           T0_max_steps=200))
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    name: str
+    description: str
+    axis: Callable[[float, float], object]  # (tilt_max rad, command_delay s) -> x-axis law
+    landing: Callable[[float, float], object]  # (tilt_max, command_delay) -> LandingController
+
+
+def _state_feedback(name: str, description: str) -> ControllerSpec:
+    return ControllerSpec(
+        name, description, lambda tilt, delay: si_controller(thesis_design(name), "x"),
+        lambda tilt, delay: AxisPair(si_controller(thesis_design(name), "x"),
+                                     si_controller(thesis_design(name), "y"),
+                                     AxisPairSettings(tilt_max=tilt)))
+
+
+def _siso(name: str, description: str, make) -> ControllerSpec:
+    return ControllerSpec(name, description, lambda tilt, delay: make(),
+                          lambda tilt, delay: AxisPair(make(), MirroredAxis(make()),
+                                                       AxisPairSettings(tilt_max=tilt)))
+
+
+def _mpc_landing(tilt: float, delay: float) -> LandingMPC:
+    return LandingMPC(MPCSettings(tilt_max=tilt, command_delay=delay))
+
+
+CONTROLLERS: dict[str, ControllerSpec] = {s.name: s for s in (
+    _state_feedback("pole", "the lab's pole-placement controller, K1 = 10 (Sect. 4.3)"),
+    _state_feedback("lqr", "LQ, Q = 100 I, R = 1: K1 8.7, K2 22.1, K3 8 (Sect. 6.2)"),
+    _state_feedback("lqr-k3", "the same LQ with K3 = 1, as flown in the thesis (Sect. 6.2)"),
+    _siso("pid", "Takahashi PID from the full model's critical parameters (eq. 24-25, Fig. 17)",
+          _takahashi_si),
+    _siso("stc", "self-tuning regulator: RLS (Alg. 2) + critical parameters + Takahashi",
+          _stc_si),
+    _siso("adaptive", "heuristic adaptive PID (Alg. 1)", _adaptive),
+    ControllerSpec("mpc", "CasADi receding-horizon controller with tilt constraints",
+                   lambda tilt, delay: AxisMPC(MPCSettings(tilt_max=tilt, command_delay=delay)),
+                   _mpc_landing),
+)}
+
+
+def spec(name: str) -> ControllerSpec:
+    """The registered controller ``name``, or a ValueError listing the known ones."""
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(f"controller: unknown {name!r} ({', '.join(CONTROLLERS)})") from None
+
+
+def landing_controller(name: str, tilt_max: float, command_delay: float):
+    """The landing controller ``name`` for a tilt limit (rad) and a command delay (s)."""
+    return spec(name).landing(tilt_max, command_delay)

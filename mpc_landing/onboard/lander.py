@@ -1,0 +1,160 @@
+"""The lander: the part that flies, the same in a simulation and in a live trial.
+
+One call per control period, ``Lander.step(t, sensors) -> Decision``.  ``sensors`` holds only
+what a real drone has (DESIGN.md): the latest navdata, the camera fixes that arrived, the
+robot's odometry messages that arrived, and the heliport's last replies.  The lander keeps a
+short navdata history to cast each (late) fix with the attitude and height of its frame, feeds
+the pad filter, steps the sequencer and the controller, and returns the command, the heliport
+request and the sequencer's new events.  It imports nothing from :mod:`mpc_landing.sim`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from ..control.base import LandingReference, LandingState
+from ..control.registry import landing_controller, spec
+from ..heliport.link import HeliportReplies
+from ..units import body_to_world, wrap_angle
+from ..vehicle.base import Command, ControlState, Navdata
+from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
+from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+from .sequencer import Event, Inputs, Sequencer, SequencerSettings, State
+
+
+class RobotOdometry(NamedTuple):
+    """A message of the ground robot's own odometry."""
+
+    t: float  # s, time of the measurement
+    velocity: tuple[float, float]  # m/s, the pad's world velocity
+
+
+class Sensors(NamedTuple):
+    t: float  # s, now
+    navdata: Navdata  # the latest sample received
+    fixes: tuple = ()  # PadFix es that arrived since the last step (stamped with frame time)
+    robot_odometry: tuple[RobotOdometry, ...] = ()  # messages that arrived since the last step
+    heliport: HeliportReplies = HeliportReplies()
+
+
+class Decision(NamedTuple):
+    command: Command
+    heliport: str | None  # request: "open", "close", "status", "positions", or None
+    events: tuple[Event, ...]  # the sequencer's transitions in this step
+    rel: tuple[float, float]  # m, estimated drone - pad (world), for logs
+    mode: str  # the sequencer's mode: climb, track, land
+
+
+@dataclass(frozen=True)
+class LanderSettings:
+    """The lander's configuration (SI)."""
+
+    controller: str = "mpc"  # a registered controller (control.registry)
+    pad_height: float = 0.35  # m, the pad's top above the floor, [0, 5)
+    tilt_max: float = math.radians(12.0)  # rad, the drone's configured tilt limit, (0, 0.52]
+    command_delay: float = 0.1  # s, the command link's latency the controllers model, [0, 1]
+    climb_gain: float = 1.2  # 1/s, vertical speed per m of height error outside "track"
+    vz_max: float = 0.7  # m/s, |vertical speed| outside "track"
+    land_vz: float = 0.7  # m/s, sink rate of "land" (motors off at contact)
+    navdata_history: float = 2.0  # s kept to cast late fixes, > the largest camera latency
+    camera: CameraModel = AR_DRONE2_BOTTOM
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    sequencer: SequencerSettings = field(default_factory=SequencerSettings)
+
+    def __post_init__(self):
+        spec(self.controller)  # a ValueError naming the known ones
+        checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
+                  ("tilt_max", 0 < self.tilt_max <= 0.52, "in (0, 0.52] rad"),
+                  ("command_delay", 0 <= self.command_delay <= 1, "in [0, 1] s"),
+                  ("climb_gain", 0 < self.climb_gain < math.inf, "> 0 1/s"),
+                  ("vz_max", 0 < self.vz_max <= 2, "in (0, 2] m/s"),
+                  ("land_vz", 0 < self.land_vz <= 2, "in (0, 2] m/s"),
+                  ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"))
+        for name, ok, what in checks:
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+
+class Lander:
+    """Estimator, sequencer and controller behind ``step(t, sensors) -> Decision``."""
+
+    def __init__(self, settings: LanderSettings = LanderSettings()):
+        self.settings = s = settings
+        self.estimator = PadEstimator(s.estimator)
+        self.sequencer = Sequencer(s.sequencer)
+        self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
+        self._nav: deque[tuple[float, Navdata]] = deque()
+
+    @property
+    def done(self) -> bool:
+        return self.sequencer.done
+
+    def start(self, t: float, prior_rel=None, prior_velocity=(0.0, 0.0),
+              prior_std: float = 0.3) -> None:
+        """Begin the landing at ``t``; ``prior_rel`` (m, world, pad - drone), if the robot
+        reported where it is, starts the filter from it (it counts as not yet seen)."""
+        if prior_rel is not None:
+            self.estimator.prior(t, prior_rel, prior_velocity, r_std=prior_std)
+        self.sequencer.start(t)
+
+    def abort(self, t: float, reason: str) -> None:
+        """An outside failure (the vehicle came down, the link was lost, the operator)."""
+        self.sequencer.fail(t, reason)
+
+    def _navdata_at(self, t: float) -> Navdata:
+        """The navdata received last at or before ``t`` (the oldest kept, if none)."""
+        for tr, nav in reversed(self._nav):
+            if tr <= t + 1e-9:
+                return nav
+        return self._nav[0][1]
+
+    def step(self, t: float, sensors: Sensors) -> Decision:
+        s, est, seq = self.settings, self.estimator, self.sequencer
+        nav = sensors.navdata
+        hist = self._nav
+        hist.append((t, nav))
+        while hist[0][0] < t - s.navdata_history:
+            hist.popleft()
+        # odometry, then the fixes that arrived (each cast with its frame's navdata)
+        est.predict(t, body_to_world(nav.yaw, *nav.velocity_body), nav.yaw_rate)
+        for fix in sensors.fixes:
+            nv = self._navdata_at(fix.t)
+            est.update_camera(fix_to_measurement(
+                fix, s.camera, max(nv.altitude - s.pad_height, 0.05), nv.roll, nv.pitch,
+                nv.yaw))
+        for odo in sensors.robot_odometry:
+            est.update_robot_odometry(odo.t, odo.velocity)
+        on_ground = nav.control_state == ControlState.LANDED
+        x = est.mean
+        a, b, c = est.position_cov
+        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)  # largest eigenvalue
+        rep = sensors.heliport
+        n_events = len(seq.events)
+        inp = Inputs(height=nav.altitude - s.pad_height,
+                     tracking=est.status == "tracking" or seq.state == State.FINAL,
+                     rel=(-x[0], -x[1]), rel_std=math.sqrt(max(lam, 0.0)),
+                     yaw_offset=wrap_angle(-x[4]), on_ground=on_ground, battery=nav.battery,
+                     heliport_status=rep.status, heliport_positions=rep.positions,
+                     heliport_error=rep.error)
+        out = seq.step(t, inp)
+        events = tuple(seq.events[n_events:])
+        if seq.done or on_ground:
+            cmd = Command()
+        elif out.mode == "track" and (inp.tracking or est.initialised):
+            rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
+            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=nav.velocity_body,
+                              rel_position=rel, yaw=nav.yaw, vz=nav.vz, height=inp.height,
+                              yaw_rate=nav.yaw_rate, pad_velocity=(x[2], x[3]),
+                              pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset)
+            cmd = self.controller.step(t, st, LandingReference(out.height_ref,
+                                                               out.yaw_offset_ref, out.fov,
+                                                               out.cone))
+        elif out.mode == "land":
+            cmd = Command(0.0, 0.0, -s.land_vz, 0.0)
+        else:  # climb / hover on the drone's own loops
+            vz = s.climb_gain * (out.height_ref - inp.height)
+            cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
+        return Decision(cmd, out.heliport, events, inp.rel, out.mode)

@@ -1,0 +1,126 @@
+"""The simulated world of one landing: the truth plant, the ground robot, contact and
+touchdown, and the centering mechanics.  A :class:`~mpc_landing.vehicle.base.Vehicle`:
+navdata out, commands in.  Truth is used here only for contact, the camera
+(:mod:`.camera`), the touchdown error and the log.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..heliport.mechanics import MechanicsParams, centre
+from ..onboard.sequencer import workspace_half_side
+from ..units import fold_quarter, world_to_body, wrap_angle
+from ..vehicle.base import Command, ControlState
+from ..vision.camera import Pose
+from .plant import PlantConfig, TruthPlant
+from .scenario import Scenario
+
+PAD_HEIGHT = 0.35  # m, the pad's top above the floor (the robot)
+PAD_BASE = MechanicsParams().base  # m, side of the heliport's base
+MECHANICS = ("physics", "surrogate")
+
+
+class PadPrior(NamedTuple):
+    """What the cooperative robot reports before the landing: where the pad is relative to
+    the drone (m, world) and how fast it moves (m/s), to ``std`` (m)."""
+
+    rel: tuple[float, float]
+    velocity: tuple[float, float]
+    std: float = 0.3
+
+
+class Touchdown(NamedTuple):
+    x: float  # m, hull centre in the pad frame
+    y: float  # m
+    yaw: float  # rad, drone yaw - pad yaw, wrapped to [-pi, pi)
+    centred: bool  # the centering mechanics centred the hull
+
+
+class SimWorld:
+    """One landing's world.  ``heliport`` is the heliport hardware the mechanics act on (its
+    ``jam(flap)`` when the hull is not centred); ``mechanics`` is "physics" (MuJoCo) or
+    "surrogate" (the working space of Table 2)."""
+
+    def __init__(self, scenario: Scenario, seed: int, heliport, mechanics: str = "physics"):
+        if mechanics not in MECHANICS:
+            raise ValueError(f"mechanics: one of {', '.join(MECHANICS)}, got {mechanics!r}")
+        sc = scenario
+        rng = np.random.default_rng(seed)
+        self.config = PlantConfig(command_delay=sc.command_delay,
+                                  measurement_delay=sc.measurement_delay,
+                                  attitude_noise=sc.attitude_noise,
+                                  velocity_noise=sc.velocity_noise,
+                                  altitude_noise=sc.altitude_noise,
+                                  turbulence_std=sc.turbulence,
+                                  seed=int(rng.integers(1 << 31)))
+        self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
+        self.dt = self.config.dt
+        self.robot = sc.robot_profile()
+        self.camera_seed = int(rng.integers(1 << 31))
+        pad0 = self.robot.state(0.0)
+        rel = pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2)
+        self.prior = PadPrior((float(rel[0]), float(rel[1])),
+                              (float(pad0.velocity[0]), float(pad0.velocity[1])))
+        self.heliport, self.mechanics = heliport, mechanics
+        self.pad_top = PAD_HEIGHT
+        self.t, self._k = 0.0, 0
+        self.pad = pad0
+        self._nav = self.plant.measure()
+        self.on_pad = False
+        self.touchdown: Touchdown | None = None
+        self.fault: str | None = None  # the world ended the flight (came down off the pad)
+        self.log: list = []  # (t, drone position, pad position, height above the pad)
+
+    # --- the vehicle ------------------------------------------------------------------------
+    def navdata(self):
+        nav = self._nav._replace(yaw_rate=self.plant.state.yaw_rate)  # TODO measured
+        return nav._replace(control_state=ControlState.LANDED) if self.on_pad else nav
+
+    def send(self, command: Command) -> None:
+        """Apply ``command`` for one step (on the pad the motors are off), then contact."""
+        if not self.on_pad:
+            self._nav = self.plant.step(command)
+        self._k += 1
+        self.t = self._k * self.dt
+        self.pad = self.robot.state(self.t)
+        if not self.on_pad:
+            self._contact()
+
+    # --- truth ------------------------------------------------------------------------------
+    def camera_pose(self) -> Pose:
+        s = self.plant.state
+        return Pose(*s.position, s.roll, s.pitch, s.yaw)
+
+    def record(self, t: float) -> None:
+        z = self.plant.state.position
+        self.log.append((t, z, self.pad.position, z[2] - PAD_HEIGHT))
+
+    def _contact(self) -> None:
+        s, pad = self.plant.state, self.pad
+        x, y, z = s.position
+        if z > PAD_HEIGHT:
+            return
+        rx, ry = world_to_body(pad.yaw, x - pad.position[0], y - pad.position[1])
+        if max(abs(rx), abs(ry)) < PAD_BASE / 2:
+            self.on_pad = True
+            yaw = wrap_angle(s.yaw - pad.yaw)
+            if self.mechanics == "physics":
+                ok = centre(rx, ry, yaw).success
+            else:
+                ok = max(abs(rx), abs(ry)) <= workspace_half_side(yaw)
+            self.touchdown = Touchdown(rx, ry, yaw, bool(ok))
+            if not ok:
+                self.heliport.jam(0)  # a jammed hull holds a flap short of closed
+        elif z <= 0.0:
+            self.fault = "touched down off the pad"
+
+    def touchdown_error(self) -> tuple[float | None, float | None]:
+        """Horizontal touchdown error (m) and yaw offset (deg, folded), or (None, None)."""
+        td = self.touchdown
+        if td is None:
+            return None, None
+        return float(math.hypot(td.x, td.y)), float(math.degrees(fold_quarter(td.yaw)))
