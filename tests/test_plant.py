@@ -79,16 +79,16 @@ def test_seeded_reproducibility():
 
 def test_noise_is_the_seeded_generator_drawn_in_order():
     """The plant draws its normals ahead in blocks; they must be the ones a Generator of the
-    same seed gives one call at a time: 7 for the first navdata, then per step 2 (turbulence)
-    and 7 (navdata) -- across the block boundary too (1024 normals)."""
+    same seed gives one call at a time: 8 for the first navdata, then per step 2 (turbulence)
+    and 8 (navdata) -- across the block boundary too (1024 normals)."""
     cfg = PlantConfig(attitude_noise=0.01, velocity_noise=0.05, altitude_noise=0.02,
-                      turbulence_std=0.5, seed=7)
+                      yaw_rate_noise=0.03, turbulence_std=0.5, seed=7)
     plant = TruthPlant(cfg, position=(0.0, 0.0, 1.0))
     ref = np.random.default_rng(7)
-    ref.standard_normal(7)  # the navdata drawn at construction
-    for _ in range(200):  # 7 + 200 * 9 > 1024
+    ref.standard_normal(8)  # the navdata drawn at construction
+    for _ in range(200):  # 8 + 200 * 10 > 1024
         ref.standard_normal(2)
-        n = ref.standard_normal(7).tolist()
+        n = ref.standard_normal(8).tolist()
         nav = plant.step(Command(pitch=0.05))  # no measurement delay: drawn this step
         s = plant.state
         assert nav.pitch == s.pitch + 0.01 * n[0]
@@ -96,6 +96,7 @@ def test_noise_is_the_seeded_generator_drawn_in_order():
         assert nav.velocity_body == (s.velocity_body[0] + 0.05 * n[3],
                                      s.velocity_body[1] + 0.05 * n[4])
         assert nav.altitude == s.position[2] + 0.02 * n[6]
+        assert nav.yaw_rate == s.yaw_rate + 0.03 * n[7]
 
 
 def test_steady_wind_closed_form():

@@ -53,6 +53,7 @@ class PlantConfig:
     attitude_noise: float = 0.0  # rad, std of pitch/roll/yaw noise, >= 0
     velocity_noise: float = 0.0  # m/s, std of body-velocity noise, >= 0
     altitude_noise: float = 0.0  # m, std of altitude noise, >= 0
+    yaw_rate_noise: float = 0.0  # rad/s, std of yaw-rate noise, >= 0
     wind_accel: tuple[float, float] = (0.0, 0.0)  # m/s^2, steady world-frame wind accel.
     turbulence_std: float = 0.0  # m/s^2, stationary std of the turbulent accel., >= 0
     turbulence_tau: float = 2.0  # s, correlation time of the turbulence, > 0
@@ -70,7 +71,7 @@ class PlantConfig:
         _check(0 < self.yaw_rate_max <= 6.11, "yaw_rate_max",
                f"must be in (0, 6.11] rad/s, got {self.yaw_rate_max}")
         for name in ("command_delay", "measurement_delay", "attitude_noise", "velocity_noise",
-                     "altitude_noise", "turbulence_std"):
+                     "altitude_noise", "yaw_rate_noise", "turbulence_std"):
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         _check(self.turbulence_tau > 0, "turbulence_tau", "must be > 0 s")
         _check(0 <= self.battery_drift <= 0.01, "battery_drift",
@@ -217,12 +218,12 @@ class TruthPlant:
         cy, sy = math.cos(s.yaw), math.sin(s.yaw)
         vx += dt * (cy * wx + sy * wy)
         vy += dt * (-sy * wx + cy * wy)
-        if c.turbulence_std > 0:  # this step's 2 turbulence normals, then the navdata's 7
-            n = self._draw(9)
+        if c.turbulence_std > 0:  # this step's 2 turbulence normals, then the navdata's 8
+            n = self._draw(10)
             a, b = self._turb_a, self._turb_b
             s.turbulence = (a * s.turbulence[0] + b * n[0], a * s.turbulence[1] + b * n[1])
         else:
-            n = [0.0, 0.0, *self._draw(7)]
+            n = [0.0, 0.0, *self._draw(8)]
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).
         pos = s.pos
         pos[0] += dt * (cy * vx_old - sy * vy_old)
@@ -239,15 +240,16 @@ class TruthPlant:
 
     def measure(self) -> Navdata:
         """A navdata sample of the present true state (draws the sensor noise)."""
-        return self._navdata(self._draw(7), 0)
+        return self._navdata(self._draw(8), 0)
 
     def _navdata(self, n: list[float], i: int) -> Navdata:
-        """The navdata of the present true state with the normals ``n[i:i + 7]``."""
+        """The navdata of the present true state with the normals ``n[i:i + 8]``."""
         c, s = self.config, self._s
         na, nv, nh = c.attitude_noise, c.velocity_noise, c.altitude_noise
         battery = 1.0 - self.t / c.endurance
         return Navdata(self.t, s.pitch + na * n[i], s.roll + na * n[i + 1],
                        wrap_angle(s.yaw + na * n[i + 2]),
                        (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
-                       s.pos[2] + nh * n[i + 6], s.yaw_rate, ControlState.FLYING,
+                       s.pos[2] + nh * n[i + 6], s.yaw_rate + c.yaw_rate_noise * n[i + 7],
+                       ControlState.FLYING,
                        battery if battery > 0.0 else 0.0)

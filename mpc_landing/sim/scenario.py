@@ -74,7 +74,7 @@ class Scenario:
     attitude_noise: float = 0.002  # rad, std, [0, 0.1]
     velocity_noise: float = 0.03  # m/s, std, [0, 1]
     altitude_noise: float = 0.01  # m, std, [0, 0.5]
-    yaw_rate_noise: float = 0.0  # rad/s, std, [0, 0.5]
+    yaw_rate_noise: float = 0.02  # rad/s, std, [0, 0.5]
     turbulence: float = 0.05  # m/s^2, std, [0, 5]
     camera_latency: float = 0.075  # s, [0, 2]
     camera_outliers: float = 0.01  # probability per fix, [0, 1]

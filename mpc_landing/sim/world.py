@@ -55,6 +55,7 @@ class SimWorld:
                                   attitude_noise=sc.attitude_noise,
                                   velocity_noise=sc.velocity_noise,
                                   altitude_noise=sc.altitude_noise,
+                                  yaw_rate_noise=sc.yaw_rate_noise,
                                   turbulence_std=sc.turbulence,
                                   seed=int(rng.integers(1 << 31)))
         self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
@@ -77,7 +78,7 @@ class SimWorld:
 
     # --- the vehicle ------------------------------------------------------------------------
     def navdata(self):
-        nav = self._nav._replace(yaw_rate=self.plant.state.yaw_rate)  # TODO measured
+        nav = self._nav
         return nav._replace(control_state=ControlState.LANDED) if self.on_pad else nav
 
     def send(self, command: Command) -> None:
