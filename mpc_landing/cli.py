@@ -429,6 +429,8 @@ def cmd_bench_loop(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .control.registry import CONTROLLERS
+
     p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -508,8 +510,8 @@ def build_parser() -> argparse.ArgumentParser:
     hs.add_argument("--speed", type=float, default=1.0, help="times real time")
     hs.set_defaults(func=cmd_heliport_sim)
     ld = sub.add_parser("land", help="fly one simulated landing")
-    ld.add_argument("--controller", default="mpc",
-                    choices=("mpc", "lqr", "lqr-k3", "pid", "adaptive", "stc", "pole"))
+    ld.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
+                    help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     ld.add_argument("--scenario", default="moving", help="experiments/NAME.toml or a path")
     ld.add_argument("--seed", type=int, default=0)
     ld.add_argument("--camera", choices=("model", "render"), default="model")
