@@ -101,3 +101,63 @@ def test_the_lander_uses_the_navdata_yaw_rate():
 def test_lander_settings_name_the_bad_field(field, value):
     with pytest.raises(ValueError, match=field if field != "controller" else "unknown"):
         LanderSettings(**{field: value})
+
+
+@pytest.mark.parametrize("field, value", [("frame_rate", -15.0), ("frame_rate", 0.0),
+                                          ("latency", -0.1), ("outlier_rate", 1.5),
+                                          ("min_height", 5.0), ("latency", math.inf)])
+def test_fix_model_params_name_the_bad_field(field, value):
+    from mpc_landing.vision.fixmodel import FixModelParams
+
+    with pytest.raises(ValueError, match=field):
+        FixModelParams(**{field: value})
+
+
+@pytest.mark.parametrize("field, value", [("approach_height", -1.0), ("final_height", 0.0),
+                                          ("max_retries", -1), ("max_retries", 1.5),
+                                          ("go_margin", 2.0), ("min_battery", 1.0),
+                                          ("timeouts", {})])
+def test_sequencer_settings_name_the_bad_field(field, value):
+    from mpc_landing.onboard.sequencer import SequencerSettings
+
+    with pytest.raises(ValueError, match=field):
+        SequencerSettings(**{field: value})
+
+
+def test_settings_are_frozen_and_hold_no_mutable_containers():
+    import dataclasses
+
+    from mpc_landing.onboard.sequencer import SequencerSettings, State
+
+    s = SequencerSettings()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.approach_height = 2.0
+    assert hash(s) == hash(SequencerSettings())  # every field hashable: nothing mutable
+    t = s.with_timeout(State.APPROACH, math.inf)
+    assert dict(t.timeouts)[State.APPROACH] == math.inf and dict(s.timeouts)[State.APPROACH] == 30
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("start", "abc", "start: must be 3 numbers"), ("start", (1.0, 2.0), "start: must be 3"),
+    ("start", (1.0, 2.0, 3.0, 4.0), "start: must be 3"), ("blackout", (1.0,), "blackout"),
+    ("duration", "long", "duration: must be a number"), ("duration", math.nan, "finite"),
+    ("duration", 0.0, r"duration: must be in \(0"), ("camera_latency", -3.0, "camera_latency"),
+    ("camera_outliers", -0.5, "camera_outliers"), ("robot_speed", 1e12, "robot_speed"),
+    ("robot", "hovercraft", "robot: must be one of"), ("duration", True, "a number")])
+def test_scenario_names_the_bad_field(field, value, message):
+    from mpc_landing.sim.scenario import Scenario, ScenarioError
+
+    with pytest.raises(ScenarioError, match=message):
+        Scenario(**{field: value})
+
+
+def test_land_json_records_seed_scenario_and_controller(capsys):
+    import json
+
+    from mpc_landing.cli import main
+
+    main(["land", "--scenario", "static", "--seed", "4", "--controller", "lqr-k3", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["seed"] == 4 and out["controller"] == "lqr-k3" and out["scenario"] == "static"
+    assert out["scenario_values"]["camera_latency"] == 0.075
+    assert out["scenario_values"]["start"] == [-1.0, 0.6, 0.4]

@@ -40,6 +40,26 @@ class FixModelParams:
     margin_px: float = 20.0  # the centre must be this far inside the image
     yaw_std: float = math.radians(0.5)  # rad
 
+    def __post_init__(self):
+        def need(name, ok, what):
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+        for name in ("dropout_low", "dropout_high", "outlier_rate"):
+            need(name, 0 <= getattr(self, name) <= 1, "a probability in [0, 1]")
+        for name, unit in (("outlier_std_px", "px"), ("latency", "s"),
+                           ("latency_jitter", "s"), ("margin_px", "px"), ("yaw_std", "rad")):
+            v = getattr(self, name)
+            need(name, 0 <= v < math.inf, f"finite and >= 0 {unit}")
+        need("frame_rate", 0 < self.frame_rate <= 1000, "in (0, 1000] Hz")
+        need("min_height", 0 < self.min_height < self.max_height < math.inf,
+             "> 0 m and below max_height")
+        for h in (self.min_height, self.max_height):
+            if not self.sigma_px_a + self.sigma_px_b * h > 0:
+                raise ValueError(f"sigma_px_a + sigma_px_b h must be > 0 px over "
+                                 f"[min_height, max_height], got {self.sigma_px_a} + "
+                                 f"{self.sigma_px_b} x {h}")
+
 
 @dataclass
 class CameraFixModel:
