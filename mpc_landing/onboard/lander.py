@@ -140,7 +140,7 @@ class Lander:
                      heliport_status=rep.status, heliport_positions=rep.positions,
                      heliport_error=rep.error)
         out = seq.step(t, inp)
-        events = tuple(seq.events[n_events:])
+        events = tuple(seq.events[n_events:]) if len(seq.events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()
         elif out.mode == "track" and (inp.tracking or est.initialised):

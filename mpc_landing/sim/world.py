@@ -71,6 +71,7 @@ class SimWorld:
         self.t, self._k = 0.0, 0
         self.pad = pad0
         self._nav = self.plant.measure()
+        self.state = self.plant.state  # the true state now (read by the camera and the log)
         self.on_pad = False
         self.touchdown: Touchdown | None = None
         self.fault: str | None = None  # the world ended the flight (came down off the pad)
@@ -85,6 +86,7 @@ class SimWorld:
         """Apply ``command`` for one step (on the pad the motors are off), then contact."""
         if not self.on_pad:
             self._nav = self.plant.step(command)
+            self.state = self.plant.state
         self._k += 1
         self.t = self._k * self.dt
         self.pad = self.robot.state(self.t)
@@ -93,15 +95,15 @@ class SimWorld:
 
     # --- truth ------------------------------------------------------------------------------
     def camera_pose(self) -> Pose:
-        s = self.plant.state
+        s = self.state
         return Pose(*s.position, s.roll, s.pitch, s.yaw)
 
     def record(self, t: float) -> None:
-        z = self.plant.state.position
+        z = self.state.position
         self.log.append((t, z, self.pad.position, z[2] - PAD_HEIGHT))
 
     def _contact(self) -> None:
-        s, pad = self.plant.state, self.pad
+        s, pad = self.state, self.pad
         x, y, z = s.position
         if z > PAD_HEIGHT:
             return
