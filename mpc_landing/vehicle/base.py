@@ -50,7 +50,11 @@ class Navdata(NamedTuple):
 
 
 class Vehicle(Protocol):
-    """Navdata out, commands in (frames out through a :class:`~mpc_landing.vision.Camera`)."""
+    """Navdata out, commands in (frames out through a :class:`~mpc_landing.vision.Camera`).
+    ``fault`` is None while the vehicle flies, else why the flight ended (it came down off
+    the pad, the link was lost)."""
+
+    fault: str | None
 
     def navdata(self) -> Navdata:
         """The latest navdata sample received."""
