@@ -104,12 +104,6 @@ class VehicleState(NamedTuple):
     yaw: float  # rad
     yaw_rate: float  # rad/s
 
-    @property
-    def velocity_world(self) -> np.ndarray:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        vx, vy = self.velocity_body
-        return np.array([c * vx - s * vy, s * vx + c * vy, self.vz])
-
 
 @dataclass
 class _State:
