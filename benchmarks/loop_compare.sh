@@ -14,6 +14,7 @@ import mpc_landing; assert mpc_landing.__file__.startswith('$dir'), mpc_landing.
 from mpc_landing.bench import loop_bench
 r = loop_bench(60.0)
 print('$dir', $i, json.dumps({k: {'x_realtime': round(v['realtime_factor'], 1),
+                                  'x_realtime_best': round(v['realtime_factor_best'], 1),
                                   'us_per_step': round(v['us_per_step'], 1)} for k, v in r.items()}))
 ")
   done

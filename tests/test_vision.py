@@ -109,6 +109,18 @@ def test_fix_model_field_of_view_noise_and_latency():
     assert np.std(np.array(errs)[:, 0]) == pytest.approx(sigma, rel=0.15)
 
 
+def test_fix_model_draws_the_same_numbers_per_frame_whatever_its_fate():
+    """A dropped frame consumes the stream like a kept one: the next frame's noise does not
+    depend on what became of this one."""
+    keep = CameraFixModel(FixModelParams(dropout_low=0.0, dropout_high=0.0), CAM,
+                          np.random.default_rng(3))
+    drop = CameraFixModel(FixModelParams(dropout_low=1.0, dropout_high=1.0), CAM,
+                          np.random.default_rng(3))
+    assert keep.fix(0.0, Pose(0, 0, 1.35), (0.05, 0.0), 0.3, 0.35) is not None
+    assert drop.fix(0.0, Pose(0, 0, 1.35), (0.05, 0.0), 0.3, 0.35) is None
+    assert keep.rng.random() == drop.rng.random()
+
+
 def test_similarity_fit_matches_umeyama():
     """The closed-form complex least-squares similarity against Umeyama's SVD solution."""
     rng = np.random.default_rng(5)

@@ -4,6 +4,8 @@ fiducial detector; the fixes arrive late (video latency), as a live camera's do.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import replace
 
 import numpy as np
@@ -63,6 +65,7 @@ class SimCamera:
         self._period = 1.0 / self.source.params.frame_rate
         self._next = 0.0
         self._pending: list = []  # (arrival time, PadFix)
+        self._due = math.inf  # the earliest arrival pending
 
     def fixes(self, t: float) -> tuple:
         w = self.world
@@ -75,9 +78,10 @@ class SimCamera:
                 t, drone, w.pad.position, w.pad.yaw, w.pad_top)
             if fx is not None:
                 self._pending.append(fx)
-        if not self._pending:
+                self._due = min(self._due, fx[0])
+        if t < self._due:
             return ()
         ready = tuple(f for a, f in self._pending if a <= t)
-        if ready:
-            self._pending = [p for p in self._pending if p[0] > t]
+        self._pending = [p for p in self._pending if p[0] > t]
+        self._due = min((p[0] for p in self._pending), default=math.inf)
         return ready

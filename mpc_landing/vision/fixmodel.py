@@ -71,8 +71,12 @@ class CameraFixModel:
 
     def fix(self, t: float, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
         """A fix of the frame taken at ``t``, or None.  ``drone`` is the camera's world pose,
-        ``pad_top`` the height of the pad's top (m).  Returns ``(arrival_time, PadFix)``."""
-        p, cam, rng = self.params, self.camera, self.rng
+        ``pad_top`` the height of the pad's top (m).  Returns ``(arrival_time, PadFix)``.
+
+        Every frame in view draws the same numbers (2 uniforms: drop-out, outlier; 6 normals:
+        pixel noise, outlier offset, yaw, latency) in two Generator calls, whatever its fate.
+        """
+        p, cam = self.params, self.camera
         h = drone.z - pad_top
         if not p.min_height <= h <= p.max_height:
             return None
@@ -81,20 +85,20 @@ class CameraFixModel:
         if (px is None or not p.margin_px <= px[0] <= cam.width - 1 - p.margin_px
                 or not p.margin_px <= px[1] <= cam.height - 1 - p.margin_px):
             return None
+        drop, outlier = self.rng.random(2).tolist()
+        n = self.rng.standard_normal(6).tolist()
         frac = (h - p.min_height) / (p.max_height - p.min_height)
-        if rng.random() < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
+        if drop < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
             return None
         sigma = p.sigma_px_a + p.sigma_px_b * h
-        n0, n1 = rng.normal(0.0, sigma, 2).tolist()
-        cu, cv = px[0] + n0, px[1] + n1
-        if p.outlier_rate > 0 and rng.random() < p.outlier_rate:
-            n0, n1 = rng.normal(0.0, p.outlier_std_px, 2).tolist()
-            cu, cv = cu + n0, cv + n1
-        yaw = float(wrap_angle(pad_yaw - drone.yaw + rng.normal(0.0, p.yaw_std)))
+        cu, cv = px[0] + sigma * n[0], px[1] + sigma * n[1]
+        if outlier < p.outlier_rate:
+            cu, cv = cu + p.outlier_std_px * n[2], cv + p.outlier_std_px * n[3]
+        yaw = wrap_angle(pad_yaw - drone.yaw + p.yaw_std * n[4])
         var = sigma ** 2
         fix = PadFix(t, (cu, cv), yaw, ((var, 0.0), (0.0, var)), p.yaw_std ** 2, ("model",),
                      "model")
-        arrival = t + max(0.0, p.latency + rng.normal(0.0, p.latency_jitter))
+        arrival = t + max(0.0, p.latency + p.latency_jitter * n[5])
         return arrival, fix
 
 
