@@ -1,0 +1,85 @@
+"""Simulated landings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import UsageError, _emit
+
+
+def cmd_land(args) -> int:
+    from ..heliport.client import HeliportClient, HeliportError
+    from ..heliport.firmware import FirmwareError, SimulatedHeliport
+    from ..heliport.protocol import Status
+    from ..heliport.link import SerialHeliport
+    from ..loop import run_landing
+    from ..sim.scenario import Scenario, ScenarioError
+
+    try:
+        scenario = Scenario.load(args.scenario)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None and not plot.parent.is_dir():
+        raise UsageError(f"--plot: folder {plot.parent} does not exist")
+    if args.seeds is not None:
+        from ..loop import seed_study
+
+        if args.seeds < 1 or args.heliport != "model":
+            raise UsageError("--seeds: a positive count, with the model heliport")
+        out = seed_study(scenario, args.controller, args.seeds, camera=args.camera)
+        err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
+        _emit(out, args.json, [
+            f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
+            f"verified, {out['centered']} centered; touchdown error median "
+            f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, worst "
+            f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
+            "failures: " + ("; ".join(out["failures"]) or "none")])
+        return 0
+    try:
+        if args.heliport == "firmware":
+            speed = 4.0
+            with SimulatedHeliport(speed=speed) as sim:
+                with HeliportClient(sim.port, timeout=3.0) as client:
+                    client.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+                    result = run_landing(scenario, args.controller, args.seed,
+                                         heliport=SerialHeliport(client, speed),
+                                         camera=args.camera)
+        else:
+            result = run_landing(scenario, args.controller, args.seed, camera=args.camera)
+    except (FirmwareError, HeliportError) as exc:
+        raise UsageError(f"heliport: {exc}") from None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if plot is not None:
+        result.plot(plot)
+    summ = result.summary()
+    lines = [f"{scenario.name} / {args.controller} / heliport {args.heliport} / seed {args.seed}"]
+    lines += [f"  {e['t']:7.2f} s  {e['state']:<9}  {e['reason']}" for e in summ["events"]]
+    err, yaw = summ["touchdown_error_m"], summ["yaw_offset_deg"]
+    err_s = "-" if err is None else f"{1000 * err:.0f} mm"
+    yaw_s = "-" if yaw is None else f"{yaw:.1f} deg"
+    fail_s = f", failure: {summ['failure']}" if summ["failure"] else ""
+    lines.append(f"success {summ['success']}, centered {summ['centered']}, touchdown error "
+                 f"{err_s}, yaw offset {yaw_s}, {summ['duration_s']:.1f} s{fail_s}")
+    if plot is not None:
+        lines.append(f"figure: {plot}")
+    _emit(summ, args.json, lines)
+    return 0 if result.success else 1
+
+
+def add_parsers(sub) -> None:
+    from ..control.registry import CONTROLLERS
+
+    ld = sub.add_parser("land", help="fly one simulated landing")
+    ld.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
+                    help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
+    ld.add_argument("--scenario", default="moving", help="experiments/NAME.toml or a path")
+    ld.add_argument("--seed", type=int, default=0)
+    ld.add_argument("--camera", choices=("model", "render"), default="model")
+    ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
+    ld.add_argument("--plot", help="write the figure here (.png)")
+    ld.add_argument("--seeds", type=int, help="fly seeds 0..N-1 and print the statistics")
+    ld.add_argument("--json", action="store_true")
+    ld.set_defaults(func=cmd_land)
+
