@@ -74,7 +74,7 @@ class SparseOSQP:
         s = mpc.settings
         N, nb = s.steps, mpc.n_blocks
         F, G = mpc.F, mpc.G
-        from .control.mpc import _weights, lq_gains
+        from .control.mpc_qp import _weights, lq_gains
 
         Q, R = _weights(s)
         _, P = lq_gains(s, F, G)
@@ -166,7 +166,7 @@ def _do_mpc_controller(mpc: LandingMPC):
         return None
     import casadi as ca
 
-    from .control.mpc import _weights, lq_gains
+    from .control.mpc_qp import _weights, lq_gains
 
     s = mpc.settings
     Q, R = _weights(s)

@@ -6,8 +6,9 @@ from filterpy.kalman import predict as fp_predict
 from filterpy.kalman import update as fp_update
 from scipy.stats import chi2
 
-from mpc_landing.onboard.estimation import (GATE_CHI2, EstimatorSettings, Measurement, PadEstimator,
-                                    blocks_to_matrix, cv_predict, cv_update, fix_to_measurement)
+from mpc_landing.onboard.estimation import (EstimatorSettings, Measurement, PadEstimator,
+                                            fix_to_measurement)
+from mpc_landing.onboard.kalman import GATE_CHI2, blocks_to_matrix, cv_predict, cv_update
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
 from mpc_landing.vision.detect import PadFix
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from mpc_landing.control.mpc import (LandingMPC, LandingReference, LandingState, MPCSettings,
-                                     default_blocks, lq_gains)
+                                     default_blocks)
+from mpc_landing.control.mpc_qp import lq_gains
 from mpc_landing.control.tuning import dlqr
 from mpc_landing.model import x_axis_model
 

@@ -144,7 +144,7 @@ def test_blob_pixel_count_from_boundaries_is_exact():
     """Pick's theorem on the traced boundaries against counting the pixels."""
     import cv2
 
-    from mpc_landing.vision.detect import _pixel_count
+    from mpc_landing.vision.blob import _pixel_count
 
     rng = np.random.default_rng(7)
     for _ in range(40):
@@ -164,7 +164,7 @@ def test_blob_pixel_count_from_boundaries_is_exact():
 def test_homography_matches_opencv():
     import cv2
 
-    from mpc_landing.vision.detect import _apply, _homography
+    from mpc_landing.vision.fiducial import _apply, _homography
 
     rng = np.random.default_rng(11)
     for _ in range(50):
@@ -214,7 +214,7 @@ def test_concentric_circles_give_the_projected_centre_under_tilt():
     the image of the circles' centre exactly; a circle fit through the outer image is not."""
     import cv2
 
-    from mpc_landing.vision.detect import _concentric_centre, _fit_circle
+    from mpc_landing.vision.blob import _concentric_centre, _fit_circle
 
     rng = np.random.default_rng(4)
     a = np.linspace(0, 2 * math.pi, 200, endpoint=False)

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..units import wrap_angle
 from .camera import AR_DRONE2_BOTTOM, CameraModel, Pose
-from .detect import PadFix
+from .padfix import PadFix
 
 
 @dataclass(frozen=True)

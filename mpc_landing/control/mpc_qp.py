@@ -1,0 +1,246 @@
+"""The landing MPC's condensed QP (see :mod:`.mpc` for the formulation): the stacked model,
+the LQ fallback and terminal weight, and the CasADi function from parameters to first move,
+built once per :class:`~.mpc.MPCSettings`."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+from ..model import vertical_model, x_axis_model, y_axis_model, yaw_rate_model
+from .tuning import dlqr_scipy
+
+if TYPE_CHECKING:
+    from .mpc import MPCSettings
+
+NX, NU = 10, 4  # stacked state [tx, vx, ex, ty, vy, ey, vz, h, r, psi], inputs [px, py, vz, r]
+_BIG = 1e6
+
+
+
+def _stacked_model(s: MPCSettings):
+    """Block-diagonal ``(F, G, E)``: ``x+ = F x + G u + E w``, ``w = [vpx, vpy, r_pad]``."""
+    mx = x_axis_model(s.model_p).resample(s.Ts)
+    my = y_axis_model(s.model_p).resample(s.Ts)
+    mz = vertical_model(s.Ts)
+    mr = yaw_rate_model(s.Ts)
+    F = np.zeros((NX, NX))
+    G = np.zeros((NX, NU))
+    E = np.zeros((NX, 3))
+    for i, m in ((0, mx), (3, my)):
+        F[i:i + 3, i:i + 3] = m.F
+        G[i:i + 3, i // 3] = m.G[:, 0]
+        E[i + 2, i // 3] = -s.Ts
+    az, ar = mz.F[0, 0], mr.F[0, 0]
+    F[6:8, 6:8] = [[az, 0.0], [s.Ts, 1.0]]
+    G[6, 2] = 1.0 - az
+    F[8:10, 8:10] = [[ar, 0.0], [s.Ts, 1.0]]
+    G[8, 3] = 1.0 - ar
+    E[9, 2] = -s.Ts
+    return F, G, E
+
+
+def _weights(s: MPCSettings):
+    Q = np.diag([s.q_tilt, s.q_vel, s.q_pos, s.q_tilt, s.q_vel, s.q_pos, s.q_vz, s.q_height,
+                 s.q_yaw_rate, s.q_yaw])
+    R = np.diag([s.r_tilt, s.r_tilt, s.r_vz, s.r_yaw_rate])
+    return Q, R
+
+
+def _axis_slices():
+    return ((slice(0, 3), [0]), (slice(3, 6), [1]), (slice(6, 8), [2]), (slice(8, 10), [3]))
+
+
+def lq_gains(s: MPCSettings, F, G):
+    """Per-axis DARE ``(K, P)``, block diagonal: the fallback and the terminal weight."""
+    Q, R = _weights(s)
+    K = np.zeros((NU, NX))
+    P = np.zeros((NX, NX))
+    for xs, us in _axis_slices():
+        Ka, Pa = dlqr_scipy(F[xs, xs], G[xs, us], Q[xs, xs], R[np.ix_(us, us)])
+        K[np.ix_(us, range(NX)[xs])] = Ka
+        P[xs, xs] = Pa
+    return K, P
+
+
+def _sparse(M) -> ca.DM:
+    """A constant for the CasADi function with its exact zeros structural, so that the
+    products skip them (the axes are decoupled: most of each matrix is zero)."""
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    if M.shape[0] == 1 and M.shape[1] > 1:
+        M = M.T  # the vectors are columns
+    return ca.DM(scipy.sparse.csc_matrix(M))
+
+
+def steady_tilt_per_speed(F, G) -> tuple[float, float]:
+    """Tilt (rad) per m/s of steady body speed on the x and y axes of the stacked model."""
+    return ((1.0 - F[1, 1]) / (F[1, 0] + G[1, 0]), (1.0 - F[4, 4]) / (F[4, 3] + G[4, 1]))
+
+
+class _Problem:
+    """What a :class:`LandingMPC` needs that depends on its settings only: the model, the
+    LQ fallback and the CasADi function (built once per settings, shared by instances)."""
+
+
+def _build(s: MPCSettings) -> _Problem:
+    p = _Problem()
+    p.F, p.G, p.E = _stacked_model(s)
+    p.K_lq, P = lq_gains(s, p.F, p.G)
+    N, d = s.steps, s.delay_steps
+    blocks = s.move_blocks
+    nb = len(blocks)
+    p.n_blocks = nb
+    # Blocking: u_k = U[block(k)], U ordered block-major [b0: px py vz r, b1: ...].
+    Tb = np.zeros((N * NU, nb * NU))
+    k = 0
+    for j, b in enumerate(blocks):
+        for _ in range(b):
+            Tb[k * NU:(k + 1) * NU, j * NU:(j + 1) * NU] = np.eye(NU)
+            k += 1
+    # Prediction x_1..x_N = Phi x0 + Gam u + Gw w (w stacked per step).
+    Phi = np.zeros((N * NX, NX))
+    Gam = np.zeros((N * NX, N * NU))
+    Gw = np.zeros((N * NX, N * 3))
+    powers = [np.eye(NX)]
+    for i in range(N):
+        powers.append(powers[-1] @ p.F)
+    for i in range(N):
+        Phi[i * NX:(i + 1) * NX] = powers[i + 1]
+        for j in range(i + 1):
+            Gam[i * NX:(i + 1) * NX, j * NU:(j + 1) * NU] = powers[i - j] @ p.G
+            Gw[i * NX:(i + 1) * NX, j * 3:(j + 1) * 3] = powers[i - j] @ p.E
+    Q, R = _weights(s)
+    Qbar = scipy.linalg.block_diag(*([Q] * (N - 1) + [P if s.terminal == "dare" else Q]))
+    Rbar = scipy.linalg.block_diag(*([R] * N))
+    GT = Gam @ Tb
+    n = nb * NU + 2  # + slacks (fov, cone)
+    H = np.zeros((n, n))
+    H[:nb * NU, :nb * NU] = 2.0 * (GT.T @ Qbar @ GT + Tb.T @ Rbar @ Tb)
+    H[nb * NU:, nb * NU:] = 2.0 * s.slack_weight * np.eye(2)
+    H = 0.5 * (H + H.T)
+    # Constraint rows at points of the horizon (after the delay, the prediction starts).
+    pts = np.unique(np.round(np.geomspace(1, N, s.constraint_points)).astype(int)) - 1
+    rows, sl = [], []
+    tan = math.tan(s.fov_half_angle)
+    for i in pts:
+        base = i * NX
+        for ax in (2, 5):
+            for sign in (1.0, -1.0):
+                for fam, slope in ((0, tan), (1, s.cone_slope)):
+                    r = np.zeros(NX * N)
+                    r[base + ax] = sign
+                    r[base + 7] = -slope
+                    rows.append(r)
+                    sl.append(fam)
+    S = np.array(rows)  # (m, N*NX) selects sign*e - slope*h at the points
+    m = S.shape[0]
+    A = np.zeros((m, n))
+    A[:, :nb * NU] = S @ GT
+    A[np.arange(m), nb * NU + np.array(sl)] = -1.0
+    # Row bounds: S (Phi x0 + Gw w) + A u <= c_row
+    c_row = np.array([-s.fov_margin if f == 0 else s.cone_radius for f in sl])
+    p._pts, p._m, p._n = pts, m, n
+    p._A, p._S = A, S
+
+    # ---- the CasADi function: parameters -> QP data -> first move -----------------
+    # Everything parameter-dependent is linear in x_d (the state after the delay), the
+    # pad-velocity sequences vx(k), vy(k) (k = 0..N, yaw-aligned frame), r_pad, href and
+    # yref, so all the big products are precomputed here and the Function only does
+    # small matrix-vector products.
+    kx, ky = steady_tilt_per_speed(p.F, p.G)
+    # w_k = [vx(k), vy(k), r_pad] for k = 0..N-1; x_ref at step k+1 uses v(k+1).
+    Wx = np.kron(np.eye(N, N + 1), [[1.0], [0.0], [0.0]])  # (3N, N+1): W from vx(0..N)
+    Wy = np.kron(np.eye(N, N + 1), [[0.0], [1.0], [0.0]])
+    Wr = np.tile([0.0, 0.0, 1.0], N)
+    shift = np.eye(N, N + 1, k=1)  # picks v(1..N)
+    Xx = np.kron(shift, np.array([[kx, 1, 0, 0, 0, 0, 0, 0, 0, 0]]).T)  # (N*NX, N+1)
+    Xy = np.kron(shift, np.array([[0, 0, 0, ky, 1, 0, 0, 0, 0, 0]]).T)
+    Xh = np.tile(np.eye(NX)[7], N)
+    Xrr = np.tile(np.eye(NX)[8], N)
+    Xy_aw = np.tile(np.eye(NX)[9], N)
+    Ux = np.kron(np.eye(N, N + 1), np.array([[kx, 0, 0, 0]]).T)  # input ref (N*NU, N+1)
+    Uy = np.kron(np.eye(N, N + 1), np.array([[0, ky, 0, 0]]).T)
+    Urr = np.tile([0.0, 0.0, 0.0, 1.0], N)
+    Mq = 2.0 * GT.T @ Qbar  # (nb*NU, N*NX)
+    Mr = 2.0 * Tb.T @ Rbar  # (nb*NU, N*NU)
+    Gx = Mq @ Phi
+    Gvx = Mq @ (Gw @ Wx - Xx) - Mr @ Ux
+    Gvy = Mq @ (Gw @ Wy - Xy) - Mr @ Uy
+    Grp = Mq @ (Gw @ Wr - Xrr) - Mr @ Urr
+    Gh = -Mq @ Xh
+    Gyaw = -Mq @ Xy_aw
+    Sx, Svx, Svy, Srp = S @ Phi, S @ Gw @ Wx, S @ Gw @ Wy, S @ Gw @ Wr
+    # Delay: x_d = F^d x0 + sum_j F^(d-1-j) (G u_j + E w_j), pad velocity rotating.
+    Fd = np.linalg.matrix_power(p.F, d)
+    Dp = np.hstack([np.linalg.matrix_power(p.F, d - 1 - j) @ p.G for j in range(d)]) \
+        if d else np.zeros((NX, NU))
+    De = [np.linalg.matrix_power(p.F, d - 1 - j) @ p.E for j in range(d)]
+
+    x0 = ca.MX.sym("x0", NX)  # measured state in the yaw-aligned frame
+    pend = ca.MX.sym("pending", max(d, 1) * NU)  # commands sent but not yet applied
+    vp = ca.MX.sym("vp", 2)  # pad velocity, yaw-aligned frame, now
+    rp = ca.MX.sym("rp")  # pad yaw rate
+    href = ca.MX.sym("href")
+    yref = ca.MX.sym("yref")
+    enable = ca.MX.sym("enable", 2)  # fov, cone
+    xd = ca.mtimes(_sparse(Fd), x0)
+    if d:
+        xd = xd + ca.mtimes(_sparse(Dp), pend)
+        for j in range(d):
+            c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
+            w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
+            xd = xd + ca.mtimes(_sparse(De[j]), w)
+    ang = rp * s.Ts * ca.DM(np.arange(d, d + N + 1))
+    vx = ca.cos(ang) * vp[0] - ca.sin(ang) * vp[1]
+    vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
+    g_u = (ca.mtimes(_sparse(Gx), xd) + ca.mtimes(_sparse(Gvx), vx)
+           + ca.mtimes(_sparse(Gvy), vy) + _sparse(Grp) * rp + _sparse(Gh) * href
+           + _sparse(Gyaw) * yref)
+    g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
+    fam = np.array(sl)
+    relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
+    uba = ca.densify(ca.DM(c_row) - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
+                     - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp + relax)
+    lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
+    lbx = np.concatenate([-lim, [0.0, 0.0]])
+    ubx = np.concatenate([lim, [np.inf, np.inf]])
+    opts = {"error_on_fail": False}
+    if s.qp_solver == "qpoases":
+        opts.update(printLevel="none")
+    elif s.qp_solver == "osqp":
+        opts.update(osqp={"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7})
+    solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
+                                          "a": ca.DM(A).sparsity()}, opts)
+    z0 = ca.MX.sym("z0", n)
+    sol = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
+                 ubx=ca.DM(ubx), x0=z0)
+    z = sol["x"]
+    # the checks of the solution, inside the function: the largest violation of a row or a
+    # bound, and a sum that is finite only when every element is
+    viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
+    p.function = ca.Function("landing_mpc",
+                             [x0, pend, vp, rp, href, yref, enable, z0],
+                             [z, ca.vertcat(viol, ca.sum1(z)), xd])
+    p.H, p.lbx, p.ubx = H, lbx, ubx
+    return p
+
+
+_PROBLEMS: dict = {}
+
+
+def _problem(s: MPCSettings) -> _Problem:
+    """The built problem of ``s``, cached: a seed study or a benchmark builds it once."""
+    try:
+        hit = _PROBLEMS.get(s)
+    except TypeError:  # unhashable settings (e.g. blocks given as a list): no cache
+        return _build(s)
+    if hit is None:
+        if len(_PROBLEMS) >= 16:
+            _PROBLEMS.clear()
+        hit = _PROBLEMS[s] = _build(s)
+    return hit

@@ -1,0 +1,116 @@
+"""The pad filter's pure math (:mod:`.estimation` keeps the bookkeeping): the constant-
+velocity prediction and the gated update on the covariance kept as its blocks, in plain
+floats.  Checked against filterpy's full-matrix filter (tests/test_estimation.py)."""
+
+from __future__ import annotations
+
+
+import numpy as np
+
+from ..units import wrap_angle
+
+# chi^2 quantiles (99 %) for 1, 2, 3 degrees of freedom: the gate of a measurement update.
+GATE_CHI2 = {1: 6.635, 2: 9.210, 3: 11.345}
+NX = 6
+
+# The filter's numbers, all plain floats:
+#   x = (rx, ry, vx, vy, psi, omega)
+#   p = (a0, a1, a2,  b00, b01, b10, b11,  c0, c1, c2,  y0, y1, y2)
+# with A = [[a0, a1], [a1, a2]] = cov(r), B = [[b00, b01], [b10, b11]] = cov(r, v),
+# C = [[c0, c1], [c1, c2]] = cov(v), Y = [[y0, y1], [y1, y2]] = cov(psi, omega).
+# q = (qrr, qrv, qvv, qyy, qyw, qww): the process noise of one prediction, per axis.
+
+
+def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
+    """``x = F x - dt [u0, u1, 0, 0, u2, 0]``, ``P = F P F' + Q`` with ``F = I + dt E``
+    (``E`` adds v to r and omega to psi): the constant-velocity model, by blocks."""
+    rx, ry, vx, vy, psi, om = x
+    a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
+    qrr, qrv, qvv, qyy, qyw, qww = q
+    d2 = dt * dt
+    x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), vx, vy,
+         wrap_angle(psi + dt * (om - u[2])), om)
+    p = (a0 + 2.0 * dt * b00 + d2 * c0 + qrr, a1 + dt * (b01 + b10) + d2 * c1,
+         a2 + 2.0 * dt * b11 + d2 * c2 + qrr,
+         b00 + dt * c0 + qrv, b01 + dt * c1, b10 + dt * c1, b11 + dt * c2 + qrv,
+         c0 + qvv, c1, c2 + qvv,
+         y0 + 2.0 * dt * y1 + d2 * y2 + qyy, y1 + dt * y2 + qyw, y2 + qww)
+    return x, p
+
+
+def cv_update(x: tuple, p: tuple, z: tuple, R: tuple, z_psi: float | None = None,
+              var_psi: float | None = None) -> tuple[tuple, tuple, tuple, float]:
+    """Kalman update with a fix of the relative position ``z = (rx, ry)``, covariance
+    ``R = (r0, r1, r2)`` (symmetric 2x2), and optionally of the relative yaw ``z_psi``
+    (variance ``var_psi``; its innovation wrapped to [-pi, pi)).  Joseph form by blocks
+    (``(I - KH) P (I - KH)' + K R K'``).  Returns ``(x, p, innovation, nis)``."""
+    rx, ry, vx, vy, psi, om = x
+    a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
+    r0, r1, r2 = R
+    e0, e1 = z[0] - rx, z[1] - ry
+    s0, s1, s2 = a0 + r0, a1 + r1, a2 + r2  # S = A + R
+    det = s0 * s2 - s1 * s1
+    i0, i1, i2 = s2 / det, -s1 / det, s0 / det  # S^-1
+    nis = e0 * (i0 * e0 + i1 * e1) + e1 * (i1 * e0 + i2 * e1)
+    # gains K_r = A S^-1, K_v = B' S^-1 (general 2x2, row-major)
+    k0, k1, k2, k3 = a0 * i0 + a1 * i1, a0 * i1 + a1 * i2, a1 * i0 + a2 * i1, a1 * i1 + a2 * i2
+    g0, g1 = b00 * i0 + b10 * i1, b00 * i1 + b10 * i2
+    g2, g3 = b01 * i0 + b11 * i1, b01 * i1 + b11 * i2
+    # A+ = M A M' + K_r R K_r', M = I - K_r
+    m0, m1, m2, m3 = 1.0 - k0, -k1, -k2, 1.0 - k3
+    ma0, ma1 = m0 * a0 + m1 * a1, m0 * a1 + m1 * a2  # M A
+    ma2, ma3 = m2 * a0 + m3 * a1, m2 * a1 + m3 * a2
+    kr0, kr1 = k0 * r0 + k1 * r1, k0 * r1 + k1 * r2  # K_r R
+    kr2, kr3 = k2 * r0 + k3 * r1, k2 * r1 + k3 * r2
+    A0 = ma0 * m0 + ma1 * m1 + kr0 * k0 + kr1 * k1
+    A1 = ma0 * m2 + ma1 * m3 + kr0 * k2 + kr1 * k3
+    A2 = ma2 * m2 + ma3 * m3 + kr2 * k2 + kr3 * k3
+    # B+ = M (B - A K_v') + K_r R K_v'
+    n00 = b00 - (a0 * g0 + a1 * g1)
+    n01 = b01 - (a0 * g2 + a1 * g3)
+    n10 = b10 - (a1 * g0 + a2 * g1)
+    n11 = b11 - (a1 * g2 + a2 * g3)
+    B00 = m0 * n00 + m1 * n10 + kr0 * g0 + kr1 * g1
+    B01 = m0 * n01 + m1 * n11 + kr0 * g2 + kr1 * g3
+    B10 = m2 * n00 + m3 * n10 + kr2 * g0 + kr3 * g1
+    B11 = m2 * n01 + m3 * n11 + kr2 * g2 + kr3 * g3
+    # C+ = C - K_v B - (K_v B)' + K_v S K_v'
+    kb0, kb1 = g0 * b00 + g1 * b10, g0 * b01 + g1 * b11  # K_v B
+    kb2, kb3 = g2 * b00 + g3 * b10, g2 * b01 + g3 * b11
+    ks0, ks1 = g0 * s0 + g1 * s1, g0 * s1 + g1 * s2  # K_v S
+    ks2, ks3 = g2 * s0 + g3 * s1, g2 * s1 + g3 * s2
+    C0 = c0 - 2.0 * kb0 + ks0 * g0 + ks1 * g1
+    C1 = c1 - kb1 - kb2 + ks0 * g2 + ks1 * g3
+    C2 = c2 - 2.0 * kb3 + ks2 * g2 + ks3 * g3
+    rx, ry = rx + k0 * e0 + k1 * e1, ry + k2 * e0 + k3 * e1
+    vx, vy = vx + g0 * e0 + g1 * e1, vy + g2 * e0 + g3 * e1
+    if z_psi is None or var_psi is None:
+        return ((rx, ry, vx, vy, psi, om),
+                (A0, A1, A2, B00, B01, B10, B11, C0, C1, C2, y0, y1, y2), (e0, e1), nis)
+    # the yaw pair, a scalar measurement of psi
+    e = wrap_angle(z_psi - psi)
+    sy = y0 + var_psi
+    h0, h1 = y0 / sy, y1 / sy
+    m = 1.0 - h0
+    Y0 = m * m * y0 + h0 * h0 * var_psi
+    Y1 = m * (y1 - y0 * h1) + h0 * var_psi * h1
+    Y2 = y2 - 2.0 * h1 * y1 + h1 * h1 * sy
+    return ((rx, ry, vx, vy, wrap_angle(psi + h0 * e), om + h1 * e),
+            (A0, A1, A2, B00, B01, B10, B11, C0, C1, C2, Y0, Y1, Y2), (e0, e1, e),
+            nis + e * e / sy)
+
+
+def swap_rv(x: tuple, p: tuple) -> tuple[tuple, tuple]:
+    """The state with the roles of r and v exchanged (``cv_update`` on the swapped state
+    observes the velocity).  Its own inverse."""
+    rx, ry, vx, vy, psi, om = x
+    a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
+    return (vx, vy, rx, ry, psi, om), (c0, c1, c2, b00, b10, b01, b11, a0, a1, a2, y0, y1, y2)
+
+
+def blocks_to_matrix(p: tuple) -> np.ndarray:
+    """The 6x6 covariance of the blocks ``p`` (state order ``rx, ry, vx, vy, psi, omega``)."""
+    a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
+    return np.array([[a0, a1, b00, b01, 0.0, 0.0], [a1, a2, b10, b11, 0.0, 0.0],
+                     [b00, b10, c0, c1, 0.0, 0.0], [b01, b11, c1, c2, 0.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0, y0, y1], [0.0, 0.0, 0.0, 0.0, y1, y2]])

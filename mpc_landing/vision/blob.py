@@ -1,0 +1,340 @@
+"""The thesis's colour-blob detector: concentric colour rings found by contours and fitted
+by conics, with an adaptive threshold for changing light (OpenCV)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import AR_DRONE2_BOTTOM, CameraModel
+from .padfix import PadFix, _check_image, _image_yaw
+from .render import PadLayout
+
+
+@dataclass
+class _Adaptation:
+    level: float | None = None  # the detector's idea of the scene brightness (grey levels)
+
+
+@dataclass(frozen=True)
+class BlobSettings:
+    """Colour classification (OpenCV HSV: H 0-179) and lighting adaptation."""
+
+    hues: tuple = (("red", 170, 8), ("yellow", 22, 38), ("green", 45, 80),
+                   ("blue", 100, 125), ("magenta", 140, 160))
+    min_saturation: int = 120  # 0-255
+    value_factor: float = 1.05  # a blob's brightness must exceed factor x scene level
+    adaptation: float = 0.15  # per frame, how fast the scene level follows the image
+    min_area_px: int = 6  # at the working (half) resolution
+    min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
+    scale: int = 2  # work on the image subsampled by this factor (nearest pixel; speed)
+    strict: bool = True  # False: the thesis's plain blob finding (largest blob per colour)
+
+
+def _pixel_count(outer: np.ndarray, holes) -> float:
+    """Pixels of a blob from its boundaries (``findContours``, ``CHAIN_APPROX_NONE``), by
+    Pick's theorem: ``A + B/2 + 1`` on and inside the outer boundary (polygon area A, B
+    boundary pixels), less ``A - B/2 + 1`` strictly inside each hole's boundary.  Exact for
+    blobs whose boundaries are simple polygons (no one-pixel-thin parts)."""
+    n = cv2.contourArea(outer) + len(outer) / 2 + 1
+    for h in holes:
+        n -= cv2.contourArea(h) - len(h) / 2 + 1
+    return n
+
+
+def _fit_conic(points: np.ndarray) -> np.ndarray | None:
+    """Algebraic least-squares conic through points (N, 2) (Hartley-normalised): the 3x3
+    symmetric matrix ``C`` of ``[x y 1] C [x y 1]' = 0``, or None unless an ellipse."""
+    m = points.mean(0)
+    d = points - m
+    sc = math.sqrt(2.0) / max(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
+    x, y = d[:, 0] * sc, d[:, 1] * sc
+    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    a, b, c, dd, e, f = np.linalg.eigh(D.T @ D)[1][:, 0]
+    if b * b - 4.0 * a * c >= 0.0:
+        return None
+    Cn = np.array([[a, b / 2, dd / 2], [b / 2, c, e / 2], [dd / 2, e / 2, f]])
+    T = np.array([[sc, 0.0, -sc * m[0]], [0.0, sc, -sc * m[1]], [0.0, 0.0, 1.0]])
+    return T.T @ Cn @ T
+
+
+def _concentric_centre(outer: np.ndarray, inner: np.ndarray) -> np.ndarray | None:
+    """Image of the common centre of two concentric circles from points on their images.
+
+    With conics ``C1`` (outer) and ``C2`` (inner), the centre's image is the eigenvector of
+    ``C2^-1 C1`` of its simple eigenvalue (the other two are equal): it has the same polar
+    line, the image of the line at infinity of the circles' plane, for both conics."""
+    C1, C2 = _fit_conic(outer), _fit_conic(inner)
+    if C1 is None or C2 is None:
+        return None
+    w, V = np.linalg.eig(np.linalg.solve(C2, C1))
+    if np.max(np.abs(w.imag)) > 1e-9 * np.max(np.abs(w)):
+        return None
+    w = w.real
+    i = int(np.argmax([abs(w[j] - 0.5 * (w[(j + 1) % 3] + w[(j + 2) % 3])) for j in range(3)]))
+    v = V[:, i].real
+    if abs(v[2]) < 1e-12:
+        return None
+    return v[:2] / v[2]
+
+
+def _fit_circle(points: np.ndarray):
+    """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
+    Solved by its 3x3 normal equations, in coordinates centred on the points' mean."""
+    m = points.mean(0)
+    x, y = points[:, 0] - m[0], points[:, 1] - m[1]
+    A = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    c0, c1, c2 = np.linalg.solve(A.T @ A, A.T @ b)
+    cx, cy = c0 / 2, c1 / 2
+    return np.array([cx + m[0], cy + m[1]]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
+
+
+class BlobDetector:
+    """The thesis's approach: colour classification + connected components, adapting its
+    brightness threshold to the lighting with a first-order lag (so a lighting step makes it
+    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).  The components are
+    found by tracing their boundaries (``findContours``, with their holes) on the image
+    subsampled by ``scale``: a blob's size, fill and centroid come from its boundary.
+
+    Discs: at least two, of the right colours at the right places for their apparent size
+    (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a
+    least-squares circle through its outer boundary (points on the image border left out),
+    so a ring the image cuts still gives its centre; it gives no yaw.
+    """
+
+    name = "blob"
+
+    def __init__(self, camera: CameraModel = AR_DRONE2_BOTTOM,
+                 layout: PadLayout = PadLayout(), settings: BlobSettings = BlobSettings()):
+        self.camera, self.layout, self.settings = camera, layout, settings
+        self._state = _Adaptation()
+        self._discs = {d.colour: d for d in layout.discs}
+        # per disc colour: index, centre in image-oriented pad axes (complex), radius
+        self._colour_index = {c: n for n, c in enumerate(self._discs)}
+        self._obj_z = np.array([complex(-d.center[1], -d.center[0])
+                                for d in self._discs.values()])
+        self._radius = np.array([d.radius for d in self._discs.values()])
+        lut = np.zeros(256, np.uint8)
+        for index, (_, lo, hi) in enumerate(settings.hues, start=1):
+            h = np.arange(256)
+            lut[((h >= lo) | (h <= hi)) if lo > hi else ((h >= lo) & (h <= hi))] = index
+        self._lut = lut
+
+    def reset(self):
+        self._state = _Adaptation()
+
+    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
+        _check_image(image, self.camera)
+        if image.ndim != 3:
+            raise ValueError("image: the colour detector needs a colour image")
+        s, k = self.settings, self.settings.scale
+        # nearest-neighbour subsampling: working pixel (i, j) is full pixel (k i, k j)
+        small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
+                           interpolation=cv2.INTER_NEAREST) if k > 1 else image
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        level = float(cv2.mean(hsv)[2])
+        st = self._state
+        st.level = level if st.level is None else st.level + s.adaptation * (level - st.level)
+        vmin = int(min(254, s.value_factor * st.level))
+        # Colour index of every saturated, bright pixel (a hue LUT); the blobs are the outer
+        # boundaries of the mask (with their holes); a blob's colour is the index of its
+        # first pixel in raster order, where its boundary starts.
+        mask = cv2.inRange(hsv, (0, s.min_saturation, vmin), (179, 255, 255))
+        cidx = cv2.LUT(hsv[..., 0], self._lut)
+        contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        found: dict = {}
+        best: dict = {}
+        names = [c for c, _, _ in s.hues]
+        H, W = mask.shape
+        for i, cnt in enumerate(contours):
+            if hier[0, i, 3] != -1:
+                continue  # a hole
+            x, y, w, h = cv2.boundingRect(cnt)
+            if not 0.5 < w / h < 2.0:
+                continue
+            holes = []
+            child = hier[0, i, 2]
+            while child != -1:
+                holes.append(contours[child])
+                child = hier[0, child, 0]
+            area = _pixel_count(cnt, holes)
+            if area < s.min_area_px:
+                continue
+            ci = int(cidx[cnt[0, 0, 1], cnt[0, 0, 0]])
+            if ci == 0:
+                continue
+            colour = names[ci - 1]
+            fill = area / (w * h)
+            if colour != "magenta" and (x == 0 or y == 0 or x + w >= W or y + h >= H):
+                continue  # a disc the image cuts has a biased centroid
+            ok = fill < 0.6 if colour == "magenta" else fill >= s.min_fill
+            if ok:
+                best.setdefault(colour, []).append((area, i, holes))
+        for colour, cands in best.items():
+            cands.sort(key=lambda c: -c[0])
+            if colour == "magenta" and s.strict:
+                for area, i, holes in cands[:3]:
+                    ring = self._ring(contours[i], holes, (W, H), k)
+                    if ring is not None:
+                        found["ring"] = ring
+                        break
+            else:  # the thesis's blob finding (not strict): the largest blob of each colour
+                found[colour] = [(self._centroid(contours[i]) * k, area * k * k)
+                                 for area, i, _ in cands[:3 if s.strict else 1]]
+        return self._fit(found, t, hsv[..., 2], k)
+
+    @staticmethod
+    def _centroid(cnt: np.ndarray) -> np.ndarray:
+        """Centroid of a blob from its boundary polygon (a disc's, to a fraction of a px)."""
+        m = cv2.moments(cnt)
+        if m["m00"] <= 0:  # a blob one pixel thin: its boundary points
+            return cnt.reshape(-1, 2).mean(0)
+        return np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+
+    def _ring(self, outer: np.ndarray, holes: list, size, k: int):
+        """Centre (px, full resolution) of a ring from its outer boundary, or None."""
+        w, h = size
+        outer = outer.reshape(-1, 2)
+        u, v = outer[:, 0], outer[:, 1]
+        pts = outer[(u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)]  # not on the image border
+        if len(pts) < 12:
+            return None
+        if len(pts) > 240:  # a large ring: a subsample of its contour fits as well
+            pts = pts[:: len(pts) // 240 + 1]
+        # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
+        # focal length scaled to pixels so the tolerances below stay in pixels.
+        xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
+        centre, radius = _fit_circle(xn)
+        # A ring the image cuts open has one boundary along both its arcs: keep the outer.
+        d = xn - centre
+        dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+        outer_arc = xn[dist > radius]
+        if len(outer_arc) >= 12 and dist.max() - dist.min() > 0.1 * radius:
+            centre, radius = _fit_circle(outer_arc)
+            d = outer_arc - centre
+            dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+        else:
+            outer_arc = xn
+        # the outer boundary of a ring is a circle; anything else is not our ring
+        if radius < 4 or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0:
+            return None
+        # With its hole, the two concentric boundaries give the image of the ring's centre
+        # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
+        # 0.3 m and 5 deg of tilt, growing with the radius squared).  Only for a large ring:
+        # a small one's conics are too noisy (and its circle is good); a ring cut open
+        # leaves two short arcs, too little for two conics: its circle stands.
+        hole = max(holes, key=len).reshape(-1, 2) if holes and radius >= 60.0 else ()
+        if len(hole) >= 24:
+            hole = hole[:: len(hole) // 240 + 1]
+            c2 = _concentric_centre(
+                outer_arc, self.camera.pixel_to_normalized(hole * float(k)) * self.camera.fx)
+            if c2 is not None and np.hypot(*(c2 - centre)) < 0.1 * radius + 2.0:
+                centre = c2
+        centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
+        # a ring has a hole: the centre is not on the blob (inside a hole, or outside the
+        # outer boundary when the image cuts the ring open)
+        c = (float(centre[0]) / k, float(centre[1]) / k)
+        if (cv2.pointPolygonTest(outer, c, False) > 0
+                and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
+            return None
+        return centre
+
+    def _similarity(self, obj, img):
+        """Least-squares similarity ``img = scale R obj + c`` (proper rotation): in complex
+        numbers ``img = z obj + c``, whose least-squares ``z`` is closed form."""
+        o = obj[:, 0] + 1j * obj[:, 1]
+        q = img[:, 0] + 1j * img[:, 1]
+        om, qm = o.mean(), q.mean()
+        z = complex(np.vdot(o - om, q - qm) / np.vdot(o - om, o - om).real)
+        scale, cz, sz = abs(z), z.real / abs(z), z.imag / abs(z)
+        c = qm - z * om
+        return scale, np.array([[cz, -sz], [sz, cz]]), np.array([c.real, c.imag])
+
+    def _discs_fit(self, found: dict):
+        """Choose one candidate per colour consistent with the layout: every pair of
+        candidates of two colours proposes a similarity, the one that explains most
+        candidates (position and apparent size) wins, refitted on its inliers."""
+        cam = self.camera
+        # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
+        # after which pad -> image is a proper similarity.
+        obj = {c: np.array([-d.center[1], -d.center[0]]) for c, d in self._discs.items()}
+        flat = [(c, px, area) for c in self._discs if c in found for px, area in found[c]]
+        if len(flat) < 2:
+            return None
+        xns = cam.pixel_to_normalized(np.array([px for _, px, _ in flat]))
+        # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}), all
+        # pairs of candidates of two colours at once.
+        ci = np.array([self._colour_index[c] for c, _, _ in flat])
+        oz = self._obj_z[ci]
+        iz = xns[:, 0] + 1j * xns[:, 1]
+        rr = np.sqrt(np.array([a for _, _, a in flat]) / math.pi) / cam.fx
+        rad = self._radius[ci]
+        I, J = np.triu_indices(len(flat), 1)
+        keep = ci[I] != ci[J]
+        I, J = I[keep], J[keep]
+        if not len(I):
+            return None
+        z = (iz[J] - iz[I]) / (oz[J] - oz[I])
+        scale = np.abs(z)[:, None]
+        err = np.abs(z[:, None] * oz + (iz[I] - z * oz[I])[:, None] - iz)  # (pairs, cands)
+        ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
+        # colours explained by each pair; the first pair explaining the most wins
+        n_col = ((ok @ (ci[:, None] == np.arange(len(self._colour_index)))) > 0).sum(1)
+        p_best = int(np.argmax(n_col))
+        if n_col[p_best] < 2:
+            return None
+        best: dict = {}
+        for k_ in np.nonzero(ok[p_best])[0]:
+            c = flat[k_][0]
+            if c not in best or err[p_best, k_] < best[c][1]:
+                best[c] = (xns[k_], err[p_best, k_])
+        colours = list(best)
+        fit = self._similarity(np.array([obj[c] for c in colours]),
+                               np.array([best[c][0] for c in colours]))
+        return fit, colours
+
+    def _fit(self, found: dict, t: float, value: np.ndarray, k: int) -> PadFix | None:
+        cam = self.camera
+        if not self.settings.strict:
+            # The thesis: the centre pixel of the blobs found, no model of the pattern.
+            if not found:
+                return None
+            centre_px = np.mean([c[0][0] for c in found.values()], axis=0)
+            return PadFix(t, centre_px, None, np.eye(2), None, tuple(found), self.name)
+        centre_px = yaw = None
+        used: list[str] = []
+        discs = self._discs_fit(found)
+        if discs is not None and "ring" not in found and len(discs[1]) == 2:
+            # Two discs and no ring: only a pad whose centre is out of view (else the ring
+            # would be seen) with its black paint between the two discs.
+            (scale, R, centre_n), colours = discs
+            c_px = cam.normalized_to_pixel(centre_n)[0]
+            pa, pb = (np.array([-self._discs[c].center[1], -self._discs[c].center[0]])
+                      for c in colours)
+            mid = cam.normalized_to_pixel(centre_n + scale * (0.5 * (pa + pb)) @ R.T)[0]
+            mu, mv = np.round(mid / k).astype(int)
+            dark = (0 <= mv < value.shape[0] and 0 <= mu < value.shape[1]
+                    and value[mv, mu] < 0.6 * self._state.level)
+            if cam.in_image(c_px, 10.0)[0] or not dark:
+                discs = None
+        if discs is not None:
+            (scale, R, centre_n), colours = discs
+            centre_px = cam.normalized_to_pixel(centre_n)[0]
+            ahead = cam.normalized_to_pixel(centre_n + scale * np.array([0.0, -0.1]) @ R.T)[0]
+            yaw = _image_yaw(ahead - centre_px)
+            used = colours
+        if "ring" in found:
+            # The ring sits at the centre: its fit is exact where the discs' similarity fit
+            # ignores perspective (a few px at 5 deg of tilt); the discs then give the yaw.
+            centre_px = np.asarray(found["ring"], dtype=float)
+            used = used + ["ring"]
+        if centre_px is None:
+            return None
+        var = 0.5 if len(used) > 1 else 1.0  # px^2 (see the calibration in measurement.py)
+        yaw_var = math.radians(3.0) ** 2 if yaw is not None else None
+        return PadFix(t, np.asarray(centre_px, dtype=float), yaw, np.eye(2) * var, yaw_var,
+                      tuple(used), self.name)

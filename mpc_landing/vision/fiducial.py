@@ -1,0 +1,169 @@
+"""The nested ArUco fiducial detector (OpenCV): corners refined, the pad's pose fitted by a
+homography in undistorted normalised coordinates."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .camera import AR_DRONE2_BOTTOM, CameraModel
+from .padfix import PadFix, _check_image, _image_yaw
+from .render import PadLayout
+
+
+# Prior of the fiducial corners' noise (px, per axis) and its weight in pseudo-dof; floors
+# of the fix's errors that do not average out over corners (the yaw is measured in the image,
+# which the attitude tilts).  Measured on rendered frames; the reported covariance is checked
+# against the errors by tests/test_vision.py::test_fiducial_covariance_matches_its_errors.
+CORNER_STD_PX = 0.5
+CORNER_PRIOR_DOF = 8
+CENTRE_FLOOR_PX = 0.15
+YAW_FLOOR = math.radians(0.5)
+
+
+class FiducialDetector:
+    """Nested ArUco markers: every visible marker's corners fit one plane homography."""
+
+    name = "fiducial"
+
+    def __init__(self, camera: CameraModel = AR_DRONE2_BOTTOM,
+                 layout: PadLayout = PadLayout()):
+        self.camera, self.layout = camera, layout
+        params = cv2.aruco.DetectorParameters()
+        # Few threshold scales: the markers are high-contrast on a matte black pad.
+        params.adaptiveThreshWinSizeMin = 7
+        params.adaptiveThreshWinSizeMax = 23
+        params.adaptiveThreshWinSizeStep = 16
+        params.minMarkerPerimeterRate = 0.08  # >= 13 px sides at 640 px
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementWinSize = 3
+        dic = cv2.aruco.getPredefinedDictionary(layout.dictionary)
+        self._detector = cv2.aruco.ArucoDetector(dic, params)
+        self._corners = {m.id: layout.marker_corners(m) for m in layout.markers}
+        self._side = 0.0  # px, smallest marker side seen in the last frame
+        self._roi = None  # where to look first in the next frame
+
+    def reset(self):
+        self._side = 0.0
+        self._roi = None
+
+    def _set_roi(self, corners_px: np.ndarray, shape) -> None:
+        self._roi = _roi_around(corners_px, shape)
+
+    def _find(self, grey: np.ndarray, half: bool):
+        """Markers in ``grey`` (at half resolution first if ``half``): corners, ids."""
+        if half:
+            small = cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2),
+                               interpolation=cv2.INTER_AREA)
+            corners, ids, _ = self._detector.detectMarkers(small)
+            if ids is not None and len(ids):
+                return [c * 2.0 + 0.5 for c in corners], ids, True
+        corners, ids, _ = self._detector.detectMarkers(grey)
+        return corners, (ids if ids is not None and len(ids) else None), False
+
+    def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
+        _check_image(image, self.camera)
+        full = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        # Search first where the pad was in the last frame (a disc around it, so any yaw
+        # fits), at half resolution when the markers were large; else the whole frame, at
+        # half resolution first (the search costs in proportion to the area searched; the
+        # corners are refined at full resolution).
+        corners, ids, half, off, grey = None, None, False, (0, 0), full
+        if self._roi is not None:
+            x0, y0, x1, y1 = self._roi
+            grey = full[y0:y1, x0:x1]
+            corners, ids, half = self._find(grey, self._side > 40.0)
+            off = (x0, y0)
+        if ids is None:
+            grey, off = full, (0, 0)
+            corners, ids, half = self._find(grey, True)
+        if ids is None:
+            self._side, self._roi = 0.0, None
+            return None
+        obj, img, used = [], [], []
+        for c, i in zip(corners, ids.ravel()):
+            if int(i) in self._corners:
+                obj.append(self._corners[int(i)])
+                img.append(c.reshape(4, 2))
+                used.append(f"aruco{int(i)}")
+        if not used:
+            self._side = 0.0
+            return None
+        obj = np.concatenate(obj)
+        img_px = np.concatenate(img).astype(np.float32)  # in the searched part
+        if half:
+            img_px = cv2.cornerSubPix(grey, img_px.reshape(-1, 1, 2), (3, 3), (-1, -1),
+                                      (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20,
+                                       0.01)).reshape(-1, 2)
+        img_px = img_px.astype(np.float64) + off
+        side = img_px[1::4] - img_px[0::4]
+        self._side = math.sqrt(float(np.min(side[:, 0] ** 2 + side[:, 1] ** 2)))
+        self._set_roi(img_px, image.shape)
+        xn = self.camera.pixel_to_normalized(img_px)
+        H = _homography(obj, xn)
+        proj = _apply(H, obj)
+        centre_n, ahead_n = _apply(H, np.array([[0.0, 0.0], [0.1, 0.0]]))
+        centre, ahead = self.camera.normalized_to_pixel(np.array([centre_n, ahead_n]))
+        # Corner noise: the fit's residual (2n - 8 dof) pooled with a prior (few corners
+        # leave few or no dof), then propagated as for a similarity fit with isotropic
+        # noise: translation s2/n, rotation and scale s2/sum(r^2), r the corners' distances
+        # from their centroid; the centre, D away from that centroid, adds D^2 x both.
+        res_px = (proj - xn) * np.array([self.camera.fx, self.camera.fy])
+        n = len(obj)
+        dof = 2 * n - 8
+        s2 = ((float(np.sum(res_px ** 2)) + CORNER_PRIOR_DOF * CORNER_STD_PX ** 2)
+              / (dof + CORNER_PRIOR_DOF))
+        r = img_px - img_px.mean(0)
+        sr2 = float(np.sum(r ** 2))
+        D = centre - img_px.mean(0)
+        cov = np.eye(2) * (s2 * (1.0 / n + 2.0 * float(D @ D) / sr2) + CENTRE_FLOOR_PX ** 2)
+        return PadFix(t, centre, _image_yaw(ahead - centre), cov,
+                      s2 / sr2 + YAW_FLOOR ** 2, tuple(used), self.name)
+
+
+def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0):
+    """A square window (x0, y0, x1, y1) holding a disc around the points' centre."""
+    c = points.mean(0)
+    r = grow * float(np.max(np.linalg.norm(points - c, axis=1))) + pad
+    h, w = shape[:2]
+    x0, y0 = max(0, int(c[0] - r)), max(0, int(c[1] - r))
+    x1, y1 = min(w, int(c[0] + r) + 1), min(h, int(c[1] + r) + 1)
+    if (x1 - x0) * (y1 - y0) > 0.6 * w * h:  # hardly smaller than the frame: no gain
+        return None
+    return x0, y0, x1, y1
+
+
+def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
+    null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
+    the smallest eigenvalue (well conditioned after the normalisation)."""
+    def norm(p):
+        c = p.mean(0)
+        d = p - c
+        s = math.sqrt(2.0) / max(float(np.mean(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
+        return d * s, s, c
+
+    a, sa, ca_ = norm(src)
+    b, sb, cb = norm(dst)
+    n = len(a)
+    M = np.zeros((2 * n, 9))
+    M[0::2, 0:2], M[0::2, 2] = a, 1.0
+    M[0::2, 6:8] = -b[:, :1] * a
+    M[0::2, 8] = -b[:, 0]
+    M[1::2, 3:5], M[1::2, 5] = a, 1.0
+    M[1::2, 6:8] = -b[:, 1:] * a
+    M[1::2, 8] = -b[:, 1]
+    H = np.linalg.eigh(M.T @ M)[1][:, 0].reshape(3, 3)
+    # undo the normalisations: H = Td^-1 H Ts, Ts = [[sa, 0, -sa ca], [0, sa, ...], [0, 0, 1]]
+    Ts = np.array([[sa, 0.0, -sa * ca_[0]], [0.0, sa, -sa * ca_[1]], [0.0, 0.0, 1.0]])
+    Td_inv = np.array([[1.0 / sb, 0.0, cb[0]], [0.0, 1.0 / sb, cb[1]], [0.0, 0.0, 1.0]])
+    H = Td_inv @ H @ Ts
+    return H / H[2, 2]
+
+
+def _apply(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    q = p @ H[:2, :2].T + H[:2, 2]
+    w = p @ H[2, :2] + H[2, 2]
+    return q / w[:, None]

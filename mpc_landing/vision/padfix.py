@@ -1,0 +1,44 @@
+"""What a detector returns: :class:`PadFix`, and the checks and conventions the detectors
+share (yaw: the angle of the pad's +x axis in the drone's level body frame, counter-
+clockwise, REP-103, i.e. ``pad yaw - drone yaw``; the image top is the drone's front and the
+image left the drone's left, see :mod:`mpc_landing.vision.camera`)."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .camera import CameraModel
+
+
+class PadFix(NamedTuple):
+    """One detection of the pad."""
+
+    t: float  # s, time the frame was taken
+    center_px: np.ndarray  # (2,) pixel of the pad centre (distorted image; or a float pair)
+    yaw: float | None  # rad, pad yaw relative to the drone
+    cov_px: np.ndarray  # (2, 2) px^2, covariance of center_px (or nested float pairs)
+    yaw_var: float | None  # rad^2
+    markers: tuple[str, ...]  # which markers were used
+    detector: str
+
+    def to_dict(self) -> dict:
+        return {"found": True, "t": self.t, "center_px": [float(v) for v in self.center_px],
+                "yaw_rad": self.yaw, "cov_px": np.asarray(self.cov_px, dtype=float).tolist(), "yaw_var": self.yaw_var,
+                "markers": list(self.markers), "detector": self.detector}
+
+
+def _image_yaw(d_img: np.ndarray) -> float:
+    """Direction (du, dv) of the pad's +x axis in the image -> yaw in the body frame."""
+    return math.atan2(-d_img[0], -d_img[1])
+
+
+def _check_image(image: np.ndarray, camera: CameraModel):
+    if image is None or image.ndim not in (2, 3):
+        raise ValueError("image: expected a 2-D grey or 3-channel colour image")
+    h, w = image.shape[:2]
+    if (w, h) != (camera.width, camera.height):
+        raise ValueError(f"image: {w}x{h} does not match the camera "
+                         f"{camera.name} ({camera.width}x{camera.height})")
