@@ -14,6 +14,8 @@ it through :func:`fly`.
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from .heliport.link import HeliportReplies, ModelHeliport, serve
@@ -23,6 +25,7 @@ from .result import LandingResult
 from .sim.camera import SimCamera
 from .sim.scenario import Scenario
 from .sim.world import PAD_HEIGHT, SimWorld
+from .stats import wilson_interval
 
 
 def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=None) -> None:
@@ -85,13 +88,16 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
 
 
 def seed_study(scenario: Scenario, controller: str, seeds: int, **kw) -> dict:
-    """``seeds`` landings (seeds 0..N-1): success and centering counts, touchdown errors."""
+    """``seeds`` landings (seeds 0..N-1): success and centering counts (with the Wilson 95 %
+    interval of the success rate), touchdown errors, failures counted by reason."""
 
     rs = [run_landing(scenario, controller, seed, **kw) for seed in range(seeds)]
     errs = [r.touchdown_error_m for r in rs if r.touchdown_error_m is not None]
+    ok = sum(r.success for r in rs)
     return {"scenario": scenario.name, "controller": controller, "seeds": seeds,
-            "success": sum(r.success for r in rs), "centered": sum(r.centered for r in rs),
+            "success": ok, "success_wilson95": list(wilson_interval(ok, seeds)),
+            "centered": sum(r.centered for r in rs),
             "touchdowns": len(errs),
             "touchdown_error_median_m": float(np.median(errs)) if errs else None,
             "touchdown_error_worst_m": float(np.max(errs)) if errs else None,
-            "failures": sorted({r.failure for r in rs if r.failure})}
+            "failures": dict(Counter(r.failure for r in rs if r.failure).most_common())}

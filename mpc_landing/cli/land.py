@@ -29,12 +29,15 @@ def cmd_land(args) -> int:
             raise UsageError("--seeds: a positive count, with the model heliport")
         out = seed_study(scenario, args.controller, args.seeds, camera=args.camera)
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
+        lo, hi = out["success_wilson95"]
         _emit(out, args.json, [
             f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
-            f"verified, {out['centered']} centered; touchdown error median "
+            f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %), {out['centered']} "
+            f"centered; touchdown error median "
             f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, worst "
             f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
-            "failures: " + ("; ".join(out["failures"]) or "none")])
+            "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
+                            or "none")])
         return 0
     try:
         if args.heliport == "firmware":
