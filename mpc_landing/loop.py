@@ -22,19 +22,24 @@ from .heliport.link import HeliportReplies, ModelHeliport, serve
 from .onboard.lander import Lander, LanderSettings, Sensors
 from .onboard.sequencer import SequencerSettings, State
 from .result import LandingResult
-from .sim.camera import SimCamera
+from .sim.camera import SimCamera, scenario_fix_params
+from .sim.odometry import SimRobotOdometry
 from .sim.scenario import Scenario
 from .sim.world import PAD_HEIGHT, SimWorld
 from .stats import wilson_interval
 
 
-def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=None) -> None:
+def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=None,
+        robot=None) -> None:
     """Fly ``lander`` for at most ``steps`` periods of ``dt`` s, or until it is done or the
-    vehicle reports a fault; ``log(t, decision)`` sees every step."""
+    vehicle reports a fault; ``log(t, decision)`` sees every step; ``robot.messages(t)``, if
+    given, is the ground robot's odometry link."""
     replies = HeliportReplies()
     for k in range(steps):
         t = k * dt
-        decision = lander.step(t, Sensors(t, vehicle.navdata(), camera.fixes(t), (), replies))
+        odometry = robot.messages(t) if robot is not None else ()
+        decision = lander.step(t, Sensors(t, vehicle.navdata(), camera.fixes(t), odometry,
+                                          replies))
         heliport.advance(dt)
         replies = serve(heliport, decision.heliport, replies)
         if log is not None:
@@ -58,8 +63,11 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     sc = scenario
     link = heliport if heliport is not None else ModelHeliport()
     world = SimWorld(sc, seed, link, mechanics)
-    cam = SimCamera(world, camera, sc.camera_latency, sc.camera_outliers,
-                    np.random.default_rng(world.camera_seed), sc.blackout)
+    cam = SimCamera(world, camera, scenario_fix_params(sc),
+                    np.random.default_rng(world.camera_seed), sc.blackout, sc.lighting)
+    robot = SimRobotOdometry(world.robot, sc.robot_odometry_rate, sc.robot_odometry_latency,
+                             sc.robot_odometry_noise, np.random.default_rng(world.odometry_seed)) \
+        if sc.robot_odometry_rate > 0 else None
     lander = Lander(LanderSettings(controller=controller, pad_height=PAD_HEIGHT,
                                    tilt_max=world.config.tilt_max,
                                    command_delay=sc.command_delay, sequencer=sequencer))
@@ -70,7 +78,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         world.record(t)
         rows.append((d.rel, (d.command.pitch, d.command.roll)))
 
-    fly(lander, world, cam, link, world.dt, int(round(sc.duration / world.dt)), log)
+    fly(lander, world, cam, link, world.dt, int(round(sc.duration / world.dt)), log, robot)
     seq = lander.sequencer
     success = seq.state == State.DONE
     err, yaw = world.touchdown_error()

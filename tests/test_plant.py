@@ -67,7 +67,7 @@ def test_saturation():
 
 def test_seeded_reproducibility():
     cfg = PlantConfig(attitude_noise=0.01, velocity_noise=0.05, altitude_noise=0.02,
-                      turbulence_std=0.5, seed=42)
+                      gust_std=0.5, seed=42)
     cmds = [Command(pitch=0.05, vz=0.2)] * 100
     a = [n.velocity_body[0] for n in run(TruthPlant(cfg), cmds)]
     b = [n.velocity_body[0] for n in run(TruthPlant(cfg), cmds)]
@@ -79,10 +79,10 @@ def test_seeded_reproducibility():
 
 def test_noise_is_the_seeded_generator_drawn_in_order():
     """The plant draws its normals ahead in blocks; they must be the ones a Generator of the
-    same seed gives one call at a time: 8 for the first navdata, then per step 2 (turbulence)
+    same seed gives one call at a time: 8 for the first navdata, then per step 2 (gusts)
     and 8 (navdata) -- across the block boundary too (1024 normals)."""
     cfg = PlantConfig(attitude_noise=0.01, velocity_noise=0.05, altitude_noise=0.02,
-                      yaw_rate_noise=0.03, turbulence_std=0.5, seed=7)
+                      yaw_rate_noise=0.03, gust_std=0.5, seed=7)
     plant = TruthPlant(cfg, position=(0.0, 0.0, 1.0))
     ref = np.random.default_rng(7)
     ref.standard_normal(8)  # the navdata drawn at construction
@@ -100,11 +100,20 @@ def test_noise_is_the_seeded_generator_drawn_in_order():
 
 
 def test_steady_wind_closed_form():
-    # Zero tilt: v(k+1) = 0.99 v(k) + dt a  ->  v_inf = dt a / 0.01
-    plant = TruthPlant(PlantConfig(wind_accel=(0.2, 0.0)))
+    # Zero tilt, air-relative drag: v(k+1) = 0.99 v(k) + 0.01 w  ->  the drone drifts with the
+    # wind, v_inf = w, in the body frame (yaw 90 deg: a wind along world x is body -y)
+    plant = TruthPlant(PlantConfig(wind_mean=(0.6, 0.0)), yaw=math.pi / 2)
     for _ in range(3000):
         plant.step(Command())
-    assert plant.state.velocity_body[0] == pytest.approx(0.033 * 0.2 / 0.01, rel=1e-6)
+    vx, vy = plant.state.velocity_body
+    assert vx == pytest.approx(0.0, abs=1e-9) and vy == pytest.approx(-0.6, rel=1e-6)
+    # and the tilt that holds the drone still against it: c2 tilt = -w (steady state)
+    plant = TruthPlant(PlantConfig(wind_mean=(0.6, 0.0)))
+    F = x_axis_model().F
+    hold = -0.6 * (1 - F[1, 1]) / F[1, 0]  # tilt with F10 tilt + 0.01 w = 0.01 v (v = 0)
+    for _ in range(3000):
+        plant.step(Command(pitch=hold))
+    assert plant.state.velocity_body[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def _speed_after(steps, **config):

@@ -23,12 +23,15 @@ class RenderedFixes:
     an image)."""
 
     def __init__(self, params: FixModelParams, camera: CameraModel, rng: np.random.Generator,
-                 noise_std: float = 2.0):
+                 noise_std: float = 2.0, lighting=None):
         from ..vision.detect import FiducialDetector
 
         self.params, self.camera = params, camera
         self.detector = FiducialDetector(camera)
+        from ..vision.render import Lighting
+
         self.rng, self.noise_std = rng, noise_std
+        self.lighting = Lighting(**lighting) if lighting else Lighting()
 
     def fix(self, t, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
         from ..vision.render import render
@@ -39,10 +42,22 @@ class RenderedFixes:
         # the drone's pose in the pad's frame (the renderer's)
         x, y = world_to_body(pad_yaw, drone.x - pad_xy[0], drone.y - pad_xy[1])
         pose = Pose(x, y, h, drone.roll, drone.pitch, drone.yaw - pad_yaw)
+        p = self.params
+        lost, jitter = self.rng.random(), self.rng.standard_normal()
         img = render(pose, pad_world=(float(pad_xy[0]), float(pad_xy[1]), pad_yaw),
-                     noise_std=self.noise_std, rng=self.rng)
+                     lighting=self.lighting, noise_std=self.noise_std, rng=self.rng)
         fix = self.detector.detect(img, t)
-        return None if fix is None else (t + self.params.latency, fix)
+        if fix is None or lost < p.dropout:
+            return None
+        return t + max(0.0, p.latency + p.latency_jitter * jitter), fix
+
+
+def scenario_fix_params(sc) -> FixModelParams:
+    """The camera model's parameters for a scenario (its latency, jitter, outliers, drop-outs
+    and frame rate; the calibrated noise and detection range kept)."""
+    return replace(FixModelParams(), latency=sc.camera_latency, latency_jitter=sc.camera_jitter,
+                   outlier_rate=sc.camera_outliers, dropout=sc.camera_dropout,
+                   frame_rate=sc.frame_rate)
 
 
 class SimCamera:
@@ -52,13 +67,13 @@ class SimCamera:
     ``blackout`` is a (from, to) band of heights above the pad (m) with no fixes.
     """
 
-    def __init__(self, world, kind: str, latency: float, outliers: float,
-                 rng: np.random.Generator, blackout=None, camera: CameraModel = AR_DRONE2_BOTTOM):
+    def __init__(self, world, kind: str, params: FixModelParams, rng: np.random.Generator,
+                 blackout=None, lighting=None, camera: CameraModel = AR_DRONE2_BOTTOM):
         if kind == "model":
-            self.source = CameraFixModel(replace(FixModelParams(), latency=latency,
-                                                 outlier_rate=outliers), camera, rng)
-        elif kind == "render":
-            self.source = RenderedFixes(replace(FixModelParams(), latency=latency), camera, rng)
+            self.source = CameraFixModel(params, camera, rng)
+        elif kind == "render":  # the detector's own errors, not the model's outliers
+            self.source = RenderedFixes(replace(params, outlier_rate=0.0), camera, rng,
+                                        lighting=lighting)
         else:
             raise ValueError(f"camera: one of {', '.join(CAMERAS)}, got {kind!r}")
         self.world, self.blackout = world, blackout

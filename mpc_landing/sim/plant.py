@@ -9,8 +9,10 @@ thesis model.  Vertical speed and yaw rate are first order.  On top of that:
   drone;
 * a command delay and a measurement delay, each a whole number of plant steps;
 * additive Gaussian sensor noise on attitude, velocity and altitude;
-* wind as a world-frame disturbance acceleration: steady plus first-order (Ornstein-Uhlenbeck)
-  turbulence;
+* wind through the air-relative drag of the identified model: the body velocity relaxes
+  towards the wind's, ``v(k+1) = F11 v + F10 tilt + G1 u + (1 - F11) w`` (the discrete form
+  of ``dv/dt = c1 (c2 sin(tilt) - (v - w))``, notes/ardrone.md), with ``w`` the world wind
+  velocity -- a steady mean plus a first-order Gauss-Markov gust -- rotated into the body frame;
 * battery drift: the tilt->velocity and vertical-speed gains fall linearly with flight time;
 * parameter mismatch against the design model (a gain factor on the tilt->velocity coupling).
 
@@ -54,9 +56,9 @@ class PlantConfig:
     velocity_noise: float = 0.0  # m/s, std of body-velocity noise, >= 0
     altitude_noise: float = 0.0  # m, std of altitude noise, >= 0
     yaw_rate_noise: float = 0.0  # rad/s, std of yaw-rate noise, >= 0
-    wind_accel: tuple[float, float] = (0.0, 0.0)  # m/s^2, steady world-frame wind accel.
-    turbulence_std: float = 0.0  # m/s^2, stationary std of the turbulent accel., >= 0
-    turbulence_tau: float = 2.0  # s, correlation time of the turbulence, > 0
+    wind_mean: tuple[float, float] = (0.0, 0.0)  # m/s, steady world-frame wind velocity
+    gust_std: float = 0.0  # m/s, stationary std of the gust velocity per axis, >= 0
+    gust_tau: float = 2.0  # s, correlation time of the gusts, > 0
     battery_drift: float = 0.0  # 1/s, relative gain loss per second of flight, [0, 0.01]
     gain_mismatch: float = 1.0  # -, truth/design ratio of the tilt->velocity gain, (0, 3]
     endurance: float = 720.0  # s, flight time on a full charge (AR.Drone 2: ~12 min), > 0
@@ -71,14 +73,14 @@ class PlantConfig:
         _check(0 < self.yaw_rate_max <= 6.11, "yaw_rate_max",
                f"must be in (0, 6.11] rad/s, got {self.yaw_rate_max}")
         for name in ("command_delay", "measurement_delay", "attitude_noise", "velocity_noise",
-                     "altitude_noise", "yaw_rate_noise", "turbulence_std"):
+                     "altitude_noise", "yaw_rate_noise", "gust_std"):
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
-        _check(self.turbulence_tau > 0, "turbulence_tau", "must be > 0 s")
+        _check(self.gust_tau > 0, "gust_tau", "must be > 0 s")
         _check(0 <= self.battery_drift <= 0.01, "battery_drift",
                f"must be in [0, 0.01] 1/s, got {self.battery_drift}")
         _check(0 < self.gain_mismatch <= 3, "gain_mismatch",
                f"must be in (0, 3], got {self.gain_mismatch}")
-        _check(len(self.wind_accel) == 2, "wind_accel", "must have two components (x, y)")
+        _check(len(self.wind_mean) == 2, "wind_mean", "must have two components (x, y)")
         _check(self.endurance > 0, "endurance", f"must be > 0 s, got {self.endurance}")
 
     @property
@@ -117,7 +119,7 @@ class _State:
     vz: float
     yaw: float
     yaw_rate: float
-    turbulence: tuple = (0.0, 0.0)
+    gust: tuple = (0.0, 0.0)  # m/s, world
 
 
 class TruthPlant:
@@ -146,8 +148,8 @@ class TruthPlant:
         self._Gy = (float(my.G[0, 0]), float(my.G[1, 0]))
         self._az = float(vertical_model(c.dt).F[0, 0])
         self._ar = float(yaw_rate_model(c.dt).F[0, 0])
-        self._turb_a = math.exp(-c.dt / c.turbulence_tau)
-        self._turb_b = c.turbulence_std * math.sqrt(1.0 - self._turb_a ** 2)
+        self._gust_a = math.exp(-c.dt / c.gust_tau)
+        self._gust_b = c.gust_std * math.sqrt(1.0 - self._gust_a ** 2)
         self._rng = np.random.default_rng(c.seed)
         self._normals: list[float] = []  # drawn ahead in blocks; consumed in order
         self._ni = 0
@@ -166,6 +168,12 @@ class TruthPlant:
         s = self._s
         return VehicleState(self.t, (s.pos[0], s.pos[1], s.pos[2]), (s.vbx, s.vby), s.vz,
                             s.pitch, s.roll, s.yaw, s.yaw_rate)
+
+    @property
+    def wind(self) -> tuple[float, float]:
+        """The true world wind velocity now (m/s): the mean plus the gust."""
+        g, m = self._s.gust, self.config.wind_mean
+        return m[0] + g[0], m[1] + g[1]
 
     def battery_gain(self, t: float | None = None) -> float:
         """Relative actuator gain at flight time ``t`` (s): 1 falling linearly, floor 0.5."""
@@ -207,15 +215,15 @@ class TruthPlant:
         vx = k * (Fx[1] * s.pitch + Gx[1] * u0) + Fx[2] * vx_old
         py = Fy[0] * s.roll + Gy[0] * u1
         vy = k * (Fy[1] * s.roll + Gy[1] * u1) + Fy[2] * vy_old
-        # Wind: world-frame acceleration rotated into the body frame.
-        wx, wy = c.wind_accel[0] + s.turbulence[0], c.wind_accel[1] + s.turbulence[1]
+        # Wind: the air-relative drag pulls the body velocity towards the wind's.
+        wx, wy = c.wind_mean[0] + s.gust[0], c.wind_mean[1] + s.gust[1]
         cy, sy = math.cos(s.yaw), math.sin(s.yaw)
-        vx += dt * (cy * wx + sy * wy)
-        vy += dt * (-sy * wx + cy * wy)
-        if c.turbulence_std > 0:  # this step's 2 turbulence normals, then the navdata's 8
+        vx += (1.0 - Fx[2]) * (cy * wx + sy * wy)
+        vy += (1.0 - Fy[2]) * (-sy * wx + cy * wy)
+        if c.gust_std > 0:  # this step's 2 gust normals, then the navdata's 8
             n = self._draw(10)
-            a, b = self._turb_a, self._turb_b
-            s.turbulence = (a * s.turbulence[0] + b * n[0], a * s.turbulence[1] + b * n[1])
+            a, b = self._gust_a, self._gust_b
+            s.gust = (a * s.gust[0] + b * n[0], a * s.gust[1] + b * n[1])
         else:
             n = [0.0, 0.0, *self._draw(8)]
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).

@@ -129,3 +129,34 @@ class ConstantTurn:
             oy = (v / w) * (math.cos(psi0) - math.cos(psi))
         return PlatformState(t, (self.start[0] + ox, self.start[1] + oy), psi,
                              (v * math.cos(psi), v * math.sin(psi)), w)
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """Along a polyline of ``points`` (m, world) at ``speed`` (m/s), heading along each leg
+    (turning on the spot at a corner); it stops at the last point."""
+
+    points: tuple[tuple[float, float], ...]
+    speed: float
+
+    def __post_init__(self):
+        if len(self.points) < 2 or not self.speed > 0:
+            raise ValueError("waypoints: at least two points and a speed > 0")
+        legs = [math.dist(a, b) for a, b in zip(self.points, self.points[1:])]
+        if min(legs) <= 0:
+            raise ValueError("waypoints: consecutive points must differ")
+        object.__setattr__(self, "_ends", tuple(np.cumsum(legs)))
+
+    def state(self, t: float) -> PlatformState:
+        d = self.speed * max(t, 0.0)
+        ends = self._ends
+        i = min(int(np.searchsorted(ends, d, side="right")), len(ends) - 1)
+        (ax, ay), (bx, by) = self.points[i], self.points[i + 1]
+        leg = math.dist((ax, ay), (bx, by))
+        psi = math.atan2(by - ay, bx - ax)
+        if d >= ends[-1]:  # arrived: stands at the last point
+            return PlatformState(t, (bx, by), psi, (0.0, 0.0), 0.0)
+        s = (d - (ends[i] - leg)) / leg
+        v = self.speed
+        return PlatformState(t, (ax + s * (bx - ax), ay + s * (by - ay)), psi,
+                             (v * math.cos(psi), v * math.sin(psi)), 0.0)

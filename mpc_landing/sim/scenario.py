@@ -11,10 +11,10 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from .platform import ConstantTurn, constant_velocity, standing
+from .platform import ConstantTurn, Waypoints, constant_velocity, standing, stop_and_go
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-ROBOTS = ("standing", "constant_velocity", "turn")
+ROBOTS = ("standing", "constant_velocity", "turn", "stop_and_go", "waypoints")
 
 
 class ScenarioError(ValueError):
@@ -35,10 +35,22 @@ _RANGES = {
     "velocity_noise": ("m/s", 0.0, 1.0, True),
     "altitude_noise": ("m", 0.0, 0.5, True),
     "yaw_rate_noise": ("rad/s", 0.0, 0.5, True),
-    "turbulence": ("m/s^2", 0.0, 5.0, True),
+    "gust_std": ("m/s", 0.0, 10.0, True),
+    "gust_tau": ("s", 0.0, 60.0, False),
+    "gain_mismatch": ("fraction", 0.0, 0.9, True),
+    "battery_drift": ("fraction of gain per minute", 0.0, 0.5, True),
     "camera_latency": ("s", 0.0, 2.0, True),
+    "camera_jitter": ("s", 0.0, 0.5, True),
     "camera_outliers": ("probability", 0.0, 1.0, True),
+    "camera_dropout": ("probability", 0.0, 1.0, True),
+    "frame_rate": ("Hz", 0.0, 120.0, False),
+    "robot_go": ("s", 0.0, 600.0, False),
+    "robot_stop": ("s", 0.0, 600.0, False),
+    "robot_odometry_rate": ("Hz, 0 = none", 0.0, 100.0, True),
+    "robot_odometry_latency": ("s", 0.0, 2.0, True),
+    "robot_odometry_noise": ("m/s", 0.0, 5.0, True),
 }
+_LIGHTING = {"gain": (0.05, 5.0), "offset": (-255.0, 255.0), "gamma": (0.1, 10.0)}
 
 
 def _number(name: str, v) -> float:
@@ -75,10 +87,24 @@ class Scenario:
     velocity_noise: float = 0.03  # m/s, std, [0, 1]
     altitude_noise: float = 0.01  # m, std, [0, 0.5]
     yaw_rate_noise: float = 0.02  # rad/s, std, [0, 0.5]
-    turbulence: float = 0.05  # m/s^2, std, [0, 5]
+    wind_mean: tuple[float, float] = (0.0, 0.0)  # m/s, world x, y, each |.| <= 15
+    gust_std: float = 0.0  # m/s, std of the gust velocity per axis (Gauss-Markov), [0, 10]
+    gust_tau: float = 2.0  # s, correlation time of the gusts, (0, 60]
+    gain_mismatch: float = 0.0  # the plant's tilt->velocity gain, drawn per seed in 1 +- this
+    battery_drift: float = 0.0  # fraction of the actuator gain lost per minute, [0, 0.5]
     camera_latency: float = 0.075  # s, [0, 2]
+    camera_jitter: float = 0.01  # s, std of the latency, [0, 0.5]
     camera_outliers: float = 0.01  # probability per fix, [0, 1]
+    camera_dropout: float = 0.0  # probability a frame is lost (on top of the detector's)
+    frame_rate: float = 15.0  # Hz of the bottom camera's fixes, (0, 120]
+    lighting: dict | None = None  # rendered camera: {gain, offset (grey levels), gamma}
     blackout: tuple[float, float] | None = None  # m, (from, to) heights with no fixes
+    robot_waypoints: tuple | None = None  # m, [[x, y], ...] world, robot = "waypoints"
+    robot_go: float = 8.0  # s driving per stop_and_go cycle, (0, 600]
+    robot_stop: float = 4.0  # s standing per stop_and_go cycle, (0, 600]
+    robot_odometry_rate: float = 0.0  # Hz of the robot's velocity messages, 0 = none
+    robot_odometry_latency: float = 0.1  # s, [0, 2]
+    robot_odometry_noise: float = 0.05  # m/s, std per axis of the reported velocity, [0, 5]
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -96,6 +122,34 @@ class Scenario:
         if start[2] < 0:
             raise ScenarioError(f"start: z must be >= 0 m (above the floor), got {start[2]:g}")
         object.__setattr__(self, "start", start)
+        wind = _vector("wind_mean", self.wind_mean, 2, "m/s: world x, y")
+        if max(abs(w) for w in wind) > 15:
+            raise ScenarioError(f"wind_mean: each component must be in [-15, 15] m/s, got "
+                                f"{list(wind)}")
+        object.__setattr__(self, "wind_mean", wind)
+        if self.lighting is not None:
+            if not isinstance(self.lighting, dict) or set(self.lighting) - set(_LIGHTING):
+                raise ScenarioError(f"lighting: a table of {', '.join(_LIGHTING)}, got "
+                                    f"{self.lighting!r}")
+            for k, v in self.lighting.items():
+                lo, hi = _LIGHTING[k]
+                if not lo <= _number(f"lighting.{k}", v) <= hi:
+                    raise ScenarioError(f"lighting.{k}: must be in [{lo:g}, {hi:g}], got {v}")
+        if self.robot == "waypoints":
+            pts = self.robot_waypoints
+            if not isinstance(pts, (list, tuple)) or len(pts) < 2:
+                raise ScenarioError("robot_waypoints: robot = \"waypoints\" needs at least "
+                                    f"two [x, y] points (m), got {pts!r}")
+            pts = tuple(_vector(f"robot_waypoints[{i}]", q, 2, "m: x, y")
+                        for i, q in enumerate(pts))
+            if any(a == b for a, b in zip(pts, pts[1:])):
+                raise ScenarioError("robot_waypoints: consecutive points must differ")
+            object.__setattr__(self, "robot_waypoints", pts)
+        elif self.robot_waypoints is not None:
+            raise ScenarioError(f"robot_waypoints: only with robot = \"waypoints\" (robot is "
+                                f"{self.robot!r})")
+        if self.robot in ("stop_and_go", "waypoints") and not self.robot_speed > 0:
+            raise ScenarioError(f"robot_speed: robot = {self.robot!r} needs a speed > 0 m/s")
         if self.blackout is not None:
             b = _vector("blackout", self.blackout, 2, "m: from, to heights")
             if not b[0] >= b[1]:
@@ -129,8 +183,10 @@ class Scenario:
 
     def values(self) -> dict:
         """The scenario's fields as plain JSON values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in fields(self)}
+        def plain(v):
+            return [plain(x) for x in v] if isinstance(v, tuple) else v
+
+        return {f.name: plain(getattr(self, f.name)) for f in fields(self)}
 
     def robot_profile(self):
         """The ground robot's motion (:mod:`.platform`), starting at the origin."""
@@ -138,5 +194,10 @@ class Scenario:
             return standing((0.0, 0.0), self.pad_yaw)
         if self.robot == "constant_velocity":
             return constant_velocity(self.robot_speed, (0.0, 0.0), self.robot_heading)
+        if self.robot == "stop_and_go":
+            return stop_and_go(self.robot_speed, self.robot_go, self.robot_stop,
+                               duration=self.duration + 60.0, yaw=self.robot_heading)
+        if self.robot == "waypoints":
+            return Waypoints(self.robot_waypoints, self.robot_speed)
         return ConstantTurn(self.robot_speed, self.robot_yaw_rate, (0.0, 0.0),
                             self.robot_heading)

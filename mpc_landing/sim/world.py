@@ -50,22 +50,26 @@ class SimWorld:
             raise ValueError(f"mechanics: one of {', '.join(MECHANICS)}, got {mechanics!r}")
         sc = scenario
         rng = np.random.default_rng(seed)
+        plant_seed = int(rng.integers(1 << 31))
+        self.camera_seed = int(rng.integers(1 << 31))
+        self.robot = sc.robot_profile()
+        pad0 = self.robot.state(0.0)
+        rel = pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2)
+        self.prior = PadPrior((float(rel[0]), float(rel[1])),
+                              (float(pad0.velocity[0]), float(pad0.velocity[1])))
+        gain = 1.0 + sc.gain_mismatch * (2.0 * rng.random() - 1.0)
+        self.odometry_seed = int(rng.integers(1 << 31))
         self.config = PlantConfig(command_delay=sc.command_delay,
                                   measurement_delay=sc.measurement_delay,
                                   attitude_noise=sc.attitude_noise,
                                   velocity_noise=sc.velocity_noise,
                                   altitude_noise=sc.altitude_noise,
                                   yaw_rate_noise=sc.yaw_rate_noise,
-                                  turbulence_std=sc.turbulence,
-                                  seed=int(rng.integers(1 << 31)))
+                                  wind_mean=sc.wind_mean, gust_std=sc.gust_std,
+                                  gust_tau=sc.gust_tau, gain_mismatch=gain,
+                                  battery_drift=sc.battery_drift / 60.0, seed=plant_seed)
         self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
         self.dt = self.config.dt
-        self.robot = sc.robot_profile()
-        self.camera_seed = int(rng.integers(1 << 31))
-        pad0 = self.robot.state(0.0)
-        rel = pad0.position - np.asarray(sc.start[:2]) + rng.normal(0, 0.3, 2)
-        self.prior = PadPrior((float(rel[0]), float(rel[1])),
-                              (float(pad0.velocity[0]), float(pad0.velocity[1])))
         self.heliport, self.mechanics = heliport, mechanics
         self.pad_top = PAD_HEIGHT
         self.t, self._k = 0.0, 0

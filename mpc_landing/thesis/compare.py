@@ -20,7 +20,7 @@ Metrics (per scenario and controller), all SI:
                      below |step| + 1 m (tracking: does not grow, at most 1.2x its third-
                      quarter peak + 0.1 m) and the commanded pitch does not keep oscillating
                      (peak to peak < half the tilt limit, plus +-3 sigma of the command that
-                     rejecting the turbulence takes, sigma_a / 5.2 m/s^2 per rad); a steady
+                     rejecting the gusts takes, their drag acceleration / 5.2 m/s^2 per rad); a steady
                      offset or a tracking lag is allowed (it shows in the other metrics)
 """
 
@@ -61,7 +61,8 @@ class Scenario:
 def scenarios(seed: int = 0) -> list[Scenario]:
     """The issue's scenarios (a)-(f)."""
     base = PlantConfig(seed=seed)
-    gust = replace(base, wind_accel=(0.2, 0.0), turbulence_std=0.2, turbulence_tau=2.0)
+    # 0.66 m/s of wind and gusts: 0.2 m/s^2 of drag acceleration each on the hovering drone
+    gust = replace(base, wind_mean=(0.66, 0.0), gust_std=0.66, gust_tau=2.0)
     return [
         Scenario("a_step_1m", "(a) 1 m step, nominal model", 30.0, step=1.0, plant=base),
         Scenario("b_delay_100ms", "(b) 1 m step, 100 ms command delay", 30.0, step=1.0,
@@ -125,8 +126,10 @@ def metrics(scenario: Scenario, run: Run, tilt_max: float) -> dict:
     n = len(e)
     tail = e[int(0.75 * n):]
     u_tail = run.u[int(0.75 * n):]
-    accel_per_rad = x_axis_model().F[1, 0] / scenario.plant.dt  # m/s^2 per rad of tilt
-    u_band = 0.5 * tilt_max + 6.0 * scenario.plant.turbulence_std / accel_per_rad
+    F = x_axis_model().F
+    accel_per_rad = F[1, 0] / scenario.plant.dt  # m/s^2 per rad of tilt
+    gust_accel = (1.0 - F[1, 1]) / scenario.plant.dt * scenario.plant.gust_std  # m/s^2, std
+    u_band = 0.5 * tilt_max + 6.0 * gust_accel / accel_per_rad
     if scenario.tracking:
         bounded = np.max(np.abs(tail)) <= 1.2 * np.max(np.abs(e[n // 2:int(0.75 * n)])) + 0.1
     else:

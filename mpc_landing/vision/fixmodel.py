@@ -30,6 +30,7 @@ class FixModelParams:
     sigma_px_b: float = -0.10  # px per m of height (large markers close up: larger px error)
     dropout_low: float = 0.15  # probability of no fix at min_height
     dropout_high: float = 0.0  # probability of no fix at max_height (linear in between)
+    dropout: float = 0.0  # probability a frame is lost on the link, on top of the above
     outlier_rate: float = 0.0  # probability that a fix is an outlier
     outlier_std_px: float = 40.0  # px, spread of an outlier
     latency: float = 0.075  # s, video latency (notes/ardrone.md, tum_ardrone)
@@ -45,7 +46,7 @@ class FixModelParams:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
 
-        for name in ("dropout_low", "dropout_high", "outlier_rate"):
+        for name in ("dropout_low", "dropout_high", "dropout", "outlier_rate"):
             need(name, 0 <= getattr(self, name) <= 1, "a probability in [0, 1]")
         for name, unit in (("outlier_std_px", "px"), ("latency", "s"),
                            ("latency_jitter", "s"), ("margin_px", "px"), ("yaw_std", "rad")):
@@ -88,7 +89,8 @@ class CameraFixModel:
         drop, outlier = self.rng.random(2).tolist()
         n = self.rng.standard_normal(6).tolist()
         frac = (h - p.min_height) / (p.max_height - p.min_height)
-        if drop < p.dropout_low + frac * (p.dropout_high - p.dropout_low):
+        p_miss = p.dropout_low + frac * (p.dropout_high - p.dropout_low)
+        if drop < p_miss + p.dropout * (1.0 - p_miss):  # not detected, or lost on the link
             return None
         sigma = p.sigma_px_a + p.sigma_px_b * h
         cu, cv = px[0] + sigma * n[0], px[1] + sigma * n[1]
