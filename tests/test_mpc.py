@@ -124,3 +124,40 @@ def test_turning_pad_is_anticipated():
     assert abs(straight.roll) < 1e-6
     assert left.roll < -1e-3
     assert left.yaw_rate > 0.05  # and turns with it
+
+
+def test_air_velocity_shifts_the_hover_tilt_to_the_closed_form():
+    """Hovering still over the pad in a steady wind w (body x): the drag's steady state
+    0 = F10 tilt + (1 - F11) w gives the tilt; the MPC told the wind commands it at once."""
+    mpc = LandingMPC(MPCSettings(command_delay=0.0))
+    F = mpc.F
+    w = 0.8
+    hold = -(1.0 - F[1, 1]) * w / F[1, 0]
+    st = LandingState(tilt=(hold, 0.0), height=1.0, wind=(w, 0.0))
+    cmd = mpc.step(0.0, st, LandingReference(height=1.0, fov=False, cone=False))
+    assert cmd.pitch == pytest.approx(hold, rel=1e-3)
+    # rotated into the body frame: the same wind seen by a drone facing +y is on its -y axis
+    st = LandingState(tilt=(0.0, -hold * F[1, 0] / F[4, 3]), height=1.0, wind=(w, 0.0),
+                      yaw=math.pi / 2)
+    assert mpc.step(0.0, st, LandingReference(height=1.0, fov=False, cone=False)).pitch \
+        == pytest.approx(0.0, abs=1e-6)
+
+
+def test_offset_free_in_steady_wind_on_the_truth_plant():
+    """Closed loop on the truth plant in a 1 m/s wind: with the wind known the position error
+    goes to zero; without it the MPC keeps an offset."""
+    from mpc_landing.sim.plant import PlantConfig, TruthPlant
+
+    def hover(wind_known):
+        plant = TruthPlant(PlantConfig(wind_mean=(1.0, 0.0)), position=(0.0, 0.0, 1.35))
+        mpc = LandingMPC(MPCSettings(command_delay=0.0))
+        for _ in range(900):
+            s = plant.state
+            st = LandingState(tilt=(s.pitch, s.roll), velocity_body=s.velocity_body,
+                              rel_position=s.position[:2], yaw=s.yaw, height=1.0,
+                              wind=(1.0, 0.0) if wind_known else (0.0, 0.0))
+            plant.step(mpc.step(0.0, st, LandingReference(height=1.0, fov=False, cone=False)))
+        return plant.state.position[0]
+
+    assert abs(hover(True)) < 1e-3
+    assert abs(hover(False)) > 0.01

@@ -160,7 +160,7 @@ class LandingMPC:
         n, d = p._n, s.delay_steps
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
-                    np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(n)]
+                    np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(n)]
         self._out = [np.zeros(n), np.zeros(2), np.zeros(NX)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
@@ -178,7 +178,7 @@ class LandingMPC:
         """Forget the plan; the commands in flight are taken to equal ``command``."""
         if self.settings.delay_steps:
             self._in[1][:] = np.tile(np.array(command, dtype=float), self.settings.delay_steps)
-        self._in[7][:] = 0.0
+        self._in[8][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
     @property
@@ -215,6 +215,9 @@ class LandingMPC:
         psi = float(x0[9])
         inp[5][0] = psi + wrap_angle(reference.yaw_offset - psi)
         inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
+        wx, wy = state.wind
+        dwx, dwy = c * wx + sn * wy, -sn * wx + c * wy
+        inp[7][0], inp[7][1] = dwx, dwy
         t0 = time.perf_counter()
         self._trigger()
         dt = time.perf_counter() - t0
@@ -223,14 +226,14 @@ class LandingMPC:
         lim = self._lim
         if math.isfinite(total) and viol <= 1e-5:
             u = [min(max(float(v), -m), m) for v, m in zip(z[:NU], lim)]
-            inp[7][:] = z  # warm start for solvers that take one
+            inp[8][:] = z  # warm start for solvers that take one
             self._last = (True, dt, z.copy())
         else:
             kx, ky = self.steady_tilt_per_speed()
             vx, vy = inp[2]
-            x_ref = np.array([kx * vx, vx, 0, ky * vy, vy, 0, 0, reference.height,
-                              state.pad_yaw_rate, inp[5][0]])
-            u_ref = np.array([kx * vx, ky * vy, 0.0, state.pad_yaw_rate])
+            x_ref = np.array([kx * (vx - dwx), vx, 0, ky * (vy - dwy), vy, 0, 0,
+                              reference.height, state.pad_yaw_rate, inp[5][0]])
+            u_ref = np.array([kx * (vx - dwx), ky * (vy - dwy), 0.0, state.pad_yaw_rate])
             u = u_ref - self.K_lq @ (self._out[2] - x_ref)
             u = [min(max(float(v), -m), m) for v, m in zip(u, lim)]
             self._last = (False, dt, np.concatenate([np.tile(u, self.n_blocks),

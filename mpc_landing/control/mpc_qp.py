@@ -106,6 +106,11 @@ def _build(s: MPCSettings) -> _Problem:
     Phi = np.zeros((N * NX, NX))
     Gam = np.zeros((N * NX, N * NU))
     Gw = np.zeros((N * NX, N * 3))
+    Gd = np.zeros((N * NX, 2))  # the air velocity dw (yaw-aligned frame), constant
+    # drag: v(k+1) = F11 v + ... + (1 - F11) dw on the x and y axes
+    Ed = np.zeros((NX, 2))
+    Ed[1, 0], Ed[4, 1] = 1.0 - p.F[1, 1], 1.0 - p.F[4, 4]
+    p.Ed = Ed
     powers = [np.eye(NX)]
     for i in range(N):
         powers.append(powers[-1] @ p.F)
@@ -114,6 +119,7 @@ def _build(s: MPCSettings) -> _Problem:
         for j in range(i + 1):
             Gam[i * NX:(i + 1) * NX, j * NU:(j + 1) * NU] = powers[i - j] @ p.G
             Gw[i * NX:(i + 1) * NX, j * 3:(j + 1) * 3] = powers[i - j] @ p.E
+            Gd[i * NX:(i + 1) * NX] += powers[i - j] @ Ed
     Q, R = _weights(s)
     Qbar = scipy.linalg.block_diag(*([Q] * (N - 1) + [P if s.terminal == "dare" else Q]))
     Rbar = scipy.linalg.block_diag(*([R] * N))
@@ -174,12 +180,21 @@ def _build(s: MPCSettings) -> _Problem:
     Grp = Mq @ (Gw @ Wr - Xrr) - Mr @ Urr
     Gh = -Mq @ Xh
     Gyaw = -Mq @ Xy_aw
+    # offset-free: the air velocity shifts the steady tilt and command by -k dw
+    Xd = np.zeros((N * NX, 2))
+    Xd[0::NX, 0], Xd[3::NX, 1] = -kx, -ky
+    Ud = np.zeros((N * NU, 2))
+    Ud[0::NU, 0], Ud[1::NU, 1] = -kx, -ky
+    Gdw = Mq @ (Gd - Xd) - Mr @ Ud
     Sx, Svx, Svy, Srp = S @ Phi, S @ Gw @ Wx, S @ Gw @ Wy, S @ Gw @ Wr
+    Sd = S @ Gd
     # Delay: x_d = F^d x0 + sum_j F^(d-1-j) (G u_j + E w_j), pad velocity rotating.
     Fd = np.linalg.matrix_power(p.F, d)
     Dp = np.hstack([np.linalg.matrix_power(p.F, d - 1 - j) @ p.G for j in range(d)]) \
         if d else np.zeros((NX, NU))
     De = [np.linalg.matrix_power(p.F, d - 1 - j) @ p.E for j in range(d)]
+    Dd = sum((np.linalg.matrix_power(p.F, d - 1 - j) @ Ed for j in range(d)),
+             np.zeros((NX, 2)))
 
     x0 = ca.MX.sym("x0", NX)  # measured state in the yaw-aligned frame
     pend = ca.MX.sym("pending", max(d, 1) * NU)  # commands sent but not yet applied
@@ -188,9 +203,10 @@ def _build(s: MPCSettings) -> _Problem:
     href = ca.MX.sym("href")
     yref = ca.MX.sym("yref")
     enable = ca.MX.sym("enable", 2)  # fov, cone
+    dw = ca.MX.sym("dw", 2)  # air velocity (the drag's disturbance), yaw-aligned frame
     xd = ca.mtimes(_sparse(Fd), x0)
     if d:
-        xd = xd + ca.mtimes(_sparse(Dp), pend)
+        xd = xd + ca.mtimes(_sparse(Dp), pend) + ca.mtimes(_sparse(Dd), dw)
         for j in range(d):
             c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
             w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
@@ -200,12 +216,13 @@ def _build(s: MPCSettings) -> _Problem:
     vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
     g_u = (ca.mtimes(_sparse(Gx), xd) + ca.mtimes(_sparse(Gvx), vx)
            + ca.mtimes(_sparse(Gvy), vy) + _sparse(Grp) * rp + _sparse(Gh) * href
-           + _sparse(Gyaw) * yref)
+           + _sparse(Gyaw) * yref + ca.mtimes(_sparse(Gdw), dw))
     g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
     fam = np.array(sl)
     relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
     uba = ca.densify(ca.DM(c_row) - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
-                     - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp + relax)
+                     - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp
+                     - ca.mtimes(_sparse(Sd), dw) + relax)
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
     lbx = np.concatenate([-lim, [0.0, 0.0]])
     ubx = np.concatenate([lim, [np.inf, np.inf]])
@@ -224,7 +241,7 @@ def _build(s: MPCSettings) -> _Problem:
     # bound, and a sum that is finite only when every element is
     viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
     p.function = ca.Function("landing_mpc",
-                             [x0, pend, vp, rp, href, yref, enable, z0],
+                             [x0, pend, vp, rp, href, yref, enable, dw, z0],
                              [z, ca.vertcat(viol, ca.sum1(z)), xd])
     p.H, p.lbx, p.ubx = H, lbx, ubx
     return p

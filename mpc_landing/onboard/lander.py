@@ -23,6 +23,7 @@ from ..vehicle.base import Command, ControlState, Navdata
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
 from .sequencer import Event, Inputs, Sequencer, SequencerSettings, State
+from .wind import WindEstimator, WindSettings
 
 
 class RobotOdometry(NamedTuple):
@@ -62,6 +63,7 @@ class LanderSettings:
     navdata_history: float = 2.0  # s kept to cast late fixes, > the largest camera latency
     camera: CameraModel = AR_DRONE2_BOTTOM
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    wind: WindSettings = field(default_factory=WindSettings)
     sequencer: SequencerSettings = field(default_factory=SequencerSettings)
 
     def __post_init__(self):
@@ -84,6 +86,7 @@ class Lander:
     def __init__(self, settings: LanderSettings = LanderSettings()):
         self.settings = s = settings
         self.estimator = PadEstimator(s.estimator)
+        self.wind = WindEstimator(s.wind)
         self.sequencer = Sequencer(s.sequencer)
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
         self._nav: deque[tuple[float, Navdata]] = deque()
@@ -118,6 +121,7 @@ class Lander:
         hist.append((t, nav))
         while hist[0][0] < t - s.navdata_history:
             hist.popleft()
+        self.wind.update(nav)
         # odometry, then the fixes that arrived (each cast with its frame's navdata)
         est.predict(t, body_to_world(nav.yaw, *nav.velocity_body), nav.yaw_rate)
         for fix in sensors.fixes:
@@ -148,7 +152,8 @@ class Lander:
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=nav.velocity_body,
                               rel_position=rel, yaw=nav.yaw, vz=nav.vz, height=inp.height,
                               yaw_rate=nav.yaw_rate, pad_velocity=(x[2], x[3]),
-                              pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset)
+                              pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset,
+                              wind=self.wind.wind)
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone))

@@ -1,0 +1,115 @@
+"""The drone's horizontal disturbance, estimated online from navdata alone.
+
+The identified axis models with air-relative drag (notes/ardrone.md, ``dv/dt = c1 (c2 sin(tilt)
+- (v - w))``), per body axis and navdata period ``Ts``::
+
+    v(k+1) = F11 v(k) + F10 tilt(k) + (1 - F11) w_b(k)       w_b = R(yaw)' w (body frame)
+    w(k+1) = w(k) + n_w                       (random walk, q = sigma_w^2 2 Ts / tau)
+
+with the measured body velocity as the measurement of ``v``.  ``w`` is the air velocity the
+drag pulls the drone towards -- the wind, plus whatever the model misses (a gain mismatch of
+the tilt coupling shows up here too), which is what an offset-free controller needs.  Two
+2-state Kalman filters (one per body axis) in plain floats; when the drone yaws by ``d``, the
+air-velocity means turn by ``-d`` in the body frame and their variances are pooled (the
+covariance of ``w`` is kept isotropic: the one approximation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..model import THESIS_P, THESIS_TS, x_axis_model, y_axis_model
+from ..vehicle.base import Navdata
+
+
+@dataclass(frozen=True)
+class WindSettings:
+    """Noise model of the estimator (SI); checked on construction."""
+
+    velocity_std: float = 0.03  # m/s, navdata velocity noise
+    model_std: float = 0.005  # m/s per step, what the velocity model misses
+    gust_std: float = 1.0  # m/s, how much the air velocity moves ...
+    gust_tau: float = 2.0  # s ... and how fast
+    initial_std: float = 2.0  # m/s, the air velocity before any data
+
+    def __post_init__(self):
+        for name in ("velocity_std", "model_std", "gust_std", "gust_tau", "initial_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 < v < math.inf):
+                raise ValueError(f"{name} must be > 0 and finite, got {v!r}")
+
+
+class WindEstimator:
+    def __init__(self, settings: WindSettings = WindSettings(), model_p=THESIS_P,
+                 Ts: float = THESIS_TS):
+        self.settings = s = settings
+        mx, my = x_axis_model(model_p).resample(Ts), y_axis_model(model_p).resample(Ts)
+        self.Ts = Ts
+        self._f10 = (float(mx.F[1, 0]), float(my.F[1, 0]))
+        self._f11 = float(mx.F[1, 1])
+        if abs(float(my.F[1, 1]) - self._f11) > 1e-9:
+            raise ValueError("the x and y velocity poles differ: one world-frame filter "
+                             "per axis needs them equal")
+        self._q = (s.model_std ** 2, s.gust_std ** 2 * 2.0 * Ts / s.gust_tau)
+        self._r = s.velocity_std ** 2
+        self._last: Navdata | None = None
+        self._yaw = 0.0  # rad, the body frame the state is in
+        # per world axis: state (v, w), covariance (pvv, pvw, pww)
+        self._x = [[0.0, 0.0], [0.0, 0.0]]
+        self._p = [[1.0, 0.0, s.initial_std ** 2], [1.0, 0.0, s.initial_std ** 2]]
+
+    @property
+    def wind(self) -> tuple[float, float]:
+        """The air velocity (m/s, world)."""
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        wx, wy = self._x[0][1], self._x[1][1]
+        return c * wx - s * wy, s * wx + c * wy
+
+    @property
+    def wind_std(self) -> float:
+        """1-sigma of the air velocity (m/s, per axis)."""
+        return math.sqrt(self._p[0][2])
+
+    def update(self, nav: Navdata) -> None:
+        """Fuse a navdata sample (one per control period; a gap restarts the velocity)."""
+        last, self._last = self._last, nav
+        z = nav.velocity_body
+        if last is None or not 0.5 * self.Ts < nav.t - last.t < 1.5 * self.Ts:
+            if last is None:
+                self._yaw = nav.yaw
+            self._turn(nav.yaw)
+            for i in (0, 1):
+                self._x[i][0], self._p[i][0], self._p[i][1] = z[i], self._r, 0.0
+            return
+        f, g = self._f11, 1.0 - self._f11
+        qv, qw = self._q
+        tilt = (last.pitch, last.roll)
+        for i in (0, 1):  # predict over the last period, in the last sample's body frame
+            (v, w), (pvv, pvw, pww) = self._x[i], self._p[i]
+            v = f * v + g * w + self._f10[i] * tilt[i]
+            pvv, pvw = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, f * pvw + g * pww
+            self._x[i], self._p[i] = [v, w], [pvv, pvw, pww + qw]
+        self._turn(nav.yaw)
+        for i in (0, 1):  # update with the measured body velocity
+            (v, w), (pvv, pvw, pww) = self._x[i], self._p[i]
+            sv = pvv + self._r
+            kv, kw = pvv / sv, pvw / sv
+            y = z[i] - v
+            self._x[i] = [v + kv * y, w + kw * y]
+            self._p[i] = [(1 - kv) * pvv, (1 - kv) * pvw, pww - kw * pvw]
+
+    def _turn(self, yaw: float) -> None:
+        """Carry the body-frame air velocity to the frame of ``yaw``."""
+        d = yaw - self._yaw
+        self._yaw = yaw
+        if d == 0.0:
+            return
+        c, s = math.cos(d), math.sin(d)
+        (vx, wx), (vy, wy) = self._x
+        self._x[0][1], self._x[1][1] = c * wx + s * wy, -s * wx + c * wy
+        px, py = self._p
+        pww = 0.5 * (px[2] + py[2])
+        pvw_x, pvw_y = px[1], py[1]
+        px[1], py[1] = c * pvw_x, c * pvw_y  # the part of each cross term that stays
+        px[2] = py[2] = pww
