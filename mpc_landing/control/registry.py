@@ -56,6 +56,7 @@ class ControllerSpec:
     description: str
     axis: Callable[[float, float], object]  # (tilt_max rad, command_delay s) -> x-axis law
     landing: Callable[[float, float], object]  # (tilt_max, command_delay) -> LandingController
+    uses_wind: bool = False  # the landing form reads LandingState.wind (the lander estimates it)
 
 
 def _state_feedback(name: str, description: str) -> ControllerSpec:
@@ -87,7 +88,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {s.name: s for s in (
     _siso("adaptive", "heuristic adaptive PID (Alg. 1)", _adaptive),
     ControllerSpec("mpc", "CasADi receding-horizon controller with tilt constraints",
                    lambda tilt, delay: AxisMPC(MPCSettings(tilt_max=tilt, command_delay=delay)),
-                   _mpc_landing),
+                   _mpc_landing, uses_wind=True),
 )}
 
 

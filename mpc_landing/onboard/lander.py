@@ -86,7 +86,8 @@ class Lander:
     def __init__(self, settings: LanderSettings = LanderSettings()):
         self.settings = s = settings
         self.estimator = PadEstimator(s.estimator)
-        self.wind = WindEstimator(s.wind)
+        # the air velocity, estimated for the controllers that use it (the offset-free MPC)
+        self.wind = WindEstimator(s.wind) if spec(s.controller).uses_wind else None
         self.sequencer = Sequencer(s.sequencer)
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
         self._nav: deque[tuple[float, Navdata]] = deque()
@@ -121,7 +122,8 @@ class Lander:
         hist.append((t, nav))
         while hist[0][0] < t - s.navdata_history:
             hist.popleft()
-        self.wind.update(nav)
+        if self.wind is not None:
+            self.wind.update(nav)
         # odometry, then the fixes that arrived (each cast with its frame's navdata)
         est.predict(t, body_to_world(nav.yaw, *nav.velocity_body), nav.yaw_rate)
         for fix in sensors.fixes:
@@ -153,7 +155,7 @@ class Lander:
                               rel_position=rel, yaw=nav.yaw, vz=nav.vz, height=inp.height,
                               yaw_rate=nav.yaw_rate, pad_velocity=(x[2], x[3]),
                               pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset,
-                              wind=self.wind.wind)
+                              wind=self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone))
