@@ -95,17 +95,40 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         tilt_max=world.config.tilt_max)
 
 
-def seed_study(scenario: Scenario, controller: str, seeds: int, **kw) -> dict:
-    """``seeds`` landings (seeds 0..N-1): success and centering counts (with the Wilson 95 %
-    interval of the success rate), touchdown errors, failures counted by reason."""
+def _landing_row(args) -> tuple:
+    scenario, controller, seed, kw = args
+    r = run_landing(scenario, controller, seed, **kw)
+    return (r.success, r.centered, r.touchdown_error_m, r.yaw_offset_deg, r.duration_s,
+            r.failure)
 
-    rs = [run_landing(scenario, controller, seed, **kw) for seed in range(seeds)]
-    errs = [r.touchdown_error_m for r in rs if r.touchdown_error_m is not None]
-    ok = sum(r.success for r in rs)
+
+def seed_study(scenario: Scenario, controller: str, seeds: int, workers: int = 1,
+               **kw) -> dict:
+    """``seeds`` landings (seeds 0..N-1, on ``workers`` processes): success and centering
+    counts (with the Wilson 95 % interval of the success rate), the touchdown error and yaw
+    offset of the successful landings (median, p95, worst), their time to land, and the
+    failures counted by reason."""
+    jobs = [(scenario, controller, seed, kw) for seed in range(seeds)]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            rows = list(pool.map(_landing_row, jobs, chunksize=4))
+    else:
+        rows = [_landing_row(j) for j in jobs]
+    ok = sum(r[0] for r in rows)
+    landed = [r for r in rows if r[0]]
+
+    def pct(values, q):
+        return float(np.percentile(values, q)) if values else None
+
+    errs = [r[2] for r in landed]
+    yaws = [abs(r[3]) for r in landed]
+    times = [r[4] for r in landed]
     return {"scenario": scenario.name, "controller": controller, "seeds": seeds,
             "success": ok, "success_wilson95": list(wilson_interval(ok, seeds)),
-            "centered": sum(r.centered for r in rs),
-            "touchdowns": len(errs),
-            "touchdown_error_median_m": float(np.median(errs)) if errs else None,
-            "touchdown_error_worst_m": float(np.max(errs)) if errs else None,
-            "failures": dict(Counter(r.failure for r in rs if r.failure).most_common())}
+            "centered": sum(r[1] for r in rows),
+            "touchdown_error_median_m": pct(errs, 50), "touchdown_error_p95_m": pct(errs, 95),
+            "touchdown_error_worst_m": max(errs) if errs else None,
+            "yaw_offset_p95_deg": pct(yaws, 95), "time_to_land_median_s": pct(times, 50),
+            "failures": dict(Counter(r[5] for r in rows if r[5]).most_common())}

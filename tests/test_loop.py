@@ -82,3 +82,12 @@ def test_land_cli_json(capsys):
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["success"] and out["centered"]
     assert {"touchdown_error_m", "yaw_offset_deg", "duration_s", "events"} <= out.keys()
+
+
+def test_seed_study_on_two_processes_equals_one():
+    from mpc_landing.loop import seed_study
+
+    sc = Scenario.load("s0_calm")
+    a = seed_study(sc, "lqr-k3", 4, mechanics="surrogate")
+    b = seed_study(sc, "lqr-k3", 4, workers=2, mechanics="surrogate")
+    assert a == b and a["seeds"] == 4 and 0 <= a["success_wilson95"][0] <= 1

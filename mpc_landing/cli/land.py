@@ -27,14 +27,19 @@ def cmd_land(args) -> int:
 
         if args.seeds < 1 or args.heliport != "model":
             raise UsageError("--seeds: a positive count, with the model heliport")
-        out = seed_study(scenario, args.controller, args.seeds, camera=args.camera)
+        if args.workers < 1:
+            raise UsageError(f"--workers: a positive count, got {args.workers}")
+        out = seed_study(scenario, args.controller, args.seeds, workers=args.workers,
+                         camera=args.camera)
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
+        err_p = out["touchdown_error_p95_m"]
         lo, hi = out["success_wilson95"]
         _emit(out, args.json, [
             f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
             f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %), {out['centered']} "
             f"centered; touchdown error median "
-            f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, worst "
+            f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, p95 "
+            f"{'-' if err_p is None else f'{1000 * err_p:.0f} mm'}, worst "
             f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
             "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
                             or "none")])
@@ -83,6 +88,7 @@ def add_parsers(sub) -> None:
     ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
     ld.add_argument("--plot", help="write the figure here (.png)")
     ld.add_argument("--seeds", type=int, help="fly seeds 0..N-1 and print the statistics")
+    ld.add_argument("--workers", type=int, default=1, help="processes for --seeds")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(func=cmd_land)
 
