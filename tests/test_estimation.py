@@ -162,17 +162,63 @@ def test_gate_rejects_injected_outliers():
     assert np.linalg.norm(open_.x[:2] - [0.2, -0.1]) > np.linalg.norm(gated.x[:2] - [0.2, -0.1])
 
 
-def test_target_lost_after_timeout_and_reacquired():
+def test_target_lost_after_timeout_and_reacquired_from_two_fixes():
     est = PadEstimator(EstimatorSettings(lost_after=2.0))
     rng = np.random.default_rng(4)
     est.predict(DT, (0, 0), 0)
-    est.update_camera(_fix(DT, np.array([0.5, 0.5]), 0.02, rng))
-    for k in range(2, 100):
+    d = est.update_camera(_fix(DT, np.array([0.5, 0.5]), 0.02, rng))
+    assert not d.accepted and d.note == "candidate" and est.status == "searching"
+    est.predict(2 * DT, (0, 0), 0)
+    d = est.update_camera(_fix(2 * DT, np.array([0.5, 0.5]), 0.02, rng))
+    assert d.accepted and d.reinitialised and est.status == "tracking"
+    for k in range(3, 100):
         est.predict(k * DT, (0, 0), 0)
     assert est.status == "lost"
-    d = est.update_camera(_fix(99 * DT, np.array([-1.0, 2.0]), 0.02, rng))
+    est.update_camera(_fix(99 * DT, np.array([-1.0, 2.0]), 0.02, rng))
+    est.predict(100 * DT, (0, 0), 0)
+    d = est.update_camera(_fix(100 * DT, np.array([-1.0, 2.0]), 0.02, rng))
     assert d.reinitialised and est.status == "tracking"
     assert np.linalg.norm(est.x[:2] - [-1.0, 2.0]) < 0.1
+
+
+def test_an_outlier_cannot_start_the_filter():
+    """The first fix is an outlier 3 m off: its pair disagrees, and the filter starts from
+    the next two good fixes instead."""
+    est = PadEstimator()
+    rng = np.random.default_rng(5)
+    truth = np.array([0.4, -0.2])
+    for k, r in enumerate([truth + [3.0, 0.0], truth, truth, truth], start=1):
+        est.predict(k * DT, (0, 0), 0)
+        d = est.update_camera(_fix(k * DT, r, 0.02, rng))
+        if k == 2:
+            assert not d.accepted and "disagreed" in d.note
+    assert est.status == "tracking" and np.linalg.norm(est.x[:2] - truth) < 0.05
+
+
+def test_no_lock_out_after_a_run_of_rejections():
+    """The pad jumps 2 m (the filter had converged elsewhere): every fix is gated out; after
+    ``reinit_after`` of them in a row the filter re-acquires and says so."""
+    est = PadEstimator(EstimatorSettings(reinit_after=5))
+    rng = np.random.default_rng(6)
+    k = 0
+    for r in [np.array([0.3, 0.3])] * 20 + [np.array([2.3, 0.3])] * 12:
+        k += 1
+        est.predict(k * DT, (0, 0), 0)
+        d = est.update_camera(_fix(k * DT, r, 0.02, rng))
+    notes = [x.note for x in est.diagnostics]
+    assert any("re-acquired after 5 rejections" in n for n in notes)
+    assert est.status == "tracking" and np.linalg.norm(est.x[:2] - [2.3, 0.3]) < 0.1
+
+
+def test_a_fix_older_than_the_history_is_refused():
+    est = PadEstimator(EstimatorSettings(history=0.5))
+    rng = np.random.default_rng(7)
+    for k in range(1, 40):
+        est.predict(k * DT, (0, 0), 0)
+        est.update_camera(_fix(k * DT, np.array([0.2, 0.1]), 0.02, rng))
+    before = est.mean
+    d = est.update_camera(_fix(39 * DT - 0.7, np.array([1.2, 0.1]), 0.02, rng))
+    assert not d.accepted and d.note == "too old" and est.mean == before
 
 
 def test_nees_and_nis_within_95_percent_bounds():

@@ -59,8 +59,9 @@ class EstimatorSettings:
     init_velocity_std: float = 1.0  # m/s, velocity uncertainty at (re-)initialisation
     init_yaw_rate_std: float = 0.5  # rad/s
     lost_after: float = 2.0  # s without an accepted fix -> target lost
-    history: float = 0.6  # s of predictions kept for late fixes
+    history: float = 1.5  # s of predictions kept for late fixes (older ones are refused)
     gate: bool = True  # apply the chi^2 gate
+    reinit_after: int = 10  # camera fixes gated out in a row -> re-acquire (no lock-out)
 
     def __post_init__(self):
         for name in ("pad_accel_std", "pad_yaw_accel_std", "odometry_velocity_std",
@@ -72,6 +73,8 @@ class EstimatorSettings:
             raise ValueError("lost_after must be > 0 s")
         if not self.history >= 0:
             raise ValueError("history must be >= 0 s")
+        if not (isinstance(self.reinit_after, int) and self.reinit_after >= 1):
+            raise ValueError(f"reinit_after must be an integer >= 1, got {self.reinit_after!r}")
 
 
 class Measurement(NamedTuple):
@@ -93,6 +96,7 @@ class UpdateDiagnostics(NamedTuple):
     accepted: bool
     delay: float  # s, how late the measurement arrived
     reinitialised: bool = False
+    note: str = ""  # "candidate", "too old", "re-acquired after N rejections", ...
 
 
 @dataclass(slots=True)
@@ -123,6 +127,8 @@ class PadEstimator:
         self.initialised = False
         self.last_accepted: float | None = None
         self.diagnostics: list[UpdateDiagnostics] = []
+        self._candidate: tuple | None = None  # the first fix of a re-acquisition
+        self._rejections = 0  # camera fixes gated out in a row
         self._hist: deque[_Record] = deque()
 
     @property
@@ -180,8 +186,14 @@ class PadEstimator:
         psi = None if m.psi is None else float(m.psi)
         var = None if psi is None or m.var_psi is None else float(m.var_psi)
         if not self.initialised or self.lost:
-            return self._initialise(m.t, z, Rb, psi, var)
-        return self._update(m.t, "camera", lambda x, p: cv_update(x, p, z, Rb, psi, var))
+            return self._acquire(m.t, z, Rb, psi, var, "")
+        if self._rejections >= self.settings.reinit_after:
+            return self._acquire(m.t, z, Rb, psi, var, f"re-acquired after "
+                                 f"{self._rejections} rejections in a row")
+        d = self._update(m.t, "camera", lambda x, p: cv_update(x, p, z, Rb, psi, var))
+        if d.note != "too old":
+            self._rejections = 0 if d.accepted else self._rejections + 1
+        return d
 
     def update_robot_odometry(self, t: float, pad_velocity_world) -> UpdateDiagnostics:
         """Fuse the robot's own velocity (world frame, m/s)."""
@@ -224,6 +236,34 @@ class PadEstimator:
         return "lost" if self.lost else "tracking"
 
     # --- internals ------------------------------------------------------------------
+    def _acquire(self, t, z, R, psi, var_psi, why: str) -> UpdateDiagnostics:
+        """(Re-)acquisition from two mutually consistent fixes: the first is held as a
+        candidate; the next initialises the filter from it and must pass the gate, else it
+        becomes the candidate.  The filter keeps predicting (e.g. from the robot's prior)
+        meanwhile."""
+        c = self._candidate
+        dof = 2 if psi is None else 3
+        if c is None or not 0 < t - c[0] <= self.settings.lost_after:
+            self._candidate = (t, z, R, psi, var_psi)
+            d = UpdateDiagnostics(t, "camera", (0.0,) * dof, math.nan, dof, False, self.t - t,
+                                  False, "candidate" + (f"; {why}" if why else ""))
+            self.diagnostics.append(d)
+            return d
+        saved = (self.mean, self._p, [_Record(r.t, r.x, r.p, r.dt, r.u) for r in self._hist],
+                 self.initialised, self.last_accepted)
+        self._initialise(*c)
+        d = self._update(t, "camera", lambda x, p: cv_update(x, p, z, R, psi, var_psi))
+        if d.accepted:
+            self._candidate, self._rejections = None, 0
+            d = d._replace(reinitialised=True, note=why or "acquired from two fixes")
+        else:
+            self.mean, self._p, hist, self.initialised, self.last_accepted = saved
+            self._hist = deque(hist)
+            self._candidate = (t, z, R, psi, var_psi)
+            d = d._replace(note="candidate: the pair disagreed")
+        self.diagnostics[-1] = d
+        return d
+
     def _replay(self, x, p, t, records) -> None:
         """From the state ``x, p`` at ``t``, predict through ``records`` (updating them) to
         now."""
@@ -255,6 +295,10 @@ class PadEstimator:
         delay = self.t - t
         # Go back to the measurement's time, if it is late and within the history.
         hist = self._hist
+        if delay > 1e-9 and (not hist or hist[0].t > t + 1e-9):  # older than the history
+            d = UpdateDiagnostics(t, kind, (), math.nan, 0, False, delay, False, "too old")
+            self.diagnostics.append(d)
+            return d
         idx = None
         if delay > 1e-9 and hist and hist[0].t <= t:
             idx = len(hist) - 1  # the last record at or before t (late fixes: near the end)
