@@ -193,10 +193,10 @@ def _do_mpc_controller(mpc: LandingMPC):
     lim = [s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max]
     ctl.bounds["lower", "_u", "u"] = -np.array(lim)
     ctl.bounds["upper", "_u", "u"] = np.array(lim)
-    tan = math.tan(s.fov_half_angle)
-    for ax in (2, 5):
+    for ax, half in ((2, s.fov_half_angles[0]), (5, s.fov_half_angles[1])):
         for sign in (1, -1):
-            ctl.set_nl_cons(f"fov{ax}{sign}", sign * x[ax] - tan * x[7], ub=-s.fov_margin,
+            ctl.set_nl_cons(f"fov{ax}{sign}", sign * x[ax] - math.tan(half) * x[7],
+                            ub=-s.fov_margin,
                             soft_constraint=True, penalty_term_cons=s.slack_linear)
             ctl.set_nl_cons(f"cone{ax}{sign}", sign * x[ax] - s.cone_slope * x[7],
                             ub=s.cone_radius, soft_constraint=True,

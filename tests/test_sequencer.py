@@ -131,3 +131,16 @@ def test_acquire_spirals_out_when_nothing_is_seen():
     # radius grows at search_growth after search_delay
     assert r == pytest.approx(S.search_growth * (10.0 - 1.0 - S.search_delay))
     assert seq.step(10.1, inp(tracking=True)).offset == (0.0, 0.0)
+
+
+def test_retry_climbs_stop_below_the_cameras_range():
+    s = SequencerSettings(max_retries=5, search_climb=0.7, max_search_height=2.6)
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    out = seq.step(1.0, inp(height=2.4, tracking=False))  # lost at 2.4 m: climb to 2.6, not 3.1
+    assert seq.state == State.ACQUIRE and out.height_ref == pytest.approx(2.6)
+    seq.state = State.DESCEND
+    out = seq.step(2.0, inp(height=1.0, tracking=False))
+    assert out.height_ref == pytest.approx(1.7)
+    with pytest.raises(ValueError, match="max_search_height"):
+        SequencerSettings(search_height=2.3, max_search_height=2.0)

@@ -87,8 +87,10 @@ class MPCSettings:
     q_yaw: float = 4.0  # 1/rad^2, yaw offset weight, >= 0
     q_yaw_rate: float = 0.1  # s^2/rad^2, >= 0
     r_yaw_rate: float = 1.0  # s^2/rad^2, > 0
-    fov_half_angle: float = math.radians(32.0)  # rad, bottom camera half field of view
-    fov_margin: float = 0.1  # m, keep the pad this far inside the image edge, >= 0
+    # rad, the bottom camera's half field of view along body x and y (the image's vertical
+    # and horizontal: AR.Drone 2 at 640 x 360, fx 700 px)
+    fov_half_angles: tuple[float, float] = (math.radians(17.3), math.radians(24.6))
+    fov_margin: float = 0.02  # m, keep the pad this far inside the image edge, >= 0
     cone_slope: float = 0.5  # m/m, descent cone: |e| <= cone_radius + slope h, > 0
     cone_radius: float = 0.1  # m, allowed |e| at touchdown, >= 0
     constraint_points: int = 8  # horizon points where the FOV and cone rows are imposed, >= 1
@@ -113,8 +115,10 @@ class MPCSettings:
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         for name in ("r_tilt", "r_vz", "r_yaw_rate", "slack_weight", "cone_slope"):
             _check(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
-        _check(0 < self.fov_half_angle < math.pi / 2, "fov_half_angle",
-               f"must be in (0, pi/2) rad, got {self.fov_half_angle}")
+        _check(len(self.fov_half_angles) == 2 and all(0 < a < math.pi / 2
+                                                      for a in self.fov_half_angles),
+               "fov_half_angles", f"must be two angles in (0, pi/2) rad (body x, y), got "
+               f"{self.fov_half_angles}")
         _check(self.constraint_points >= 1, "constraint_points", "must be >= 1")
         _check(self.terminal in ("dare", "stage"), "terminal", "must be 'dare' or 'stage'")
         if self.blocks is not None:

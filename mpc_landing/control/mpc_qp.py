@@ -132,12 +132,12 @@ def _build(s: MPCSettings) -> _Problem:
     # Constraint rows at points of the horizon (after the delay, the prediction starts).
     pts = np.unique(np.round(np.geomspace(1, N, s.constraint_points)).astype(int)) - 1
     rows, sl = [], []
-    tan = math.tan(s.fov_half_angle)
+    tans = {2: math.tan(s.fov_half_angles[0]), 5: math.tan(s.fov_half_angles[1])}
     for i in pts:
         base = i * NX
         for ax in (2, 5):
             for sign in (1.0, -1.0):
-                for fam, slope in ((0, tan), (1, s.cone_slope)):
+                for fam, slope in ((0, tans[ax]), (1, s.cone_slope)):
                     r = np.zeros(NX * N)
                     r[base + ax] = sign
                     r[base + 7] = -slope

@@ -82,7 +82,8 @@ class SequencerSettings:
     search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0
     search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
     search_rate: float = 0.4  # rad/s, angular rate around the spiral
-    search_climb: float = 0.7  # m, climb on target loss, >= 0
+    search_climb: float = 0.7  # m, climb on target loss, >= 0 ...
+    max_search_height: float = 2.6  # m ... up to this (below the camera's 3 m range), >= search
     takeoff_height: float = 1.0  # m above the pad, > 0
     final_height: float = 0.35  # m: below it the camera no longer sees the pad, > 0
     acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
@@ -101,7 +102,8 @@ class SequencerSettings:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
 
-        for name in ("approach_height", "search_height", "takeoff_height", "final_height"):
+        for name in ("approach_height", "search_height", "takeoff_height", "final_height",
+                     "max_search_height"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
         for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
@@ -109,6 +111,8 @@ class SequencerSettings:
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
+        need("max_search_height", self.max_search_height >= self.search_height,
+             f">= search_height ({self.search_height} m)")
         need("align_tolerance", 0 < self.align_tolerance <= math.pi / 4, "in (0, pi/4] rad")
         need("go_margin", 0 < self.go_margin <= 1, "in (0, 1]")
         need("go_around_factor", 1 <= self.go_around_factor < math.inf, "finite and >= 1")
@@ -231,7 +235,7 @@ class Sequencer:
         if self.retries > self.s.max_retries:
             self._go(t, State.FAILED, f"{reason}; {self.s.max_retries} retries used")
         else:
-            self._hold_height = inp.height + self.s.search_climb
+            self._hold_height = min(inp.height + self.s.search_climb, self.s.max_search_height)
             self._go(t, State.ACQUIRE, f"{reason}: climb and re-acquire "
                      f"(retry {self.retries}/{self.s.max_retries})")
 
