@@ -163,7 +163,7 @@ def test_gate_rejects_injected_outliers():
 
 
 def test_target_lost_after_timeout_and_reacquired_from_two_fixes():
-    est = PadEstimator(EstimatorSettings(lost_after=2.0))
+    est = PadEstimator(EstimatorSettings(lost_after=2.0, lost_after_max=2.0))
     rng = np.random.default_rng(4)
     est.predict(DT, (0, 0), 0)
     d = est.update_camera(_fix(DT, np.array([0.5, 0.5]), 0.02, rng))
@@ -287,3 +287,26 @@ def test_predict_refuses_time_going_back():
     est.predict(1.0, (0, 0), 0)
     with pytest.raises(ValueError, match="backwards"):
         est.predict(0.5, (0, 0), 0)
+
+
+def test_lost_when_the_prediction_is_too_uncertain_not_after_a_fixed_time():
+    """Without fixes the filter predicts on odometry: with the robot reporting its velocity the
+    estimate stays good past lost_after (not lost); without, its sigma grows past lost_std."""
+    def run(odometry):
+        est = PadEstimator(EstimatorSettings(lost_after=1.0, lost_std=0.25, lost_after_max=6.0))
+        rng = np.random.default_rng(8)
+        for k in range(1, 31):
+            est.predict(k * DT, (0, 0), 0)
+            est.update_camera(_fix(k * DT, np.array([0.3, 0.2]), 0.02, rng))
+        states = []
+        for k in range(31, 31 + 150):  # 5 s without fixes
+            est.predict(k * DT, (0, 0), 0)
+            if odometry and k % 3 == 0:
+                est.update_robot_odometry(k * DT, (0.0, 0.0))
+            states.append(est.status)
+        return states
+
+    with_odo, without = run(True), run(False)
+    assert all(s == "tracking" for s in with_odo)
+    first_lost = without.index("lost") * DT
+    assert 1.0 < first_lost < 5.0

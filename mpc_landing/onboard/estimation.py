@@ -23,7 +23,10 @@ Fixes arrive late (video latency): the filter keeps a short history of its predi
 for a fix stamped ``t_fix < now``, goes back to ``t_fix``, updates there and replays the stored
 odometry to now -- latency costs no accuracy.  Every update is gated: a fix whose normalised
 innovation squared exceeds :data:`GATE_CHI2` for its degrees of freedom is rejected.  With no
-accepted fix for ``lost_after`` seconds the target is lost; the next fix re-initialises.
+accepted fix for ``lost_after`` seconds the target is lost once the position's 1-sigma exceeds
+``lost_std`` (predicting on odometry -- the drone's, and the robot's when it reports -- keeps
+an estimate good for a while), and after ``lost_after_max`` in any case; two consistent fixes
+re-initialise.
 
 The state splits exactly: the yaw pair ``(psi, omega)`` never correlates with the position
 quartet (no model term or measurement couples them), so the covariance is kept as its blocks
@@ -58,7 +61,9 @@ class EstimatorSettings:
     robot_odometry_std: float = 0.05  # m/s, the robot's own velocity measurement
     init_velocity_std: float = 1.0  # m/s, velocity uncertainty at (re-)initialisation
     init_yaw_rate_std: float = 0.5  # rad/s
-    lost_after: float = 2.0  # s without an accepted fix -> target lost
+    lost_after: float = 1.0  # s without an accepted fix, then lost when the 1-sigma ...
+    lost_std: float = 0.25  # m ... of the position exceeds this
+    lost_after_max: float = 6.0  # s without an accepted fix: lost whatever the estimate
     history: float = 1.5  # s of predictions kept for late fixes (older ones are refused)
     gate: bool = True  # apply the chi^2 gate
     reinit_after: int = 10  # camera fixes gated out in a row -> re-acquire (no lock-out)
@@ -69,8 +74,11 @@ class EstimatorSettings:
                      "init_yaw_rate_std"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not self.lost_after > 0:
-            raise ValueError("lost_after must be > 0 s")
+        if not 0 < self.lost_after <= self.lost_after_max < math.inf:
+            raise ValueError(f"lost_after must be > 0 s and <= lost_after_max, got "
+                             f"{self.lost_after}, {self.lost_after_max}")
+        if not self.lost_std > 0:
+            raise ValueError(f"lost_std must be > 0 m, got {self.lost_std}")
         if not self.history >= 0:
             raise ValueError("history must be >= 0 s")
         if not (isinstance(self.reinit_after, int) and self.reinit_after >= 1):
@@ -225,9 +233,19 @@ class PadEstimator:
 
     @property
     def lost(self) -> bool:
-        """No accepted fix for ``lost_after`` seconds (or none yet)."""
-        return (self.last_accepted is None
-                or self.t - self.last_accepted > self.settings.lost_after)
+        """No fix yet, or none for ``lost_after_max``, or none for ``lost_after`` and the
+        position's 1-sigma above ``lost_std``."""
+        s, last = self.settings, self.last_accepted
+        if last is None:
+            return True
+        age = self.t - last
+        if age <= s.lost_after:
+            return False
+        if age > s.lost_after_max:
+            return True
+        a, b, c = self._p[0], self._p[1], self._p[2]
+        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)  # largest eigenvalue
+        return lam > s.lost_std ** 2
 
     @property
     def status(self) -> str:
