@@ -77,3 +77,31 @@ def test_axis_pair_errors_are_in_the_yaw_frame():
 def test_axis_pair_settings_name_the_field(field):
     with pytest.raises(ValueError, match=field):
         AxisPairSettings(**{field: -1.0})
+
+
+def test_lq_with_integral_action_removes_a_steady_wind_offset():
+    """On the truth plant in a steady 1 m/s wind, LQ (K3 = 1) keeps an offset and LQ with
+    integral action does not; its augmented closed loop is stable (DARE, closed form)."""
+    import numpy as np
+
+    from mpc_landing.control.registry import spec
+    from mpc_landing.model import x_axis_model
+    from mpc_landing.sim.plant import PlantConfig, TruthPlant
+    from mpc_landing.vehicle.base import Command
+
+    def hold(name):
+        ctl = spec(name).axis(math.radians(12.0), 0.0)
+        plant = TruthPlant(PlantConfig(wind_mean=(1.0, 0.0)))
+        for k in range(1800):
+            s = plant.state
+            plant.step(Command(pitch=ctl.step(k * 0.033, (s.pitch, s.velocity_body[0],
+                                                          s.position[0]), 0.0)))
+        return plant.state.position[0]
+
+    assert abs(hold("lqr-k3")) > 0.05
+    assert abs(hold("lqr-i")) < 0.005
+    lqi = spec("lqr-i").axis(math.radians(12.0), 0.0)
+    m = x_axis_model()
+    Fa = np.block([[m.F, np.zeros((3, 1))], [m.Ts * np.asarray(m.C).reshape(1, 3), np.ones((1, 1))]])
+    Ga = np.vstack([m.G.reshape(3, 1), [[0.0]]])
+    assert max(abs(np.linalg.eigvals(Fa - Ga @ lqi.K))) < 1.0

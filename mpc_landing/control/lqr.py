@@ -129,3 +129,47 @@ def si_controller(gains: ThesisGains, axis: str = "x", tilt_max: float = math.in
                   ) -> StateFeedback:
     """The navdata-unit design as an SI controller for the REP-103 ``axis`` ('x' or 'y')."""
     return StateFeedback(si_gain_from_navdata(gains.as_K(axis), axis), -tilt_max, tilt_max)
+
+
+class IntegralStateFeedback:
+    """LQ with integral action (not in the thesis: the fair classical baseline in wind).
+
+    ``u = -K [x - x_ref, z]`` with ``z(k+1) = z(k) + Ts (y(k) - r)`` the integral of the
+    output error, ``K`` the DARE gain of the augmented model ``[[F, 0], [Ts C, 1]]``.  The
+    integral stops while the command is saturated (conditional anti-windup).
+    """
+
+    def __init__(self, model: AxisModel, q: tuple[float, ...], r: float, q_int: float,
+                 u_limit: float = math.inf):
+        from .tuning import dlqr_scipy
+
+        n = model.F.shape[0]
+        Fa = np.zeros((n + 1, n + 1))
+        Fa[:n, :n] = model.F
+        Fa[n, :n] = model.Ts * np.asarray(model.C, dtype=float).ravel()
+        Fa[n, n] = 1.0
+        Ga = np.vstack([np.asarray(model.G, dtype=float).reshape(n, 1), [[0.0]]])
+        K, _ = dlqr_scipy(Fa, Ga, np.diag([*q, q_int]), [[r]])
+        self.K = K
+        self._k = tuple(float(v) for v in K[0])
+        self.Ts, self.u_limit = model.Ts, u_limit
+        self.z = 0.0
+        self._u = 0.0
+
+    def reset(self, t: float, measurement, command: float = 0.0) -> None:
+        self.z, self._u = 0.0, float(command)
+
+    @property
+    def diagnostics(self):
+        return {"integral": self.z, "u": self._u}
+
+    def step(self, t: float, measurement, reference: float) -> float:
+        k = self._k
+        x = tuple(measurement)
+        e = x[-1] - reference
+        u_raw = -(sum(ki * xi for ki, xi in zip(k[:-2], x[:-1])) + k[-2] * e + k[-1] * self.z)
+        u = clip(u_raw, -self.u_limit, self.u_limit)
+        if u == u_raw:  # integrate only while not saturated
+            self.z += self.Ts * e
+        self._u = u
+        return u

@@ -14,11 +14,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..model import THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model
+from ..model import (THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model,
+                     y_axis_model)
 from ..units import MDEG_PER_RAD, MM_PER_M
 from .adaptive import AdaptivePID, AdaptivePIDSettings
 from .axes import AxisMPC, AxisPair, AxisPairSettings, MirroredAxis
-from .lqr import si_controller, thesis_design
+from .lqr import IntegralStateFeedback, si_controller, thesis_design
 from .mpc import LandingMPC, MPCSettings
 from .pid import PID, PIDSettings
 from .stc import SelfTuningRegulator, STCSettings
@@ -73,6 +74,16 @@ def _siso(name: str, description: str, make) -> ControllerSpec:
                                                        AxisPairSettings(tilt_max=tilt)))
 
 
+def _lqi(axis: str, tilt: float) -> IntegralStateFeedback:
+    # the MPC's x-axis weights (SI) and q_int = 1 /(m^2 s^2): in `compare`, 33 % overshoot
+    # on the 1 m step (integral action without set-point weighting) but an IAE in the gusty
+    # wind of 6.1 m s against 24 for lqr-k3 (q_int 0.1: 29 %, 9.2 m s)
+    m = x_axis_model() if axis == "x" else y_axis_model()
+    s = MPCSettings()
+    return IntegralStateFeedback(m, (s.q_tilt, s.q_vel, s.q_pos), s.r_tilt, q_int=1.0,
+                                 u_limit=tilt)
+
+
 def _mpc_landing(tilt: float, delay: float) -> LandingMPC:
     return LandingMPC(MPCSettings(tilt_max=tilt, command_delay=delay))
 
@@ -86,6 +97,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {s.name: s for s in (
     _siso("stc", "self-tuning regulator: RLS (Alg. 2) + critical parameters + Takahashi",
           _stc_si),
     _siso("adaptive", "heuristic adaptive PID (Alg. 1)", _adaptive),
+    ControllerSpec("lqr-i", "LQ with integral action on the position error (not in the thesis: "
+                   "the classical baseline for wind)",
+                   lambda tilt, delay: _lqi("x", tilt),
+                   lambda tilt, delay: AxisPair(_lqi("x", tilt), _lqi("y", tilt),
+                                                AxisPairSettings(tilt_max=tilt))),
     ControllerSpec("mpc", "CasADi receding-horizon controller with tilt constraints",
                    lambda tilt, delay: AxisMPC(MPCSettings(tilt_max=tilt, command_delay=delay)),
                    _mpc_landing, uses_wind=True),
