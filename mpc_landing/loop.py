@@ -14,6 +14,7 @@ it through :func:`fly`.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import numpy as np
@@ -82,6 +83,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     seq = lander.sequencer
     success = seq.state == State.DONE
     err, yaw = world.touchdown_error()
+    td = world.touchdown
     t, drone, pad, height = zip(*world.log)
     return LandingResult(
         scenario=sc.name, scenario_values=sc.values(), controller=controller, seed=seed,
@@ -92,14 +94,17 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         centered=bool(success and world.touchdown is not None and world.touchdown.centred),
         touchdown_error_m=err, yaw_offset_deg=yaw, duration_s=float(t[-1]),
         failure=None if success else (seq.failure or "did not finish"),
-        tilt_max=world.config.tilt_max)
+        tilt_max=world.config.tilt_max,
+        touchdown_speed_m_s=None if td is None else td.speed,
+        touchdown_sink_m_s=None if td is None else td.sink,
+        touchdown_tilt_deg=None if td is None else math.degrees(td.tilt))
 
 
 def _landing_row(args) -> tuple:
     scenario, controller, seed, kw = args
     r = run_landing(scenario, controller, seed, **kw)
     return (r.success, r.centered, r.touchdown_error_m, r.yaw_offset_deg, r.duration_s,
-            r.failure)
+            r.failure, r.touchdown_speed_m_s, r.touchdown_sink_m_s)
 
 
 def seed_study(scenario: Scenario, controller: str, seeds: int, workers: int = 1,
@@ -131,4 +136,6 @@ def seed_study(scenario: Scenario, controller: str, seeds: int, workers: int = 1
             "touchdown_error_median_m": pct(errs, 50), "touchdown_error_p95_m": pct(errs, 95),
             "touchdown_error_worst_m": max(errs) if errs else None,
             "yaw_offset_p95_deg": pct(yaws, 95), "time_to_land_median_s": pct(times, 50),
+            "touchdown_speed_p95_m_s": pct([r[6] for r in landed], 95),
+            "touchdown_sink_p95_m_s": pct([r[7] for r in landed], 95),
             "failures": dict(Counter(r[5] for r in rows if r[5]).most_common())}

@@ -32,11 +32,17 @@ class LandingResult:
     duration_s: float
     failure: str | None
     tilt_max: float = math.radians(12.0)
+    touchdown_speed_m_s: float | None = None  # horizontal, over the pad, at contact
+    touchdown_sink_m_s: float | None = None  # vertical, down > 0
+    touchdown_tilt_deg: float | None = None
 
     def summary(self) -> dict:
         return {"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
                 "scenario_values": self.scenario_values, "success": self.success, "centered": self.centered,
                 "touchdown_error_m": self.touchdown_error_m,
+                "touchdown_speed_m_s": self.touchdown_speed_m_s,
+                "touchdown_sink_m_s": self.touchdown_sink_m_s,
+                "touchdown_tilt_deg": self.touchdown_tilt_deg,
                 "yaw_offset_deg": self.yaw_offset_deg, "duration_s": self.duration_s,
                 "failure": self.failure,
                 "events": [{"t": round(t, 3), "state": s, "reason": r}

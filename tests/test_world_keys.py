@@ -107,3 +107,23 @@ def test_gain_mismatch_drawn_per_seed_within_its_band():
              for seed in range(40)}
     assert len(gains) == 40 and 0.8 <= min(gains) < 0.85 and 1.15 < max(gains) <= 1.2
     assert SimWorld(Scenario(), 0, ModelHeliport(), "surrogate").config.gain_mismatch == 1.0
+
+
+@pytest.mark.parametrize("vbx, vz, pitch, why", [(1.5, -0.5, 0.0, "would tip: 1.48 m/s"),
+                                                 (0.2, -1.4, 0.0, "would bounce"),
+                                                 (0.2, -0.5, 0.35, "touchdown tilted 19.5 deg"),
+                                                 (0.2, -0.5, 0.0, None)])
+def test_a_touchdown_that_would_tip_or_bounce_fails(vbx, vz, pitch, why):
+    from mpc_landing.vehicle.base import Command
+
+    world = SimWorld(Scenario(start=(0.0, 0.0, 0.36), start_yaw=0.0), 0, ModelHeliport(),
+                     "surrogate")
+    s = world.plant._s
+    s.vbx, s.vz, s.pitch = vbx, vz, pitch
+    world.send(Command(pitch=pitch, vz=vz))
+    assert world.on_pad and world.touchdown is not None
+    assert world.touchdown.speed == pytest.approx(vbx, abs=0.07)
+    if why is None:
+        assert world.fault is None
+    else:
+        assert why in world.fault

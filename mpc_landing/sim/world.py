@@ -33,11 +33,24 @@ class PadPrior(NamedTuple):
     std: float = 0.3
 
 
+# A touchdown that would tip or bounce the drone (it fails the landing):
+#  * tip: the hull (530 mm square, centre of mass ~5 cm up) stopped by a flap's hinge or the
+#    pad's edge rolls over it when 1/2 v^2 > g (sqrt(b^2 + h^2) - h), b = 0.265 m, h = 0.05 m:
+#    2.1 m/s; halved for the hull's give and the flaps' backlash;
+#  * bounce: the foam hull's rebound from plywood beyond about 1 m/s of sink (the AR.Drone's
+#    own landing sinks at ~0.5 m/s; the lander's "land" at 0.7 m/s);
+#  * tilt: beyond 15 deg one foot lands first and the hull skids.
+TOUCHDOWN_LIMITS = {"speed": 1.0, "sink": 1.0, "tilt": math.radians(15.0)}  # m/s, m/s, rad
+
+
 class Touchdown(NamedTuple):
     x: float  # m, hull centre in the pad frame
     y: float  # m
     yaw: float  # rad, drone yaw - pad yaw, wrapped to [-pi, pi)
     centred: bool  # the centering mechanics centred the hull
+    speed: float = 0.0  # m/s, horizontal speed over the pad at contact
+    sink: float = 0.0  # m/s, vertical speed at contact (down > 0)
+    tilt: float = 0.0  # rad, the larger of |pitch|, |roll| at contact
 
 
 class SimWorld:
@@ -119,7 +132,19 @@ class SimWorld:
                 ok = centre(rx, ry, yaw).success
             else:
                 ok = max(abs(rx), abs(ry)) <= workspace_half_side(yaw)
-            self.touchdown = Touchdown(rx, ry, yaw, bool(ok))
+            c, sn = math.cos(s.yaw), math.sin(s.yaw)
+            vb = s.velocity_body
+            speed = math.hypot(c * vb[0] - sn * vb[1] - pad.velocity[0],
+                               sn * vb[0] + c * vb[1] - pad.velocity[1])
+            tilt = max(abs(s.pitch), abs(s.roll))
+            self.touchdown = Touchdown(rx, ry, yaw, bool(ok), speed, -s.vz, tilt)
+            lim = TOUCHDOWN_LIMITS
+            if speed > lim["speed"]:
+                self.fault = f"touchdown would tip: {speed:.2f} m/s over the pad"
+            elif -s.vz > lim["sink"]:
+                self.fault = f"touchdown would bounce: sinking at {-s.vz:.2f} m/s"
+            elif tilt > lim["tilt"]:
+                self.fault = f"touchdown tilted {math.degrees(tilt):.1f} deg"
             if not ok:
                 self.heliport.jam(0)  # a jammed hull holds a flap short of closed
         elif z <= 0.0:
