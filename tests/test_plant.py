@@ -149,3 +149,19 @@ def test_yaw_rotates_the_motion():
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PlantConfig(**{field: value})
+
+
+def test_yawing_does_not_turn_the_path():
+    """Zero tilt, a yaw rate: the world velocity keeps its direction (only the drag slows it);
+    its body components turn the other way."""
+    plant = TruthPlant(PlantConfig(), position=(0.0, 0.0, 1.0))
+    plant._s.vbx = 1.0
+    for _ in range(60):
+        plant.step(Command(yaw_rate=1.0))
+    s = plant.state
+    c, sn = math.cos(s.yaw), math.sin(s.yaw)
+    vx = c * s.velocity_body[0] - sn * s.velocity_body[1]
+    vy = sn * s.velocity_body[0] + c * s.velocity_body[1]
+    assert s.yaw > 1.0  # it turned
+    assert math.atan2(vy, vx) == pytest.approx(0.0, abs=1e-9)
+    assert math.hypot(vx, vy) == pytest.approx(0.99 ** 60, rel=1e-6)

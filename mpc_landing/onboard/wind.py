@@ -10,8 +10,8 @@ with the measured body velocity as the measurement of ``v``.  ``w`` is the air v
 drag pulls the drone towards -- the wind, plus whatever the model misses (a gain mismatch of
 the tilt coupling shows up here too), which is what an offset-free controller needs.  Two
 2-state Kalman filters (one per body axis) in plain floats; when the drone yaws by ``d``, the
-air-velocity means turn by ``-d`` in the body frame and their variances are pooled (the
-covariance of ``w`` is kept isotropic: the one approximation).
+means turn by ``-d`` in the body frame (both velocities are world-fixed) and the two axes'
+covariances are pooled (kept isotropic: the one approximation).
 """
 
 from __future__ import annotations
@@ -100,16 +100,16 @@ class WindEstimator:
             self._p[i] = [(1 - kv) * pvv, (1 - kv) * pvw, pww - kw * pvw]
 
     def _turn(self, yaw: float) -> None:
-        """Carry the body-frame air velocity to the frame of ``yaw``."""
+        """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
+        are world-fixed, so their body components turn by the opposite of the yaw change."""
         d = yaw - self._yaw
         self._yaw = yaw
         if d == 0.0:
             return
         c, s = math.cos(d), math.sin(d)
         (vx, wx), (vy, wy) = self._x
-        self._x[0][1], self._x[1][1] = c * wx + s * wy, -s * wx + c * wy
+        self._x = [[c * vx + s * vy, c * wx + s * wy], [-s * vx + c * vy, -s * wx + c * wy]]
         px, py = self._p
-        pww = 0.5 * (px[2] + py[2])
-        pvw_x, pvw_y = px[1], py[1]
-        px[1], py[1] = c * pvw_x, c * pvw_y  # the part of each cross term that stays
-        px[2] = py[2] = pww
+        pvv, pww = 0.5 * (px[0] + py[0]), 0.5 * (px[2] + py[2])
+        pvw = 0.5 * (px[1] + py[1])
+        self._p = [[pvv, pvw, pww], [pvv, pvw, pww]]

@@ -233,9 +233,13 @@ class TruthPlant:
         z = pos[2] + dt * s.vz
         pos[2] = z if z > 0.0 else 0.0
         s.vz = self._az * s.vz + (1.0 - self._az) * g * u2
-        s.yaw = wrap_angle(s.yaw + dt * s.yaw_rate)
+        # Yawing turns the body frame under the velocity, not the velocity: the body components
+        # of the (world-fixed) velocity turn by -d (no force turns the drone's path).
+        d = dt * s.yaw_rate
+        s.yaw = wrap_angle(s.yaw + d)
         s.yaw_rate = self._ar * s.yaw_rate + (1.0 - self._ar) * u3
-        s.pitch, s.vbx, s.roll, s.vby = px, vx, py, vy
+        cd, sd = math.cos(d), math.sin(d)
+        s.pitch, s.vbx, s.roll, s.vby = px, cd * vx + sd * vy, py, -sd * vx + cd * vy
         self.t += dt
         self._measurements.append(self._navdata(n, 2))
         return self._measurements.popleft()
