@@ -16,7 +16,7 @@ def test_first_move_equals_lq_without_active_constraints():
                     yaw_rate_max=6.0)
     mpc = LandingMPC(s)
     state = LandingState(tilt=(0.01, -0.02), velocity_body=(0.1, 0.2),
-                         rel_position=(0.3, -0.2), height=1.5, vz=0.1, yaw_rate=0.2,
+                         rel_position=(0.1, -0.07), height=1.5, vz=0.1, yaw_rate=0.2,
                          yaw_offset=0.3)
     ref = LandingReference(height=1.2, fov=False, cone=False)
     u = np.array(mpc.step(0.0, state, ref), dtype=float)

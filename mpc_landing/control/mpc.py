@@ -77,10 +77,12 @@ class MPCSettings:
     tilt_max: float = math.radians(12.0)  # rad, (0, 0.52]
     vz_max: float = 0.7  # m/s, > 0
     yaw_rate_max: float = math.radians(100.0)  # rad/s, > 0
-    q_pos: float = 4.0  # 1/m^2, relative horizontal position weight, >= 0
+    # horizontal weights: q_pos 16, r_tilt 10 chosen on S0-S2 (60 seeds each, issue 12; the
+    # earlier 4 / 40 landed S1 17 %, S2 74 %; these 75 % and 90 %, S0 unchanged)
+    q_pos: float = 16.0  # 1/m^2, relative horizontal position weight, >= 0
     q_vel: float = 0.5  # s^2/m^2, relative horizontal velocity weight, >= 0
     q_tilt: float = 1.0  # 1/rad^2, tilt weight, >= 0
-    r_tilt: float = 40.0  # 1/rad^2, tilt command weight, > 0
+    r_tilt: float = 10.0  # 1/rad^2, tilt command weight, > 0
     q_height: float = 4.0  # 1/m^2, height error weight, >= 0
     q_vz: float = 1.0  # s^2/m^2, vertical speed weight, >= 0
     r_vz: float = 2.0  # s^2/m^2, vertical speed command weight, > 0
