@@ -75,9 +75,9 @@ def _siso(name: str, description: str, make) -> ControllerSpec:
 
 
 def _lqi(axis: str, tilt: float) -> IntegralStateFeedback:
-    # the MPC's x-axis weights (SI) and q_int = 1 /(m^2 s^2): in `compare`, 33 % overshoot
-    # on the 1 m step (integral action without set-point weighting) but an IAE in the gusty
-    # wind of 6.1 m s against 24 for lqr-k3 (q_int 0.1: 29 %, 9.2 m s)
+    # the MPC's x-axis weights (SI) and q_int = 1 /(m^2 s^2): in `compare`, 16 % overshoot
+    # on the 1 m step (integral action without set-point weighting) and an IAE in the gusty
+    # wind of 4.1 m s against 24 for lqr-k3
     m = x_axis_model() if axis == "x" else y_axis_model()
     s = MPCSettings()
     return IntegralStateFeedback(m, (s.q_tilt, s.q_vel, s.q_pos), s.r_tilt, q_int=1.0,
