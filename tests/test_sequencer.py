@@ -144,3 +144,16 @@ def test_retry_climbs_stop_below_the_cameras_range():
     assert out.height_ref == pytest.approx(1.7)
     with pytest.raises(ValueError, match="max_search_height"):
         SequencerSettings(search_height=2.3, max_search_height=2.0)
+
+
+def test_committed_descent_sinks_through_the_blind_zone():
+    s = SequencerSettings(final_height=0.35, final_sink_depth=1.0)
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    assert seq.step(1.0, inp(height=1.2)).height_ref == pytest.approx(0.7)  # 0.5 m steps
+    assert seq.step(1.1, inp(height=0.6)).height_ref == pytest.approx(-1.0)  # committed
+    far = inp(height=0.6, rel=(0.3, 0.0))  # no-go: hold
+    assert seq.step(1.2, far).height_ref == pytest.approx(0.6)
+    seq.step(1.3, inp(height=0.34))
+    assert seq.state == State.FINAL
+    assert seq.step(1.4, inp(height=0.2)).height_ref == pytest.approx(-1.0)

@@ -86,6 +86,8 @@ class SequencerSettings:
     max_search_height: float = 2.6  # m ... up to this (below the camera's 3 m range), >= search
     takeoff_height: float = 1.0  # m above the pad, > 0
     final_height: float = 0.35  # m: below it the camera no longer sees the pad, > 0
+    final_sink_depth: float = 1.0  # m below the pad the FINAL height reference sits (a
+    # reference that far keeps the sink at the drone's limit: blind for ~0.6 s, not ~1.5 s)
     acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
     approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ... (>= 0)
     approach_hold: float = 1.0  # s ... held that long, >= 0
@@ -103,7 +105,7 @@ class SequencerSettings:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
 
         for name in ("approach_height", "search_height", "takeoff_height", "final_height",
-                     "max_search_height"):
+                     "max_search_height", "final_sink_depth"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
         for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
@@ -343,8 +345,14 @@ class Sequencer:
             return Outputs("track", s.approach_height, self._yaw_target, True, False, req)
         if st == State.DESCEND:
             go = go_for_descent(inp, s)
-            h = max(s.final_height - 0.05, inp.height - 0.5) if go else inp.height
+            if not go:
+                h = inp.height  # hold until the predicted touchdown error allows
+            elif inp.height < 2.0 * s.final_height:  # committed: sink through the blind zone
+                h = -s.final_sink_depth
+            else:
+                h = max(s.final_height - 0.05, inp.height - 0.5)
             return Outputs("track", h, self._yaw_target, True, True, req)
         if st == State.FINAL:
-            return Outputs("track", -0.2, self._yaw_target, False, False, req)
+            # below the camera: down at the sink limit (short blind time), tracking the estimate
+            return Outputs("track", -s.final_sink_depth, self._yaw_target, False, False, req)
         return Outputs("land", 0.0, self._yaw_target, False, False, req)
