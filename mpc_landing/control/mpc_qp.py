@@ -163,14 +163,33 @@ def _build(s: MPCSettings) -> _Problem:
     Wx = np.kron(np.eye(N, N + 1), [[1.0], [0.0], [0.0]])  # (3N, N+1): W from vx(0..N)
     Wy = np.kron(np.eye(N, N + 1), [[0.0], [1.0], [0.0]])
     Wr = np.tile([0.0, 0.0, 1.0], N)
-    shift = np.eye(N, N + 1, k=1)  # picks v(1..N)
-    Xx = np.kron(shift, np.array([[kx, 1, 0, 0, 0, 0, 0, 0, 0, 0]]).T)  # (N*NX, N+1)
-    Xy = np.kron(shift, np.array([[0, 0, 0, ky, 1, 0, 0, 0, 0, 0]]).T)
+    # The tilt and command that make the drone follow the pad's velocity sequence v(k) (which
+    # turns on a curve): the model inverted, tilt(k) = (v(k+1) - F11 v(k)) / F10 and
+    # u(k) = (tilt(k+1) - F00 tilt(k)) / G0 (steady at the horizon's end) -- for a straight
+    # pad the steady tilt k v; on a turn it adds the centripetal tilt.
+    def tilt_rows(i0):  # (N+1, N+1): tilt(k) from v(0..N) on the axis starting at state i0
+        f00, f10, f11 = p.F[i0, i0], p.F[i0 + 1, i0], p.F[i0 + 1, i0 + 1]
+        T = np.zeros((N + 1, N + 1))
+        for k in range(N):
+            T[k, k + 1], T[k, k] = 1.0 / f10, -f11 / f10
+        T[N, N] = (1.0 - f11) / f10
+        g0 = p.G[i0, i0 // 3]
+        U = (T[1:] - f00 * T[:-1]) / g0  # (N, N+1): u(k), k = 0..N-1
+        return T, U
+
+    Tx, Utx = tilt_rows(0)
+    Ty, Uty = tilt_rows(3)
+    Xx = np.zeros((N * NX, N + 1))  # state refs of x_1..x_N from vx(0..N)
+    Xy = np.zeros((N * NX, N + 1))
+    for i in range(N):
+        Xx[i * NX + 0], Xx[i * NX + 1, i + 1] = Tx[i + 1], 1.0
+        Xy[i * NX + 3], Xy[i * NX + 4, i + 1] = Ty[i + 1], 1.0
     Xh = np.tile(np.eye(NX)[7], N)
     Xrr = np.tile(np.eye(NX)[8], N)
     Xy_aw = np.tile(np.eye(NX)[9], N)
-    Ux = np.kron(np.eye(N, N + 1), np.array([[kx, 0, 0, 0]]).T)  # input ref (N*NU, N+1)
-    Uy = np.kron(np.eye(N, N + 1), np.array([[0, ky, 0, 0]]).T)
+    Ux = np.zeros((N * NU, N + 1))  # input refs u_0..u_{N-1}
+    Uy = np.zeros((N * NU, N + 1))
+    Ux[0::NU], Uy[1::NU] = Utx, Uty
     Urr = np.tile([0.0, 0.0, 0.0, 1.0], N)
     Mq = 2.0 * GT.T @ Qbar  # (nb*NU, N*NX)
     Mr = 2.0 * Tb.T @ Rbar  # (nb*NU, N*NU)
