@@ -161,3 +161,28 @@ def test_offset_free_in_steady_wind_on_the_truth_plant():
 
     assert abs(hover(True)) < 1e-3
     assert abs(hover(False)) > 0.01
+
+
+def test_on_a_steady_turn_the_first_move_is_the_inverted_model_reference():
+    """Drone on the reference of a pad turning at w: the zero-cost plan exists (no blocking,
+    no constraint), so the first move is the closed-form command that keeps it there:
+    tilt(k) = (v(k+1) - F11 v(k)) / F10 and u(0) = (tilt(1) - F00 tilt(0)) / G0."""
+    N = 40
+    mpc = LandingMPC(MPCSettings(horizon=N * 0.033, blocks=(1,) * N, command_delay=0.0))
+    F, G, Ts = mpc.F, mpc.G, 0.033
+    v, w = 1.2, 0.3
+    vx = [v * math.cos(w * Ts * k) for k in range(3)]
+    vy = [v * math.sin(w * Ts * k) for k in range(3)]
+
+    def tilt(i0, vs, k):
+        return (vs[k + 1] - F[i0 + 1, i0 + 1] * vs[k]) / F[i0 + 1, i0]
+
+    def u0(i0, vs, j):
+        return (tilt(i0, vs, 1) - F[i0, i0] * tilt(i0, vs, 0)) / G[i0, j]
+
+    st = LandingState(tilt=(tilt(0, vx, 0), tilt(3, vy, 0)), velocity_body=(v, 0.0),
+                      height=1.0, yaw_rate=w, pad_velocity=(v, 0.0), pad_yaw_rate=w)
+    cmd = mpc.step(0.0, st, LandingReference(height=1.0, fov=False, cone=False))
+    assert cmd.pitch == pytest.approx(u0(0, vx, 0), abs=1e-5)
+    assert cmd.roll == pytest.approx(u0(3, vy, 1), abs=1e-5)
+    assert cmd.yaw_rate == pytest.approx(w, abs=1e-5)

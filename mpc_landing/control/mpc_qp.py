@@ -165,14 +165,15 @@ def _build(s: MPCSettings) -> _Problem:
     Wr = np.tile([0.0, 0.0, 1.0], N)
     # The tilt and command that make the drone follow the pad's velocity sequence v(k) (which
     # turns on a curve): the model inverted, tilt(k) = (v(k+1) - F11 v(k)) / F10 and
-    # u(k) = (tilt(k+1) - F00 tilt(k)) / G0 (steady at the horizon's end) -- for a straight
+    # u(k) = (tilt(k+1) - F00 tilt(k)) / G0 (v extrapolated past the end) -- for a straight
     # pad the steady tilt k v; on a turn it adds the centripetal tilt.
     def tilt_rows(i0):  # (N+1, N+1): tilt(k) from v(0..N) on the axis starting at state i0
         f00, f10, f11 = p.F[i0, i0], p.F[i0 + 1, i0], p.F[i0 + 1, i0 + 1]
         T = np.zeros((N + 1, N + 1))
         for k in range(N):
             T[k, k + 1], T[k, k] = 1.0 / f10, -f11 / f10
-        T[N, N] = (1.0 - f11) / f10
+        # at the horizon's end v(N+1) extrapolated linearly, 2 v(N) - v(N-1)
+        T[N, N], T[N, N - 1] = (2.0 - f11) / f10, -1.0 / f10
         g0 = p.G[i0, i0 // 3]
         U = (T[1:] - f00 * T[:-1]) / g0  # (N, N+1): u(k), k = 0..N-1
         return T, U

@@ -1,0 +1,76 @@
+"""Success edges of the landing (issue 12): success rate (Wilson 95 %) against pad speed,
+camera latency, gust strength and steady cross wind, one at a time from the straight-driving
+pad of ``experiments/moving.toml`` (camera model).  Writes ``docs/edges.csv`` and
+``docs/edges.png``.
+
+    .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...]
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from mpc_landing.loop import seed_study
+from mpc_landing.sim.scenario import Scenario
+
+SWEEPS = {
+    "robot_speed": ("pad speed (m/s)", (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)),
+    "camera_latency": ("camera latency (s)", (0.1, 0.3, 0.5, 0.7, 1.0)),
+    "gust_std": ("gust std (m/s)", (0.0, 0.5, 1.0, 1.5, 2.0)),
+    "wind_mean": ("steady cross wind (m/s)", (0.0, 1.0, 2.0, 3.0, 4.0)),
+}
+
+
+def main(argv: list[str]) -> int:
+    seeds = int(argv[0]) if argv else 100
+    workers = int(argv[1]) if len(argv) > 1 else 2
+    controllers = argv[2:] or ["mpc", "lqr-i"]
+    base = Scenario.load("moving")
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    rows = []
+    for key, (label, values) in SWEEPS.items():
+        for v in values:
+            sc = replace(base, name=f"edge-{key}-{v}",
+                         **{key: (0.0, v) if key == "wind_mean" else v})
+            for c in controllers:
+                out = seed_study(sc, c, seeds, workers=workers)
+                lo, hi = out["success_wilson95"]
+                rows.append({"parameter": key, "value": v, "controller": c, "seeds": seeds,
+                             "success": out["success"], "wilson_low": lo, "wilson_high": hi,
+                             "error_p95_m": out["touchdown_error_p95_m"]})
+                print(f"{key} = {v:g}  {c:7s} {out['success']}/{seeds} "
+                      f"({100 * lo:.1f}-{100 * hi:.1f} %)", flush=True)
+    with open(docs / "edges.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(SWEEPS), figsize=(4 * len(SWEEPS), 3.2), sharey=True)
+    for ax, (key, (label, values)) in zip(axes, SWEEPS.items()):
+        for c in controllers:
+            rs = [r for r in rows if r["parameter"] == key and r["controller"] == c]
+            x = [r["value"] for r in rs]
+            p = [r["success"] / r["seeds"] for r in rs]
+            err = [[pi - r["wilson_low"] for pi, r in zip(p, rs)],
+                   [r["wilson_high"] - pi for pi, r in zip(p, rs)]]
+            ax.errorbar(x, p, yerr=err, marker="o", capsize=3, label=c)
+        ax.axhline(0.95, color="grey", lw=0.8, ls="--")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"success ({seeds} seeds, Wilson 95 %)")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(docs / "edges.png", dpi=120)
+    print(f"wrote {docs / 'edges.csv'} and {docs / 'edges.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
