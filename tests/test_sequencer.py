@@ -134,7 +134,8 @@ def test_acquire_spirals_out_when_nothing_is_seen():
 
 
 def test_retry_climbs_stop_below_the_cameras_range():
-    s = SequencerSettings(max_retries=5, search_climb=0.7, max_search_height=2.6)
+    s = SequencerSettings(max_retries=5, search_climb=0.7, search_height=2.3,
+                          max_search_height=2.6)
     seq = Sequencer(s)
     seq.state, seq.entered = State.DESCEND, 0.0
     out = seq.step(1.0, inp(height=2.4, tracking=False))  # lost at 2.4 m: climb to 2.6, not 3.1
@@ -157,3 +158,23 @@ def test_committed_descent_sinks_through_the_blind_zone():
     seq.step(1.3, inp(height=0.34))
     assert seq.state == State.FINAL
     assert seq.step(1.4, inp(height=0.2)).height_ref == pytest.approx(-1.0)
+
+
+def test_search_spiral_offset_and_its_velocity_feed_forward():
+    s = SequencerSettings(search_delay=1.0, search_growth=0.1, search_rate=0.5)
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.ACQUIRE, 0.0
+    seq.step(0.0, inp(tracking=False))
+    out = seq.step(3.0, inp(tracking=False))  # 2 s into the spiral: r = 0.2 m, a = 1 rad
+    assert out.offset == pytest.approx((0.2 * math.cos(1.0), 0.2 * math.sin(1.0)))
+    h = 1e-6  # its velocity is the derivative of the offset
+    nxt = seq.step(3.0 + h, inp(tracking=False)).offset
+    assert out.offset_velocity == pytest.approx(((nxt[0] - out.offset[0]) / h,
+                                                 (nxt[1] - out.offset[1]) / h), rel=1e-4)
+
+
+def test_open_tracks_the_pad_estimate_while_the_flaps_open():
+    seq = Sequencer()
+    seq.state, seq.entered = State.OPEN, 0.0
+    out = seq.step(0.5, inp(height=1.0))
+    assert out.mode == "track" and out.height_ref == pytest.approx(1.0) and not out.fov

@@ -153,7 +153,8 @@ class Lander:
             rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=nav.velocity_body,
                               rel_position=rel, yaw=nav.yaw, vz=nav.vz, height=inp.height,
-                              yaw_rate=nav.yaw_rate, pad_velocity=(x[2], x[3]),
+                              yaw_rate=nav.yaw_rate, pad_velocity=(x[2] + out.offset_velocity[0],
+                                                                  x[3] + out.offset_velocity[1]),
                               pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset,
                               wind=self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,

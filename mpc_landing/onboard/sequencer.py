@@ -66,7 +66,7 @@ def workspace_half_side(yaw_offset: float) -> float:
 _ENDED = (State.DONE, State.FAILED)
 _ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are off
 _OVER_PAD = (State.APPROACH, State.ALIGN, State.DESCEND)  # need the target tracked
-_CLIMB = (State.IDLE, State.TAKEOFF, State.OPEN)  # vertical only
+_CLIMB = (State.IDLE, State.TAKEOFF)  # vertical only
 
 _TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
              (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
@@ -78,12 +78,12 @@ class SequencerSettings:
     """Heights, times and tolerances of the landing (SI); checked on construction."""
 
     approach_height: float = 1.5  # m above the pad, > 0
-    search_height: float = 2.3  # m above the pad, where ACQUIRE looks for it, > 0
+    search_height: float = 2.7  # m above the pad, where ACQUIRE looks for it (camera: 3 m), > 0
     search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0
     search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
     search_rate: float = 0.4  # rad/s, angular rate around the spiral
     search_climb: float = 0.7  # m, climb on target loss, >= 0 ...
-    max_search_height: float = 2.6  # m ... up to this (below the camera's 3 m range), >= search
+    max_search_height: float = 2.85  # m ... up to this (below the camera's 3 m), >= search
     takeoff_height: float = 1.0  # m above the pad, > 0
     final_height: float = 0.35  # m: below it the camera no longer sees the pad, > 0
     final_sink_depth: float = 1.0  # m below the pad the FINAL height reference sits (a
@@ -156,6 +156,7 @@ class Outputs(NamedTuple):
     cone: bool  # impose the descent cone
     heliport: str | None = None  # request: "open", "close", "status", "positions"
     offset: tuple[float, float] = (0.0, 0.0)  # m, fly this far from the pad estimate (search)
+    offset_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, how fast that offset moves
 
 
 class Event(NamedTuple):
@@ -241,19 +242,23 @@ class Sequencer:
             self._go(t, State.ACQUIRE, f"{reason}: climb and re-acquire "
                      f"(retry {self.retries}/{self.s.max_retries})")
 
-    def _search_offset(self, inp: Inputs) -> tuple[float, float]:
+    def _search_offset(self, inp: Inputs) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The spiral's offset from the pad estimate (m) and its velocity (m/s, the
+        controller's feed-forward: the spiral moves on top of the pad)."""
         s = self.s
         if inp.tracking:
             self._since["search"] = None
-            return (0.0, 0.0)
+            return (0.0, 0.0), (0.0, 0.0)
         since = self._since.get("search")
         if since is None:
             since = self._since["search"] = self._now
         dt = self._now - since - s.search_delay
         if dt <= 0:
-            return (0.0, 0.0)
-        r, a = s.search_growth * dt, s.search_rate * dt
-        return (r * math.cos(a), r * math.sin(a))
+            return (0.0, 0.0), (0.0, 0.0)
+        g, w = s.search_growth, s.search_rate
+        r, a = g * dt, w * dt
+        c, sn = math.cos(a), math.sin(a)
+        return (r * c, r * sn), (g * c - r * w * sn, g * sn + r * w * c)
 
     def start(self, t: float) -> None:
         self._go(t, State.TAKEOFF, "start")
@@ -332,13 +337,15 @@ class Sequencer:
         s, st = self.s, self.state
         if st in _CLIMB:
             return Outputs("climb", s.takeoff_height, 0.0, False, False, req)
+        if st == State.OPEN:  # airborne: keep over the pad's estimate while the flaps open
+            return Outputs("track", s.takeoff_height, inp.yaw_offset, False, False, req)
         if st == State.ACQUIRE:
             # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
             h = self._hold_height if self._hold_height is not None else s.search_height
             # fly to where the pad is expected (the estimate, from a prior until a fix), and
             # when nothing is seen there, spiral out around it
             return Outputs("track", h, inp.yaw_offset, False, False, req,
-                           self._search_offset(inp))
+                           *self._search_offset(inp))
         if st == State.APPROACH:
             return Outputs("track", s.approach_height, inp.yaw_offset, True, False, req)
         if st == State.ALIGN:
