@@ -4,6 +4,7 @@ pad of ``experiments/moving.toml`` (camera model).  Writes ``docs/edges.csv`` an
 ``docs/edges.png``.
 
     .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...]
+    .venv/bin/python benchmarks/edges.py --plot     # redraw the figure from the CSV
 """
 
 from __future__ import annotations
@@ -25,11 +26,17 @@ SWEEPS = {
 
 
 def main(argv: list[str]) -> int:
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    if argv[:1] == ["--plot"]:  # redraw docs/edges.png from docs/edges.csv
+        with open(docs / "edges.csv") as f:
+            rows = [{**r, "value": float(r["value"]), "seeds": int(r["seeds"]),
+                     "success": int(r["success"]), "wilson_low": float(r["wilson_low"]),
+                     "wilson_high": float(r["wilson_high"])} for r in csv.DictReader(f)]
+        return plot(rows, docs, sorted({r["controller"] for r in rows}), rows[0]["seeds"])
     seeds = int(argv[0]) if argv else 100
     workers = int(argv[1]) if len(argv) > 1 else 2
     controllers = argv[2:] or ["mpc", "lqr-i"]
     base = Scenario.load("moving")
-    docs = Path(__file__).resolve().parents[1] / "docs"
     rows = []
     for key, (label, values) in SWEEPS.items():
         for v in values:
@@ -47,6 +54,10 @@ def main(argv: list[str]) -> int:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    return plot(rows, docs, controllers, seeds)
+
+
+def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,8 +69,8 @@ def main(argv: list[str]) -> int:
             rs = [r for r in rows if r["parameter"] == key and r["controller"] == c]
             x = [r["value"] for r in rs]
             p = [r["success"] / r["seeds"] for r in rs]
-            err = [[pi - r["wilson_low"] for pi, r in zip(p, rs)],
-                   [r["wilson_high"] - pi for pi, r in zip(p, rs)]]
+            err = [[max(pi - r["wilson_low"], 0.0) for pi, r in zip(p, rs)],
+                   [max(r["wilson_high"] - pi, 0.0) for pi, r in zip(p, rs)]]
             ax.errorbar(x, p, yerr=err, marker="o", capsize=3, label=c)
         ax.axhline(0.95, color="grey", lw=0.8, ls="--")
         ax.set_xlabel(label)
