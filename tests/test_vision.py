@@ -118,7 +118,7 @@ def test_fix_model_draws_the_same_numbers_per_frame_whatever_its_fate():
                           np.random.default_rng(3))
     assert keep.fix(0.0, Pose(0, 0, 1.35), (0.05, 0.0), 0.3, 0.35) is not None
     assert drop.fix(0.0, Pose(0, 0, 1.35), (0.05, 0.0), 0.3, 0.35) is None
-    assert keep.rng.random() == drop.rng.random()
+    assert keep._frame_numbers() == drop._frame_numbers()  # the next frame: the same draws
 
 
 def test_similarity_fit_matches_umeyama():

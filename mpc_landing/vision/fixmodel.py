@@ -15,7 +15,7 @@ results for the fiducial detector (seed 0, 40 frames per height); see the issue 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -69,13 +69,25 @@ class CameraFixModel:
     params: FixModelParams
     camera: CameraModel
     rng: np.random.Generator
+    _draws: list = field(default_factory=list, init=False, repr=False)
+
+    _BLOCK = 256  # frames' numbers drawn per Generator call
+
+    def _frame_numbers(self) -> list[float]:
+        """The next frame's 2 uniforms and 6 normals, drawn ahead in blocks of frames (two
+        Generator calls per block, not per frame)."""
+        if not self._draws:
+            u = self.rng.random((self._BLOCK, 2))
+            n = self.rng.standard_normal((self._BLOCK, 6))
+            self._draws = np.hstack([u, n]).tolist()[::-1]
+        return self._draws.pop()
 
     def fix(self, t: float, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
         """A fix of the frame taken at ``t``, or None.  ``drone`` is the camera's world pose,
         ``pad_top`` the height of the pad's top (m).  Returns ``(arrival_time, PadFix)``.
 
-        Every frame in view draws the same numbers (2 uniforms: drop-out, outlier; 6 normals:
-        pixel noise, outlier offset, yaw, latency) in two Generator calls, whatever its fate.
+        Every frame in view takes the same numbers (2 uniforms: drop-out, outlier; 6 normals:
+        pixel noise, outlier offset, yaw, latency), whatever its fate.
         """
         p, cam = self.params, self.camera
         h = drone.z - pad_top
@@ -86,8 +98,7 @@ class CameraFixModel:
         if (px is None or not p.margin_px <= px[0] <= cam.width - 1 - p.margin_px
                 or not p.margin_px <= px[1] <= cam.height - 1 - p.margin_px):
             return None
-        drop, outlier = self.rng.random(2).tolist()
-        n = self.rng.standard_normal(6).tolist()
+        drop, outlier, *n = self._frame_numbers()
         frac = (h - p.min_height) / (p.max_height - p.min_height)
         p_miss = p.dropout_low + frac * (p.dropout_high - p.dropout_low)
         if drop < p_miss + p.dropout * (1.0 - p_miss):  # not detected, or lost on the link
