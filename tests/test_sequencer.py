@@ -152,9 +152,9 @@ def test_committed_descent_sinks_through_the_blind_zone():
     seq = Sequencer(s)
     seq.state, seq.entered = State.DESCEND, 0.0
     assert seq.step(1.0, inp(height=1.2)).height_ref == pytest.approx(0.7)  # 0.5 m steps
-    assert seq.step(1.1, inp(height=0.6)).height_ref == pytest.approx(-1.0)  # committed
     far = inp(height=0.6, rel=(0.3, 0.0))  # no-go: hold
-    assert seq.step(1.2, far).height_ref == pytest.approx(0.6)
+    assert seq.step(1.1, far).height_ref == pytest.approx(0.6)
+    assert seq.step(1.2, inp(height=0.6)).height_ref == pytest.approx(-1.0)  # committed
     seq.step(1.3, inp(height=0.34))
     assert seq.state == State.FINAL
     assert seq.step(1.4, inp(height=0.2)).height_ref == pytest.approx(-1.0)
@@ -178,3 +178,15 @@ def test_open_tracks_the_pad_estimate_while_the_flaps_open():
     seq.state, seq.entered = State.OPEN, 0.0
     out = seq.step(0.5, inp(height=1.0))
     assert out.mode == "track" and out.height_ref == pytest.approx(1.0) and not out.fov
+
+
+def test_a_committed_descent_keeps_sinking_and_its_contact_is_a_touchdown():
+    s = SequencerSettings(final_height=0.35)
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    assert seq.step(1.0, inp(height=0.6)).height_ref == pytest.approx(-s.final_sink_depth)
+    # a momentary no-go does not stop the committed sink
+    assert seq.step(1.1, inp(height=0.5, rel=(0.3, 0.0))).height_ref == \
+        pytest.approx(-s.final_sink_depth)
+    seq.step(1.2, inp(height=0.0, rel=(0.3, 0.0), on_ground=True))
+    assert seq.state == State.TOUCHDOWN and "contact" in seq.events[-1].reason

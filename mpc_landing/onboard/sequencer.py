@@ -210,6 +210,7 @@ class Sequencer:
         self._since: dict[str, float | None] = {}
         self._hold_height: float | None = None
         self._yaw_target = 0.0
+        self._committed = False
         self._now = 0.0
 
     @property
@@ -220,6 +221,7 @@ class Sequencer:
         self.state, self.entered = state, t
         self.events.append(Event(t, state, reason))
         self._since = {}
+        self._committed = False  # a committed descent belongs to one DESCEND
         if state == State.FAILED:
             self.failure = reason
 
@@ -294,6 +296,8 @@ class Sequencer:
             if self._held("track", inp.tracking, t, s.acquire_fixes_time):
                 self._hold_height = None
                 self._go(t, State.APPROACH, "target acquired")
+        elif st == State.DESCEND and inp.on_ground:  # a committed sink reached the pad
+            self._go(t, State.TOUCHDOWN, "contact during the committed descent")
         elif st in _OVER_PAD:
             if not inp.tracking:
                 self._retry(t, "target lost", inp)
@@ -352,10 +356,12 @@ class Sequencer:
             return Outputs("track", s.approach_height, self._yaw_target, True, False, req)
         if st == State.DESCEND:
             go = go_for_descent(inp, s)
-            if not go:
-                h = inp.height  # hold until the predicted touchdown error allows
-            elif inp.height < 2.0 * s.final_height:  # committed: sink through the blind zone
+            if go and inp.height < 2.0 * s.final_height:
+                self._committed = True  # sink through the blind zone: no stopping halfway
+            if self._committed:
                 h = -s.final_sink_depth
+            elif not go:
+                h = inp.height  # hold until the predicted touchdown error allows
             else:
                 h = max(s.final_height - 0.05, inp.height - 0.5)
             return Outputs("track", h, self._yaw_target, True, True, req)
