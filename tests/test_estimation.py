@@ -204,7 +204,7 @@ def test_no_lock_out_after_a_run_of_rejections():
     for r in [np.array([0.3, 0.3])] * 20 + [np.array([2.3, 0.3])] * 12:
         k += 1
         est.predict(k * DT, (0, 0), 0)
-        d = est.update_camera(_fix(k * DT, r, 0.02, rng))
+        est.update_camera(_fix(k * DT, r, 0.02, rng))
     notes = [x.note for x in est.diagnostics]
     assert any("re-acquired after 5 rejections" in n for n in notes)
     assert est.status == "tracking" and np.linalg.norm(est.x[:2] - [2.3, 0.3]) < 0.1
