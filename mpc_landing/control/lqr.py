@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model import AxisModel, si_gain_from_navdata, thesis_axis_model
 from .base import check_limits, clip
-from .tuning import dlqr, pole_placement_baseline
+from .tuning import dlqr, dlqr_scipy, pole_placement_baseline
 
 
 @dataclass(frozen=True)
@@ -141,8 +141,6 @@ class IntegralStateFeedback:
 
     def __init__(self, model: AxisModel, q: tuple[float, ...], r: float, q_int: float,
                  u_limit: float = math.inf):
-        from .tuning import dlqr_scipy
-
         n = model.F.shape[0]
         Fa = np.zeros((n + 1, n + 1))
         Fa[:n, :n] = model.F

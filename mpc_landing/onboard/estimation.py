@@ -152,6 +152,13 @@ class PadEstimator:
         """``(var rx, cov rx ry, var ry)`` (m^2)."""
         return self._p[0], self._p[1], self._p[2]
 
+    @property
+    def position_std(self) -> float:
+        """Horizontal 1-sigma of the position (m): the root of cov(r)'s largest eigenvalue."""
+        a, b, c = self._p[0], self._p[1], self._p[2]
+        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)
+        return math.sqrt(max(lam, 0.0))
+
     # --- model ----------------------------------------------------------------------
     def _q(self, dt: float) -> tuple:
         """Process noise of a prediction over ``dt``: white acceleration ``G G' sigma^2``,
@@ -243,9 +250,7 @@ class PadEstimator:
             return False
         if age > s.lost_after_max:
             return True
-        a, b, c = self._p[0], self._p[1], self._p[2]
-        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)  # largest eigenvalue
-        return lam > s.lost_std ** 2
+        return self.position_std > s.lost_std
 
     @property
     def status(self) -> str:

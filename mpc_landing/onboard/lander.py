@@ -135,13 +135,11 @@ class Lander:
             est.update_robot_odometry(odo.t, odo.velocity)
         on_ground = nav.control_state == ControlState.LANDED
         x = est.mean
-        a, b, c = est.position_cov
-        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)  # largest eigenvalue
         rep = sensors.heliport
         n_events = len(seq.events)
         inp = Inputs(height=nav.altitude - s.pad_height,
                      tracking=est.status == "tracking" or seq.state == State.FINAL,
-                     rel=(-x[0], -x[1]), rel_std=math.sqrt(max(lam, 0.0)),
+                     rel=(-x[0], -x[1]), rel_std=est.position_std,
                      yaw_offset=wrap_angle(-x[4]), on_ground=on_ground, battery=nav.battery,
                      heliport_status=rep.status, heliport_positions=rep.positions,
                      heliport_error=rep.error)

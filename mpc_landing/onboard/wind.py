@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from ..model import THESIS_P, THESIS_TS, x_axis_model, y_axis_model
+from ..units import body_to_world, world_to_body
 from ..vehicle.base import Navdata
 
 
@@ -62,9 +63,7 @@ class WindEstimator:
     @property
     def wind(self) -> tuple[float, float]:
         """The air velocity (m/s, world)."""
-        c, s = math.cos(self._yaw), math.sin(self._yaw)
-        wx, wy = self._x[0][1], self._x[1][1]
-        return c * wx - s * wy, s * wx + c * wy
+        return body_to_world(self._yaw, self._x[0][1], self._x[1][1])
 
     @property
     def wind_std(self) -> float:
@@ -106,9 +105,9 @@ class WindEstimator:
         self._yaw = yaw
         if d == 0.0:
             return
-        c, s = math.cos(d), math.sin(d)
         (vx, wx), (vy, wy) = self._x
-        self._x = [[c * vx + s * vy, c * wx + s * wy], [-s * vx + c * vy, -s * wx + c * wy]]
+        (vx, vy), (wx, wy) = world_to_body(d, vx, vy), world_to_body(d, wx, wy)
+        self._x = [[vx, wx], [vy, wy]]
         px, py = self._p
         pvv, pww = 0.5 * (px[0] + py[0]), 0.5 * (px[2] + py[2])
         pvw = 0.5 * (px[1] + py[1])

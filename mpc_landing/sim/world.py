@@ -13,7 +13,7 @@ import numpy as np
 
 from ..heliport.mechanics import MechanicsParams, centre
 from ..onboard.sequencer import workspace_half_side
-from ..units import fold_quarter, world_to_body, wrap_angle
+from ..units import body_to_world, fold_quarter, world_to_body, wrap_angle
 from ..vehicle.base import Command, ControlState
 from ..vision.camera import Pose
 from .plant import PlantConfig, TruthPlant
@@ -132,10 +132,8 @@ class SimWorld:
                 ok = centre(rx, ry, yaw).success
             else:
                 ok = max(abs(rx), abs(ry)) <= workspace_half_side(yaw)
-            c, sn = math.cos(s.yaw), math.sin(s.yaw)
-            vb = s.velocity_body
-            speed = math.hypot(c * vb[0] - sn * vb[1] - pad.velocity[0],
-                               sn * vb[0] + c * vb[1] - pad.velocity[1])
+            vx, vy = body_to_world(s.yaw, *s.velocity_body)
+            speed = math.hypot(vx - pad.velocity[0], vy - pad.velocity[1])
             tilt = max(abs(s.pitch), abs(s.roll))
             self.touchdown = Touchdown(rx, ry, yaw, bool(ok), speed, -s.vz, tilt)
             lim = TOUCHDOWN_LIMITS
