@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from ..units import wrap_angle, world_to_body
 from ..vehicle.base import Command
-from .base import Controller, LandingReference, LandingState
+from .base import Controller, LandingReference, LandingState, clip_abs
 from .mpc import LandingMPC, MPCSettings
 
 
@@ -44,10 +44,6 @@ class AxisPairSettings:
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"{name} must be > 0 {unit} and finite, got {v}")
-
-
-def _clip(u: float, lim: float) -> float:
-    return lim if u > lim else -lim if u < -lim else u
 
 
 class MirroredAxis:
@@ -99,10 +95,10 @@ class AxisPair:
     def step(self, t: float, st: LandingState, ref: LandingReference) -> Command:
         s = self.settings
         ex, ey = self._errors(st)
-        pitch = _clip(self.cx.step(t, ex, 0.0), s.tilt_max)
-        roll = _clip(self.cy.step(t, ey, 0.0), s.tilt_max)
-        vz = _clip(s.height_gain * (ref.height - st.height), s.vz_max)
-        r = _clip(s.yaw_gain * wrap_angle(ref.yaw_offset - st.yaw_offset), s.yaw_rate_max)
+        pitch = clip_abs(self.cx.step(t, ex, 0.0), s.tilt_max)
+        roll = clip_abs(self.cy.step(t, ey, 0.0), s.tilt_max)
+        vz = clip_abs(s.height_gain * (ref.height - st.height), s.vz_max)
+        r = clip_abs(s.yaw_gain * wrap_angle(ref.yaw_offset - st.yaw_offset), s.yaw_rate_max)
         return Command(pitch, roll, vz, r)
 
 

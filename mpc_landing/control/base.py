@@ -78,6 +78,11 @@ def clip(u: float, u_min: float, u_max: float) -> float:
     return float(u_max if u > u_max else u_min if u < u_min else u)  # (builtin min/max: 8x slower)
 
 
+def clip_abs(u: float, lim: float) -> float:
+    """Saturate ``u`` to ``[-lim, lim]``."""
+    return lim if u > lim else -lim if u < -lim else u
+
+
 def check_limits(u_min: float, u_max: float):
     if not u_min < u_max:
         raise ValueError(f"u_min must be < u_max, got u_min={u_min}, u_max={u_max}")

@@ -47,8 +47,8 @@ import numpy as np
 
 from ..model import THESIS_P, THESIS_TS
 from ..vehicle.base import Command
-from .base import LandingReference, LandingState
-from ..units import wrap_angle
+from ..units import world_to_body, wrap_angle
+from .base import LandingReference, LandingState, clip_abs
 from .mpc_qp import NU, NX, _problem, steady_tilt_per_speed
 
 def _check(cond, name, msg):
@@ -196,56 +196,60 @@ class LandingMPC:
     def diagnostics(self) -> MPCDiagnostics:
         ok, dt, z = self._last
         return MPCDiagnostics(ok, not ok, dt, float(z[-2]), float(z[-1]),
-                              z[:self.n_blocks * NU].reshape(self.n_blocks, NU))
+                              z[:self.n_blocks * NU].reshape(self.n_blocks, NU).copy())
 
     def frame_state(self, state: LandingState) -> np.ndarray:
         """The stacked state in the yaw-aligned level frame."""
-        c, sn = math.cos(state.yaw), math.sin(state.yaw)
-        ex, ey = state.rel_position
-        return np.array([state.tilt[0], state.velocity_body[0], c * ex + sn * ey,
-                         state.tilt[1], state.velocity_body[1], -sn * ex + c * ey,
-                         state.vz, state.height, state.yaw_rate,
-                         wrap_angle(state.yaw_offset)])
+        x = np.empty(NX)
+        self._frame_state_into(x, state)
+        return x
+
+    @staticmethod
+    def _frame_state_into(x: np.ndarray, state: LandingState) -> None:
+        ex, ey = world_to_body(state.yaw, *state.rel_position)
+        x[0], x[1], x[2] = state.tilt[0], state.velocity_body[0], ex
+        x[3], x[4], x[5] = state.tilt[1], state.velocity_body[1], ey
+        x[6], x[7], x[8], x[9] = (state.vz, state.height, state.yaw_rate,
+                                  wrap_angle(float(state.yaw_offset)))
 
     def step(self, t: float, state: LandingState, reference: LandingReference) -> Command:
         s = self.settings
         inp = self._in
         x0 = inp[0]
-        x0[:] = self.frame_state(state)
-        c, sn = math.cos(state.yaw), math.sin(state.yaw)
-        vpx, vpy = state.pad_velocity
-        inp[2][0], inp[2][1] = c * vpx + sn * vpy, -sn * vpx + c * vpy
+        self._frame_state_into(x0, state)
+        yaw = state.yaw
+        vpx, vpy = world_to_body(yaw, *state.pad_velocity)
+        inp[2][0], inp[2][1] = vpx, vpy
         inp[3][0] = state.pad_yaw_rate
         inp[4][0] = reference.height
         # yaw offset target, unwrapped next to the current offset
         psi = float(x0[9])
         inp[5][0] = psi + wrap_angle(reference.yaw_offset - psi)
         inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
-        wx, wy = state.wind
-        dwx, dwy = c * wx + sn * wy, -sn * wx + c * wy
+        dwx, dwy = world_to_body(yaw, *state.wind)
         inp[7][0], inp[7][1] = dwx, dwy
         t0 = time.perf_counter()
         self._trigger()
         dt = time.perf_counter() - t0
         z = self._out[0]
         viol, total = self._out[1]
-        lim = self._lim
+        tl, _, zl, rl = self._lim
         if math.isfinite(total) and viol <= 1e-5:
-            u = [min(max(float(v), -m), m) for v, m in zip(z[:NU], lim)]
+            u0, u1, u2, u3 = z[:NU].tolist()
+            u = (clip_abs(u0, tl), clip_abs(u1, tl), clip_abs(u2, zl), clip_abs(u3, rl))
             inp[8][:] = z  # warm start for solvers that take one
-            self._last = (True, dt, z.copy())
+            self._last = (True, dt, inp[8])  # the solution, kept until the next step
         else:
             kx, ky = self.steady_tilt_per_speed()
-            vx, vy = inp[2]
-            x_ref = np.array([kx * (vx - dwx), vx, 0, ky * (vy - dwy), vy, 0, 0,
+            x_ref = np.array([kx * (vpx - dwx), vpx, 0, ky * (vpy - dwy), vpy, 0, 0,
                               reference.height, state.pad_yaw_rate, inp[5][0]])
-            u_ref = np.array([kx * (vx - dwx), ky * (vy - dwy), 0.0, state.pad_yaw_rate])
+            u_ref = np.array([kx * (vpx - dwx), ky * (vpy - dwy), 0.0, state.pad_yaw_rate])
             u = u_ref - self.K_lq @ (self._out[2] - x_ref)
-            u = [min(max(float(v), -m), m) for v, m in zip(u, lim)]
+            u = tuple(clip_abs(float(v), m) for v, m in zip(u, self._lim))
             self._last = (False, dt, np.concatenate([np.tile(u, self.n_blocks),
                                                       [math.nan, math.nan]]))
-        if s.delay_steps:  # the commands in flight, oldest first
+        if s.delay_steps:  # the commands in flight, oldest first (numpy copies the overlap)
             pend = inp[1]
-            pend[:-NU] = pend[NU:].copy()
+            pend[:-NU] = pend[NU:]
             pend[-NU:] = u
         return Command(pitch=u[0], roll=u[1], vz=u[2], yaw_rate=u[3])

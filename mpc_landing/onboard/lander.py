@@ -136,24 +136,27 @@ class Lander:
         on_ground = nav.control_state == ControlState.LANDED
         x = est.mean
         rep = sensors.heliport
-        n_events = len(seq.events)
-        inp = Inputs(height=nav.altitude - s.pad_height,
-                     tracking=est.status == "tracking" or seq.state == State.FINAL,
-                     rel=(-x[0], -x[1]), rel_std=est.position_std,
-                     yaw_offset=wrap_angle(-x[4]), on_ground=on_ground, battery=nav.battery,
-                     heliport_status=rep.status, heliport_positions=rep.positions,
-                     heliport_error=rep.error)
-        out = seq.step(t, inp)
-        events = tuple(seq.events[n_events:]) if len(seq.events) > n_events else ()
+        events = seq.events
+        n_events = len(events)
+        height = nav.altitude - s.pad_height
+        rel = (-x[0], -x[1])
+        tracking = not est.lost or seq.state == State.FINAL
+        yaw_offset = wrap_angle(-x[4])
+        out = seq.step(t, Inputs(height=height, tracking=tracking, rel=rel,
+                                 rel_std=est.position_std, yaw_offset=yaw_offset,
+                                 on_ground=on_ground, battery=nav.battery,
+                                 heliport_status=rep.status,
+                                 heliport_positions=rep.positions, heliport_error=rep.error))
+        new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()
-        elif out.mode == "track" and (inp.tracking or est.initialised):
-            rel = (inp.rel[0] - out.offset[0], inp.rel[1] - out.offset[1])
+        elif out.mode == "track" and (tracking or est.initialised):
+            (ox, oy), (ovx, ovy) = out.offset, out.offset_velocity
             st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=nav.velocity_body,
-                              rel_position=rel, yaw=nav.yaw, vz=nav.vz, height=inp.height,
-                              yaw_rate=nav.yaw_rate, pad_velocity=(x[2] + out.offset_velocity[0],
-                                                                  x[3] + out.offset_velocity[1]),
-                              pad_yaw_rate=x[5], yaw_offset=inp.yaw_offset,
+                              rel_position=(rel[0] - ox, rel[1] - oy), yaw=nav.yaw, vz=nav.vz,
+                              height=height, yaw_rate=nav.yaw_rate,
+                              pad_velocity=(x[2] + ovx, x[3] + ovy), pad_yaw_rate=x[5],
+                              yaw_offset=yaw_offset,
                               wind=self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
@@ -161,6 +164,6 @@ class Lander:
         elif out.mode == "land":
             cmd = Command(0.0, 0.0, -s.land_vz, 0.0)
         else:  # climb / hover on the drone's own loops
-            vz = s.climb_gain * (out.height_ref - inp.height)
+            vz = s.climb_gain * (out.height_ref - height)
             cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
-        return Decision(cmd, out.heliport, events, inp.rel, out.mode)
+        return Decision(cmd, out.heliport, new_events, rel, out.mode)

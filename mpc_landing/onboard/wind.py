@@ -9,9 +9,9 @@ The identified axis models with air-relative drag (notes/ardrone.md, ``dv/dt = c
 with the measured body velocity as the measurement of ``v``.  ``w`` is the air velocity the
 drag pulls the drone towards -- the wind, plus whatever the model misses (a gain mismatch of
 the tilt coupling shows up here too), which is what an offset-free controller needs.  Two
-2-state Kalman filters (one per body axis) in plain floats; when the drone yaws by ``d``, the
-means turn by ``-d`` in the body frame (both velocities are world-fixed) and the two axes'
-covariances are pooled (kept isotropic: the one approximation).
+2-state Kalman filters (one per body axis) in plain floats, sharing one covariance (it is the
+same for both); when the drone yaws by ``d``, the means turn by ``-d`` in the body frame (both
+velocities are world-fixed).
 """
 
 from __future__ import annotations
@@ -56,59 +56,58 @@ class WindEstimator:
         self._r = s.velocity_std ** 2
         self._last: Navdata | None = None
         self._yaw = 0.0  # rad, the body frame the state is in
-        # per world axis: state (v, w), covariance (pvv, pvw, pww)
-        self._x = [[0.0, 0.0], [0.0, 0.0]]
-        self._p = [[1.0, 0.0, s.initial_std ** 2], [1.0, 0.0, s.initial_std ** 2]]
+        self._v = (0.0, 0.0)  # m/s, the drone's body velocity (x, y)
+        self._w = (0.0, 0.0)  # m/s, the air's, in the same frame
+        # The covariance (var v, cov v w, var w) is the same for both axes: they start alike
+        # and share F11, the noises and the measurement, so it stays isotropic and a turn of
+        # the frame leaves it unchanged.
+        self._pc = (1.0, 0.0, s.initial_std ** 2)
 
     @property
     def wind(self) -> tuple[float, float]:
         """The air velocity (m/s, world)."""
-        return body_to_world(self._yaw, self._x[0][1], self._x[1][1])
+        return body_to_world(self._yaw, *self._w)
 
     @property
     def wind_std(self) -> float:
         """1-sigma of the air velocity (m/s, per axis)."""
-        return math.sqrt(self._p[0][2])
+        return math.sqrt(self._pc[2])
 
     def update(self, nav: Navdata) -> None:
         """Fuse a navdata sample (one per control period; a gap restarts the velocity)."""
         last, self._last = self._last, nav
-        z = nav.velocity_body
         if last is None or not 0.5 * self.Ts < nav.t - last.t < 1.5 * self.Ts:
             if last is None:
                 self._yaw = nav.yaw
             self._turn(nav.yaw)
-            for i in (0, 1):
-                self._x[i][0], self._p[i][0], self._p[i][1] = z[i], self._r, 0.0
+            self._v = nav.velocity_body
+            self._pc = (self._r, 0.0, self._pc[2])
             return
-        f, g = self._f11, 1.0 - self._f11
+        f = self._f11
+        g = 1.0 - f
         qv, qw = self._q
-        tilt = (last.pitch, last.roll)
-        for i in (0, 1):  # predict over the last period, in the last sample's body frame
-            (v, w), (pvv, pvw, pww) = self._x[i], self._p[i]
-            v = f * v + g * w + self._f10[i] * tilt[i]
-            pvv, pvw = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, f * pvw + g * pww
-            self._x[i], self._p[i] = [v, w], [pvv, pvw, pww + qw]
+        pvv, pvw, pww = self._pc
+        (vx, vy), (wx, wy) = self._v, self._w
+        # predict over the last period, in the last sample's body frame
+        self._v = (f * vx + g * wx + self._f10[0] * last.pitch,
+                   f * vy + g * wy + self._f10[1] * last.roll)
+        pvv, pvw, pww = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, f * pvw + g * pww, \
+            pww + qw
         self._turn(nav.yaw)
-        for i in (0, 1):  # update with the measured body velocity
-            (v, w), (pvv, pvw, pww) = self._x[i], self._p[i]
-            sv = pvv + self._r
-            kv, kw = pvv / sv, pvw / sv
-            y = z[i] - v
-            self._x[i] = [v + kv * y, w + kw * y]
-            self._p[i] = [(1 - kv) * pvv, (1 - kv) * pvw, pww - kw * pvw]
+        # update with the measured body velocity
+        (vx, vy), (wx, wy) = self._v, self._w
+        zx, zy = nav.velocity_body
+        sv = pvv + self._r
+        kv, kw = pvv / sv, pvw / sv
+        ex, ey = zx - vx, zy - vy
+        self._v = (vx + kv * ex, vy + kv * ey)
+        self._w = (wx + kw * ex, wy + kw * ey)
+        self._pc = ((1 - kv) * pvv, (1 - kv) * pvw, pww - kw * pvw)
 
     def _turn(self, yaw: float) -> None:
         """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
         are world-fixed, so their body components turn by the opposite of the yaw change."""
         d = yaw - self._yaw
         self._yaw = yaw
-        if d == 0.0:
-            return
-        (vx, wx), (vy, wy) = self._x
-        (vx, vy), (wx, wy) = world_to_body(d, vx, vy), world_to_body(d, wx, wy)
-        self._x = [[vx, wx], [vy, wy]]
-        px, py = self._p
-        pvv, pww = 0.5 * (px[0] + py[0]), 0.5 * (px[2] + py[2])
-        pvw = 0.5 * (px[1] + py[1])
-        self._p = [[pvv, pvw, pww], [pvv, pvw, pww]]
+        if d != 0.0:
+            self._v, self._w = world_to_body(d, *self._v), world_to_body(d, *self._w)

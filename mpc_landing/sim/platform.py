@@ -44,15 +44,19 @@ class SpeedProfile:
             raise ValueError("times and speeds must be non-empty and of equal length")
         if t[0] != 0.0 or np.any(np.diff(t) <= 0):
             raise ValueError("times must start at 0 s and increase strictly")
+        # the heading's direction, and the speed when it is constant (the fast path)
+        object.__setattr__(self, "_dir", (math.cos(self.yaw), math.sin(self.yaw)))
+        object.__setattr__(self, "_constant",
+                           float(self.speeds[0]) if len(self.times) == 1 else None)
 
     def speed(self, t: float) -> float:
-        if len(self.times) == 1:
-            return float(self.speeds[0])
+        if self._constant is not None:
+            return self._constant
         return float(np.interp(t, self.times, self.speeds))
 
     def distance(self, t: float) -> float:
-        if len(self.times) == 1:  # constant speed
-            return float(self.speeds[0]) * t
+        if self._constant is not None:
+            return self._constant * t
         times = np.asarray(self.times, dtype=float)
         speeds = np.asarray(self.speeds, dtype=float)
         k = int(np.searchsorted(times, t, side="right"))  # breakpoints <= t
@@ -61,7 +65,7 @@ class SpeedProfile:
         return float(np.sum(0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)))
 
     def state(self, t: float) -> PlatformState:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        c, s = self._dir
         d, v = self.distance(t), self.speed(t)
         return PlatformState(t, (self.start[0] + d * c, self.start[1] + d * s), self.yaw,
                              (v * c, v * s), 0.0)

@@ -185,18 +185,26 @@ class CameraModel:
 
     def undistort_point(self, xd: float, yd: float) -> tuple[float, float]:
         """:meth:`undistort` of one point, by Newton's method (quadratic convergence)."""
+        x, y, *_ = self._undistort_with_jacobian(xd, yd)
+        return x, y
+
+    def _undistort_with_jacobian(self, xd: float, yd: float):
+        """``(x, y, a, b, d)``: the undistorted point and the distortion Jacobian there (as
+        :meth:`_distort_with_jacobian`).  Newton stops once a step is below 1e-10: quadratic
+        convergence puts the point within ~1e-20 then, and the Jacobian is the last one
+        evaluated (1e-10 away: a relative error of ~1e-10)."""
         if not any(self.dist):
-            return xd, yd
+            return xd, yd, 1.0, 0.0, 1.0
         x, y = xd, yd
         for _ in range(20):
             ex, ey, a, b, d = self._distort_with_jacobian(x, y)
             ex, ey = ex - xd, ey - yd
-            if abs(ex) < 1e-15 and abs(ey) < 1e-15:
-                break
             det = a * d - b * b
-            x -= (d * ex - b * ey) / det
-            y -= (a * ey - b * ex) / det
-        return x, y
+            sx, sy = (d * ex - b * ey) / det, (a * ey - b * ex) / det
+            x, y = x - sx, y - sy
+            if abs(sx) < 1e-10 and abs(sy) < 1e-10:
+                break
+        return x, y, a, b, d
 
     def ground_point_to_pixel(self, gx: float, gy: float, pose: Pose, plane_z: float = 0.0):
         """:meth:`ground_to_pixel` of one point: ``(u, v)``, or None behind the camera."""
@@ -212,7 +220,8 @@ class CameraModel:
     def pixel_to_ground_jacobian(self, u: float, v: float, pose: Pose, plane_z: float = 0.0):
         """:meth:`pixel_to_ground` of one pixel and its exact Jacobian d(x, y)/d(u, v):
         ``((x, y), ((dx/du, dx/dv), (dy/du, dy/dv)))``.  Raises ``ValueError`` like it."""
-        xn, yn = self.undistort_point((u - self.cx) / self.fx, (v - self.cy) / self.fy)
+        xn, yn, a, b, d = self._undistort_with_jacobian((u - self.cx) / self.fx,
+                                                        (v - self.cy) / self.fy)
         c0, c1, c2 = _optical_axes(pose.roll, pose.pitch, pose.yaw)
         r0 = c0[0] * xn + c1[0] * yn + c2[0]
         r1 = c0[1] * xn + c1[1] * yn + c2[1]
@@ -226,7 +235,6 @@ class CameraModel:
         g_x = (t * (c0[0] - r0 * c0[2] / r2), t * (c1[0] - r0 * c1[2] / r2))
         g_y = (t * (c0[1] - r1 * c0[2] / r2), t * (c1[1] - r1 * c1[2] / r2))
         # d(xn, yn) / d(u, v) = D^-1 diag(1/fx, 1/fy), D the distortion Jacobian
-        _, _, a, b, d = self._distort_with_jacobian(xn, yn)
         det = a * d - b * b
         iu = ((d / det) / self.fx, (-b / det) / self.fx)  # d(xn, yn)/du
         iv = ((-b / det) / self.fy, (a / det) / self.fy)  # d(xn, yn)/dv
