@@ -66,7 +66,7 @@ def workspace_half_side(yaw_offset: float) -> float:
 _ENDED = (State.DONE, State.FAILED)
 _ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are off
 _OVER_PAD = (State.APPROACH, State.ALIGN, State.DESCEND)  # need the target tracked
-_CLIMB = (State.IDLE, State.TAKEOFF)  # vertical only
+_ACTIVE = frozenset(State) - {State.IDLE, State.DONE, State.FAILED}  # failure checks apply
 
 _TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
              (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
@@ -272,7 +272,7 @@ class Sequencer:
     def step(self, t: float, inp: Inputs) -> Outputs:
         s, st = self.s, self.state
         self._now = t
-        if not self.done and st != State.IDLE:
+        if st in _ACTIVE:
             if inp.heliport_error is not None:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in _ON_PAD:
@@ -280,92 +280,127 @@ class Sequencer:
             elif st in self._timeouts and t - self.entered > self._timeouts[st]:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
                          f"{self._timeouts[st]:.0f} s")
-        st = self.state
-        req = None
-        if st == State.TAKEOFF:
-            if inp.height >= s.takeoff_height - 0.05:
-                self._go(t, State.OPEN, f"at {inp.height:.2f} m")
-                req = "open"
-        elif st == State.OPEN:
-            if inp.heliport_status == "O":
-                self._hold_height = None
-                self._go(t, State.ACQUIRE, "heliport open")
-            else:
-                req = "status"
-        elif st == State.ACQUIRE:
-            if self._held("track", inp.tracking, t, s.acquire_fixes_time):
-                self._hold_height = None
-                self._go(t, State.APPROACH, "target acquired")
-        elif st == State.DESCEND and inp.on_ground:  # a committed sink reached the pad
-            self._go(t, State.TOUCHDOWN, "contact during the committed descent")
-        elif st in _OVER_PAD:
-            if not inp.tracking:
-                self._retry(t, "target lost", inp)
-            elif st == State.APPROACH:
-                if self._held("near", math.hypot(*inp.rel) < s.approach_radius, t,
-                              s.approach_hold):
-                    self._yaw_target = nearest_alignment(inp.yaw_offset)
-                    self._go(t, State.ALIGN, f"within {s.approach_radius} m")
-            elif st == State.ALIGN:
-                if aligned(inp, s):
-                    self._go(t, State.DESCEND, f"yaw offset "
-                             f"{math.degrees(inp.yaw_offset - self._yaw_target):.1f} deg")
-            elif st == State.DESCEND:
-                if self._held("away", pad_ran_away(inp, s), t, s.go_around_time):
-                    self._retry(t, "pad ran away: go around", inp)
-                elif inp.height <= s.final_height:
-                    if go_for_descent(inp, s):
-                        self._go(t, State.FINAL, f"predicted touchdown error "
-                                 f"{predicted_touchdown_error(inp):.3f} m")
-        elif st == State.FINAL:
-            if inp.on_ground:
-                self._go(t, State.TOUCHDOWN, "contact")
-        elif st == State.TOUCHDOWN:
-            if inp.on_ground:
-                self._go(t, State.CENTER, "motors off; close the flaps")
-                req = "close"
-        elif st == State.CENTER:
-            if inp.heliport_status == "C" and inp.heliport_positions is None:
-                req = "positions"
-            elif inp.heliport_status == "C":
-                if centering_verified(inp):
-                    self._go(t, State.DONE, "centered: S = C, P = 255 255 255 255")
-                else:
-                    self._go(t, State.FAILED, f"centering not verified: P = "
-                             f"{inp.heliport_positions}")
-            else:
-                req = "status"
-        return self._outputs(inp, req)
+        transition = _TRANSITIONS.get(self.state)
+        req = transition(self, t, inp) if transition is not None else None
+        return _OUTPUTS.get(self.state, Sequencer._out_land)(self, inp, req)
 
-    def _outputs(self, inp: Inputs, req: str | None) -> Outputs:
-        s, st = self.s, self.state
-        if st in _CLIMB:
-            return Outputs("climb", s.takeoff_height, 0.0, False, False, req)
-        if st == State.OPEN:  # airborne: keep over the pad's estimate while the flaps open
-            return Outputs("track", s.takeoff_height, inp.yaw_offset, False, False, req)
-        if st == State.ACQUIRE:
-            # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
-            h = self._hold_height if self._hold_height is not None else s.search_height
-            # fly to where the pad is expected (the estimate, from a prior until a fix), and
-            # when nothing is seen there, spiral out around it
-            return Outputs("track", h, inp.yaw_offset, False, False, req,
-                           *self._search_offset(inp))
-        if st == State.APPROACH:
-            return Outputs("track", s.approach_height, inp.yaw_offset, True, False, req)
-        if st == State.ALIGN:
-            return Outputs("track", s.approach_height, self._yaw_target, True, False, req)
-        if st == State.DESCEND:
-            go = go_for_descent(inp, s)
-            if go and inp.height < 2.0 * s.final_height:
-                self._committed = True  # sink through the blind zone: no stopping halfway
-            if self._committed:
-                h = -s.final_sink_depth
-            elif not go:
-                h = inp.height  # hold until the predicted touchdown error allows
-            else:
-                h = max(s.final_height - 0.05, inp.height - 0.5)
-            return Outputs("track", h, self._yaw_target, True, True, req)
-        if st == State.FINAL:
-            # below the camera: down at the sink limit (short blind time), tracking the estimate
-            return Outputs("track", -s.final_sink_depth, self._yaw_target, False, False, req)
+    # --- transitions: one per state, each returns the heliport request (or None) -----------
+    def _takeoff(self, t: float, inp: Inputs) -> str | None:
+        if inp.height >= self.s.takeoff_height - 0.05:
+            self._go(t, State.OPEN, f"at {inp.height:.2f} m")
+            return "open"
+        return None
+
+    def _open(self, t: float, inp: Inputs) -> str | None:
+        if inp.heliport_status != "O":
+            return "status"
+        self._hold_height = None
+        self._go(t, State.ACQUIRE, "heliport open")
+        return None
+
+    def _acquire(self, t: float, inp: Inputs) -> None:
+        if self._held("track", inp.tracking, t, self.s.acquire_fixes_time):
+            self._hold_height = None
+            self._go(t, State.APPROACH, "target acquired")
+
+    def _approach(self, t: float, inp: Inputs) -> None:
+        s = self.s
+        if not inp.tracking:
+            self._retry(t, "target lost", inp)
+        elif self._held("near", math.hypot(*inp.rel) < s.approach_radius, t, s.approach_hold):
+            self._yaw_target = nearest_alignment(inp.yaw_offset)
+            self._go(t, State.ALIGN, f"within {s.approach_radius} m")
+
+    def _align(self, t: float, inp: Inputs) -> None:
+        if not inp.tracking:
+            self._retry(t, "target lost", inp)
+        elif aligned(inp, self.s):
+            self._go(t, State.DESCEND, f"yaw offset "
+                     f"{math.degrees(inp.yaw_offset - self._yaw_target):.1f} deg")
+
+    def _descend(self, t: float, inp: Inputs) -> None:
+        s = self.s
+        if inp.on_ground:  # a committed sink reached the pad
+            self._go(t, State.TOUCHDOWN, "contact during the committed descent")
+        elif not inp.tracking:
+            self._retry(t, "target lost", inp)
+        elif self._held("away", pad_ran_away(inp, s), t, s.go_around_time):
+            self._retry(t, "pad ran away: go around", inp)
+        elif inp.height <= s.final_height and go_for_descent(inp, s):
+            self._go(t, State.FINAL, f"predicted touchdown error "
+                     f"{predicted_touchdown_error(inp):.3f} m")
+
+    def _final(self, t: float, inp: Inputs) -> None:
+        if inp.on_ground:
+            self._go(t, State.TOUCHDOWN, "contact")
+
+    def _touchdown(self, t: float, inp: Inputs) -> str | None:
+        if inp.on_ground:
+            self._go(t, State.CENTER, "motors off; close the flaps")
+            return "close"
+        return None
+
+    def _center(self, t: float, inp: Inputs) -> str | None:
+        if inp.heliport_status != "C":
+            return "status"
+        if inp.heliport_positions is None:
+            return "positions"
+        if centering_verified(inp):
+            self._go(t, State.DONE, "centered: S = C, P = 255 255 255 255")
+        else:
+            self._go(t, State.FAILED, f"centering not verified: P = "
+                     f"{inp.heliport_positions}")
+        return None
+
+    # --- outputs: what each state (entered or kept this step) asks for ----------------------
+    def _out_climb(self, inp: Inputs, req: str | None) -> Outputs:
+        return Outputs("climb", self.s.takeoff_height, 0.0, False, False, req)
+
+    def _out_open(self, inp: Inputs, req: str | None) -> Outputs:
+        # airborne: keep over the pad's estimate while the flaps open
+        return Outputs("track", self.s.takeoff_height, inp.yaw_offset, False, False, req)
+
+    def _out_acquire(self, inp: Inputs, req: str | None) -> Outputs:
+        # search high: the bottom camera sees more of the floor (PX4 climbs to search too)
+        h = self._hold_height if self._hold_height is not None else self.s.search_height
+        # fly to where the pad is expected (the estimate, from a prior until a fix), and when
+        # nothing is seen there, spiral out around it
+        return Outputs("track", h, inp.yaw_offset, False, False, req, *self._search_offset(inp))
+
+    def _out_approach(self, inp: Inputs, req: str | None) -> Outputs:
+        return Outputs("track", self.s.approach_height, inp.yaw_offset, True, False, req)
+
+    def _out_align(self, inp: Inputs, req: str | None) -> Outputs:
+        return Outputs("track", self.s.approach_height, self._yaw_target, True, False, req)
+
+    def _out_descend(self, inp: Inputs, req: str | None) -> Outputs:
+        s = self.s
+        go = go_for_descent(inp, s)
+        if go and inp.height < 2.0 * s.final_height:
+            self._committed = True  # sink through the blind zone: no stopping halfway
+        if self._committed:
+            h = -s.final_sink_depth
+        elif not go:
+            h = inp.height  # hold until the predicted touchdown error allows
+        else:
+            h = max(s.final_height - 0.05, inp.height - 0.5)
+        return Outputs("track", h, self._yaw_target, True, True, req)
+
+    def _out_final(self, inp: Inputs, req: str | None) -> Outputs:
+        # below the camera: down at the sink limit (short blind time), tracking the estimate
+        return Outputs("track", -self.s.final_sink_depth, self._yaw_target, False, False, req)
+
+    def _out_land(self, inp: Inputs, req: str | None) -> Outputs:
         return Outputs("land", 0.0, self._yaw_target, False, False, req)
+
+
+# Dispatch by state (dicts of the methods: the step runs every plant step).
+_TRANSITIONS = {State.TAKEOFF: Sequencer._takeoff, State.OPEN: Sequencer._open,
+                State.ACQUIRE: Sequencer._acquire, State.APPROACH: Sequencer._approach,
+                State.ALIGN: Sequencer._align, State.DESCEND: Sequencer._descend,
+                State.FINAL: Sequencer._final, State.TOUCHDOWN: Sequencer._touchdown,
+                State.CENTER: Sequencer._center}
+_OUTPUTS = {State.IDLE: Sequencer._out_climb, State.TAKEOFF: Sequencer._out_climb,
+            State.OPEN: Sequencer._out_open, State.ACQUIRE: Sequencer._out_acquire,
+            State.APPROACH: Sequencer._out_approach, State.ALIGN: Sequencer._out_align,
+            State.DESCEND: Sequencer._out_descend, State.FINAL: Sequencer._out_final}

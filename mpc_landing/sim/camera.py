@@ -96,7 +96,11 @@ class SimCamera:
                 self._due = min(self._due, fx[0])
         if t < self._due:
             return ()
-        ready = tuple(f for a, f in self._pending if a <= t)
-        self._pending = [p for p in self._pending if p[0] > t]
-        self._due = min((p[0] for p in self._pending), default=math.inf)
+        pending = self._pending
+        ready = tuple([f for a, f in pending if a <= t])
+        if len(ready) == len(pending):  # the common case: all that was pending arrived
+            self._pending, self._due = [], math.inf
+        else:
+            self._pending = [p for p in pending if p[0] > t]
+            self._due = min(p[0] for p in self._pending)
         return ready

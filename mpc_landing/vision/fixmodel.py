@@ -93,8 +93,7 @@ class CameraFixModel:
         h = drone.z - pad_top
         if not p.min_height <= h <= p.max_height:
             return None
-        pose = Pose(drone.x, drone.y, h, drone.roll, drone.pitch, drone.yaw)
-        px = cam.ground_point_to_pixel(float(pad_xy[0]), float(pad_xy[1]), pose)
+        px = cam.ground_point_to_pixel(pad_xy[0], pad_xy[1], drone, pad_top)
         if (px is None or not p.margin_px <= px[0] <= cam.width - 1 - p.margin_px
                 or not p.margin_px <= px[1] <= cam.height - 1 - p.margin_px):
             return None
