@@ -34,10 +34,8 @@ _TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(angle):
-    """Wrap an angle (rad, scalar or array) to [-pi, pi); a float stays a float."""
-    if isinstance(angle, float):  # the scalar hot path: no array round trip
-        return (angle + math.pi) % _TWO_PI - math.pi
-    return (np.asarray(angle) + math.pi) % _TWO_PI - math.pi
+    """Wrap an angle (rad: a float, or a numpy array elementwise) to [-pi, pi)."""
+    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 # --- navdata (drone -> host) -------------------------------------------------------------
@@ -69,7 +67,7 @@ def yaw_from_navdata(psi_mdeg):
 
 def yaw_to_navdata(yaw_rad):
     """REP-103 yaw (rad) -> navdata psi (millideg)."""
-    return -np.asarray(wrap_angle(yaw_rad), dtype=float) * MDEG_PER_RAD
+    return -wrap_angle(np.asarray(yaw_rad, dtype=float)) * MDEG_PER_RAD
 
 
 def velocity_from_navdata(vx_mm_s, vy_mm_s, vz_mm_s):

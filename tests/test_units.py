@@ -32,7 +32,7 @@ def test_round_trips(x):
 
 
 def test_wrap_angle():
-    np.testing.assert_allclose(U.wrap_angle([3 * math.pi / 2, -3 * math.pi / 2, 0.1]),
+    np.testing.assert_allclose(U.wrap_angle(np.array([3 * math.pi / 2, -3 * math.pi / 2, 0.1])),
                                [-math.pi / 2, math.pi / 2, 0.1])
 
 

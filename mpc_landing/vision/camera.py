@@ -190,9 +190,10 @@ class CameraModel:
 
     def _undistort_with_jacobian(self, xd: float, yd: float):
         """``(x, y, a, b, d)``: the undistorted point and the distortion Jacobian there (as
-        :meth:`_distort_with_jacobian`).  Newton stops once a step is below 1e-10: quadratic
-        convergence puts the point within ~1e-20 then, and the Jacobian is the last one
-        evaluated (1e-10 away: a relative error of ~1e-10)."""
+        :meth:`_distort_with_jacobian`).  Newton stops once a step is below 1e-6 (normalised
+        units, ~1e-3 px): quadratic convergence leaves an error of ~k1 x step^2 < 1e-13 then
+        (two evaluations for this camera), and the Jacobian is the last one evaluated (a
+        relative error of ~1e-6 in the fix's covariance)."""
         if not any(self.dist):
             return xd, yd, 1.0, 0.0, 1.0
         x, y = xd, yd
@@ -202,7 +203,7 @@ class CameraModel:
             det = a * d - b * b
             sx, sy = (d * ex - b * ey) / det, (a * ey - b * ex) / det
             x, y = x - sx, y - sy
-            if abs(sx) < 1e-10 and abs(sy) < 1e-10:
+            if abs(sx) < 1e-6 and abs(sy) < 1e-6:
                 break
         return x, y, a, b, d
 
