@@ -156,8 +156,9 @@ class PadEstimator:
     def position_std(self) -> float:
         """Horizontal 1-sigma of the position (m): the root of cov(r)'s largest eigenvalue."""
         a, b, c = self._p[0], self._p[1], self._p[2]
-        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b * b)
-        return math.sqrt(max(lam, 0.0))
+        d = a - c
+        lam = 0.5 * (a + c) + math.sqrt(0.25 * d * d + b * b)
+        return math.sqrt(lam) if lam > 0.0 else 0.0
 
     # --- model ----------------------------------------------------------------------
     def _q(self, dt: float) -> tuple:

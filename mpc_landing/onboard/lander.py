@@ -26,6 +26,8 @@ from .sequencer import Event, Inputs, Sequencer, SequencerSettings, State
 from .wind import WindEstimator, WindSettings
 
 
+_LANDED = ControlState.LANDED  # (an Enum member read costs ~70 ns; every step reads it)
+
 class RobotOdometry(NamedTuple):
     """A message of the ground robot's own odometry."""
 
@@ -133,7 +135,7 @@ class Lander:
                 nv.yaw))
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
-        on_ground = nav.control_state == ControlState.LANDED
+        on_ground = nav.control_state == _LANDED
         x = est.mean
         rep = sensors.heliport
         events = seq.events
@@ -142,22 +144,18 @@ class Lander:
         rel = (-x[0], -x[1])
         tracking = not est.lost or seq.state == State.FINAL
         yaw_offset = wrap_angle(-x[4])
-        out = seq.step(t, Inputs(height=height, tracking=tracking, rel=rel,
-                                 rel_std=est.position_std, yaw_offset=yaw_offset,
-                                 on_ground=on_ground, battery=nav.battery,
-                                 heliport_status=rep.status,
-                                 heliport_positions=rep.positions, heliport_error=rep.error))
+        # (positional: the two per-step records below cost 2 % of a step by keyword)
+        out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
+                                 on_ground, nav.battery, rep.status, rep.positions, rep.error))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()
         elif out.mode == "track" and (tracking or est.initialised):
             (ox, oy), (ovx, ovy) = out.offset, out.offset_velocity
-            st = LandingState(tilt=(nav.pitch, nav.roll), velocity_body=nav.velocity_body,
-                              rel_position=(rel[0] - ox, rel[1] - oy), yaw=nav.yaw, vz=nav.vz,
-                              height=height, yaw_rate=nav.yaw_rate,
-                              pad_velocity=(x[2] + ovx, x[3] + ovy), pad_yaw_rate=x[5],
-                              yaw_offset=yaw_offset,
-                              wind=self.wind.wind if self.wind is not None else (0.0, 0.0))
+            st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
+                              (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
+                              nav.yaw_rate, (x[2] + ovx, x[3] + ovy), x[5], yaw_offset,
+                              self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone))

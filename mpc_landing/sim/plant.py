@@ -42,6 +42,8 @@ def _check(cond: bool, name: str, msg: str):
 _BLOCK = 1024  # standard normals drawn per Generator call
 
 
+_FLYING = ControlState.FLYING  # (an Enum member read costs ~70 ns; every step reads it)
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Settings of the truth plant; every field in SI with its range."""
@@ -170,6 +172,12 @@ class TruthPlant:
                             s.pitch, s.roll, s.yaw, s.yaw_rate)
 
     @property
+    def position(self) -> tuple[float, float, float]:
+        """The true world position now (m)."""
+        p = self._s.pos
+        return (p[0], p[1], p[2])
+
+    @property
     def wind(self) -> tuple[float, float]:
         """The true world wind velocity now (m/s): the mean plus the gust."""
         g, m = self._s.gust, self.config.wind_mean
@@ -257,5 +265,5 @@ class TruthPlant:
                        wrap_angle(s.yaw + na * n[i + 2]),
                        (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
                        s.pos[2] + nh * n[i + 6], s.yaw_rate + c.yaw_rate_noise * n[i + 7],
-                       ControlState.FLYING,
+                       _FLYING,
                        battery if battery > 0.0 else 0.0)

@@ -88,7 +88,6 @@ class SimWorld:
         self.t, self._k = 0.0, 0
         self.pad = pad0
         self._nav = self.plant.measure()
-        self.state = self.plant.state  # the true state now (read by the camera and the log)
         self.on_pad = False
         self.touchdown: Touchdown | None = None
         self.fault: str | None = None  # the world ended the flight (came down off the pad)
@@ -103,7 +102,6 @@ class SimWorld:
         """Apply ``command`` for one step (on the pad the motors are off), then contact."""
         if not self.on_pad:
             self._nav = self.plant.step(command)
-            self.state = self.plant.state
         self._k += 1
         self.t = self._k * self.dt
         self.pad = self.robot.state(self.t)
@@ -111,19 +109,24 @@ class SimWorld:
             self._contact()
 
     # --- truth ------------------------------------------------------------------------------
+    @property
+    def state(self):
+        """The drone's true state now (:class:`~.plant.VehicleState`)."""
+        return self.plant.state
+
     def camera_pose(self) -> Pose:
         s = self.state
         return Pose(*s.position, s.roll, s.pitch, s.yaw)
 
     def record(self, t: float) -> None:
-        z = self.state.position
+        z = self.plant.position
         self.log.append((t, z, self.pad.position, z[2] - PAD_HEIGHT))
 
     def _contact(self) -> None:
-        s, pad = self.state, self.pad
-        x, y, z = s.position
+        x, y, z = self.plant.position
         if z > PAD_HEIGHT:
             return
+        s, pad = self.plant.state, self.pad
         rx, ry = world_to_body(pad.yaw, x - pad.position[0], y - pad.position[1])
         if max(abs(rx), abs(ry)) < PAD_BASE / 2:
             self.on_pad = True
