@@ -69,18 +69,23 @@ class CameraFixModel:
     params: FixModelParams
     camera: CameraModel
     rng: np.random.Generator
-    _draws: list = field(default_factory=list, init=False, repr=False)
+    _u: list = field(default_factory=list, init=False, repr=False)  # the block's uniforms
+    _n: list = field(default_factory=list, init=False, repr=False)  # ... and normals
+    _j: int = field(default=0, init=False, repr=False)  # the next frame in the block
 
     _BLOCK = 256  # frames' numbers drawn per Generator call
 
-    def _frame_numbers(self) -> list[float]:
+    def _frame_numbers(self) -> tuple[float, float, list[float]]:
         """The next frame's 2 uniforms and 6 normals, drawn ahead in blocks of frames (two
-        Generator calls per block, not per frame)."""
-        if not self._draws:
-            u = self.rng.random((self._BLOCK, 2))
-            n = self.rng.standard_normal((self._BLOCK, 6))
-            self._draws = np.hstack([u, n]).tolist()[::-1]
-        return self._draws.pop()
+        Generator calls per block, not per frame: all the block's uniforms, then its
+        normals)."""
+        j = self._j
+        if j == 0:
+            self._u = self.rng.random(2 * self._BLOCK).tolist()
+            self._n = self.rng.standard_normal(6 * self._BLOCK).tolist()
+        self._j = (j + 1) % self._BLOCK
+        u = self._u
+        return u[2 * j], u[2 * j + 1], self._n[6 * j:6 * j + 6]
 
     def fix(self, t: float, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
         """A fix of the frame taken at ``t``, or None.  ``drone`` is the camera's world pose,
@@ -97,7 +102,7 @@ class CameraFixModel:
         if (px is None or not p.margin_px <= px[0] <= cam.width - 1 - p.margin_px
                 or not p.margin_px <= px[1] <= cam.height - 1 - p.margin_px):
             return None
-        drop, outlier, *n = self._frame_numbers()
+        drop, outlier, n = self._frame_numbers()
         frac = (h - p.min_height) / (p.max_height - p.min_height)
         p_miss = p.dropout_low + frac * (p.dropout_high - p.dropout_low)
         if drop < p_miss + p.dropout * (1.0 - p_miss):  # not detected, or lost on the link
