@@ -1,0 +1,70 @@
+"""``bench loop`` of two source trees in one process, interleaved run by run.
+
+    .venv/bin/python benchmarks/loop_ab.py OLD_TREE NEW_TREE [--rounds 10]
+    e.g.  git worktree add /tmp/base 1ec3dd5 && .venv/bin/python benchmarks/loop_ab.py /tmp/base .
+
+Each tree's ``mpc_landing`` is copied (with its ``experiments/``) under a private name into a
+temporary directory and imported side by side, so both fly in the same interpreter, alternating
+landing by landing: slow phases of a shared machine hit both alike, which separate processes
+(``loop_compare.sh``) do not guarantee.  Prints per controller the best and the lower-quartile
+microseconds per plant step of each tree, their ratio, and the real-time factors.
+"""
+
+import argparse
+import importlib
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def load(tree: Path, name: str, into: Path):
+    root = into / name
+    shutil.copytree(tree / "mpc_landing", root / name,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(tree / "experiments", root / "experiments")
+    sys.path.insert(0, str(root))
+    bench = importlib.import_module(f"{name}.bench")
+    return bench.loop_bench_setup, importlib.import_module(f"{name}.loop").run_landing
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("old", type=Path)
+    ap.add_argument("new", type=Path)
+    ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--controllers", default="lqr-k3,mpc")
+    args = ap.parse_args()
+    for tree in (args.old, args.new):
+        if not (tree / "mpc_landing").is_dir():
+            sys.exit(f"loop_ab: {tree} holds no mpc_landing package")
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"old": load(args.old.resolve(), "tree_old", Path(tmp)),
+                 "new": load(args.new.resolve(), "tree_new", Path(tmp))}
+        us: dict = {}
+        for r in range(args.rounds):
+            for ctl in args.controllers.split(","):
+                for label, (setup, run) in trees.items():
+                    sc, hold = setup(args.seconds)
+                    if r == 0:  # warm up: imports, CasADi's problem, caches
+                        run(sc, ctl, 0, mechanics="surrogate", sequencer=hold)
+                    t0 = time.perf_counter()
+                    res = run(sc, ctl, 0, mechanics="surrogate", sequencer=hold)
+                    wall = time.perf_counter() - t0
+                    us.setdefault((ctl, label), []).append(
+                        (1e6 * wall / len(res.t), res.duration_s / wall))
+    for ctl in args.controllers.split(","):
+        row = []
+        for label in ("old", "new"):
+            runs = sorted(us[(ctl, label)])
+            row.append(runs[0])
+            row_txt = (f"best {runs[0][0]:6.1f} us/step ({runs[0][1]:5.0f}x real time), "
+                       f"q25 {runs[len(runs) // 4][0]:6.1f}")
+            print(f"{ctl:7s} {label}: {row_txt}")
+        print(f"{ctl:7s} new/old time per step {row[1][0] / row[0][0]:.3f}")
+
+
+if __name__ == "__main__":
+    main()
