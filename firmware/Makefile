@@ -7,7 +7,7 @@ OBJCOPY  = avr-objcopy
 SIZE     = avr-size
 CFLAGS   = -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -Werror
 # avrdude: an ISP programmer on the board's JP7 header (e.g. USBasp); fuses for the internal
-# 8 MHz RC oscillator: low 0xE4, high 0xD9 (set once with `make fuses`).
+# 8 MHz RC oscillator and brown-out detection at 4.0 V: low 0x24, high 0xD9 (`make fuses`).
 PROGRAMMER ?= usbasp
 PORT       ?= usb
 
@@ -27,7 +27,7 @@ flash: heliport.hex
 	avrdude -c $(PROGRAMMER) -P $(PORT) -p m8 -U flash:w:heliport.hex:i
 
 fuses:
-	avrdude -c $(PROGRAMMER) -P $(PORT) -p m8 -U lfuse:w:0xe4:m -U hfuse:w:0xd9:m
+	avrdude -c $(PROGRAMMER) -P $(PORT) -p m8 -U lfuse:w:0x24:m -U hfuse:w:0xd9:m
 
 clean:
 	rm -f heliport.elf heliport.hex

@@ -204,3 +204,135 @@ def test_improved_mode_runs_its_longer_sequence(heliport):
 
     # five phases of one second against three (simulated time runs SPEED times faster)
     assert close_in_mode(1) > 1.4 * close_in_mode(0)
+
+
+# --- revision B: pulses under a UART flood, potentiometer feedback, framed status ----------
+
+EDGE_CYCLES = 200  # firmware/heliport.c
+_CYCLES = {"push": 2, "pop": 2, "lds": 2, "sts": 2, "ld": 2, "st": 2, "ldd": 2, "std": 2,
+           "reti": 4, "ret": 4, "rcall": 3, "call": 4, "rjmp": 2, "jmp": 3, "ijmp": 2,
+           "adiw": 2, "sbiw": 2, "mul": 2, "lpm": 3, "sbi": 2, "cbi": 2, "sbrc": 3, "sbrs": 3,
+           "sbic": 3, "sbis": 3, "cpse": 3}  # worst cases (a taken branch: 2, a skip: 3)
+
+
+def _disassembly(symbol: str) -> list[str]:
+    elf = build()[0]
+    out = subprocess.run(["avr-objdump", "-d", str(elf)], capture_output=True, text=True,
+                         check=True).stdout
+    body = out.split(f"<{symbol}>:\n", 1)[1].split("\n\n", 1)[0]
+    return [line.split("\t")[2].split()[0] for line in body.splitlines() if line.count("\t") >= 2]
+
+
+def _worst_cycles(ops) -> int:
+    return sum(_CYCLES.get(op, 2 if op.startswith("br") else 1) for op in ops)
+
+
+def test_interrupt_latency_fits_the_edge_budget():
+    """The edges leave EDGE_CYCLES after their match when the timer interrupt reaches its
+    polling loop before then.  Worst case, summed from the disassembly: the CPU finishes an
+    instruction (4), a receive interrupt has just been entered (4) and runs whole, one main
+    instruction runs after its reti (4), the timer interrupt is entered (4, +4 from sleep)
+    and runs its prologue up to the loop's first read of TCNT1L."""
+    rx = _worst_cycles(_disassembly("__vector_11"))  # USART_RXC
+    timer = _disassembly("__vector_6")  # TIMER1_COMPA
+    prologue = _worst_cycles(timer[:timer.index("in", 3)])  # (the first `in` saves SREG)
+    worst = 4 + 4 + rx + 4 + 8 + prologue
+    assert worst < EDGE_CYCLES - 40, (rx, prologue, worst)
+
+
+def test_pulses_stay_exact_and_in_range_under_a_uart_flood():
+    """100 000 random bytes (every command among them, replies and all): every pulse in
+    600..2400 us and a whole number of microseconds (edges exact to the cycle); then the
+    commands still behave."""
+    import threading
+
+    import serial
+
+    n = 100_000
+    rng = random.Random(11)
+    data = bytes(rng.randrange(256) for _ in range(n))
+    with SimulatedHeliport(speed=40.0, keep_pulses=10**6) as sim:
+        with serial.Serial(sim.port, 9600, timeout=0.05, write_timeout=60) as s:
+            stop = threading.Event()
+
+            def drain():  # read the replies while writing: one thread doing both deadlocks
+                while not stop.is_set():
+                    s.read(4096)
+
+            reader = threading.Thread(target=drain, daemon=True)
+            reader.start()
+            try:
+                for i in range(0, n, 512):
+                    s.write(data[i:i + 512])
+                s.flush()
+                time.sleep(2.0)  # 80 simulated s: the buffered bytes are taken in
+            finally:
+                stop.set()
+                reader.join(timeout=5)
+        pulses = sim.pulses()
+        assert len(pulses) > 10_000
+        bad = [p for p in pulses if not 600.0 <= p.width_us <= 2400.0
+               or abs(p.width_us - round(p.width_us)) > 1e-6]
+        assert bad == [], bad[:5]
+        with HeliportClient(sim.port, timeout=3.0) as h:
+            time.sleep(0.2)  # an I or M the flood left open times out (100 ms)
+            h.open()
+            assert settle(h) == Status.OPEN and h.positions() == (0, 0, 0, 0)
+            h.set_positions(10, 20, 30, 40)
+            assert settle(h) == Status.AT_POSITIONS and h.positions() == (10, 20, 30, 40)
+            h.close()
+            assert settle(h) == Status.CLOSED and h.positions() == (255,) * 4
+
+
+def _framed(h):
+    from mpc_landing.heliport.protocol import FRAME_LEN, FRAMED_QUERY, decode_framed
+
+    h._s.reset_input_buffer()
+    h._s.write(FRAMED_QUERY)
+    return decode_framed(h._s.read(FRAME_LEN))
+
+
+def _settle_framed(h, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while (f := _framed(h)).status == Status.BUSY:
+        assert time.monotonic() < deadline, "heliport still busy"
+        time.sleep(0.02)
+    return f
+
+
+def test_framed_status_measures_the_flaps_and_reports_a_jam(heliport):
+    sim, h = heliport
+    settle(h)
+    time.sleep(0.1)  # the servos follow the pulses of the next frame
+    f = _settle_framed(h)
+    assert (f.status, f.positions, f.feedback, f.attached, f.jammed) == \
+        (Status.CLOSED, (255,) * 4, True, True, ())
+    h.open()
+    settle(h)
+    sim.jam(2, 1800.0)  # a hull in flap 3's way
+    h.close()
+    assert settle(h) == Status.CLOSED  # S reports the commanded positions, as in the thesis
+    assert h.positions() == (255,) * 4
+    time.sleep(0.8 / SPEED * 2)  # 0.5 s settled away from its command: a stall
+    f = _framed(h)
+    assert f.status == Status.JAMMED and f.jammed == (2,) and f.feedback
+    assert f.positions[2] == 170 and f.positions[:2] == (255, 255)  # p(1800 us) = 170
+    sim.free(2)
+    time.sleep(0.1)
+    f = _settle_framed(h)
+    assert f.status == Status.CLOSED and f.positions == (255,) * 4
+
+
+def test_framed_status_says_when_there_is_no_feedback():
+    with SimulatedHeliport(speed=SPEED, feedback=False) as sim:
+        with HeliportClient(sim.port, timeout=3.0) as h:
+            settle(h)
+            sim.jam(0, 1800.0)
+            h.open()
+            settle(h)
+            h.close()
+            settle(h)
+            time.sleep(0.3)
+            f = _settle_framed(h)
+            assert f.status == Status.CLOSED and not f.feedback and f.jammed == ()
+            assert f.positions == (255,) * 4  # commanded: nothing measured

@@ -55,10 +55,11 @@ class SimulatedHeliport:
     """The firmware running on simavr; ``port`` is its serial line."""
 
     def __init__(self, speed: float = 1.0, keep_pulses: int = 20000,
-                 firmware_dir: Path = FIRMWARE_DIR, start_timeout: float = 10.0):
+                 firmware_dir: Path = FIRMWARE_DIR, start_timeout: float = 10.0,
+                 feedback: bool = True):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
-        self.speed = speed
+        self.speed, self.feedback = speed, feedback
         self._keep = keep_pulses
         self._dir = firmware_dir
         self._start_timeout = start_timeout
@@ -69,9 +70,11 @@ class SimulatedHeliport:
 
     def start(self) -> "SimulatedHeliport":
         elf, harness = build(self._dir)
-        self._proc = subprocess.Popen([str(harness), str(elf), "--speed", str(self.speed)],
-                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                      stdin=subprocess.DEVNULL, text=True, bufsize=1)
+        args = [str(harness), str(elf), "--speed", str(self.speed)]
+        if not self.feedback:
+            args.append("--no-feedback")
+        self._proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                      stdin=subprocess.PIPE, text=True, bufsize=1)
         deadline = time.monotonic() + self._start_timeout
         while self.port is None:
             line = self._proc.stdout.readline()
@@ -95,6 +98,27 @@ class SimulatedHeliport:
                 with self._lock:
                     self._pulses.append(Pulse(int(s), float(t), float(w)))
 
+    def _command(self, line: str) -> None:
+        if not self.running:
+            raise FirmwareError("the simulated MCU is not running")
+        try:
+            self._proc.stdin.write(line + "\n")
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError) as exc:
+            raise FirmwareError(f"the simulated MCU stopped taking commands: {exc}") from None
+
+    def jam(self, flap: int, at_us: float = 1800.0) -> None:
+        """The mechanics: flap ``flap`` (0..3) cannot close past ``at_us`` (a hull in its way);
+        its potentiometer reads where it stalls."""
+        if not 0 <= flap < 4:
+            raise ValueError(f"flap must be 0..3, got {flap}")
+        self._command(f"JAM {flap} {float(at_us)}")
+
+    def free(self, flap: int) -> None:
+        if not 0 <= flap < 4:
+            raise ValueError(f"flap must be 0..3, got {flap}")
+        self._command(f"FREE {flap}")
+
     def pulses(self) -> list[Pulse]:
         with self._lock:
             return list(self._pulses)
@@ -117,8 +141,12 @@ class SimulatedHeliport:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait(timeout=3)
-        if self._proc.stdout:
-            self._proc.stdout.close()
+        for pipe in (self._proc.stdin, self._proc.stdout):
+            if pipe:
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
         self._proc = None
 
     def __enter__(self) -> "SimulatedHeliport":
