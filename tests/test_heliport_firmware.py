@@ -232,7 +232,9 @@ def test_interrupt_latency_fits_the_edge_budget():
     polling loop before then.  Worst case, summed from the disassembly: the CPU finishes an
     instruction (4), a receive interrupt has just been entered (4) and runs whole, one main
     instruction runs after its reti (4), the timer interrupt is entered (4, +4 from sleep)
-    and runs its prologue up to the loop's first read of TCNT1L."""
+    and runs its prologue up to the loop's first read of TCNT1L.  (The main loop's cli
+    window, ~10 cycles, is shorter than the receive interrupt, and a pending compare match
+    outranks a pending receive: they do not add.)"""
     rx = _worst_cycles(_disassembly("__vector_11"))  # USART_RXC
     timer = _disassembly("__vector_6")  # TIMER1_COMPA
     prologue = _worst_cycles(timer[:timer.index("in", 3)])  # (the first `in` saves SREG)
