@@ -97,7 +97,8 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         tilt_max=world.config.tilt_max,
         touchdown_speed_m_s=None if td is None else td.speed,
         touchdown_sink_m_s=None if td is None else td.sink,
-        touchdown_tilt_deg=None if td is None else math.degrees(td.tilt))
+        touchdown_tilt_deg=None if td is None else math.degrees(td.tilt),
+        centering=seq.centering)
 
 
 def _landing_row(args) -> tuple:

@@ -338,3 +338,27 @@ def test_framed_status_says_when_there_is_no_feedback():
             f = _settle_framed(h)
             assert f.status == Status.CLOSED and not f.feedback and f.jammed == ()
             assert f.positions == (255,) * 4  # commanded: nothing measured
+
+
+def test_a_jam_with_the_firmware_in_the_loop_fails_the_landing(monkeypatch):
+    """The hull lands outside the working space (forced): the mechanics jam flap 1 on the
+    simulated MCU's servo, its potentiometer reads the stall, F says J, the landing fails.
+    The same landing without the jam is centred and measured."""
+    import mpc_landing.sim.world as world
+    from mpc_landing.heliport.link import SerialHeliport
+    from mpc_landing.loop import run_landing
+    from mpc_landing.sim.scenario import Scenario
+
+    results = []
+    for jam in (False, True):
+        if jam:
+            monkeypatch.setattr(world, "workspace_half_side", lambda yaw: -1.0)
+        with SimulatedHeliport(speed=8.0) as sim:
+            with HeliportClient(sim.port, timeout=3.0) as client:
+                client.wait_for(Status.CLOSED, 20.0)
+                results.append(run_landing(Scenario.load("static"), "mpc", 2,
+                                           heliport=SerialHeliport(client, 8.0, sim),
+                                           mechanics="surrogate"))
+    ok, jammed = results
+    assert ok.success and ok.centering == "measured", ok.failure
+    assert not jammed.success and "flap stalled short of closed (1 at 170)" in jammed.failure

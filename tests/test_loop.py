@@ -15,7 +15,8 @@ def test_mpc_lands_and_the_heliport_centres(name):
     r = run_landing(Scenario.load(name), "mpc", seed=1)
     assert r.success and r.centered, r.summary()
     assert r.touchdown_error_m < 0.15
-    assert r.summary()["events"][-1]["reason"].startswith("centered: S = C")
+    assert r.summary()["events"][-1]["reason"].startswith("centered: measured positions")
+    assert r.centering == "measured"
     assert np.max(np.abs(r.tilt)) <= np.radians(12.0) + 1e-9
 
 
@@ -46,8 +47,21 @@ def test_a_stuck_flap_is_a_failure_not_a_success():
     r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=link,
                     mechanics="surrogate")
     assert not r.success and not r.centered
-    assert "timeout in center" in r.failure
+    assert "flap stalled short of closed (3 at 170)" in r.failure  # measured: a jam
     assert any(e[1] == "center" for e in r.states)
+
+
+def test_without_feedback_or_framed_status_the_centering_is_unverified():
+    for link in (ModelHeliport(feedback=False), ModelHeliport(framed=False)):
+        r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=link,
+                        mechanics="surrogate")
+        assert r.success and r.centering == "unverified"
+        assert "flaps commanded closed (unverified)" in r.states[-1][2]
+    jammed = ModelHeliport(feedback=False)
+    jammed.jam(2)  # unseen without feedback: the thesis's heliport would report it closed
+    r = run_landing(Scenario.load("static"), "mpc", seed=2, heliport=jammed,
+                    mechanics="surrogate")
+    assert r.success and r.centering == "unverified"
 
 
 def test_result_frame_and_figure(tmp_path):

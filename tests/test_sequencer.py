@@ -2,6 +2,7 @@ import math
 
 import pytest
 
+from mpc_landing.heliport.protocol import FramedStatus, Status
 from mpc_landing.onboard.sequencer import (Inputs, Sequencer, SequencerSettings, State, aligned,
                                    centering_verified, go_for_descent, nearest_alignment,
                                    pad_ran_away, predicted_touchdown_error,
@@ -73,11 +74,10 @@ def test_a_full_pass_with_an_injected_clock():
     assert st == State.TOUCHDOWN
     out, st = run(seq, 9.1, inp(height=0.0, on_ground=True))
     assert st == State.CENTER and out.heliport == "close"
-    out, st = run(seq, 9.2, inp(on_ground=True, heliport_status="C"))
-    assert out.heliport == "positions"
-    _, st = run(seq, 9.3, inp(on_ground=True, heliport_status="C",
-                              heliport_positions=(255,) * 4))
-    assert st == State.DONE
+    out, st = run(seq, 9.2, inp(on_ground=True))
+    assert out.heliport == "framed"
+    _, st = run(seq, 9.3, inp(on_ground=True, heliport_framed=framed("C", (254, 255, 255, 253))))
+    assert st == State.DONE and seq.centering == "measured"
     assert [e.state for e in seq.events][:3] == [State.TAKEOFF, State.OPEN, State.ACQUIRE]
     assert seq.events[-1].t == 9.3
 
@@ -105,8 +105,40 @@ def test_timeouts_battery_heliport_silence_and_bad_positions():
     assert seq.state == State.FAILED and "did not answer" in seq.failure
     seq = Sequencer()
     seq.state, seq.entered = State.CENTER, 0.0
-    seq.step(1.0, inp(heliport_status="C", heliport_positions=(255, 0, 255, 255)))
+    seq.step(1.0, inp(heliport_status="C", heliport_positions=(255, 0, 255, 255),
+                      heliport_framed_unsupported=True))
     assert seq.state == State.FAILED and "not verified" in seq.failure
+
+
+def framed(letter, positions=(255,) * 4, feedback=True, jammed=()):
+    return FramedStatus(Status(letter), positions, feedback, True, jammed)
+
+
+def center(**kw):
+    seq = Sequencer()
+    seq.state, seq.entered = State.CENTER, 0.0
+    out = seq.step(1.0, inp(on_ground=True, **kw))
+    return seq, out
+
+
+def test_centering_is_measured_not_assumed():
+    seq, out = center(heliport_framed=framed("B", (200, 255, 255, 255)))
+    assert seq.state == State.CENTER and out.heliport == "framed"  # still closing
+    seq, _ = center(heliport_framed=framed("J", (170, 255, 255, 255), jammed=(0,)))
+    assert seq.state == State.FAILED and "flap stalled" in seq.failure and "1 at 170" in \
+        seq.failure
+    seq, _ = center(heliport_framed=framed("C", (255, 240, 255, 255)))
+    assert seq.state == State.FAILED and "measured positions" in seq.failure
+    # no feedback: commanded closed, said so
+    seq, _ = center(heliport_framed=framed("C", feedback=False))
+    assert seq.state == State.DONE and seq.centering == "unverified"
+    assert "unverified" in seq.events[-1].reason
+    # the thesis firmware (no F): S and P, unverified
+    seq, out = center(heliport_framed_unsupported=True)
+    assert out.heliport == "status"
+    seq, _ = center(heliport_framed_unsupported=True, heliport_status="C",
+                    heliport_positions=(255,) * 4)
+    assert seq.state == State.DONE and seq.centering == "unverified"
 
 
 def test_target_loss_retries_are_bounded():

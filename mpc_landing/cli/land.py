@@ -51,7 +51,7 @@ def cmd_land(args) -> int:
                 with HeliportClient(sim.port, timeout=3.0) as client:
                     client.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
                     result = run_landing(scenario, args.controller, args.seed,
-                                         heliport=SerialHeliport(client, speed),
+                                         heliport=SerialHeliport(client, speed, sim),
                                          camera=args.camera)
         else:
             result = run_landing(scenario, args.controller, args.seed, camera=args.camera)
@@ -68,7 +68,8 @@ def cmd_land(args) -> int:
     err_s = "-" if err is None else f"{1000 * err:.0f} mm"
     yaw_s = "-" if yaw is None else f"{yaw:.1f} deg"
     fail_s = f", failure: {summ['failure']}" if summ["failure"] else ""
-    lines.append(f"success {summ['success']}, centered {summ['centered']}, touchdown error "
+    how = f" ({summ['centering']})" if summ["centering"] else ""
+    lines.append(f"success {summ['success']}{how}, centered {summ['centered']}, touchdown error "
                  f"{err_s}, yaw offset {yaw_s}, {summ['duration_s']:.1f} s{fail_s}")
     if plot is not None:
         lines.append(f"figure: {plot}")

@@ -7,15 +7,23 @@ command sequences (``tests/test_heliport_firmware.py``), which keeps it honest.
 
 It speaks bytes like the real thing: ``write(data)`` queues bytes, ``read()`` returns the
 replies, ``advance(dt)`` lets simulated time pass.
+
+Revision B's feedback is modelled as well: each servo is where the last frame's pulse sent it,
+unless :meth:`FirmwareModel.jam` holds it short; ``F`` reports those measured positions, a
+stall (``J``) and a lag (``B``) as the firmware does (``feedback=False``: a board without
+potentiometers).
 """
 
 from __future__ import annotations
 
-from .protocol import PULSE_MAX_US, PULSE_MIN_US, position_to_pulse, pulse_to_position
+from .protocol import (PULSE_MAX_US, PULSE_MIN_US, encode_framed, position_to_pulse,
+                       pulse_to_position)
 
 FRAME = 0.020  # s
 STEP_US = 36
 I_TIMEOUT_FRAMES = 5
+JAM_TOL_US = 60  # measured - commanded beyond this, settled ...
+JAM_FRAMES = 25  # ... for 0.5 s: a stalled flap
 IDLE, OPENING, CLOSING, MOVING, SEQUENCE = range(5)
 # Closing sequences, phase by phase: 1 = flap closed, 0 = open, None = stays where it is.
 FIG21 = ((1, 1, None, None), (0, 0, 1, 1), (1, 1, 1, 1))  # the thesis's sequence (mode 0)
@@ -25,7 +33,7 @@ SEQUENCES = {0: FIG21, 1: CORNER_TWICE}
 
 
 class FirmwareModel:
-    def __init__(self, sequences: dict | None = None):
+    def __init__(self, sequences: dict | None = None, feedback: bool = True):
         self.sequences = dict(SEQUENCES if sequences is None else sequences)
         self.seq_mode = 0
         self.pos = [PULSE_MIN_US] * 4  # us
@@ -37,6 +45,10 @@ class FirmwareModel:
         self.i_frames = 0
         self.i_bytes: list[int] = []
         self.m_wait = False
+        self.feedback = feedback
+        self.servo = list(self.pos)  # us, where each flap is (its potentiometer)
+        self.limit = [PULSE_MAX_US + 1] * 4  # us, how far each flap can close (a jam)
+        self.stall = [0] * 4  # settled frames away from the command
         self._out = bytearray()
         self._time = 0.0
         self._start_sequence()  # power-up: the Fig. 21 sequence
@@ -55,8 +67,19 @@ class FirmwareModel:
         self._time += dt
         while self._time >= FRAME - 1e-12:
             self._time -= FRAME
-            if self.mode != IDLE or self.i_count or self.m_wait or self.pos != self.target:
-                self._frame()  # (an idle frame at the targets changes nothing)
+            if (self.mode != IDLE or self.i_count or self.m_wait or self.pos != self.target
+                    or self.servo != self.pos):
+                self._frame()  # (an idle frame with the flaps where sent changes nothing)
+
+    def jam(self, flap: int, at_us: int = 1800) -> None:
+        """The mechanics: flap ``flap`` cannot close past ``at_us`` (a hull in its way)."""
+        if not 0 <= flap < 4:
+            raise ValueError(f"flap must be 0..3, got {flap}")
+        self.limit[flap] = at_us
+        self.servo[flap] = min(self.servo[flap], at_us)
+
+    def free(self, flap: int) -> None:
+        self.limit[flap] = PULSE_MAX_US + 1
 
     def settle(self, max_frames: int = 1000) -> int:
         """Run frames until nothing moves; returns the frames it took."""
@@ -74,6 +97,28 @@ class FirmwareModel:
     @property
     def positions(self) -> tuple[int, int, int, int]:
         return tuple(pulse_to_position(p) for p in self.pos)  # type: ignore[return-value]
+
+    @property
+    def measured(self) -> tuple[int, ...] | None:
+        """us per flap from the potentiometers, or None without feedback."""
+        return tuple(self.servo) if self.feedback else None
+
+    @property
+    def jammed(self) -> tuple[int, ...]:
+        return tuple(i for i in range(4) if self.stall[i] >= JAM_FRAMES)
+
+    def framed(self) -> bytes:
+        """The reply to ``F``."""
+        jam = self.jammed
+        if jam:
+            status = "J"
+        elif self.feedback and any(abs(m - p) > JAM_TOL_US for m, p in zip(self.servo, self.pos)):
+            status = "B"  # a flap not yet where it was sent
+        else:
+            status = self._status()
+        shown = self.servo if self.feedback else self.pos
+        return encode_framed(status, [pulse_to_position(p) for p in shown], self.feedback,
+                             self.attached, jam)
 
     @property
     def pulse_widths(self) -> tuple[int, ...] | None:
@@ -103,7 +148,15 @@ class FirmwareModel:
         self.mode, self.phase = SEQUENCE, 0
         self.target = self._phase_targets()
 
+    def _pulsed(self) -> list[int]:
+        """Where the pulses send the servos (a jam holds one short)."""
+        if not self.attached:
+            return list(self.servo)
+        return [min(min(PULSE_MAX_US, max(PULSE_MIN_US, p)), lim)
+                for p, lim in zip(self.pos, self.limit)]
+
     def _frame(self) -> None:
+        self.servo = self._pulsed()  # the servos follow the last frame's pulses
         if self.i_count or self.m_wait:
             self.i_frames += 1
             if self.i_frames > I_TIMEOUT_FRAMES:
@@ -122,6 +175,11 @@ class FirmwareModel:
                 self.target = self._phase_targets()
             else:
                 self.mode = IDLE
+        for i in range(4):
+            settled = self.attached and self.pos[i] == self.target[i]
+            away = abs(self.servo[i] - self.pos[i]) > JAM_TOL_US
+            self.stall[i] = min(self.stall[i] + 1, 255) if (
+                self.feedback and settled and away) else 0
 
     def _handle(self, c: int) -> None:
         if self.m_wait:
@@ -143,6 +201,8 @@ class FirmwareModel:
             self._out += self._status().encode()
         elif ch == "P":
             self._out += bytes(self.positions)
+        elif ch == "F":
+            self._out += self.framed()
         elif ch == "O":
             self.target = [PULSE_MIN_US] * 4
             self.mode = OPENING

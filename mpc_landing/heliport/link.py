@@ -1,10 +1,11 @@
 """The heliport link the landing loop talks to: one small protocol, two implementations.
 
 * :class:`ModelHeliport`: the in-process firmware model (:mod:`.emulator`), advanced with the
-  simulation; the centering mechanics can :meth:`~ModelHeliport.jam` a flap (its own state).
+  simulation; the centering mechanics can :meth:`~ModelHeliport.jam` a flap (its own state:
+  the flap's potentiometer then reads where it stalls).
 * :class:`SerialHeliport`: the real driver (:class:`~.client.HeliportClient`, pyserial) to the
   firmware on a real board or on the simulated MCU; the simulated MCU lives in wall time, so
-  :meth:`~SerialHeliport.advance` paces the simulation to it.
+  :meth:`~SerialHeliport.advance` paces the simulation to it, and a jam reaches its servos.
 
 :func:`serve` carries out a sequencer request and returns the replies the lander sees next.
 """
@@ -14,10 +15,11 @@ from __future__ import annotations
 import time
 from typing import NamedTuple, Protocol
 
-from .client import HeliportError
+from .client import HeliportError, HeliportTimeout
 from .emulator import FirmwareModel
+from .protocol import FRAME_LEN, FramedStatus, ProtocolError, decode_framed
 
-REQUESTS = ("open", "close", "status", "positions")
+REQUESTS = ("open", "close", "status", "positions", "framed")
 
 
 class HeliportReplies(NamedTuple):
@@ -26,6 +28,8 @@ class HeliportReplies(NamedTuple):
     status: str | None = None  # last S reply (C, O, I, B), None if none since the last change
     positions: tuple[int, ...] | None = None  # last P reply
     error: str | None = None  # the driver's error, if the heliport failed to answer
+    framed: FramedStatus | None = None  # last F reply (measured positions, a jam)
+    framed_unsupported: bool = False  # the heliport does not answer F (the thesis firmware)
 
 
 class HeliportLink(Protocol):
@@ -35,6 +39,9 @@ class HeliportLink(Protocol):
     def status(self) -> str: ...
 
     def positions(self) -> tuple[int, ...]: ...
+
+    def framed(self) -> FramedStatus:
+        """The framed status; :class:`HeliportTimeout` from a heliport without it."""
 
     def open(self) -> None: ...
 
@@ -50,14 +57,19 @@ def serve(link: HeliportLink, request: str | None, replies: HeliportReplies
     try:
         if request == "open":
             link.open()
-            return replies._replace(status=None)
+            return replies._replace(status=None, framed=None)
         if request == "close":
             link.close()
-            return replies._replace(status=None, positions=None)
+            return replies._replace(status=None, positions=None, framed=None)
         if request == "status":
             return replies._replace(status=link.status())
         if request == "positions":
             return replies._replace(positions=link.positions())
+        if request == "framed":
+            try:
+                return replies._replace(framed=link.framed())
+            except HeliportTimeout:  # the thesis firmware ignores F
+                return replies._replace(framed=None, framed_unsupported=True)
     except HeliportError as exc:
         return replies._replace(error=str(exc))
     raise ValueError(f"heliport request: unknown {request!r} ({', '.join(REQUESTS)})")
@@ -66,23 +78,19 @@ def serve(link: HeliportLink, request: str | None, replies: HeliportReplies
 class ModelHeliport:
     """The in-process firmware model behind the driver's interface."""
 
-    def __init__(self):
-        self.fw = FirmwareModel()
+    def __init__(self, feedback: bool = True, framed: bool = True):
+        self.fw = FirmwareModel(feedback=feedback)
         self.fw.settle()
-        self._stuck: int | None = None
+        self.has_framed = framed  # False: the thesis firmware (no F command)
         self.silent = False  # a heliport that never answers (tests)
 
     def jam(self, flap: int) -> None:
-        """Hold ``flap`` (0..3) short of closed from now on: the hull is not centred."""
-        if not 0 <= flap < 4:
-            raise ValueError(f"flap must be 0..3, got {flap}")
-        self._stuck = flap
+        """Hold ``flap`` (0..3) short of closed from now on (at 1800 us): the hull is not
+        centred."""
+        self.fw.jam(flap, 1800)
 
     def advance(self, dt: float) -> None:
         self.fw.advance(dt)
-        if self._stuck is not None:
-            i = self._stuck
-            self.fw.pos[i] = min(self.fw.pos[i], 1800)
 
     def _ask(self, data: bytes, n: int) -> bytes:
         if self.silent:
@@ -95,6 +103,14 @@ class ModelHeliport:
 
     def positions(self) -> tuple[int, ...]:
         return tuple(self._ask(b"P", 4))
+
+    def framed(self) -> FramedStatus:
+        if self.silent or not self.has_framed:  # (the thesis firmware ignores F)
+            raise HeliportTimeout("heliport did not answer F")
+        try:
+            return decode_framed(self._ask(b"F", FRAME_LEN))
+        except ProtocolError as exc:
+            raise HeliportError(f"heliport answered F wrongly: {exc}") from None
 
     def open(self) -> None:
         if not self.silent:
@@ -110,15 +126,19 @@ class SerialHeliport:
     simulated MCU's ``--speed``; 1 for a real board): simulated time never runs ahead of
     ``speed`` x the wall time elapsed."""
 
-    def __init__(self, client, speed: float = 1.0):
+    def __init__(self, client, speed: float = 1.0, hardware=None):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
-        self.client, self.speed = client, speed
+        self.client, self.speed, self.hardware = client, speed, hardware
         self._t = 0.0
         self._wall0 = time.monotonic()
 
     def jam(self, flap: int) -> None:
-        """A jam is mechanical: the firmware reports commanded positions and cannot see it."""
+        """A jam is mechanical: on the simulated MCU (``hardware``) it reaches the servo
+        model, whose potentiometer then reads where the flap stalls; on a real board it is
+        real."""
+        if self.hardware is not None:
+            self.hardware.jam(flap, 1800.0)
 
     def advance(self, dt: float) -> None:
         self._t += dt
@@ -131,6 +151,9 @@ class SerialHeliport:
 
     def positions(self) -> tuple[int, ...]:
         return self.client.positions()
+
+    def framed(self) -> FramedStatus:
+        return self.client.framed_status()
 
     def open(self) -> None:
         self.client.open()

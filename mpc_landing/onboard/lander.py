@@ -146,7 +146,8 @@ class Lander:
         yaw_offset = wrap_angle(-x[4])
         # (positional: the two per-step records below cost 2 % of a step by keyword)
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
-                                 on_ground, nav.battery, rep.status, rep.positions, rep.error))
+                                 on_ground, nav.battery, rep.status, rep.positions, rep.error,
+                                 rep.framed, rep.framed_unsupported))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()

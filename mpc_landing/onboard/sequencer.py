@@ -12,8 +12,11 @@ uncertainty plus the present tracking error -- against the heliport's working sp
 present yaw offset (Table 2, recomputed by the centering physics), not a fixed radius.
 Recoveries: a lost target climbs and re-acquires (bounded retries); a pad running away during
 the descent triggers a go-around; every state has a timeout; a silent or faulty heliport, or a
-centering whose status and flap positions do not verify, ends in FAILED -- never "centered"
-without ``S -> C`` and ``P -> 255 255 255 255``.
+centering that does not verify, ends in FAILED.  "Centered" means *measured*: the framed status
+``F`` of a heliport with flap feedback says C with the potentiometers at closed; a stalled flap
+(``J``, a jam) is a failure.  A heliport without feedback (flags) or without ``F`` (the thesis
+firmware: ``S -> C`` and ``P -> 255 255 255 255``) ends DONE with "flaps commanded closed
+(unverified)", and :attr:`Sequencer.centering` says "unverified".
 
 The clock is injected (``t`` of every :meth:`Sequencer.step`); entry times are kept.
 """
@@ -144,6 +147,8 @@ class Inputs(NamedTuple):
     heliport_status: str | None = None  # last S reply (C, O, I, B), None if none yet
     heliport_positions: tuple[int, ...] | None = None  # last P reply
     heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
+    heliport_framed: object | None = None  # last F reply (heliport.protocol.FramedStatus)
+    heliport_framed_unsupported: bool = False  # the heliport does not answer F
 
 
 class Outputs(NamedTuple):
@@ -186,6 +191,9 @@ def aligned(inp: Inputs, s: SequencerSettings) -> bool:
     return abs(a) <= s.align_tolerance
 
 
+CLOSED_MEASURED = 247  # a measured flap at or above this is closed (60 us of 1800, as F's B)
+
+
 def centering_verified(inp: Inputs) -> bool:
     return inp.heliport_status == "C" and inp.heliport_positions == (255, 255, 255, 255)
 
@@ -212,6 +220,7 @@ class Sequencer:
         self._yaw_target = 0.0
         self._committed = False
         self._now = 0.0
+        self.centering: str | None = None  # "measured" or "unverified" once DONE
 
     @property
     def done(self) -> bool:
@@ -341,16 +350,44 @@ class Sequencer:
         return None
 
     def _center(self, t: float, inp: Inputs) -> str | None:
+        if inp.heliport_framed_unsupported:
+            return self._center_commanded(t, inp)
+        f = inp.heliport_framed
+        if f is None or f.status.value == "B":
+            return "framed"
+        if f.status.value == "J":
+            flaps = ", ".join(f"{i + 1} at {f.positions[i]}" for i in f.jammed)
+            self._go(t, State.FAILED, f"flap stalled short of closed ({flaps}): the hull is "
+                     f"not centred")
+        elif f.status.value != "C":
+            return "framed"
+        elif not f.feedback:
+            self._done(t, "unverified", "flaps commanded closed (unverified): the heliport "
+                       "has no flap feedback")
+        elif min(f.positions) >= CLOSED_MEASURED:
+            self._done(t, "measured", f"centered: measured positions {f.positions}")
+        else:
+            self._go(t, State.FAILED, f"centering not verified: measured positions "
+                     f"{f.positions}")
+        return None
+
+    def _center_commanded(self, t: float, inp: Inputs) -> str | None:
+        """The thesis firmware: only the commanded positions (S, P) are known."""
         if inp.heliport_status != "C":
             return "status"
         if inp.heliport_positions is None:
             return "positions"
         if centering_verified(inp):
-            self._go(t, State.DONE, "centered: S = C, P = 255 255 255 255")
+            self._done(t, "unverified", "flaps commanded closed (unverified): S = C, "
+                       "P = 255 255 255 255")
         else:
             self._go(t, State.FAILED, f"centering not verified: P = "
                      f"{inp.heliport_positions}")
         return None
+
+    def _done(self, t: float, how: str, reason: str) -> None:
+        self.centering = how
+        self._go(t, State.DONE, reason)
 
     # --- outputs: what each state (entered or kept this step) asks for ----------------------
     def _out_climb(self, inp: Inputs, req: str | None) -> Outputs:
