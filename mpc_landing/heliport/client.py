@@ -9,9 +9,11 @@ vanished device, an OS or serial failure included)::
 
 Desynchronisation: before every request the input is drained -- of what is waiting, and after
 a reply that came incomplete or wrong, until the line has been quiet for ``quiet`` s (a late
-reply to the last request must not answer this one).  A one-byte ``S`` reply cannot prove
-where it came from, so :meth:`verified_status` (and :meth:`wait_for`) use the framed status
-``F`` (sync byte, CRC-8) when the heliport has it, and the thesis's ``S`` otherwise.
+reply to the last request must not answer this one); an unframed reply (``S``, ``P``) with
+more bytes behind it within ``quiet`` is refused as desynchronised.  A one-byte ``S`` reply
+still cannot prove where it came from, so :meth:`verified_status` (and :meth:`wait_for`) use
+the framed status ``F`` (sync byte, CRC-8) when the heliport has it; with the thesis's ``S``
+alone, :meth:`wait_for` wants the same answer twice in a row.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ except ImportError:  # pragma: no cover - not POSIX
 
 class HeliportClient:
     def __init__(self, port: str, timeout: float = 2.0, retries: int = 2,
-                 baudrate: int = 9600, quiet: float = 0.03):
+                 baudrate: int = 9600, quiet: float = 0.01):
         for name, v in (("timeout", timeout), ("quiet", quiet)):
             if not (isinstance(v, (int, float)) and 0 < v < 3600):
                 raise ValueError(f"{name} must be in (0, 3600) s, got {v!r}")
@@ -125,6 +127,14 @@ class HeliportClient:
             raise self._lost("reading a reply", exc) from None
         return got
 
+    def _trailing(self) -> bool:
+        """More bytes arrive within ``quiet`` s: the reply just read was not this one's."""
+        try:
+            self._s.timeout = self.quiet
+            return bool(self._s.read(1))
+        except _LINK_ERRORS as exc:
+            raise self._lost("reading a reply", exc) from None
+
     def _query(self, request: bytes, n: int, decode, until: float | None = None,
                tries: int | None = None):
         """Ask ``request``, read ``n`` bytes and decode them; up to ``retries`` more tries,
@@ -145,6 +155,11 @@ class HeliportClient:
                 self._dirty = True
                 last = (f"heliport did not answer {request.decode()} completely within "
                         f"{deadline - now:.3g} s: got {len(reply)} of {n} bytes {reply!r}")
+                continue
+            if request != FRAMED_QUERY and self._trailing():
+                self._dirty = True
+                last = (f"heliport answered {request.decode()} wrongly: {reply!r} came with "
+                        f"more bytes behind it (desynchronised)")
                 continue
             try:
                 return decode(reply)
@@ -206,12 +221,15 @@ class HeliportClient:
             raise ValueError(f"timeout must be in (0, 3600) s, got {timeout!r}")
         until = time.monotonic() + timeout
         last: Status | str = "nothing"
+        seen = 0  # the same answer in a row
         while True:
             try:
-                last = self.verified_status(until)
+                now = self.verified_status(until)
             except HeliportTimeout as exc:
-                last = f"no answer ({exc})"
-            if last == status:
+                now = f"no answer ({exc})"
+            seen = seen + 1 if now == last else 1
+            last = now
+            if last == status and (self._framed or seen >= 2):
                 return last
             if time.monotonic() >= until:
                 shown = last.letter if isinstance(last, Status) else last
