@@ -73,7 +73,7 @@ def test_vision_render_and_detect(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (("vision", "detect", "/nonexistent.png"), "not found"),
+    (("vision", "detect", "/nonexistent.png"), "does not exist"),
     (("vision", "render", "--pose", "0,0,0,0", "--out", "/tmp/x.png"), "outside the camera"),
     (("vision", "render", "--pose", "0,0,1", "--out", "/tmp/x.png"), "expected 4"),
 ])

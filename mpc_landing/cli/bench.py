@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .common import UsageError, _emit
+from .common import UsageError, _emit, count, number
 
 
 def cmd_bench_mpc(args) -> int:
@@ -63,19 +63,19 @@ def add_parsers(sub) -> None:
     bench = sub.add_parser("bench", help="speed benchmarks")
     bsub = bench.add_subparsers(dest="what", required=True)
     bm = bsub.add_parser("mpc", help="per-step MPC solve time against OSQP and do-mpc")
-    bm.add_argument("--steps", type=int, default=1200, help="closed-loop steps (>= 1000 for "
-                    "the issue's figures)")
-    bm.add_argument("--do-mpc-steps", type=int, default=None,
+    bm.add_argument("--steps", type=count(2, 10**6), default=1200,
+                    help="closed-loop steps (>= 1000 for the issue's figures)")
+    bm.add_argument("--do-mpc-steps", type=count(0, 10**6), default=None,
                     help="closed-loop steps for do-mpc (default: --steps)")
     bm.add_argument("--json", action="store_true")
     bm.set_defaults(func=cmd_bench_mpc)
     for name, helptext, opt, kind, default, func in (
-            ("vision", "ms per frame of each detector", "--frames", int, 200,
+            ("vision", "ms per frame of each detector", "--frames", count(1, 10**5), 200,
              cmd_bench_vision),
-            ("estimator", "us per predict and update of the pad filter", "--steps", int, 5000,
-             cmd_bench_estimator),
-            ("loop", "simulated seconds per wall second of the full loop", "--seconds", float,
-             60.0, cmd_bench_loop)):
+            ("estimator", "us per predict and update of the pad filter", "--steps",
+             count(1, 10**7), 5000, cmd_bench_estimator),
+            ("loop", "simulated seconds per wall second of the full loop", "--seconds",
+             number(1.0, 3600.0, "s", low_open=False), 60.0, cmd_bench_loop)):
         b = bsub.add_parser(name, help=helptext)
         b.add_argument(opt, type=kind, default=default)
         b.add_argument("--json", action="store_true")

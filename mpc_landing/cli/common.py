@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -24,6 +26,78 @@ def _floats(text: str, name: str, count: int | None = None) -> list[float]:
     if not all(np.isfinite(values)):
         raise UsageError(f"{name}: values must be finite, got {text!r}")
     return values
+
+
+# --- option types: checked while parsing, before any work (argparse names the option) -------
+
+def count(minimum: int = 1, maximum: int = 10**7):
+    """An integer option in ``[minimum, maximum]``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not minimum <= v <= maximum:
+            raise argparse.ArgumentTypeError(f"must be {minimum} .. {maximum}, got {v}")
+        return v
+    return parse
+
+
+seed = count(0, 2**63 - 1)
+
+
+def number(low: float, high: float, unit: str = "", low_open: bool = True):
+    """A finite float option in ``(low, high]`` (``[low, high]`` with ``low_open=False``)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        ok = math.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+        if not ok:
+            bracket = "(" if low_open else "["
+            raise argparse.ArgumentTypeError(
+                f"must be finite and in {bracket}{low:g}, {high:g}]{' ' + unit if unit else ''}"
+                f", got {text}")
+        return v
+    return parse
+
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def image_out(text: str) -> Path:
+    """An image file to write: a known extension, not a folder, in a folder that exists."""
+    p = Path(text)
+    if p.suffix.lower() not in IMAGE_SUFFIXES:
+        raise argparse.ArgumentTypeError(f"{text!r} needs an image extension "
+                                         f"({', '.join(IMAGE_SUFFIXES)})")
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(p.parent)!r} does not exist")
+    return p
+
+
+def folder_out(text: str) -> Path:
+    """A folder to write into: it exists as a folder or can be made (not a file)."""
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    return p
+
+
+def readable_file(text: str) -> Path:
+    p = Path(text)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a file" if p.exists() else
+                                         f"{text!r} does not exist")
+    try:
+        with p.open("rb") as f:
+            f.read(1)
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot read {text!r}: {exc.strerror}") from None
+    return p
 
 
 def _emit(obj: dict, as_json: bool, lines: list[str]) -> None:

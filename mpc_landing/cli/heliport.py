@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .common import UsageError, _emit
+from .common import UsageError, _emit, number
 
 
 def cmd_heliport_sim(args) -> int:
@@ -30,9 +30,28 @@ def cmd_heliport_sim(args) -> int:
     return 0
 
 
+def _positions(values: list[str]) -> list[int]:
+    """The four positions of ``set``, checked before the port is opened."""
+    from ..heliport.protocol import encode_set_positions
+
+    if len(values) != 4:
+        raise UsageError(f"set: expected four positions A B C D, got {len(values)}")
+    try:
+        ints = [int(v) for v in values]
+    except ValueError:
+        raise UsageError(f"set: positions must be integers 0..255, got "
+                         f"{' '.join(values)}") from None
+    try:
+        encode_set_positions(*ints)
+    except ValueError as exc:
+        raise UsageError(f"set: {exc}") from None
+    return ints
+
+
 def cmd_heliport(args) -> int:
     from ..heliport.client import HeliportClient, HeliportError
 
+    ints = _positions(args.values) if args.action == "set" else None
     try:
         with HeliportClient(args.port, timeout=args.timeout) as h:
             if args.action == "status":
@@ -43,19 +62,9 @@ def cmd_heliport(args) -> int:
                 p = h.positions()
                 _emit({"positions": list(p)}, args.json, [" ".join(map(str, p))])
             elif args.action == "set":
-                vals = args.values
-                if len(vals) != 4:
-                    raise UsageError(f"set: expected four positions A B C D, got {len(vals)}")
-                try:
-                    ints = [int(v) for v in vals]
-                except ValueError:
-                    raise UsageError(f"set: positions must be integers 0..255, got "
-                                     f"{' '.join(vals)}") from None
-                try:
-                    h.set_positions(*ints)
-                except ValueError as exc:
-                    raise UsageError(f"set: {exc}") from None
-                _emit({"sent": "I", "positions": ints}, args.json, ["sent I " + " ".join(vals)])
+                h.set_positions(*ints)
+                _emit({"sent": "I", "positions": ints}, args.json,
+                      ["sent I " + " ".join(map(str, ints))])
             else:
                 getattr(h, args.action)()
                 letter = {"open": "O", "close": "C", "detach": "D"}[args.action]
@@ -87,7 +96,7 @@ def add_parsers(sub) -> None:
     hp = sub.add_parser("heliport", help="the heliport: simulated MCU and serial commands")
     hsub = hp.add_subparsers(dest="what", required=True)
     hs = hsub.add_parser("sim", help="run the firmware on a simulated ATmega8; prints PORT")
-    hs.add_argument("--speed", type=float, default=1.0, help="times real time")
+    hs.add_argument("--speed", type=number(0.0, 1000.0), default=1.0, help="times real time")
     hs.set_defaults(func=cmd_heliport_sim)
     hw = hsub.add_parser("workspace", help="simulated working space per yaw (Table 2)")
     hw.add_argument("--json", action="store_true")
@@ -97,6 +106,6 @@ def add_parsers(sub) -> None:
         if action == "set":
             ha.add_argument("values", nargs="*", help="four positions 0 (open) .. 255 (closed)")
         ha.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-        ha.add_argument("--timeout", type=float, default=2.0)
+        ha.add_argument("--timeout", type=number(0.0, 3600.0, "s"), default=2.0)
         ha.add_argument("--json", action="store_true")
         ha.set_defaults(func=cmd_heliport, action=action)

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
-from .common import UsageError, _emit
+from .common import UsageError, _emit, count, image_out, seed
 
 
 def cmd_land(args) -> int:
@@ -19,16 +18,12 @@ def cmd_land(args) -> int:
         scenario = Scenario.load(args.scenario)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
-    plot = Path(args.plot) if args.plot else None
-    if plot is not None and not plot.parent.is_dir():
-        raise UsageError(f"--plot: folder {plot.parent} does not exist")
+    plot = args.plot
     if args.seeds is not None:
         from ..loop import seed_study
 
-        if args.seeds < 1 or args.heliport != "model":
-            raise UsageError("--seeds: a positive count, with the model heliport")
-        if args.workers < 1:
-            raise UsageError(f"--workers: a positive count, got {args.workers}")
+        if args.heliport != "model":
+            raise UsageError("--seeds: flies with the model heliport only")
         out = seed_study(scenario, args.controller, args.seeds, workers=args.workers,
                          camera=args.camera)
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
@@ -84,12 +79,13 @@ def add_parsers(sub) -> None:
     ld.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
                     help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     ld.add_argument("--scenario", default="moving", help="experiments/NAME.toml or a path")
-    ld.add_argument("--seed", type=int, default=0)
+    ld.add_argument("--seed", type=seed, default=0)
     ld.add_argument("--camera", choices=("model", "render"), default="model")
     ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
-    ld.add_argument("--plot", help="write the figure here (.png)")
-    ld.add_argument("--seeds", type=int, help="fly seeds 0..N-1 and print the statistics")
-    ld.add_argument("--workers", type=int, default=1, help="processes for --seeds")
+    ld.add_argument("--plot", type=image_out, help="write the figure here (.png)")
+    ld.add_argument("--seeds", type=count(1, 10**6),
+                    help="fly seeds 0..N-1 and print the statistics")
+    ld.add_argument("--workers", type=count(1, 256), default=1, help="processes for --seeds")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(func=cmd_land)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import UsageError, _emit, _floats
+from .common import UsageError, _emit, _floats, folder_out, readable_file, seed
 
 
 def cmd_tune_lqr(args) -> int:
@@ -69,6 +69,11 @@ def cmd_reproduce(args) -> int:
     from ..heliport.study import TablesError, read_tables_5_6
     from ..thesis.reproduce import TABLES_5_6, reproduce
 
+    tables = Path(args.tables) if args.tables else TABLES_5_6
+    try:  # read before the minute of work that needs it (and before --out is made)
+        read_tables_5_6(tables)
+    except TablesError as exc:
+        raise UsageError(f"--tables: {exc}") from None
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -77,11 +82,6 @@ def cmd_reproduce(args) -> int:
         probe.unlink()
     except OSError as exc:
         raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
-    tables = Path(args.tables) if args.tables else TABLES_5_6
-    try:  # read before the minute of work that needs it
-        read_tables_5_6(tables)
-    except TablesError as exc:
-        raise UsageError(f"--tables: {exc}") from None
     entries = reproduce(out, tables)
     n_match = sum(e.match is True for e in entries)
     differ = [e for e in entries if e.match is False]
@@ -132,15 +132,16 @@ def add_parsers(sub) -> None:
     tk.set_defaults(func=cmd_tune_takahashi)
 
     rep = sub.add_parser("reproduce", help="recompute the thesis's tables and figures")
-    rep.add_argument("--out", default="report", help="output folder (default: report)")
-    rep.add_argument("--tables", help="Tables 5-6 CSV (default: the copy in the package, mpc_landing/data/)")
+    rep.add_argument("--out", type=folder_out, default="report", help="output folder (default: report)")
+    rep.add_argument("--tables", type=readable_file,
+                     help="Tables 5-6 CSV (default: the copy in the package, mpc_landing/data/)")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=cmd_reproduce)
 
     cmp_ = sub.add_parser("compare", help="every controller on the same truth plant")
     cmp_.add_argument("--json", action="store_true")
-    cmp_.add_argument("--plots", help="folder for the figures")
+    cmp_.add_argument("--plots", type=folder_out, help="folder for the figures")
     cmp_.add_argument("--scenario", action="append", help="run only this scenario (repeat)")
-    cmp_.add_argument("--seed", type=int, default=0)
+    cmp_.add_argument("--seed", type=seed, default=0)
     cmp_.set_defaults(func=cmd_compare)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import UsageError, _emit, _floats
+from .common import UsageError, _emit, _floats, count, image_out, number, readable_file, seed
 
 
 def _pose(text: str):
@@ -99,23 +99,24 @@ def add_parsers(sub) -> None:
     vsub = vis.add_subparsers(dest="what", required=True)
     vr = vsub.add_parser("render", help="render a synthetic bottom-camera image")
     vr.add_argument("--pose", required=True, help="x,y,z,yaw of the drone over the pad (m, rad)")
-    vr.add_argument("--out", required=True)
+    vr.add_argument("--out", type=image_out, required=True)
     vr.add_argument("--camera", default="ardrone2-bottom")
-    vr.add_argument("--gain", type=float, default=1.0, help="lighting gain")
-    vr.add_argument("--noise", type=float, default=0.0, help="sensor noise, grey levels")
-    vr.add_argument("--seed", type=int, default=0)
+    vr.add_argument("--gain", type=number(0.0, 10.0), default=1.0, help="lighting gain")
+    vr.add_argument("--noise", type=number(0.0, 255.0, low_open=False), default=0.0,
+                    help="sensor noise, grey levels")
+    vr.add_argument("--seed", type=seed, default=0)
     vr.add_argument("--json", action="store_true")
     vr.set_defaults(func=cmd_vision_render)
     vd = vsub.add_parser("detect", help="find the pad in an image")
-    vd.add_argument("image")
+    vd.add_argument("image", type=readable_file)
     vd.add_argument("--detector", choices=("fiducial", "blob", "both"), default="both")
     vd.add_argument("--camera", default="ardrone2-bottom")
     vd.add_argument("--json", action="store_true")
     vd.set_defaults(func=cmd_vision_detect)
     vc = vsub.add_parser("calibrate", help="fit the fast camera model on rendered frames")
     vc.add_argument("--detector", choices=("fiducial", "blob"), default="fiducial")
-    vc.add_argument("--frames", type=int, default=40, help="frames per height")
-    vc.add_argument("--seed", type=int, default=0)
+    vc.add_argument("--frames", type=count(1, 10**4), default=40, help="frames per height")
+    vc.add_argument("--seed", type=seed, default=0)
     vc.add_argument("--json", action="store_true")
     vc.set_defaults(func=cmd_vision_calibrate)
 
