@@ -229,3 +229,19 @@ def test_concentric_circles_give_the_projected_centre_under_tilt():
         np.testing.assert_allclose(_concentric_centre(outer, inner), centre, atol=1e-6)
         circle_err.append(np.linalg.norm(_fit_circle(outer)[0] - centre))
     assert max(circle_err) > 1.0  # px: the perspective error the two conics remove
+
+
+@pytest.mark.parametrize("name", ["blob", "fiducial"])
+def test_detectors_name_what_is_wrong_with_an_array(name):
+    from mpc_landing.vision.camera import AR_DRONE2_BOTTOM as cam
+    from mpc_landing.vision.detect import DETECTORS
+
+    det = DETECTORS[name](cam)
+    h, w = cam.height, cam.width
+    for img, needle in ((np.zeros((h, w, 3)), "uint8"), (np.zeros((h, w, 3), np.uint16), "uint8"),
+                        (np.zeros((h, w, 3), bool), "uint8"), (np.zeros((h, w, 4), np.uint8),
+                                                               "got shape"),
+                        (np.zeros((h, w, 3, 1), np.uint8), "got shape"), ("x", "numpy array"),
+                        (None, "numpy array"), (np.zeros((5, 5, 3), np.uint8), "does not match")):
+        with pytest.raises(ValueError, match=needle):
+            det.detect(img)

@@ -36,8 +36,15 @@ def _image_yaw(d_img: np.ndarray) -> float:
 
 
 def _check_image(image: np.ndarray, camera: CameraModel):
-    if image is None or image.ndim not in (2, 3):
-        raise ValueError("image: expected a 2-D grey or 3-channel colour image")
+    """An 8-bit grey (H, W) or BGR (H, W, 3) numpy image of the camera's size, else a
+    ValueError saying what it is."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"image: expected a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise ValueError(f"image: expected 8-bit pixels (uint8), got {image.dtype}")
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
+        raise ValueError(f"image: expected (H, W) grey or (H, W, 3) BGR, got shape "
+                         f"{image.shape}")
     h, w = image.shape[:2]
     if (w, h) != (camera.width, camera.height):
         raise ValueError(f"image: {w}x{h} does not match the camera "
