@@ -276,6 +276,8 @@ def test_pulses_stay_exact_and_in_range_under_a_uart_flood():
         bad = [p for p in pulses if not 600.0 <= p.width_us <= 2400.0
                or abs(p.width_us - round(p.width_us)) > 1e-6]
         assert bad == [], bad[:5]
+        print(f"\n{n} random bytes: {len(pulses)} pulses, {len(bad)} outside 600-2400 us or "
+              f"off the whole microsecond")
         with HeliportClient(sim.port, timeout=3.0) as h:
             time.sleep(0.2)  # an I or M the flood left open times out (100 ms)
             h.open()
