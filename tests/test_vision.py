@@ -245,3 +245,36 @@ def test_detectors_name_what_is_wrong_with_an_array(name):
                         (None, "numpy array"), (np.zeros((5, 5, 3), np.uint8), "does not match")):
         with pytest.raises(ValueError, match=needle):
             det.detect(img)
+
+
+def _faults_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "detector_faults.py"
+    spec = importlib.util.spec_from_file_location("detector_faults", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("kind, check", [
+    ("distractor", lambda r: r["yaw_over_20deg"] == 0),  # before: 9 of 181 in 300 frames
+    ("edge_ring", lambda r: r["off_over_5px"] == 0),  # before: 44 of 297
+    ("cast", lambda r: r["found"] >= 38),  # before: 88 %, now as without the cast (99 %)
+    ("logo", lambda r: r["false_fixes"] <= 4),  # before: every frame
+])
+def test_blob_detector_survives_the_photographs_failure_kinds(kind, check):
+    """40 rendered frames of each failure kind (benchmarks/detector_faults.py has the 300)."""
+    from mpc_landing.vision.blob import BlobDetector
+
+    D = _faults_module()
+    i = ("distractor", "edge_ring", "far", "cast", "logo").index(kind)
+    rng = np.random.default_rng([0, i])
+    poses, fixes = [], []
+    for _ in range(40):
+        pose, img = D._frame(kind, rng)
+        poses.append(pose)
+        fixes.append(BlobDetector(D.CAM).detect(D._fault(kind, img, pose, rng)))
+    r = D._score(kind, fixes, poses)
+    assert check(r), r

@@ -17,6 +17,7 @@ from .render import PadLayout
 @dataclass
 class _Adaptation:
     level: float | None = None  # the detector's idea of the scene brightness (grey levels)
+    balance: np.ndarray | None = None  # BGR gains that make the scene's mean grey
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class BlobSettings:
     min_saturation: int = 120  # 0-255
     value_factor: float = 1.05  # a blob's brightness must exceed factor x scene level
     adaptation: float = 0.15  # per frame, how fast the scene level follows the image
+    white_balance: bool = True  # grey-world colour model, adapting like the level
     min_area_px: int = 6  # at the working (half) resolution
     min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
     scale: int = 2  # work on the image subsampled by this factor (nearest pixel; speed)
@@ -93,6 +95,20 @@ def _fit_circle(points: np.ndarray):
     return np.array([cx + m[0], cy + m[1]]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
 
 
+def _fit_two_arcs(outer: np.ndarray, inner: np.ndarray, ratio: float):
+    """Concentric circles of radii R (``outer`` points) and ``ratio`` R (``inner``), jointly
+    (Kasa, linear): centre, R.  ``x^2 + y^2 = 2 a x + 2 b y + d`` on the outer circle and
+    ``... + d - (1 - ratio^2) R^2`` on the inner one."""
+    pts = np.vstack([outer, inner])
+    m = pts.mean(0)
+    x, y = pts[:, 0] - m[0], pts[:, 1] - m[1]
+    is_in = np.r_[np.zeros(len(outer)), np.ones(len(inner))]
+    A = np.column_stack([2 * x, 2 * y, np.ones_like(x), -is_in])
+    a, b, d, e = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
+    r2 = e / (1.0 - ratio * ratio) if len(inner) else d + a * a + b * b
+    return np.array([a + m[0], b + m[1]]), math.sqrt(max(r2, 0.0))
+
+
 class BlobDetector:
     """The thesis's approach: colour classification + connected components, adapting its
     brightness threshold to the lighting with a first-order lag (so a lighting step makes it
@@ -135,9 +151,17 @@ class BlobDetector:
         # nearest-neighbour subsampling: working pixel (i, j) is full pixel (k i, k j)
         small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
                            interpolation=cv2.INTER_NEAREST) if k > 1 else image
+        st = self._state
+        if s.white_balance and s.strict:
+            # A colour cast (white balance, tinted light) moves every hue; the grey-world
+            # model (the scene's mean is grey) undoes it, adapting at the level's rate.
+            mean = np.array(cv2.mean(small)[:3]) + 1.0
+            gains = mean.mean() / mean
+            st.balance = gains if st.balance is None else \
+                st.balance + s.adaptation * (gains - st.balance)
+            small = cv2.convertScaleAbs(small * st.balance[None, None, :])
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
         level = float(cv2.mean(hsv)[2])
-        st = self._state
         st.level = level if st.level is None else st.level + s.adaptation * (level - st.level)
         vmin = int(min(254, s.value_factor * st.level))
         # Colour index of every saturated, bright pixel (a hue LUT); the blobs are the outer
@@ -200,28 +224,46 @@ class BlobDetector:
         w, h = size
         outer = outer.reshape(-1, 2)
         u, v = outer[:, 0], outer[:, 1]
-        pts = outer[(u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)]  # not on the image border
-        if len(pts) < 12:
-            return None
+        inside = (u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)
+        pts = outer[inside]  # not on the image border
+        if len(pts) < 12 or (not holes and inside.all()):
+            return None  # (a ring without its hole must be one the image cuts open)
         if len(pts) > 240:  # a large ring: a subsample of its contour fits as well
             pts = pts[:: len(pts) // 240 + 1]
         # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
         # focal length scaled to pixels so the tolerances below stay in pixels.
         xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
+        inner, outer_r = self.layout.ring
         centre, radius = _fit_circle(xn)
-        # A ring the image cuts open has one boundary along both its arcs: keep the outer.
-        d = xn - centre
-        dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-        outer_arc = xn[dist > radius]
-        if len(outer_arc) >= 12 and dist.max() - dist.min() > 0.1 * radius:
-            centre, radius = _fit_circle(outer_arc)
-            d = outer_arc - centre
-            dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-        else:
-            outer_arc = xn
-        # the outer boundary of a ring is a circle; anything else is not our ring
-        if radius < 4 or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0:
+        dist = np.hypot(*(xn - centre).T)
+        outer_arc = xn
+        arcs = self._arcs(outer, inside, k)
+        if len(arcs) >= 2:
+            # A ring the image cuts open has one boundary along both its arcs (the runs of
+            # boundary between the image's edges): each run's own circle says which it is;
+            # the two kinds are fitted as concentric circles of the layout's ratio.
+            radii = [_fit_circle(a)[1] for a in arcs]
+            cut = math.sqrt(max(radii) * min(radii))
+            outs = [a for a, r in zip(arcs, radii) if r >= cut]
+            ins = [a for a, r in zip(arcs, radii) if r < cut]
+            if max(radii) > 1.1 * min(radii) and sum(map(len, outs)) >= 12:
+                centre, radius = _fit_two_arcs(np.vstack(outs), np.vstack(ins) if ins else
+                                               np.empty((0, 2)), inner / outer_r)
+                outer_arc = np.vstack(outs)
+                dist = np.hypot(*(outer_arc - centre).T)
+        # the outer boundary of a ring is a circle (no smaller than the ring at 3.2 m, the
+        # camera's range); anything else is not our ring
+        if len(outer_arc) < 12 or (radius < 0.8 * outer_r * self.camera.fx / 3.2
+                or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0):
             return None
+        # ... and its closed hole is the layout's inner circle: a round logo with a hole of
+        # another size is not our ring (the ratio survives the perspective of a small tilt)
+        big_hole = max(holes, key=len).reshape(-1, 2) if holes else ()
+        if len(big_hole) >= 12 and radius >= 12.0:
+            _, r_hole = _fit_circle(self.camera.pixel_to_normalized(big_hole * float(k))
+                                    * self.camera.fx)
+            if abs(r_hole / radius - inner / outer_r) > 0.08 + 2.0 * k / radius:
+                return None
         # With its hole, the two concentric boundaries give the image of the ring's centre
         # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
         # 0.3 m and 5 deg of tilt, growing with the radius squared).  Only for a large ring:
@@ -241,7 +283,27 @@ class BlobDetector:
         if (cv2.pointPolygonTest(outer, c, False) > 0
                 and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
             return None
-        return centre
+        return centre, radius
+
+    def _arcs(self, outer: np.ndarray, inside: np.ndarray, k: int) -> list:
+        """The runs of a boundary between its stretches on the image border (each of at
+        least 8 points), in the fitting coordinates of :meth:`_ring`."""
+        if inside.all() or not inside.any():
+            return []
+        start = int(np.argmin(inside))  # a border point: the runs do not wrap around it
+        order = np.roll(np.arange(len(outer)), -start)
+        runs, run = [], []
+        for i in order:
+            if inside[i]:
+                run.append(i)
+            elif run:
+                runs.append(run)
+                run = []
+        if run:
+            runs.append(run)
+        cam = self.camera
+        return [cam.pixel_to_normalized(outer[r] * float(k)) * cam.fx
+                for r in runs if len(r) >= 8]
 
     def _similarity(self, obj, img):
         """Least-squares similarity ``img = scale R obj + c`` (proper rotation): in complex
@@ -254,10 +316,13 @@ class BlobDetector:
         c = qm - z * om
         return scale, np.array([[cz, -sz], [sz, cz]]), np.array([c.real, c.imag])
 
-    def _discs_fit(self, found: dict):
+    def _discs_fit(self, found: dict, ring_n=None):
         """Choose one candidate per colour consistent with the layout: every pair of
         candidates of two colours proposes a similarity, the one that explains most
-        candidates (position and apparent size) wins, refitted on its inliers."""
+        candidates (position and apparent size) wins, refitted on its inliers.  With the
+        ring's centre ``ring_n`` (normalised), a hypothesis must put the pad's centre there
+        (within 3 cm); without it, hypotheses that tie on the colours they explain but
+        disagree on the yaw (a red object on the floor read as a disc) give no fit."""
         cam = self.camera
         # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
         # after which pad -> image is a proper similarity.
@@ -284,9 +349,18 @@ class BlobDetector:
         ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
         # colours explained by each pair; the first pair explaining the most wins
         n_col = ((ok @ (ci[:, None] == np.arange(len(self._colour_index)))) > 0).sum(1)
+        if ring_n is not None:  # the pad's centre (the similarity's translation) at the ring
+            c0 = iz[I] - z * oz[I]
+            at_ring = np.abs(c0 - complex(ring_n[0], ring_n[1])) < 0.03 * np.abs(z)
+            n_col = np.where(at_ring, n_col, 0)
         p_best = int(np.argmax(n_col))
         if n_col[p_best] < 2:
             return None
+        if ring_n is None:
+            tied = np.nonzero(n_col == n_col[p_best])[0]
+            turn = np.angle(z[tied] / z[p_best])
+            if np.max(np.abs(turn)) > math.radians(10.0):
+                return None  # two readings of the colours: no yaw rather than a wrong one
         best: dict = {}
         for k_ in np.nonzero(ok[p_best])[0]:
             c = flat[k_][0]
@@ -307,7 +381,24 @@ class BlobDetector:
             return PadFix(t, centre_px, None, np.eye(2), None, tuple(found), self.name)
         centre_px = yaw = None
         used: list[str] = []
-        discs = self._discs_fit(found)
+        ring = found.pop("ring", None)
+        discs = None
+        if ring is not None:
+            ring_n = cam.pixel_to_normalized(np.asarray(ring[0], dtype=float)[None])[0]
+            discs = self._discs_fit(found, ring_n)
+            if discs is None:
+                other = self._discs_fit(found)
+                if other is not None and len(other[1]) >= 3:
+                    ring = None  # three or more discs agree elsewhere: not our ring
+                    discs = other
+                elif ring[1] < self.layout.ring[1] * cam.fx / 1.5:
+                    # a ring this small means 1.5 m or higher, where the discs around it
+                    # would be in view: alone, it is a round thing on the floor
+                    ring = None
+        else:
+            discs = self._discs_fit(found)
+        if ring is not None:
+            found["ring"] = ring[0]
         if discs is not None and "ring" not in found and len(discs[1]) == 2:
             # Two discs and no ring: only a pad whose centre is out of view (else the ring
             # would be seen) with its black paint between the two discs.
