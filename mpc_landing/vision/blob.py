@@ -118,8 +118,15 @@ class BlobDetector:
 
     Discs: at least two, of the right colours at the right places for their apparent size
     (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a
-    least-squares circle through its outer boundary (points on the image border left out),
-    so a ring the image cuts still gives its centre; it gives no yaw.
+    least-squares circle through its outer boundary (points on the image border left out);
+    a ring the image cuts is split into its outer and inner arcs and fitted as two
+    concentric circles; it gives no yaw.
+
+    Consistency checks (issue 13): a disc hypothesis must put the pad's centre on the ring
+    when the ring is seen; hypotheses that tie but disagree on the yaw give none; a ring must
+    have the layout's hole ratio (or be cut open by the image), be no smaller than at 3.2 m,
+    and, when small (1.5 m or higher), come with its discs.  Colours are classified after a
+    grey-world white balance that adapts like the brightness level.
     """
 
     name = "blob"
