@@ -262,7 +262,7 @@ def _faults_module():
     ("distractor", lambda r: r["yaw_over_20deg"] == 0),  # before: 9 of 181 in 300 frames
     ("edge_ring", lambda r: r["off_over_5px"] == 0),  # before: 44 of 297
     ("cast", lambda r: r["found"] >= 38),  # before: 88 %, now as without the cast (99 %)
-    ("logo", lambda r: r["false_fixes"] <= 4),  # before: every frame
+    ("logo", lambda r: r["false_fixes"] == 0),  # before: every frame
 ])
 def test_blob_detector_survives_the_photographs_failure_kinds(kind, check):
     """40 rendered frames of each failure kind (benchmarks/detector_faults.py has the 300)."""

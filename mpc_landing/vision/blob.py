@@ -269,7 +269,7 @@ class BlobDetector:
         if len(big_hole) >= 12 and radius >= 12.0:
             _, r_hole = _fit_circle(self.camera.pixel_to_normalized(big_hole * float(k))
                                     * self.camera.fx)
-            if abs(r_hole / radius - inner / outer_r) > 0.08 + 2.0 * k / radius:
+            if abs(r_hole / radius - inner / outer_r) > 0.05 + 1.0 * k / radius:
                 return None
         # With its hole, the two concentric boundaries give the image of the ring's centre
         # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
