@@ -7,8 +7,8 @@ rendered, seeded, ``N`` frames a kind), each against the same frames without the
   at 0.7-1.4 m: the rate of fixes whose yaw is more than 20 deg wrong;
 * ``edge_ring``: the pad centre 0-25 px inside the image edge at 0.3-0.5 m, the ring cut: the
   rate of centres more than 5 px off;
-* ``far``: 2-3 m, all four discs in view, defocused (1.6 px) and JPEG-compressed (quality 50):
-  the centre error p95 (px);
+* ``far``: 2-3 m, all four discs in view, a glare of the ring's colour bled onto its rim,
+  defocused (1.6 px) and JPEG-compressed (quality 50): the centre error p95 (px);
 * ``cast``: a white-balance cast of +-15 % on red and blue: the detection rate;
 * ``logo``: no pad in view, a purple ring-like logo on the floor: the false-fix rate.
 Prints one JSON line per kind with the figure, its Wilson interval where it is a rate, and
@@ -79,7 +79,13 @@ def _fault(kind, img, pose, rng):
                 cv2.circle(img, (int(p[0]), int(p[1])), max(int(r_disc), 2), colour, -1,
                            cv2.LINE_AA)
                 break
-    elif kind == "far":  # a photograph's softness: defocus, then JPEG
+    elif kind == "far":  # a photograph's softness (defocus, JPEG) and a glare on the ring
+        c = true_center_px(pose, CAM)
+        r_ring = 0.05 * scale
+        a = rng.uniform(0, 2 * math.pi)
+        g = c + 1.1 * r_ring * np.array([math.cos(a), math.sin(a)])
+        cv2.circle(img, (int(round(g[0])), int(round(g[1]))), max(int(0.45 * r_ring), 2),
+                   (190, 40, 190), -1, cv2.LINE_AA)  # the ring's colour, bled outwards
         img = cv2.GaussianBlur(img, (0, 0), 1.6)
         ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 50])
         img = cv2.imdecode(buf, cv2.IMREAD_COLOR)

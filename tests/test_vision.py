@@ -261,6 +261,7 @@ def _faults_module():
 @pytest.mark.parametrize("kind, check", [
     ("distractor", lambda r: r["yaw_over_20deg"] == 0),  # before: 9 of 181 in 300 frames
     ("edge_ring", lambda r: r["off_over_5px"] == 0),  # before: 44 of 297
+    ("far", lambda r: r["p95_px"] < 1.0),  # a glare on a small ring; before: p95 8.65 px
     ("cast", lambda r: r["found"] >= 38),  # before: 88 %, now as without the cast (99 %)
     ("logo", lambda r: r["false_fixes"] == 0),  # before: every frame
 ])

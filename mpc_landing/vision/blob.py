@@ -125,7 +125,8 @@ class BlobDetector:
     Consistency checks (issue 13): a disc hypothesis must put the pad's centre on the ring
     when the ring is seen; hypotheses that tie but disagree on the yaw give none; a ring must
     have the layout's hole ratio (or be cut open by the image), be no smaller than at 3.2 m,
-    and, when small (1.5 m or higher), come with its discs.  Colours are classified after a
+    and, when small (1.5 m or higher), come with its discs; a small ring (1.1 m or higher)
+    that disagrees with three or more discs yields to them.  Colours are classified after a
     grey-world white balance that adapts like the brightness level.
     """
 
@@ -428,8 +429,14 @@ class BlobDetector:
         if "ring" in found:
             # The ring sits at the centre: its fit is exact where the discs' similarity fit
             # ignores perspective (a few px at 5 deg of tilt); the discs then give the yaw.
-            centre_px = np.asarray(found["ring"], dtype=float)
-            used = used + ["ring"]
+            # But a small ring (1.1 m or higher) is a few pixels of blurred rim, which a glare
+            # or a reflection moves; there three or more discs that agree are better.
+            ring_px = np.asarray(found["ring"], dtype=float)
+            small = ring[1] < self.layout.ring[1] * cam.fx / 1.1
+            if not (small and centre_px is not None and len(used) >= 3
+                    and np.hypot(*(ring_px - centre_px)) > 1.5):
+                centre_px = ring_px
+                used = used + ["ring"]
         if centre_px is None:
             return None
         var = 0.5 if len(used) > 1 else 1.0  # px^2 (see the calibration in measurement.py)
