@@ -1,0 +1,7 @@
+"""``python -m mpc_landing.cli``: the command line."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

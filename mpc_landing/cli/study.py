@@ -1,0 +1,80 @@
+"""Experiment studies: run (resumable) and status."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import UsageError, _emit, count
+
+
+def _load(args):
+    from ..study.config import StudyError, load
+
+    try:
+        study = load(args.config)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    db = Path(args.db) if args.db else Path(args.config).with_suffix(".sqlite")
+    return study, db
+
+
+def cmd_study_run(args) -> int:
+    from ..study.config import StudyError
+    from ..study.runner import run
+
+    study, db = _load(args)
+    try:
+        out = run(study, db, workers=args.workers, retry_failed=args.retry_failed,
+                  progress=not args.json)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(f"stopped: the ledger {db} holds every finished trial; run again to resume")
+        return 130
+    out["db"] = str(db)
+    _emit(out, args.json, [f"{study.name}: {out['planned']} trials planned, {out['skipped']} "
+                           f"already done, {out['ran']} run ({out['crashed']} crashed) in "
+                           f"{out['seconds']:.1f} s; ledger {db}"])
+    return 0
+
+
+def cmd_study_status(args) -> int:
+    from ..study.config import StudyError
+    from ..study.runner import status
+
+    study, db = _load(args)
+    if not db.is_file():
+        raise UsageError(f"--db: {db} does not exist (run the study first)")
+    try:
+        rows = status(study, db)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    lines = [f"{study.name}: cell  controller  values  done/planned  success (Wilson 95 %)"]
+    for r in rows:
+        w = r["success_wilson95"]
+        rate = "-" if w is None else (f"{r['success']}/{r['of']} "
+                                      f"({100 * w[0]:.1f}-{100 * w[1]:.1f} %)")
+        vals = ", ".join(f"{k}={v:g}" for k, v in r["values"].items()) or "-"
+        lines.append(f"  {r['cell']:3d}  {r['controller']:<10} {vals:<24} "
+                     f"{r['done']}/{r['planned']}  {rate}"
+                     + (f"  {r['crashed']} crashed" if r["crashed"] else ""))
+    _emit({"study": study.name, "cells": rows}, args.json, lines)
+    return 0
+
+
+def add_parsers(sub) -> None:
+    st = sub.add_parser("study", help="experiment studies: seeded trials, resumable ledger")
+    ssub = st.add_subparsers(dest="what", required=True)
+    r = ssub.add_parser("run", help="run (or resume) a study config")
+    r.add_argument("config", help="the study's TOML")
+    r.add_argument("--workers", type=count(1, 256), default=None,
+                   help="processes (default: all cores)")
+    r.add_argument("--db", help="the ledger (default: CONFIG with .sqlite)")
+    r.add_argument("--retry-failed", action="store_true", help="rerun crashed trials")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_study_run)
+    s = ssub.add_parser("status", help="progress and success per cell")
+    s.add_argument("config")
+    s.add_argument("--db")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_study_status)

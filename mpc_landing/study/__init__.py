@@ -1,0 +1,1 @@
+"""Experiment studies: configs -> seeded trials on a process pool -> a resumable ledger."""

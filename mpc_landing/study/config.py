@@ -1,0 +1,216 @@
+"""Study configs (TOML): cells of a seeded Monte-Carlo over scenario keys and controllers.
+
+    [study]
+    name = "wind-edge"
+    seeds = 1000          # trials per cell
+    seed_start = 0
+    controllers = ["mpc", "lqr-k3"]
+    camera = "model"      # or "render"
+    [base]
+    scenario = "s1_wind"  # experiments/NAME.toml or a path; the keys below override it
+    camera_latency = 0.1
+    [[sweep]]
+    key = "gust_std"
+    values = [0.0, 0.25, 0.5, 1.0]   # or: range = { start = 0.0, stop = 1.0, num = 5 }
+
+Cells are the product of the sweeps (a grid) and the controllers.  Every error is a
+:class:`StudyError` naming the key; every cell's scenario is built (and so validated, with
+units and ranges) before anything runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from ..control.registry import CONTROLLERS
+from ..sim.scenario import Scenario, ScenarioError
+
+CAMERAS = ("model", "render")
+_STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera"}
+
+
+class StudyError(ValueError):
+    """A study config that cannot be run."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    index: int
+    controller: str
+    values: tuple[tuple[str, object], ...]  # the swept keys' values in this cell
+    scenario: Scenario  # base + overrides + these values, validated
+
+
+@dataclass(frozen=True)
+class Trial:
+    cell: int
+    seed: int
+    controller: str
+    camera: str
+    scenario: Scenario
+    id: str  # hash of the resolved parameters, the seed and the code version
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    seeds: int
+    seed_start: int
+    controllers: tuple[str, ...]
+    camera: str
+    base: Scenario
+    sweeps: tuple[tuple[str, tuple], ...]  # (key, values)
+    source: dict  # the parsed TOML, for the ledger's fingerprint
+
+    @property
+    def fingerprint(self) -> str:
+        return hashlib.sha256(json.dumps(self.source, sort_keys=True, default=str)
+                              .encode()).hexdigest()[:16]
+
+    def cells(self) -> list[Cell]:
+        keys = [k for k, _ in self.sweeps]
+        grid = list(itertools.product(*[v for _, v in self.sweeps])) if self.sweeps else [()]
+        out = []
+        for ctl in self.controllers:
+            for combo in grid:
+                values = tuple(zip(keys, combo))
+                try:
+                    sc = replace(self.base, **dict(values))
+                except ScenarioError as exc:
+                    raise StudyError(f"sweep {', '.join(f'{k} = {v}' for k, v in values)}: "
+                                     f"{exc}") from None
+                out.append(Cell(len(out), ctl, values, sc))
+        return out
+
+    def trials(self, code_version: str) -> list[Trial]:
+        out = []
+        for cell in self.cells():
+            params = json.dumps({"scenario": cell.scenario.values(),
+                                 "controller": cell.controller, "camera": self.camera},
+                                sort_keys=True)
+            for seed in range(self.seed_start, self.seed_start + self.seeds):
+                h = hashlib.sha256(f"{params}|{seed}|{code_version}".encode()).hexdigest()
+                out.append(Trial(cell.index, seed, cell.controller, self.camera,
+                                 cell.scenario, h[:24]))
+        return out
+
+
+def _int(name: str, v, lo: int, hi: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise StudyError(f"{name}: must be an integer {lo} .. {hi}, got {v!r}")
+    return v
+
+
+def _sweep_values(i: int, sw) -> tuple[str, tuple]:
+    where = f"sweep[{i}]"
+    if not isinstance(sw, dict):
+        raise StudyError(f"{where}: must be a table with key and values (or range)")
+    unknown = set(sw) - {"key", "values", "range"}
+    if unknown:
+        raise StudyError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
+    key = sw.get("key")
+    scalar = {f.name for f in fields(Scenario) if f.type in ("float", float)}
+    if key not in scalar:
+        raise StudyError(f"{where}.key: must be a numeric scenario key (one of "
+                         f"{', '.join(sorted(scalar))}), got {key!r}")
+    if ("values" in sw) == ("range" in sw):
+        raise StudyError(f"{where}: give either values or range")
+    if "values" in sw:
+        vals = sw["values"]
+        if not isinstance(vals, list) or not vals:
+            raise StudyError(f"{where}.values: must be a non-empty list of numbers")
+        for v in vals:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise StudyError(f"{where}.values: {v!r} is not a finite number")
+        if len(set(vals)) != len(vals):
+            raise StudyError(f"{where}.values: repeated values")
+        return key, tuple(float(v) for v in vals)
+    r = sw["range"]
+    if not isinstance(r, dict) or set(r) != {"start", "stop", "num"}:
+        raise StudyError(f"{where}.range: must be {{start, stop, num}}, got {r!r}")
+    num = _int(f"{where}.range.num", r["num"], 1, 10_000)
+    for k in ("start", "stop"):
+        v = r[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise StudyError(f"{where}.range.{k}: must be a finite number, got {v!r}")
+    a, b = float(r["start"]), float(r["stop"])
+    if num > 1 and a == b:
+        raise StudyError(f"{where}.range: start = stop with num > 1")
+    vals = tuple(a + (b - a) * j / (num - 1) for j in range(num)) if num > 1 else (a,)
+    return key, vals
+
+
+def parse(data: dict, origin: str = "study") -> Study:
+    if not isinstance(data, dict):
+        raise StudyError(f"{origin}: not a table")
+    unknown = set(data) - {"study", "base", "sweep"}
+    if unknown:
+        raise StudyError(f"unknown section(s) {', '.join(sorted(unknown))} (study, base, "
+                         f"sweep)")
+    st = data.get("study")
+    if not isinstance(st, dict):
+        raise StudyError("[study]: missing (name, seeds, controllers)")
+    bad = set(st) - _STUDY_KEYS
+    if bad:
+        raise StudyError(f"[study]: unknown key(s) {', '.join(sorted(bad))}")
+    name = st.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise StudyError(f"study.name: must be a non-empty string, got {name!r}")
+    seeds = _int("study.seeds", st.get("seeds"), 1, 10**6)
+    seed_start = _int("study.seed_start", st.get("seed_start", 0), 0, 2**62)
+    ctls = st.get("controllers")
+    if not isinstance(ctls, list) or not ctls:
+        raise StudyError("study.controllers: must be a non-empty list")
+    for c in ctls:
+        if c not in CONTROLLERS:
+            raise StudyError(f"study.controllers: unknown {c!r} (one of "
+                             f"{', '.join(CONTROLLERS)})")
+    if len(set(ctls)) != len(ctls):
+        raise StudyError("study.controllers: repeated controller")
+    camera = st.get("camera", "model")
+    if camera not in CAMERAS:
+        raise StudyError(f"study.camera: one of {', '.join(CAMERAS)}, got {camera!r}")
+    base_t = dict(data.get("base", {}))
+    if not isinstance(data.get("base", {}), dict):
+        raise StudyError("[base]: must be a table")
+    scen = base_t.pop("scenario", "static")
+    if not isinstance(scen, str):
+        raise StudyError(f"base.scenario: must be a name or a path, got {scen!r}")
+    try:
+        base = Scenario.load(scen)
+        names = {f.name for f in fields(Scenario)}
+        unknown = set(base_t) - names
+        if unknown:
+            raise StudyError(f"base: unknown scenario key(s) {', '.join(sorted(unknown))}")
+        base = replace(base, **base_t)
+    except ScenarioError as exc:
+        raise StudyError(f"base: {exc}") from None
+    sweeps_t = data.get("sweep", [])
+    if not isinstance(sweeps_t, list):
+        raise StudyError("[[sweep]]: must be an array of tables")
+    sweeps = tuple(_sweep_values(i, sw) for i, sw in enumerate(sweeps_t))
+    keys = [k for k, _ in sweeps]
+    if len(set(keys)) != len(keys):
+        raise StudyError("sweep: a key swept twice")
+    study = Study(name, seeds, seed_start, tuple(ctls), camera, base, sweeps, data)
+    study.cells()  # every cell's scenario validated now, before any trial runs
+    return study
+
+
+def load(path: str | Path) -> Study:
+    p = Path(path)
+    if not p.is_file():
+        raise StudyError(f"{p}: no such file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{p}: cannot read as UTF-8 text: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{p}: not valid TOML: {exc}") from None
+    return parse(data, str(p))

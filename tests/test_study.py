@@ -1,0 +1,164 @@
+"""Studies: config validation, a trial is `land`, resume after SIGKILL, refusals."""
+
+import json
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mpc_landing.cli import main
+from mpc_landing.study import runner
+from mpc_landing.study.config import StudyError, load, parse
+from mpc_landing.study.ledger import Ledger
+
+SMOKE = Path(__file__).resolve().parents[1] / "experiments" / "studies" / "smoke.toml"
+
+
+def _cfg(**over):
+    d = {"study": {"name": "t", "seeds": 2, "controllers": ["lqr-k3"]},
+         "base": {"scenario": "s0_calm", "duration": 30.0},
+         "sweep": [{"key": "camera_latency", "values": [0.05, 0.1]}]}
+    for k, v in over.items():
+        sect, _, key = k.partition("__")
+        if key:
+            d[sect][key] = v
+        else:
+            d[sect] = v
+    return d
+
+
+@pytest.mark.parametrize("over, needle", [
+    ({"study__seeds": 0}, "study.seeds"), ({"study__seeds": "many"}, "study.seeds"),
+    ({"study__seed_start": -1}, "study.seed_start"),
+    ({"study__controllers": ["nope"]}, "study.controllers"),
+    ({"study__controllers": []}, "study.controllers"),
+    ({"study__camera": "ir"}, "study.camera"), ({"study__name": ""}, "study.name"),
+    ({"study__color": 1}, "unknown key"), ({"extra": {}}, "unknown section"),
+    ({"base__scenario": "no-such"}, "not found"), ({"base__speed_of_light": 3}, "unknown"),
+    ({"base__duration": -5}, "duration"),
+    ({"sweep": [{"key": "warp", "values": [1]}]}, "sweep[0].key"),
+    ({"sweep": [{"key": "gust_std", "values": []}]}, "sweep[0].values"),
+    ({"sweep": [{"key": "gust_std", "values": [0.1, 0.1]}]}, "repeated"),
+    ({"sweep": [{"key": "gust_std", "range": {"start": 0, "stop": 1}}]}, "range"),
+    ({"sweep": [{"key": "gust_std", "values": [1], "range": {}}]}, "either"),
+    ({"sweep": [{"key": "gust_tau", "values": [0.0, 1.0]}]}, "gust_tau"),
+    ({"sweep": [{"key": "gust_std", "values": [0.1]}, {"key": "gust_std", "values": [1]}]},
+     "swept twice"),
+])
+def test_bad_configs_name_the_key(over, needle):
+    with pytest.raises(StudyError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        parse(_cfg(**over))
+
+
+def test_cells_are_the_grid_times_the_controllers():
+    st = parse(_cfg(study={"name": "g", "seeds": 3, "controllers": ["mpc", "lqr-k3"]},
+                    sweep=[{"key": "gust_std", "range": {"start": 0.0, "stop": 1.0, "num": 3}},
+                           {"key": "camera_latency", "values": [0.05, 0.1]}]))
+    cells = st.cells()
+    assert len(cells) == 2 * 3 * 2 and len(st.trials("v")) == 36
+    assert {c.scenario.gust_std for c in cells} == {0.0, 0.5, 1.0}
+    assert len({t.id for t in st.trials("v")}) == 36  # distinct trials, distinct ids
+    assert {t.id for t in st.trials("v")}.isdisjoint({t.id for t in st.trials("w")})
+
+
+def test_a_trial_is_exactly_land(tmp_path, capsys):
+    st = load(SMOKE)
+    trial = st.trials(runner.code_version())[4]  # a swept cell, seed 1
+    _, outcome, summary, tb, _ = runner.run_trial(trial)
+    assert tb is None
+    scen = tmp_path / "cell.toml"
+    vals = trial.scenario.values()
+    scen.write_text("".join(f"{k} = {json.dumps(v)}\n" for k, v in vals.items()
+                            if v is not None))
+    code = main(["land", "--scenario", str(scen), "--seed", str(trial.seed), "--controller",
+                 trial.controller, "--json"])
+    land = json.loads(capsys.readouterr().out)
+    assert code == (0 if summary["success"] else 1)
+    assert land == summary
+
+
+from mpc_landing.loop import run_landing as _REAL_RUN_LANDING  # noqa: E402
+
+
+def _crash_on_seed_1(scenario, controller, seed, **kw):
+    if seed == 1:
+        raise ZeroDivisionError("a trial that crashes")
+    return _REAL_RUN_LANDING(scenario, controller, seed, **kw)
+
+
+def test_resume_refusals_and_retry(tmp_path, monkeypatch):
+    db = tmp_path / "l.sqlite"
+    st = load(SMOKE)
+    first = runner.run(st, db, workers=2, progress=False)
+    assert first["ran"] == 12 and first["skipped"] == 0
+    again = runner.run(st, db, workers=2, progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 12
+    # another config of the same study: refused, saying what changed
+    d = json.loads(json.dumps(st.source))
+    d["study"]["seeds"] = 4
+    with pytest.raises(StudyError, match=r"study.seeds: 3 -> 4"):
+        runner.run(parse(d), db, progress=False)
+    d["study"]["name"] = "other"
+    with pytest.raises(StudyError, match="holds study 'smoke'"):
+        runner.run(parse(d), db, progress=False)
+    # a crashed trial is recorded with its traceback; --retry-failed reruns it
+    import mpc_landing.loop as loop
+
+    db2 = tmp_path / "c.sqlite"
+    monkeypatch.setattr(loop, "run_landing", _crash_on_seed_1)  # (forked workers inherit it)
+    out = runner.run(st, db2, workers=1, progress=False)
+    assert out["crashed"] == 4
+    rows = list(Ledger(db2).rows())
+    assert sum(r["outcome"] == "crashed" for r in rows) == 4
+    assert all("ZeroDivisionError" in r["traceback"] for r in rows if r["outcome"] == "crashed")
+    monkeypatch.setattr(loop, "run_landing", _REAL_RUN_LANDING)
+    assert runner.run(st, db2, workers=1, progress=False)["ran"] == 0
+    out = runner.run(st, db2, workers=1, retry_failed=True, progress=False)
+    assert out["ran"] == 4 and out["crashed"] == 0
+
+
+def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tmp_path):
+    cfg = tmp_path / "k.toml"
+    cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 5"))
+    ref = tmp_path / "ref.sqlite"
+    runner.run(load(cfg), ref, workers=2, progress=False)
+    db = tmp_path / "k.sqlite"
+    cmd = [sys.executable, "-m", "mpc_landing.cli", "study", "run", str(cfg), "--db", str(db),
+           "--workers", "2", "--json"]
+    rng = random.Random(3)
+    kills = 0
+    for _ in range(6):
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+        time.sleep(rng.uniform(0.8, 2.5))
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            kills += 1
+        p.wait(timeout=30)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=300)
+    assert kills >= 2
+    got = {r["id"]: r for r in Ledger(db).rows()}
+    want = {r["id"]: r for r in Ledger(ref).rows()}
+    assert len(got) == len(want) == 20  # exactly the planned trials, none twice
+    assert {k: v["summary"] for k, v in got.items()} == {k: v["summary"]
+                                                          for k, v in want.items()}
+    n = sqlite3.connect(db).execute("SELECT COUNT(*), COUNT(DISTINCT id) FROM trials").fetchone()
+    assert n == (20, 20)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["study", "run", "/no/such.toml"], "no such file"),
+    (["study", "run", str(SMOKE), "--workers", "0"], "--workers"),
+    (["study", "run", str(SMOKE), "--db", "/no/such/folder/x.sqlite"], "--db"),
+    (["study", "status", str(SMOKE), "--db", "/no/such.sqlite"], "does not exist"),
+])
+def test_study_cli_bad_input(capsys, argv, needle):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
