@@ -98,7 +98,8 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         touchdown_speed_m_s=None if td is None else td.speed,
         touchdown_sink_m_s=None if td is None else td.sink,
         touchdown_tilt_deg=None if td is None else math.degrees(td.tilt),
-        centering=seq.centering)
+        centering=seq.centering,
+        touchdown_xy_m=None if td is None else (float(td.x), float(td.y)))
 
 
 def _landing_row(args) -> tuple:

@@ -36,12 +36,15 @@ class LandingResult:
     touchdown_sink_m_s: float | None = None  # vertical, down > 0
     touchdown_tilt_deg: float | None = None
     centering: str | None = None  # how DONE knew: "measured" (flap feedback) or "unverified"
+    touchdown_xy_m: tuple[float, float] | None = None  # hull centre in the pad frame at contact
 
     def summary(self) -> dict:
         return {"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
                 "scenario_values": self.scenario_values, "success": self.success, "centered": self.centered,
                 "centering": self.centering,
                 "touchdown_error_m": self.touchdown_error_m,
+                "touchdown_xy_m": None if self.touchdown_xy_m is None else
+                list(self.touchdown_xy_m),
                 "touchdown_speed_m_s": self.touchdown_speed_m_s,
                 "touchdown_sink_m_s": self.touchdown_sink_m_s,
                 "touchdown_tilt_deg": self.touchdown_tilt_deg,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import UsageError, _emit, count
+from .common import UsageError, _emit, count, folder_out
 
 
 def _load(args):
@@ -54,11 +54,28 @@ def cmd_study_status(args) -> int:
         w = r["success_wilson95"]
         rate = "-" if w is None else (f"{r['success']}/{r['of']} "
                                       f"({100 * w[0]:.1f}-{100 * w[1]:.1f} %)")
-        vals = ", ".join(f"{k}={v:g}" for k, v in r["values"].items()) or "-"
+        vals = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                         for k, v in r["values"].items()) or "-"
         lines.append(f"  {r['cell']:3d}  {r['controller']:<10} {vals:<24} "
                      f"{r['done']}/{r['planned']}  {rate}"
                      + (f"  {r['crashed']} crashed" if r["crashed"] else ""))
     _emit({"study": study.name, "cells": rows}, args.json, lines)
+    return 0
+
+
+def cmd_study_report(args) -> int:
+    from ..study.report import write
+
+    db = Path(args.db)
+    if not db.is_file():
+        raise UsageError(f"DB: {db} does not exist")
+    try:
+        out = write(db, args.out)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    _emit({"out": out["out"], "pairs": out["pairs"]}, args.json,
+          [f"report: {out['out']}/index.html, report.md, trials.parquet "
+           f"({out['meta']['trials']} trials, {len(out['cells'])} cells)"])
     return 0
 
 
@@ -78,3 +95,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--db")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study_status)
+    rp = ssub.add_parser("report", help="the offline HTML/Markdown report of a ledger")
+    rp.add_argument("db", help="the study's ledger (.sqlite)")
+    rp.add_argument("--out", type=folder_out, required=True, help="folder for the report")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_study_report)

@@ -65,6 +65,7 @@ class Study:
     controllers: tuple[str, ...]
     camera: str
     base: Scenario
+    overrides: dict  # [base]'s keys, applied over the base (and over a swept scenario)
     sweeps: tuple[tuple[str, tuple], ...]  # (key, values)
     source: dict  # the parsed TOML, for the ledger's fingerprint
 
@@ -80,8 +81,12 @@ class Study:
         for ctl in self.controllers:
             for combo in grid:
                 values = tuple(zip(keys, combo))
+                v = dict(values)
                 try:
-                    sc = replace(self.base, **dict(values))
+                    sc = self.base
+                    if "scenario" in v:
+                        sc = replace(Scenario.load(v.pop("scenario")), **self.overrides)
+                    sc = replace(sc, **v)
                 except ScenarioError as exc:
                     raise StudyError(f"sweep {', '.join(f'{k} = {v}' for k, v in values)}: "
                                      f"{exc}") from None
@@ -115,6 +120,17 @@ def _sweep_values(i: int, sw) -> tuple[str, tuple]:
     if unknown:
         raise StudyError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
     key = sw.get("key")
+    if key == "scenario":  # scenario files: the base's overrides apply to each
+        vals = sw.get("values")
+        if set(sw) != {"key", "values"} or not isinstance(vals, list) or not vals or \
+                not all(isinstance(v, str) for v in vals) or len(set(vals)) != len(vals):
+            raise StudyError(f"{where}: key = \"scenario\" takes values = [names or paths]")
+        for v in vals:
+            try:
+                Scenario.load(v)
+            except ScenarioError as exc:
+                raise StudyError(f"{where}.values: {exc}") from None
+        return key, tuple(vals)
     scalar = {f.name for f in fields(Scenario) if f.type in ("float", float)}
     if key not in scalar:
         raise StudyError(f"{where}.key: must be a numeric scenario key (one of "
@@ -198,7 +214,7 @@ def parse(data: dict, origin: str = "study") -> Study:
     keys = [k for k, _ in sweeps]
     if len(set(keys)) != len(keys):
         raise StudyError("sweep: a key swept twice")
-    study = Study(name, seeds, seed_start, tuple(ctls), camera, base, sweeps, data)
+    study = Study(name, seeds, seed_start, tuple(ctls), camera, base, base_t, sweeps, data)
     study.cells()  # every cell's scenario validated now, before any trial runs
     return study
 

@@ -65,6 +65,12 @@ class Ledger:
             raise StudyError(f"--db: {self.path} was run with another config of "
                              f"{study.name!r}: {_diff(old, study.source)}")
 
+    def note(self, key: str, value: str) -> None:
+        """Metadata of the latest run (not part of the fingerprint)."""
+        with self.db:
+            self.db.execute("BEGIN")
+            self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
+
     def outcomes(self) -> dict[str, str]:
         return dict(self.db.execute("SELECT id, outcome FROM trials"))
 

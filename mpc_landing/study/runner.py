@@ -59,6 +59,7 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
     ledger = Ledger(db)
     try:
         ledger.claim(study)
+        ledger.note("code_version", code_version())
         trials, todo = plan(study, ledger, retry_failed)
         by_id = {t.id: t for t in todo}
         workers = workers or os.cpu_count() or 1
