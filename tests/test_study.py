@@ -162,3 +162,27 @@ def test_study_cli_bad_input(capsys, argv, needle):
     code = main(argv)
     err = capsys.readouterr().err
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_report_from_the_ledger(tmp_path):
+    import pandas as pd
+    from scipy.stats import binomtest
+
+    from mpc_landing.study.report import mcnemar_exact, write
+
+    db = tmp_path / "r.sqlite"
+    runner.run(load(SMOKE), db, workers=2, progress=False)
+    out = write(db, tmp_path / "rep")
+    rep = tmp_path / "rep"
+    for name in ("index.html", "report.md", "trials.parquet", "touchdown_points.png",
+                 "success_vs_camera_latency.png"):
+        assert (rep / name).stat().st_size > 500, name
+    df = pd.read_parquet(rep / "trials.parquet")
+    assert len(df) == 12 and set(df["controller"]) == {"mpc", "lqr-k3"}
+    assert "data:image/png;base64," in (rep / "index.html").read_text()
+    (pair,) = out["pairs"]
+    assert pair["pairs"] == 6 and pair["both_landed"] + pair["only_a_landed"] \
+        + pair["only_b_landed"] <= 6
+    for b, c in ((0, 0), (3, 0), (7, 2), (10, 11)):  # against scipy's exact binomial test
+        ref = 1.0 if b + c == 0 else binomtest(b, b + c, 0.5).pvalue
+        assert mcnemar_exact(b, c) == pytest.approx(ref, rel=1e-12)
