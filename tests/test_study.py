@@ -186,3 +186,20 @@ def test_report_from_the_ledger(tmp_path):
     for b, c in ((0, 0), (3, 0), (7, 2), (10, 11)):  # against scipy's exact binomial test
         ref = 1.0 if b + c == 0 else binomtest(b, b + c, 0.5).pvalue
         assert mcnemar_exact(b, c) == pytest.approx(ref, rel=1e-12)
+
+
+def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
+    """`land --seeds` through the study runner gives the statistics seed_study computes."""
+    from mpc_landing.loop import seed_study
+    from mpc_landing.sim.scenario import Scenario
+
+    code = main(["land", "--scenario", "s0_calm", "--controller", "lqr-k3", "--seeds", "4",
+                 "--seed-start", "0", "--workers", "2", "--json", "--db",
+                 str(tmp_path / "l.sqlite")])
+    out = json.loads(capsys.readouterr().out)
+    ref = seed_study(Scenario.load("s0_calm"), "lqr-k3", 4, workers=2)
+    assert code == 0 and out["success"] == ref["success"]
+    for k in ("touchdown_error_median_m", "touchdown_error_p95_m", "touchdown_error_worst_m",
+              "time_to_land_median_s"):
+        assert out[k] == pytest.approx(ref[k], rel=1e-12), k
+    assert len(list(Ledger(tmp_path / "l.sqlite").rows())) == 4

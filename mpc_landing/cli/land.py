@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 
 from .common import UsageError, _emit, count, image_out, seed
 
@@ -20,20 +21,16 @@ def cmd_land(args) -> int:
         raise UsageError(str(exc)) from None
     plot = args.plot
     if args.seeds is not None:
-        from ..loop import seed_study
-
         if args.heliport != "model":
             raise UsageError("--seeds: flies with the model heliport only")
-        out = seed_study(scenario, args.controller, args.seeds, workers=args.workers,
-                         camera=args.camera)
+        out = _seeds_as_study(scenario, args)
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
         err_p = out["touchdown_error_p95_m"]
         lo, hi = out["success_wilson95"]
         _emit(out, args.json, [
             f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
-            f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %), {out['centered']} "
-            f"centered; touchdown error median "
-            f"{'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, p95 "
+            f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %); touchdown error "
+            f"median {'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, p95 "
             f"{'-' if err_p is None else f'{1000 * err_p:.0f} mm'}, worst "
             f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
             "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
@@ -72,6 +69,37 @@ def cmd_land(args) -> int:
     return 0 if result.success else 1
 
 
+def _seeds_as_study(scenario, args) -> dict:
+    """``--seeds N``: a one-cell study (the study runner and its ledger, ``--db`` to keep it),
+    summarised like a study report's cell."""
+    import tempfile
+
+    from ..study.config import Study
+    from ..study.report import cell_table, trials_frame
+    from ..study.runner import run
+
+    source = {"study": {"name": "land", "seeds": args.seeds, "seed_start": args.seed_start,
+                        "controllers": [args.controller], "camera": args.camera},
+              "base": scenario.values(), "sweep": []}
+    study = Study("land", args.seeds, args.seed_start, (args.controller,), args.camera,
+                  scenario, {}, (), source)
+    with tempfile.TemporaryDirectory() as tmp:
+        db = Path(args.db) if args.db else Path(tmp) / "land.sqlite"
+        try:
+            run(study, db, workers=args.workers, progress=not args.json)
+        except ValueError as exc:  # (StudyError: a --db of another study or config)
+            raise UsageError(str(exc)) from None
+        df, _, _, _ = trials_frame(db)
+    (c,) = cell_table(df, [])
+    return {"scenario": scenario.name, "controller": args.controller, "seeds": args.seeds,
+            "seed_start": args.seed_start, "success": c["success"],
+            "success_wilson95": list(c["wilson95"]),
+            "touchdown_error_median_m": c["error_median_m"],
+            "touchdown_error_p95_m": c["error_p95_m"], "touchdown_error_worst_m": c["error_max_m"],
+            "yaw_offset_p95_deg": c["yaw_p95_deg"], "time_to_land_median_s": c["time_median_s"],
+            "failures": c["failures"]}
+
+
 def add_parsers(sub) -> None:
     from ..control.registry import CONTROLLERS
 
@@ -85,7 +113,10 @@ def add_parsers(sub) -> None:
     ld.add_argument("--plot", type=image_out, help="write the figure here (.png)")
     ld.add_argument("--seeds", type=count(1, 10**6),
                     help="fly seeds 0..N-1 and print the statistics")
-    ld.add_argument("--workers", type=count(1, 256), default=1, help="processes for --seeds")
+    ld.add_argument("--seed-start", type=seed, default=0, help="the first seed of --seeds")
+    ld.add_argument("--workers", type=count(1, 256), default=None,
+                    help="processes for --seeds (default: all cores)")
+    ld.add_argument("--db", help="keep --seeds' trial ledger here (a one-cell study)")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(func=cmd_land)
 
