@@ -203,3 +203,38 @@ def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
               "time_to_land_median_s"):
         assert out[k] == pytest.approx(ref[k], rel=1e-12), k
     assert len(list(Ledger(tmp_path / "l.sqlite").rows())) == 4
+
+
+def test_dask_local_cluster_gives_the_pool_s_ledger(tmp_path):
+    st = load(SMOKE)
+    runner.run(st, tmp_path / "pool.sqlite", workers=2, progress=False)
+    out = runner.run(st, tmp_path / "dask.sqlite", workers=2, progress=False, dask="local")
+    assert out["ran"] == 12
+    pool = {r["id"]: r["summary"] for r in Ledger(tmp_path / "pool.sqlite").rows()}
+    dask = {r["id"]: r["summary"] for r in Ledger(tmp_path / "dask.sqlite").rows()}
+    assert pool.keys() == dask.keys()
+    # Dask's workers run their numerical libraries single-threaded (its nanny sets
+    # OMP_NUM_THREADS=1 and the like), the pool's as the parent: the sums may round apart in
+    # the last digits.  The outcomes and events are the same; the numbers agree to 1e-9.
+    for k in pool:
+        a, b = pool[k], dask[k]
+        assert a["success"] == b["success"] and a["events"] == b["events"]
+        for f in ("touchdown_error_m", "touchdown_speed_m_s", "touchdown_sink_m_s"):
+            assert a[f] == pytest.approx(b[f], rel=1e-9, abs=1e-12), f
+
+
+def test_an_unreachable_dask_scheduler_leaves_no_ledger(capsys, tmp_path):
+    db = tmp_path / "x.sqlite"
+    code = main(["study", "run", str(SMOKE), "--db", str(db), "--dask", "tcp://127.0.0.9:9"])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot reach a scheduler" in err and len(err.strip().splitlines()) == 1
+    assert not db.exists()
+
+
+def test_a_bad_study_file_is_one_line(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SMOKE.read_text().replace('key = "camera_latency"', 'key = "warp_factor"'))
+    code = main(["study", "run", str(bad), "--db", str(tmp_path / "b.sqlite")])
+    err = capsys.readouterr().err
+    assert code == 2 and "sweep[0].key" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "b.sqlite").exists()

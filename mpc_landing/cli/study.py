@@ -25,7 +25,7 @@ def cmd_study_run(args) -> int:
     study, db = _load(args)
     try:
         out = run(study, db, workers=args.workers, retry_failed=args.retry_failed,
-                  progress=not args.json)
+                  progress=not args.json, dask=args.dask)
     except StudyError as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
@@ -88,6 +88,8 @@ def add_parsers(sub) -> None:
                    help="processes (default: all cores)")
     r.add_argument("--db", help="the ledger (default: CONFIG with .sqlite)")
     r.add_argument("--retry-failed", action="store_true", help="rerun crashed trials")
+    r.add_argument("--dask", help="run on Dask: 'local' (a LocalCluster of --workers) or a "
+                   "scheduler address (tcp://host:port)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_study_run)
     s = ssub.add_parser("status", help="progress and success per cell")

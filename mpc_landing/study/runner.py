@@ -53,43 +53,101 @@ def plan(study: Study, ledger: Ledger, retry_failed: bool = False):
     return trials, todo
 
 
-def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: bool = False,
-        progress: bool = True) -> dict:
-    """Run what is not done; returns counts (planned, skipped, ran, crashed, seconds)."""
-    ledger = Ledger(db)
+def _pool_results(todo, workers: int):
+    """Trial results as they finish, on a process pool (at most 2 x workers in flight)."""
+    pool = ProcessPoolExecutor(workers)
+    pending: set = set()
+    queue = list(todo)
     try:
+        while queue or pending:
+            while queue and len(pending) < 2 * workers:
+                pending.add(pool.submit(run_trial, queue.pop(0)))
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                yield f.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def connect_dask(address: str, workers: int):
+    """A Dask client: ``local`` starts a LocalCluster of ``workers`` processes, anything
+    else is a scheduler's address.  A StudyError if Dask is missing or unreachable."""
+    from .config import StudyError
+
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise StudyError("--dask: Dask is not installed (pip install 'mpc_landing[dask]')") \
+            from None
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, host="127.0.0.1")
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout="5s"), None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise StudyError(f"--dask: cannot reach a scheduler at {address!r}: {exc}") from None
+
+
+def run_trials(trials) -> list[tuple]:
+    """Several trials in one task (a Dask task costs milliseconds of scheduling)."""
+    return [run_trial(t) for t in trials]
+
+
+def _dask_results(todo, client, workers: int):
+    from distributed import as_completed
+
+    size = max(1, min(8, len(todo) // (4 * workers)))  # >= 4 tasks per worker, <= 8 trials
+    chunks = [todo[i:i + size] for i in range(0, len(todo), size)]
+    futures = [client.submit(run_trials, c, pure=False) for c in chunks]
+    try:
+        for f in as_completed(futures):
+            yield from f.result()
+    finally:
+        client.cancel(futures)
+
+
+def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: bool = False,
+        progress: bool = True, dask: str | None = None) -> dict:
+    """Run what is not done, on a process pool or (``dask``: "local" or an address) a Dask
+    cluster; only this process writes the ledger.  Returns counts (planned, skipped, ran,
+    crashed, seconds, ledger_seconds: the time spent writing the ledger)."""
+    workers = workers or os.cpu_count() or 1
+    # (the cluster first: an unreachable one leaves the ledger untouched)
+    client, cluster = connect_dask(dask, workers) if dask is not None else (None, None)
+    ledger = None
+    try:
+        ledger = Ledger(db)
         ledger.claim(study)
-        ledger.note("code_version", code_version())
         trials, todo = plan(study, ledger, retry_failed)
+        ledger.note("code_version", code_version())
         by_id = {t.id: t for t in todo}
-        workers = workers or os.cpu_count() or 1
         bar = _bar(len(trials), len(trials) - len(todo), progress)
-        t0, ran, crashed, landed = time.perf_counter(), 0, 0, 0
-        pending: set = set()
-        queue = list(todo)
-        pool = ProcessPoolExecutor(workers)
+        t0, ran, crashed, landed, t_ledger = time.perf_counter(), 0, 0, 0, 0.0
+        results = _dask_results(todo, client, workers) if client is not None else \
+            _pool_results(todo, workers)
         try:
-            while queue or pending:
-                while queue and len(pending) < 2 * workers:
-                    pending.add(pool.submit(run_trial, queue.pop(0)))
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    tid, outcome, summary, tb, sec = f.result()
-                    ledger.record(by_id[tid], outcome, summary, tb, sec)
-                    ran += 1
-                    crashed += outcome == "crashed"
-                    landed += outcome == "landed"
-                    bar.update(1, landed, ran)
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+            for tid, outcome, summary, tb, sec in results:
+                t1 = time.perf_counter()
+                ledger.record(by_id[tid], outcome, summary, tb, sec)
+                t_ledger += time.perf_counter() - t1
+                ran += 1
+                crashed += outcome == "crashed"
+                landed += outcome == "landed"
+                bar.update(1, landed, ran)
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            results.close()
             bar.close()
         return {"planned": len(trials), "skipped": len(trials) - len(todo), "ran": ran,
-                "crashed": crashed, "seconds": time.perf_counter() - t0}
+                "crashed": crashed, "seconds": time.perf_counter() - t0,
+                "ledger_seconds": t_ledger}
     finally:
-        ledger.close()
+        if ledger is not None:
+            ledger.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def status(study: Study, db: str | Path) -> list[dict]:
