@@ -238,3 +238,22 @@ def test_a_bad_study_file_is_one_line(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2 and "sweep[0].key" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "b.sqlite").exists()
+
+
+def test_random_sample_mode():
+    d = _cfg(study={"name": "r", "seeds": 2, "controllers": ["lqr-k3", "mpc"],
+                    "mode": "random", "samples": 5, "sample_seed": 7},
+             sweep=[{"key": "gust_std", "range": {"start": 0.0, "stop": 1.0, "num": 2}},
+                    {"key": "scenario", "values": ["s0_calm", "static"]}])
+    st = parse(d)
+    cells = st.cells()
+    assert len(cells) == 2 * 5 and len(st.trials("v")) == 20
+    g = [c.scenario.gust_std for c in cells[:5]]
+    assert all(0.0 <= x <= 1.0 for x in g) and len(set(g)) == 5
+    assert [c.scenario.gust_std for c in parse(d).cells()] == [c.scenario.gust_std
+                                                                 for c in cells]  # seeded
+    assert {c.scenario.name for c in cells} <= {"s0_calm", "static"}
+    with pytest.raises(StudyError, match="study.samples"):
+        parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "mode": "random"}))
+    with pytest.raises(StudyError, match="only with mode"):
+        parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "samples": 3}))

@@ -13,7 +13,9 @@
     key = "gust_std"
     values = [0.0, 0.25, 0.5, 1.0]   # or: range = { start = 0.0, stop = 1.0, num = 5 }
 
-Cells are the product of the sweeps (a grid) and the controllers.  Every error is a
+Cells are the product of the sweeps (a grid) and the controllers; with ``mode = "random"`` and
+``samples = K`` in ``[study]``, K points drawn uniformly from the sweeps' ranges (values lists:
+one of them), seeded by ``sample_seed``, times the controllers.  Every error is a
 :class:`StudyError` naming the key; every cell's scenario is built (and so validated, with
 units and ranges) before anything runs.
 """
@@ -32,7 +34,8 @@ from ..control.registry import CONTROLLERS
 from ..sim.scenario import Scenario, ScenarioError
 
 CAMERAS = ("model", "render")
-_STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera"}
+_STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera", "mode", "samples",
+               "sample_seed"}
 
 
 class StudyError(ValueError):
@@ -68,15 +71,33 @@ class Study:
     overrides: dict  # [base]'s keys, applied over the base (and over a swept scenario)
     sweeps: tuple[tuple[str, tuple], ...]  # (key, values)
     source: dict  # the parsed TOML, for the ledger's fingerprint
+    mode: str = "grid"  # or "random"
+    samples: int = 0  # random mode: points drawn
+    sample_seed: int = 0
+    ranges: tuple = ()  # random mode: (key, (start, stop)) of the range sweeps
 
     @property
     def fingerprint(self) -> str:
         return hashlib.sha256(json.dumps(self.source, sort_keys=True, default=str)
                               .encode()).hexdigest()[:16]
 
+    def _points(self) -> list[tuple]:
+        if self.mode == "grid":
+            return list(itertools.product(*[v for _, v in self.sweeps])) if self.sweeps \
+                else [()]
+        import numpy as np
+
+        rng = np.random.default_rng(self.sample_seed)
+        span = dict(self.ranges)
+        pts = []
+        for _ in range(self.samples):
+            pts.append(tuple(float(rng.uniform(*span[k])) if k in span else
+                             vals[int(rng.integers(len(vals)))] for k, vals in self.sweeps))
+        return pts
+
     def cells(self) -> list[Cell]:
         keys = [k for k, _ in self.sweeps]
-        grid = list(itertools.product(*[v for _, v in self.sweeps])) if self.sweeps else [()]
+        grid = self._points()
         out = []
         for ctl in self.controllers:
             for combo in grid:
@@ -214,7 +235,21 @@ def parse(data: dict, origin: str = "study") -> Study:
     keys = [k for k, _ in sweeps]
     if len(set(keys)) != len(keys):
         raise StudyError("sweep: a key swept twice")
-    study = Study(name, seeds, seed_start, tuple(ctls), camera, base, base_t, sweeps, data)
+    mode = st.get("mode", "grid")
+    if mode not in ("grid", "random"):
+        raise StudyError(f"study.mode: \"grid\" or \"random\", got {mode!r}")
+    samples, sample_seed, ranges = 0, 0, ()
+    if mode == "random":
+        samples = _int("study.samples", st.get("samples"), 1, 10**5)
+        sample_seed = _int("study.sample_seed", st.get("sample_seed", 0), 0, 2**62)
+        if not sweeps:
+            raise StudyError("study.mode = \"random\" needs at least one [[sweep]]")
+        ranges = tuple((sw["key"], (float(sw["range"]["start"]), float(sw["range"]["stop"])))
+                       for sw in sweeps_t if "range" in sw)
+    elif "samples" in st or "sample_seed" in st:
+        raise StudyError("study.samples, study.sample_seed: only with mode = \"random\"")
+    study = Study(name, seeds, seed_start, tuple(ctls), camera, base, base_t, sweeps, data,
+                  mode, samples, sample_seed, ranges)
     study.cells()  # every cell's scenario validated now, before any trial runs
     return study
 
