@@ -257,3 +257,25 @@ def test_random_sample_mode():
         parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "mode": "random"}))
     with pytest.raises(StudyError, match="only with mode"):
         parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "samples": 3}))
+
+
+def test_ctrl_c_stops_cleanly_and_the_rest_resumes(tmp_path):
+    cfg = tmp_path / "i.toml"
+    cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 60"))
+    db = tmp_path / "i.sqlite"
+    cmd = [sys.executable, "-m", "mpc_landing.cli", "study", "run", str(cfg), "--db", str(db),
+           "--workers", "2", "--json"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    time.sleep(3.5)
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C sends to the terminal's process group
+    out, err = p.communicate(timeout=60)
+    assert "Traceback" not in err
+    assert p.returncode in (0, 130)  # (0: it had already finished)
+    if p.returncode == 130:
+        assert "run again to resume" in out
+    done = sqlite3.connect(db).execute("SELECT COUNT(*), COUNT(DISTINCT id) FROM trials")
+    n, distinct = done.fetchone()
+    assert n == distinct
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=300)
+    assert len(list(Ledger(db).rows())) == 240
