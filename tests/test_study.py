@@ -279,3 +279,20 @@ def test_ctrl_c_stops_cleanly_and_the_rest_resumes(tmp_path):
     assert n == distinct
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=300)
     assert len(list(Ledger(db).rows())) == 240
+
+
+def test_another_program_s_database_is_refused_untouched(tmp_path):
+    other = tmp_path / "app.sqlite"
+    con = sqlite3.connect(other)
+    con.execute("CREATE TABLE users (name TEXT)")
+    con.commit()
+    con.close()
+    before = other.read_bytes()
+    with pytest.raises(StudyError, match="another program's database"):
+        runner.run(load(SMOKE), other, progress=False)
+    assert other.read_bytes() == before
+
+
+def test_the_example_studies_parse():
+    for p in sorted(SMOKE.parent.glob("*.toml")):
+        assert load(p).trials("v"), p

@@ -34,6 +34,12 @@ class Ledger:
         try:
             self.db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
             self.db.execute("PRAGMA busy_timeout = 30000")
+            tables = {r[0] for r in self.db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables and not {"meta", "trials"} <= tables:
+                self.db.close()
+                raise StudyError(f"--db: {self.path} is another program's database (tables "
+                                 f"{', '.join(sorted(tables))}), not a study ledger")
             self.db.execute("PRAGMA journal_mode = WAL")
             self.db.executescript(SCHEMA)
         except sqlite3.DatabaseError as exc:

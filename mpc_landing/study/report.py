@@ -154,9 +154,10 @@ def figures(df, swept) -> dict[str, bytes]:
         figs[f"success_vs_{key}.png"] = _fig_to_png(fig)
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(4.6, 4.6))
-    half = WORKSPACE_HALF[0][1]
-    ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, lw=1.5,
-                               label="working space, 0 deg (Table 2, simulated)"))
+    for j, (yaw, half) in enumerate(WORKSPACE_HALF):  # the working space by touchdown yaw
+        ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False,
+                                   lw=1.2, ls=("-", "--", "-.", ":")[j % 4], color="k",
+                                   label=f"working space up to {yaw:.0f} deg of yaw"))
     for i, (ctl, g) in enumerate(df.groupby("controller")):
         g = g.dropna(subset=["touchdown_x_m"])
         for ok, mk in ((True, "o"), (False, "x")):
