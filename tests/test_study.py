@@ -156,7 +156,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tm
     (["study", "run", "/no/such.toml"], "no such file"),
     (["study", "run", str(SMOKE), "--workers", "0"], "--workers"),
     (["study", "run", str(SMOKE), "--db", "/no/such/folder/x.sqlite"], "--db"),
-    (["study", "status", str(SMOKE), "--db", "/no/such.sqlite"], "does not exist"),
+    (["study", "status", "/no/such.sqlite"], "does not exist"),
 ])
 def test_study_cli_bad_input(capsys, argv, needle):
     code = main(argv)
@@ -203,6 +203,9 @@ def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
               "time_to_land_median_s"):
         assert out[k] == pytest.approx(ref[k], rel=1e-12), k
     assert len(list(Ledger(tmp_path / "l.sqlite").rows())) == 4
+    assert main(["study", "status", str(tmp_path / "l.sqlite"), "--json"]) == 0
+    (cell,) = json.loads(capsys.readouterr().out)["cells"]
+    assert cell["done"] == cell["planned"] == 4 and cell["success"] == ref["success"]
 
 
 def test_dask_local_cluster_gives_the_pool_s_ledger(tmp_path):
@@ -296,3 +299,18 @@ def test_another_program_s_database_is_refused_untouched(tmp_path):
 def test_the_example_studies_parse():
     for p in sorted(SMOKE.parent.glob("*.toml")):
         assert load(p).trials("v"), p
+
+
+def test_a_new_code_version_runs_new_trials_and_the_report_shows_the_last(tmp_path,
+                                                                            monkeypatch):
+    from mpc_landing.study.report import trials_frame
+
+    db = tmp_path / "v.sqlite"
+    st = load(SMOKE)
+    monkeypatch.setattr(runner, "code_version", lambda: "old")
+    runner.run(st, db, workers=2, progress=False)
+    monkeypatch.setattr(runner, "code_version", lambda: "new")
+    assert runner.run(st, db, workers=2, progress=False)["ran"] == 12  # other trials
+    assert Ledger(db).codes() == {"old": 12, "new": 12}
+    df, meta, _, _ = trials_frame(db)
+    assert len(df) == 12 and meta["code_version"] == "new"

@@ -39,14 +39,23 @@ def cmd_study_run(args) -> int:
 
 
 def cmd_study_status(args) -> int:
-    from ..study.config import StudyError
+    import json
+
+    from ..study.config import StudyError, parse
+    from ..study.ledger import Ledger
     from ..study.runner import status
 
-    study, db = _load(args)
+    db = Path(args.db)
     if not db.is_file():
-        raise UsageError(f"--db: {db} does not exist (run the study first)")
-    try:
-        rows = status(study, db)
+        raise UsageError(f"DB: {db} does not exist (run the study first)")
+    try:  # the ledger holds its study's config
+        led = Ledger(db)
+        meta = led.meta()
+        led.close()
+        if "config" not in meta:
+            raise StudyError(f"DB: {db} holds no study yet")
+        study = parse(json.loads(meta["config"]), str(db))
+        rows, codes = status(study, db)
     except StudyError as exc:
         raise UsageError(str(exc)) from None
     lines = [f"{study.name}: cell  controller  values  done/planned  success (Wilson 95 %)"]
@@ -59,7 +68,14 @@ def cmd_study_status(args) -> int:
         lines.append(f"  {r['cell']:3d}  {r['controller']:<10} {vals:<24} "
                      f"{r['done']}/{r['planned']}  {rate}"
                      + (f"  {r['crashed']} crashed" if r["crashed"] else ""))
-    _emit({"study": study.name, "cells": rows}, args.json, lines)
+    from ..study.runner import code_version
+
+    other = sum(n for c, n in codes.items() if c != code_version())
+    if other:
+        lines.append(f"  (and {other} trials of other code versions: this code's trials are "
+                     f"new ones; `study run` runs them, `study report` shows the last run's)")
+    _emit({"study": study.name, "cells": rows, "rows_by_code_version": codes}, args.json,
+          lines)
     return 0
 
 
@@ -92,9 +108,8 @@ def add_parsers(sub) -> None:
                    "scheduler address (tcp://host:port)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_study_run)
-    s = ssub.add_parser("status", help="progress and success per cell")
-    s.add_argument("config")
-    s.add_argument("--db")
+    s = ssub.add_parser("status", help="progress and success per cell of a ledger")
+    s.add_argument("db", help="the study's ledger (.sqlite)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study_status)
     rp = ssub.add_parser("report", help="the offline HTML/Markdown report of a ledger")

@@ -20,7 +20,7 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS trials (
     id TEXT PRIMARY KEY, cell INTEGER NOT NULL, controller TEXT NOT NULL,
     seed INTEGER NOT NULL, outcome TEXT NOT NULL, success INTEGER,
-    summary TEXT, traceback TEXT, seconds REAL, finished REAL NOT NULL);
+    summary TEXT, traceback TEXT, seconds REAL, finished REAL NOT NULL, code TEXT NOT NULL);
 """
 
 
@@ -81,17 +81,26 @@ class Ledger:
         return dict(self.db.execute("SELECT id, outcome FROM trials"))
 
     def record(self, trial, outcome: str, summary: dict | None, tb: str | None,
-               seconds: float) -> None:
+               seconds: float, code: str) -> None:
         success = None if summary is None else int(bool(summary["success"]))
         with self.db:
             self.db.execute("BEGIN")
-            self.db.execute("INSERT OR REPLACE INTO trials VALUES (?,?,?,?,?,?,?,?,?,?)", (
+            self.db.execute("INSERT OR REPLACE INTO trials VALUES (?,?,?,?,?,?,?,?,?,?,?)", (
                 trial.id, trial.cell, trial.controller, trial.seed, outcome, success,
-                None if summary is None else json.dumps(summary), tb, seconds, time.time()))
+                None if summary is None else json.dumps(summary), tb, seconds, time.time(),
+                code))
 
-    def rows(self):
+    def codes(self) -> dict[str, int]:
+        """Rows per code version (a trial's id includes it: another version's rows are other
+        trials)."""
+        return dict(self.db.execute("SELECT code, COUNT(*) FROM trials GROUP BY code"))
+
+    def rows(self, code: str | None = None):
+        """The finished trials, of code version ``code`` if given."""
+        where = "" if code is None else " WHERE code = ?"
         cur = self.db.execute("SELECT id, cell, controller, seed, outcome, success, summary, "
-                              "traceback, seconds FROM trials ORDER BY cell, seed")
+                              f"traceback, seconds, code FROM trials{where} ORDER BY cell, seed",
+                              () if code is None else (code,))
         names = [d[0] for d in cur.description]
         for r in cur:
             d = dict(zip(names, r))

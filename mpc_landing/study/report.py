@@ -38,7 +38,7 @@ def trials_frame(db):
         config = json.loads(meta["config"])
         swept = [sw["key"] for sw in config.get("sweep", [])]
         rows = []
-        for r in led.rows():
+        for r in led.rows(meta.get("code_version")):  # the trials of the last run's code
             s = r["summary"] or {}
             vals = s.get("scenario_values", {})
             xy = s.get("touchdown_xy_m") or (None, None)
@@ -194,7 +194,8 @@ def write(db, out: str | Path) -> dict:
             "code_version": meta.get("code_version", "-"),
             "machine": f"{platform.node()} {platform.machine()}",
             "python": platform.python_version(),
-            "trial_seconds_total": float(df["seconds"].sum()), "config": config}
+            "trial_seconds_total": float(df["seconds"].sum()), "config": config,
+            "last_run": json.loads(meta.get("last_run", "{}"))}
     head = (["cell", "controller"] + swept +
             ["success (Wilson 95 %)", "error mm med / p95 / max", "yaw p95 deg", "time s",
              "failures"])
@@ -223,7 +224,8 @@ def write(db, out: str | Path) -> dict:
     md = [f"# Study {meta['name']}", "",
           f"{len(df)} trials; trial time {info['trial_seconds_total']:.0f} s on "
           f"{info['machine']} (Python {info['python']}); code version "
-          f"{info['code_version']} (the package's source hash, of the last run).", "",
+          f"{info['code_version']} (the package's source hash, of the last run); the last "
+          f"run: {json.dumps(info['last_run'])}.", "",
           "## Cells", "",
           md_table(head, rows), "", "## Paired comparison (same cell values, same seeds)", "",
           md_table(phead, prow) if prow else "(one controller)", "", "## Figures", ""]

@@ -9,6 +9,7 @@ abandoned, the ledger holding exactly the finished ones.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
 import traceback
@@ -120,7 +121,8 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         ledger = Ledger(db)
         ledger.claim(study)
         trials, todo = plan(study, ledger, retry_failed)
-        ledger.note("code_version", code_version())
+        version = code_version()
+        ledger.note("code_version", version)
         by_id = {t.id: t for t in todo}
         bar = _bar(len(trials), len(trials) - len(todo), progress)
         t0, ran, crashed, landed, t_ledger = time.perf_counter(), 0, 0, 0, 0.0
@@ -129,7 +131,7 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         try:
             for tid, outcome, summary, tb, sec in results:
                 t1 = time.perf_counter()
-                ledger.record(by_id[tid], outcome, summary, tb, sec)
+                ledger.record(by_id[tid], outcome, summary, tb, sec, version)
                 t_ledger += time.perf_counter() - t1
                 ran += 1
                 crashed += outcome == "crashed"
@@ -138,9 +140,11 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         finally:
             results.close()
             bar.close()
+        wall = time.perf_counter() - t0
+        ledger.note("last_run", json.dumps({"seconds": wall, "ran": ran, "workers": workers,
+                                            "backend": "dask " + dask if dask else "pool"}))
         return {"planned": len(trials), "skipped": len(trials) - len(todo), "ran": ran,
-                "crashed": crashed, "seconds": time.perf_counter() - t0,
-                "ledger_seconds": t_ledger}
+                "crashed": crashed, "seconds": wall, "ledger_seconds": t_ledger}
     finally:
         if ledger is not None:
             ledger.close()
@@ -168,7 +172,7 @@ def status(study: Study, db: str | Path) -> list[dict]:
                          "success": ok, "of": n,
                          "success_wilson95": list(wilson_interval(ok, n)) if n else None,
                          "crashed": got.count("crashed")})
-        return rows
+        return rows, ledger.codes()
     finally:
         ledger.close()
 
