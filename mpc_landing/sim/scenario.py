@@ -7,10 +7,10 @@ Every field is SI with its range (checked on construction: a bad value is a
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from ..tomlfile import read_toml
 from .platform import ConstantTurn, Waypoints, constant_velocity, standing, stop_and_go
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
@@ -166,12 +166,7 @@ class Scenario:
         if not path.is_file():
             known = ", ".join(sorted(p.stem for p in EXPERIMENTS.glob("*.toml")))
             raise ScenarioError(f"scenario {name_or_path!r} not found (known: {known})")
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"{path}: cannot read as UTF-8 text: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, ScenarioError)
         names = {f.name for f in fields(cls)}
         unknown = set(data) - names
         if unknown:

@@ -26,12 +26,12 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from ..control.registry import CONTROLLERS
 from ..sim.scenario import Scenario, ScenarioError
+from ..tomlfile import read_toml
 
 CAMERAS = ("model", "render")
 _STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera", "mode", "samples",
@@ -258,10 +258,4 @@ def load(path: str | Path) -> Study:
     p = Path(path)
     if not p.is_file():
         raise StudyError(f"{p}: no such file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{p}: cannot read as UTF-8 text: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{p}: not valid TOML: {exc}") from None
-    return parse(data, str(p))
+    return parse(read_toml(p, StudyError), str(p))
