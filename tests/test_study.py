@@ -314,3 +314,18 @@ def test_a_new_code_version_runs_new_trials_and_the_report_shows_the_last(tmp_pa
     assert Ledger(db).codes() == {"old": 12, "new": 12}
     df, meta, _, _ = trials_frame(db)
     assert len(df) == 12 and meta["code_version"] == "new"
+
+
+def test_a_ledger_from_before_the_code_column_is_migrated(tmp_path):
+    db = tmp_path / "old.sqlite"
+    con = sqlite3.connect(db)
+    con.executescript("""
+        CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+        CREATE TABLE trials (id TEXT PRIMARY KEY, cell INTEGER NOT NULL, controller TEXT
+            NOT NULL, seed INTEGER NOT NULL, outcome TEXT NOT NULL, success INTEGER,
+            summary TEXT, traceback TEXT, seconds REAL, finished REAL NOT NULL);
+        INSERT INTO meta VALUES ('code_version', 'abc');
+        INSERT INTO trials VALUES ('t1', 0, 'mpc', 0, 'landed', 1, '{}', NULL, 1.0, 0.0);""")
+    con.commit()
+    con.close()
+    assert Ledger(db).codes() == {"abc": 1}

@@ -42,6 +42,13 @@ class Ledger:
                                  f"{', '.join(sorted(tables))}), not a study ledger")
             self.db.execute("PRAGMA journal_mode = WAL")
             self.db.executescript(SCHEMA)
+            cols = {r[1] for r in self.db.execute("PRAGMA table_info(trials)")}
+            if "code" not in cols:  # a ledger from before the per-trial code version
+                last = dict(self.db.execute("SELECT key, value FROM meta")).get(
+                    "code_version", "")
+                self.db.execute("ALTER TABLE trials ADD COLUMN code TEXT NOT NULL DEFAULT "
+                                "''")
+                self.db.execute("UPDATE trials SET code = ?", (last,))
         except sqlite3.DatabaseError as exc:
             raise StudyError(f"--db: {self.path} is not a study ledger ({exc})") from None
 

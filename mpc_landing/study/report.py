@@ -167,7 +167,7 @@ def figures(df, swept) -> dict[str, bytes]:
     ax.set_aspect("equal")
     ax.set_xlabel("x in the pad frame (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     figs["touchdown_points.png"] = _fig_to_png(fig)
     plt.close(fig)
     return figs
