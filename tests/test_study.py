@@ -125,7 +125,7 @@ def test_resume_refusals_and_retry(tmp_path, monkeypatch):
 
 def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tmp_path):
     cfg = tmp_path / "k.toml"
-    cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 5"))
+    cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 12"))
     ref = tmp_path / "ref.sqlite"
     runner.run(load(cfg), ref, workers=2, progress=False)
     db = tmp_path / "k.sqlite"
@@ -136,7 +136,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tm
     for _ in range(6):
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                              start_new_session=True)
-        time.sleep(rng.uniform(0.8, 2.5))
+        time.sleep(rng.uniform(0.5, 2.0))  # (start-up alone is ~1.5 s: the first kills land)
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             kills += 1
@@ -145,11 +145,11 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tm
     assert kills >= 2
     got = {r["id"]: r for r in Ledger(db).rows()}
     want = {r["id"]: r for r in Ledger(ref).rows()}
-    assert len(got) == len(want) == 20  # exactly the planned trials, none twice
+    assert len(got) == len(want) == 48  # exactly the planned trials, none twice
     assert {k: v["summary"] for k, v in got.items()} == {k: v["summary"]
                                                           for k, v in want.items()}
     n = sqlite3.connect(db).execute("SELECT COUNT(*), COUNT(DISTINCT id) FROM trials").fetchone()
-    assert n == (20, 20)
+    assert n == (48, 48)
 
 
 @pytest.mark.parametrize("argv, needle", [
