@@ -12,7 +12,7 @@ venv: $(STAMP)
 
 # The AVR toolchain and simavr (Debian packages) for the firmware and its simulated MCU.
 AVR_OK = command -v avr-gcc >/dev/null && test -f /usr/lib/avr/include/avr/io.h \
-         && test -f /usr/include/simavr/sim_avr.h && test -f /usr/include/simavr/parts/uart_pty.h
+         && test -f /usr/include/simavr/sim_avr.h && test -f /usr/include/simavr/avr_adc.h
 avr:
 	@$(AVR_OK) || { echo "installing gcc-avr avr-libc simavr libsimavr-dev"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
