@@ -27,12 +27,16 @@ def cmd_land(args) -> int:
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
         err_p = out["touchdown_error_p95_m"]
         lo, hi = out["success_wilson95"]
+        yaw, tl = out["yaw_offset_p95_deg"], out["time_to_land_median_s"]
+        yaw_s = "-" if yaw is None else f"{yaw:.1f} deg"
+        time_s = "-" if tl is None else f"{tl:.1f} s (median)"
         _emit(out, args.json, [
             f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
             f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %); touchdown error "
             f"median {'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, p95 "
             f"{'-' if err_p is None else f'{1000 * err_p:.0f} mm'}, worst "
-            f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}",
+            f"{'-' if err_w is None else f'{1000 * err_w:.0f} mm'}; yaw p95 {yaw_s}; time to "
+            f"land {time_s}",
             "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
                             or "none")])
         return 0
@@ -97,7 +101,8 @@ def _seeds_as_study(scenario, args) -> dict:
             "touchdown_error_median_m": c["error_median_m"],
             "touchdown_error_p95_m": c["error_p95_m"], "touchdown_error_worst_m": c["error_max_m"],
             "yaw_offset_p95_deg": c["yaw_p95_deg"], "time_to_land_median_s": c["time_median_s"],
-            "failures": c["failures"]}
+            "touchdown_speed_p95_m_s": c["touchdown_speed_p95_m_s"],
+            "touchdown_sink_p95_m_s": c["touchdown_sink_p95_m_s"], "failures": c["failures"]}
 
 
 def add_parsers(sub) -> None:

@@ -49,6 +49,8 @@ def trials_frame(db):
                          "touchdown_x_m": xy[0], "touchdown_y_m": xy[1],
                          "yaw_offset_deg": s.get("yaw_offset_deg"),
                          "duration_s": s.get("duration_s"),
+                         "touchdown_speed_m_s": s.get("touchdown_speed_m_s"),
+                         "touchdown_sink_m_s": s.get("touchdown_sink_m_s"),
                          "failure": s.get("failure") if r["outcome"] != "crashed" else
                          "crashed: " + (r["traceback"] or "").strip().splitlines()[-1],
                          "centering": s.get("centering"), "seconds": r["seconds"],
@@ -79,6 +81,8 @@ def cell_table(df, swept) -> list[dict]:
                     "error_max_m": _pct(won["touchdown_error_m"], 100),
                     "yaw_p95_deg": _pct(won["yaw_offset_deg"].abs(), 95),
                     "time_median_s": _pct(won["duration_s"], 50),
+                    "touchdown_speed_p95_m_s": _pct(won["touchdown_speed_m_s"], 95),
+                    "touchdown_sink_p95_m_s": _pct(won["touchdown_sink_m_s"], 95),
                     "failures": dict(reasons.most_common())})
     return out
 
