@@ -85,8 +85,9 @@ def _seeds_as_study(scenario, args) -> dict:
     source = {"study": {"name": "land", "seeds": args.seeds, "seed_start": args.seed_start,
                         "controllers": [args.controller], "camera": args.camera},
               "base": scenario.values(), "sweep": []}
-    study = Study("land", args.seeds, args.seed_start, (args.controller,), args.camera,
-                  scenario, {}, (), source)
+    study = Study(name="land", seeds=args.seeds, seed_start=args.seed_start,
+                  controllers=(args.controller,), camera=args.camera, base=scenario,
+                  overrides={}, sweeps=(), source=source)
     with tempfile.TemporaryDirectory() as tmp:
         db = Path(args.db) if args.db else Path(tmp) / "land.sqlite"
         try:

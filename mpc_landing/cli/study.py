@@ -43,7 +43,7 @@ def cmd_study_status(args) -> int:
 
     from ..study.config import StudyError, parse
     from ..study.ledger import Ledger
-    from ..study.runner import status
+    from ..study.runner import code_version, status
 
     db = Path(args.db)
     if not db.is_file():
@@ -68,8 +68,6 @@ def cmd_study_status(args) -> int:
         lines.append(f"  {r['cell']:3d}  {r['controller']:<10} {vals:<24} "
                      f"{r['done']}/{r['planned']}  {rate}"
                      + (f"  {r['crashed']} crashed" if r["crashed"] else ""))
-    from ..study.runner import code_version
-
     other = sum(n for c, n in codes.items() if c != code_version())
     if other:
         lines.append(f"  (and {other} trials of other code versions: this code's trials are "

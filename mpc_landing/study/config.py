@@ -96,23 +96,27 @@ class Study:
         return pts
 
     def cells(self) -> list[Cell]:
+        """Controller-major: every point of the sweeps for the first controller, then the
+        next (each point's scenario built once, each swept scenario file read once)."""
         keys = [k for k, _ in self.sweeps]
-        grid = self._points()
-        out = []
-        for ctl in self.controllers:
-            for combo in grid:
-                values = tuple(zip(keys, combo))
-                v = dict(values)
-                try:
-                    sc = self.base
-                    if "scenario" in v:
-                        sc = replace(Scenario.load(v.pop("scenario")), **self.overrides)
-                    sc = replace(sc, **v)
-                except ScenarioError as exc:
-                    raise StudyError(f"sweep {', '.join(f'{k} = {v}' for k, v in values)}: "
-                                     f"{exc}") from None
-                out.append(Cell(len(out), ctl, values, sc))
-        return out
+        files: dict[str, Scenario] = {}
+        points = []
+        for combo in self._points():
+            values = tuple(zip(keys, combo))
+            v = dict(values)
+            try:
+                sc = self.base
+                if "scenario" in v:
+                    name = v.pop("scenario")
+                    if name not in files:
+                        files[name] = replace(Scenario.load(name), **self.overrides)
+                    sc = files[name]
+                points.append((values, replace(sc, **v)))
+            except ScenarioError as exc:
+                raise StudyError(f"sweep {', '.join(f'{k} = {x}' for k, x in values)}: "
+                                 f"{exc}") from None
+        return [Cell(i, ctl, values, sc) for i, (ctl, (values, sc)) in
+                enumerate(itertools.product(self.controllers, points))]
 
     def trials(self, code_version: str) -> list[Trial]:
         out = []

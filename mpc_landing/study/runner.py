@@ -8,7 +8,9 @@ abandoned, the ledger holding exactly the finished ones.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import itertools
 import json
 import os
 import time
@@ -23,8 +25,10 @@ from .ledger import Ledger
 PACKAGE = Path(__file__).resolve().parents[1]
 
 
+@functools.lru_cache(maxsize=1)
 def code_version() -> str:
-    """A hash of the package's source: a trial's result depends on it."""
+    """A hash of the package's source (read once per process): a trial's result depends
+    on it."""
     h = hashlib.sha256()
     for p in sorted(PACKAGE.rglob("*.py")):
         h.update(str(p.relative_to(PACKAGE)).encode())
@@ -46,9 +50,9 @@ def run_trial(trial) -> tuple:
         return trial.id, "crashed", None, traceback.format_exc(), time.perf_counter() - t0
 
 
-def plan(study: Study, ledger: Ledger, retry_failed: bool = False):
-    """The study's trials and those still to run."""
-    trials = study.trials(code_version())
+def plan(study: Study, ledger: Ledger, version: str, retry_failed: bool = False):
+    """The study's trials (of code ``version``) and those still to run."""
+    trials = study.trials(version)
     done = ledger.outcomes()
     todo = [t for t in trials if t.id not in done or (retry_failed and done[t.id] == "crashed")]
     return trials, todo
@@ -57,13 +61,13 @@ def plan(study: Study, ledger: Ledger, retry_failed: bool = False):
 def _pool_results(todo, workers: int):
     """Trial results as they finish, on a process pool (at most 2 x workers in flight)."""
     pool = ProcessPoolExecutor(workers)
-    pending: set = set()
-    queue = list(todo)
+    queue = iter(todo)
+    pending = {pool.submit(run_trial, t) for t in itertools.islice(queue, 2 * workers)}
     try:
-        while queue or pending:
-            while queue and len(pending) < 2 * workers:
-                pending.add(pool.submit(run_trial, queue.pop(0)))
+        while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            pending |= {pool.submit(run_trial, t)
+                        for t in itertools.islice(queue, len(finished))}
             for f in finished:
                 yield f.result()
     finally:
@@ -120,8 +124,8 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
     try:
         ledger = Ledger(db)
         ledger.claim(study)
-        trials, todo = plan(study, ledger, retry_failed)
         version = code_version()
+        trials, todo = plan(study, ledger, version, retry_failed)
         ledger.note("code_version", version)
         by_id = {t.id: t for t in todo}
         bar = _bar(len(trials), len(trials) - len(todo), progress)
@@ -159,11 +163,13 @@ def status(study: Study, db: str | Path) -> list[dict]:
     ledger = Ledger(db)
     try:
         ledger.claim(study)
-        planned = study.trials(code_version())
         outcomes = ledger.outcomes()
+        by_cell: dict[int, list] = {}
+        for t in study.trials(code_version()):
+            by_cell.setdefault(t.cell, []).append(t)
         rows = []
         for cell in study.cells():
-            mine = [t for t in planned if t.cell == cell.index]
+            mine = by_cell.get(cell.index, [])
             got = [outcomes[t.id] for t in mine if t.id in outcomes]
             ok = got.count("landed")
             n = len(got) - got.count("crashed")
