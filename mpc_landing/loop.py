@@ -31,23 +31,33 @@ from .stats import wilson_interval
 
 
 def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=None,
-        robot=None) -> None:
+        robot=None, clock=None, guard=None) -> None:
     """Fly ``lander`` for at most ``steps`` periods of ``dt`` s, or until it is done or the
-    vehicle reports a fault; ``log(t, decision)`` sees every step; ``robot.messages(t)``, if
-    given, is the ground robot's odometry link."""
+    vehicle reports a fault.  ``log(t, sensors, decision)`` sees every step;
+    ``robot.messages(t)``, if given, is the ground robot's odometry link.  Live, ``clock.tick(k)``
+    waits for step ``k`` and returns its time (else ``t = k dt``), and ``guard(t, sensors,
+    decision)`` returns the command to send or None to end the flight (the safety stops)."""
     replies = HeliportReplies()
     for k in range(steps):
-        t = k * dt
+        t = k * dt if clock is None else clock.tick(k)
         odometry = robot.messages(t) if robot is not None else ()
-        decision = lander.step(t, Sensors(t, vehicle.navdata(), camera.fixes(t), odometry,
-                                          replies))
+        sensors = Sensors(t, vehicle.navdata(), camera.fixes(t), odometry, replies)
+        decision = lander.step(t, sensors)
+        command = decision.command
+        if not lander.done:
+            if guard is not None:
+                command = guard(t, sensors, decision)
+                if command is None:
+                    if log is not None:
+                        log(t, sensors, decision)
+                    break
+            vehicle.send(command)  # (first: the heliport's serial I/O must not delay it)
         heliport.advance(dt)
         replies = serve(heliport, decision.heliport, replies)
         if log is not None:
-            log(t, decision)
+            log(t, sensors, decision)
         if lander.done:
             break
-        vehicle.send(decision.command)
         if vehicle.fault is not None:
             lander.abort(t, vehicle.fault)
             break
@@ -75,7 +85,7 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
     lander.start(0.0, world.prior.rel, world.prior.velocity, world.prior.std)
     rows: list = []
 
-    def log(t, d):
+    def log(t, _, d):
         world.record(t)
         rows.append((d.rel, (d.command.pitch, d.command.roll)))
 

@@ -17,6 +17,22 @@ from ..vision.fixmodel import CameraFixModel, FixModelParams
 CAMERAS = ("model", "render")
 
 
+def render_view(drone: Pose, pad_xy, pad_yaw: float, pad_top: float, lighting,
+                noise_std: float, rng: np.random.Generator):
+    """The bottom camera's image (BGR) of the pad and floor from the drone's true pose, or
+    None outside the heights the renderer models (0.05 .. 5 m above the pad)."""
+    from ..vision.render import render
+
+    h = drone.z - pad_top
+    if not 0.05 < h < 5.0:
+        return None
+    # the drone's pose in the pad's frame (the renderer's)
+    x, y = world_to_body(pad_yaw, drone.x - pad_xy[0], drone.y - pad_xy[1])
+    pose = Pose(x, y, h, drone.roll, drone.pitch, drone.yaw - pad_yaw)
+    return render(pose, pad_world=(float(pad_xy[0]), float(pad_xy[1]), pad_yaw),
+                  lighting=lighting, noise_std=noise_std, rng=rng)
+
+
 class RenderedFixes:
     """Rendered bottom-camera frames through the fiducial detector: the same ``fix(t, drone,
     pad_xy, pad_yaw, pad_top)`` as :class:`CameraFixModel` (slow, but every fix comes from
@@ -25,27 +41,20 @@ class RenderedFixes:
     def __init__(self, params: FixModelParams, camera: CameraModel, rng: np.random.Generator,
                  noise_std: float = 2.0, lighting=None):
         from ..vision.detect import FiducialDetector
+        from ..vision.render import Lighting
 
         self.params, self.camera = params, camera
         self.detector = FiducialDetector(camera)
-        from ..vision.render import Lighting
-
         self.rng, self.noise_std = rng, noise_std
         self.lighting = Lighting(**lighting) if lighting else Lighting()
 
     def fix(self, t, drone: Pose, pad_xy, pad_yaw: float, pad_top: float):
-        from ..vision.render import render
-
-        h = drone.z - pad_top
-        if not 0.05 < h < 5.0:
+        if not 0.05 < drone.z - pad_top < 5.0:
             return None
-        # the drone's pose in the pad's frame (the renderer's)
-        x, y = world_to_body(pad_yaw, drone.x - pad_xy[0], drone.y - pad_xy[1])
-        pose = Pose(x, y, h, drone.roll, drone.pitch, drone.yaw - pad_yaw)
         p = self.params
         lost, jitter = self.rng.random(), self.rng.standard_normal()
-        img = render(pose, pad_world=(float(pad_xy[0]), float(pad_xy[1]), pad_yaw),
-                     lighting=self.lighting, noise_std=self.noise_std, rng=self.rng)
+        img = render_view(drone, pad_xy, pad_yaw, pad_top, self.lighting, self.noise_std,
+                          self.rng)
         fix = self.detector.detect(img, t)
         if fix is None or lost < p.dropout:
             return None

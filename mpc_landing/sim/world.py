@@ -56,9 +56,12 @@ class Touchdown(NamedTuple):
 class SimWorld:
     """One landing's world.  ``heliport`` is the heliport hardware the mechanics act on (its
     ``jam(flap)`` when the hull is not centred); ``mechanics`` is "physics" (MuJoCo) or
-    "surrogate" (the working space of Table 2)."""
+    "surrogate" (the working space of Table 2).  With ``floor`` the drone may rest on the
+    floor off the pad (an emulated drone's take-off and landing there) instead of that
+    ending the flight; :meth:`lift_off` leaves the floor or the pad."""
 
-    def __init__(self, scenario: Scenario, seed: int, heliport, mechanics: str = "physics"):
+    def __init__(self, scenario: Scenario, seed: int, heliport, mechanics: str = "physics",
+                 floor: bool = False):
         if mechanics not in MECHANICS:
             raise ValueError(f"mechanics: one of {', '.join(MECHANICS)}, got {mechanics!r}")
         sc = scenario
@@ -89,6 +92,8 @@ class SimWorld:
         self.pad = pad0
         self._nav = self.plant.measure()
         self.on_pad = False
+        self.floor = floor
+        self.on_floor = floor and sc.start[2] <= 0.0
         self.touchdown: Touchdown | None = None
         self.fault: str | None = None  # the world ended the flight (came down off the pad)
         self.log: list = []  # (t, drone position, pad position, height above the pad)
@@ -100,13 +105,18 @@ class SimWorld:
 
     def send(self, command: Command) -> None:
         """Apply ``command`` for one step (on the pad the motors are off), then contact."""
-        if not self.on_pad:
+        resting = self.on_pad or self.on_floor
+        if not resting:
             self._nav = self.plant.step(command)
         self._k += 1
         self.t = self._k * self.dt
         self.pad = self.robot.state(self.t)
-        if not self.on_pad:
+        if not resting:
             self._contact()
+
+    def lift_off(self) -> None:
+        """The motors start: the drone leaves the pad or the floor it rests on."""
+        self.on_pad = self.on_floor = False
 
     # --- truth ------------------------------------------------------------------------------
     @property
@@ -148,6 +158,9 @@ class SimWorld:
                 self.fault = f"touchdown tilted {math.degrees(tilt):.1f} deg"
             if not ok:
                 self.heliport.jam(0)  # a jammed hull holds a flap short of closed
+        elif z <= 0.0 and self.floor:
+            if s.vz < 0.0:  # (lifting off, the drone is still at z = 0 with vz >= 0)
+                self.on_floor = True
         elif z <= 0.0:
             self.fault = "touched down off the pad"
 

@@ -1,0 +1,275 @@
+"""Live trials: the AR.Drone emulator, a trial (`fly`), a rehearsal, and a flight log's replay."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from .common import UsageError, _emit, _floats, count, folder_out, image_out, number, \
+    readable_file, seed
+
+
+def _scenario(name: str):
+    from ..sim.scenario import Scenario, ScenarioError
+
+    try:
+        return Scenario.load(name)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def cmd_emulate(args) -> int:
+    import signal
+    import threading
+
+    from ..vehicle.ardrone.drone import EmulatedDrone
+    from ..vehicle.ardrone.emulator import DroneEmulator, EmulatorError, EventHeliport
+
+    sc = _scenario(args.scenario)
+    lock = threading.Lock()
+
+    def emit(event: dict) -> None:
+        with lock:
+            print(json.dumps(event), flush=True)
+
+    sys.setswitchinterval(0.0005)  # (the renderer must not delay the sockets' threads by 5 ms)
+    drone = EmulatedDrone(sc, args.seed, heliport=EventHeliport(emit))
+    emulator = DroneEmulator(drone, args.address, video=not args.no_video, on_event=emit,
+                             seed=args.seed)
+    try:
+        emulator.start()
+    except EmulatorError as exc:
+        raise UsageError(str(exc)) from None
+    pr = drone.world.prior
+    emit({"event": "ready", "address": args.address, "scenario": sc.name, "seed": args.seed,
+          "prior": {"rel": list(pr.rel), "velocity": list(pr.velocity), "std": pr.std}})
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+
+    def commands():
+        for line in sys.stdin:
+            word, *rest = line.split() or [""]
+            with emulator.lock:
+                if word == "quit":
+                    break
+                if word in ("unplug", "plug"):
+                    emulator.unplugged = word == "unplug"
+                elif word in ("silence", "speak"):
+                    emulator.navdata_silent = word == "silence"
+                elif word == "battery" and rest:
+                    try:
+                        want = float(rest[0])
+                    except ValueError:
+                        continue
+                    drone.battery_offset = 0.0
+                    drone.battery_offset = max(0.0, drone.battery - want)
+                else:
+                    continue
+            emit({"event": "injected", "t": round(drone.t, 3), "fault": line.strip()})
+        stop.set()
+
+    threading.Thread(target=commands, daemon=True).start()
+    while not stop.wait(0.2):
+        pass
+    emulator.stop()
+    return 0
+
+
+def _settings(args):
+    from ..trial import TrialSettings
+
+    try:
+        return TrialSettings(controller=args.controller, max_height=args.max_height,
+                             max_distance=args.max_distance, land_battery=args.land_battery,
+                             duration=args.duration, command_delay=args.command_delay)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _trial_lines(head: str, s: dict) -> list[str]:
+    lines = [head]
+    lines += [f"  {e['t']:7.2f} s  {e['state']:<9}  {e['reason']}" for e in s["events"]]
+    lines += [f"  {e['t']:7.2f} s  STOP {e['kind']}: {e['detail']}" for e in s["stops"]]
+    how = f" ({s['centering']})" if s["centering"] else ""
+    fail = f", failure: {s['failure']}" if s["failure"] else ""
+
+    def ms(v):
+        return "-" if v is None else f"{1000 * v:.1f} ms"
+
+    lines.append(f"success {s['success']}{how}{fail}; {s['duration_s']:.1f} s, drone "
+                 f"{s['control_state'].lower()}")
+    lines.append(f"frame arrival -> command: median {ms(s['latency_median_s'])}, p99 "
+                 f"{ms(s['latency_p99_s'])} ({s['latencies']} fixes); command period median "
+                 f"{ms(s['command_period_median_s'])}, p1 {ms(s['command_period_p1_s'])}, p99 "
+                 f"{ms(s['command_period_p99_s'])}; navdata {s['navdata_rate_hz']:.1f} Hz")
+    return lines
+
+
+def cmd_fly(args) -> int:
+    from ..flightlog import FlightLog, FlightLogError
+    from ..heliport.client import HeliportClient, HeliportError
+    from ..heliport.link import SerialHeliport
+    from ..trial import TrialError, run_trial
+    from ..vehicle.ardrone.client import ARDroneClient, ARDroneError
+
+    s = _settings(args)
+    prior = None
+    if args.prior is not None:
+        v = _floats(args.prior, "--prior")
+        if len(v) not in (2, 4):
+            raise UsageError(f"--prior: X,Y or X,Y,VX,VY (m, m/s), got {args.prior!r}")
+        prior = ((v[0], v[1]), (v[2], v[3]) if len(v) == 4 else (0.0, 0.0), 0.5)
+    log = None
+    try:
+        if args.log is not None:
+            args.log.mkdir(parents=True, exist_ok=True)
+            log = FlightLog(args.log / f"trial-{time.strftime('%Y%m%d-%H%M%S')}.sqlite")
+            log.put("trial", {"kind": "live", "drone": args.drone, "heliport": args.heliport})
+        with HeliportClient(args.heliport, timeout=3.0) as hc:
+            drone = ARDroneClient(args.drone, video_latency=args.video_latency)
+            try:
+                drone.connect()
+                result = run_trial(drone, SerialHeliport(hc, 1.0), s, prior=prior, log=log)
+            finally:
+                drone.close()
+    except (FlightLogError, HeliportError, ARDroneError, TrialError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        if log is not None:
+            log.close()
+    summ = result.summary()
+    if log is not None:
+        summ["log"] = str(log.path)
+    _emit(summ, args.json, _trial_lines(f"trial: {args.drone} / heliport {args.heliport} / "
+                                        f"{args.controller}", summ)
+          + ([f"flight log: {log.path}"] if log is not None else []))
+    return 0 if result.success else 1
+
+
+def cmd_rehearse(args) -> int:
+    from ..heliport.client import HeliportError
+    from ..heliport.firmware import FirmwareError
+    from ..stats import wilson_interval
+    from ..trial import TrialError
+    from ..vehicle.ardrone.client import ARDroneError
+    from ..vehicle.ardrone.emulator import check_loopback, EmulatorError
+    from ..vehicle.ardrone.rehearsal import RehearsalError, rehearse
+
+    sc = _scenario(args.scenario)
+    try:
+        check_loopback(args.address)
+    except EmulatorError as exc:
+        raise UsageError(str(exc)) from None
+    s = _settings(args)
+    runs = []
+    for i in range(args.runs):
+        sd = args.seed + i
+        try:
+            r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
+                         install_signals=args.runs == 1)
+        except (FirmwareError, HeliportError, ARDroneError, TrialError, RehearsalError,
+                EmulatorError) as exc:
+            raise UsageError(str(exc)) from None
+        summ = r.trial.summary()
+        summ.update(seed=sd, touchdown_error_m=r.error_m, touchdown=r.touchdown, log=r.log)
+        runs.append(summ)
+        if not args.json:
+            err = "-" if r.error_m is None else f"{1000 * r.error_m:.0f} mm"
+            print("\n".join(_trial_lines(f"rehearsal {i + 1}/{args.runs}: {sc.name} / seed "
+                                         f"{sd} / {args.controller}; touchdown error {err} "
+                                         f"(truth)", summ)), flush=True)
+            if r.log:
+                print(f"flight log: {r.log}", flush=True)
+    ok = sum(r["success"] and r["centering"] == "measured" for r in runs)
+    lo, hi = wilson_interval(ok, len(runs))
+    out = {"scenario": sc.name, "controller": args.controller, "runs": len(runs),
+           "success_measured": ok, "wilson95": [lo, hi], "trials": runs}
+    if args.json:
+        print(json.dumps(out))
+    elif len(runs) > 1:
+        print(f"{ok}/{len(runs)} landed with measured centering (Wilson 95 %: "
+              f"{100 * lo:.1f}-{100 * hi:.1f} %)")
+    return 0 if ok == len(runs) else 1
+
+
+def cmd_replay(args) -> int:
+    from ..flightlog import FlightLogError, replay, trial_result
+
+    try:
+        r = replay(args.log)
+        res = trial_result(args.log) if args.plot is not None else None
+    except FlightLogError as exc:
+        raise UsageError(str(exc)) from None
+    if res is not None:
+        res.plot(args.plot)
+    out = {"steps": r.steps, "identical": r.identical, "first_difference": r.first_difference,
+           "max_abs_difference": r.max_abs_difference, "events_identical": r.events_identical}
+    lines = [f"{args.log}: {r.identical}/{r.steps} steps issue the recorded command, request "
+             f"and mode bit for bit; sequencer events "
+             f"{'identical' if r.events_identical else 'differ'}"]
+    if r.first_difference:
+        lines.append(f"first difference: {r.first_difference} (largest |difference| "
+                     f"{r.max_abs_difference:.3g})")
+    if args.plot is not None:
+        lines.append(f"figure: {args.plot}")
+    _emit(out, args.json, lines)
+    return 0 if r.identical == r.steps and r.events_identical else 1
+
+
+def _trial_options(p) -> None:
+    from ..control.registry import CONTROLLERS
+
+    p.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS))
+    p.add_argument("--max-height", type=number(0, 100, "m"), default=3.0,
+                   help="geofence: land when higher above the pad (m)")
+    p.add_argument("--max-distance", type=number(0, 1000, "m"), default=4.0,
+                   help="geofence: land when farther from the pad's estimate (m)")
+    p.add_argument("--land-battery", type=number(0, 1, low_open=False), default=0.2,
+                   help="land when the battery falls below this fraction")
+    p.add_argument("--duration", type=number(0, 3600, "s"), default=120.0,
+                   help="the longest flight (s)")
+    p.add_argument("--json", action="store_true")
+
+
+def add_parsers(sub) -> None:
+    dr = sub.add_parser("drone", help="the AR.Drone 2.0 emulator")
+    dsub = dr.add_subparsers(dest="drone_command", required=True)
+    em = dsub.add_parser("emulate", help="a simulated drone behind the SDK protocol on a "
+                         "loopback address (JSON events on stdout; stdin: unplug, plug, "
+                         "silence, speak, battery F, quit)")
+    em.add_argument("--address", default="127.0.0.2", help="loopback address to serve")
+    em.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
+    em.add_argument("--seed", type=seed, default=0)
+    em.add_argument("--no-video", action="store_true", help="no camera stream")
+    em.set_defaults(func=cmd_emulate)
+
+    fl = sub.add_parser("fly", help="a live landing trial (AR.Drone 2.0 + heliport)")
+    fl.add_argument("--drone", default="192.168.1.1", help="the drone's address")
+    fl.add_argument("--heliport", required=True, help="the heliport's serial port")
+    fl.add_argument("--log", type=folder_out, help="write the flight log into this folder")
+    fl.add_argument("--prior", help="where the robot says the pad is: X,Y[,VX,VY] "
+                    "(pad - drone, world, m and m/s)")
+    fl.add_argument("--command-delay", type=number(0, 1, "s", low_open=False), default=0.1,
+                    help="the command latency the controllers model (s)")
+    fl.add_argument("--video-latency", type=number(0, 2, "s", low_open=False), default=0.075,
+                    help="frame capture -> arrival (s): a fix's time is its arrival minus this")
+    _trial_options(fl)
+    fl.set_defaults(func=cmd_fly)
+
+    rh = sub.add_parser("rehearse", help="rehearse a trial: the drone emulator and the "
+                        "heliport firmware on the simulated MCU, through the real links")
+    rh.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
+    rh.add_argument("--seed", type=seed, default=0, help="the first run's seed")
+    rh.add_argument("--runs", type=count(1, 10000), default=1)
+    rh.add_argument("--address", default="127.0.0.2", help="the emulator's loopback address")
+    rh.add_argument("--log", type=folder_out, help="write each run's flight log here")
+    rh.set_defaults(func=cmd_rehearse, command_delay=0.1)
+    _trial_options(rh)
+
+    rp = sub.add_parser("replay", help="re-run the lander on a flight log's inputs")
+    rp.add_argument("log", type=readable_file, help="a flight log (.sqlite)")
+    rp.add_argument("--plot", type=image_out, help="write the trial's figure here (.png)")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_replay)

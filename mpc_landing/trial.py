@@ -1,0 +1,424 @@
+"""Live landing trials: pre-flight checks, the wall clock, the safety stops, one landing.
+
+The lander and the loop are the simulation's (:class:`~mpc_landing.onboard.lander.Lander`,
+:func:`~mpc_landing.loop.fly`); here they meet a live vehicle (the AR.Drone link), a live
+heliport (the serial driver) and wall time.  Safety stops (``docs/trials.md``):
+
+* navdata silent for 250 ms -> hover, for 2 s -> land: the vehicle's own sender thread
+  (:mod:`~mpc_landing.vehicle.ardrone.client`), whatever the loop does;
+* Ctrl-C -> land; a second Ctrl-C (or Enter on the terminal) -> emergency (motors off);
+* geofence: higher than ``max_height`` above the pad, or farther than ``max_distance`` from
+  the pad's last estimate -> land;
+* battery below ``land_battery`` -> land;
+* an abort of the sequencer (FAILED) -> hover for ``abort_hover`` s and report, then land.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from .heliport.client import HeliportError
+from .heliport.protocol import Status
+from .loop import fly
+from .onboard.lander import Lander, LanderSettings
+from .onboard.sequencer import State
+from .vehicle.ardrone.client import Limits
+from .vehicle.base import Command, ControlState
+
+
+class TrialError(RuntimeError):
+    """A trial that must not start (a failed pre-flight check) or cannot go on."""
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """One trial's settings (SI)."""
+
+    controller: str = "mpc"
+    pad_height: float = 0.35  # m, the pad's top above the floor
+    command_delay: float = 0.1  # s, the command latency the controllers model
+    limits: Limits = field(default_factory=Limits)
+    dt: float = 0.033  # s, the control period (the controllers' sample time)
+    duration: float = 120.0  # s, the longest flight
+    min_navdata_rate: float = 10.0  # Hz, pre-flight
+    min_frames: int = 5  # frames decoded in the pre-flight window
+    min_battery: float = 0.3  # fraction, pre-flight
+    land_battery: float = 0.2  # fraction: below it in flight, land
+    max_height: float = 3.0  # m above the pad: higher, land
+    max_distance: float = 4.0  # m from the pad's last estimate: farther, land
+    abort_hover: float = 5.0  # s of hover after a sequencer abort before landing
+    preflight_window: float = 1.0  # s
+    heliport_timeout: float = 8.0  # s for the flaps to report O
+    takeoff_timeout: float = 10.0  # s to leave the ground
+    landed_timeout: float = 15.0  # s to be down after a land command
+
+    def __post_init__(self):
+        checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
+                  ("command_delay", 0 <= self.command_delay <= 1, "in [0, 1] s"),
+                  ("dt", 0.01 <= self.dt <= 0.2, "in [0.01, 0.2] s"),
+                  ("duration", 0 < self.duration <= 3600, "in (0, 3600] s"),
+                  ("min_navdata_rate", 0 <= self.min_navdata_rate <= 1000, "in [0, 1000] Hz"),
+                  ("min_frames", 0 <= self.min_frames <= 1000, "in [0, 1000]"),
+                  ("min_battery", 0 <= self.min_battery <= 1, "in [0, 1]"),
+                  ("land_battery", 0 <= self.land_battery <= 1, "in [0, 1]"),
+                  ("max_height", 0 < self.max_height <= 100, "in (0, 100] m"),
+                  ("max_distance", 0 < self.max_distance <= 1000, "in (0, 1000] m"),
+                  ("abort_hover", 0 <= self.abort_hover <= 600, "in [0, 600] s"),
+                  ("preflight_window", 0.1 <= self.preflight_window <= 60, "in [0.1, 60] s"),
+                  ("heliport_timeout", 0 < self.heliport_timeout <= 120, "in (0, 120] s"),
+                  ("takeoff_timeout", 0 < self.takeoff_timeout <= 120, "in (0, 120] s"),
+                  ("landed_timeout", 0 < self.landed_timeout <= 120, "in (0, 120] s"))
+        for name, ok, what in checks:
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+
+class TrialResult(NamedTuple):
+    success: bool
+    centering: str | None
+    failure: str | None
+    events: list  # (t, state, reason)
+    stops: list  # (t, kind, detail): the safety stops that fired
+    latencies_s: list  # frame arrival -> the command after its fix was sent
+    command_periods_s: list  # between datagrams while the lander flew
+    navdata_rate_hz: float  # pre-flight
+    frames: int  # decoded
+    duration_s: float
+    control_state: str  # the drone's state at the end
+
+    def summary(self) -> dict:
+        def pct(v, q):
+            return float(np.percentile(v, q)) if len(v) else None
+
+        lat, per = self.latencies_s, self.command_periods_s
+        return {"success": self.success, "centering": self.centering, "failure": self.failure,
+                "events": [{"t": round(t, 3), "state": s, "reason": r}
+                           for t, s, r in self.events],
+                "stops": [{"t": round(t, 3), "kind": k, "detail": d} for t, k, d in self.stops],
+                "latency_median_s": pct(lat, 50), "latency_p99_s": pct(lat, 99),
+                "latencies": len(lat), "command_period_median_s": pct(per, 50),
+                "command_period_p1_s": pct(per, 1), "command_period_p99_s": pct(per, 99),
+                "navdata_rate_hz": self.navdata_rate_hz, "frames": self.frames,
+                "duration_s": self.duration_s, "control_state": self.control_state}
+
+
+# --- the clock -------------------------------------------------------------------------------
+
+class WallClock:
+    """Steps of ``dt`` in wall time, phase-locked to the camera.
+
+    ``camera.frame_times`` are (arrival, detection done) of the frames handed out by the last
+    ``fixes()``.  A step should come just after a frame is ready: ``lead`` after its arrival,
+    with ``lead`` the 90th percentile of the recent decode + detection times plus ``margin``
+    (a frame whose processing takes longer waits a whole step).  A proportional-integral
+    phase lock (the integral takes up the camera's rate against the steps': 15 Hz frames
+    against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
+    first frame sets the phase at once.  A step that finds a frame still being decoded
+    waits for it up to ``wait_in_flight`` s (an arrival late by the link's jitter then costs a
+    few ms of that step's period, not a whole step of latency)."""
+
+    def __init__(self, dt: float, now, camera=None, margin: float = 0.002, gain: float = 0.4,
+                 integral: float = 0.1, max_shift: float = 0.0015,
+                 wait_in_flight: float = 0.004):
+        self.dt, self.now, self.camera = dt, now, camera
+        self.wait_in_flight = wait_in_flight
+        self.margin, self.gain, self.integral, self.max_shift = margin, gain, integral, max_shift
+        self._rate = 0.0  # s per frame, the integral term
+        self._due: float | None = None
+        self._last = 0.0
+        self._locked = False
+        self._processing: deque[float] = deque(maxlen=30)
+
+    def _error(self, arrival: float) -> float:
+        """How much later than wanted the last step took a frame that arrived at
+        ``arrival`` (s), wrapped into [-dt/2, dt/2)."""
+        lead = float(np.percentile(self._processing, 90)) + self.margin
+        return (self._last - arrival - lead + self.dt / 2) % self.dt - self.dt / 2
+
+    def tick(self, k: int) -> float:
+        now = self.now()
+        frames = getattr(self.camera, "frame_times", None)
+        if self._due is None:
+            self._due = now
+        else:
+            shift = 0.0
+            if frames:
+                self._processing.extend(d - a for a, d in frames)
+                e = self._error(max(a for a, _ in frames))
+                if self._locked:
+                    self._rate = max(-self.max_shift, min(self.max_shift,
+                                                          self._rate + self.integral * e))
+                    shift = max(-self.max_shift, min(self.max_shift,
+                                                     self.gain * e + self._rate))
+                else:
+                    shift, self._locked = e, True  # (the first frame: lock on at once)
+            self._due += self.dt - shift
+            if now > self._due + self.dt:  # late by a whole step (a stall): resynchronise
+                self._due = now
+        wait = self._due - now
+        if wait > 0:
+            time.sleep(wait)
+        if self.wait_in_flight > 0 and hasattr(self.camera, "wait_in_flight"):
+            self.camera.wait_in_flight(self.wait_in_flight)
+        self._last = self.now()
+        return self._last
+
+
+# --- the heliport, logged --------------------------------------------------------------------
+
+class LoggedHeliport:
+    """A heliport link whose traffic goes into the flight log."""
+
+    def __init__(self, link, log, now):
+        self.link, self.log, self.now = link, log, now
+
+    def advance(self, dt: float) -> None:
+        self.link.advance(dt)
+
+    def _call(self, name: str, *args):
+        try:
+            reply = getattr(self.link, name)(*args)
+        except HeliportError as exc:
+            if self.log is not None:
+                self.log.heliport(self.now(), name, f"error: {exc}")
+            raise
+        if self.log is not None:
+            self.log.heliport(self.now(), name, "" if reply is None else str(reply))
+        return reply
+
+    def status(self):
+        return self._call("status")
+
+    def positions(self):
+        return self._call("positions")
+
+    def framed(self):
+        return self._call("framed")
+
+    def open(self):
+        return self._call("open")
+
+    def close(self):
+        return self._call("close")
+
+
+# --- the guard -------------------------------------------------------------------------------
+
+class SafetyGuard:
+    """The loop's safety stops; ``interrupt()`` is the operator (Ctrl-C)."""
+
+    def __init__(self, drone, settings: TrialSettings, record):
+        self.drone, self.s, self.record = drone, settings, record
+        self.interrupts = 0
+        self.stop: str | None = None  # "land" or "emergency", once fired
+
+    def interrupt(self) -> None:
+        self.interrupts += 1
+        if self.interrupts >= 2:  # at once, from the signal handler: motors off
+            self.drone.emergency()
+            self.record(self.drone.now(), "emergency", "second interrupt")
+            self.stop = "emergency"
+
+    def _land(self, t: float, why: str) -> None:
+        self.drone.land()
+        self.record(t, "land", why)
+        self.stop = "land"
+
+    def __call__(self, t: float, sensors, decision) -> Command | None:
+        s, nav = self.s, sensors.navdata
+        if self.stop is not None:
+            return None
+        if self.interrupts >= 1:
+            self._land(t, "operator interrupt")
+            return None
+        airborne = nav.control_state not in (ControlState.LANDED, ControlState.DEFAULT)
+        if airborne and nav.battery < s.land_battery:
+            self._land(t, f"battery {100 * nav.battery:.0f} % below {100 * s.land_battery:.0f} %")
+            return None
+        height = nav.altitude - s.pad_height
+        if airborne and height > s.max_height:
+            self._land(t, f"geofence: {height:.2f} m above the pad (limit {s.max_height:g} m)")
+            return None
+        dist = math.hypot(*decision.rel)
+        if airborne and dist > s.max_distance:
+            self._land(t, f"geofence: {dist:.2f} m from the pad's estimate "
+                          f"(limit {s.max_distance:g} m)")
+            return None
+        if decision.mode == "land":
+            self.drone.land()  # motors off on the pad (the drone's own landing)
+        return decision.command
+
+
+# --- one trial -------------------------------------------------------------------------------
+
+def preflight(drone, heliport, s: TrialSettings) -> float:
+    """Check navdata rate, battery, the drone landed, camera frames, the heliport open (O).
+    Returns the navdata rate; raises :class:`TrialError` listing every failed check."""
+    frames0 = drone.frames_decoded
+    t0 = drone.now()
+    time.sleep(s.preflight_window)
+    times = [t for t in list(drone.navdata_times) if t >= t0]
+    rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else 0.0
+    problems = []
+    if rate < s.min_navdata_rate:
+        problems.append(f"navdata at {rate:.1f} Hz (need {s.min_navdata_rate:g})")
+    nav = drone.navdata()
+    if nav.battery < s.min_battery:
+        problems.append(f"battery {100 * nav.battery:.0f} % (need {100 * s.min_battery:.0f} %)")
+    if nav.control_state != ControlState.LANDED or drone.emergency_state:
+        problems.append(f"the drone is {nav.control_state.name.lower()}"
+                        f"{' in emergency' if drone.emergency_state else ''}, not landed")
+    frames = drone.frames_decoded - frames0
+    if frames < s.min_frames:
+        problems.append(f"{frames} camera frames in {s.preflight_window:g} s "
+                        f"(need {s.min_frames})")
+    try:
+        heliport.open()
+        deadline = time.monotonic() + s.heliport_timeout
+        status = None
+        while time.monotonic() < deadline:
+            status = heliport.status()
+            if status == Status.OPEN.value:
+                break
+            time.sleep(0.1)
+        if status != Status.OPEN.value:
+            problems.append(f"the heliport answers {status!r}, not O, after "
+                            f"{s.heliport_timeout:g} s")
+    except HeliportError as exc:
+        problems.append(f"heliport: {exc}")
+    if problems:
+        raise TrialError("pre-flight: " + "; ".join(problems))
+    return rate
+
+
+def _wait_state(drone, states, timeout: float, guard=None) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if drone.control_state in states:
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
+              install_signals: bool = True) -> TrialResult:
+    """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
+
+    ``drone``: a connected :class:`~mpc_landing.vehicle.ardrone.client.ARDroneClient`;
+    ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
+    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m) or None;
+    ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None."""
+    now = drone.now
+    stops: list = []
+
+    def record(t, kind, detail):
+        stops.append((t, kind, detail))
+        if log is not None:
+            log.stop(t, kind, detail)
+
+    drone.setup(s.limits)
+    link = LoggedHeliport(heliport, log, now)
+    rate = preflight(drone, link, s)
+    lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
+                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay))
+    guard = SafetyGuard(drone, s, record)
+    restore = _install(guard) if install_signals else None
+    # the link's threads (navdata, sender, video) and the loop share the GIL: hand it over
+    # within 0.5 ms, not Python's default 5 ms (a waiting thread's jitter)
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(0.0005)
+    try:
+        drone.flat_trim()
+        t_start = now()
+        drone.takeoff()
+        if not _wait_state(drone, (ControlState.TAKING_OFF, ControlState.HOVERING,
+                                   ControlState.FLYING), s.takeoff_timeout):
+            drone.land()
+            raise TrialError(f"the drone did not take off within {s.takeoff_timeout:g} s")
+        rel, vel, std = prior if prior is not None else (None, (0.0, 0.0), 0.3)
+        lander.start(t_start, rel, vel, std)
+        if log is not None:
+            log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
+                               "tilt_max": s.limits.tilt_max,
+                               "command_delay": s.command_delay})
+            log.put("start", {"t": t_start, "prior_rel": None if rel is None else list(rel),
+                              "prior_velocity": list(vel), "prior_std": std})
+        sent_from = len(drone.sent)
+
+        def step_log(t, sensors, decision):
+            if log is not None:
+                log.step(t, sensors, decision, arrivals=drone.last_arrivals)
+
+        drone.fixes(now())  # (the frames before the lander's start are not its own)
+        clock = WallClock(s.dt, now, drone)
+        fly(lander, drone, drone, link, s.dt, int(s.duration / s.dt), step_log, clock=clock,
+            guard=guard)
+        sent = [t for t, _ in list(drone.sent)[sent_from:]]
+        seq = lander.sequencer
+        if drone.fault is not None:  # (the link's own stop: it lands by itself)
+            record(now(), "land", drone.fault)
+        elif guard.stop is not None:
+            pass  # (landing or in emergency already)
+        elif seq.state == State.FAILED:
+            drone.hover()
+            record(now(), "hover", f"sequencer abort: {seq.failure}")
+            deadline = time.monotonic() + s.abort_hover
+            while time.monotonic() < deadline and guard.interrupts == 0:
+                time.sleep(0.05)
+            if guard.stop != "emergency":
+                drone.land()
+                record(now(), "land", "after the abort's hover")
+        else:  # done (on the pad), or out of time
+            drone.land()
+        if not _wait_state(drone, (ControlState.LANDED,), s.landed_timeout):
+            record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
+    finally:
+        sys.setswitchinterval(switch)
+        if restore is not None:
+            restore()
+    seq = lander.sequencer
+    success = seq.state == State.DONE
+    events = [(e.t, e.state.value, e.reason) for e in seq.events]
+    result = TrialResult(success, seq.centering, None if success else seq.failure or
+                         (stops[-1][2] if stops else "did not finish"), events, stops,
+                         list(drone.latencies), list(np.diff(sent)) if len(sent) > 1 else [],
+                         rate, drone.frames_decoded, now() - t_start,
+                         (drone.control_state or ControlState.DEFAULT).name)
+    if log is not None:
+        log.put("outcome", {"success": success, "centering": seq.centering,
+                            "failure": result.failure})
+    return result
+
+
+def _install(guard: SafetyGuard):
+    """SIGINT -> the guard (first: land, second: emergency); Enter on a terminal ->
+    emergency.  Returns the function that restores the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.signal(signal.SIGINT, lambda *_: guard.interrupt())
+    done = threading.Event()
+    if sys.stdin is not None and sys.stdin.isatty():
+        def key():
+            import select
+
+            while not done.is_set():
+                r, _, _ = select.select([sys.stdin], [], [], 0.2)
+                if r and sys.stdin.readline() is not None:
+                    guard.interrupts = max(guard.interrupts, 1)
+                    guard.interrupt()
+                    return
+        threading.Thread(target=key, daemon=True).start()
+
+    def restore():
+        done.set()
+        signal.signal(signal.SIGINT, previous)
+    return restore

@@ -1,0 +1,461 @@
+"""The AR.Drone 2.0 link: a :class:`~mpc_landing.vehicle.base.Vehicle` and a camera.
+
+Three threads, one socket each (facts in ``docs/ardrone.md``):
+
+* **navdata** (UDP 5554): sends the trigger and re-sends it while nothing arrives for 100 ms;
+  decodes each packet (:mod:`.codec`), drops one whose sequence number is not larger than
+  the last, and keeps the latest sample in SI with its arrival time.  The demo option has no
+  yaw rate: it is the wrapped difference of successive yaws over their arrival times.
+* **sender** (UDP 5556): the only writer of AT commands.  Every datagram carries the queued
+  one-shot commands (CONFIG, CTRL, FTRIM), ``AT*REF`` (take off, land, emergency) and
+  ``AT*PCMD``, and ``AT*COMWDG`` while the drone shows the com-watchdog bit.  It sends at
+  once when :meth:`send` hands it a new command, and otherwise every ``period`` (30 ms) as a
+  keep-alive.  Its own safety stops, whatever the caller does: a command older than 250 ms
+  or navdata silent for 250 ms -> hover (PCMD flag 0); navdata silent for 2 s -> land
+  (and :attr:`fault` says why).
+* **video** (TCP 5555): PaVE frames reassembled, H.264 decoded with PyAV from the first IDR
+  frame, each frame stamped with its arrival time and run through the fiducial detector;
+  the fix carries the frame's time, arrival minus the configured video latency.
+
+The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navdata_demo`` ->
+the ACK bit -> ``AT*CTRL=5`` -> demo navdata; then the limits (``control:euler_angle_max``,
+``control:control_vz_max``, ``control:control_yaw``, ``control:altitude_max``) and the
+bottom camera (``video:video_channel``), each CONFIG acknowledged the same way.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from ... import units
+from ...units import wrap_angle
+from ...vision.camera import AR_DRONE2_BOTTOM, CameraModel
+from ..base import Command, ControlState, Navdata
+from . import codec
+from .drone import ACK_BIT, BOOTSTRAP_BIT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT
+from .emulator import AT_PORT, NAVDATA_PORT, VIDEO_PORT
+
+TRIGGER = b"\x01\x00\x00\x00"
+RETRIGGER_AFTER = 0.1  # s without navdata
+STALE_COMMAND = 0.25  # s: an older command is not flown (hover)
+NAVDATA_HOVER = 0.25  # s of silent navdata: hover
+NAVDATA_LAND = 2.0  # s of silent navdata: land
+SESSION = ("4d4c4e44", "4d4c5052", "4d4c4150")  # CONFIG_IDS: session, profile, application
+
+
+class ARDroneError(RuntimeError):
+    """The drone did not answer as the protocol says."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The drone's configured limits (SI); PCMD fractions are of these."""
+
+    tilt_max: float = math.radians(12.0)  # rad, control:euler_angle_max
+    vz_max: float = 0.7  # m/s, control:control_vz_max (mm/s)
+    yaw_rate_max: float = math.radians(100.0)  # rad/s, control:control_yaw
+    altitude_max: float = 3.0  # m, control:altitude_max (mm)
+
+    def config(self) -> list[tuple[str, str]]:
+        return [("control:euler_angle_max", f"{self.tilt_max:.4f}"),
+                ("control:control_vz_max", f"{round(1000 * self.vz_max)}"),
+                ("control:control_yaw", f"{self.yaw_rate_max:.4f}"),
+                ("control:altitude_max", f"{round(1000 * self.altitude_max)}")]
+
+
+class ARDroneClient:
+    """The link to one drone at ``address``.  Times are seconds of :meth:`now` (monotonic,
+    from the client's creation)."""
+
+    def __init__(self, address: str = "192.168.1.1", *, period: float = 0.03,
+                 video: bool = True, camera: CameraModel = AR_DRONE2_BOTTOM,
+                 video_latency: float = 0.075, video_channel: int = 1, detector=None):
+        self.address, self.period, self.video = address, period, video
+        self.camera, self.video_latency, self.video_channel = camera, video_latency, video_channel
+        self._detector = detector
+        self._t0 = time.monotonic()
+        self.limits = Limits()
+        self.fault: str | None = None
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._lock = threading.Lock()
+        self._threads: list[threading.Thread] = []
+        # navdata
+        self._nav: Navdata | None = None
+        self._nav_t = -math.inf  # arrival of the latest packet
+        self._nav_seq = 0
+        self.state_bits = 0
+        self._nav_event = threading.Condition(self._lock)
+        self.navdata_times: deque[float] = deque(maxlen=600)  # arrivals, for the rate check
+        # commands
+        self._seq = 0
+        self._oneshots: list[codec.ATCommand] = []
+        self._command = Command()
+        self._command_t = -math.inf
+        self._hover = True
+        self._takeoff = False
+        self._emergency_pulses = 0
+        self.sent: deque[tuple[float, str]] = deque(maxlen=100000)  # (time, "pcmd"/"hover")
+        self.safety: list[tuple[float, str]] = []  # the sender's own stops
+        self._safety_state: str | None = None
+        # video
+        self._fixes: deque = deque(maxlen=64)
+        self._fix_lock = threading.Lock()
+        self._frame_ready = threading.Condition(self._fix_lock)
+        self._in_flight: float | None = None  # arrival of a frame being decoded and detected
+        self.frames_decoded = 0
+        self.frame_arrivals: deque[float] = deque(maxlen=600)
+        self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
+        self._pending_latency: list[float] = []  # ... commanded, not yet sent
+        self.latencies: list[float] = []  # frame arrival -> the first command after it
+        # (arrival, detection done) of the frames before the last fixes() call, and since
+        self.frame_times: list[tuple[float, float]] = []
+        self._frames_done: deque[tuple[float, float]] = deque(maxlen=16)
+        self.last_arrivals: list[float] = []  # ... and when their frames arrived
+
+    def now(self) -> float:
+        return time.monotonic() - self._t0
+
+    # --- life ------------------------------------------------------------------------------
+    def connect(self, timeout: float = 3.0) -> "ARDroneClient":
+        """Open the sockets, run the navdata handshake and start the sender."""
+        bind = "127.0.0.1" if self.address.startswith("127.") else ""
+        try:
+            self._nav_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._nav_sock.bind((bind, 0))
+            self._nav_sock.settimeout(RETRIGGER_AFTER)
+            self._at_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as exc:
+            raise ARDroneError(f"cannot open the sockets: {exc}") from None
+        for target in (self._run_navdata, self._run_sender):
+            th = threading.Thread(target=target, name=f"ardrone-{target.__name__}", daemon=True)
+            th.start()
+            self._threads.append(th)
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while self._nav_seq == 0:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.close()
+                    raise ARDroneError(f"no navdata from {self.address}:{NAVDATA_PORT} within "
+                                       f"{timeout:g} s (is this the drone's Wi-Fi?)")
+                self._nav_event.wait(left)
+        if not self.state_bits & DEMO_BIT:
+            self.configure("general:navdata_demo", "TRUE", ids=False)
+        with self._lock:
+            while self._nav is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.close()
+                    raise ARDroneError("the drone acknowledged navdata_demo but sends no demo "
+                                       "navdata")
+                self._nav_event.wait(left)
+        return self
+
+    def setup(self, limits: Limits, timeout: float = 1.0) -> None:
+        """Set the limits and select the bottom camera, then start the video."""
+        for key, value in limits.config():
+            self.configure(key, value, timeout=timeout)
+        self.limits = limits
+        if self.video:
+            self.configure("video:video_channel", str(self.video_channel), timeout=timeout)
+            th = threading.Thread(target=self._run_video, name="ardrone-video", daemon=True)
+            th.start()
+            self._threads.append(th)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        for th in self._threads:
+            if th is not threading.current_thread():
+                th.join(timeout=2.0)
+        for name in ("_nav_sock", "_at_sock", "_vid_sock"):
+            s = getattr(self, name, None)
+            if s is not None:
+                s.close()
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- configuration ---------------------------------------------------------------------
+    def _queue(self, *commands) -> None:
+        with self._lock:
+            self._oneshots.extend(commands)
+        self._wake.set()
+
+    def _wait_bit(self, bit: int, on: bool, deadline: float) -> bool:
+        with self._lock:
+            while bool(self.state_bits & bit) != on:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._nav_event.wait(left)
+        return True
+
+    def configure(self, key: str, value: str, timeout: float = 0.5, ids: bool = True) -> None:
+        """``AT*CONFIG`` (after ``AT*CONFIG_IDS``), wait for the ACK bit, ``AT*CTRL=5``,
+        wait for it to clear."""
+        deadline = time.monotonic() + timeout
+        cmds = [codec.ATCommand("CONFIG_IDS", 0, SESSION)] if ids else []
+        self._queue(*cmds, codec.ATCommand("CONFIG", 0, (key, value)))
+        if not self._wait_bit(ACK_BIT, True, deadline):
+            raise ARDroneError(f"the drone did not acknowledge {key}={value} within "
+                               f"{timeout:g} s")
+        self._queue(codec.ATCommand("CTRL", 0, (5, 0)))
+        if not self._wait_bit(ACK_BIT, False, deadline + timeout):
+            raise ARDroneError(f"the drone kept the ACK bit of {key} after CTRL 5")
+
+    # --- flight ------------------------------------------------------------------------------
+    def flat_trim(self) -> None:
+        self._queue(codec.ATCommand("FTRIM", 0))
+
+    def takeoff(self) -> None:
+        with self._lock:
+            self._takeoff, self._hover = True, True
+        self._wake.set()
+
+    def land(self) -> None:
+        with self._lock:
+            self._takeoff, self._hover = False, True
+        self._wake.set()
+
+    def hover(self) -> None:
+        with self._lock:
+            self._hover = True
+        self._wake.set()
+
+    def emergency(self) -> None:
+        """Cut the motors (a few REF datagrams with the emergency bit: its rising edge)."""
+        with self._lock:
+            self._takeoff, self._emergency_pulses = False, 5
+        self._wake.set()
+
+    # --- the Vehicle protocol ----------------------------------------------------------------
+    def navdata(self) -> Navdata:
+        with self._lock:
+            if self._nav is None:
+                raise ARDroneError("no navdata yet")
+            return self._nav
+
+    @property
+    def navdata_age(self) -> float:
+        return self.now() - self._nav_t
+
+    def send(self, command: Command) -> None:
+        """Fly ``command`` (SI) from now on; the sender sends it at once."""
+        with self._lock:
+            self._command, self._command_t, self._hover = command, self.now(), False
+            if self._consumed:
+                self._pending_latency = self._consumed
+                self._consumed = []
+        self._wake.set()
+
+    # --- the camera protocol -----------------------------------------------------------------
+    def fixes(self, t: float) -> tuple:
+        """The fixes detected since the last call."""
+        with self._fix_lock:
+            out = list(self._fixes)
+            self._fixes.clear()
+            self.frame_times = list(self._frames_done)
+            self._frames_done.clear()
+        self.last_arrivals = [a for _, a, _ in out]
+        with self._lock:
+            self._consumed.extend(a for _, a, _ in out)
+        return tuple(f for f, _, _ in out)
+
+    def wait_in_flight(self, timeout: float) -> None:
+        """Wait at most ``timeout`` s for a frame that arrived and is being decoded."""
+        deadline = time.monotonic() + timeout
+        with self._fix_lock:
+            while self._in_flight is not None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return
+                self._frame_ready.wait(left)
+
+    # --- threads -----------------------------------------------------------------------------
+    def _run_navdata(self) -> None:
+        target = (self.address, NAVDATA_PORT)
+        sock = self._nav_sock
+        prev = None  # (t, yaw) of the previous demo sample
+        while not self._stop.is_set():
+            if self.now() - self._nav_t > RETRIGGER_AFTER:
+                try:
+                    sock.sendto(TRIGGER, target)
+                except OSError:
+                    pass
+            try:
+                data, addr = sock.recvfrom(4096)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                time.sleep(RETRIGGER_AFTER)
+                continue
+            t = self.now()
+            if addr[0] != self.address:
+                continue
+            try:
+                packet = codec.decode_navdata(data)
+            except codec.CodecError:
+                continue
+            with self._lock:
+                if packet.sequence <= self._nav_seq and packet.sequence > 1:
+                    continue  # late or repeated
+                self._nav_seq = packet.sequence
+                self.state_bits = packet.state
+                self._nav_t = t
+                self.navdata_times.append(t)
+                d = packet.demo
+                if d is not None:
+                    rate = 0.0
+                    if prev is not None and t - prev[0] > 1e-3:
+                        rate = wrap_angle(d.yaw - prev[1]) / (t - prev[0])
+                    prev = (t, d.yaw)
+                    self._nav = Navdata(t, d.pitch, d.roll, d.yaw, d.velocity_body, d.vz,
+                                        d.altitude, rate, d.control_state, d.battery)
+                self._nav_event.notify_all()
+
+    def _next_seq(self) -> int:
+        self._seq += 1
+        return self._seq
+
+    def _run_sender(self) -> None:
+        target = (self.address, AT_PORT)
+        last = -math.inf
+        while not self._stop.is_set():
+            # a keep-alive every period; while a loop sends commands, its own rhythm (a
+            # keep-alive only when it misses a step by half a period)
+            driven = self.now() - self._command_t < 2 * self.period
+            interval = 1.5 * self.period if driven else self.period
+            self._wake.wait(max(0.0, last + interval - self.now()))
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            now = self.now()
+            fresh_cmd = now - self._command_t <= STALE_COMMAND
+            with self._lock:
+                age = now - self._nav_t
+                stop = None
+                if self._nav is not None and age > NAVDATA_LAND:
+                    stop = "land"
+                    self._takeoff, self._hover = False, True
+                    self.fault = self.fault or f"navdata silent for {NAVDATA_LAND:g} s: landing"
+                elif self._nav is not None and age > NAVDATA_HOVER:
+                    stop = "hover"
+                if stop != self._safety_state:
+                    self._safety_state = stop
+                    if stop is not None:
+                        self.safety.append((now, stop))
+                cmds = [c._replace(seq=self._next_seq()) for c in self._oneshots]
+                self._oneshots = []
+                emergency = self._emergency_pulses > 0
+                if emergency:
+                    self._emergency_pulses -= 1
+                cmds.append(codec.ref(self._next_seq(), takeoff=self._takeoff,
+                                      emergency=emergency))
+                hover = self._hover or stop is not None or not fresh_cmd
+                if hover:
+                    cmds.append(codec.pcmd(self._next_seq(), 0.0, 0.0, 0.0, 0.0,
+                                           progressive=False))
+                else:
+                    c, lim = self._command, self.limits
+                    fr = units.command_to_pcmd(c.pitch, c.roll, c.vz, c.yaw_rate,
+                                               tilt_max=lim.tilt_max, vz_max=lim.vz_max,
+                                               yaw_rate_max=lim.yaw_rate_max)
+                    cmds.append(codec.pcmd(self._next_seq(), *(float(v) for v in fr)))
+                if self.state_bits & COM_WATCHDOG_BIT:
+                    cmds.append(codec.comwdg(self._next_seq()))
+                pending, self._pending_latency = self._pending_latency, []
+            try:
+                for datagram in codec.pack_datagrams(cmds):
+                    self._at_sock.sendto(datagram, target)
+            except OSError:
+                pass
+            sent = self.now()
+            last = sent
+            self.sent.append((sent, "hover" if hover else "pcmd"))
+            if pending and not hover:
+                self.latencies.extend(sent - a for a in pending)
+
+    def _run_video(self) -> None:
+        import av
+
+        from ...vision.detect import FiducialDetector
+
+        detector = self._detector or FiducialDetector(self.camera)
+        stream = codec.PaVEStream()
+        decoder = None
+        while not self._stop.is_set():
+            if decoder is None:
+                try:
+                    self._vid_sock = socket.create_connection((self.address, VIDEO_PORT), 1.0)
+                    self._vid_sock.settimeout(0.2)
+                except OSError:
+                    self._stop.wait(0.5)
+                    continue
+                decoder = av.CodecContext.create("h264", "r")
+                stream, started = codec.PaVEStream(), False
+            try:
+                data = self._vid_sock.recv(65536)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                data = b""
+            arrival = self.now()
+            try:
+                frames = stream.feed(data) if data else None
+            except codec.CodecError:
+                frames = None
+            if frames is None:  # closed or out of sync: reconnect
+                self._vid_sock.close()
+                decoder = None
+                continue
+            if frames:
+                self._in_flight = arrival
+            for head, payload in frames:
+                if not started and head.frame_type != 1:
+                    continue  # a decoder starts at an IDR frame
+                started = True
+                try:
+                    images = [f.to_ndarray(format="bgr24")
+                              for p in decoder.parse(payload) for f in decoder.decode(p)]
+                except av.error.FFmpegError:
+                    started = False
+                    continue
+                for img in images:
+                    self.frames_decoded += 1
+                    self.frame_arrivals.append(arrival)
+                    img = img[:head.display_height or img.shape[0]]
+                    fix = detector.detect(img, arrival - self.video_latency)
+                    with self._fix_lock:
+                        done = self.now()
+                        self._frames_done.append((arrival, done))
+                        if fix is not None:
+                            self._fixes.append((fix, arrival, done))
+            if self._in_flight is not None:
+                with self._fix_lock:
+                    self._in_flight = None
+                    self._frame_ready.notify_all()
+
+    # --- what the drone says -----------------------------------------------------------------
+    @property
+    def emergency_state(self) -> bool:
+        return bool(self.state_bits & EMERGENCY_BIT)
+
+    @property
+    def bootstrap(self) -> bool:
+        return bool(self.state_bits & BOOTSTRAP_BIT)
+
+    @property
+    def control_state(self) -> ControlState | None:
+        return None if self._nav is None else self._nav.control_state
