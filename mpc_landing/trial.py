@@ -290,6 +290,7 @@ def preflight(drone, heliport, s: TrialSettings) -> float:
             if status == Status.OPEN.value:
                 break
             time.sleep(0.1)
+            heliport.advance(0.1)
         if status != Status.OPEN.value:
             problems.append(f"the heliport answers {status!r}, not O, after "
                             f"{s.heliport_timeout:g} s")
@@ -379,7 +380,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 record(now(), "land", "after the abort's hover")
         else:  # done (on the pad), or out of time
             drone.land()
-        if not _wait_state(drone, (ControlState.LANDED,), s.landed_timeout):
+        if drone.fault is None and not _wait_state(drone, (ControlState.LANDED,),
+                                                   s.landed_timeout):
             record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
     finally:
         sys.setswitchinterval(switch)

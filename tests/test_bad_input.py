@@ -91,6 +91,28 @@ OPTIONS = [
     (["compare", "--seed", "-2"], "--seed"), (["compare", "--scenario", "nope"], "--scenario"),
     (["compare", "--plots", "{tmp}/binary.toml"], "--plots"),
     (["tune", "lqr", "--q", "1,2,nan"], "--q"), (["tune", "lqr", "--r", "inf"], "--r"),
+    # live trials: never a non-loopback emulator, every option checked before a socket opens
+    (["drone", "emulate", "--address", "10.0.0.1"], "loopback"),
+    (["drone", "emulate", "--address", "192.168.1.1"], "loopback"),
+    (["drone", "emulate", "--address", "nope"], "IPv4"),
+    (["drone", "emulate", "--scenario", "no-such-scenario"], "not found"),
+    (["drone", "emulate", "--seed", "-1"], "--seed"),
+    (["rehearse", "--address", "192.168.1.1"], "loopback"),
+    (["rehearse", "--runs", "0"], "--runs"), (["rehearse", "--max-height", "0"], "--max-height"),
+    (["rehearse", "--scenario", "no-such-scenario"], "not found"),
+    (["rehearse", "--log", "{tmp}/binary.toml"], "--log"),
+    (["fly", "--heliport", "/dev/null", "--prior", "1,2,3"], "--prior"),
+    (["fly", "--heliport", "/dev/null", "--prior", "1,nan"], "--prior"),
+    (["fly", "--heliport", "/dev/null", "--land-battery", "2"], "--land-battery"),
+    (["fly", "--heliport", "/dev/null", "--duration", "inf"], "--duration"),
+    (["fly", "--heliport", "/dev/null", "--max-distance", "-1"], "--max-distance"),
+    (["fly", "--heliport", "/dev/null", "--video-latency", "nan"], "--video-latency"),
+    (["fly", "--heliport", "/dev/null", "--log", "{tmp}/binary.toml"], "--log"),
+    (["fly", "--heliport", "/nonexistent/tty"], "serial port"),
+    (["fly"], "--heliport"),
+    (["replay", "{tmp}/missing.sqlite"], "does not exist"),
+    (["replay", "{tmp}/binary.toml"], "not a flight log"),
+    (["replay", "{tmp}/binary.toml", "--plot", "{tmp}/x.txt"], "--plot"),
 ]
 
 # --- scenario keys: each scalar out of its range or of the wrong type, and the vectors -------

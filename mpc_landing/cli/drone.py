@@ -10,6 +10,18 @@ from .common import UsageError, _emit, _floats, count, folder_out, image_out, nu
     readable_file, seed
 
 
+def loopback(text: str) -> str:
+    """An emulator's address: loopback only (argparse type)."""
+    import argparse
+
+    from ..vehicle.ardrone.emulator import EmulatorError, check_loopback
+
+    try:
+        return check_loopback(text)
+    except EmulatorError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _scenario(name: str):
     from ..sim.scenario import Scenario, ScenarioError
 
@@ -154,14 +166,10 @@ def cmd_rehearse(args) -> int:
     from ..stats import wilson_interval
     from ..trial import TrialError
     from ..vehicle.ardrone.client import ARDroneError
-    from ..vehicle.ardrone.emulator import check_loopback, EmulatorError
+    from ..vehicle.ardrone.emulator import EmulatorError
     from ..vehicle.ardrone.rehearsal import RehearsalError, rehearse
 
     sc = _scenario(args.scenario)
-    try:
-        check_loopback(args.address)
-    except EmulatorError as exc:
-        raise UsageError(str(exc)) from None
     s = _settings(args)
     runs = []
     for i in range(args.runs):
@@ -239,7 +247,8 @@ def add_parsers(sub) -> None:
     em = dsub.add_parser("emulate", help="a simulated drone behind the SDK protocol on a "
                          "loopback address (JSON events on stdout; stdin: unplug, plug, "
                          "silence, speak, battery F, quit)")
-    em.add_argument("--address", default="127.0.0.2", help="loopback address to serve")
+    em.add_argument("--address", type=loopback, default="127.0.0.2",
+                    help="loopback address to serve")
     em.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
     em.add_argument("--seed", type=seed, default=0)
     em.add_argument("--no-video", action="store_true", help="no camera stream")
@@ -263,7 +272,8 @@ def add_parsers(sub) -> None:
     rh.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
     rh.add_argument("--seed", type=seed, default=0, help="the first run's seed")
     rh.add_argument("--runs", type=count(1, 10000), default=1)
-    rh.add_argument("--address", default="127.0.0.2", help="the emulator's loopback address")
+    rh.add_argument("--address", type=loopback, default="127.0.0.2",
+                    help="the emulator's loopback address")
     rh.add_argument("--log", type=folder_out, help="write each run's flight log here")
     rh.set_defaults(func=cmd_rehearse, command_delay=0.1)
     _trial_options(rh)

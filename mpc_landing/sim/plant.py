@@ -183,6 +183,13 @@ class TruthPlant:
         g, m = self._s.gust, self.config.wind_mean
         return m[0] + g[0], m[1] + g[1]
 
+    def rest(self) -> None:
+        """Resting on a surface: no tilt, no velocity, no yaw rate (the position stays), and
+        no command in the delay line (the motors were off)."""
+        s = self._s
+        s.pitch = s.vbx = s.roll = s.vby = s.vz = s.yaw_rate = 0.0
+        self._commands = deque([Command()] * self.config.command_delay_steps)
+
     def battery_gain(self, t: float | None = None) -> float:
         """Relative actuator gain at flight time ``t`` (s): 1 falling linearly, floor 0.5."""
         g = 1.0 - self.config.battery_drift * (self.t if t is None else t)

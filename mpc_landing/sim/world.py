@@ -115,7 +115,8 @@ class SimWorld:
             self._contact()
 
     def lift_off(self) -> None:
-        """The motors start: the drone leaves the pad or the floor it rests on."""
+        """The motors start: the drone leaves the pad or the floor it rests on (at rest)."""
+        self.plant.rest()
         self.on_pad = self.on_floor = False
 
     # --- truth ------------------------------------------------------------------------------

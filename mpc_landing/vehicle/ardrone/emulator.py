@@ -110,15 +110,17 @@ class DroneEmulator:
             self._nav.bind((a, NAVDATA_PORT))
             self._at = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._at.bind((a, AT_PORT))
-            self._vid = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            self._vid.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self._vid.bind((a, VIDEO_PORT))
-            self._vid.listen(1)
+            if self.video:
+                self._vid = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                self._vid.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self._vid.bind((a, VIDEO_PORT))
+                self._vid.listen(1)
         except OSError as exc:
             self._close_sockets()
             raise EmulatorError(f"cannot serve on {a}: {exc.strerror or exc}") from None
-        for s in (self._nav, self._at, self._vid):
-            s.settimeout(0.1)
+        for s in (self._nav, self._at, getattr(self, "_vid", None)):
+            if s is not None:
+                s.settimeout(0.1)
         targets = [self._run_world, self._run_at, self._run_trigger]
         if self.video:
             targets.append(self._run_video)

@@ -1,0 +1,208 @@
+"""Live trials: the safety stops against the emulator, the wall clock's phase lock, and one
+rehearsal through both real links (the emulator as a child process, the firmware on the
+simulated MCU) whose flight log replays bit for bit.
+
+Reaction times are bounded loosely here (a broken stop fails; a slow machine does not);
+``benchmarks/safety_stops.py`` measures them.  Loopback only; every loop bounded."""
+
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+
+from mpc_landing import trial
+from mpc_landing.cli import main
+from mpc_landing.flightlog import FlightLog, FlightLogError, replay, trial_result
+from mpc_landing.trial import TrialSettings, WallClock
+
+pytest.importorskip("av")
+
+
+# --- the safety stops -------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def drill():
+    from mpc_landing.vehicle.ardrone.drills import run_drill
+
+    cache = {}
+
+    def get(kind):
+        if kind not in cache:
+            cache[kind] = run_drill(kind, address="127.0.0.7")
+        return cache[kind]
+    return get
+
+
+def test_unplugged_link_the_drone_hovers_then_lands_by_itself(drill):
+    r = drill("unplug")
+    assert r.reaction("HOVERING") < 1.0  # the firmware: 250 ms without commands
+    assert 1.5 < r.reaction("LANDING") < 3.0  # com lost after 2 s: it lands
+    assert r.reaction("LANDED") is not None
+    assert [k for _, k in r.client_stops][:2] == ["hover", "land"]
+    assert "navdata silent" in r.trial.failure
+
+
+def test_silent_navdata_the_link_hovers_then_lands(drill):
+    r = drill("silence")
+    assert r.reaction("HOVERING") < 1.0  # the client's hover at 250 ms of silence
+    assert 1.5 < r.reaction("LANDING") < 3.0  # and its land at 2 s
+    assert [k for _, k in r.client_stops][:2] == ["hover", "land"]
+
+
+def test_ctrl_c_lands_and_a_second_one_cuts_the_motors(drill):
+    r = drill("interrupt")
+    assert r.reaction("LANDING") < 0.5
+    assert r.reaction("EMERGENCY") is not None and r.reaction("EMERGENCY") < 1.5
+    kinds = [k for _, k, _ in r.trial.stops]
+    assert kinds == ["land", "emergency"]
+    assert not r.trial.success
+
+
+def test_geofence_lands(drill):
+    r = drill("geofence")
+    assert r.reaction("LANDING") < 0.5  # from the fence crossed (truth) to landing
+    assert "geofence" in r.trial.stops[0][2]
+    assert r.reaction("LANDED") is not None
+
+
+def test_low_battery_lands(drill):
+    r = drill("battery")
+    assert r.reaction("LANDING") < 0.5
+    assert "battery" in r.trial.stops[0][2]
+
+
+def test_sequencer_abort_hovers_reports_then_lands(drill):
+    r = drill("abort")
+    kinds = [k for _, k, _ in r.trial.stops]
+    assert kinds == ["hover", "land"]
+    assert "heliport" in r.trial.stops[0][2] and "heliport" in r.trial.failure
+    states = [s for _, s in r.transitions]
+    i = states.index("HOVERING", states.index("FLYING"))
+    assert states[i:] == ["HOVERING", "LANDING", "LANDED"]
+
+
+# --- the wall clock ---------------------------------------------------------------------------
+
+class VirtualTime:
+    def __init__(self):
+        self.t = 0.0
+
+    def now(self):
+        return self.t
+
+    def sleep(self, s):
+        self.t += max(0.0, s)
+
+
+class FakeCamera:
+    """Frames every 1/15 s (rate 0.3 % off), decoded and detected in 2-6 ms."""
+
+    def __init__(self, rng, phase):
+        self.frames = [(phase + k / 15.0 * 1.003, rng.uniform(0.002, 0.006))
+                       for k in range(2000)]
+        self.frame_times = []
+        self.i = 0
+
+    def hand_out(self, now):
+        out = []
+        while self.i < len(self.frames) and sum(self.frames[self.i]) <= now:
+            a, p = self.frames[self.i]
+            out.append((a, a + p))
+            self.i += 1
+        self.frame_times = out
+        return out
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.011, 0.029])
+def test_the_wall_clock_locks_onto_the_camera(monkeypatch, phase):
+    vt = VirtualTime()
+    monkeypatch.setattr(trial.time, "sleep", vt.sleep)
+    cam = FakeCamera(np.random.default_rng(3), phase + 0.5)
+    dt = 0.033
+    clock = WallClock(dt, vt.now, cam)
+    ticks, waits = [], []
+    for k in range(1500):
+        ticks.append(clock.tick(k))
+        vt.t += 0.001  # (the step's own work)
+        waits += [ticks[-1] - a for a, _ in cam.hand_out(ticks[-1])]
+    periods = np.diff(ticks)[30:]  # (the first frame, at 0.5 s, sets the phase at once)
+    # every period after that within the lock's bound of dt
+    assert np.all(np.abs(periods - dt) <= clock.max_shift + 1e-9)
+    late = np.array(waits[100:])  # after locking on
+    # each frame taken within the lead (p90 of 2..6 ms, + 2 ms) of its arrival, none a
+    # whole step late
+    assert np.percentile(late, 50) < 0.0085 and late.max() < 0.012
+
+
+# --- a rehearsal through both real links, its flight log, replay -------------------------------
+
+@pytest.fixture(scope="module")
+def rehearsal(tmp_path_factory):
+    from mpc_landing.vehicle.ardrone.rehearsal import rehearse
+
+    folder = tmp_path_factory.mktemp("rehearsal")
+    return rehearse("s0_calm", seed=3, address="127.0.0.10", log_dir=folder)
+
+
+def test_a_rehearsal_lands_with_measured_centering(rehearsal):
+    t = rehearsal.trial
+    assert t.success and t.centering == "measured", t.summary()
+    assert rehearsal.touchdown["centred"] and rehearsal.error_m < 0.15
+    assert t.frames > 100 and len(t.latencies_s) > 30
+    assert t.stops == [] and t.control_state == "LANDED"
+
+
+def test_the_rehearsal_replays_bit_for_bit(rehearsal):
+    r = replay(rehearsal.log)
+    assert r.steps > 200 and r.identical == r.steps and r.events_identical
+    assert r.first_difference is None and r.max_abs_difference == 0.0
+
+
+def test_replay_finds_a_changed_command_and_plots(rehearsal, tmp_path, capsys):
+    path = tmp_path / "tampered.sqlite"
+    src = sqlite3.connect(rehearsal.log)
+    dst = sqlite3.connect(path)
+    src.backup(dst)
+    src.close()
+    k = dst.execute("SELECT k FROM steps WHERE mode = 'track' LIMIT 1 OFFSET 50").fetchone()[0]
+    dst.execute("UPDATE steps SET cmd_pitch = cmd_pitch + 1e-12 WHERE k = ?", (k,))
+    dst.commit()
+    dst.close()
+    r = replay(path)
+    assert r.identical == r.steps - 1 and f"step {k} " in r.first_difference
+    png = tmp_path / "trial.png"
+    assert main(["replay", str(path), "--plot", str(png), "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["identical"] == r.steps - 1 and png.stat().st_size > 10000
+    res = trial_result(rehearsal.log)
+    assert res.success and res.states[-1][1] == "done"
+
+
+def test_the_flight_log_refuses_to_overwrite_and_foreign_files(tmp_path):
+    p = tmp_path / "x.sqlite"
+    FlightLog(p).close()
+    with pytest.raises(FlightLogError, match="exists already"):
+        FlightLog(p)
+    junk = tmp_path / "junk.sqlite"
+    rng = np.random.default_rng(0)
+    for n in (0, 10, 100, 5000):
+        junk.write_bytes(rng.integers(0, 256, n, dtype=np.uint8).tobytes())
+        with pytest.raises(FlightLogError):
+            replay(junk)
+    other = tmp_path / "other.sqlite"
+    db = sqlite3.connect(other)
+    db.execute("CREATE TABLE t (a)")
+    db.commit()
+    db.close()
+    with pytest.raises(FlightLogError, match="not a flight log"):
+        replay(other)
+    with pytest.raises(FlightLogError, match="never started"):
+        replay(p)
+
+
+def test_trial_settings_are_validated():
+    for field, bad in (("dt", 0.0), ("max_height", -1.0), ("land_battery", 1.5),
+                       ("duration", float("inf")), ("min_frames", -1)):
+        with pytest.raises(ValueError, match=field):
+            TrialSettings(**{field: bad})
