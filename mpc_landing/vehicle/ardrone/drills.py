@@ -35,13 +35,20 @@ class DrillResult(NamedTuple):
     transitions: list  # (wall time, state name or "EMERGENCY") of the emulated drone after it
     client_stops: list  # (wall time, what) of the link's own stops
     trial: object  # TrialResult
+    clock0: float  # wall time of the trial clock's zero (the trial's stops are on it)
 
-    def reaction(self, state: str) -> float | None:
-        """Seconds from the injection to the drone's first ``state`` after it."""
+    def reaction(self, state: str, since: float | None = None) -> float | None:
+        """Seconds from ``since`` (wall; default the injection) to the drone's first
+        ``state`` after it."""
+        since = self.injected if since is None else since
         for t, s in self.transitions:
-            if s == state and self.injected is not None and t >= self.injected:
-                return t - self.injected
+            if s == state and since is not None and t >= since:
+                return t - since
         return None
+
+    def stop_time(self, kind: str) -> float | None:
+        """Wall time of the trial's first stop of ``kind``."""
+        return next((self.clock0 + t for t, k, _ in self.trial.stops if k == kind), None)
 
 
 def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
@@ -133,4 +140,4 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
             for th in threads:
                 th.join(timeout=2.0)
     stops = [(client._t0 + t, what) for t, what in client.safety]
-    return DrillResult(kind, injected[0], transitions, stops, result)
+    return DrillResult(kind, injected[0], transitions, stops, result, client._t0)

@@ -1,0 +1,55 @@
+"""Each safety stop's reaction time against the emulator (in-process, loopback): K drills of
+each kind, the drone's own state transitions timed on the wall clock.
+
+    .venv/bin/python benchmarks/safety_stops.py [K]          (default K = 3)
+
+unplug: the drone's hover (its 250 ms rule) and landing (com lost, 2 s) from the unplugging;
+silence: the link's hover and land commands (250 ms, 2 s) seen as the drone's transitions;
+interrupt: Ctrl-C -> landing, the second Ctrl-C -> emergency (motors off);
+geofence: the fence crossed (truth) -> landing; battery: the charge below 20 % -> landing;
+abort: the sequencer's failure -> hover, and the landing after the abort's hover (0.5 s).
+"""
+
+import json
+import sys
+
+import numpy as np
+
+from mpc_landing.vehicle.ardrone.drills import DRILLS, run_drill
+
+
+def measures(r):
+    if r.kind == "unplug":
+        return {"hover_s": r.reaction("HOVERING"), "land_s": r.reaction("LANDING")}
+    if r.kind == "silence":
+        return {"hover_s": r.reaction("HOVERING"), "land_s": r.reaction("LANDING")}
+    if r.kind == "interrupt":
+        return {"land_s": r.reaction("LANDING"),
+                "emergency_s": r.reaction("EMERGENCY", r.stop_time("emergency"))}
+    if r.kind in ("geofence", "battery"):
+        return {"land_s": r.reaction("LANDING")}
+    if r.kind == "abort":
+        t = r.stop_time("hover")
+        return {"hover_s": r.reaction("HOVERING", t),
+                "land_after_hover_s": r.reaction("LANDING", r.stop_time("land"))}
+    raise ValueError(r.kind)
+
+
+def main() -> None:
+    k = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    table = {}
+    for kind in DRILLS:
+        rows = []
+        for i in range(k):
+            r = run_drill(kind, address="127.0.0.7", seed=i)
+            m = measures(r)
+            rows.append(m)
+            print(json.dumps({"drill": kind, "seed": i, **m,
+                              "stops": [s[1] for s in r.trial.stops]}), flush=True)
+        table[kind] = {key: round(float(np.max([row[key] for row in rows])), 3)
+                       for key in rows[0]}
+    print(json.dumps({"worst_of": k, "reactions_s": table}))
+
+
+if __name__ == "__main__":
+    main()
