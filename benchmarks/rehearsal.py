@@ -1,7 +1,7 @@
 """Rehearsed landings through both real links (the AR.Drone emulator as a child process on
 loopback, the heliport firmware on the simulated MCU): N runs, seeds 0..N-1.
 
-    .venv/bin/python benchmarks/rehearsal.py [N] [SCENARIO]      (the issue's figure: N = 20)
+    .venv/bin/python benchmarks/rehearsal.py [N] [SCENARIO] [LOGDIR]   (the issue's: N = 20)
 
 Prints one JSON line per run and the totals: landings with measured centering (Wilson 95 %),
 the touchdown error from the emulator's truth, frame arrival -> command sent (median, p99,
@@ -24,8 +24,10 @@ from mpc_landing.vehicle.ardrone.rehearsal import rehearse
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     scenario = sys.argv[2] if len(sys.argv) > 2 else "s0_calm"
+    keep = sys.argv[3] if len(sys.argv) > 3 else None  # keep the flight logs there
     ok, errors, lat, per, replays = 0, [], [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
+        tmp = keep or tmp
         for seed in range(n):
             r = rehearse(scenario, seed, address="127.0.0.2", log_dir=tmp)
             t = r.trial

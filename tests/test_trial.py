@@ -7,6 +7,7 @@ Reaction times are bounded loosely here (a broken stop fails; a slow machine doe
 
 import json
 import sqlite3
+import time
 
 import numpy as np
 import pytest
@@ -139,29 +140,39 @@ def test_the_wall_clock_locks_onto_the_camera(monkeypatch, phase):
 
 @pytest.fixture(scope="module")
 def rehearsal(tmp_path_factory):
-    from mpc_landing.vehicle.ardrone.rehearsal import rehearse
+    """`mpc-landing rehearse` once, its JSON read back."""
+    import contextlib
+    import io
 
     folder = tmp_path_factory.mktemp("rehearsal")
-    return rehearse("s0_calm", seed=3, address="127.0.0.10", log_dir=folder)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["rehearse", "--scenario", "s0_calm", "--seed", "3", "--address",
+                     "127.0.0.10", "--log", str(folder), "--json"])
+    report = json.loads(out.getvalue())
+    (run,) = report["trials"]
+    return code, report, run
 
 
 def test_a_rehearsal_lands_with_measured_centering(rehearsal):
-    t = rehearsal.trial
-    assert t.success and t.centering == "measured", t.summary()
-    assert rehearsal.touchdown["centred"] and rehearsal.error_m < 0.15
-    assert t.frames > 100 and len(t.latencies_s) > 30
-    assert t.stops == [] and t.control_state == "LANDED"
+    code, report, run = rehearsal
+    assert code == 0 and report["success_measured"] == 1, run
+    assert run["success"] and run["centering"] == "measured"
+    assert run["touchdown"]["centred"] and run["touchdown_error_m"] < 0.15
+    assert run["frames"] > 100 and run["latencies"] > 30
+    assert run["stops"] == [] and run["control_state"] == "LANDED"
 
 
 def test_the_rehearsal_replays_bit_for_bit(rehearsal):
-    r = replay(rehearsal.log)
+    r = replay(rehearsal[2]["log"])
     assert r.steps > 200 and r.identical == r.steps and r.events_identical
     assert r.first_difference is None and r.max_abs_difference == 0.0
 
 
 def test_replay_finds_a_changed_command_and_plots(rehearsal, tmp_path, capsys):
     path = tmp_path / "tampered.sqlite"
-    src = sqlite3.connect(rehearsal.log)
+    log = rehearsal[2]["log"]
+    src = sqlite3.connect(log)
     dst = sqlite3.connect(path)
     src.backup(dst)
     src.close()
@@ -175,7 +186,7 @@ def test_replay_finds_a_changed_command_and_plots(rehearsal, tmp_path, capsys):
     assert main(["replay", str(path), "--plot", str(png), "--json"]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["identical"] == r.steps - 1 and png.stat().st_size > 10000
-    res = trial_result(rehearsal.log)
+    res = trial_result(log)
     assert res.success and res.states[-1][1] == "done"
 
 
@@ -206,3 +217,22 @@ def test_trial_settings_are_validated():
                        ("duration", float("inf")), ("min_frames", -1)):
         with pytest.raises(ValueError, match=field):
             TrialSettings(**{field: bad})
+
+
+def test_the_emulator_process_takes_faults_on_stdin():
+    from mpc_landing.vehicle.ardrone.client import ARDroneClient
+    from mpc_landing.vehicle.ardrone.rehearsal import EmulatorProcess
+
+    with EmulatorProcess("127.0.0.11", "s0_calm", 0, video=False) as em:
+        assert em.ready["prior"]["std"] > 0 and len(em.ready["prior"]["rel"]) == 2
+        with ARDroneClient("127.0.0.11", video=False) as c:
+            assert c.navdata().battery > 0.9
+            em.command("battery 0.12")
+            deadline = time.monotonic() + 3.0
+            while c.navdata().battery > 0.2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert c.navdata().battery == pytest.approx(0.12, abs=0.011)
+            em.command("silence")
+            time.sleep(0.5)
+            assert c.navdata_age > 0.3
+    assert any(e.get("fault") == "battery 0.12" for e in em.events)
