@@ -134,6 +134,7 @@ class FlightLog:
     def close(self) -> None:
         try:
             self.db.commit()
+            self.db.execute("PRAGMA journal_mode=DELETE")  # (back to one file)
             self.db.close()
         except sqlite3.Error:
             pass

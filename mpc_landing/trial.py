@@ -127,8 +127,8 @@ class WallClock:
     few ms of that step's period, not a whole step of latency)."""
 
     def __init__(self, dt: float, now, camera=None, margin: float = 0.002, gain: float = 0.4,
-                 integral: float = 0.1, max_shift: float = 0.0015,
-                 wait_in_flight: float = 0.004):
+                 integral: float = 0.1, max_shift: float = 0.001,
+                 wait_in_flight: float = 0.0025):
         self.dt, self.now, self.camera = dt, now, camera
         self.wait_in_flight = wait_in_flight
         self.margin, self.gain, self.integral, self.max_shift = margin, gain, integral, max_shift

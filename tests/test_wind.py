@@ -10,14 +10,18 @@ from mpc_landing.sim.plant import PlantConfig, TruthPlant
 from mpc_landing.vehicle.base import Command
 
 
-def _fly(config, steps, yaw=0.0, seed=0):
+def _fly(config, steps, yaw=0.0, seed=0, every=1):
+    """``every``: a navdata sample every that many steps (2: the AR.Drone's 15 Hz demo
+    navdata), the last one given again in between (as the live loop does)."""
     plant = TruthPlant(config, position=(0.0, 0.0, 1.0), yaw=yaw)
     est = WindEstimator()
     rng = np.random.default_rng(seed)
-    nav = plant.measure()
+    nav = given = plant.measure()
     out = []
     for k in range(steps):
-        est.update(nav)
+        if k % every == 0:
+            given = nav
+        est.update(given)
         nav = plant.step(Command(pitch=0.05 * math.sin(0.3 * k * 0.033) + 0.01 * rng.normal(),
                                  roll=0.02 * rng.normal(), yaw_rate=0.2))
         out.append((est.wind, plant.wind, est.wind_std))
@@ -34,6 +38,16 @@ def test_steady_wind_is_found_in_any_heading():
     assert np.mean(err) < 0.35 and np.sqrt(np.mean(np.square(err))) < 2 * got[-1][2]
     noise_free = _fly(PlantConfig(wind_mean=(0.7, -0.4), seed=1), 300, yaw=1.0)
     assert noise_free[-1][0] == pytest.approx((0.7, -0.4), abs=1e-6)
+
+
+def test_15_hz_navdata_given_twice_finds_the_wind_too():
+    # the old estimator restarted on every sample not one period after the last: at 15 Hz
+    # it almost never updated the air velocity, and the rare updates left it biased
+    noise_free = _fly(PlantConfig(wind_mean=(0.7, -0.4), seed=1), 600, yaw=1.0, every=2)
+    assert noise_free[-1][0] == pytest.approx((0.7, -0.4), abs=0.02)
+    calm = _fly(PlantConfig(velocity_noise=0.03, attitude_noise=0.002, seed=3), 1800, every=2)
+    w = np.array([e for e, _, _ in calm[300:]])
+    assert np.sqrt(np.mean(w ** 2)) < 0.3 and abs(w.mean(axis=0)).max() < 0.1
 
 
 def test_gusts_are_tracked_within_the_reported_uncertainty():

@@ -73,10 +73,19 @@ class WindEstimator:
         """1-sigma of the air velocity (m/s, per axis)."""
         return math.sqrt(self._pc[2])
 
+    MAX_PERIODS = 4  # a longer gap between samples restarts the velocity
+
     def update(self, nav: Navdata) -> None:
-        """Fuse a navdata sample (one per control period; a gap restarts the velocity)."""
-        last, self._last = self._last, nav
-        if last is None or not 0.5 * self.Ts < nav.t - last.t < 1.5 * self.Ts:
+        """Fuse a navdata sample.  Samples come every ``k`` control periods (k = 1 in the
+        simulation, 2 from the AR.Drone's 15 Hz demo navdata; ``k`` is the sample interval
+        rounded to periods, the tilt interpolated over it); the same sample again is no news; a gap
+        of more than :attr:`MAX_PERIODS` restarts the velocity."""
+        last = self._last
+        if last is not None and nav.t == last.t:
+            return
+        self._last = nav
+        k = 0 if last is None else round((nav.t - last.t) / self.Ts)
+        if not 1 <= k <= self.MAX_PERIODS:
             if last is None:
                 self._yaw = nav.yaw
             self._turn(nav.yaw)
@@ -88,11 +97,17 @@ class WindEstimator:
         qv, qw = self._q
         pvv, pvw, pww = self._pc
         (vx, vy), (wx, wy) = self._v, self._w
-        # predict over the last period, in the last sample's body frame
-        self._v = (f * vx + g * wx + self._f10[0] * last.pitch,
-                   f * vy + g * wy + self._f10[1] * last.roll)
-        pvv, pvw, pww = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, f * pvw + g * pww, \
-            pww + qw
+        # predict over the last k periods, in the last sample's body frame, the tilt
+        # interpolated between the two samples (k = 1: the last sample's)
+        for j in range(k):
+            a = j / k
+            pitch = last.pitch + a * (nav.pitch - last.pitch)
+            roll = last.roll + a * (nav.roll - last.roll)
+            vx, vy = (f * vx + g * wx + self._f10[0] * pitch,
+                      f * vy + g * wy + self._f10[1] * roll)
+            pvv, pvw, pww = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, \
+                f * pvw + g * pww, pww + qw
+        self._v = (vx, vy)
         self._turn(nav.yaw)
         # update with the measured body velocity
         (vx, vy), (wx, wy) = self._v, self._w
