@@ -126,3 +126,61 @@ _QUARTER = math.pi / 2
 def fold_quarter(angle: float) -> float:
     """A yaw offset (rad) folded by the square hull's 90 deg symmetry to [-pi/4, pi/4)."""
     return (angle + _QUARTER / 2) % _QUARTER - _QUARTER / 2
+
+
+# --- MAVLink frames (NED world, FRD body) <-> REP-103 (ENU world, FLU body) -----------------
+# world: (north, east, down) = (y, x, -z); body: (forward, right, down) = (x, -y, -z).
+# Angles: roll is the same; pitch_FRD = -pitch_FLU (nose up > 0 there); yaw_NED (clockwise
+# from north) = pi/2 - yaw_ENU (counter-clockwise from east).
+
+def enu_to_ned(x, y, z):
+    """An ENU vector (m or m/s) in NED; its own inverse."""
+    return y, x, -z
+
+
+ned_to_enu = enu_to_ned
+
+
+def flu_to_frd(x, y, z):
+    """A body FLU vector in FRD; its own inverse."""
+    return x, -y, -z
+
+
+frd_to_flu = flu_to_frd
+
+
+def yaw_enu_to_ned(yaw: float) -> float:
+    return float(wrap_angle(_QUARTER - yaw))
+
+
+yaw_ned_to_enu = yaw_enu_to_ned  # (its own inverse: pi/2 - (pi/2 - a) = a)
+
+
+def euler_flu_to_frd(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """REP-103 (roll, pitch nose down > 0, yaw ENU) -> MAVLink (roll, pitch nose up > 0,
+    yaw NED), the body's attitude in the world frame; its own inverse."""
+    return roll, -pitch, yaw_enu_to_ned(yaw)
+
+
+euler_frd_to_flu = euler_flu_to_frd
+
+
+def quaternion_from_euler_frd(roll: float, pitch: float, yaw: float) -> tuple:
+    """MAVLink's attitude quaternion (w, x, y, z) of FRD in NED from its 3-2-1 Euler angles
+    (the ``SET_ATTITUDE_TARGET`` / ``ATTITUDE_QUATERNION`` convention)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def euler_frd_from_quaternion(q) -> tuple[float, float, float]:
+    """Inverse of :func:`quaternion_from_euler_frd` (roll, pitch, yaw, rad)."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
