@@ -124,11 +124,12 @@ class WallClock:
     against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
     first frame sets the phase at once.  A step that finds a frame still being decoded
     waits for it up to ``wait_in_flight`` s (an arrival late by the link's jitter then costs a
-    few ms of that step's period, not a whole step of latency)."""
+    few ms of that step's period, not a whole step of latency), and the steps after it keep
+    that phase (no short period follows the long one)."""
 
     def __init__(self, dt: float, now, camera=None, margin: float = 0.002, gain: float = 0.4,
-                 integral: float = 0.1, max_shift: float = 0.001,
-                 wait_in_flight: float = 0.0025):
+                 integral: float = 0.1, max_shift: float = 0.0015,
+                 wait_in_flight: float = 0.003):
         self.dt, self.now, self.camera = dt, now, camera
         self.wait_in_flight = wait_in_flight
         self.margin, self.gain, self.integral, self.max_shift = margin, gain, integral, max_shift
@@ -168,7 +169,10 @@ class WallClock:
         if wait > 0:
             time.sleep(wait)
         if self.wait_in_flight > 0 and hasattr(self.camera, "wait_in_flight"):
+            before = self.now()
             self.camera.wait_in_flight(self.wait_in_flight)
+            # the schedule goes on from this step (not a short period after a long one)
+            self._due += max(0.0, self.now() - max(before, self._due))
         self._last = self.now()
         return self._last
 
