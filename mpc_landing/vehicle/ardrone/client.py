@@ -422,8 +422,7 @@ class ARDroneClient:
                     with self._fix_lock:
                         self._in_flight = msg[1]
                 elif msg[0] == "frame":
-                    _, arrival, _, fix = msg
-                    done = self.now()  # (when the loop can have it, not when it was found)
+                    _, arrival, done, fix = msg
                     self.frames_decoded += 1
                     self.frame_arrivals.append(arrival)
                     with self._fix_lock:
