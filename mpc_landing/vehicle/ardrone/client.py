@@ -13,11 +13,9 @@ Three threads, one socket each (facts in ``docs/ardrone.md``):
   keep-alive.  Its own safety stops, whatever the caller does: a command older than 250 ms
   or navdata silent for 250 ms -> hover (PCMD flag 0); navdata silent for 2 s -> land
   (and :attr:`fault` says why).
-* **video** (TCP 5555), in its own process (:mod:`.video`: decoding and detection must not
-  hold this process's interpreter lock): PaVE frames reassembled, H.264 decoded with PyAV
-  from the first IDR frame, each frame stamped with its arrival time and run through the
-  fiducial detector; the fix carries the frame's time, arrival minus the configured video
-  latency.  A thread here relays its messages.
+* **video** (TCP 5555): PaVE frames reassembled, H.264 decoded with PyAV from the first IDR
+  frame, each frame stamped with its arrival time and run through the fiducial detector;
+  the fix carries the frame's time, arrival minus the configured video latency.
 
 The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navdata_demo`` ->
 the ACK bit -> ``AT*CTRL=5`` -> demo navdata; then the limits (``control:euler_angle_max``,
@@ -76,11 +74,10 @@ class ARDroneClient:
 
     def __init__(self, address: str = "192.168.1.1", *, period: float = 0.03,
                  video: bool = True, camera: CameraModel = AR_DRONE2_BOTTOM,
-                 video_latency: float = 0.075, video_channel: int = 1,
-                 detector: str = "fiducial"):
+                 video_latency: float = 0.075, video_channel: int = 1, detector=None):
         self.address, self.period, self.video = address, period, video
         self.camera, self.video_latency, self.video_channel = camera, video_latency, video_channel
-        self.detector = detector  # a name in vision.detect.DETECTORS
+        self._detector = detector
         self._t0 = time.monotonic()
         self.limits = Limits()
         self.fault: str | None = None
@@ -111,7 +108,6 @@ class ARDroneClient:
         self._fix_lock = threading.Lock()
         self._frame_ready = threading.Condition(self._fix_lock)
         self._in_flight: float | None = None  # arrival of a frame being decoded and detected
-        self._video_ready = threading.Event()  # a first frame decoded
         self.frames_decoded = 0
         self.frame_arrivals: deque[float] = deque(maxlen=600)
         self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
@@ -161,10 +157,8 @@ class ARDroneClient:
                 self._nav_event.wait(left)
         return self
 
-    def setup(self, limits: Limits, timeout: float = 1.0, video_timeout: float = 10.0) -> None:
-        """Set the limits and select the bottom camera, then start the video (waiting up to
-        ``video_timeout`` s for its first frame: the video process starts in ~1 s; no frame
-        is not an error here -- the pre-flight check reports it)."""
+    def setup(self, limits: Limits, timeout: float = 1.0) -> None:
+        """Set the limits and select the bottom camera, then start the video."""
         for key, value in limits.config():
             self.configure(key, value, timeout=timeout)
         self.limits = limits
@@ -173,7 +167,6 @@ class ARDroneClient:
             th = threading.Thread(target=self._run_video, name="ardrone-video", daemon=True)
             th.start()
             self._threads.append(th)
-            self._video_ready.wait(video_timeout)
 
     def close(self) -> None:
         self._stop.set()
@@ -181,7 +174,7 @@ class ARDroneClient:
         for th in self._threads:
             if th is not threading.current_thread():
                 th.join(timeout=2.0)
-        for name in ("_nav_sock", "_at_sock"):
+        for name in ("_nav_sock", "_at_sock", "_vid_sock"):
             s = getattr(self, name, None)
             if s is not None:
                 s.close()
@@ -395,52 +388,64 @@ class ARDroneClient:
                 self.latencies.extend(sent - a for a in pending)
 
     def _run_video(self) -> None:
-        """Run the video process (:mod:`.video`) and relay its messages."""
-        import multiprocessing as mp
+        import av
 
-        from . import video
+        from ...vision.detect import FiducialDetector
 
-        ctx = mp.get_context("spawn")  # (not fork: this process has threads)
-        stop = ctx.Event()
-        here, there = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=video.run, name="ardrone-video", daemon=True,
-                           args=(self.address, VIDEO_PORT, self.camera, self.detector,
-                                 self.video_latency, self._t0, there, stop))
-        proc.start()
-        there.close()
-        try:
-            while not self._stop.is_set():
-                if not here.poll(0.2):
-                    if not proc.is_alive():
-                        return
-                    continue
+        detector = self._detector or FiducialDetector(self.camera)
+        stream = codec.PaVEStream()
+        decoder = None
+        while not self._stop.is_set():
+            if decoder is None:
                 try:
-                    msg = here.recv()
-                except (EOFError, OSError):
-                    return
-                if msg[0] == "arrived":
-                    with self._fix_lock:
-                        self._in_flight = msg[1]
-                elif msg[0] == "frame":
-                    _, arrival, done, fix = msg
+                    self._vid_sock = socket.create_connection((self.address, VIDEO_PORT), 1.0)
+                    self._vid_sock.settimeout(0.2)
+                except OSError:
+                    self._stop.wait(0.5)
+                    continue
+                decoder = av.CodecContext.create("h264", "r")
+                stream, started = codec.PaVEStream(), False
+            try:
+                data = self._vid_sock.recv(65536)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                data = b""
+            arrival = self.now()
+            try:
+                frames = stream.feed(data) if data else None
+            except codec.CodecError:
+                frames = None
+            if frames is None:  # closed or out of sync: reconnect
+                self._vid_sock.close()
+                decoder = None
+                continue
+            if frames:
+                self._in_flight = arrival
+            for head, payload in frames:
+                if not started and head.frame_type != 1:
+                    continue  # a decoder starts at an IDR frame
+                started = True
+                try:
+                    images = [f.to_ndarray(format="bgr24")
+                              for p in decoder.parse(payload) for f in decoder.decode(p)]
+                except av.error.FFmpegError:
+                    started = False
+                    continue
+                for img in images:
                     self.frames_decoded += 1
                     self.frame_arrivals.append(arrival)
+                    img = img[:head.display_height or img.shape[0]]
+                    fix = detector.detect(img, arrival - self.video_latency)
                     with self._fix_lock:
+                        done = self.now()
                         self._frames_done.append((arrival, done))
                         if fix is not None:
                             self._fixes.append((fix, arrival, done))
-                        self._video_ready.set()
-                else:  # "idle": the frames of one read are all done
-                    with self._fix_lock:
-                        self._in_flight = None
-                        self._frame_ready.notify_all()
-        finally:
-            stop.set()
-            proc.join(2.0)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(2.0)
-            here.close()
+            if self._in_flight is not None:
+                with self._fix_lock:
+                    self._in_flight = None
+                    self._frame_ready.notify_all()
 
     # --- what the drone says -----------------------------------------------------------------
     @property
