@@ -37,7 +37,7 @@ from ...units import wrap_angle
 from ...vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from ..base import Command, ControlState, Navdata
 from . import codec
-from .drone import ACK_BIT, BOOTSTRAP_BIT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT
+from .drone import ACK_BIT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT
 from .emulator import AT_PORT, NAVDATA_PORT, VIDEO_PORT
 
 TRIGGER = b"\x01\x00\x00\x00"
@@ -109,7 +109,6 @@ class ARDroneClient:
         self._frame_ready = threading.Condition(self._fix_lock)
         self._in_flight: float | None = None  # arrival of a frame being decoded and detected
         self.frames_decoded = 0
-        self.frame_arrivals: deque[float] = deque(maxlen=600)
         self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
         self._pending_latency: list[float] = []  # ... commanded, not yet sent
         self.latencies: list[float] = []  # frame arrival -> the first command after it
@@ -434,7 +433,6 @@ class ARDroneClient:
                     continue
                 for img in images:
                     self.frames_decoded += 1
-                    self.frame_arrivals.append(arrival)
                     img = img[:head.display_height or img.shape[0]]
                     fix = detector.detect(img, arrival - self.video_latency)
                     with self._fix_lock:
@@ -451,10 +449,6 @@ class ARDroneClient:
     @property
     def emergency_state(self) -> bool:
         return bool(self.state_bits & EMERGENCY_BIT)
-
-    @property
-    def bootstrap(self) -> bool:
-        return bool(self.state_bits & BOOTSTRAP_BIT)
 
     @property
     def control_state(self) -> ControlState | None:
