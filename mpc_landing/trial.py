@@ -122,10 +122,10 @@ class WallClock:
     (a frame whose processing takes longer waits a whole step).  A proportional-integral
     phase lock (the integral takes up the camera's rate against the steps': 15 Hz frames
     against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
-    first frame sets the phase at once.  A step that finds a frame still being decoded
-    waits for it up to ``wait_in_flight`` s (an arrival late by the link's jitter then costs a
-    few ms of that step's period, not a whole step of latency), and the steps after it keep
-    that phase (no short period follows the long one)."""
+    first frame sets the phase at once.  The step due to take the next frame (expected one
+    frame interval after the last) waits for it up to ``wait_in_flight`` s when it is late in
+    arriving or in decoding (it then costs a few ms of that step's period, not a whole step
+    of latency), and the steps after it keep that phase (no short period follows)."""
 
     def __init__(self, dt: float, now, camera=None, margin: float = 0.002, gain: float = 0.4,
                  integral: float = 0.1, max_shift: float = 0.0015,
@@ -138,6 +138,9 @@ class WallClock:
         self._last = 0.0
         self._locked = False
         self._processing: deque[float] = deque(maxlen=30)
+        self._intervals: deque[float] = deque(maxlen=15)  # between frames, s
+        self._last_arrival: float | None = None
+        self._expected: tuple[float, float] | None = None  # next frame: arrival, lead
 
     def _error(self, arrival: float) -> float:
         """How much later than wanted the last step took a frame that arrived at
@@ -154,7 +157,15 @@ class WallClock:
             shift = 0.0
             if frames:
                 self._processing.extend(d - a for a, d in frames)
-                e = self._error(max(a for a, _ in frames))
+                last = max(a for a, _ in frames)
+                if self._last_arrival is not None and 0.5 * self.dt < last - \
+                        self._last_arrival < 4 * self.dt:
+                    self._intervals.append(last - self._last_arrival)
+                self._last_arrival = last
+                if self._intervals:
+                    lead = float(np.percentile(self._processing, 90)) + self.margin
+                    self._expected = (last + float(np.median(self._intervals)), lead)
+                e = self._error(last)
                 if self._locked:
                     self._rate = max(-self.max_shift, min(self.max_shift,
                                                           self._rate + self.integral * e))
@@ -168,11 +179,15 @@ class WallClock:
         wait = self._due - now
         if wait > 0:
             time.sleep(wait)
-        if self.wait_in_flight > 0 and hasattr(self.camera, "wait_in_flight"):
+        if self._expected is not None and hasattr(self.camera, "wait_frame"):
+            # the step that should take the next frame waits a little for it when it is late
+            # (its arrival or its decoding), and the schedule goes on from there (no short
+            # period after the long one)
+            arrival, lead = self._expected
             before = self.now()
-            self.camera.wait_in_flight(self.wait_in_flight)
-            # the schedule goes on from this step (not a short period after a long one)
-            self._due += max(0.0, self.now() - max(before, self._due))
+            if abs(before - (arrival + lead)) < self.dt / 2:
+                self.camera.wait_frame(arrival - self.dt, self.wait_in_flight)
+                self._due += max(0.0, self.now() - max(before, self._due))
         self._last = self.now()
         return self._last
 

@@ -136,6 +136,46 @@ def test_the_wall_clock_locks_onto_the_camera(monkeypatch, phase):
     assert np.percentile(late, 50) < 0.0085 and late.max() < 0.012
 
 
+class LateFrames(FakeCamera):
+    """Frames of which one in five arrives 1-2.5 ms late (the link's jitter), with the
+    client's ``wait_frame`` in virtual time."""
+
+    def __init__(self, rng, phase, vt):
+        super().__init__(rng, phase)
+        self.vt = vt
+        self.frames = [(a + (rng.uniform(0.001, 0.0025) if rng.random() < 0.2 else 0.0), p)
+                       for a, p in self.frames]
+
+    def wait_frame(self, arrived_after, timeout):
+        nxt = next(((a, p) for a, p in self.frames[self.i:] if a > arrived_after), None)
+        if nxt is not None and sum(nxt) <= self.vt.t + timeout:
+            self.vt.t = max(self.vt.t, sum(nxt))
+        elif nxt is None or sum(nxt) > self.vt.t:
+            self.vt.t += timeout
+
+
+def test_the_step_due_to_take_a_late_frame_waits_for_it(monkeypatch):
+    vt = VirtualTime()
+    monkeypatch.setattr(trial.time, "sleep", vt.sleep)
+    dt = 0.033
+    for waiting in (True, False):
+        vt.t = 0.0
+        cam = LateFrames(np.random.default_rng(5), 0.5, vt)
+        clock = WallClock(dt, vt.now, cam, wait_in_flight=0.003 if waiting else 0.0)
+        ticks, waits = [], []
+        for k in range(1500):
+            ticks.append(clock.tick(k))
+            vt.t += 0.001
+            waits += [ticks[-1] - a for a, _ in cam.hand_out(ticks[-1])]
+        late = np.array(waits[100:])
+        periods = np.diff(ticks)[30:]
+        if waiting:  # no frame waits a whole step; a period grows by the wait at most
+            assert late.max() < 0.015
+            assert np.all(np.abs(periods - dt) <= clock.max_shift + 0.003 + 1e-9)
+        else:  # (without the wait, some do: the test can fail)
+            assert late.max() > 0.025
+
+
 # --- a rehearsal through both real links, its flight log, replay -------------------------------
 
 @pytest.fixture(scope="module")

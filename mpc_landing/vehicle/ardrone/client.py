@@ -108,6 +108,7 @@ class ARDroneClient:
         self._fix_lock = threading.Lock()
         self._frame_ready = threading.Condition(self._fix_lock)
         self._in_flight: float | None = None  # arrival of a frame being decoded and detected
+        self._last_done_arrival = -math.inf  # arrival of the last frame detected
         self.frames_decoded = 0
         self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
         self._pending_latency: list[float] = []  # ... commanded, not yet sent
@@ -270,11 +271,12 @@ class ARDroneClient:
             self._consumed.extend(a for _, a, _ in out)
         return tuple(f for f, _, _ in out)
 
-    def wait_in_flight(self, timeout: float) -> None:
-        """Wait at most ``timeout`` s for a frame that arrived and is being decoded."""
+    def wait_frame(self, arrived_after: float, timeout: float) -> None:
+        """Wait at most ``timeout`` s until a frame that arrived after ``arrived_after`` has
+        been decoded and detected (at once if one has)."""
         deadline = time.monotonic() + timeout
         with self._fix_lock:
-            while self._in_flight is not None:
+            while self._last_done_arrival <= arrived_after:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return
@@ -438,6 +440,7 @@ class ARDroneClient:
                     with self._fix_lock:
                         done = self.now()
                         self._frames_done.append((arrival, done))
+                        self._last_done_arrival = arrival
                         if fix is not None:
                             self._fixes.append((fix, arrival, done))
             if self._in_flight is not None:
