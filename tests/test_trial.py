@@ -276,3 +276,38 @@ def test_the_emulator_process_takes_faults_on_stdin():
             time.sleep(0.5)
             assert c.navdata_age > 0.3
     assert any(e.get("fault") == "battery 0.12" for e in em.events)
+
+
+def test_fly_command_lands_the_emulator_on_the_simulated_mcu(tmp_path, capsys):
+    """`mpc-landing fly` itself, against the emulator (in this process) and the firmware on
+    the simulated MCU (its pty is the serial port a real heliport's USB adapter would be)."""
+    from mpc_landing.heliport.client import HeliportClient
+    from mpc_landing.heliport.firmware import SimulatedHeliport
+    from mpc_landing.heliport.protocol import Status
+    from mpc_landing.sim.scenario import Scenario
+    from mpc_landing.vehicle.ardrone.drone import EmulatedDrone
+    from mpc_landing.vehicle.ardrone.emulator import DroneEmulator, EventHeliport
+
+    with SimulatedHeliport(speed=1.0) as sim:
+        with HeliportClient(sim.port, timeout=3.0) as hc:
+            hc.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+        events = []
+
+        def on_event(e):
+            events.append(e)
+            if e.get("event") == "jam":
+                sim.jam(int(e["flap"]), 1800.0)
+
+        drone = EmulatedDrone(Scenario.load("s0_calm"), 4, heliport=EventHeliport(on_event))
+        pr = drone.world.prior
+        with DroneEmulator(drone, "127.0.0.12", on_event=on_event, seed=4):
+            code = main(["fly", "--drone", "127.0.0.12", "--heliport", sim.port, "--log",
+                         str(tmp_path), "--prior", ",".join(f"{v:.3f}" for v in
+                                                            (*pr.rel, *pr.velocity)),
+                         "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"] and out["centering"] == "measured", out
+    assert out["control_state"] == "LANDED" and out["stops"] == []
+    assert any(e.get("event") == "touchdown" and e["centred"] for e in events)
+    r = replay(out["log"])
+    assert r.identical == r.steps and r.events_identical
