@@ -118,7 +118,7 @@ class WallClock:
 
     ``camera.frame_times`` are (arrival, detection done) of the frames handed out by the last
     ``fixes()``.  A step should come just after a frame is ready: ``lead`` after its arrival,
-    with ``lead`` the 90th percentile of the recent decode + detection times plus ``margin``
+    with ``lead`` the 97th percentile of the last 60 decode + detection times plus ``margin``
     (a frame whose processing takes longer waits a whole step).  A proportional-integral
     phase lock (the integral takes up the camera's rate against the steps': 15 Hz frames
     against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
@@ -127,7 +127,7 @@ class WallClock:
     arriving or in decoding (it then costs a few ms of that step's period, not a whole step
     of latency), and the steps after it keep that phase (no short period follows)."""
 
-    def __init__(self, dt: float, now, camera=None, margin: float = 0.002, gain: float = 0.4,
+    def __init__(self, dt: float, now, camera=None, margin: float = 0.0015, gain: float = 0.4,
                  integral: float = 0.1, max_shift: float = 0.0015,
                  wait_in_flight: float = 0.003):
         self.dt, self.now, self.camera = dt, now, camera
@@ -137,7 +137,7 @@ class WallClock:
         self._due: float | None = None
         self._last = 0.0
         self._locked = False
-        self._processing: deque[float] = deque(maxlen=30)
+        self._processing: deque[float] = deque(maxlen=60)
         self._intervals: deque[float] = deque(maxlen=15)  # between frames, s
         self._last_arrival: float | None = None
         self._expected: tuple[float, float] | None = None  # next frame: arrival, lead
@@ -145,7 +145,7 @@ class WallClock:
     def _error(self, arrival: float) -> float:
         """How much later than wanted the last step took a frame that arrived at
         ``arrival`` (s), wrapped into [-dt/2, dt/2)."""
-        lead = float(np.percentile(self._processing, 90)) + self.margin
+        lead = float(np.percentile(self._processing, 97)) + self.margin
         return (self._last - arrival - lead + self.dt / 2) % self.dt - self.dt / 2
 
     def tick(self, k: int) -> float:
@@ -163,7 +163,7 @@ class WallClock:
                     self._intervals.append(last - self._last_arrival)
                 self._last_arrival = last
                 if self._intervals:
-                    lead = float(np.percentile(self._processing, 90)) + self.margin
+                    lead = float(np.percentile(self._processing, 97)) + self.margin
                     self._expected = (last + float(np.median(self._intervals)), lead)
                 e = self._error(last)
                 if self._locked:
