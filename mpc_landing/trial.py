@@ -123,15 +123,15 @@ class WallClock:
     phase lock (the integral takes up the camera's rate against the steps': 15 Hz frames
     against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
     first frame sets the phase at once.  The step due to take the next frame (expected one
-    frame interval after the last) waits for it up to ``wait_in_flight`` s when it is late in
+    frame interval after the last) waits for it up to ``frame_wait`` s when it is late in
     arriving or in decoding (it then costs a few ms of that step's period, not a whole step
     of latency), and the steps after it keep that phase (no short period follows)."""
 
     def __init__(self, dt: float, now, camera=None, margin: float = 0.0015, gain: float = 0.4,
                  integral: float = 0.1, max_shift: float = 0.0015,
-                 wait_in_flight: float = 0.003):
+                 frame_wait: float = 0.003):
         self.dt, self.now, self.camera = dt, now, camera
-        self.wait_in_flight = wait_in_flight
+        self.frame_wait = frame_wait
         self.margin, self.gain, self.integral, self.max_shift = margin, gain, integral, max_shift
         self._rate = 0.0  # s per frame, the integral term
         self._due: float | None = None
@@ -142,10 +142,9 @@ class WallClock:
         self._last_arrival: float | None = None
         self._expected: tuple[float, float] | None = None  # next frame: arrival, lead
 
-    def _error(self, arrival: float) -> float:
-        """How much later than wanted the last step took a frame that arrived at
-        ``arrival`` (s), wrapped into [-dt/2, dt/2)."""
-        lead = float(np.percentile(self._processing, 97)) + self.margin
+    def _error(self, arrival: float, lead: float) -> float:
+        """How much later than wanted (``lead`` after ``arrival``) the last step took a frame
+        that arrived at ``arrival`` (s), wrapped into [-dt/2, dt/2)."""
         return (self._last - arrival - lead + self.dt / 2) % self.dt - self.dt / 2
 
     def tick(self, k: int) -> float:
@@ -162,10 +161,10 @@ class WallClock:
                         self._last_arrival < 4 * self.dt:
                     self._intervals.append(last - self._last_arrival)
                 self._last_arrival = last
+                lead = float(np.percentile(self._processing, 97)) + self.margin
                 if self._intervals:
-                    lead = float(np.percentile(self._processing, 97)) + self.margin
                     self._expected = (last + float(np.median(self._intervals)), lead)
-                e = self._error(last)
+                e = self._error(last, lead)
                 if self._locked:
                     self._rate = max(-self.max_shift, min(self.max_shift,
                                                           self._rate + self.integral * e))
@@ -186,7 +185,7 @@ class WallClock:
             arrival, lead = self._expected
             before = self.now()
             if abs(before - (arrival + lead)) < self.dt / 2:
-                self.camera.wait_frame(arrival - self.dt, self.wait_in_flight)
+                self.camera.wait_frame(arrival - self.dt, self.frame_wait)
                 self._due += max(0.0, self.now() - max(before, self._due))
         self._last = self.now()
         return self._last
@@ -320,7 +319,7 @@ def preflight(drone, heliport, s: TrialSettings) -> float:
     return rate
 
 
-def _wait_state(drone, states, timeout: float, guard=None) -> bool:
+def _wait_state(drone, states, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if drone.control_state in states:

@@ -161,7 +161,7 @@ def test_the_step_due_to_take_a_late_frame_waits_for_it(monkeypatch):
     for waiting in (True, False):
         vt.t = 0.0
         cam = LateFrames(np.random.default_rng(5), 0.5, vt)
-        clock = WallClock(dt, vt.now, cam, wait_in_flight=0.003 if waiting else 0.0)
+        clock = WallClock(dt, vt.now, cam, frame_wait=0.003 if waiting else 0.0)
         ticks, waits = [], []
         for k in range(1500):
             ticks.append(clock.tick(k))

@@ -107,7 +107,6 @@ class ARDroneClient:
         self._fixes: deque = deque(maxlen=64)
         self._fix_lock = threading.Lock()
         self._frame_ready = threading.Condition(self._fix_lock)
-        self._in_flight: float | None = None  # arrival of a frame being decoded and detected
         self._last_done_arrival = -math.inf  # arrival of the last frame detected
         self.frames_decoded = 0
         self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
@@ -421,8 +420,6 @@ class ARDroneClient:
                 self._vid_sock.close()
                 decoder = None
                 continue
-            if frames:
-                self._in_flight = arrival
             for head, payload in frames:
                 if not started and head.frame_type != 1:
                     continue  # a decoder starts at an IDR frame
@@ -443,10 +440,7 @@ class ARDroneClient:
                         self._last_done_arrival = arrival
                         if fix is not None:
                             self._fixes.append((fix, arrival, done))
-            if self._in_flight is not None:
-                with self._fix_lock:
-                    self._in_flight = None
-                    self._frame_ready.notify_all()
+                        self._frame_ready.notify_all()
 
     # --- what the drone says -----------------------------------------------------------------
     @property

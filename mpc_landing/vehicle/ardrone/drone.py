@@ -110,7 +110,7 @@ class EmulatedDrone:
             bits = int(a[0])
             emergency = bool(bits & codec.REF_EMERGENCY)
             if emergency and not self._ref_emergency:
-                self._toggle_emergency(t)
+                self._toggle_emergency()
             self._ref_emergency = emergency
             self._ref_takeoff = bool(bits & codec.REF_TAKEOFF)
             if not self._ref_takeoff:
@@ -154,7 +154,7 @@ class EmulatedDrone:
             if math.isfinite(v):
                 self.limits[name] = min(max(v, lo), hi)
 
-    def _toggle_emergency(self, t: float) -> None:
+    def _toggle_emergency(self) -> None:
         if self.emergency:
             self.emergency = False
         elif self.state in _AIRBORNE:
