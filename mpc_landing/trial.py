@@ -31,7 +31,7 @@ from .heliport.protocol import Status
 from .loop import fly
 from .onboard.lander import Lander, LanderSettings
 from .onboard.sequencer import State
-from .vehicle.ardrone.client import Limits
+from .vehicle.base import Limits
 from .vehicle.base import Command, ControlState
 
 
@@ -281,7 +281,7 @@ class SafetyGuard:
 def preflight(drone, heliport, s: TrialSettings) -> float:
     """Check navdata rate, battery, the drone landed, camera frames, the heliport open (O).
     Returns the navdata rate; raises :class:`TrialError` listing every failed check."""
-    frames0 = drone.frames_decoded
+    frames0 = drone.feed.frames_decoded
     t0 = drone.now()
     time.sleep(s.preflight_window)
     times = [t for t in list(drone.navdata_times) if t >= t0]
@@ -295,7 +295,7 @@ def preflight(drone, heliport, s: TrialSettings) -> float:
     if nav.control_state != ControlState.LANDED or drone.emergency_state:
         problems.append(f"the drone is {nav.control_state.name.lower()}"
                         f"{' in emergency' if drone.emergency_state else ''}, not landed")
-    frames = drone.frames_decoded - frames0
+    frames = drone.feed.frames_decoded - frames0
     if frames < s.min_frames:
         problems.append(f"{frames} camera frames in {s.preflight_window:g} s "
                         f"(need {s.min_frames})")
@@ -336,7 +336,7 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
     ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
     ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m) or None;
     ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None."""
-    now = drone.now
+    now, feed = drone.now, drone.feed
     stops: list = []
 
     def record(t, kind, detail):
@@ -375,11 +375,11 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
 
         def step_log(t, sensors, decision):
             if log is not None:
-                log.step(t, sensors, decision, arrivals=drone.last_arrivals)
+                log.step(t, sensors, decision, arrivals=feed.last_arrivals)
 
-        drone.fixes(now())  # (the frames before the lander's start are not its own)
-        clock = WallClock(s.dt, now, drone)
-        fly(lander, drone, drone, link, s.dt, int(s.duration / s.dt), step_log, clock=clock,
+        feed.fixes(now())  # (the frames before the lander's start are not its own)
+        clock = WallClock(s.dt, now, feed)
+        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, clock=clock,
             guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]
         seq = lander.sequencer
@@ -410,8 +410,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
     events = [(e.t, e.state.value, e.reason) for e in seq.events]
     result = TrialResult(success, seq.centering, None if success else seq.failure or
                          (stops[-1][2] if stops else "did not finish"), events, stops,
-                         list(drone.latencies), list(np.diff(sent)) if len(sent) > 1 else [],
-                         rate, drone.frames_decoded, now() - t_start,
+                         list(feed.latencies), list(np.diff(sent)) if len(sent) > 1 else [],
+                         rate, feed.frames_decoded, now() - t_start,
                          (drone.control_state or ControlState.DEFAULT).name)
     if log is not None:
         log.put("outcome", {"success": success, "centering": seq.centering,

@@ -14,7 +14,8 @@ import time
 
 import pytest
 
-from mpc_landing.vehicle.ardrone.client import ARDroneClient, ARDroneError, Limits
+from mpc_landing.vehicle.ardrone.client import ARDroneClient, ARDroneError
+from mpc_landing.vehicle.base import Limits
 from mpc_landing.vehicle.base import Command, ControlState
 
 pytest.importorskip("pyardrone")

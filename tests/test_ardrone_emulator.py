@@ -16,7 +16,8 @@ from mpc_landing.vehicle.ardrone import codec
 from mpc_landing.vehicle.ardrone.drone import (ACK_BIT, BOOTSTRAP_BIT, COM_LOST_BIT,
                                                COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT,
                                                EmulatedDrone)
-from mpc_landing.vehicle.ardrone.emulator import DroneEmulator, EmulatorError, check_loopback
+from mpc_landing.vehicle.ardrone.emulator import DroneEmulator
+from mpc_landing.vehicle.emulation import EmulatorError, check_loopback
 from mpc_landing.vehicle.base import ControlState as CS
 
 ADDRESS = "127.0.0.3"

@@ -286,7 +286,8 @@ def test_fly_command_lands_the_emulator_on_the_simulated_mcu(tmp_path, capsys):
     from mpc_landing.heliport.protocol import Status
     from mpc_landing.sim.scenario import Scenario
     from mpc_landing.vehicle.ardrone.drone import EmulatedDrone
-    from mpc_landing.vehicle.ardrone.emulator import DroneEmulator, EventHeliport
+    from mpc_landing.vehicle.ardrone.emulator import DroneEmulator
+    from mpc_landing.vehicle.emulation import EventHeliport
 
     with SimulatedHeliport(speed=1.0) as sim:
         with HeliportClient(sim.port, timeout=3.0) as hc:

@@ -14,7 +14,7 @@ def loopback(text: str) -> str:
     """An emulator's address: loopback only (argparse type)."""
     import argparse
 
-    from ..vehicle.ardrone.emulator import EmulatorError, check_loopback
+    from ..vehicle.emulation import EmulatorError, check_loopback
 
     try:
         return check_loopback(text)
@@ -36,7 +36,8 @@ def cmd_emulate(args) -> int:
     import threading
 
     from ..vehicle.ardrone.drone import EmulatedDrone
-    from ..vehicle.ardrone.emulator import DroneEmulator, EmulatorError, EventHeliport
+    from ..vehicle.ardrone.emulator import DroneEmulator
+    from ..vehicle.emulation import EmulatorError, EventHeliport
 
     sc = _scenario(args.scenario)
     lock = threading.Lock()
@@ -166,7 +167,7 @@ def cmd_rehearse(args) -> int:
     from ..stats import wilson_interval
     from ..trial import TrialError
     from ..vehicle.ardrone.client import ARDroneError
-    from ..vehicle.ardrone.emulator import EmulatorError
+    from ..vehicle.emulation import EmulatorError
     from ..vehicle.ardrone.rehearsal import RehearsalError, rehearse
 
     sc = _scenario(args.scenario)

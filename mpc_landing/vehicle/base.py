@@ -6,6 +6,8 @@ units at their own boundary (:mod:`mpc_landing.units`).
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple, Protocol
 
@@ -47,6 +49,17 @@ class Navdata(NamedTuple):
     yaw_rate: float = 0.0  # rad/s, counter-clockwise > 0
     control_state: ControlState = ControlState.FLYING
     battery: float = 1.0  # fraction of a full charge, [0, 1]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """A vehicle's configured limits for a trial (SI): set on the vehicle before the flight
+    (AR.Drone: its CONFIG keys; MAVLink: the autopilot's parameters)."""
+
+    tilt_max: float = math.radians(12.0)  # rad
+    vz_max: float = 0.7  # m/s
+    yaw_rate_max: float = math.radians(100.0)  # rad/s
+    altitude_max: float = 3.0  # m
 
 
 class Vehicle(Protocol):

@@ -14,8 +14,9 @@ Three threads, one socket each (facts in ``docs/ardrone.md``):
   or navdata silent for 250 ms -> hover (PCMD flag 0); navdata silent for 2 s -> land
   (and :attr:`fault` says why).
 * **video** (TCP 5555): PaVE frames reassembled, H.264 decoded with PyAV from the first IDR
-  frame, each frame stamped with its arrival time and run through the fiducial detector;
-  the fix carries the frame's time, arrival minus the configured video latency.
+  frame into :attr:`feed` (:class:`~mpc_landing.vision.stream.VideoFixes`, the camera
+  interface): each frame stamped with its arrival time and run through the fiducial
+  detector; the fix carries the frame's time, arrival minus the configured video latency.
 
 The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navdata_demo`` ->
 the ACK bit -> ``AT*CTRL=5`` -> demo navdata; then the limits (``control:euler_angle_max``,
@@ -30,12 +31,12 @@ import socket
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 
 from ... import units
 from ...units import wrap_angle
 from ...vision.camera import AR_DRONE2_BOTTOM, CameraModel
-from ..base import Command, ControlState, Navdata
+from ...vision.stream import H264Decoder, VideoFixes
+from ..base import Command, ControlState, Limits, Navdata
 from . import codec
 from .drone import ACK_BIT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT
 from .emulator import AT_PORT, NAVDATA_PORT, VIDEO_PORT
@@ -52,20 +53,12 @@ class ARDroneError(RuntimeError):
     """The drone did not answer as the protocol says."""
 
 
-@dataclass(frozen=True)
-class Limits:
-    """The drone's configured limits (SI); PCMD fractions are of these."""
-
-    tilt_max: float = math.radians(12.0)  # rad, control:euler_angle_max
-    vz_max: float = 0.7  # m/s, control:control_vz_max (mm/s)
-    yaw_rate_max: float = math.radians(100.0)  # rad/s, control:control_yaw
-    altitude_max: float = 3.0  # m, control:altitude_max (mm)
-
-    def config(self) -> list[tuple[str, str]]:
-        return [("control:euler_angle_max", f"{self.tilt_max:.4f}"),
-                ("control:control_vz_max", f"{round(1000 * self.vz_max)}"),
-                ("control:control_yaw", f"{self.yaw_rate_max:.4f}"),
-                ("control:altitude_max", f"{round(1000 * self.altitude_max)}")]
+def limit_config(limits: Limits) -> list[tuple[str, str]]:
+    """The AR.Drone configuration keys of ``limits`` (PCMD fractions are of these)."""
+    return [("control:euler_angle_max", f"{limits.tilt_max:.4f}"),
+            ("control:control_vz_max", f"{round(1000 * limits.vz_max)}"),
+            ("control:control_yaw", f"{limits.yaw_rate_max:.4f}"),
+            ("control:altitude_max", f"{round(1000 * limits.altitude_max)}")]
 
 
 class ARDroneClient:
@@ -77,7 +70,6 @@ class ARDroneClient:
                  video_latency: float = 0.075, video_channel: int = 1, detector=None):
         self.address, self.period, self.video = address, period, video
         self.camera, self.video_latency, self.video_channel = camera, video_latency, video_channel
-        self._detector = detector
         self._t0 = time.monotonic()
         self.limits = Limits()
         self.fault: str | None = None
@@ -103,19 +95,8 @@ class ARDroneClient:
         self.sent: deque[tuple[float, str]] = deque(maxlen=100000)  # (time, "pcmd"/"hover")
         self.safety: list[tuple[float, str]] = []  # the sender's own stops
         self._safety_state: str | None = None
-        # video
-        self._fixes: deque = deque(maxlen=64)
-        self._fix_lock = threading.Lock()
-        self._frame_ready = threading.Condition(self._fix_lock)
-        self._last_done_arrival = -math.inf  # arrival of the last frame detected
-        self.frames_decoded = 0
-        self._consumed: list[float] = []  # arrivals of fixes handed out, not yet commanded
-        self._pending_latency: list[float] = []  # ... commanded, not yet sent
-        self.latencies: list[float] = []  # frame arrival -> the first command after it
-        # (arrival, detection done) of the frames before the last fixes() call, and since
-        self.frame_times: list[tuple[float, float]] = []
-        self._frames_done: deque[tuple[float, float]] = deque(maxlen=16)
-        self.last_arrivals: list[float] = []  # ... and when their frames arrived
+        # video: decoded frames -> fixes (the camera interface), and the latency bookkeeping
+        self.feed = VideoFixes(detector, self.now, video_latency)
 
     def now(self) -> float:
         return time.monotonic() - self._t0
@@ -158,7 +139,7 @@ class ARDroneClient:
 
     def setup(self, limits: Limits, timeout: float = 1.0) -> None:
         """Set the limits and select the bottom camera, then start the video."""
-        for key, value in limits.config():
+        for key, value in limit_config(limits):
             self.configure(key, value, timeout=timeout)
         self.limits = limits
         if self.video:
@@ -252,34 +233,8 @@ class ARDroneClient:
         """Fly ``command`` (SI) from now on; the sender sends it at once."""
         with self._lock:
             self._command, self._command_t, self._hover = command, self.now(), False
-            if self._consumed:
-                self._pending_latency = self._consumed
-                self._consumed = []
+        self.feed.commanded()
         self._wake.set()
-
-    # --- the camera protocol -----------------------------------------------------------------
-    def fixes(self, t: float) -> tuple:
-        """The fixes detected since the last call."""
-        with self._fix_lock:
-            out = list(self._fixes)
-            self._fixes.clear()
-            self.frame_times = list(self._frames_done)
-            self._frames_done.clear()
-        self.last_arrivals = [a for _, a, _ in out]
-        with self._lock:
-            self._consumed.extend(a for _, a, _ in out)
-        return tuple(f for f, _, _ in out)
-
-    def wait_frame(self, arrived_after: float, timeout: float) -> None:
-        """Wait at most ``timeout`` s until a frame that arrived after ``arrived_after`` has
-        been decoded and detected (at once if one has)."""
-        deadline = time.monotonic() + timeout
-        with self._fix_lock:
-            while self._last_done_arrival <= arrived_after:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return
-                self._frame_ready.wait(left)
 
     # --- threads -----------------------------------------------------------------------------
     def _run_navdata(self) -> None:
@@ -375,7 +330,6 @@ class ARDroneClient:
                     cmds.append(codec.pcmd(self._next_seq(), *(float(v) for v in fr)))
                 if self.state_bits & COM_WATCHDOG_BIT:
                     cmds.append(codec.comwdg(self._next_seq()))
-                pending, self._pending_latency = self._pending_latency, []
             try:
                 for datagram in codec.pack_datagrams(cmds):
                     self._at_sock.sendto(datagram, target)
@@ -384,16 +338,13 @@ class ARDroneClient:
             sent = self.now()
             last = sent
             self.sent.append((sent, "hover" if hover else "pcmd"))
-            if pending and not hover:
-                self.latencies.extend(sent - a for a in pending)
+            self.feed.sent(None if hover else sent)
 
     def _run_video(self) -> None:
-        import av
-
         from ...vision.detect import FiducialDetector
 
-        detector = self._detector or FiducialDetector(self.camera)
-        stream = codec.PaVEStream()
+        if self.feed.detector is None:
+            self.feed.detector = FiducialDetector(self.camera)
         decoder = None
         while not self._stop.is_set():
             if decoder is None:
@@ -403,8 +354,7 @@ class ARDroneClient:
                 except OSError:
                     self._stop.wait(0.5)
                     continue
-                decoder = av.CodecContext.create("h264", "r")
-                stream, started = codec.PaVEStream(), False
+                decoder, stream = H264Decoder(), codec.PaVEStream()
             try:
                 data = self._vid_sock.recv(65536)
             except (TimeoutError, socket.timeout):
@@ -421,26 +371,8 @@ class ARDroneClient:
                 decoder = None
                 continue
             for head, payload in frames:
-                if not started and head.frame_type != 1:
-                    continue  # a decoder starts at an IDR frame
-                started = True
-                try:
-                    images = [f.to_ndarray(format="bgr24")
-                              for p in decoder.parse(payload) for f in decoder.decode(p)]
-                except av.error.FFmpegError:
-                    started = False
-                    continue
-                for img in images:
-                    self.frames_decoded += 1
-                    img = img[:head.display_height or img.shape[0]]
-                    fix = detector.detect(img, arrival - self.video_latency)
-                    with self._fix_lock:
-                        done = self.now()
-                        self._frames_done.append((arrival, done))
-                        self._last_done_arrival = arrival
-                        if fix is not None:
-                            self._fixes.append((fix, arrival, done))
-                        self._frame_ready.notify_all()
+                for img in decoder.decode(payload, keyframe=head.frame_type == 1):
+                    self.feed.frame(img[:head.display_height or img.shape[0]], arrival)
 
     # --- what the drone says -----------------------------------------------------------------
     @property
