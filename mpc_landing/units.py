@@ -165,6 +165,27 @@ def euler_flu_to_frd(roll: float, pitch: float, yaw: float) -> tuple[float, floa
 euler_frd_to_flu = euler_flu_to_frd
 
 
+def frd_to_ned(v, roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """A body-FRD vector in NED for the attitude (roll, pitch, yaw) (MAVLink's 3-2-1 Euler
+    angles): ``Rz(yaw) Ry(pitch) Rx(roll) v``."""
+    x, y, z = v
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    y, z = cr * y - sr * z, sr * y + cr * z  # Rx
+    x, z = cp * x + sp * z, -sp * x + cp * z  # Ry
+    return cy * x - sy * y, sy * x + cy * y, z  # Rz
+
+
+def ned_to_frd(v, roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """Inverse of :func:`frd_to_ned`: ``Rx(-roll) Ry(-pitch) Rz(-yaw) v``."""
+    x, y, z = v
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    x, y = cy * x + sy * y, -sy * x + cy * y
+    x, z = cp * x - sp * z, sp * x + cp * z
+    return x, cr * y + sr * z, -sr * y + cr * z
+
+
 def quaternion_from_euler_frd(roll: float, pitch: float, yaw: float) -> tuple:
     """MAVLink's attitude quaternion (w, x, y, z) of FRD in NED from its 3-2-1 Euler angles
     (the ``SET_ATTITUDE_TARGET`` / ``ATTITUDE_QUATERNION`` convention)."""

@@ -57,3 +57,12 @@ def test_headings():
     assert units.yaw_enu_to_ned(0.0) == pytest.approx(math.pi / 2)  # east
     assert units.yaw_enu_to_ned(math.pi / 2) == pytest.approx(0.0)  # north
     assert units.yaw_ned_to_enu(math.pi) == pytest.approx(-math.pi / 2)  # south
+
+
+@settings(max_examples=300)
+@given(tilt, tilt, angle, st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50))
+def test_body_frd_vectors_in_ned_match_scipy_and_invert(roll, pitch, yaw, x, y, z):
+    r = Rotation.from_euler("ZYX", [yaw, pitch, roll])
+    ned = units.frd_to_ned((x, y, z), roll, pitch, yaw)
+    assert ned == pytest.approx(tuple(r.apply([x, y, z])), abs=1e-9)
+    assert units.ned_to_frd(ned, roll, pitch, yaw) == pytest.approx((x, y, z), abs=1e-9)

@@ -58,10 +58,12 @@ class SimWorld:
     ``jam(flap)`` when the hull is not centred); ``mechanics`` is "physics" (MuJoCo) or
     "surrogate" (the working space of Table 2).  With ``floor`` the drone may rest on the
     floor off the pad (an emulated drone's take-off and landing there) instead of that
-    ending the flight; :meth:`lift_off` leaves the floor or the pad."""
+    ending the flight; :meth:`lift_off` leaves the floor or the pad.  ``limits`` overrides
+    the plant's command limits (``tilt_max``, ``vz_max``, ``yaw_rate_max``: another vehicle's
+    inner loops)."""
 
     def __init__(self, scenario: Scenario, seed: int, heliport, mechanics: str = "physics",
-                 floor: bool = False):
+                 floor: bool = False, limits: dict | None = None):
         if mechanics not in MECHANICS:
             raise ValueError(f"mechanics: one of {', '.join(MECHANICS)}, got {mechanics!r}")
         sc = scenario
@@ -83,7 +85,8 @@ class SimWorld:
                                   yaw_rate_noise=sc.yaw_rate_noise,
                                   wind_mean=sc.wind_mean, gust_std=sc.gust_std,
                                   gust_tau=sc.gust_tau, gain_mismatch=gain,
-                                  battery_drift=sc.battery_drift / 60.0, seed=plant_seed)
+                                  battery_drift=sc.battery_drift / 60.0, seed=plant_seed,
+                                  **(limits or {}))
         self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
         self.dt = self.config.dt
         self.heliport, self.mechanics = heliport, mechanics

@@ -1,0 +1,39 @@
+"""The MAVLink boundary: pymavlink's MAVLink 2 codec (the optional extra ``[mavlink]``) and the
+endpoint addresses the CLI takes."""
+
+from __future__ import annotations
+
+import re
+
+
+class MavlinkError(RuntimeError):
+    """The vehicle did not answer as MAVLink says, or the backend cannot run."""
+
+
+def mavlink_module():
+    """pymavlink's MAVLink 2 ``common`` dialect (``LANDING_TARGET`` with its position fields)."""
+    try:
+        from pymavlink.dialects.v20 import common
+    except ImportError:
+        raise MavlinkError("the MAVLink backend needs pymavlink: "
+                           "pip install 'mpc-landing[mavlink]'") from None
+    return common
+
+
+_ENDPOINT = re.compile(r"^(udp|udpin|udpout):([0-9.]+):([0-9]{1,5})$")
+
+
+def parse_endpoint(text: str) -> tuple[str, str, int]:
+    """``udp:HOST:PORT`` (as ``udpin``: listen there), ``udpin:HOST:PORT`` or
+    ``udpout:HOST:PORT`` (send there) -> ``(kind, host, port)``; ValueError naming the text."""
+    m = _ENDPOINT.match(text.strip())
+    if m is None:
+        raise ValueError(f"MAVLink endpoint {text!r}: want udp:HOST:PORT, udpin:HOST:PORT or "
+                         f"udpout:HOST:PORT")
+    kind, host, port = m.group(1), m.group(2), int(m.group(3))
+    if not 0 < port < 65536:
+        raise ValueError(f"MAVLink endpoint {text!r}: port {port} outside 1-65535")
+    parts = host.split(".")
+    if len(parts) != 4 or any(int(p) > 255 for p in parts):
+        raise ValueError(f"MAVLink endpoint {text!r}: {host} is not an IPv4 address")
+    return ("udpin" if kind == "udp" else kind), host, port
