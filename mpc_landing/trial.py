@@ -329,13 +329,15 @@ def _wait_state(drone, states, timeout: float) -> bool:
 
 
 def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
-              install_signals: bool = True) -> TrialResult:
+              install_signals: bool = True, robot=None) -> TrialResult:
     """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
 
     ``drone``: a connected :class:`~mpc_landing.vehicle.ardrone.client.ARDroneClient`;
     ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
-    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m) or None;
-    ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None."""
+    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m), or a function
+    returning it when the landing starts (a moving pad's report must be fresh), or None;
+    ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None; ``robot``: the ground
+    robot's odometry link (:class:`~mpc_landing.vehicle.robot.RobotLink`) or None."""
     now, feed = drone.now, drone.feed
     stops: list = []
 
@@ -363,7 +365,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                                    ControlState.FLYING), s.takeoff_timeout):
             drone.land()
             raise TrialError(f"the drone did not take off within {s.takeoff_timeout:g} s")
-        rel, vel, std = prior if prior is not None else (None, (0.0, 0.0), 0.3)
+        report = prior() if callable(prior) else prior
+        rel, vel, std = report if report is not None else (None, (0.0, 0.0), 0.3)
         lander.start(t_start, rel, vel, std)
         if log is not None:
             log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
@@ -379,8 +382,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
 
         feed.fixes(now())  # (the frames before the lander's start are not its own)
         clock = WallClock(s.dt, now, feed)
-        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, clock=clock,
-            guard=guard)
+        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
+            clock=clock, guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]
         seq = lander.sequencer
         if drone.fault is not None:  # (the link's own stop: it lands by itself)

@@ -117,8 +117,12 @@ class Lander:
                 return nav
         return self._nav[0][1]
 
-    def step(self, t: float, sensors: Sensors) -> Decision:
-        s, est, seq = self.settings, self.estimator, self.sequencer
+    def track(self, t: float, sensors: Sensors) -> None:
+        """The estimation half of a step: the navdata history, the wind, the pad filter
+        (odometry, then the fixes that arrived, each cast with its frame's navdata, then the
+        robot's messages).  :meth:`step` does it first; a target-mode trial (the autopilot
+        flies) does only this."""
+        s, est = self.settings, self.estimator
         nav = sensors.navdata
         hist = self._nav
         hist.append((t, nav))
@@ -126,7 +130,6 @@ class Lander:
             hist.popleft()
         if self.wind is not None:
             self.wind.update(nav)
-        # odometry, then the fixes that arrived (each cast with its frame's navdata)
         est.predict(t, body_to_world(nav.yaw, *nav.velocity_body), nav.yaw_rate)
         for fix in sensors.fixes:
             nv = self._navdata_at(fix.t)
@@ -135,6 +138,11 @@ class Lander:
                 nv.yaw))
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
+
+    def step(self, t: float, sensors: Sensors) -> Decision:
+        self.track(t, sensors)
+        s, est, seq = self.settings, self.estimator, self.sequencer
+        nav = sensors.navdata
         on_ground = nav.control_state == _LANDED
         x = est.mean
         rep = sensors.heliport

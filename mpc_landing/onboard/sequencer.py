@@ -198,6 +198,36 @@ def centering_verified(inp: Inputs) -> bool:
     return inp.heliport_status == "C" and inp.heliport_positions == (255, 255, 255, 255)
 
 
+def judge_centering(inp: Inputs) -> tuple[str | None, str | None, str]:
+    """After the close request: ``(request, verdict, reason)``.  ``request`` is the heliport
+    query still needed (``framed``, or ``status`` / ``positions`` from the thesis firmware,
+    which has no F), ``verdict`` None (not yet), "measured", "unverified" or "failed"."""
+    if inp.heliport_framed_unsupported:  # the thesis firmware: only commanded positions
+        if inp.heliport_status != "C":
+            return "status", None, ""
+        if inp.heliport_positions is None:
+            return "positions", None, ""
+        if centering_verified(inp):
+            return None, "unverified", ("flaps commanded closed (unverified): S = C, "
+                                        "P = 255 255 255 255")
+        return None, "failed", f"centering not verified: P = {inp.heliport_positions}"
+    f = inp.heliport_framed
+    if f is None or f.status.value == "B":
+        return "framed", None, ""
+    if f.status.value == "J":
+        flaps = ", ".join(f"{i + 1} at {f.positions[i]}" for i in f.jammed)
+        return None, "failed", (f"flap stalled short of closed ({flaps}): the hull is not "
+                                f"centred")
+    if f.status.value != "C":
+        return "framed", None, ""
+    if not f.feedback:
+        return None, "unverified", ("flaps commanded closed (unverified): the heliport has "
+                                    "no flap feedback")
+    if min(f.positions) >= CLOSED_MEASURED:
+        return None, "measured", f"centered: measured positions {f.positions}"
+    return None, "failed", f"centering not verified: measured positions {f.positions}"
+
+
 def nearest_alignment(yaw_offset: float) -> float:
     """The yaw offset (multiple of 90 deg) the square hull aligns to with the least turn."""
     q = math.pi / 2
@@ -350,40 +380,12 @@ class Sequencer:
         return None
 
     def _center(self, t: float, inp: Inputs) -> str | None:
-        if inp.heliport_framed_unsupported:
-            return self._center_commanded(t, inp)
-        f = inp.heliport_framed
-        if f is None or f.status.value == "B":
-            return "framed"
-        if f.status.value == "J":
-            flaps = ", ".join(f"{i + 1} at {f.positions[i]}" for i in f.jammed)
-            self._go(t, State.FAILED, f"flap stalled short of closed ({flaps}): the hull is "
-                     f"not centred")
-        elif f.status.value != "C":
-            return "framed"
-        elif not f.feedback:
-            self._done(t, "unverified", "flaps commanded closed (unverified): the heliport "
-                       "has no flap feedback")
-        elif min(f.positions) >= CLOSED_MEASURED:
-            self._done(t, "measured", f"centered: measured positions {f.positions}")
-        else:
-            self._go(t, State.FAILED, f"centering not verified: measured positions "
-                     f"{f.positions}")
-        return None
-
-    def _center_commanded(self, t: float, inp: Inputs) -> str | None:
-        """The thesis firmware: only the commanded positions (S, P) are known."""
-        if inp.heliport_status != "C":
-            return "status"
-        if inp.heliport_positions is None:
-            return "positions"
-        if centering_verified(inp):
-            self._done(t, "unverified", "flaps commanded closed (unverified): S = C, "
-                       "P = 255 255 255 255")
-        else:
-            self._go(t, State.FAILED, f"centering not verified: P = "
-                     f"{inp.heliport_positions}")
-        return None
+        request, verdict, reason = judge_centering(inp)
+        if verdict == "failed":
+            self._go(t, State.FAILED, reason)
+        elif verdict is not None:
+            self._done(t, verdict, reason)
+        return request
 
     def _done(self, t: float, how: str, reason: str) -> None:
         self.centering = how

@@ -12,6 +12,7 @@ capture; a frame the renderer cannot make in time is skipped, as a loaded drone 
 from __future__ import annotations
 
 import ipaddress
+import json
 import queue
 import socket
 import threading
@@ -165,3 +166,36 @@ class VideoServer:
                 conn = None
         if conn is not None:
             conn.close()
+
+
+ROBOT_PORT = 5601
+
+
+class RobotOdometryServer:
+    """The ground robot's odometry link, emulated: a client subscribes by sending any datagram
+    to ``address:5601``; each message of ``odometry`` (a :class:`~mpc_landing.sim.odometry.
+    SimRobotOdometry`: its rate, latency and noise) then goes to it as a JSON datagram
+    ``{"t": measured, "sent": now, "velocity": [vx, vy]}`` (world time, s; m/s, world ENU).
+    :meth:`poll` is called from the emulator's world clock."""
+
+    def __init__(self, sock: socket.socket, odometry, muted=lambda: False):
+        self.sock, self.odometry, self.muted = sock, odometry, muted
+        self.client: tuple[str, int] | None = None
+        self.sent = 0
+
+    def poll(self, t: float) -> None:
+        try:
+            while True:
+                _, self.client = self.sock.recvfrom(64)
+        except (BlockingIOError, OSError):
+            pass
+        for m in self.odometry.messages(t):
+            if self.client is None or self.muted():
+                continue
+            data = json.dumps({"t": round(m.t, 4), "sent": round(t, 4),
+                               "velocity": [m.velocity[0], m.velocity[1]]}).encode()
+            try:
+                self.sock.sendto(data, self.client)
+                self.sent += 1
+            except OSError:
+                pass

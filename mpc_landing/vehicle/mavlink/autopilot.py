@@ -5,10 +5,14 @@ The world is :class:`~mpc_landing.sim.world.SimWorld` (the truth plant, the robo
 heliport, contact, the centering mechanics), the vehicle resting on the floor until it takes
 off.  What the autopilot does, from ``../shared/notes/mavlink.md`` and the autopilots' docs:
 
-* modes: idle on the ground, take-off (to the commanded altitude, then hold), hold (position
-  and altitude), land (straight down; with a fresh ``LANDING_TARGET`` and precision landing
-  enabled, over the target: it closes on the target and sinks within ``PRECLAND_RADIUS``),
-  and offboard (PX4 OFFBOARD, ArduPilot GUIDED_NOGPS): ``SET_ATTITUDE_TARGET`` flown;
+* modes: idle on the ground, take-off (to the commanded altitude, then hold), hold (position,
+  altitude and heading; the heading set by PX4's ``MAV_CMD_DO_REPOSITION`` or ArduPilot's
+  ``MAV_CMD_CONDITION_YAW``), land (straight down; with a ``LANDING_TARGET`` in the last 2 s
+  and precision landing enabled, over the target: it closes on the target, with the target's
+  velocity fed forward when the moving-target option is set, and sinks within PX4's
+  ``PLD_HACC_RAD`` / ArduPilot's ``PLND_XY_DIST_MAX`` of it (ArduPilot's 0: always), and
+  offboard (PX4 OFFBOARD, ArduPilot
+  GUIDED_NOGPS): ``SET_ATTITUDE_TARGET`` flown;
 * arming (``MAV_CMD_COMPONENT_ARM_DISARM``) on the ground; disarm on the ground, or forced in
   the air (ArduPilot's 21196: the motors stop); ``MAV_CMD_DO_FLIGHTTERMINATION`` stops them;
   after landing the vehicle disarms itself (PX4 ``COM_DISARM_LAND``, 2 s);
@@ -34,6 +38,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from ... import units
 from ...model import vertical_model
 from ...sim.scenario import Scenario
@@ -46,8 +52,8 @@ HOLD_VELOCITY_GAIN = 0.25  # rad of tilt per m/s of velocity error
 HOLD_POSITION_GAIN = 0.8  # 1/s: velocity per m of position error
 ALTITUDE_GAIN = 1.5  # 1/s
 YAW_GAIN = 2.0  # 1/s: yaw rate per rad of heading error (attitude targets without a rate)
-PRECLAND_RADIUS = 0.3  # m: over the target within this, sink
 PRECLAND_SPEED = 1.0  # m/s, the largest closing speed on the target
+TARGET_VELOCITY_TAU = 0.5  # s, the smoothing of a moving target's velocity
 STREAM_WINDOW = 0.5  # s: a setpoint this recent lets offboard start
 DISARM_AFTER_LANDING = 2.0  # s
 PLANT_LIMITS = {"tilt_max": 0.52, "vz_max": 2.0, "yaw_rate_max": 3.5}
@@ -81,6 +87,9 @@ class Flavour:
     link_lands: float
     precland: str  # a non-zero value enables precision landing
     hover_thrust: str
+    yaw_rate: str  # the autopilot's own yaw rate limit (deg/s; ArduPilot cdeg/s)
+    moving: str  # the parameter whose bit ``moving_bit`` says the landing target moves
+    moving_bit: int
 
 
 def _px4_mode(main: int, sub: int = 0) -> int:
@@ -95,18 +104,19 @@ PX4 = Flavour(
     {"MPC_TILTMAX_AIR": 45.0, "MPC_THR_HOVER": 0.5, "COM_OF_LOSS_T": 1.0,
      "COM_OBL_RC_ACT": 0.0, "COM_DL_LOSS_T": 10.0, "NAV_DLL_ACT": 0.0, "MPC_Z_VEL_MAX_UP": 3.0,
      "MPC_Z_VEL_MAX_DN": 1.5, "MPC_LAND_SPEED": 0.7, "MPC_YAWRAUTO_MAX": 45.0,
-     "LNDMC_ALT_MAX": 10.0, "MIS_TAKEOFF_ALT": 2.5, "LTEST_MODE": 0.0, "PLD_HACC_RAD": 0.2, "RTL_RETURN_ALT": 30.0},
+     "LNDMC_ALT_MAX": 10.0, "MIS_TAKEOFF_ALT": 2.5, "LTEST_MODE": 0.0, "PLD_HACC_RAD": 0.2},
     "MPC_TILTMAX_AIR", math.degrees(1.0), "COM_OF_LOSS_T", "COM_DL_LOSS_T", "NAV_DLL_ACT", 3.0,
-    "", "MPC_THR_HOVER")
+    "", "MPC_THR_HOVER", "MPC_YAWRAUTO_MAX", "LTEST_MODE", 1)
 
 ARDUPILOT = Flavour(
     "ardupilot", 3,
     {"manual": 0, "hold": 5, "guided": 4, "land": 9, "offboard": 20},
     {"ANGLE_MAX": 3000.0, "MOT_THST_HOVER": 0.35, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0,
      "FS_GCS_TIMEOUT": 5.0, "PILOT_SPEED_UP": 250.0, "LAND_SPEED": 50.0,
-     "FENCE_ALT_MAX": 100.0, "PLND_ENABLED": 0.0, "PLND_TYPE": 0.0, "PLND_OPTIONS": 0.0},
+     "FENCE_ALT_MAX": 100.0, "PLND_ENABLED": 0.0, "PLND_TYPE": 0.0, "PLND_OPTIONS": 0.0,
+     "PLND_XY_DIST_MAX": 0.0, "ATC_SLEW_YAW": 6000.0},
     "ANGLE_MAX", 100.0 * math.degrees(1.0), "GUID_TIMEOUT", "FS_GCS_TIMEOUT", "FS_GCS_ENABLE",
-    5.0, "PLND_ENABLED", "MOT_THST_HOVER")
+    5.0, "PLND_ENABLED", "MOT_THST_HOVER", "ATC_SLEW_YAW", "PLND_OPTIONS", 1)
 
 FLAVOURS = {"px4": PX4, "ardupilot": ARDUPILOT}
 # ArduPilot flies its take-off in GUIDED and a precision landing in LAND
@@ -114,12 +124,18 @@ _ALIASES = {"ardupilot": {"takeoff": "guided", "precland": "land"}}
 
 
 class Target:
-    """A ``LANDING_TARGET`` as the autopilot took it: the pad's world (ENU) position."""
+    """A ``LANDING_TARGET`` as the autopilot took it: the pad's world (ENU) position and its
+    velocity (smoothed differences)."""
 
-    __slots__ = ("t", "x", "y")
+    __slots__ = ("t", "x", "y", "vx", "vy")
 
-    def __init__(self, t: float, x: float, y: float):
+    def __init__(self, t: float, x: float, y: float, before: "Target | None" = None):
         self.t, self.x, self.y = t, x, y
+        self.vx = self.vy = 0.0
+        if before is not None and 1e-3 < t - before.t < 1.0:
+            a = math.exp(-(t - before.t) / TARGET_VELOCITY_TAU)
+            self.vx = a * before.vx + (1 - a) * (x - before.x) / (t - before.t)
+            self.vy = a * before.vy + (1 - a) * (y - before.y) / (t - before.t)
 
 
 class EmulatedAutopilot:
@@ -152,13 +168,28 @@ class EmulatedAutopilot:
         self.targets: list[tuple[float, float, float]] = []  # (t, target - truth x, y), m
         self._heartbeat_t = None  # the companion's last heartbeat
         self._takeoff_altitude = 1.0
+        self._yaw_target: float | None = None  # rad, ENU: the heading the own modes hold
         self._hold = None  # (x, y, z) held
         self._landed_t = None
         # the plant's speed command whose first-order response moves vz by dt x (accel)
         self._accel_to_speed = self.dt / (1.0 - float(vertical_model(self.dt).F[0, 0]))
+        self._report_rng = np.random.default_rng(seed + 7919)
         self.battery_offset = 0.0
         self.failsafes: list[tuple[float, str]] = []
         self.last_command = Command()
+
+    def robot_report(self):
+        """The robot's report now (:class:`~mpc_landing.sim.world.PadPrior`): where the pad
+        is from the vehicle (pad - vehicle, world, with the prior's 0.3 m error) and its
+        velocity.  A rehearsal takes it just before the trial (a live robot reports
+        continuously; the prior the world drew at t = 0 is stale once the pad moves)."""
+        from ...sim.world import PadPrior
+
+        pad, p = self.world.pad, self.world.state.position
+        e = self._report_rng.normal(0.0, 0.3, 2)
+        return PadPrior((float(pad.position[0] - p[0] + e[0]),
+                         float(pad.position[1] - p[1] + e[1])),
+                        (float(pad.velocity[0]), float(pad.velocity[1])))
 
     # --- what the telemetry reads -------------------------------------------------------
     @property
@@ -216,6 +247,20 @@ class EmulatedAutopilot:
                 self.terminated = True
                 self._disarm(t, "flight termination")
             return MAV_RESULT_ACCEPTED
+        if cmd == 192 and self.flavour is PX4 and self.airborne:  # MAV_CMD_DO_REPOSITION
+            if math.isfinite(p[3]):  # (the position params: NaN, hold where it is)
+                self._yaw_target = units.yaw_ned_to_enu(math.radians(p[3]))
+            self.mode, self.landed_state = "hold", LANDED_IN_AIR
+            return MAV_RESULT_ACCEPTED
+        if cmd == 115 and self.flavour is ARDUPILOT and self.airborne and \
+                self.mode in ("guided", "takeoff"):  # MAV_CMD_CONDITION_YAW (GUIDED only)
+            if round(p[3]) == 1:  # relative, clockwise for direction 1
+                sign = -1.0 if round(p[2]) != -1 else 1.0
+                self._yaw_target = units.wrap_angle(self.world.state.yaw
+                                                    + sign * math.radians(p[0]))
+            else:
+                self._yaw_target = units.yaw_ned_to_enu(math.radians(p[0]))
+            return MAV_RESULT_ACCEPTED
         if cmd in (511, 512, 520):  # message interval / request message / capabilities
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_UNSUPPORTED
@@ -242,6 +287,10 @@ class EmulatedAutopilot:
             return MAV_RESULT_ACCEPTED
         self.mode = mode
         self._hold = None
+        if self.airborne and self.landed_state == LANDED_LANDING:
+            self.landed_state = LANDED_IN_AIR  # (a landing left for another mode)
+        if mode == "offboard":
+            self._yaw_target = None
         return MAV_RESULT_ACCEPTED
 
     def _precland_enabled(self) -> bool:
@@ -294,7 +343,7 @@ class EmulatedAutopilot:
             e, n = s.position[0] + de, s.position[1] + dn
         else:
             return
-        self._target = Target(t, e, n)
+        self._target = Target(t, e, n, self._target)
         pad = self.world.pad.position
         self.targets.append((t, e - pad[0], n - pad[1]))
 
@@ -368,15 +417,21 @@ class EmulatedAutopilot:
                 self.params["LAND_SPEED"] / 100.0
             tgt = self._target
             if self.precision and tgt is not None and t - tgt.t < 2.0:
-                dx, dy = tgt.x - s.position[0], tgt.y - s.position[1]
-                k = HOLD_POSITION_GAIN * 1.5
-                v = (k * dx, k * dy)
+                ahead = t - tgt.t
+                moving = int(round(self.params[self.flavour.moving])) & self.flavour.moving_bit
+                vt = (tgt.vx, tgt.vy) if moving else (0.0, 0.0)
+                dx = tgt.x + vt[0] * ahead - s.position[0]
+                dy = tgt.y + vt[1] * ahead - s.position[1]
+                v = (HOLD_POSITION_GAIN * dx, HOLD_POSITION_GAIN * dy)
                 n = math.hypot(*v)
                 if n > PRECLAND_SPEED:
                     v = (v[0] * PRECLAND_SPEED / n, v[1] * PRECLAND_SPEED / n)
                 self._hold = None
-                sink = -speed if math.hypot(dx, dy) < PRECLAND_RADIUS else 0.0
-                return self._velocity(s, v, sink)
+                radius = self.params["PLD_HACC_RAD"] if self.flavour is PX4 else \
+                    self.params["PLND_XY_DIST_MAX"] or math.inf  # (ArduPilot: 0 = always)
+                near = math.hypot(dx, dy) < radius
+                return self._velocity(s, (v[0] + vt[0], v[1] + vt[1]),
+                                      -speed if near else 0.0)
             return self._velocity(s, self._hold_xy(s), -speed)
         # hold (and ArduPilot's GUIDED after its take-off)
         if self._hold is None:
@@ -399,7 +454,12 @@ class EmulatedAutopilot:
         vx, vy = s.velocity_body
         pitch = max(-lim, min(lim, HOLD_VELOCITY_GAIN * (tx - vx)))
         roll = max(-lim, min(lim, -HOLD_VELOCITY_GAIN * (ty - vy)))
-        return Command(pitch, roll, self._vz_limit(s, vz), 0.0)
+        rate = 0.0
+        if self._yaw_target is not None:
+            f = self.flavour
+            rmax = math.radians(self.params[f.yaw_rate] / (100.0 if f is ARDUPILOT else 1.0))
+            rate = max(-rmax, min(rmax, YAW_GAIN * units.wrap_angle(self._yaw_target - s.yaw)))
+        return Command(pitch, roll, self._vz_limit(s, vz), rate)
 
     def _tilt_limit(self) -> float:
         f = self.flavour

@@ -27,7 +27,8 @@ import time
 from collections import deque
 
 from ...units import (enu_to_ned, euler_flu_to_frd, euler_frd_to_flu,
-                      ned_to_enu, quaternion_from_euler_frd, world_to_body)
+                      ned_to_enu, quaternion_from_euler_frd, world_to_body,
+                      yaw_enu_to_ned)
 from ...vision.stream import VideoFixes
 from ..base import Command, ControlState, Limits, Navdata
 from .protocol import MavlinkError, mavlink_module, parse_endpoint
@@ -68,7 +69,8 @@ def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
          "PILOT_SPEED_UP": 100.0 * limits.vz_max, "FENCE_ALT_MAX": limits.altitude_max,
          "GUID_TIMEOUT": 0.25, "FS_GCS_ENABLE": 5.0, "FS_GCS_TIMEOUT": 2.0}
     if target_mode:
-        p.update({"PLND_ENABLED": 1.0, "PLND_TYPE": 1.0, "PLND_OPTIONS": 1.0})
+        p.update({"PLND_ENABLED": 1.0, "PLND_TYPE": 1.0, "PLND_OPTIONS": 1.0,
+                  "PLND_XY_DIST_MAX": 0.2})
     return p
 
 
@@ -289,6 +291,20 @@ class MavlinkVehicle:
 
     def land(self) -> None:
         self._ask_mode("land")
+
+    def yaw_to(self, heading: float) -> None:
+        """Hold position and turn to ``heading`` (rad, ENU): PX4 ``MAV_CMD_DO_REPOSITION``
+        (position NaN: where it is), ArduPilot GUIDED then ``MAV_CMD_CONDITION_YAW``
+        (absolute).  Blocks until acknowledged."""
+        deg = math.degrees(yaw_enu_to_ned(heading)) % 360.0
+        with self._lock:
+            self._wanted_mode = "hold"
+        if self.autopilot == "px4":
+            nan = float("nan")
+            self._refuse("the heading", self.command(192, -1.0, 0.0, 0.0, deg, nan, nan, nan))
+        else:
+            self._refuse("GUIDED", self.command(*self._mode_params("guided")))
+            self._refuse("the heading", self.command(115, deg, 0.0, 0.0, 0.0))
 
     def hover(self) -> None:
         self._ask_mode("hold")

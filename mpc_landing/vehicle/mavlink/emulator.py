@@ -9,7 +9,9 @@ height come from the world's navdata (noisy, delayed like the AR.Drone's); the l
 is the truth (the autopilot's estimate taken as exact).  ``COMMAND_LONG`` / ``COMMAND_INT`` are
 answered with ``COMMAND_ACK``; ``PARAM_SET`` / ``PARAM_REQUEST_READ`` / ``PARAM_REQUEST_LIST``
 with ``PARAM_VALUE``; ``REQUEST_MESSAGE`` of ``AUTOPILOT_VERSION`` with it.  The camera (the
-companion's downward camera) is a bare H.264 Annex-B stream on TCP ``address:video_port``.
+companion's downward camera) is a bare H.264 Annex-B stream on TCP ``address:video_port``; the
+ground robot's odometry (when the scenario has it) goes to whoever sends a datagram to UDP
+``address:5601`` (:class:`~mpc_landing.vehicle.emulation.RobotOdometryServer`).
 
 Faults: :attr:`unplugged` (nothing in or out), :attr:`telemetry_silent` (commands in, nothing
 out).  Only loopback addresses are served.
@@ -22,7 +24,8 @@ import threading
 import time
 
 from ...units import body_to_world, enu_to_ned, euler_flu_to_frd, quaternion_from_euler_frd
-from ..emulation import EmulatorError, VideoServer, check_loopback
+from ..emulation import (ROBOT_PORT, EmulatorError, RobotOdometryServer, VideoServer,
+                         check_loopback)
 from .autopilot import EmulatedAutopilot
 from .protocol import mavlink_module
 
@@ -55,6 +58,7 @@ class MavlinkEmulator:
         self._threads: list[threading.Thread] = []
         self._last_source: tuple[str, int] | None = None
         self._video = None
+        self._robot = None
         self.messages_received = 0
         self.bad_datagrams = 0
         m = mavlink_module()
@@ -69,6 +73,9 @@ class MavlinkEmulator:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.bind((self.address, self.port))
             self._sock.settimeout(0.1)
+            self._robot_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._robot_sock.bind((self.address, ROBOT_PORT))
+            self._robot_sock.setblocking(False)
             if self.video:
                 self._vid = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
                 self._vid.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -79,6 +86,16 @@ class MavlinkEmulator:
             self._close_sockets()
             raise EmulatorError(f"cannot serve on {self.address}: {exc.strerror or exc}") \
                 from None
+        sc = self.ap.scenario
+        if sc.robot_odometry_rate > 0:
+            import numpy as np
+
+            from ...sim.odometry import SimRobotOdometry
+
+            self._robot = RobotOdometryServer(self._robot_sock, SimRobotOdometry(
+                self.ap.world.robot, sc.robot_odometry_rate, sc.robot_odometry_latency,
+                sc.robot_odometry_noise, np.random.default_rng(self.ap.world.odometry_seed)),
+                muted=lambda: self.unplugged)
         if self.video:
             from ...vision.render import Lighting
 
@@ -96,7 +113,7 @@ class MavlinkEmulator:
         return self
 
     def _close_sockets(self) -> None:
-        for name in ("_sock", "_vid"):
+        for name in ("_sock", "_vid", "_robot_sock"):
             s = getattr(self, name, None)
             if s is not None:
                 s.close()
@@ -198,6 +215,8 @@ class MavlinkEmulator:
                 ap.step()
                 out = self._telemetry(k)
                 self._report()
+                if self._robot is not None:
+                    self._robot.poll(ap.t)
             if not self.telemetry_silent:
                 self._send(out)
 
