@@ -18,7 +18,7 @@ import numpy as np
 
 from mpc_landing.flightlog import replay
 from mpc_landing.stats import wilson_interval
-from mpc_landing.vehicle.ardrone.rehearsal import rehearse
+from mpc_landing.vehicle.rehearsal import rehearse
 
 
 def main() -> None:

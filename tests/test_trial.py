@@ -261,7 +261,7 @@ def test_trial_settings_are_validated():
 
 def test_the_emulator_process_takes_faults_on_stdin():
     from mpc_landing.vehicle.ardrone.client import ARDroneClient
-    from mpc_landing.vehicle.ardrone.rehearsal import EmulatorProcess
+    from mpc_landing.vehicle.rehearsal import EmulatorProcess
 
     with EmulatorProcess("127.0.0.11", "s0_calm", 0, video=False) as em:
         assert em.ready["prior"]["std"] > 0 and len(em.ready["prior"]["rel"]) == 2

@@ -31,15 +31,48 @@ def _scenario(name: str):
         raise UsageError(str(exc)) from None
 
 
+def _emulator(args, emit):
+    """The emulator the arguments ask for (started), its world, and its fault switches."""
+    from ..vehicle.emulation import EmulatorError, EventHeliport
+
+    sc = _scenario(args.scenario)
+    heliport = EventHeliport(emit)
+    try:
+        if args.mavlink is None:
+            from ..vehicle.ardrone.drone import EmulatedDrone
+            from ..vehicle.ardrone.emulator import DroneEmulator
+
+            drone = EmulatedDrone(sc, args.seed, heliport=heliport)
+            em = DroneEmulator(drone, args.address, video=not args.no_video, on_event=emit,
+                               seed=args.seed)
+            silent = "navdata_silent"
+        else:
+            from ..vehicle.mavlink.autopilot import EmulatedAutopilot
+            from ..vehicle.mavlink.emulator import MavlinkEmulator
+            from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
+
+            try:
+                _, host, port = parse_endpoint(args.mavlink)
+                drone = EmulatedAutopilot(sc, args.seed, args.autopilot, heliport=heliport)
+                em = MavlinkEmulator(drone, args.address, args.port, (host, port),
+                                     video=not args.no_video, on_event=emit, seed=args.seed)
+            except (ValueError, MavlinkError) as exc:
+                raise UsageError(str(exc)) from None
+            silent = "telemetry_silent"
+        em.start()
+    except EmulatorError as exc:
+        raise UsageError(str(exc)) from None
+    return sc, drone, em, silent
+
+
 def cmd_emulate(args) -> int:
     import signal
     import threading
 
-    from ..vehicle.ardrone.drone import EmulatedDrone
-    from ..vehicle.ardrone.emulator import DroneEmulator
-    from ..vehicle.emulation import EmulatorError, EventHeliport
+    import numpy as np
 
-    sc = _scenario(args.scenario)
+    from ..vehicle.emulation import robot_report
+
     lock = threading.Lock()
 
     def emit(event: dict) -> None:
@@ -47,15 +80,11 @@ def cmd_emulate(args) -> int:
             print(json.dumps(event), flush=True)
 
     sys.setswitchinterval(0.0005)  # (the renderer must not delay the sockets' threads by 5 ms)
-    drone = EmulatedDrone(sc, args.seed, heliport=EventHeliport(emit))
-    emulator = DroneEmulator(drone, args.address, video=not args.no_video, on_event=emit,
-                             seed=args.seed)
-    try:
-        emulator.start()
-    except EmulatorError as exc:
-        raise UsageError(str(exc)) from None
+    sc, drone, emulator, silent = _emulator(args, emit)
+    rng = np.random.default_rng(args.seed + 7919)  # (the robot's reports)
     pr = drone.world.prior
     emit({"event": "ready", "address": args.address, "scenario": sc.name, "seed": args.seed,
+          "vehicle": "ardrone" if args.mavlink is None else args.autopilot,
           "prior": {"rel": list(pr.rel), "velocity": list(pr.velocity), "std": pr.std}})
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -67,10 +96,19 @@ def cmd_emulate(args) -> int:
             with emulator.lock:
                 if word == "quit":
                     break
+                if word == "report":
+                    r = robot_report(drone.world, rng)
+                    emit({"event": "report", "t": round(drone.t, 3), "rel": list(r.rel),
+                          "velocity": list(r.velocity), "std": r.std})
+                    continue
+                if word == "targets" and args.mavlink is not None:
+                    errors = [float(np.hypot(dx, dy)) for _, dx, dy in drone.targets]
+                    emit({"event": "targets", "n": len(errors), "errors_m": errors})
+                    continue
                 if word in ("unplug", "plug"):
                     emulator.unplugged = word == "unplug"
                 elif word in ("silence", "speak"):
-                    emulator.navdata_silent = word == "silence"
+                    setattr(emulator, silent, word == "silence")
                 elif word == "battery" and rest:
                     try:
                         want = float(rest[0])
@@ -168,7 +206,7 @@ def cmd_rehearse(args) -> int:
     from ..trial import TrialError
     from ..vehicle.ardrone.client import ARDroneError
     from ..vehicle.emulation import EmulatorError
-    from ..vehicle.ardrone.rehearsal import RehearsalError, rehearse
+    from ..vehicle.rehearsal import RehearsalError, rehearse
 
     sc = _scenario(args.scenario)
     s = _settings(args)
@@ -243,16 +281,23 @@ def _trial_options(p) -> None:
 
 
 def add_parsers(sub) -> None:
-    dr = sub.add_parser("drone", help="the AR.Drone 2.0 emulator")
+    dr = sub.add_parser("drone", help="the vehicle emulators (AR.Drone 2.0, PX4, ArduPilot)")
     dsub = dr.add_subparsers(dest="drone_command", required=True)
-    em = dsub.add_parser("emulate", help="a simulated drone behind the SDK protocol on a "
-                         "loopback address (JSON events on stdout; stdin: unplug, plug, "
-                         "silence, speak, battery F, quit)")
+    em = dsub.add_parser("emulate", help="a simulated drone behind the AR.Drone SDK protocol "
+                         "or MAVLink on a loopback address (JSON events on stdout; stdin: "
+                         "unplug, plug, silence, speak, battery F, report, targets, quit)")
     em.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="loopback address to serve")
     em.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
     em.add_argument("--seed", type=seed, default=0)
     em.add_argument("--no-video", action="store_true", help="no camera stream")
+    em.add_argument("--mavlink", metavar="udp:HOST:PORT",
+                    help="a MAVLink autopilot instead of the AR.Drone: telemetry to HOST:PORT "
+                    "(PX4's companion port: udp:127.0.0.1:14540)")
+    em.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                    help="with --mavlink: which autopilot to emulate")
+    em.add_argument("--port", type=count(1, 65535), default=14580,
+                    help="with --mavlink: the vehicle's own UDP port on --address")
     em.set_defaults(func=cmd_emulate)
 
     fl = sub.add_parser("fly", help="a live landing trial (AR.Drone 2.0 + heliport)")

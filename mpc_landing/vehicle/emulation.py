@@ -199,3 +199,16 @@ class RobotOdometryServer:
                 self.sent += 1
             except OSError:
                 pass
+
+
+def robot_report(world, rng: np.random.Generator):
+    """The cooperative robot's report now (:class:`~mpc_landing.sim.world.PadPrior`): where
+    the pad is from the drone (pad - drone, world, with the prior's error: 0.3 m per axis) and
+    its velocity.  A rehearsal asks for it when the landing starts (a live robot reports all
+    along; the prior the world drew at t = 0 is stale once the pad moves)."""
+    from ..sim.world import PadPrior
+
+    pad, p = world.pad, world.state.position
+    e = rng.normal(0.0, 0.3, 2)
+    return PadPrior((float(pad.position[0] - p[0] + e[0]), float(pad.position[1] - p[1] + e[1])),
+                    (float(pad.velocity[0]), float(pad.velocity[1])))

@@ -29,16 +29,14 @@ Thrust drives the vertical speed as ``dvz/dt = g (T cos(roll) cos(pitch) / T_hov
 (``T_hover``: PX4 ``MPC_THR_HOVER``, ArduPilot ``MOT_THST_HOVER``), realised through the
 plant's first-order vertical model by the speed command that gives that acceleration (so
 the acceleration saturates where that command reaches the plant's 2 m/s limit).  The
-autopilot's own modes fly with the plant's speed inputs (a velocity loop on the body
-velocity, a position loop on the true position: the autopilot's estimate is taken as exact).
+autopilot's own modes fly with the plant's speed inputs (a velocity loop with
+feed-forward, a position loop on the true position: the autopilot's estimate is taken as exact).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-
-import numpy as np
 
 from ... import units
 from ...model import vertical_model
@@ -49,6 +47,8 @@ from ..base import Command, ControlState
 G = 9.81
 TAKEOFF_VZ = 1.0  # m/s
 HOLD_VELOCITY_GAIN = 0.25  # rad of tilt per m/s of velocity error
+HOLD_VELOCITY_FEEDFORWARD = 1.0 / 17.1  # rad per m/s: the plant's steady tilt for a speed
+# (its DC gain, 17.1 m/s per rad of tilt, measured by holding a tilt in the truth plant)
 HOLD_POSITION_GAIN = 0.8  # 1/s: velocity per m of position error
 ALTITUDE_GAIN = 1.5  # 1/s
 YAW_GAIN = 2.0  # 1/s: yaw rate per rad of heading error (attitude targets without a rate)
@@ -173,23 +173,9 @@ class EmulatedAutopilot:
         self._landed_t = None
         # the plant's speed command whose first-order response moves vz by dt x (accel)
         self._accel_to_speed = self.dt / (1.0 - float(vertical_model(self.dt).F[0, 0]))
-        self._report_rng = np.random.default_rng(seed + 7919)
         self.battery_offset = 0.0
         self.failsafes: list[tuple[float, str]] = []
         self.last_command = Command()
-
-    def robot_report(self):
-        """The robot's report now (:class:`~mpc_landing.sim.world.PadPrior`): where the pad
-        is from the vehicle (pad - vehicle, world, with the prior's 0.3 m error) and its
-        velocity.  A rehearsal takes it just before the trial (a live robot reports
-        continuously; the prior the world drew at t = 0 is stale once the pad moves)."""
-        from ...sim.world import PadPrior
-
-        pad, p = self.world.pad, self.world.state.position
-        e = self._report_rng.normal(0.0, 0.3, 2)
-        return PadPrior((float(pad.position[0] - p[0] + e[0]),
-                         float(pad.position[1] - p[1] + e[1])),
-                        (float(pad.velocity[0]), float(pad.velocity[1])))
 
     # --- what the telemetry reads -------------------------------------------------------
     @property
@@ -448,12 +434,14 @@ class EmulatedAutopilot:
                 HOLD_POSITION_GAIN * (hy - s.position[1]))
 
     def _velocity(self, s, v_world, vz: float) -> Command:
-        """The autopilot's velocity loop (body frame) with a vertical speed."""
+        """The autopilot's velocity loop (body frame: the steady tilt of the wanted velocity
+        plus a proportional term) with a vertical speed."""
         lim = self._tilt_limit()
         tx, ty = units.world_to_body(s.yaw, *v_world)
         vx, vy = s.velocity_body
-        pitch = max(-lim, min(lim, HOLD_VELOCITY_GAIN * (tx - vx)))
-        roll = max(-lim, min(lim, -HOLD_VELOCITY_GAIN * (ty - vy)))
+        ff = HOLD_VELOCITY_FEEDFORWARD
+        pitch = max(-lim, min(lim, ff * tx + HOLD_VELOCITY_GAIN * (tx - vx)))
+        roll = max(-lim, min(lim, -(ff * ty + HOLD_VELOCITY_GAIN * (ty - vy))))
         rate = 0.0
         if self._yaw_target is not None:
             f = self.flavour

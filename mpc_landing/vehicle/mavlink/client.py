@@ -131,6 +131,10 @@ class MavlinkVehicle:
     def now(self) -> float:
         return time.monotonic() - self._t0
 
+    def attach(self, camera) -> None:
+        """Take ``camera`` (built on this link's clock, :meth:`now`) as the loop's camera."""
+        self.camera, self.feed = camera, camera.video
+
     # --- life ----------------------------------------------------------------------------
     def connect(self, timeout: float = 5.0) -> "MavlinkVehicle":
         """Open the socket and wait for the autopilot's heartbeat."""
