@@ -158,34 +158,89 @@ def _trial_lines(head: str, s: dict) -> list[str]:
     return lines
 
 
+def _host_port(text: str, what: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"{what}: HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _mavlink_vehicle(args):
+    """The MAVLink vehicle of ``fly --mavlink``, its camera attached (validated first)."""
+    from ..vehicle.mavlink.client import MavlinkVehicle
+    from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
+    from ..vision.camera import AR_DRONE2_BOTTOM
+    from ..vision.detect import FiducialDetector
+    from ..vision.stream import CaptureCamera, H264StreamCamera
+
+    try:
+        parse_endpoint(args.mavlink)
+    except ValueError as exc:
+        raise UsageError(f"--mavlink: {exc}") from None
+    if args.camera is None and args.mode == "offboard":
+        raise UsageError("--camera: the offboard lander needs the pad camera "
+                         "(tcp:HOST:PORT, a device number, a file or a URL)")
+    tcp = args.camera.startswith("tcp:") if args.camera else False
+    where = _host_port(args.camera[4:], "--camera tcp:") if tcp else None
+    try:
+        drone = MavlinkVehicle(args.mavlink, target_mode=args.mode == "target")
+    except MavlinkError as exc:
+        raise UsageError(str(exc)) from None
+    if args.camera is not None:
+        det = FiducialDetector(AR_DRONE2_BOTTOM)
+        try:
+            cam = H264StreamCamera(*where, det, drone.now, args.video_latency) if tcp else \
+                CaptureCamera(args.camera, det, drone.now, args.video_latency)
+        except ValueError as exc:
+            raise UsageError(f"--camera: {exc}") from None
+        drone.attach(cam.start())
+    return drone
+
+
 def cmd_fly(args) -> int:
     from ..flightlog import FlightLog, FlightLogError
     from ..heliport.client import HeliportClient, HeliportError
     from ..heliport.link import SerialHeliport
+    from ..target_trial import run_target_trial
     from ..trial import TrialError, run_trial
     from ..vehicle.ardrone.client import ARDroneClient, ARDroneError
+    from ..vehicle.mavlink.protocol import MavlinkError
+    from ..vehicle.robot import RobotLink
 
     s = _settings(args)
+    if args.mode == "target" and args.mavlink is None:
+        raise UsageError("--mode target: the autopilot lands, so it needs --mavlink")
+    robot_at = _host_port(args.robot, "--robot") if args.robot is not None else None
     prior = None
     if args.prior is not None:
         v = _floats(args.prior, "--prior")
         if len(v) not in (2, 4):
             raise UsageError(f"--prior: X,Y or X,Y,VX,VY (m, m/s), got {args.prior!r}")
         prior = ((v[0], v[1]), (v[2], v[3]) if len(v) == 4 else (0.0, 0.0), 0.5)
-    log = None
+    where = args.mavlink or args.drone
+    log = robot = None
     try:
-        if args.log is not None:
-            args.log.mkdir(parents=True, exist_ok=True)
-            log = FlightLog(args.log / f"trial-{time.strftime('%Y%m%d-%H%M%S')}.sqlite")
-            log.put("trial", {"kind": "live", "drone": args.drone, "heliport": args.heliport})
         with HeliportClient(args.heliport, timeout=3.0) as hc:
-            drone = ARDroneClient(args.drone, video_latency=args.video_latency)
+            drone = _mavlink_vehicle(args) if args.mavlink is not None else \
+                ARDroneClient(args.drone, video_latency=args.video_latency)
             try:
                 drone.connect()
-                result = run_trial(drone, SerialHeliport(hc, 1.0), s, prior=prior, log=log)
+                if robot_at is not None:
+                    robot = RobotLink(*robot_at, drone.now).start()
+                if args.log is not None:
+                    args.log.mkdir(parents=True, exist_ok=True)
+                    log = FlightLog(args.log / f"trial-{time.strftime('%Y%m%d-%H%M%S')}.sqlite")
+                    log.put("trial", {"kind": "live", "drone": where, "mode": args.mode,
+                                      "heliport": args.heliport})
+                run = run_target_trial if args.mode == "target" else run_trial
+                result = run(drone, SerialHeliport(hc, 1.0), s, prior=prior, log=log,
+                             robot=robot)
             finally:
+                if robot is not None:
+                    robot.close()
                 drone.close()
-    except (FlightLogError, HeliportError, ARDroneError, TrialError, OSError) as exc:
+    except (FlightLogError, HeliportError, ARDroneError, MavlinkError, TrialError,
+            OSError) as exc:
         raise UsageError(str(exc)) from None
     finally:
         if log is not None:
@@ -193,8 +248,8 @@ def cmd_fly(args) -> int:
     summ = result.summary()
     if log is not None:
         summ["log"] = str(log.path)
-    _emit(summ, args.json, _trial_lines(f"trial: {args.drone} / heliport {args.heliport} / "
-                                        f"{args.controller}", summ)
+    _emit(summ, args.json, _trial_lines(f"trial: {where} / heliport {args.heliport} / "
+                                        f"{args.controller if args.mode == 'offboard' else 'target mode'}", summ)
           + ([f"flight log: {log.path}"] if log is not None else []))
     return 0 if result.success else 1
 
@@ -206,21 +261,30 @@ def cmd_rehearse(args) -> int:
     from ..trial import TrialError
     from ..vehicle.ardrone.client import ARDroneError
     from ..vehicle.emulation import EmulatorError
+    from ..vehicle.mavlink.protocol import MavlinkError
     from ..vehicle.rehearsal import RehearsalError, rehearse
 
     sc = _scenario(args.scenario)
     s = _settings(args)
+    if args.mode == "target" and args.vehicle == "ardrone":
+        raise UsageError("--mode target: the autopilot lands, so it needs --vehicle px4 or "
+                         "ardupilot")
     runs = []
     for i in range(args.runs):
         sd = args.seed + i
         try:
             r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
-                         install_signals=args.runs == 1)
-        except (FirmwareError, HeliportError, ARDroneError, TrialError, RehearsalError,
-                EmulatorError) as exc:
+                         install_signals=args.runs == 1, vehicle=args.vehicle, mode=args.mode,
+                         port=args.port)
+        except (FirmwareError, HeliportError, ARDroneError, MavlinkError, TrialError,
+                RehearsalError, EmulatorError) as exc:
             raise UsageError(str(exc)) from None
         summ = r.trial.summary()
         summ.update(seed=sd, touchdown_error_m=r.error_m, touchdown=r.touchdown, log=r.log)
+        if r.targets is not None:
+            e = r.targets["errors_m"]
+            summ["landing_targets"] = {"n": len(e), "error_median_m": _pct(e, 50),
+                                       "error_p95_m": _pct(e, 95)}
         runs.append(summ)
         if not args.json:
             err = "-" if r.error_m is None else f"{1000 * r.error_m:.0f} mm"
@@ -229,9 +293,15 @@ def cmd_rehearse(args) -> int:
                                          f"(truth)", summ)), flush=True)
             if r.log:
                 print(f"flight log: {r.log}", flush=True)
+            lt = summ.get("landing_targets")
+            if lt and lt["n"]:
+                print(f"LANDING_TARGET against the truth: {lt['n']} messages, error median "
+                      f"{1000 * lt['error_median_m']:.0f} mm, p95 "
+                      f"{1000 * lt['error_p95_m']:.0f} mm", flush=True)
     ok = sum(r["success"] and r["centering"] == "measured" for r in runs)
     lo, hi = wilson_interval(ok, len(runs))
-    out = {"scenario": sc.name, "controller": args.controller, "runs": len(runs),
+    out = {"scenario": sc.name, "vehicle": args.vehicle, "mode": args.mode,
+           "controller": args.controller, "runs": len(runs),
            "success_measured": ok, "wilson95": [lo, hi], "trials": runs}
     if args.json:
         print(json.dumps(out))
@@ -239,6 +309,12 @@ def cmd_rehearse(args) -> int:
         print(f"{ok}/{len(runs)} landed with measured centering (Wilson 95 %: "
               f"{100 * lo:.1f}-{100 * hi:.1f} %)")
     return 0 if ok == len(runs) else 1
+
+
+def _pct(values, q):
+    import numpy as np
+
+    return float(np.percentile(values, q)) if len(values) else None
 
 
 def cmd_replay(args) -> int:
@@ -300,8 +376,19 @@ def add_parsers(sub) -> None:
                     help="with --mavlink: the vehicle's own UDP port on --address")
     em.set_defaults(func=cmd_emulate)
 
-    fl = sub.add_parser("fly", help="a live landing trial (AR.Drone 2.0 + heliport)")
-    fl.add_argument("--drone", default="192.168.1.1", help="the drone's address")
+    fl = sub.add_parser("fly", help="a live landing trial (AR.Drone 2.0 or a MAVLink vehicle "
+                        "+ heliport)")
+    fl.add_argument("--drone", default="192.168.1.1", help="the AR.Drone's address")
+    fl.add_argument("--mavlink", metavar="udpin:HOST:PORT",
+                    help="a PX4 / ArduPilot vehicle instead (udpin:0.0.0.0:14540 listens on "
+                    "PX4's companion port; udpout:HOST:PORT sends there)")
+    fl.add_argument("--mode", choices=("offboard", "target"), default="offboard",
+                    help="offboard: the lander flies; target: the autopilot lands on the "
+                    "streamed LANDING_TARGET (MAVLink only)")
+    fl.add_argument("--camera", help="with --mavlink: the pad camera: tcp:HOST:PORT (a bare "
+                    "H.264 stream), a device number, a file or a URL OpenCV opens")
+    fl.add_argument("--robot", metavar="HOST:PORT",
+                    help="the ground robot's odometry link (JSON datagrams, docs/mavlink.md)")
     fl.add_argument("--heliport", required=True, help="the heliport's serial port")
     fl.add_argument("--log", type=folder_out, help="write the flight log into this folder")
     fl.add_argument("--prior", help="where the robot says the pad is: X,Y[,VX,VY] "
@@ -320,6 +407,12 @@ def add_parsers(sub) -> None:
     rh.add_argument("--runs", type=count(1, 10000), default=1)
     rh.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="the emulator's loopback address")
+    rh.add_argument("--vehicle", choices=("ardrone", "px4", "ardupilot"), default="ardrone")
+    rh.add_argument("--mode", choices=("offboard", "target"), default="offboard",
+                    help="with a MAVLink vehicle: offboard (the lander flies) or target (the "
+                    "autopilot lands on LANDING_TARGET)")
+    rh.add_argument("--port", type=count(1024, 65535), default=14540,
+                    help="with a MAVLink vehicle: the companion's UDP port on 127.0.0.1")
     rh.add_argument("--log", type=folder_out, help="write each run's flight log here")
     rh.set_defaults(func=cmd_rehearse, command_delay=0.1)
     _trial_options(rh)
