@@ -218,11 +218,11 @@ def cmd_fly(args) -> int:
             raise UsageError(f"--prior: X,Y or X,Y,VX,VY (m, m/s), got {args.prior!r}")
         prior = ((v[0], v[1]), (v[2], v[3]) if len(v) == 4 else (0.0, 0.0), 0.5)
     where = args.mavlink or args.drone
+    drone = _mavlink_vehicle(args) if args.mavlink is not None else \
+        ARDroneClient(args.drone, video_latency=args.video_latency)
     log = robot = None
     try:
         with HeliportClient(args.heliport, timeout=3.0) as hc:
-            drone = _mavlink_vehicle(args) if args.mavlink is not None else \
-                ARDroneClient(args.drone, video_latency=args.video_latency)
             try:
                 drone.connect()
                 if robot_at is not None:
@@ -238,11 +238,11 @@ def cmd_fly(args) -> int:
             finally:
                 if robot is not None:
                     robot.close()
-                drone.close()
     except (FlightLogError, HeliportError, ARDroneError, MavlinkError, TrialError,
             OSError) as exc:
         raise UsageError(str(exc)) from None
     finally:
+        drone.close()
         if log is not None:
             log.close()
     summ = result.summary()

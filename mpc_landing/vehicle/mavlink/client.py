@@ -154,11 +154,12 @@ class MavlinkVehicle:
         self._heartbeat()
         deadline = time.monotonic() + timeout
         with self._lock:
-            while self.autopilot is None or self._nav is None:
+            while self.autopilot is None or self._nav is None or self._pos is None:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self.close()
-                    raise MavlinkError(f"no PX4 or ArduPilot heartbeat and telemetry on "
+                    raise MavlinkError(f"no PX4 or ArduPilot heartbeat, ATTITUDE and "
+                                       f"LOCAL_POSITION_NED on "
                                        f"{self.kind}:{self.host}:{self.port} within "
                                        f"{timeout:g} s")
                 self._changed.wait(left)

@@ -1,0 +1,421 @@
+"""The MAVLink backend against independent implementations: the emulator flown by MAVSDK (a
+ground station) and by pymavlink's mavutil; the client against a fake vehicle written here
+with pymavlink, its attitude quaternions read back with pymavlink's own Quaternion, and its
+LANDING_TARGET decoded by MAVSDK's MAVLink-direct API.  Loopback only (127.0.0.13-.16), every
+wait bounded."""
+
+import json
+import math
+import socket
+import threading
+import time
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mpc_landing import units
+from mpc_landing.heliport.link import ModelHeliport
+from mpc_landing.sim.scenario import Scenario
+from mpc_landing.vehicle.base import Command, ControlState, Limits, Navdata
+from mpc_landing.vehicle.mavlink.autopilot import EmulatedAutopilot
+from mpc_landing.vehicle.mavlink.client import MavlinkVehicle
+from mpc_landing.vehicle.mavlink.emulator import MavlinkEmulator
+from mpc_landing.vehicle.mavlink.protocol import parse_endpoint
+from mpc_landing.vehicle.robot import RobotLinkError, decode
+
+pymavlink = pytest.importorskip("pymavlink")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.quaternion import Quaternion  # noqa: E402
+
+S0 = Scenario.load("experiments/s0_calm.toml")
+
+
+def _emulator(flavour="px4", address="127.0.0.13", port=14610, peer=14611, video=False,
+              scenario=S0, heliport=None, events=None):
+    ap = EmulatedAutopilot(scenario, 0, flavour, heliport=heliport)
+    em = MavlinkEmulator(ap, address, port, ("127.0.0.1", peer), video=video,
+                         on_event=(events.append if events is not None else None))
+    return ap, em.start()
+
+
+def _until(pred, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+# --- the emulator, flown by pymavlink and MAVSDK ---------------------------------------------
+
+@pytest.mark.parametrize("flavour,autopilot", [("px4", 12), ("ardupilot", 3)])
+def test_emulator_speaks_mavlink_to_pymavlink(flavour, autopilot):
+    ap, em = _emulator(flavour)
+    c = mavutil.mavlink_connection("udpin:127.0.0.1:14611", source_system=255)
+    try:
+        hb = c.wait_heartbeat(timeout=3)
+        assert hb is not None and hb.autopilot == autopilot and hb.type == 2
+        assert hb.base_mode & 128 == 0  # disarmed
+        # offboard is refused without a setpoint stream
+        mode = (1, 6, 0) if flavour == "px4" else (1, 20, 0)
+        c.mav.command_long_send(1, 1, 176, 0, *mode, 0, 0, 0, 0)
+        ack = c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        assert ack.command == 176 and ack.result == 2  # DENIED
+        # a parameter is set and echoed
+        name = "MPC_TILTMAX_AIR" if flavour == "px4" else "ANGLE_MAX"
+        c.mav.param_set_send(1, 1, name.encode(), 20.0, 9)
+        pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+        assert pv.param_id == name and pv.param_value == pytest.approx(20.0)
+        # an unknown command is unsupported, a take-off before arming denied
+        c.mav.command_long_send(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 3
+        if flavour == "ardupilot":
+            c.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
+            assert c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 0
+        c.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 1.0)
+        assert c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 2
+        c.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        assert c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 0
+        c.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 1.0)
+        assert c.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 0
+        states, deadline = set(), time.monotonic() + 6
+        while time.monotonic() < deadline and 2 not in states:
+            m = c.recv_match(type="EXTENDED_SYS_STATE", blocking=True, timeout=1)
+            if m is not None:
+                states.add(m.landed_state)
+        assert {3, 2} <= states  # TAKEOFF, then IN_AIR
+        pos = c.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
+        assert pos.z == pytest.approx(-1.0, abs=0.3)  # (NED: 1 m up is z = -1)
+        hb = c.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
+        assert hb.base_mode & 128
+    finally:
+        c.close()
+        em.stop()
+
+
+def test_emulator_survives_random_datagrams():
+    import numpy as np
+
+    ap, em = _emulator("px4", port=14612, peer=14613)
+    rng = np.random.default_rng(0)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for _ in range(300):
+            n = int(rng.integers(1, 300))
+            data = bytes(rng.integers(0, 256, n, dtype=np.uint8))
+            if rng.random() < 0.3:
+                data = b"\xfd" + data  # (a MAVLink 2 start byte: the parser's harder path)
+            s.sendto(data, ("127.0.0.13", 14612))
+        time.sleep(0.3)
+        for th in em._threads:
+            assert th.is_alive()
+        c = mavutil.mavlink_connection("udpin:127.0.0.1:14613", source_system=255)
+        try:
+            assert c.wait_heartbeat(timeout=3) is not None
+        finally:
+            c.close()
+    finally:
+        s.close()
+        em.stop()
+
+
+def test_mavsdk_flies_the_emulator_offboard():
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Attitude, Offboard
+
+    ap, em = _emulator("px4", port=14614, peer=14615)
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.GROUND_STATION))
+    try:
+        assert int(m.add_any_connection("udpin://127.0.0.1:14615")) == 0  # SUCCESS
+        system = m.first_autopilot(5.0)
+        assert system is not None
+        assert system.autopilot_type().name == "PX4"
+        action = Action(system)
+        action.arm()
+        action.set_takeoff_altitude(1.0)
+        action.takeoff()
+        assert _until(lambda: ap.landed_state == 2, 8.0)  # in the air
+        off = Offboard(system)
+        cmd = Attitude(roll_deg=0.0, pitch_deg=-6.0, yaw_deg=90.0, thrust_value=0.5)
+        off.set_attitude(cmd)
+        off.start()
+        assert off.is_active()
+        for _ in range(40):  # 2 s of setpoints
+            off.set_attitude(cmd)
+            time.sleep(0.05)
+        with em.lock:
+            mode, s, applied = ap.mode, ap.world.state, ap.last_command
+        assert mode == "offboard"
+        # NED pitch -6 deg (nose down) is REP-103 +6 deg; yaw 90 deg NED (east) is 0 ENU
+        assert math.degrees(applied.pitch) == pytest.approx(6.0, abs=1e-3)
+        assert abs(applied.roll) < 1e-6
+        assert 3.0 < math.degrees(s.pitch) < 6.5  # (the plant's tilt follows, gain ~0.83)
+        assert math.cos(s.yaw) == pytest.approx(1.0, abs=0.02)
+        assert s.velocity_body[0] > 0.2  # flying forward
+    finally:
+        m.destroy()
+        em.stop()
+
+
+# --- the client, against a fake vehicle written with pymavlink ---------------------------------
+
+class FakeVehicle:
+    """A PX4-like vehicle written with pymavlink: heartbeats and fixed telemetry, acks every
+    command, echoes parameters, and keeps what it receives."""
+
+    def __init__(self, port: int, attitude=(0.1, 0.2, 0.3), velocity=(1.0, 0.0, -0.5)):
+        self.c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                            source_component=1)
+        self.attitude, self.velocity = attitude, velocity
+        self.received: list = []
+        self.params = {"MPC_THR_HOVER": 0.42}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(2.0)
+        self.c.close()
+
+    def _run(self):
+        k = 0
+        while not self._stop.is_set():
+            k += 1
+            mav = self.c.mav
+            if k % 10 == 1:
+                mav.heartbeat_send(2, 12, 1, 0, 3)
+                mav.extended_sys_state_send(0, 1)
+                mav.sys_status_send(0, 0, 0, 0, 12000, 0, 87, 0, 0, 0, 0, 0, 0)
+            mav.attitude_send(k, *self.attitude, 0.0, 0.0, 0.05)
+            mav.local_position_ned_send(k, 1.0, 2.0, -1.5, *self.velocity)
+            mav.distance_sensor_send(k, 2, 700, 150, 1, 0, 25, 0)
+            while True:
+                m = self.c.recv_match(blocking=False)
+                if m is None:
+                    break
+                self.received.append(m)
+                kind = m.get_type()
+                if kind == "COMMAND_LONG":
+                    mav.command_ack_send(m.command, 0, 0, 0, 255, 0)
+                elif kind == "PARAM_SET":
+                    self.params[m.param_id] = m.param_value
+                    mav.param_value_send(m.param_id.encode(), m.param_value, 9, 1, 0)
+                elif kind == "PARAM_REQUEST_READ":
+                    mav.param_value_send(m.param_id.encode(), self.params[m.param_id], 9, 1, 0)
+            time.sleep(0.02)
+
+    def of(self, kind):
+        return [m for m in list(self.received) if m.get_type() == kind]
+
+
+def test_client_against_a_pymavlink_vehicle():
+    client = MavlinkVehicle("udpin:127.0.0.1:14616")
+    fake = None
+    try:
+        # (the fake needs the client's port open first: connect binds it)
+        t = threading.Thread(target=lambda: client.connect(5.0), daemon=True)
+        t.start()
+        time.sleep(0.2)
+        fake = FakeVehicle(14616).start()
+        t.join(6.0)
+        assert client.autopilot == "px4" and client.system == 1
+        time.sleep(0.1)  # (a sample after every message kind has arrived once)
+        nav = client.navdata()
+        # telemetry in MAVLink frames -> REP-103: roll, -pitch, pi/2 - yaw
+        assert (nav.roll, nav.pitch) == pytest.approx((0.1, -0.2), abs=1e-6)
+        assert nav.yaw == pytest.approx(math.pi / 2 - 0.3, abs=1e-6)
+        assert nav.yaw_rate == pytest.approx(-0.05, abs=1e-6)
+        assert nav.altitude == pytest.approx(1.5) and nav.vz == pytest.approx(0.5)
+        ve, vn = 0.0, 1.0  # NED (1, 0, -0.5) -> ENU (0, 1, 0.5), then into the body
+        assert nav.velocity_body == pytest.approx(units.world_to_body(nav.yaw, ve, vn),
+                                                  abs=1e-6)
+        assert _until(lambda: client.control_state == ControlState.LANDED, 2.0)
+        assert nav.battery == pytest.approx(0.87)
+        client.setup(Limits(tilt_max=math.radians(15.0)))
+        assert fake.params["MPC_TILTMAX_AIR"] == pytest.approx(15.0)
+        assert fake.params["COM_OF_LOSS_T"] == pytest.approx(0.25)
+        assert fake.params["NAV_DLL_ACT"] == 3.0  # land on link loss
+        assert client.hover_thrust == pytest.approx(0.42)
+        cmd = Command(pitch=0.1, roll=-0.05, vz=nav.vz, yaw_rate=0.3)
+        for _ in range(4):
+            client.send(cmd)
+            time.sleep(0.03)
+        assert _until(lambda: len(fake.of("SET_ATTITUDE_TARGET")) >= 4, 2.0)
+        sp = fake.of("SET_ATTITUDE_TARGET")[-1]
+        roll, pitch, yaw = Quaternion(list(sp.q)).euler  # pymavlink's own conversion
+        nav = client.navdata()
+        assert roll == pytest.approx(-0.05, abs=1e-6)  # FRD roll = REP-103 roll
+        assert pitch == pytest.approx(-0.1, abs=1e-6)  # nose down is negative FRD pitch
+        assert math.cos(yaw - units.yaw_enu_to_ned(nav.yaw)) == pytest.approx(1.0)
+        assert sp.body_yaw_rate == pytest.approx(-0.3, abs=1e-6)  # FRD: clockwise > 0
+        assert sp.type_mask == 3  # roll and pitch rates ignored
+        # the thrust model at zero speed error: the hover thrust over the tilt's cosine
+        # (plus the integral of zero)
+        tilt = math.cos(nav.roll) * math.cos(nav.pitch)
+        assert sp.thrust == pytest.approx(0.42 / tilt, rel=1e-3)
+        # after a few setpoints the client asks for OFFBOARD (PX4 main mode 6)
+        assert _until(lambda: any(m.command == 176 and round(m.param2) == 6
+                                  for m in fake.of("COMMAND_LONG")), 2.0)
+        client.land()
+        client.emergency()
+        assert _until(lambda: {21, 185} <= {m.command for m in fake.of("COMMAND_LONG")}, 2.0)
+    finally:
+        if fake is not None:
+            fake.stop()
+        client.close()
+
+
+def test_mavsdk_decodes_the_clients_landing_target():
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.mavlink_direct import MavlinkDirect
+
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.AUTOPILOT))
+    client = MavlinkVehicle("udpout:127.0.0.1:14617", source=(2, 191))
+    try:
+        assert int(m.add_any_connection("udpin://127.0.0.1:14617")) == 0
+        # (no autopilot answers here, so the link is opened by hand: the socket and what
+        # connect() would have learnt from the vehicle)
+        client._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        client._sock.bind(("127.0.0.1", 0))
+        client.autopilot, client.system = "px4", 1
+        client._nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 1.2)
+        got = []
+        for _ in range(30):  # heartbeats until MAVSDK sees the companion as a system
+            client._heartbeat()
+            if m.get_systems():
+                break
+            time.sleep(0.1)
+        systems = m.get_systems()
+        assert systems, "MAVSDK did not discover the companion"
+        md = MavlinkDirect(systems[0])
+        md.subscribe_message("LANDING_TARGET", lambda msg, _: got.append(msg))
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:
+            client.landing_target(12.5, (3.0, -1.25), (0.5, 0.25), 0.35)
+            time.sleep(0.1)
+        assert got, "MAVSDK decoded no LANDING_TARGET"
+        f = json.loads(got[0].fields_json)
+        # pad at ENU (3, -1.25), its top 0.35 m up: local NED (-1.25, 3, -0.35)
+        assert (f["x"], f["y"], f["z"]) == pytest.approx((-1.25, 3.0, -0.35), abs=1e-6)
+        assert f["frame"] == 1 and f["position_valid"] == 1 and f["type"] == 2
+        assert f["time_usec"] == 12500000
+    finally:
+        m.destroy()
+        s = client._sock
+        if s is not None:
+            s.close()
+
+
+# --- trials end to end against the emulator (in-process) -----------------------------------
+
+def _trial(mode, flavour, scenario, seed, address, port, peer):
+    import numpy as np
+
+    from mpc_landing.sim.world import PAD_HEIGHT
+    from mpc_landing.target_trial import run_target_trial
+    from mpc_landing.trial import TrialSettings, run_trial
+    from mpc_landing.vehicle.emulation import robot_report
+    from mpc_landing.vehicle.robot import RobotLink
+    from mpc_landing.vision.camera import AR_DRONE2_BOTTOM
+    from mpc_landing.vision.detect import FiducialDetector
+    from mpc_landing.vision.stream import H264StreamCamera
+
+    pytest.importorskip("av")
+    hp = ModelHeliport()
+    ap = EmulatedAutopilot(scenario, seed, flavour, heliport=hp)
+    events = []
+    em = MavlinkEmulator(ap, address, port, ("127.0.0.1", peer), on_event=events.append,
+                         seed=seed).start()
+    v = MavlinkVehicle(f"udpin:127.0.0.1:{peer}", target_mode=mode == "target")
+    v.attach(H264StreamCamera(address, 5600, FiducialDetector(AR_DRONE2_BOTTOM), v.now,
+                              scenario.camera_latency).start())
+    robot = None
+    try:
+        v.connect()
+        if scenario.robot_odometry_rate > 0:
+            robot = RobotLink(address, 5601, v.now).start()
+        s = TrialSettings(pad_height=PAD_HEIGHT, command_delay=scenario.command_delay,
+                          max_distance=10.0, duration=60.0)
+        rng = np.random.default_rng(seed)
+        run = run_target_trial if mode == "target" else run_trial
+        r = run(v, hp, s, prior=lambda: tuple(robot_report(ap.world, rng)),
+                install_signals=False, robot=robot)
+        time.sleep(0.2)
+    finally:
+        if robot is not None:
+            robot.close()
+        v.close()
+        em.stop()
+    return r, ap, events
+
+
+def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
+    r, ap, events = _trial("offboard", "px4", S0, 0, "127.0.0.14", 14620, 14621)
+    assert r.success and r.centering == "measured", r.failure
+    td = next(e for e in events if e["event"] == "touchdown")
+    assert math.hypot(td["x"], td["y"]) < 0.1
+    assert any(e["event"] == "state" and e["mode"] == "offboard" for e in events)
+    per = sorted(r.command_periods_s)
+    assert 0.025 < per[len(per) // 2] < 0.04  # ~30 Hz setpoints
+
+
+def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
+    r, ap, events = _trial("target", "ardupilot", S0, 1, "127.0.0.15", 14622, 14623)
+    assert r.success and r.centering == "measured", r.failure
+    states = [state for _, state, _ in r.events]
+    assert states[:2] == ["takeoff", "land"] and "touchdown" in states
+    assert any(e["event"] == "state" and e["mode"] == "land" for e in events)
+    assert len(ap.targets) > 50
+    errors = sorted(math.hypot(dx, dy) for _, dx, dy in ap.targets)
+    assert errors[len(errors) // 2] < 0.15  # median error of the stream against the truth
+
+
+# --- parsers -------------------------------------------------------------------------------
+
+@settings(max_examples=300)
+@given(st.text(max_size=40))
+def test_endpoint_parser_takes_any_text(text):
+    try:
+        kind, host, port = parse_endpoint(text)
+    except ValueError as exc:
+        assert "endpoint" in str(exc)
+    else:
+        assert kind in ("udpin", "udpout") and 0 < port < 65536
+
+
+def test_endpoint_examples():
+    assert parse_endpoint("udp:127.0.0.1:14540") == ("udpin", "127.0.0.1", 14540)
+    assert parse_endpoint("udpout:10.0.0.2:14550") == ("udpout", "10.0.0.2", 14550)
+    for bad in ("tcp:127.0.0.1:5760", "udp:127.0.0.1:0", "udp:127.0.0.1:70000",
+                "udp:300.0.0.1:14540", "udp:localhost:14540"):
+        with pytest.raises(ValueError):
+            parse_endpoint(bad)
+
+
+@settings(max_examples=300)
+@given(st.binary(max_size=200))
+def test_robot_odometry_decoder_takes_any_bytes(data):
+    try:
+        t, sent, v = decode(data)
+    except RobotLinkError:
+        return
+    assert sent >= t and all(math.isfinite(x) for x in (t, sent, *v))
+
+
+def test_robot_odometry_decoder_examples():
+    assert decode(b'{"t": 1.0, "sent": 1.1, "velocity": [0.5, -0.25]}') == (1.0, 1.1,
+                                                                           (0.5, -0.25))
+    for bad in (b"[1, 2]", b'{"t": 1.0, "sent": 0.5, "velocity": [0, 0]}',
+                b'{"t": 1.0, "sent": 1.0, "velocity": [0]}', b'{"t": NaN, "sent": 1, '
+                b'"velocity": [0, 0]}', b"\xff\xfe"):
+        with pytest.raises(RobotLinkError):
+            decode(bad)
