@@ -1,35 +1,46 @@
-"""Rehearsed landings through both real links (the AR.Drone emulator as a child process on
+"""Rehearsed landings through the real links (the vehicle emulator as a child process on
 loopback, the heliport firmware on the simulated MCU): N runs, seeds 0..N-1.
 
-    .venv/bin/python benchmarks/rehearsal.py [N] [SCENARIO] [LOGDIR]   (the issue's: N = 20)
+    .venv/bin/python benchmarks/rehearsal.py [N] [SCENARIO] [LOGDIR]
+        [--vehicle ardrone|px4|ardupilot] [--mode offboard|target]      (the issues': N = 20)
 
 Prints one JSON line per run and the totals: landings with measured centering (Wilson 95 %),
 the touchdown error from the emulator's truth, frame arrival -> command sent (median, p99,
-pooled over the runs), the command period (median, p1, p99, and the share within 5 ms of the
-control period), and each run's flight log replayed bit for bit.
+pooled over the runs), the command (setpoint) period (median, p1, p99, its p99 jitter
+|period - dt|, the share within 5 ms of the control period), each offboard run's flight log
+replayed bit for bit, and in target mode the LANDING_TARGET errors against the truth.
 """
 
+import argparse
 import json
 import os
-import sys
 import tempfile
 
 import numpy as np
 
 from mpc_landing.flightlog import replay
 from mpc_landing.stats import wilson_interval
+from mpc_landing.trial import TrialSettings
 from mpc_landing.vehicle.rehearsal import rehearse
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
-    scenario = sys.argv[2] if len(sys.argv) > 2 else "s0_calm"
-    keep = sys.argv[3] if len(sys.argv) > 3 else None  # keep the flight logs there
-    ok, errors, lat, per, replays = 0, [], [], [], 0
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("n", nargs="?", type=int, default=20)
+    ap.add_argument("scenario", nargs="?", default="s0_calm")
+    ap.add_argument("logdir", nargs="?", help="keep the flight logs there")
+    ap.add_argument("--vehicle", default="ardrone", choices=("ardrone", "px4", "ardupilot"))
+    ap.add_argument("--mode", default="offboard", choices=("offboard", "target"))
+    ap.add_argument("--max-distance", type=float, default=4.0)
+    args = ap.parse_args()
+    n, address = args.n, "127.0.0.2" if args.vehicle == "ardrone" else "127.0.0.3"
+    settings = TrialSettings(max_distance=args.max_distance)
+    ok, errors, lat, per, replays, targets = 0, [], [], [], 0, []
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = keep or tmp
+        tmp = args.logdir or tmp
         for seed in range(n):
-            r = rehearse(scenario, seed, address="127.0.0.2", log_dir=tmp)
+            r = rehearse(args.scenario, seed, address=address, log_dir=tmp, settings=settings,
+                         vehicle=args.vehicle, mode=args.mode)
             t = r.trial
             good = t.success and t.centering == "measured"
             ok += good
@@ -37,31 +48,49 @@ def main() -> None:
                 errors.append(r.error_m)
             lat += t.latencies_s
             per += t.command_periods_s
-            rp = replay(r.log)
-            same = rp.identical == rp.steps and rp.events_identical
-            replays += same
+            row = {"seed": seed, "success": t.success, "centering": t.centering,
+                   "failure": t.failure, "touchdown_error_m": r.error_m}
             s = t.summary()
-            print(json.dumps({"seed": seed, "success": t.success, "centering": t.centering,
-                              "failure": t.failure, "touchdown_error_m": r.error_m,
-                              "latency_median_ms": 1e3 * s["latency_median_s"],
-                              "latency_p99_ms": 1e3 * s["latency_p99_s"],
-                              "replay_identical": f"{rp.identical}/{rp.steps}",
-                              "stops": s["stops"]}), flush=True)
+            if s["latency_median_s"] is not None:
+                row.update(latency_median_ms=1e3 * s["latency_median_s"],
+                           latency_p99_ms=1e3 * s["latency_p99_s"])
+            if args.mode == "offboard":
+                rp = replay(r.log)
+                replays += rp.identical == rp.steps and rp.events_identical
+                row["replay_identical"] = f"{rp.identical}/{rp.steps}"
+            if r.targets is not None and r.targets["errors_m"]:
+                e = r.targets["errors_m"]
+                targets += e
+                row.update(targets=len(e), target_error_median_mm=1e3 * np.median(e))
+            row["stops"] = s["stops"]
+            print(json.dumps(row), flush=True)
     lat_ms, per_ms = 1e3 * np.array(lat), 1e3 * np.array(per)
     lo, hi = wilson_interval(ok, n)
-    print(json.dumps({
-        "machine": f"{os.cpu_count()} cores", "scenario": scenario, "runs": n,
-        "landed_measured": ok, "wilson95": [round(lo, 3), round(hi, 3)],
-        "touchdown_error_median_mm": round(1e3 * float(np.median(errors)), 1),
-        "touchdown_error_p95_mm": round(1e3 * float(np.percentile(errors, 95)), 1),
-        "latency_median_ms": round(float(np.median(lat_ms)), 2),
-        "latency_p99_ms": round(float(np.percentile(lat_ms, 99)), 2),
-        "latency_over_30ms": int((lat_ms > 30).sum()), "fixes": len(lat_ms),
-        "period_median_ms": round(float(np.median(per_ms)), 2),
-        "period_p1_ms": round(float(np.percentile(per_ms, 1)), 2),
-        "period_p99_ms": round(float(np.percentile(per_ms, 99)), 2),
-        "period_within_5ms_of_33": round(float(np.mean(np.abs(per_ms - 33.0) <= 5.0)), 4),
-        "replays_bit_for_bit": f"{replays}/{n}"}))
+    dt_ms = 1e3 * settings.dt
+
+    def pct(v, q):
+        return round(float(np.percentile(v, q)), 2) if len(v) else None
+
+    out = {"machine": f"{os.cpu_count()} cores", "vehicle": args.vehicle, "mode": args.mode,
+           "scenario": args.scenario, "runs": n, "landed_measured": ok,
+           "wilson95": [round(lo, 3), round(hi, 3)],
+           "touchdown_error_median_mm": pct(1e3 * np.array(errors), 50),
+           "touchdown_error_p95_mm": pct(1e3 * np.array(errors), 95),
+           "latency_median_ms": pct(lat_ms, 50), "latency_p99_ms": pct(lat_ms, 99),
+           "latency_over_30ms": int((lat_ms > 30).sum()), "fixes": len(lat_ms),
+           "period_median_ms": pct(per_ms, 50), "period_p1_ms": pct(per_ms, 1),
+           "period_p99_ms": pct(per_ms, 99),
+           "rate_hz": round(1e3 / float(np.median(per_ms)), 2) if len(per_ms) else None,
+           "period_jitter_p99_ms": pct(np.abs(per_ms - dt_ms), 99),
+           "period_within_5ms": round(float(np.mean(np.abs(per_ms - dt_ms) <= 5.0)), 4)
+           if len(per_ms) else None}
+    if args.mode == "offboard":
+        out["replays_bit_for_bit"] = f"{replays}/{n}"
+    if targets:
+        e = 1e3 * np.array(targets)
+        out.update(landing_targets=len(e), target_error_median_mm=pct(e, 50),
+                   target_error_p95_mm=pct(e, 95))
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":

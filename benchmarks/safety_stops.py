@@ -1,13 +1,16 @@
 """Each safety stop's reaction time against the emulator (in-process, loopback): K drills of
 each kind, the drone's own state transitions timed on the wall clock.
 
-    .venv/bin/python benchmarks/safety_stops.py [K]          (default K = 3)
+    .venv/bin/python benchmarks/safety_stops.py [K] [VEHICLE]   (K = 3; ardrone, px4, ardupilot)
 
 unplug: the drone's hover (its 250 ms rule) and landing (com lost, 2 s) from the unplugging;
 silence: the link's hover and land commands (250 ms, 2 s) seen as the drone's transitions;
 interrupt: Ctrl-C -> landing, the second Ctrl-C -> emergency (motors off);
 geofence: the fence crossed (truth) -> landing; battery: the charge below 20 % -> landing;
 abort: the sequencer's failure -> hover, and the landing after the abort's hover (0.5 s).
+For an autopilot, hover is its hold mode, landing its land mode, emergency its flight
+termination; unplug's hold is the autopilot's setpoint timeout (COM_OF_LOSS_T 0.25 s), its
+landing the companion-link timeout (COM_DL_LOSS_T 2 s after the last 1 Hz heartbeat).
 """
 
 import json
@@ -15,7 +18,7 @@ import sys
 
 import numpy as np
 
-from mpc_landing.vehicle.ardrone.drills import DRILLS, run_drill
+from mpc_landing.vehicle.drills import DRILLS, run_drill
 
 
 def measures(r):
@@ -37,18 +40,19 @@ def measures(r):
 
 def main() -> None:
     k = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    vehicle = sys.argv[2] if len(sys.argv) > 2 else "ardrone"
     table = {}
     for kind in DRILLS:
         rows = []
         for i in range(k):
-            r = run_drill(kind, address="127.0.0.7", seed=i)
+            r = run_drill(kind, address="127.0.0.7", seed=i, vehicle=vehicle)
             m = measures(r)
             rows.append(m)
             print(json.dumps({"drill": kind, "seed": i, **m,
                               "stops": [s[1] for s in r.trial.stops]}), flush=True)
         table[kind] = {key: round(float(np.max([row[key] for row in rows])), 3)
                        for key in rows[0]}
-    print(json.dumps({"worst_of": k, "reactions_s": table}))
+    print(json.dumps({"vehicle": vehicle, "worst_of": k, "reactions_s": table}))
 
 
 if __name__ == "__main__":

@@ -419,3 +419,59 @@ def test_robot_odometry_decoder_examples():
                 b'"velocity": [0, 0]}', b"\xff\xfe"):
         with pytest.raises(RobotLinkError):
             decode(bad)
+
+
+# --- the safety stops, mapped to the autopilot ------------------------------------------------
+
+@pytest.fixture(scope="module")
+def drill():
+    from mpc_landing.vehicle.drills import run_drill
+
+    cache = {}
+
+    def get(kind):
+        if kind not in cache:
+            cache[kind] = run_drill(kind, address="127.0.0.16", vehicle="px4")
+        return cache[kind]
+    return get
+
+
+def test_unplugged_link_the_autopilot_holds_then_lands(drill):
+    r = drill("unplug")
+    # COM_OF_LOSS_T = 0.25 s without setpoints: hold; COM_DL_LOSS_T = 2 s without the
+    # companion's 1 Hz heartbeat: land (the last heartbeat came up to 1 s before the unplug)
+    assert r.reaction("HOVERING") < 1.0
+    assert 0.9 < r.reaction("LANDING") < 3.0
+    assert r.reaction("LANDED") is not None
+    assert [k for _, k in r.client_stops][:2] == ["hold", "land"]
+    assert "telemetry silent" in r.trial.failure
+
+
+def test_silent_telemetry_the_link_holds_then_lands(drill):
+    r = drill("silence")
+    assert r.reaction("HOVERING") < 1.0  # the client's hold at 250 ms of silence
+    assert 1.5 < r.reaction("LANDING") < 3.0  # and its land at 2 s
+    assert [k for _, k in r.client_stops][:2] == ["hold", "land"]
+
+
+def test_ctrl_c_lands_and_a_second_one_terminates(drill):
+    r = drill("interrupt")
+    assert r.reaction("LANDING") < 0.5
+    assert r.reaction("EMERGENCY") is not None and r.reaction("EMERGENCY") < 1.5
+    assert [k for _, k, _ in r.trial.stops] == ["land", "emergency"]
+
+
+@pytest.mark.parametrize("kind,word,within", [("geofence", "geofence", 0.5),
+                                               ("battery", "battery", 0.7)])
+def test_geofence_and_battery_land(drill, kind, word, within):
+    r = drill(kind)
+    assert r.reaction("LANDING") < within  # (SYS_STATUS, the battery, comes at 5 Hz)
+    assert word in r.trial.stops[0][2]
+
+
+def test_sequencer_abort_holds_reports_then_lands(drill):
+    r = drill("abort")
+    assert [k for _, k, _ in r.trial.stops] == ["hover", "land"]
+    states = [s for _, s in r.transitions]
+    i = states.index("HOVERING", states.index("FLYING"))
+    assert states[i:i + 2] == ["HOVERING", "LANDING"]

@@ -24,7 +24,7 @@ pytest.importorskip("av")
 
 @pytest.fixture(scope="module")
 def drill():
-    from mpc_landing.vehicle.ardrone.drills import run_drill
+    from mpc_landing.vehicle.drills import run_drill
 
     cache = {}
 

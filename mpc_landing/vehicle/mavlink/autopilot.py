@@ -341,6 +341,8 @@ class EmulatedAutopilot:
         """One plant step: the failsafes, the mode's controller, then the world."""
         t, w = self.t, self.world
         self._failsafes(t)
+        if self.landed_state == LANDED_TAKEOFF and self.mode != "takeoff":
+            self.landed_state = LANDED_IN_AIR  # (the take-off left for another mode)
         if self.armed and not self.terminated and self.airborne:
             cmd = self._control(t)
         else:

@@ -3,8 +3,9 @@
 One UDP socket on ``address:port`` (PX4 SITL's vehicle side: 14580) sends to ``peer`` (the
 companion's port, PX4's 14540) and to whoever sent to it last.  Telemetry (MAVLink 2, system 1,
 component 1) follows the world's steps: ``ATTITUDE``, ``ATTITUDE_QUATERNION``,
-``LOCAL_POSITION_NED`` and ``DISTANCE_SENSOR`` each step (30 Hz), ``EXTENDED_SYS_STATE`` at
-5 Hz, ``HEARTBEAT``, ``SYS_STATUS`` and ``BATTERY_STATUS`` at 1 Hz.  The attitude, velocity and
+``LOCAL_POSITION_NED`` and ``DISTANCE_SENSOR`` each step (30 Hz), ``EXTENDED_SYS_STATE`` and
+``SYS_STATUS`` at 5 Hz, ``HEARTBEAT`` and ``BATTERY_STATUS`` at 1 Hz (PX4's onboard profile,
+bar the attitude's 100 Hz: the plant steps at 30 Hz).  The attitude, velocity and
 height come from the world's navdata (noisy, delayed like the AR.Drone's); the local position
 is the truth (the autopilot's estimate taken as exact).  ``COMMAND_LONG`` / ``COMMAND_INT`` are
 answered with ``COMMAND_ACK``; ``PARAM_SET`` / ``PARAM_REQUEST_READ`` / ``PARAM_REQUEST_LIST``
@@ -177,13 +178,13 @@ class MavlinkEmulator:
         out.append(tx.distance_sensor_encode(ms, 2, 700, max(0, round(100 * nav.altitude)),
                                              MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
                                              MAV_SENSOR_ROTATION_PITCH_270, 0))
+        pct = round(100 * ap.battery)
+        mv = round(1000 * (10.5 + 2.1 * ap.battery))
         if k % EXTENDED_EVERY == 0:
             out.append(tx.extended_sys_state_encode(0, ap.landed_state))
+            out.append(tx.sys_status_encode(0, 0, 0, 200, mv, 800, pct, 0, 0, 0, 0, 0, 0))
         if k % SLOW_EVERY == 0:
             out.append(self._heartbeat())
-            pct = round(100 * ap.battery)
-            mv = round(1000 * (10.5 + 2.1 * ap.battery))
-            out.append(tx.sys_status_encode(0, 0, 0, 200, mv, 800, pct, 0, 0, 0, 0, 0, 0))
             out.append(tx.battery_status_encode(0, 0, 1, 2500, [mv] + [65535] * 9, 800, -1,
                                                 -1, pct))
         return out

@@ -1,7 +1,9 @@
-"""Safety drills: one trial against the in-process emulator with one fault injected while the
-drone flies, and the drone's reaction timed from the injection (wall clock, the emulator's
-own transitions).  Used by the tests (the reaction happens) and by
-``benchmarks/safety_stops.py`` (how fast).
+"""Safety drills: one trial against the in-process emulator (the AR.Drone, or a PX4 /
+ArduPilot autopilot) with one fault injected while the drone flies, and the drone's reaction
+timed from the injection (wall clock, the emulator's own transitions, named as the AR.Drone's
+control states: an autopilot's hold is HOVERING, its land LANDING, its flight termination
+EMERGENCY).  Used by the tests (the reaction happens) and by ``benchmarks/safety_stops.py``
+(how fast).
 
 Drills: ``unplug`` (the Wi-Fi is gone: nothing in or out), ``silence`` (navdata stops,
 commands still arrive), ``interrupt`` (Ctrl-C, then a second one), ``geofence`` (a height
@@ -18,15 +20,79 @@ import time
 from dataclasses import replace
 from typing import NamedTuple
 
-from ...heliport.link import ModelHeliport
-from ...sim.scenario import Scenario
-from ...trial import TrialSettings, run_trial
-from ..base import ControlState
-from .client import ARDroneClient
-from .drone import EmulatedDrone
-from .emulator import DroneEmulator
+from ..heliport.link import ModelHeliport
+from ..sim.scenario import Scenario
+from ..trial import TrialSettings, run_trial
+from .base import ControlState
 
 DRILLS = ("unplug", "silence", "interrupt", "geofence", "battery", "abort")
+
+
+class _ARDrone:
+    """The AR.Drone emulator and client, as a drill sees them."""
+
+    def __init__(self, sc, seed, address, on_event):
+        from .ardrone.client import ARDroneClient
+        from .ardrone.drone import EmulatedDrone
+        from .ardrone.emulator import DroneEmulator
+
+        self.drone = EmulatedDrone(sc, seed)
+        self.em = DroneEmulator(self.drone, address, video=False, on_event=self._event)
+        self.client = ARDroneClient(address, video=False)
+        self.on_event = on_event
+
+    def _event(self, e):
+        if e.get("event") == "state":
+            self.on_event(e["state"])
+
+    flying = property(lambda self: self.drone.state == ControlState.FLYING)
+    landed = property(lambda self: self.drone.state == ControlState.LANDED)
+    height = property(lambda self: self.drone.world.state.position[2] - 0.35)
+    emergency = property(lambda self: self.drone.emergency)
+
+    def silence(self):
+        self.em.navdata_silent = True
+
+    def drain(self, fraction):
+        self.drone.battery_offset = max(0.0, self.drone.battery - fraction)
+
+
+class _Autopilot:
+    """The MAVLink emulator and client (``flavour`` px4 or ardupilot), as a drill sees them;
+    the emulator on ``address``:14640, the client on 127.0.0.1:14641."""
+
+    def __init__(self, sc, seed, address, on_event, flavour):
+        from .mavlink.autopilot import LANDED_IN_AIR, EmulatedAutopilot
+        from .mavlink.client import MavlinkVehicle
+        from .mavlink.emulator import MavlinkEmulator
+
+        self.ap = EmulatedAutopilot(sc, seed, flavour)
+        self.em = MavlinkEmulator(self.ap, address, 14640, ("127.0.0.1", 14641), video=False,
+                                  on_event=self._event)
+        self.client = MavlinkVehicle("udpin:127.0.0.1:14641")
+        self.on_event, self._in_air, self._last = on_event, LANDED_IN_AIR, None
+
+    def _event(self, e):
+        if e.get("event") != "state":
+            return
+        name = "LANDED" if e["landed"] == "LANDED" else {
+            "hold": "HOVERING", "land": "LANDING", "precland": "LANDING",
+            "offboard": "FLYING", "takeoff": "TAKING_OFF"}.get(e["mode"], e["mode"].upper())
+        if name != self._last:
+            self._last = name
+            self.on_event(name)
+
+    flying = property(lambda self: self.ap.mode == "offboard"
+                      and self.ap.landed_state == self._in_air)
+    landed = property(lambda self: self.ap.control_state == ControlState.LANDED)
+    height = property(lambda self: self.ap.world.state.position[2] - 0.35)
+    emergency = property(lambda self: self.ap.terminated)
+
+    def silence(self):
+        self.em.telemetry_silent = True
+
+    def drain(self, fraction):
+        self.ap.battery_offset = max(0.0, self.ap.battery - fraction)
 
 
 class DrillResult(NamedTuple):
@@ -52,18 +118,20 @@ class DrillResult(NamedTuple):
 
 
 def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
-              seed: int = 0, fly_for: float = 1.0) -> DrillResult:
-    """Take off, fly ``fly_for`` s in FLYING (the lander in control), inject ``kind``."""
+              seed: int = 0, fly_for: float = 1.0, vehicle: str = "ardrone") -> DrillResult:
+    """Take off, fly ``fly_for`` s with the lander in control, inject ``kind``.  ``vehicle``:
+    "ardrone", "px4" or "ardupilot"."""
     if kind not in DRILLS:
         raise ValueError(f"drill: one of {', '.join(DRILLS)}, got {kind!r}")
     sc = Scenario.load(scenario)
     transitions: list = []
-    drone = EmulatedDrone(sc, seed)
 
-    def on_event(e):
-        if e.get("event") == "state":
-            transitions.append((time.monotonic(), e["state"]))
+    def on_state(name):
+        transitions.append((time.monotonic(), name))
 
+    kit = _ARDrone(sc, seed, address, on_state) if vehicle == "ardrone" else \
+        _Autopilot(sc, seed, address, on_state, vehicle)
+    em, client = kit.em, kit.client
     s = TrialSettings(min_frames=0, preflight_window=0.3, abort_hover=0.5, landed_timeout=8.0,
                       duration=30.0, command_delay=sc.command_delay)
     if kind == "geofence":
@@ -72,22 +140,19 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
     injected = [None]
     stop = threading.Event()
 
-    with DroneEmulator(drone, address, video=False, on_event=on_event) as em:
-        client = ARDroneClient(address, video=False)
-
+    with em:
         def inject():
             # wait for the lander to fly the drone
             t0 = None
             while not stop.is_set():
                 with em.lock:
-                    flying = drone.state == ControlState.FLYING
-                    height = drone.world.state.position[2] - 0.35
+                    flying, landed, height = kit.flying, kit.landed, kit.height
                 if kind == "geofence":
                     if height > s.max_height:
                         injected[0] = time.monotonic()  # (the fence crossed, in truth)
                         return
                 elif kind == "abort":  # before the lander's OPEN asks the heliport
-                    if drone.state != ControlState.LANDED:
+                    if not landed:
                         break
                 elif flying:
                     t0 = t0 or time.monotonic()
@@ -100,10 +165,10 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
             if kind == "unplug":
                 em.unplugged = True
             elif kind == "silence":
-                em.navdata_silent = True
+                kit.silence()
             elif kind == "battery":
                 with em.lock:
-                    drone.battery_offset = max(0.0, drone.battery - 0.15)
+                    kit.drain(0.15)
             elif kind == "abort":
                 heliport.silent = True
             elif kind == "interrupt":
@@ -116,7 +181,7 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
             seen = False
             while not stop.is_set():
                 with em.lock:
-                    e = drone.emergency
+                    e = kit.emergency
                 if e and not seen:
                     transitions.append((time.monotonic(), "EMERGENCY"))
                     seen = True
@@ -132,7 +197,7 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
                                install_signals=kind == "interrupt")
             if kind == "unplug":  # (the drone lands by itself: wait for it)
                 deadline = time.monotonic() + 6.0
-                while time.monotonic() < deadline and drone.state != ControlState.LANDED:
+                while time.monotonic() < deadline and not kit.landed:
                     time.sleep(0.02)
         finally:
             stop.set()
