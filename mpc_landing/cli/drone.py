@@ -8,6 +8,7 @@ import time
 
 from .common import UsageError, _emit, _floats, count, folder_out, image_out, number, \
     readable_file, seed
+from .vehicles import build_emulator, host_port, load_scenario, mavlink_vehicle
 
 
 def loopback(text: str) -> str:
@@ -20,49 +21,6 @@ def loopback(text: str) -> str:
         return check_loopback(text)
     except EmulatorError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def _scenario(name: str):
-    from ..sim.scenario import Scenario, ScenarioError
-
-    try:
-        return Scenario.load(name)
-    except ScenarioError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _emulator(args, emit):
-    """The emulator the arguments ask for (started), its world, and its fault switches."""
-    from ..vehicle.emulation import EmulatorError, EventHeliport
-
-    sc = _scenario(args.scenario)
-    heliport = EventHeliport(emit)
-    try:
-        if args.mavlink is None:
-            from ..vehicle.ardrone.drone import EmulatedDrone
-            from ..vehicle.ardrone.emulator import DroneEmulator
-
-            drone = EmulatedDrone(sc, args.seed, heliport=heliport)
-            em = DroneEmulator(drone, args.address, video=not args.no_video, on_event=emit,
-                               seed=args.seed)
-            silent = "navdata_silent"
-        else:
-            from ..vehicle.mavlink.autopilot import EmulatedAutopilot
-            from ..vehicle.mavlink.emulator import MavlinkEmulator
-            from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
-
-            try:
-                _, host, port = parse_endpoint(args.mavlink)
-                drone = EmulatedAutopilot(sc, args.seed, args.autopilot, heliport=heliport)
-                em = MavlinkEmulator(drone, args.address, args.port, (host, port),
-                                     video=not args.no_video, on_event=emit, seed=args.seed)
-            except (ValueError, MavlinkError) as exc:
-                raise UsageError(str(exc)) from None
-            silent = "telemetry_silent"
-        em.start()
-    except EmulatorError as exc:
-        raise UsageError(str(exc)) from None
-    return sc, drone, em, silent
 
 
 def cmd_emulate(args) -> int:
@@ -80,7 +38,7 @@ def cmd_emulate(args) -> int:
             print(json.dumps(event), flush=True)
 
     sys.setswitchinterval(0.0005)  # (the renderer must not delay the sockets' threads by 5 ms)
-    sc, drone, emulator, silent = _emulator(args, emit)
+    sc, drone, emulator, silent = build_emulator(args, emit)
     rng = np.random.default_rng(args.seed + 7919)  # (the robot's reports)
     pr = drone.world.prior
     emit({"event": "ready", "address": args.address, "scenario": sc.name, "seed": args.seed,
@@ -158,45 +116,6 @@ def _trial_lines(head: str, s: dict) -> list[str]:
     return lines
 
 
-def _host_port(text: str, what: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise UsageError(f"{what}: HOST:PORT, got {text!r}")
-    return host, int(port)
-
-
-def _mavlink_vehicle(args):
-    """The MAVLink vehicle of ``fly --mavlink``, its camera attached (validated first)."""
-    from ..vehicle.mavlink.client import MavlinkVehicle
-    from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
-    from ..vision.camera import AR_DRONE2_BOTTOM
-    from ..vision.detect import FiducialDetector
-    from ..vision.stream import CaptureCamera, H264StreamCamera
-
-    try:
-        parse_endpoint(args.mavlink)
-    except ValueError as exc:
-        raise UsageError(f"--mavlink: {exc}") from None
-    if args.camera is None and args.mode == "offboard":
-        raise UsageError("--camera: the offboard lander needs the pad camera "
-                         "(tcp:HOST:PORT, a device number, a file or a URL)")
-    tcp = args.camera.startswith("tcp:") if args.camera else False
-    where = _host_port(args.camera[4:], "--camera tcp:") if tcp else None
-    try:
-        drone = MavlinkVehicle(args.mavlink, target_mode=args.mode == "target")
-    except MavlinkError as exc:
-        raise UsageError(str(exc)) from None
-    if args.camera is not None:
-        det = FiducialDetector(AR_DRONE2_BOTTOM)
-        try:
-            cam = H264StreamCamera(*where, det, drone.now, args.video_latency) if tcp else \
-                CaptureCamera(args.camera, det, drone.now, args.video_latency)
-        except ValueError as exc:
-            raise UsageError(f"--camera: {exc}") from None
-        drone.attach(cam.start())
-    return drone
-
-
 def cmd_fly(args) -> int:
     from ..flightlog import FlightLog, FlightLogError
     from ..heliport.client import HeliportClient, HeliportError
@@ -210,7 +129,7 @@ def cmd_fly(args) -> int:
     s = _settings(args)
     if args.mode == "target" and args.mavlink is None:
         raise UsageError("--mode target: the autopilot lands, so it needs --mavlink")
-    robot_at = _host_port(args.robot, "--robot") if args.robot is not None else None
+    robot_at = host_port(args.robot, "--robot") if args.robot is not None else None
     prior = None
     if args.prior is not None:
         v = _floats(args.prior, "--prior")
@@ -218,7 +137,7 @@ def cmd_fly(args) -> int:
             raise UsageError(f"--prior: X,Y or X,Y,VX,VY (m, m/s), got {args.prior!r}")
         prior = ((v[0], v[1]), (v[2], v[3]) if len(v) == 4 else (0.0, 0.0), 0.5)
     where = args.mavlink or args.drone
-    drone = _mavlink_vehicle(args) if args.mavlink is not None else \
+    drone = mavlink_vehicle(args) if args.mavlink is not None else \
         ARDroneClient(args.drone, video_latency=args.video_latency)
     log = robot = None
     try:
@@ -264,7 +183,7 @@ def cmd_rehearse(args) -> int:
     from ..vehicle.mavlink.protocol import MavlinkError
     from ..vehicle.rehearsal import RehearsalError, rehearse
 
-    sc = _scenario(args.scenario)
+    sc = load_scenario(args.scenario)
     s = _settings(args)
     if args.mode == "target" and args.vehicle == "ardrone":
         raise UsageError("--mode target: the autopilot lands, so it needs --vehicle px4 or "

@@ -50,6 +50,49 @@ class EventHeliport:
         self.on_event({"event": "jam", "flap": int(flap)})
 
 
+class EmulatorBase:
+    """The life of an emulator: its threads, its sockets (named by ``SOCKETS``), its camera
+    server; ``stop`` ends them all, and ``with`` starts and stops it."""
+
+    SOCKETS: tuple[str, ...] = ()
+
+    def __init__(self):
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._video: VideoServer | None = None
+
+    def _run_threads(self, *targets) -> None:
+        for target in targets:
+            th = threading.Thread(target=target, daemon=True,
+                                  name=f"{type(self).__name__}-{target.__name__}")
+            th.start()
+            self._threads.append(th)
+
+    def _close_sockets(self) -> None:
+        for name in self.SOCKETS:
+            s = getattr(self, name, None)
+            if s is not None:
+                s.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._video is not None:
+            self._video.stop()
+        for th in self._threads:
+            th.join(timeout=2.0)
+        self._close_sockets()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def frames_sent(self) -> int:
+        return 0 if self._video is None else self._video.frames_sent
+
+
 class H264Encoder:
     """BGR frames -> H.264 access units (libx264, zero latency, an IDR every ``gop``)."""
 

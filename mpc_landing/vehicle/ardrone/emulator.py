@@ -19,7 +19,8 @@ import time
 
 
 from . import codec
-from ..emulation import HEIGHT, WIDTH, EmulatorError, VideoServer, check_loopback
+from ..emulation import (HEIGHT, WIDTH, EmulatorBase, EmulatorError, VideoServer,
+                         check_loopback)
 from .drone import EmulatedDrone
 
 NAVDATA_PORT, VIDEO_PORT, AT_PORT = 5554, 5555, 5556
@@ -27,19 +28,20 @@ NAVDATA_EVERY = 2  # plant steps per navdata packet (demo mode: ~15 Hz)
 ENCODED_HEIGHT = 368  # (H.264 codes whole macroblocks: 360 rows in 368)
 
 
-class DroneEmulator:
+class DroneEmulator(EmulatorBase):
     """Serve ``drone`` on ``address`` (ports 5554-5556) in wall time x ``speed``."""
+
+    SOCKETS = ("_nav", "_at", "_vid")
 
     def __init__(self, drone: EmulatedDrone, address: str = "127.0.0.2", video: bool = True,
                  speed: float = 1.0, on_event=None, noise_std: float = 2.0, seed: int = 0):
+        super().__init__()
         self.drone, self.address = drone, check_loopback(address)
         self.video, self.speed = video, speed
         self.on_event = on_event or (lambda event: None)
         self.unplugged = False
         self.navdata_silent = False
         self.lock = threading.Lock()
-        self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
         self._client: tuple[str, int] | None = None  # where navdata goes
         self._noise, self._seed = noise_std, seed
         sc = drone.scenario
@@ -48,7 +50,6 @@ class DroneEmulator:
         self.commands_received = 0
         self.bad_datagrams = 0
         self._touchdown_reported = False
-        self._video = None
 
     # --- life ----------------------------------------------------------------------------
     def start(self) -> "DroneEmulator":
@@ -78,32 +79,10 @@ class DroneEmulator:
                                       Lighting(**light) if light else Lighting(), self.speed,
                                       self._noise, self._seed,
                                       muted=lambda: self.unplugged).start()
-        for target in (self._run_world, self._run_at, self._run_trigger):
-            th = threading.Thread(target=target, name=f"emulator-{target.__name__}",
-                                  daemon=True)
-            th.start()
-            self._threads.append(th)
+        self._run_threads(self._run_world, self._run_at, self._run_trigger)
         return self
 
-    def _close_sockets(self) -> None:
-        for name in ("_nav", "_at", "_vid"):
-            s = getattr(self, name, None)
-            if s is not None:
-                s.close()
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._video is not None:
-            self._video.stop()
-        for th in self._threads:
-            th.join(timeout=2.0)
-        self._close_sockets()
-
-    def __enter__(self) -> "DroneEmulator":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
     # --- the world's clock ---------------------------------------------------------------
     def _run_world(self) -> None:
@@ -180,7 +159,3 @@ class DroneEmulator:
         head = codec.PaVE(2, 4, 64, len(payload), WIDTH, ENCODED_HEIGHT, WIDTH, HEIGHT,
                           number, int(1000 * t) & 0xFFFFFFFF, 1 if key else 3)
         return codec.encode_pave(head, payload)
-
-    @property
-    def frames_sent(self) -> int:
-        return 0 if self._video is None else self._video.frames_sent

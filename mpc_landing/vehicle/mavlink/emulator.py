@@ -25,8 +25,8 @@ import threading
 import time
 
 from ...units import body_to_world, enu_to_ned, euler_flu_to_frd, quaternion_from_euler_frd
-from ..emulation import (ROBOT_PORT, EmulatorError, RobotOdometryServer, VideoServer,
-                         check_loopback)
+from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
+                         VideoServer, check_loopback)
 from .autopilot import EmulatedAutopilot
 from .protocol import mavlink_module
 
@@ -39,13 +39,16 @@ CAPABILITIES = 8192 | 16 | 128 | 8 | 2
 EXTENDED_EVERY, SLOW_EVERY = 6, 30  # world steps
 
 
-class MavlinkEmulator:
+class MavlinkEmulator(EmulatorBase):
     """Serve ``autopilot`` on ``address:port``, telemetry to ``peer``, in wall time."""
+
+    SOCKETS = ("_sock", "_vid", "_robot_sock")
 
     def __init__(self, autopilot: EmulatedAutopilot, address: str = "127.0.0.3",
                  port: int = 14580, peer: tuple[str, int] = ("127.0.0.1", 14540),
                  video: bool = True, video_port: int = 5600, speed: float = 1.0,
                  on_event=None, seed: int = 0):
+        super().__init__()
         self.ap, self.address, self.port = autopilot, check_loopback(address), port
         self.peer = (check_loopback(peer[0]), int(peer[1]))
         self.video, self.video_port, self.speed = video, video_port, speed
@@ -55,10 +58,7 @@ class MavlinkEmulator:
         self.telemetry_silent = False
         self.lock = threading.Lock()
         self._tx_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
         self._last_source: tuple[str, int] | None = None
-        self._video = None
         self._robot = None
         self.messages_received = 0
         self.bad_datagrams = 0
@@ -106,36 +106,10 @@ class MavlinkEmulator:
                                       Lighting(**sc.lighting) if sc.lighting else Lighting(),
                                       self.speed, seed=self._seed,
                                       muted=lambda: self.unplugged).start()
-        for target in (self._run_world, self._run_receive):
-            th = threading.Thread(target=target, name=f"mavlink-{target.__name__}",
-                                  daemon=True)
-            th.start()
-            self._threads.append(th)
+        self._run_threads(self._run_world, self._run_receive)
         return self
 
-    def _close_sockets(self) -> None:
-        for name in ("_sock", "_vid", "_robot_sock"):
-            s = getattr(self, name, None)
-            if s is not None:
-                s.close()
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._video is not None:
-            self._video.stop()
-        for th in self._threads:
-            th.join(timeout=2.0)
-        self._close_sockets()
-
-    def __enter__(self) -> "MavlinkEmulator":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-    @property
-    def frames_sent(self) -> int:
-        return 0 if self._video is None else self._video.frames_sent
 
     def _snapshot(self):
         with self.lock:
