@@ -27,11 +27,11 @@ import sys
 import numpy as np
 
 from .heliport.link import HeliportReplies, serve
-from .onboard.lander import Decision, Lander, LanderSettings, Sensors
+from .onboard.lander import Decision, Sensors
 from .onboard.sequencer import Inputs, judge_centering, nearest_alignment
 from .units import fold_quarter, wrap_angle
-from .trial import (LoggedHeliport, SafetyGuard, TrialError, TrialResult, TrialSettings,
-                    WallClock, _install, _wait_state, preflight)
+from .trial import TrialError, TrialResult, TrialSettings, _wait_state, prepare
+from .wallclock import WallClock
 from .vehicle.base import Command, ControlState
 
 TARGET_STD = 1.5  # m: a target estimate more uncertain is not sent (the autopilot closes on
@@ -45,24 +45,13 @@ def run_target_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
     :class:`~mpc_landing.vehicle.mavlink.client.MavlinkVehicle` (``target_mode=True``);
     ``prior`` and ``robot`` as :func:`~mpc_landing.trial.run_trial`'s."""
     now, feed = drone.now, drone.feed
-    stops: list = []
     events: list = []
-
-    def record(t, kind, detail):
-        stops.append((t, kind, detail))
-        if log is not None:
-            log.stop(t, kind, detail)
 
     def event(state, reason):
         events.append((now(), state, reason))
 
-    drone.setup(s.limits)
-    link = LoggedHeliport(heliport, log, now)
-    rate = preflight(drone, link, s)
-    lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
-                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay))
-    guard = SafetyGuard(drone, s, record)
-    restore = _install(guard) if install_signals else None
+    link, rate, lander, guard, restore, stops = prepare(drone, heliport, s, log,
+                                                        install_signals)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(0.0005)
     verdict, failure, sent = None, None, []
@@ -137,7 +126,7 @@ def run_target_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 failure = stops[-1][2] if stops else "stopped"
                 break
             if drone.fault is not None:
-                record(now(), "land", drone.fault)
+                guard.record(now(), "land", drone.fault)
                 failure = drone.fault
                 break
             link.advance(s.dt)

@@ -20,7 +20,6 @@ import signal
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -31,8 +30,8 @@ from .heliport.protocol import Status
 from .loop import fly
 from .onboard.lander import Lander, LanderSettings
 from .onboard.sequencer import State
-from .vehicle.base import Limits
-from .vehicle.base import Command, ControlState
+from .vehicle.base import Command, ControlState, Limits
+from .wallclock import WallClock
 
 
 class TrialError(RuntimeError):
@@ -109,86 +108,6 @@ class TrialResult(NamedTuple):
                 "command_period_p1_s": pct(per, 1), "command_period_p99_s": pct(per, 99),
                 "navdata_rate_hz": self.navdata_rate_hz, "frames": self.frames,
                 "duration_s": self.duration_s, "control_state": self.control_state}
-
-
-# --- the clock -------------------------------------------------------------------------------
-
-class WallClock:
-    """Steps of ``dt`` in wall time, phase-locked to the camera.
-
-    ``camera.frame_times`` are (arrival, detection done) of the frames handed out by the last
-    ``fixes()``.  A step should come just after a frame is ready: ``lead`` after its arrival,
-    with ``lead`` the 97th percentile of the last 60 decode + detection times plus ``margin``
-    (a frame whose processing takes longer waits a whole step).  A proportional-integral
-    phase lock (the integral takes up the camera's rate against the steps': 15 Hz frames
-    against 2 x 33 ms drift by 0.67 ms a frame) moves each step by at most ``max_shift``; the
-    first frame sets the phase at once.  The step due to take the next frame (expected one
-    frame interval after the last) waits for it up to ``frame_wait`` s when it is late in
-    arriving or in decoding (it then costs a few ms of that step's period, not a whole step
-    of latency), and the steps after it keep that phase (no short period follows)."""
-
-    def __init__(self, dt: float, now, camera=None, margin: float = 0.0015, gain: float = 0.4,
-                 integral: float = 0.1, max_shift: float = 0.0015,
-                 frame_wait: float = 0.003):
-        self.dt, self.now, self.camera = dt, now, camera
-        self.frame_wait = frame_wait
-        self.margin, self.gain, self.integral, self.max_shift = margin, gain, integral, max_shift
-        self._rate = 0.0  # s per frame, the integral term
-        self._due: float | None = None
-        self._last = 0.0
-        self._locked = False
-        self._processing: deque[float] = deque(maxlen=60)
-        self._intervals: deque[float] = deque(maxlen=15)  # between frames, s
-        self._last_arrival: float | None = None
-        self._expected: tuple[float, float] | None = None  # next frame: arrival, lead
-
-    def _error(self, arrival: float, lead: float) -> float:
-        """How much later than wanted (``lead`` after ``arrival``) the last step took a frame
-        that arrived at ``arrival`` (s), wrapped into [-dt/2, dt/2)."""
-        return (self._last - arrival - lead + self.dt / 2) % self.dt - self.dt / 2
-
-    def tick(self, k: int) -> float:
-        now = self.now()
-        frames = getattr(self.camera, "frame_times", None)
-        if self._due is None:
-            self._due = now
-        else:
-            shift = 0.0
-            if frames:
-                self._processing.extend(d - a for a, d in frames)
-                last = max(a for a, _ in frames)
-                if self._last_arrival is not None and 0.5 * self.dt < last - \
-                        self._last_arrival < 4 * self.dt:
-                    self._intervals.append(last - self._last_arrival)
-                self._last_arrival = last
-                lead = float(np.percentile(self._processing, 97)) + self.margin
-                if self._intervals:
-                    self._expected = (last + float(np.median(self._intervals)), lead)
-                e = self._error(last, lead)
-                if self._locked:
-                    self._rate = max(-self.max_shift, min(self.max_shift,
-                                                          self._rate + self.integral * e))
-                    shift = max(-self.max_shift, min(self.max_shift,
-                                                     self.gain * e + self._rate))
-                else:
-                    shift, self._locked = e, True  # (the first frame: lock on at once)
-            self._due += self.dt - shift
-            if now > self._due + self.dt:  # late by a whole step (a stall): resynchronise
-                self._due = now
-        wait = self._due - now
-        if wait > 0:
-            time.sleep(wait)
-        if self._expected is not None and hasattr(self.camera, "wait_frame"):
-            # the step that should take the next frame waits a little for it when it is late
-            # (its arrival or its decoding), and the schedule goes on from there (no short
-            # period after the long one)
-            arrival, lead = self._expected
-            before = self.now()
-            if abs(before - (arrival + lead)) < self.dt / 2:
-                self.camera.wait_frame(arrival - self.dt, self.frame_wait)
-                self._due += max(0.0, self.now() - max(before, self._due))
-        self._last = self.now()
-        return self._last
 
 
 # --- the heliport, logged --------------------------------------------------------------------
@@ -328,17 +247,13 @@ def _wait_state(drone, states, timeout: float) -> bool:
     return False
 
 
-def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
-              install_signals: bool = True, robot=None) -> TrialResult:
-    """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
-
-    ``drone``: a connected :class:`~mpc_landing.vehicle.ardrone.client.ARDroneClient`;
-    ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
-    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m), or a function
-    returning it when the landing starts (a moving pad's report must be fresh), or None;
-    ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None; ``robot``: the ground
-    robot's odometry link (:class:`~mpc_landing.vehicle.robot.RobotLink`) or None."""
-    now, feed = drone.now, drone.feed
+def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
+    """What every trial does before it takes off: the vehicle's set-up, the logged heliport,
+    the pre-flight checks, a lander, the safety guard (and, on the main thread, its signal
+    handler).  Returns ``(link, navdata rate, lander, guard, restore, stops)``; the guard's
+    stops go into ``stops`` and the log.  The caller then hands the GIL over within 0.5 ms,
+    not Python's default 5 ms (the link's threads and the loop share it: a waiting thread's
+    jitter), and restores both at the end."""
     stops: list = []
 
     def record(t, kind, detail):
@@ -347,14 +262,29 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
             log.stop(t, kind, detail)
 
     drone.setup(s.limits)
-    link = LoggedHeliport(heliport, log, now)
+    link = LoggedHeliport(heliport, log, drone.now)
     rate = preflight(drone, link, s)
     lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
                                    tilt_max=s.limits.tilt_max, command_delay=s.command_delay))
     guard = SafetyGuard(drone, s, record)
     restore = _install(guard) if install_signals else None
-    # the link's threads (navdata, sender, video) and the loop share the GIL: hand it over
-    # within 0.5 ms, not Python's default 5 ms (a waiting thread's jitter)
+    return link, rate, lander, guard, restore, stops
+
+
+def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
+              install_signals: bool = True, robot=None) -> TrialResult:
+    """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
+
+    ``drone``: a connected :class:`~mpc_landing.vehicle.ardrone.client.ARDroneClient` or
+    :class:`~mpc_landing.vehicle.mavlink.client.MavlinkVehicle`;
+    ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
+    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m), or a function
+    returning it when the landing starts (a moving pad's report must be fresh), or None;
+    ``log``: a :class:`~mpc_landing.flightlog.FlightLog` or None; ``robot``: the ground
+    robot's odometry link (:class:`~mpc_landing.vehicle.robot.RobotLink`) or None."""
+    now, feed = drone.now, drone.feed
+    link, rate, lander, guard, restore, stops = prepare(drone, heliport, s, log,
+                                                        install_signals)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(0.0005)
     try:
@@ -387,23 +317,23 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
         sent = [t for t, _ in list(drone.sent)[sent_from:]]
         seq = lander.sequencer
         if drone.fault is not None:  # (the link's own stop: it lands by itself)
-            record(now(), "land", drone.fault)
+            guard.record(now(), "land", drone.fault)
         elif guard.stop is not None:
             pass  # (landing or in emergency already)
         elif seq.state == State.FAILED:
             drone.hover()
-            record(now(), "hover", f"sequencer abort: {seq.failure}")
+            guard.record(now(), "hover", f"sequencer abort: {seq.failure}")
             deadline = time.monotonic() + s.abort_hover
             while time.monotonic() < deadline and guard.interrupts == 0:
                 time.sleep(0.05)
             if guard.stop != "emergency":
                 drone.land()
-                record(now(), "land", "after the abort's hover")
+                guard.record(now(), "land", "after the abort's hover")
         else:  # done (on the pad), or out of time
             drone.land()
         if drone.fault is None and not _wait_state(drone, (ControlState.LANDED,),
                                                    s.landed_timeout):
-            record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
+            guard.record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
     finally:
         sys.setswitchinterval(switch)
         if restore is not None:

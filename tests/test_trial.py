@@ -15,7 +15,8 @@ import pytest
 from mpc_landing import trial
 from mpc_landing.cli import main
 from mpc_landing.flightlog import FlightLog, FlightLogError, replay, trial_result
-from mpc_landing.trial import TrialSettings, WallClock
+from mpc_landing.trial import TrialSettings
+from mpc_landing.wallclock import WallClock
 
 pytest.importorskip("av")
 
