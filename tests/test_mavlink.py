@@ -475,3 +475,41 @@ def test_sequencer_abort_holds_reports_then_lands(drill):
     states = [s for _, s in r.transitions]
     i = states.index("HOVERING", states.index("FLYING"))
     assert states[i:i + 2] == ["HOVERING", "LANDING"]
+
+
+def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsys):
+    """`mpc-landing fly --mavlink ... --camera tcp:...` itself, against the MAVLink emulator
+    (in this process) and the firmware on the simulated MCU's pty; its log replays."""
+    from mpc_landing.cli import main
+    from mpc_landing.flightlog import replay
+    from mpc_landing.heliport.client import HeliportClient
+    from mpc_landing.heliport.firmware import SimulatedHeliport
+    from mpc_landing.heliport.protocol import Status
+    from mpc_landing.vehicle.emulation import EventHeliport
+
+    pytest.importorskip("av")
+    with SimulatedHeliport(speed=1.0) as sim:
+        with HeliportClient(sim.port, timeout=3.0) as hc:
+            hc.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+        events = []
+
+        def on_event(e):
+            events.append(e)
+            if e.get("event") == "jam":
+                sim.jam(int(e["flap"]), 1800.0)
+
+        ap = EmulatedAutopilot(S0, 4, "px4", heliport=EventHeliport(on_event))
+        pr = ap.world.prior
+        with MavlinkEmulator(ap, "127.0.0.14", 14630, ("127.0.0.1", 14631), on_event=on_event,
+                             seed=4):
+            code = main(["fly", "--mavlink", "udpin:127.0.0.1:14631", "--camera",
+                         "tcp:127.0.0.14:5600", "--heliport", sim.port, "--log",
+                         str(tmp_path), "--prior", ",".join(f"{v:.3f}" for v in
+                                                            (*pr.rel, *pr.velocity)),
+                         "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"] and out["centering"] == "measured", out
+    assert out["stops"] == []
+    assert any(e.get("event") == "touchdown" and e["centred"] for e in events)
+    r = replay(out["log"])
+    assert r.identical == r.steps and r.events_identical

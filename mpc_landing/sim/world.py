@@ -40,6 +40,7 @@ class PadPrior(NamedTuple):
 #  * bounce: the foam hull's rebound from plywood beyond about 1 m/s of sink (the AR.Drone's
 #    own landing sinks at ~0.5 m/s; the lander's "land" at 0.7 m/s);
 #  * tilt: beyond 15 deg one foot lands first and the hull skids.
+SIDE_STRIKE = 0.05  # m: over the pad this far below its top is a collision, not a landing
 TOUCHDOWN_LIMITS = {"speed": 1.0, "sink": 1.0, "tilt": math.radians(15.0)}  # m/s, m/s, rad
 
 
@@ -142,7 +143,11 @@ class SimWorld:
             return
         s, pad = self.plant.state, self.pad
         rx, ry = world_to_body(pad.yaw, x - pad.position[0], y - pad.position[1])
-        if max(abs(rx), abs(ry)) < PAD_BASE / 2:
+        over = max(abs(rx), abs(ry)) < PAD_BASE / 2
+        if over and z < PAD_HEIGHT - SIDE_STRIKE and self.fault is None:
+            # below the top when the pad came under it: the pad drove into the drone's side
+            self.fault = f"struck the pad's side {PAD_HEIGHT - z:.2f} m below its top"
+        if over and z >= PAD_HEIGHT - SIDE_STRIKE:
             self.on_pad = True
             yaw = wrap_angle(s.yaw - pad.yaw)
             if self.mechanics == "physics":
@@ -166,7 +171,7 @@ class SimWorld:
             if s.vz < 0.0:  # (lifting off, the drone is still at z = 0 with vz >= 0)
                 self.on_floor = True
         elif z <= 0.0:
-            self.fault = "touched down off the pad"
+            self.fault = self.fault or "touched down off the pad"
 
     def touchdown_error(self) -> tuple[float | None, float | None]:
         """Horizontal touchdown error (m) and yaw offset (deg, folded), or (None, None)."""

@@ -52,7 +52,8 @@ HOLD_VELOCITY_FEEDFORWARD = 1.0 / 17.1  # rad per m/s: the plant's steady tilt f
 HOLD_POSITION_GAIN = 0.8  # 1/s: velocity per m of position error
 ALTITUDE_GAIN = 1.5  # 1/s
 YAW_GAIN = 2.0  # 1/s: yaw rate per rad of heading error (attitude targets without a rate)
-PRECLAND_SPEED = 1.0  # m/s, the largest closing speed on the target
+PRECLAND_SPEED = 0.5  # m/s, the largest closing speed on the target
+PRECLAND_GAIN = 0.5  # 1/s: closing speed per m from the target
 TARGET_VELOCITY_TAU = 0.5  # s, the smoothing of a moving target's velocity
 STREAM_WINDOW = 0.5  # s: a setpoint this recent lets offboard start
 DISARM_AFTER_LANDING = 2.0  # s
@@ -410,7 +411,7 @@ class EmulatedAutopilot:
                 vt = (tgt.vx, tgt.vy) if moving else (0.0, 0.0)
                 dx = tgt.x + vt[0] * ahead - s.position[0]
                 dy = tgt.y + vt[1] * ahead - s.position[1]
-                v = (HOLD_POSITION_GAIN * dx, HOLD_POSITION_GAIN * dy)
+                v = (PRECLAND_GAIN * dx, PRECLAND_GAIN * dy)
                 n = math.hypot(*v)
                 if n > PRECLAND_SPEED:
                     v = (v[0] * PRECLAND_SPEED / n, v[1] * PRECLAND_SPEED / n)
