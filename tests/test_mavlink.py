@@ -513,3 +513,35 @@ def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsy
     assert any(e.get("event") == "touchdown" and e["centred"] for e in events)
     r = replay(out["log"])
     assert r.identical == r.steps and r.events_identical
+
+
+def test_capture_camera_turns_a_video_file_into_fixes(tmp_path):
+    """The camera OpenCV opens (here a file; a device or a URL the same way): the pad is
+    found in its frames, at the pixel the camera model projects the pad's centre to."""
+    cv2 = pytest.importorskip("cv2")
+    import numpy as np
+
+    from mpc_landing.sim.camera import render_view
+    from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
+    from mpc_landing.vision.detect import FiducialDetector
+    from mpc_landing.vision.render import Lighting
+    from mpc_landing.vision.stream import CaptureCamera
+
+    path = tmp_path / "pad.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (640, 360))
+    rng = np.random.default_rng(0)
+    drone = Pose(0.2, -0.1, 1.35, 0.0, 0.0, 0.3)
+    for _ in range(10):
+        w.write(render_view(drone, (0.0, 0.0), 0.0, 0.35, Lighting(), 2.0, rng))
+    w.release()
+    t0 = time.monotonic()
+    cam = CaptureCamera(str(path), FiducialDetector(AR_DRONE2_BOTTOM),
+                        lambda: time.monotonic() - t0).start()
+    try:
+        assert _until(lambda: cam.video.frames_decoded == 10, 5.0)
+        fixes = cam.video.fixes(time.monotonic() - t0)
+    finally:
+        cam.close()
+    assert len(fixes) >= 8
+    u, v = AR_DRONE2_BOTTOM.ground_point_to_pixel(0.0, 0.0, drone, plane_z=0.35)
+    assert np.hypot(fixes[0].center_px[0] - u, fixes[0].center_px[1] - v) < 3.0

@@ -248,9 +248,7 @@ class EmulatedAutopilot:
             else:
                 self._yaw_target = units.yaw_ned_to_enu(math.radians(p[0]))
             return MAV_RESULT_ACCEPTED
-        if cmd in (511, 512, 520):  # message interval / request message / capabilities
-            return MAV_RESULT_ACCEPTED
-        return MAV_RESULT_UNSUPPORTED
+        return MAV_RESULT_UNSUPPORTED  # (the emulator answers the message requests itself)
 
     def _set_mode(self, p: tuple, t: float) -> int:
         f = self.flavour

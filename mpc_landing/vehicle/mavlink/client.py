@@ -26,7 +26,7 @@ import threading
 import time
 from collections import deque
 
-from ...units import (enu_to_ned, euler_flu_to_frd, euler_frd_to_flu,
+from ...units import (enu_to_ned, ned_to_frd, euler_flu_to_frd, euler_frd_to_flu,
                       ned_to_enu, quaternion_from_euler_frd, world_to_body,
                       yaw_enu_to_ned)
 from ...vision.stream import VideoFixes
@@ -376,8 +376,6 @@ class MavlinkVehicle:
             x, y, z = enu_to_ned(pad_world[0], pad_world[1], pad_height)
             frame = 1
         else:
-            from ...units import ned_to_frd
-
             roll, pitch, yaw = euler_flu_to_frd(nav.roll, nav.pitch, nav.yaw)
             n, e, d = enu_to_ned(rel_world[0], rel_world[1], pad_height - nav.altitude)
             x, y, z = ned_to_frd((n, e, d), roll, pitch, yaw)

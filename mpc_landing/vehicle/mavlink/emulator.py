@@ -258,10 +258,13 @@ class MavlinkEmulator(EmulatorBase):
                      msg.param7)
             else:
                 p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
-            result = ap.command(msg.command, p, t)
+            # AUTOPILOT_VERSION, asked by REQUEST_MESSAGE or the older capabilities request
+            version = msg.command == 520 or (msg.command == 512 and
+                                             round(p[0]) == AUTOPILOT_VERSION_ID)
+            result = 0 if version else ap.command(msg.command, p, t)
             out = [tx.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
                                          msg.get_srcComponent())]
-            if msg.command == 512 and round(p[0]) == AUTOPILOT_VERSION_ID:
+            if version:
                 out.append(tx.autopilot_version_encode(CAPABILITIES, 0x010E0000, 0, 0, 0,
                                                        [0] * 8, [0] * 8, [0] * 8, 0, 0, 1))
             return out
