@@ -8,7 +8,8 @@ Prints one JSON line per run and the totals: landings with measured centering (W
 the touchdown error from the emulator's truth, frame arrival -> command sent (median, p99,
 pooled over the runs), the command (setpoint) period (median, p1, p99, its p99 jitter
 |period - dt|, the share within 5 ms of the control period), each offboard run's flight log
-replayed bit for bit, and in target mode the LANDING_TARGET errors against the truth.
+replayed bit for bit, and in target mode the LANDING_TARGET errors against the truth (all,
+and those sent with the vehicle within 0.4 m of the pad: the pad in its camera's view).
 """
 
 import argparse
@@ -60,7 +61,7 @@ def main() -> None:
                 row["replay_identical"] = f"{rp.identical}/{rp.steps}"
             if r.targets is not None and r.targets["errors_m"]:
                 e = r.targets["errors_m"]
-                targets += e
+                targets += zip(e, r.targets["distances_m"])
                 row.update(targets=len(e), target_error_median_mm=1e3 * np.median(e))
             row["stops"] = s["stops"]
             print(json.dumps(row), flush=True)
@@ -87,9 +88,11 @@ def main() -> None:
     if args.mode == "offboard":
         out["replays_bit_for_bit"] = f"{replays}/{n}"
     if targets:
-        e = 1e3 * np.array(targets)
+        e, d = 1e3 * np.array([x for x, _ in targets]), np.array([x for _, x in targets])
+        near = e[d < 0.4]  # (the pad in the camera's view: the vehicle within 0.4 m of it)
         out.update(landing_targets=len(e), target_error_median_mm=pct(e, 50),
-                   target_error_p95_mm=pct(e, 95))
+                   target_error_p95_mm=pct(e, 95), targets_in_view=len(near),
+                   in_view_error_median_mm=pct(near, 50), in_view_error_p95_mm=pct(near, 95))
     print(json.dumps(out))
 
 

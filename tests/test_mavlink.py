@@ -375,7 +375,7 @@ def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
     assert states[:2] == ["takeoff", "land"] and "touchdown" in states
     assert any(e["event"] == "state" and e["mode"] == "land" for e in events)
     assert len(ap.targets) > 50
-    errors = sorted(math.hypot(dx, dy) for _, dx, dy in ap.targets)
+    errors = sorted(math.hypot(dx, dy) for _, dx, dy, _ in ap.targets)
     assert errors[len(errors) // 2] < 0.15  # median error of the stream against the truth
 
 

@@ -60,8 +60,10 @@ def cmd_emulate(args) -> int:
                           "velocity": list(r.velocity), "std": r.std})
                     continue
                 if word == "targets" and args.mavlink is not None:
-                    errors = [float(np.hypot(dx, dy)) for _, dx, dy in drone.targets]
-                    emit({"event": "targets", "n": len(errors), "errors_m": errors})
+                    tg = drone.targets
+                    emit({"event": "targets", "n": len(tg),
+                          "errors_m": [float(np.hypot(dx, dy)) for _, dx, dy, _ in tg],
+                          "distances_m": [round(d, 3) for *_, d in tg]})
                     continue
                 if word in ("unplug", "plug"):
                     emulator.unplugged = word == "unplug"
@@ -201,9 +203,12 @@ def cmd_rehearse(args) -> int:
         summ = r.trial.summary()
         summ.update(seed=sd, touchdown_error_m=r.error_m, touchdown=r.touchdown, log=r.log)
         if r.targets is not None:
-            e = r.targets["errors_m"]
+            e, d = r.targets["errors_m"], r.targets["distances_m"]
+            near = [x for x, dist in zip(e, d) if dist < IN_VIEW]
             summ["landing_targets"] = {"n": len(e), "error_median_m": _pct(e, 50),
-                                       "error_p95_m": _pct(e, 95)}
+                                       "error_p95_m": _pct(e, 95), "in_view": len(near),
+                                       "in_view_error_median_m": _pct(near, 50),
+                                       "in_view_error_p95_m": _pct(near, 95)}
         runs.append(summ)
         if not args.json:
             err = "-" if r.error_m is None else f"{1000 * r.error_m:.0f} mm"
@@ -214,9 +219,13 @@ def cmd_rehearse(args) -> int:
                 print(f"flight log: {r.log}", flush=True)
             lt = summ.get("landing_targets")
             if lt and lt["n"]:
+                near = "" if not lt["in_view"] else (
+                    f"; with the pad in view ({lt['in_view']}): median "
+                    f"{1000 * lt['in_view_error_median_m']:.0f} mm, p95 "
+                    f"{1000 * lt['in_view_error_p95_m']:.0f} mm")
                 print(f"LANDING_TARGET against the truth: {lt['n']} messages, error median "
                       f"{1000 * lt['error_median_m']:.0f} mm, p95 "
-                      f"{1000 * lt['error_p95_m']:.0f} mm", flush=True)
+                      f"{1000 * lt['error_p95_m']:.0f} mm{near}", flush=True)
     ok = sum(r["success"] and r["centering"] == "measured" for r in runs)
     lo, hi = wilson_interval(ok, len(runs))
     out = {"scenario": sc.name, "vehicle": args.vehicle, "mode": args.mode,
@@ -228,6 +237,9 @@ def cmd_rehearse(args) -> int:
         print(f"{ok}/{len(runs)} landed with measured centering (Wilson 95 %: "
               f"{100 * lo:.1f}-{100 * hi:.1f} %)")
     return 0 if ok == len(runs) else 1
+
+
+IN_VIEW = 0.4  # m: the vehicle this close to the pad has it in its camera's view (at 1 m)
 
 
 def _pct(values, q):

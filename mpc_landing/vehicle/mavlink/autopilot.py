@@ -52,7 +52,7 @@ HOLD_VELOCITY_FEEDFORWARD = 1.0 / 17.1  # rad per m/s: the plant's steady tilt f
 HOLD_POSITION_GAIN = 0.8  # 1/s: velocity per m of position error
 ALTITUDE_GAIN = 1.5  # 1/s
 YAW_GAIN = 2.0  # 1/s: yaw rate per rad of heading error (attitude targets without a rate)
-PRECLAND_SPEED = 0.5  # m/s, the largest closing speed on the target
+PRECLAND_SPEED = 1.0  # m/s, the largest closing speed on the target
 PRECLAND_GAIN = 0.5  # 1/s: closing speed per m from the target
 TARGET_VELOCITY_TAU = 0.5  # s, the smoothing of a moving target's velocity
 STREAM_WINDOW = 0.5  # s: a setpoint this recent lets offboard start
@@ -166,7 +166,8 @@ class EmulatedAutopilot:
         self._setpoint = None  # (t, type_mask, roll, pitch, yaw, yaw_rate, thrust)
         self._setpoint_count = 0
         self._target: Target | None = None
-        self.targets: list[tuple[float, float, float]] = []  # (t, target - truth x, y), m
+        # (t, target - truth x, y, the vehicle's true horizontal distance from the pad), m
+        self.targets: list[tuple[float, float, float, float]] = []
         self._heartbeat_t = None  # the companion's last heartbeat
         self._takeoff_altitude = 1.0
         self._yaw_target: float | None = None  # rad, ENU: the heading the own modes hold
@@ -330,7 +331,8 @@ class EmulatedAutopilot:
             return
         self._target = Target(t, e, n, self._target)
         pad = self.world.pad.position
-        self.targets.append((t, e - pad[0], n - pad[1]))
+        self.targets.append((t, e - pad[0], n - pad[1],
+                             math.hypot(s.position[0] - pad[0], s.position[1] - pad[1])))
 
     def heartbeat(self, t: float) -> None:
         self._heartbeat_t = t

@@ -293,10 +293,3 @@ class MavlinkEmulator(EmulatorBase):
         return self._tx.param_value_encode(name.encode(), self.ap.params[name],
                                            MAV_PARAM_TYPE_REAL32, len(names),
                                            names.index(name))
-
-    # --- what the rehearsal asks ---------------------------------------------------------
-    def target_errors(self) -> list[tuple[float, float, float]]:
-        """``(t, dx, dy)`` of every ``LANDING_TARGET`` taken: its position minus the pad's
-        true centre when it arrived (m, world)."""
-        with self.lock:
-            return list(self.ap.targets)
