@@ -3,7 +3,8 @@
 
 The world is :class:`~mpc_landing.sim.world.SimWorld` (the truth plant, the robot carrying the
 heliport, contact, the centering mechanics), the vehicle resting on the floor until it takes
-off.  What the autopilot does, from ``../shared/notes/mavlink.md`` and the autopilots' docs:
+off.  What the autopilot does, from the MAVLink definitions and the autopilots' docs
+(``docs/mavlink.md``):
 
 * modes: idle on the ground, take-off (to the commanded altitude, then hold), hold (position,
   altitude and heading; the heading set by PX4's ``MAV_CMD_DO_REPOSITION`` or ArduPilot's

@@ -1,6 +1,6 @@
 """A PX4 or ArduPilot vehicle over MAVLink: a :class:`~mpc_landing.vehicle.base.Vehicle`
 with the same interface as the AR.Drone link, so :func:`~mpc_landing.trial.run_trial` flies
-either (facts: ``../shared/notes/mavlink.md``, ``docs/mavlink.md``).
+either (facts: ``docs/mavlink.md``).
 
 Two threads: **receive** decodes the telemetry (pymavlink) into navdata in SI/REP-103
 (``units.py``: FRD/NED -> FLU/ENU), and the command acknowledgements and parameter values;
