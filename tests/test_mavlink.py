@@ -545,3 +545,12 @@ def test_capture_camera_turns_a_video_file_into_fixes(tmp_path):
     assert len(fixes) >= 8
     u, v = AR_DRONE2_BOTTOM.ground_point_to_pixel(0.0, 0.0, drone, plane_z=0.35)
     assert np.hypot(fixes[0].center_px[0] - u, fixes[0].center_px[1] - v) < 3.0
+
+
+def test_connect_without_a_vehicle_names_what_is_missing():
+    from mpc_landing.vehicle.mavlink.protocol import MavlinkError
+
+    t0 = time.monotonic()
+    with pytest.raises(MavlinkError, match="no PX4 or ArduPilot heartbeat"):
+        MavlinkVehicle("udpin:127.0.0.1:14632").connect(0.5)
+    assert time.monotonic() - t0 < 1.5  # (its threads joined at once, not after a timeout)

@@ -157,12 +157,14 @@ class MavlinkVehicle:
             while self.autopilot is None or self._nav is None or self._pos is None:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    self.close()
-                    raise MavlinkError(f"no PX4 or ArduPilot heartbeat, ATTITUDE and "
-                                       f"LOCAL_POSITION_NED on "
-                                       f"{self.kind}:{self.host}:{self.port} within "
-                                       f"{timeout:g} s")
+                    break
                 self._changed.wait(left)
+            ready = self._pos is not None and self._nav is not None
+        if not ready:
+            self.close()  # (not under the lock: the threads it joins take it)
+            raise MavlinkError(f"no PX4 or ArduPilot heartbeat, ATTITUDE and "
+                               f"LOCAL_POSITION_NED on {self.kind}:{self.host}:{self.port} "
+                               f"within {timeout:g} s")
         return self
 
     def close(self) -> None:
