@@ -554,3 +554,38 @@ def test_connect_without_a_vehicle_names_what_is_missing():
     with pytest.raises(MavlinkError, match="no PX4 or ArduPilot heartbeat"):
         MavlinkVehicle("udpin:127.0.0.1:14632").connect(0.5)
     assert time.monotonic() - t0 < 1.5  # (its threads joined at once, not after a timeout)
+
+
+def test_robot_odometry_link_end_to_end():
+    """The emulated robot's odometry server and the live RobotLink over loopback: the
+    velocities arrive, stamped on the client's clock at arrival minus the message's age."""
+    import numpy as np
+
+    from mpc_landing.sim.odometry import SimRobotOdometry
+    from mpc_landing.vehicle.emulation import RobotOdometryServer
+    from mpc_landing.vehicle.robot import RobotLink
+
+    sc = Scenario.load("experiments/target_moving.toml")
+    odo = SimRobotOdometry(sc.robot_profile(), 10.0, 0.1, 0.0, np.random.default_rng(0))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.16", 5601))
+    sock.setblocking(False)
+    server = RobotOdometryServer(sock, odo)
+    t0 = time.monotonic()
+    link = RobotLink("127.0.0.16", 5601, lambda: time.monotonic() - t0).start()
+    got = []
+    try:
+        deadline = time.monotonic() + 5.0
+        while len(got) < 10 and time.monotonic() < deadline:
+            server.poll(time.monotonic() - t0)  # (the world's clock: the same zero here)
+            got += link.messages(time.monotonic() - t0)
+            time.sleep(0.02)
+    finally:
+        link.close()
+        sock.close()
+    assert len(got) >= 10 and link.bad == 0
+    for m in got:
+        assert m.velocity == pytest.approx((0.5, 0.0), abs=1e-9)  # straight at 0.5 m/s
+    ts = [m.t for m in got]
+    assert all(b > a for a, b in zip(ts, ts[1:]))
+    assert np.median(np.diff(ts)) == pytest.approx(0.1, abs=0.03)  # 10 Hz
