@@ -330,10 +330,6 @@ class MavlinkVehicle:
                 raise MavlinkError("no telemetry yet")
             return self._nav
 
-    @property
-    def navdata_age(self) -> float:
-        return self.now() - self._telemetry_t
-
     def send(self, command: Command) -> None:
         """Fly ``command`` (SI) from now on: one ``SET_ATTITUDE_TARGET`` at once."""
         nav = self._nav
