@@ -589,3 +589,17 @@ def test_robot_odometry_link_end_to_end():
     ts = [m.t for m in got]
     assert all(b > a for a, b in zip(ts, ts[1:]))
     assert np.median(np.diff(ts)) == pytest.approx(0.1, abs=0.03)  # 10 Hz
+
+
+def test_the_emulated_autopilot_keeps_a_moving_targets_velocity():
+    """Targets 33 ms apart moving at 0.5 m/s give that velocity, and a second target in the
+    same world step (the same arrival time) does not reset it."""
+    from mpc_landing.vehicle.mavlink.autopilot import Target
+
+    tg = None
+    for k in range(60):
+        t = 0.033 * k
+        tg = Target(t, 0.5 * t, 0.0, tg)
+        if k % 3 == 0:
+            tg = Target(t, 0.5 * t, 0.0, tg)  # (two arrived within one step)
+    assert tg.vx == pytest.approx(0.5, abs=0.01) and tg.vy == pytest.approx(0.0, abs=1e-9)

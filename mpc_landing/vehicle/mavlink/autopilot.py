@@ -134,10 +134,15 @@ class Target:
     def __init__(self, t: float, x: float, y: float, before: "Target | None" = None):
         self.t, self.x, self.y = t, x, y
         self.vx = self.vy = 0.0
-        if before is not None and 1e-3 < t - before.t < 1.0:
-            a = math.exp(-(t - before.t) / TARGET_VELOCITY_TAU)
-            self.vx = a * before.vx + (1 - a) * (x - before.x) / (t - before.t)
-            self.vy = a * before.vy + (1 - a) * (y - before.y) / (t - before.t)
+        if before is None or t - before.t >= 1.0:
+            return  # (a first target, or one after a gap: no velocity yet)
+        if t - before.t <= 1e-3:  # two in one step: the velocity so far, from the earlier one
+            self.t, self.x, self.y, self.vx, self.vy = (before.t, before.x, before.y,
+                                                        before.vx, before.vy)
+            return
+        a = math.exp(-(t - before.t) / TARGET_VELOCITY_TAU)
+        self.vx = a * before.vx + (1 - a) * (x - before.x) / (t - before.t)
+        self.vy = a * before.vy + (1 - a) * (y - before.y) / (t - before.t)
 
 
 class EmulatedAutopilot:
