@@ -597,7 +597,7 @@ def test_the_emulated_autopilot_keeps_a_moving_targets_velocity():
     from mpc_landing.vehicle.mavlink.autopilot import Target
 
     tg = None
-    for k in range(60):
+    for k in range(120):  # (4 s: the 0.5 s smoothing has converged)
         t = 0.033 * k
         tg = Target(t, 0.5 * t, 0.0, tg)
         if k % 3 == 0:
