@@ -44,6 +44,7 @@ from ...model import vertical_model
 from ...sim.scenario import Scenario
 from ...sim.world import SimWorld
 from ..base import Command, ControlState
+from .protocol import LANDED_STATES
 
 G = 9.81
 TAKEOFF_VZ = 1.0  # m/s
@@ -489,6 +490,4 @@ class EmulatedAutopilot:
     # --- state for the telemetry ------------------------------------------------------------
     @property
     def control_state(self) -> ControlState:
-        return {LANDED_ON_GROUND: ControlState.LANDED, LANDED_TAKEOFF: ControlState.TAKING_OFF,
-                LANDED_LANDING: ControlState.LANDING}.get(self.landed_state,
-                                                          ControlState.FLYING)
+        return LANDED_STATES[self.landed_state]

@@ -31,7 +31,7 @@ from ...units import (enu_to_ned, ned_to_frd, euler_flu_to_frd, euler_frd_to_flu
                       yaw_enu_to_ned)
 from ...vision.stream import VideoFixes
 from ..base import Command, ControlState, Limits, Navdata
-from .protocol import MavlinkError, mavlink_module, parse_endpoint
+from .protocol import LANDED_STATES, Encoder, MavlinkError, mavlink_module, parse_endpoint
 
 G = 9.81
 K_VZ, K_I, I_MAX = 2.0, 1.0, 2.0
@@ -45,8 +45,6 @@ MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID = 18, 8
 MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION = 6, 8
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 ATTITUDE_MASK = 1 | 2  # SET_ATTITUDE_TARGET: ignore the roll and pitch rates
-_LANDED = {1: ControlState.LANDED, 2: ControlState.FLYING, 3: ControlState.TAKING_OFF,
-           4: ControlState.LANDING}
 # (main mode, sub mode) for PX4, the mode number for ArduPilot Copter
 PX4_MODES = {"hold": (4, 3), "offboard": (6, 0), "land": (4, 6)}
 ARDUPILOT_MODES = {"hold": 5, "offboard": 20, "land": 9, "guided": 4}
@@ -88,13 +86,11 @@ class MavlinkVehicle:
         self.takeoff_altitude = takeoff_altitude
         self._t0 = time.monotonic()
         self.feed = camera.video if camera is not None else VideoFixes(None, self.now)
-        m = mavlink_module()
-        self._m = m
-        self._tx = m.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
-        self._rx = m.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
+        self._encoder = Encoder(*source)
+        self._tx = self._encoder.mav
+        self._rx = mavlink_module().MAVLink(None, srcSystem=source[0], srcComponent=source[1])
         self._rx.robust_parsing = True
         self._lock = threading.Lock()
-        self._tx_lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -186,9 +182,7 @@ class MavlinkVehicle:
 
     # --- out -----------------------------------------------------------------------------
     def _send(self, msg) -> None:
-        with self._tx_lock:
-            buf = msg.pack(self._tx)
-            self._tx.seq = (self._tx.seq + 1) % 256
+        buf = self._encoder.pack(msg)
         if self.vehicle is not None:
             try:
                 self._sock.sendto(buf, self.vehicle)
@@ -465,7 +459,7 @@ class MavlinkVehicle:
             altitude = self._dist[1]
         else:
             altitude = -self.position_ned[2] if self.position_ned is not None else 0.0
-        state = _LANDED.get(self._landed_state, ControlState.DEFAULT)
+        state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
         self._nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
                             self._battery)
 

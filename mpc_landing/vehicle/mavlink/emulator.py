@@ -28,7 +28,7 @@ from ...units import body_to_world, enu_to_ned, euler_flu_to_frd, quaternion_fro
 from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
                          VideoServer, check_loopback)
 from .autopilot import EmulatedAutopilot
-from .protocol import mavlink_module
+from .protocol import Encoder, mavlink_module
 
 MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
@@ -57,14 +57,13 @@ class MavlinkEmulator(EmulatorBase):
         self.unplugged = False
         self.telemetry_silent = False
         self.lock = threading.Lock()
-        self._tx_lock = threading.Lock()
         self._last_source: tuple[str, int] | None = None
         self._robot = None
         self.messages_received = 0
         self.bad_datagrams = 0
-        m = mavlink_module()
-        self._tx = m.MAVLink(None, srcSystem=1, srcComponent=1)
-        self._rx = m.MAVLink(None, srcSystem=1, srcComponent=1)
+        self._encoder = Encoder(1, 1)
+        self._tx = self._encoder.mav
+        self._rx = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
         self._rx.robust_parsing = True
         self._reported: dict = {}
 
@@ -120,11 +119,7 @@ class MavlinkEmulator(EmulatorBase):
     def _send(self, messages) -> None:
         if self.unplugged:
             return
-        with self._tx_lock:
-            bufs = []
-            for msg in messages:
-                bufs.append(msg.pack(self._tx))
-                self._tx.seq = (self._tx.seq + 1) % 256
+        bufs = [self._encoder.pack(msg) for msg in messages]
         targets = {self.peer}
         if self._last_source is not None:
             targets.add(self._last_source)

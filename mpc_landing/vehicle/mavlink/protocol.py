@@ -4,6 +4,13 @@ endpoint addresses the CLI takes."""
 from __future__ import annotations
 
 import re
+import threading
+
+from ..base import ControlState
+
+# EXTENDED_SYS_STATE.landed_state -> the vehicle interface's control state
+LANDED_STATES = {1: ControlState.LANDED, 2: ControlState.FLYING, 3: ControlState.TAKING_OFF,
+                 4: ControlState.LANDING}
 
 
 class MavlinkError(RuntimeError):
@@ -18,6 +25,22 @@ def mavlink_module():
         raise MavlinkError("the MAVLink backend needs pymavlink: "
                            "pip install 'mpc-landing[mavlink]'") from None
     return common
+
+
+class Encoder:
+    """pymavlink's MAVLink 2 encoder for one (system, component): :attr:`mav` builds the
+    messages (``mav.heartbeat_encode(...)``), :meth:`pack` turns them into bytes with the
+    link's sequence number, from any thread."""
+
+    def __init__(self, system: int, component: int):
+        self.mav = mavlink_module().MAVLink(None, srcSystem=system, srcComponent=component)
+        self._lock = threading.Lock()
+
+    def pack(self, msg) -> bytes:
+        with self._lock:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
 
 
 _ENDPOINT = re.compile(r"^(udp|udpin|udpout):([0-9.]+):([0-9]{1,5})$")
