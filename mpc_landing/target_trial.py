@@ -29,7 +29,7 @@ import numpy as np
 from .heliport.link import HeliportReplies, serve
 from .onboard.lander import Decision, Sensors
 from .onboard.sequencer import Inputs, judge_centering, nearest_alignment
-from .units import fold_quarter, wrap_angle
+from .units import fold_quarter, ned_to_enu, wrap_angle
 from .trial import TrialError, TrialResult, TrialSettings, _wait_state, prepare
 from .wallclock import WallClock
 from .vehicle.base import Command, ControlState
@@ -97,7 +97,8 @@ def run_target_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
             position = drone.position_ned
             if est.initialised and est.position_std <= target_std and position is not None \
                     and not landed:
-                pad = (position[1] + x[0], position[0] + x[1])  # (local NED -> ENU, + rel)
+                e, n, _ = ned_to_enu(*position)  # (the vehicle's local position, + rel)
+                pad = (e + x[0], n + x[1])
                 feed.commanded()
                 drone.landing_target(t, pad, (x[0], x[1]), s.pad_height)
                 sent.append(now())
