@@ -310,3 +310,66 @@ def test_lost_when_the_prediction_is_too_uncertain_not_after_a_fixed_time():
     assert all(s == "tracking" for s in with_odo)
     first_lost = without.index("lost") * DT
     assert 1.0 < first_lost < 5.0
+
+
+def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
+    """Camera fixes and robot odometry arriving in any order within the history give the
+    estimate of filterpy's full-matrix filter fed every measurement in time order.  (Before,
+    a late odometry message replayed from a record that did not hold the camera fixes fused
+    since, and dropped them: with an on-time camera most fixes were lost.)"""
+    s = EstimatorSettings(gate=False)
+    rng = np.random.default_rng(4)
+    est = PadEstimator(s)
+    for t in (0.0, DT):  # acquired from two fixes on time; the reference starts from here
+        est.predict(t, (0.0, 0.0), 0.0)
+        est.update_camera(Measurement(t, (0.6, -0.3), np.eye(2) * 0.02 ** 2))
+    assert est.status == "tracking"
+    x_ref, P_ref = est.x, est.P
+    steps = 200
+    odo = [(float(rng.uniform(0, 1)), float(rng.uniform(-1, 1))) for _ in range(steps + 1)]
+    arrivals = {}  # step of arrival -> [(kind, step of the measurement, value)]
+    for k in range(2, steps + 1):
+        t = k * DT
+        if k % 2 == 0:  # camera at 15 Hz, 0 to 4 steps late
+            z = (0.6 - 0.3 * t + rng.normal(0, 0.02), -0.3 + 0.1 * t + rng.normal(0, 0.02))
+            arrivals.setdefault(k + int(rng.integers(0, 5)), []).append(("camera", k, z))
+        if k % 3 == 0:  # robot odometry at 10 Hz, 3 to 6 steps late
+            v = (0.2 + rng.normal(0, 0.05), 0.1 + rng.normal(0, 0.05))
+            arrivals.setdefault(k + int(rng.integers(3, 7)), []).append(("odometry", k, v))
+    by_time = {}
+    for msgs in arrivals.values():
+        for kind, k, z in msgs:
+            by_time.setdefault(k, []).append((kind, z))
+    R_cam = np.eye(2) * 0.02 ** 2
+    q_a, q_y = s.pad_accel_std ** 2, s.pad_yaw_accel_std ** 2
+    g = np.array([0.5 * DT * DT, DT])
+    Q = np.zeros((6, 6))
+    for i, j in ((0, 2), (1, 3)):
+        Q[np.ix_([i, j], [i, j])] = np.outer(g, g) * q_a
+        Q[i, i] += (DT * s.odometry_velocity_std) ** 2
+    Q[np.ix_([4, 5], [4, 5])] = np.outer(g, g) * q_y
+    Q[4, 4] += (DT * s.odometry_yaw_rate_std) ** 2
+    F = np.eye(6)
+    F[0, 2] = F[1, 3] = F[4, 5] = DT
+    late = 0
+    for k in range(2, steps + 7):
+        t = k * DT
+        u = odo[k] if k <= steps else (0.0, 0.0)
+        est.predict(t, u, 0.0)
+        for kind, km, z in arrivals.get(k, ()):
+            late += km != k
+            m_t = km * DT
+            if kind == "camera":
+                est.update_camera(Measurement(m_t, z, R_cam))
+            else:
+                est.update_robot_odometry(m_t, z)
+        # the reference, in time order
+        x_ref, P_ref = fp_predict(x_ref, P_ref, F, Q,
+                                  u=-DT * np.array([u[0], u[1], 0.0, 0.0, 0.0, 0.0]))
+        for kind, z in by_time.get(k, ()):
+            rows, R = ([0, 1], R_cam) if kind == "camera" else \
+                ([2, 3], np.eye(2) * s.robot_odometry_std ** 2)
+            x_ref, P_ref = fp_update(x_ref, P_ref, np.array(z), R, np.eye(6)[rows])
+    assert late > 100
+    np.testing.assert_allclose(est.x, x_ref, atol=1e-9)
+    np.testing.assert_allclose(est.P, P_ref, atol=1e-9)

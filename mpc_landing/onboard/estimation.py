@@ -109,11 +109,14 @@ class UpdateDiagnostics(NamedTuple):
 
 @dataclass(slots=True)
 class _Record:
+    """The filter at ``t``: after the prediction over the interval that ends at ``t`` (with
+    the odometry ``u`` held over it) and the updates ``fused`` at ``t``."""
+
     t: float
     x: tuple
     p: tuple
-    dt: float = 0.0  # the prediction that led here
     u: tuple = (0.0, 0.0, 0.0)  # [vdx, vdy, r_drone]
+    fused: list | None = None  # fuse(x, p) -> (x, p, ...) of each update accepted at t
 
 
 class PadEstimator:
@@ -189,7 +192,7 @@ class PadEstimator:
             self.mean, self._p = cv_predict(self.mean, self._p, dt, u, self._q(dt))
         self.t = t
         hist = self._hist
-        hist.append(_Record(t, self.mean, self._p, dt, u))
+        hist.append(_Record(t, self.mean, self._p, u))
         oldest = t - self.settings.history
         while hist[0].t < oldest:
             hist.popleft()
@@ -273,7 +276,8 @@ class PadEstimator:
                                   False, "candidate" + (f"; {why}" if why else ""))
             self.diagnostics.append(d)
             return d
-        saved = (self.mean, self._p, [_Record(r.t, r.x, r.p, r.dt, r.u) for r in self._hist],
+        saved = (self.mean, self._p, [_Record(r.t, r.x, r.p, r.u, r.fused and list(r.fused))
+                                       for r in self._hist],
                  self.initialised, self.last_accepted)
         self._initialise(*c)
         d = self._update(t, "camera", lambda x, p: cv_update(x, p, z, R, psi, var_psi))
@@ -289,10 +293,14 @@ class PadEstimator:
         return d
 
     def _replay(self, x, p, t, records) -> None:
-        """From the state ``x, p`` at ``t``, predict through ``records`` (updating them) to
-        now."""
+        """From the state ``x, p`` at ``t``, predict through ``records`` to now, applying again
+        the updates each holds (a measurement older than some already fused must not undo
+        them), and store the results in them."""
         for rec in records:
             x, p = cv_predict(x, p, rec.t - t, rec.u, self._q(rec.t - t))
+            if rec.fused:
+                for fuse in rec.fused:
+                    x, p = fuse(x, p)[:2]
             rec.x, rec.p, t = x, p, rec.t
         self.mean, self._p = x, p
 
@@ -315,39 +323,41 @@ class PadEstimator:
         return d
 
     def _update(self, t, kind, fuse) -> UpdateDiagnostics:
-        """``fuse(x, p) -> (x, p, innovation, nis)`` at the measurement's time ``t``."""
+        """``fuse(x, p) -> (x, p, innovation, nis)`` at the measurement's time ``t``: fused
+        into the history where ``t`` falls (a record of its own), then replayed to now."""
         delay = self.t - t
-        # Go back to the measurement's time, if it is late and within the history.
         hist = self._hist
         if delay > 1e-9 and (not hist or hist[0].t > t + 1e-9):  # older than the history
             d = UpdateDiagnostics(t, kind, (), math.nan, 0, False, delay, False, "too old")
             self.diagnostics.append(d)
             return d
-        idx = None
-        if delay > 1e-9 and hist and hist[0].t <= t:
-            idx = len(hist) - 1  # the last record at or before t (late fixes: near the end)
-            while hist[idx].t > t + 1e-9:
-                idx -= 1
-        if idx is None:
-            x, p = self.mean, self._p
+        if not hist:  # (no history kept: the present is the only record)
+            hist.append(_Record(self.t, self.mean, self._p))
+        idx = len(hist) - 1  # the last record at or before t (late fixes: near the end)
+        while idx > 0 and hist[idx].t > t + 1e-9:
+            idx -= 1
+        base = hist[idx]
+        inside = t - base.t > 1e-9 and idx + 1 < len(hist)  # within the next interval
+        if inside:
+            u = hist[idx + 1].u
+            x, p = cv_predict(base.x, base.p, t - base.t, u, self._q(t - base.t))
         else:
-            base = hist[idx]
             x, p = base.x, base.p
-            if t - base.t > 1e-9 and idx + 1 < len(hist):  # part of the next interval
-                x, p = cv_predict(x, p, t - base.t, hist[idx + 1].u, self._q(t - base.t))
         xu, pu, y, nis = fuse(x, p)
         accepted = (not self.settings.gate) or nis <= GATE_CHI2[len(y)]
         if accepted:
-            if idx is None:
-                self.mean, self._p = xu, pu
-            else:  # replay the stored odometry from t to now
-                self._replay(xu, pu, t, [hist[i] for i in range(idx + 1, len(hist))])
+            if inside:
+                idx += 1
+                hist.insert(idx, _Record(t, xu, pu, u, [fuse]))
+            else:
+                base.x, base.p = xu, pu
+                base.fused = [*(base.fused or ()), fuse]
+            self._replay(xu, pu, hist[idx].t, [hist[i] for i in range(idx + 1, len(hist))])
             if kind == "camera":
                 self.last_accepted = max(self.last_accepted or t, t)
         d = UpdateDiagnostics(t, kind, y, nis, len(y), accepted, delay)
         self.diagnostics.append(d)
         return d
-
 
 def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, yaw: float,
                        pixel_std_floor: float = 0.5, attitude_std: float = 0.005,
