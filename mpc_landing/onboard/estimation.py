@@ -19,9 +19,10 @@ Updates:
   into it with the camera model, the attitude and the height at the time of the frame);
 * the robot's odometry ``z = [vx, vy]`` when it is available.
 
-Fixes arrive late (video latency): the filter keeps a short history of its predictions and,
-for a fix stamped ``t_fix < now``, goes back to ``t_fix``, updates there and replays the stored
-odometry to now -- latency costs no accuracy.  Every update is gated: a fix whose normalised
+Fixes arrive late (video latency), and out of order with the robot's messages: the filter
+keeps a short history of its predictions and updates and, for a measurement stamped
+``t < now``, goes back to ``t``, updates there and replays the stored odometry and the updates
+fused since to now -- latency and arrival order cost no accuracy.  Every update is gated: a fix whose normalised
 innovation squared exceeds :data:`GATE_CHI2` for its degrees of freedom is rejected.  With no
 accepted fix for ``lost_after`` seconds the target is lost once the position's 1-sigma exceeds
 ``lost_std`` (predicting on odometry -- the drone's, and the robot's when it reports -- keeps

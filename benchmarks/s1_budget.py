@@ -1,0 +1,109 @@
+"""S1's error budget: which error source costs the landings and the touchdown precision.
+
+    .venv/bin/python benchmarks/s1_budget.py [SEEDS] [WORKERS] [--scenario s1_wind]
+
+Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
+with one error source removed at a time, then with all the sensing errors removed, and last
+with the lander's wind estimate replaced by the plant's true air velocity.  That "oracle" rung
+is a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
+cannot); it bounds what a better wind estimator could buy.
+
+Per rung: success with its Wilson 95 % interval, the touchdown error median / p95 of the
+landings, and where the p95 comes from -- the estimate's error at touchdown (|estimated -
+true drone - pad|) and the true horizontal error on entering FINAL (the camera's last view).
+"""
+
+import argparse
+import dataclasses
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+import mpc_landing.loop as loop
+from mpc_landing.onboard.lander import Lander
+from mpc_landing.sim.scenario import Scenario
+from mpc_landing.sim.world import SimWorld
+from mpc_landing.stats import wilson_interval
+
+IDEAL_CAMERA = dict(camera_latency=0.0, camera_jitter=0.0, camera_dropout=0.0,
+                    camera_outliers=0.0, frame_rate=30.0)
+EXACT_GAIN = dict(gain_mismatch=0.0)
+CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
+                     yaw_rate_noise=0.0)
+RUNGS = (("as it is", {}, False),
+         ("no gusts (steady wind kept)", dict(gust_std=0.0), False),
+         ("ideal camera (no latency, drop-outs, outliers; 30 Hz)", IDEAL_CAMERA, False),
+         ("exact plant gain", EXACT_GAIN, False),
+         ("noise-free navdata", CLEAN_NAVDATA, False),
+         ("all three above", {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}, False),
+         ("oracle wind", {}, True),
+         ("oracle wind, all three above", {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA},
+          True))
+
+
+class _RecordedWorld(SimWorld):
+    last = None
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        _RecordedWorld.last = self
+
+
+class _TrueAir:
+    """The plant's true air velocity in place of the lander's estimate (the oracle)."""
+
+    def update(self, nav) -> None:
+        pass
+
+    @property
+    def wind(self):
+        return _RecordedWorld.last.plant.wind
+
+
+class _OracleLander(Lander):
+    def __init__(self, settings):
+        super().__init__(settings)
+        self.wind = _TrueAir()
+
+
+def _fly(job):
+    scenario, seed, oracle = job
+    loop.SimWorld = _RecordedWorld
+    loop.Lander = _OracleLander if oracle else Lander
+    r = loop.run_landing(scenario, "mpc", seed)
+    if not r.success:
+        return False, None, None, None
+    true_rel = r.drone[:, :2] - r.pad[:, :2]
+    k_td = int(np.argmin(np.abs(r.height)))  # the step on the pad's top
+    final = [t for t, state, _ in r.states if state == "final"]
+    k_fin = int(np.searchsorted(r.t, final[0])) if final else k_td
+    return (True, r.touchdown_error_m, float(np.linalg.norm(r.rel_est[k_td] - true_rel[k_td])),
+            float(np.linalg.norm(true_rel[k_fin])))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("seeds", type=int, nargs="?", default=200)
+    ap.add_argument("workers", type=int, nargs="?", default=2)
+    ap.add_argument("--scenario", default="s1_wind")
+    args = ap.parse_args()
+    base = Scenario.load(args.scenario)
+    print(f"{base.name}, MPC, {args.seeds} seeds a rung (camera model)")
+    print(f"{'rung':55s} {'success (Wilson 95 %)':>26s} {'error median / p95':>19s}"
+          f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}")
+    with ProcessPoolExecutor(args.workers) as pool:
+        for label, changes, oracle in RUNGS:
+            sc = dataclasses.replace(base, **changes)
+            rows = list(pool.map(_fly, [(sc, s, oracle) for s in range(args.seeds)],
+                                 chunksize=4))
+            ok = [r for r in rows if r[0]]
+            lo, hi = wilson_interval(len(ok), args.seeds)
+            err, est, fin = (np.array([r[i] for r in ok]) * 1000 for i in (1, 2, 3))
+            pc = (lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan"))
+            print(f"{label:55s} {len(ok):>5d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %)"
+                  f" {pc(err, 50):8.0f} / {pc(err, 95):4.0f} mm {pc(est, 95):16.0f} mm"
+                  f" {pc(fin, 95):16.0f} mm", flush=True)
+
+
+if __name__ == "__main__":
+    main()
