@@ -4,7 +4,8 @@
 
 Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
 with one error source removed at a time, then with all the sensing errors removed, and last
-with the lander's wind estimate replaced by the plant's true air velocity.  That "oracle" rung
+with the lander's wind estimate replaced by the plant's true air velocity (last also with the
+MPC's position weight raised).  That "oracle" rung
 is a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
 cannot); it bounds what a better wind estimator could buy.
 
@@ -20,6 +21,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 import mpc_landing.loop as loop
+from mpc_landing.control import registry
+from mpc_landing.control.mpc import LandingMPC, MPCSettings
 from mpc_landing.onboard.lander import Lander
 from mpc_landing.sim.scenario import Scenario
 from mpc_landing.sim.world import SimWorld
@@ -30,15 +33,20 @@ IDEAL_CAMERA = dict(camera_latency=0.0, camera_jitter=0.0, camera_dropout=0.0,
 EXACT_GAIN = dict(gain_mismatch=0.0)
 CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
                      yaw_rate_noise=0.0)
-RUNGS = (("as it is", {}, False),
-         ("no gusts (steady wind kept)", dict(gust_std=0.0), False),
-         ("ideal camera (no latency, drop-outs, outliers; 30 Hz)", IDEAL_CAMERA, False),
-         ("exact plant gain", EXACT_GAIN, False),
-         ("noise-free navdata", CLEAN_NAVDATA, False),
-         ("all three above", {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}, False),
-         ("oracle wind", {}, True),
-         ("oracle wind, all three above", {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA},
-          True))
+IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
+# (label, scenario changes, oracle wind, MPC settings changed)
+RUNGS = (("as it is", {}, False, {}),
+         ("no gusts (steady wind kept)", dict(gust_std=0.0), False, {}),
+         ("ideal camera (no latency, drop-outs, outliers; 30 Hz)", IDEAL_CAMERA, False, {}),
+         ("exact plant gain", EXACT_GAIN, False, {}),
+         ("noise-free navdata", CLEAN_NAVDATA, False, {}),
+         ("all three above", IDEAL, False, {}),
+         ("oracle wind", {}, True, {}),
+         ("oracle wind, all three above", IDEAL, True, {}),
+         ("oracle wind, all three, MPC q_pos x4 (64)", IDEAL, True, dict(q_pos=64.0)))
+
+
+_MPC = registry.CONTROLLERS["mpc"]
 
 
 class _RecordedWorld(SimWorld):
@@ -67,9 +75,12 @@ class _OracleLander(Lander):
 
 
 def _fly(job):
-    scenario, seed, oracle = job
+    scenario, seed, oracle, mpc = job
     loop.SimWorld = _RecordedWorld
     loop.Lander = _OracleLander if oracle else Lander
+    registry.CONTROLLERS["mpc"] = dataclasses.replace(
+        _MPC, landing=lambda tilt, delay: LandingMPC(
+            MPCSettings(tilt_max=tilt, command_delay=delay, **mpc)))
     r = loop.run_landing(scenario, "mpc", seed)
     if not r.success:
         return False, None, None, None
@@ -86,21 +97,26 @@ def main() -> None:
     ap.add_argument("seeds", type=int, nargs="?", default=200)
     ap.add_argument("workers", type=int, nargs="?", default=2)
     ap.add_argument("--scenario", default="s1_wind")
+    ap.add_argument("--rungs", default=None,
+                    help="comma-separated rung numbers (1-based) to fly; default all")
     args = ap.parse_args()
+    chosen = range(1, len(RUNGS) + 1) if args.rungs is None else \
+        [int(v) for v in args.rungs.split(",")]
     base = Scenario.load(args.scenario)
     print(f"{base.name}, MPC, {args.seeds} seeds a rung (camera model)")
     print(f"{'rung':55s} {'success (Wilson 95 %)':>26s} {'error median / p95':>19s}"
           f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}")
     with ProcessPoolExecutor(args.workers) as pool:
-        for label, changes, oracle in RUNGS:
+        for i in chosen:
+            label, changes, oracle, mpc = RUNGS[i - 1]
             sc = dataclasses.replace(base, **changes)
-            rows = list(pool.map(_fly, [(sc, s, oracle) for s in range(args.seeds)],
+            rows = list(pool.map(_fly, [(sc, s, oracle, mpc) for s in range(args.seeds)],
                                  chunksize=4))
             ok = [r for r in rows if r[0]]
             lo, hi = wilson_interval(len(ok), args.seeds)
             err, est, fin = (np.array([r[i] for r in ok]) * 1000 for i in (1, 2, 3))
             pc = (lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan"))
-            print(f"{label:55s} {len(ok):>5d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %)"
+            print(f"{i}. {label:52s} {len(ok):>5d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %)"
                   f" {pc(err, 50):8.0f} / {pc(err, 95):4.0f} mm {pc(est, 95):16.0f} mm"
                   f" {pc(fin, 95):16.0f} mm", flush=True)
 
