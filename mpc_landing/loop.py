@@ -15,7 +15,6 @@ it through :func:`fly`.
 from __future__ import annotations
 
 import math
-from collections import Counter
 
 import numpy as np
 
@@ -27,7 +26,7 @@ from .sim.camera import SimCamera, scenario_fix_params
 from .sim.odometry import SimRobotOdometry
 from .sim.scenario import Scenario
 from .sim.world import PAD_HEIGHT, SimWorld
-from .stats import wilson_interval
+from .stats import count_failures, wilson_interval
 
 
 def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=None,
@@ -124,7 +123,7 @@ def seed_study(scenario: Scenario, controller: str, seeds: int, workers: int = 1
     """``seeds`` landings (seeds 0..N-1, on ``workers`` processes): success and centering
     counts (with the Wilson 95 % interval of the success rate), the touchdown error and yaw
     offset of the successful landings (median, p95, worst), their time to land, and the
-    failures counted by reason."""
+    failures counted by reason (:func:`~.stats.failure_kind`)."""
     jobs = [(scenario, controller, seed, kw) for seed in range(seeds)]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -150,4 +149,4 @@ def seed_study(scenario: Scenario, controller: str, seeds: int, workers: int = 1
             "yaw_offset_p95_deg": pct(yaws, 95), "time_to_land_median_s": pct(times, 50),
             "touchdown_speed_p95_m_s": pct([r[6] for r in landed], 95),
             "touchdown_sink_p95_m_s": pct([r[7] for r in landed], 95),
-            "failures": dict(Counter(r[5] for r in rows if r[5]).most_common())}
+            "failures": count_failures(r[5] for r in rows)}

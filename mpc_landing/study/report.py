@@ -17,12 +17,11 @@ import io
 import json
 import math
 import platform
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from ..stats import wilson_interval
+from ..stats import count_failures, wilson_interval
 from .ledger import Ledger
 
 
@@ -72,7 +71,6 @@ def cell_table(df, swept) -> list[dict]:
         n = len(g)
         lo, hi = wilson_interval(ok, n)
         won = g[g["success"]]
-        reasons = Counter(f for f in g.loc[~g["success"], "failure"] if f)
         out.append({"cell": int(cell), "controller": ctl,
                     **{k: g[k].iloc[0] for k in swept},
                     "success": ok, "trials": n, "wilson95": (lo, hi),
@@ -83,7 +81,7 @@ def cell_table(df, swept) -> list[dict]:
                     "time_median_s": _pct(won["duration_s"], 50),
                     "touchdown_speed_p95_m_s": _pct(won["touchdown_speed_m_s"], 95),
                     "touchdown_sink_p95_m_s": _pct(won["touchdown_sink_m_s"], 95),
-                    "failures": dict(reasons.most_common())})
+                    "failures": count_failures(g.loc[~g["success"], "failure"])})
     return out
 
 
