@@ -22,12 +22,12 @@ Updates:
 Fixes arrive late (video latency), and out of order with the robot's messages: the filter
 keeps a short history of its predictions and updates and, for a measurement stamped
 ``t < now``, goes back to ``t``, updates there and replays the stored odometry and the updates
-fused since to now -- latency and arrival order cost no accuracy.  Every update is gated: a fix whose normalised
-innovation squared exceeds :data:`GATE_CHI2` for its degrees of freedom is rejected.  With no
-accepted fix for ``lost_after`` seconds the target is lost once the position's 1-sigma exceeds
-``lost_std`` (predicting on odometry -- the drone's, and the robot's when it reports -- keeps
-an estimate good for a while), and after ``lost_after_max`` in any case; two consistent fixes
-re-initialise.
+fused since to now -- latency and arrival order cost no accuracy.  Every update is gated: a
+fix whose normalised innovation squared exceeds :data:`GATE_CHI2` for its degrees of freedom
+is rejected.  With no accepted fix for ``lost_after`` seconds the target is lost once the
+position's 1-sigma exceeds ``lost_std`` (predicting on odometry -- the drone's, and the
+robot's when it reports -- keeps an estimate good for a while), and after ``lost_after_max``
+in any case; two consistent fixes re-initialise.
 
 The state splits exactly: the yaw pair ``(psi, omega)`` never correlates with the position
 quartet (no model term or measurement couples them), so the covariance is kept as its blocks
@@ -332,8 +332,6 @@ class PadEstimator:
             d = UpdateDiagnostics(t, kind, (), math.nan, 0, False, delay, False, "too old")
             self.diagnostics.append(d)
             return d
-        if not hist:  # (no history kept: the present is the only record)
-            hist.append(_Record(self.t, self.mean, self._p))
         idx = len(hist) - 1  # the last record at or before t (late fixes: near the end)
         while idx > 0 and hist[idx].t > t + 1e-9:
             idx -= 1
@@ -359,6 +357,7 @@ class PadEstimator:
         d = UpdateDiagnostics(t, kind, y, nis, len(y), accepted, delay)
         self.diagnostics.append(d)
         return d
+
 
 def fix_to_measurement(fix, camera, height: float, roll: float, pitch: float, yaw: float,
                        pixel_std_floor: float = 0.5, attitude_std: float = 0.005,
