@@ -36,6 +36,8 @@ CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
 IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
 # (label, scenario changes, oracle wind, MPC settings changed)
 RUNGS = (("as it is", {}, False, {}),
+         ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
+          False, {}),
          ("no gusts (steady wind kept)", dict(gust_std=0.0), False, {}),
          ("ideal camera (no latency, drop-outs, outliers; 30 Hz)", IDEAL_CAMERA, False, {}),
          ("exact plant gain", EXACT_GAIN, False, {}),

@@ -6,7 +6,7 @@ Format (``docs/flightlog.md``; times in s of the trial clock, SI, REP-103):
   controller, pad_height, tilt_max, command_delay), ``start`` (t, prior rel, velocity, std),
   ``trial`` (drone, heliport, code version, wall-clock start) and, at the end, ``outcome``.
 * ``steps``: one row per control step ``k`` -- the navdata the lander was given (with its
-  arrival time ``nav_t``), the heliport replies it was given, the lander's command, the
+  arrival time ``nav_t``; its accelerometer ``ax``, ``ay``, NULL where the link has none), the heliport replies it was given, the lander's command, the
   command actually sent (the safety guard may replace it), the heliport request, the mode and
   the estimate ``rel`` (drone - pad, m).
 * ``fixes``: the camera fixes handed to step ``k`` (pixel, covariance, yaw, markers), with the
@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-FORMAT = 1
+FORMAT = 2  # 2 added the accelerometer (ax, ay); format 1 logs are read too
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -40,7 +40,7 @@ CREATE TABLE IF NOT EXISTS steps (
   hp_status TEXT, hp_positions TEXT, hp_error TEXT, hp_framed TEXT, hp_framed_unsupported INTEGER,
   cmd_pitch REAL, cmd_roll REAL, cmd_vz REAL, cmd_yaw_rate REAL,
   sent_pitch REAL, sent_roll REAL, sent_vz REAL, sent_yaw_rate REAL,
-  request TEXT, mode TEXT, rel_x REAL, rel_y REAL);
+  request TEXT, mode TEXT, rel_x REAL, rel_y REAL, ax REAL, ay REAL);
 CREATE TABLE IF NOT EXISTS fixes (
   k INTEGER NOT NULL, t REAL NOT NULL, u REAL, v REAL, yaw REAL, c00 REAL, c01 REAL, c10 REAL,
   c11 REAL, yaw_var REAL, markers TEXT, detector TEXT, arrival REAL);
@@ -103,12 +103,12 @@ class FlightLog:
         n, h, c = sensors.navdata, sensors.heliport, decision.command
         s = c if sent is None else sent
         self.db.execute(
-            "INSERT INTO steps VALUES (" + ",".join("?" * 30) + ")",
+            "INSERT INTO steps VALUES (" + ",".join("?" * 32) + ")",
             (k, t, n.t, n.pitch, n.roll, n.yaw, n.velocity_body[0], n.velocity_body[1], n.vz,
              n.altitude, n.yaw_rate, int(n.control_state), n.battery, h.status,
              None if h.positions is None else json.dumps(list(h.positions)), h.error,
              _framed_json(h.framed), int(h.framed_unsupported), *c, *s, decision.heliport,
-             decision.mode, *decision.rel))
+             decision.mode, *decision.rel, *(n.accel_body or (None, None))))
         arrivals = list(arrivals) + [None] * (len(sensors.fixes) - len(arrivals))
         for f, arrival in zip(sensors.fixes, arrivals):
             cov = np.asarray(f.cov_px, dtype=float)
@@ -150,8 +150,8 @@ def open_log(path) -> sqlite3.Connection:
         fmt = db.execute("SELECT value FROM meta WHERE key='format'").fetchone()
     except sqlite3.DatabaseError as exc:
         raise FlightLogError(f"{p} is not a flight log ({exc})") from None
-    if fmt is None or json.loads(fmt[0]) != FORMAT:
-        raise FlightLogError(f"{p} is not a flight log of format {FORMAT}")
+    if fmt is None or json.loads(fmt[0]) not in (1, FORMAT):
+        raise FlightLogError(f"{p} is not a flight log of format 1 or {FORMAT}")
     return db
 
 
@@ -186,8 +186,9 @@ def recorded_inputs(db):
     out = []
     for row in db.execute("SELECT * FROM steps ORDER BY k"):
         (k, t, nt, p, r, y, vbx, vby, vz, alt, yr, cs, bat, hs, hpos, herr, hfr, hun,
-         cp, cr, cvz, cyr, *_sent, req, mode, _rx, _ry) = row
-        nav = Navdata(nt, p, r, y, (vbx, vby), vz, alt, yr, ControlState(cs), bat)
+         cp, cr, cvz, cyr, *_sent, req, mode, _rx, _ry), accel = row[:30], row[30:]
+        accel = tuple(accel) if accel and accel[0] is not None else None  # (format 1: none)
+        nav = Navdata(nt, p, r, y, (vbx, vby), vz, alt, yr, ControlState(cs), bat, accel)
         rep = HeliportReplies(hs, None if hpos is None else tuple(json.loads(hpos)), herr,
                               _framed_from(hfr), bool(hun))
         out.append((t, Sensors(t, nav, tuple(fixes.get(k, ())), tuple(odo.get(k, ())), rep),

@@ -19,7 +19,7 @@ from mpc_landing.vehicle.base import Limits
 from mpc_landing.vehicle.base import Command, ControlState
 
 pytest.importorskip("pyardrone")
-from pyardrone.navdata.options import Cks, Demo, Metadata  # noqa: E402
+from pyardrone.navdata.options import Cks, Demo, Metadata, PhysMeasures  # noqa: E402
 
 ADDRESS = "127.0.0.6"
 AT_RE = re.compile(rb"AT\*([A-Z_]+)=(\d+)((?:,(?:\"[^\"]*\"|-?\d+))*)[\r\n]")
@@ -41,6 +41,7 @@ class FakeDrone:
         for s in (self.nav, self.at):
             s.settimeout(0.05)
         self.values = demo_values
+        self.options = 1  # general:navdata_options: the demo option alone
         self.state = BOOTSTRAP
         self.silent = False
         self.watchdog = False
@@ -71,6 +72,9 @@ class FakeDrone:
         if self.state & DEMO:
             demo = Demo(tag=0, size=ctypes.sizeof(Demo), **self.values)
             body += bytes(demo)
+            if self.options & 1 << 3:  # phys_measures: 50 mg forward, 20 mg right, 1 g down
+                body += bytes(PhysMeasures(tag=3, size=ctypes.sizeof(PhysMeasures),
+                                           phys_accs=(50.0, 20.0, -1000.0)))
         cks = Cks(tag=0xFFFF, size=8, value=sum(body) & 0xFFFFFFFF)
         return body + bytes(cks)
 
@@ -102,6 +106,8 @@ class FakeDrone:
                 if name == "CONFIG":
                     if fields[0] == "general:navdata_demo" and fields[1] == "TRUE":
                         self.state = (self.state & ~BOOTSTRAP) | DEMO
+                    if fields[0] == "general:navdata_options":
+                        self.options = int(fields[1])
                     self.state |= ACK
                 elif name == "CTRL" and fields[0] == "5":
                     self.state &= ~ACK
@@ -151,6 +157,10 @@ def test_handshake_and_navdata_in_si_rep103(fake):
         assert n.yaw == pytest.approx(-math.pi / 2)
         assert n.altitude == pytest.approx(1.2)
         assert n.velocity_body == pytest.approx((0.3, -0.1))
+        # the accelerometer was asked for (demo + phys_measures), in mg with y to the right
+        assert fake.commands[names.index("CONFIG", i + 1)][2] == ["general:navdata_options",
+                                                                 "9"]
+        assert n.accel_body == pytest.approx((0.05 * 9.80665, -0.02 * 9.80665), rel=1e-6)
 
 
 def test_limits_are_configured_each_acknowledged(fake):

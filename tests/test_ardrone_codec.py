@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from mpc_landing import units
 from mpc_landing.vehicle.ardrone.codec import (
     MAX_DATAGRAM, ATCommand, CodecError, Demo, PaVE, PaVEStream, arg_float, comwdg, config,
-    ctrl, decode_at, decode_navdata, encode_demo, encode_navdata, encode_pave, float_arg, pcmd,
-    pack_datagrams, ref)
+    ctrl, decode_at, decode_navdata, encode_demo, encode_navdata, encode_pave,
+    encode_phys_measures, float_arg, pcmd, pack_datagrams, ref)
 from mpc_landing.vehicle.base import ControlState
 
 
@@ -79,7 +79,8 @@ def test_at_round_trip(cmds):
 
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1),
-       st.lists(st.tuples(st.integers(1, 0xFFFE), st.binary(max_size=64)), max_size=6),
+       st.lists(st.tuples(st.integers(1, 0xFFFE).filter(lambda t: t != 3),  # 3: below
+                          st.binary(max_size=64)), max_size=6),
        st.sampled_from(list(ControlState)), st.floats(-0.5, 0.5), st.floats(-3.1, 3.1),
        st.floats(0, 5), st.floats(-5, 5))
 def test_navdata_round_trip(state, seq, extra, cs, tilt, yaw, alt, v):
@@ -90,6 +91,16 @@ def test_navdata_round_trip(state, seq, extra, cs, tilt, yaw, alt, v):
         < len(extra)  # (a repeated tag keeps its last value)
     assert p.demo.control_state == cs and p.demo.altitude == pytest.approx(alt, abs=1e-3)
     assert p.demo.pitch == pytest.approx(tilt, abs=1e-6)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=80))
+def test_a_phys_measures_option_of_any_bytes_raises_only_codec_errors(data):
+    try:
+        p = decode_navdata(encode_navdata(1, 2, [(3, data)]))
+    except CodecError:
+        return
+    assert len(data) >= 42 and all(math.isfinite(a) for a in p.accel)
 
 
 @settings(max_examples=500, deadline=None)
@@ -164,3 +175,14 @@ def test_navdata_pyardrone_reads_ours(cs, bat, tilt, yaw, alt_mm, v, frames):
     # and ours are what was sent (to the precision of float32 millidegrees)
     assert ours.pitch == pytest.approx(tilt, abs=1e-6) and ours.vz == pytest.approx(v / 3,
                                                                                      abs=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-20, 20), st.floats(-20, 20))
+def test_phys_measures_pyardrone_reads_ours(ax, ay):
+    pkt = encode_navdata(1 << 10, 7, [encode_phys_measures((ax, ay))])
+    theirs = pyardrone_nd.NavData(pkt).phys_measures
+    # the SDK's mg, x forward and y to the right (ardrone_autonomy negates y for ROS)
+    assert tuple(theirs.phys_accs) == pytest.approx(
+        (ax / 9.80665e-3, -ay / 9.80665e-3, -1000.0), rel=1e-6, abs=1e-3)
+    assert decode_navdata(pkt).accel == pytest.approx((ax, ay), rel=1e-6, abs=1e-5)

@@ -247,3 +247,10 @@ def test_navdata_floats_follow_the_sdk_units_pyardrone_reads():
     assert pk.demo.altitude == round(1000 * nav.altitude)
     assert pk.demo.vbat_flying_percentage == 100
     assert struct.unpack("<I", struct.pack("<I", pk.metadata.state))[0] == d.state_bits()
+    assert not hasattr(pk, "phys_measures")  # only when asked for
+    # general:navdata_options with bit 3 adds phys_measures: the accelerometer in mg, y right
+    d.receive([codec.config(2, "general:navdata_options", "9")], 0.0)
+    ax, ay = d.world.navdata().accel_body
+    accs = NavData(d.navdata_packet()).phys_measures.phys_accs
+    assert accs[0] == pytest.approx(ax / 9.80665e-3, rel=1e-5)
+    assert accs[1] == pytest.approx(-ay / 9.80665e-3, rel=1e-5)

@@ -29,6 +29,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.quaternion import Quaternion  # noqa: E402
 
 S0 = Scenario.load("experiments/s0_calm.toml")
+S1 = Scenario.load("experiments/s1_wind.toml")
 
 
 def _emulator(flavour="px4", address="127.0.0.13", port=14610, peer=14611, video=False,
@@ -88,11 +89,33 @@ def test_emulator_speaks_mavlink_to_pymavlink(flavour, autopilot):
         assert {3, 2} <= states  # TAKEOFF, then IN_AIR
         pos = c.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
         assert pos.z == pytest.approx(-1.0, abs=0.3)  # (NED: 1 m up is z = -1)
+        # the IMU each autopilot streams
+        imu = c.recv_match(type="HIGHRES_IMU" if flavour == "px4" else "SCALED_IMU",
+                           blocking=True, timeout=1)
+        assert imu.zacc * (1.0 if flavour == "px4" else 9.80665e-3) == pytest.approx(
+            -9.80665, abs=0.01)
         hb = c.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
         assert hb.base_mode & 128
     finally:
         c.close()
         em.stop()
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_the_emulated_imu_carries_the_worlds_accelerometer_in_frd(flavour):
+    ap = EmulatedAutopilot(S1, 0, flavour)
+    em = MavlinkEmulator(ap, "127.0.0.13", 14610, ("127.0.0.1", 14611), video=False)
+    ap.world.lift_off()
+    for _ in range(40):  # flying in the wind: the drag reads 0.1-1 m/s^2
+        ap.world.send(Command(0.05, -0.05, 0.3, 0.0))
+    nav = ap.world.navdata()
+    wire = em._encoder.pack(next(m for m in em._telemetry(1)
+                                 if m.get_type() in ("HIGHRES_IMU", "SCALED_IMU")))
+    (imu,) = mavutil.mavlink.MAVLink(None).parse_buffer(wire)  # pymavlink decodes it
+    scale, tol = (1.0, 1e-6) if flavour == "px4" else (9.80665e-3, 0.006)
+    assert min(abs(a) for a in nav.accel_body) > 0.05
+    assert imu.xacc * scale == pytest.approx(nav.accel_body[0], abs=tol)
+    assert -imu.yacc * scale == pytest.approx(nav.accel_body[1], abs=tol)  # FRD: y right
 
 
 def test_emulator_survives_random_datagrams():
@@ -197,6 +220,7 @@ class FakeVehicle:
             mav.attitude_send(k, *self.attitude, 0.0, 0.0, 0.05)
             mav.local_position_ned_send(k, 1.0, 2.0, -1.5, *self.velocity)
             mav.distance_sensor_send(k, 2, 700, 150, 1, 0, 25, 0)
+            mav.highres_imu_send(1000 * k, 0.3, 0.2, -9.8, *[0.0] * 10, 7)  # FRD
             while True:
                 m = self.c.recv_match(blocking=False)
                 if m is None:
@@ -239,6 +263,7 @@ def test_client_against_a_pymavlink_vehicle():
                                                   abs=1e-6)
         assert _until(lambda: client.control_state == ControlState.LANDED, 2.0)
         assert nav.battery == pytest.approx(0.87)
+        assert nav.accel_body == pytest.approx((0.3, -0.2), abs=1e-6)  # FRD -> FLU
         client.setup(Limits(tilt_max=math.radians(15.0)))
         assert fake.params["MPC_TILTMAX_AIR"] == pytest.approx(15.0)
         assert fake.params["COM_OF_LOSS_T"] == pytest.approx(0.25)

@@ -208,6 +208,25 @@ def test_the_rehearsal_replays_bit_for_bit(rehearsal):
     r = replay(rehearsal[2]["log"])
     assert r.steps > 200 and r.identical == r.steps and r.events_identical
     assert r.first_difference is None and r.max_abs_difference == 0.0
+    # the accelerometer came through the link (phys_measures) and is in the log
+    db = sqlite3.connect(rehearsal[2]["log"])
+    n, with_accel = db.execute("SELECT count(*), count(ax) FROM steps WHERE mode = 'track'"
+                               ).fetchone()
+    assert n > 100 and with_accel == n
+
+
+def test_a_format_1_log_without_the_accelerometer_is_read(rehearsal, tmp_path):
+    path = tmp_path / "format1.sqlite"
+    src, dst = sqlite3.connect(rehearsal[2]["log"]), sqlite3.connect(path)
+    src.backup(dst)
+    src.close()
+    dst.execute("ALTER TABLE steps DROP COLUMN ax")
+    dst.execute("ALTER TABLE steps DROP COLUMN ay")
+    dst.execute("UPDATE meta SET value = '1' WHERE key = 'format'")
+    dst.commit()
+    dst.close()
+    r = replay(path)  # the lander flies on without it: its wind estimate differs
+    assert r.steps == replay(rehearsal[2]["log"]).steps and r.identical < r.steps
 
 
 def test_replay_finds_a_changed_command_and_plots(rehearsal, tmp_path, capsys):

@@ -5,22 +5,33 @@ The identified axis models with air-relative drag (notes/ardrone.md, ``dv/dt = c
 
     v(k+1) = F11 v(k) + F10 tilt(k) + (1 - F11) w_b(k)       w_b = R(yaw)' w (body frame)
     w(k+1) = w(k) + n_w                       (random walk, q = sigma_w^2 2 Ts / tau)
+    b(k+1) = b(k) + n_b                       (the accelerometer's bias, a slow walk)
 
-with the measured body velocity as the measurement of ``v``.  ``w`` is the air velocity the
+measured by the navdata's body velocity, ``v + n_v``, and, where the link reports it, its
+accelerometer, ``a = c1 (w_b - v) + b + n_a`` with ``c1 = (1 - F11) / Ts``: the thrust is along
+the body z axis, so the horizontal specific force is the rotor drag alone (Bristeau et al.
+2011, how the AR.Drone's own firmware estimates its velocity).  ``w`` is the air velocity the
 drag pulls the drone towards -- the wind, plus whatever the model misses (a gain mismatch of
-the tilt coupling shows up here too), which is what an offset-free controller needs.  Two
-2-state Kalman filters (one per body axis) in plain floats, sharing one covariance (it is the
-same for both); when the drone yaws by ``d``, the means turn by ``-d`` in the body frame (both
-velocities are world-fixed).
+the tilt coupling shows up here too), which is what an offset-free controller needs.  The
+velocity channel alone sees a gust only through its slow effect on ``v`` (1 - F11 = 0.01 per
+step); the accelerometer sees it at once, and the velocity channel calibrates its bias.
+
+The two body axes share the model and the (isotropic) noises, so the filter runs on complex
+numbers ``x + i y``: a real 2x2 block ``[[a, -c], [c, a]]`` is ``a + i c``, a transpose a
+conjugate, and a yaw change ``d`` multiplies the world-fixed velocities ``v`` and ``w`` by
+``exp(-i d)`` while the body-fixed bias stays -- exact, where per-axis filters would drop the
+cross-axis covariance a turn creates.  Three complex states, a 3x3 Hermitian covariance, in
+plain Python numbers.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
 from ..model import THESIS_P, THESIS_TS, x_axis_model, y_axis_model
-from ..units import body_to_world, world_to_body
+from ..units import body_to_world
 from ..vehicle.base import Navdata
 
 
@@ -33,11 +44,15 @@ class WindSettings:
     gust_std: float = 1.0  # m/s, how much the air velocity moves ...
     gust_tau: float = 2.0  # s ... and how fast
     initial_std: float = 2.0  # m/s, the air velocity before any data
+    accel_std: float = 0.1  # m/s^2, the accelerometer's noise per sample
+    bias_std: float = 0.3  # m/s^2, its bias before any data
+    bias_walk: float = 0.02  # m/s^2 per sqrt(s), how fast the bias may wander
 
     def __post_init__(self):
-        for name in ("velocity_std", "model_std", "gust_std", "gust_tau", "initial_std"):
+        for name in ("velocity_std", "model_std", "gust_std", "gust_tau", "initial_std",
+                     "accel_std", "bias_std", "bias_walk"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 < v < math.inf):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 < v < math.inf):
                 raise ValueError(f"{name} must be > 0 and finite, got {v!r}")
 
 
@@ -50,28 +65,36 @@ class WindEstimator:
         self._f10 = (float(mx.F[1, 0]), float(my.F[1, 0]))
         self._f11 = float(mx.F[1, 1])
         if abs(float(my.F[1, 1]) - self._f11) > 1e-9:
-            raise ValueError("the x and y velocity poles differ: one world-frame filter "
-                             "per axis needs them equal")
-        self._q = (s.model_std ** 2, s.gust_std ** 2 * 2.0 * Ts / s.gust_tau)
+            raise ValueError("the x and y velocity poles differ: one complex filter for both "
+                             "axes needs them equal")
+        self._c1 = (1.0 - self._f11) / Ts  # 1/s, the drag coefficient
+        self._q = (s.model_std ** 2, s.gust_std ** 2 * 2.0 * Ts / s.gust_tau,
+                   s.bias_walk ** 2 * Ts)
         self._r = s.velocity_std ** 2
+        self._ra = s.accel_std ** 2
         self._last: Navdata | None = None
         self._yaw = 0.0  # rad, the body frame the state is in
-        self._v = (0.0, 0.0)  # m/s, the drone's body velocity (x, y)
-        self._w = (0.0, 0.0)  # m/s, the air's, in the same frame
-        # The covariance (var v, cov v w, var w) is the same for both axes: they start alike
-        # and share F11, the noises and the measurement, so it stays isotropic and a turn of
-        # the frame leaves it unchanged.
-        self._pc = (1.0, 0.0, s.initial_std ** 2)
+        self._x = [0j, 0j, 0j]  # v (m/s), w (m/s), b (m/s^2), body frame, x + i y
+        # the covariance per axis: diagonal (real) and upper triangle (complex)
+        self._d = [1.0, s.initial_std ** 2, s.bias_std ** 2]
+        self._o = [0j, 0j, 0j]  # (0, 1), (0, 2), (1, 2)
 
     @property
     def wind(self) -> tuple[float, float]:
         """The air velocity (m/s, world)."""
-        return body_to_world(self._yaw, *self._w)
+        w = self._x[1]
+        return body_to_world(self._yaw, w.real, w.imag)
 
     @property
     def wind_std(self) -> float:
         """1-sigma of the air velocity (m/s, per axis)."""
-        return math.sqrt(self._pc[2])
+        return math.sqrt(self._d[1])
+
+    @property
+    def accel_bias(self) -> tuple[float, float]:
+        """The accelerometer's estimated bias (m/s^2, body x, y)."""
+        b = self._x[2]
+        return b.real, b.imag
 
     MAX_PERIODS = 4  # a longer gap between samples restarts the velocity
 
@@ -85,44 +108,69 @@ class WindEstimator:
             return
         self._last = nav
         k = 0 if last is None else round((nav.t - last.t) / self.Ts)
+        d, o, x = self._d, self._o, self._x
         if not 1 <= k <= self.MAX_PERIODS:
             if last is None:
                 self._yaw = nav.yaw
             self._turn(nav.yaw)
-            self._v = nav.velocity_body
-            self._pc = (self._r, 0.0, self._pc[2])
-            return
-        f = self._f11
-        g = 1.0 - f
-        qv, qw = self._q
-        pvv, pvw, pww = self._pc
-        (vx, vy), (wx, wy) = self._v, self._w
-        # predict over the last k periods, in the last sample's body frame, the tilt
-        # interpolated between the two samples (k = 1: the last sample's)
-        for j in range(k):
-            a = j / k
-            pitch = last.pitch + a * (nav.pitch - last.pitch)
-            roll = last.roll + a * (nav.roll - last.roll)
-            vx, vy = (f * vx + g * wx + self._f10[0] * pitch,
-                      f * vy + g * wy + self._f10[1] * roll)
-            pvv, pvw, pww = f * f * pvv + 2 * f * g * pvw + g * g * pww + qv, \
-                f * pvw + g * pww, pww + qw
-        self._v = (vx, vy)
-        self._turn(nav.yaw)
-        # update with the measured body velocity
-        (vx, vy), (wx, wy) = self._v, self._w
-        zx, zy = nav.velocity_body
-        sv = pvv + self._r
-        kv, kw = pvv / sv, pvw / sv
-        ex, ey = zx - vx, zy - vy
-        self._v = (vx + kv * ex, vy + kv * ey)
-        self._w = (wx + kw * ex, wy + kw * ey)
-        self._pc = ((1 - kv) * pvv, (1 - kv) * pvw, pww - kw * pvw)
+            x[0] = complex(*nav.velocity_body)
+            d[0], o[0], o[1] = self._r, 0j, 0j
+        else:
+            f = self._f11
+            g = 1.0 - f
+            qv, qw, qb = self._q
+            v, w = x[0], x[1]
+            f10x, f10y = self._f10
+            # predict over the last k periods, in the last sample's body frame, the tilt
+            # interpolated between the two samples (k = 1: the last sample's)
+            for j in range(k):
+                a = j / k
+                u = complex(f10x * (last.pitch + a * (nav.pitch - last.pitch)),
+                            f10y * (last.roll + a * (nav.roll - last.roll)))
+                v = f * v + g * w + u
+                # P <- F P F' + Q, F = [[f, g, 0], [0, 1, 0], [0, 0, 1]]
+                d[0] = f * f * d[0] + 2.0 * f * g * o[0].real + g * g * d[1] + qv
+                o[0] = f * o[0] + g * d[1]
+                o[1] = f * o[1] + g * o[2]
+                d[1] += qw
+                d[2] += qb
+            x[0] = v
+            self._turn(nav.yaw)
+        self._fuse((1.0, 0.0, 0.0), complex(*nav.velocity_body), self._r)
+        if nav.accel_body is not None:
+            c1 = self._c1
+            self._fuse((-c1, c1, 1.0), complex(*nav.accel_body), self._ra)
+
+    def _fuse(self, h: tuple[float, float, float], z: complex, r: float) -> None:
+        """The measurement ``z = h . x + n`` (var ``r`` per axis): ``y = P h'``,
+        ``s = h P h' + r``, ``x += y (z - h x) / s``, ``P -= y y^H / s``."""
+        d, o, x = self._d, self._o, self._x
+        h0, h1, h2 = h
+        y0 = d[0] * h0 + o[0] * h1 + o[1] * h2
+        y1 = o[0].conjugate() * h0 + d[1] * h1 + o[2] * h2
+        y2 = o[1].conjugate() * h0 + o[2].conjugate() * h1 + d[2] * h2
+        s = (h0 * y0 + h1 * y1 + h2 * y2).real + r
+        e = (z - (h0 * x[0] + h1 * x[1] + h2 * x[2])) / s
+        x[0] += y0 * e
+        x[1] += y1 * e
+        x[2] += y2 * e
+        d[0] -= abs(y0) ** 2 / s
+        d[1] -= abs(y1) ** 2 / s
+        d[2] -= abs(y2) ** 2 / s
+        o[0] -= y0 * y1.conjugate() / s
+        o[1] -= y0 * y2.conjugate() / s
+        o[2] -= y1 * y2.conjugate() / s
 
     def _turn(self, yaw: float) -> None:
         """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
-        are world-fixed, so their body components turn by the opposite of the yaw change."""
-        d = yaw - self._yaw
+        are world-fixed, so their body components turn by the opposite of the yaw change;
+        the bias is the sensor's, body-fixed."""
+        dy = yaw - self._yaw
         self._yaw = yaw
-        if d != 0.0:
-            self._v, self._w = world_to_body(d, *self._v), world_to_body(d, *self._w)
+        if dy != 0.0:
+            r = cmath.exp(-1j * dy)
+            x, o = self._x, self._o
+            x[0] *= r
+            x[1] *= r
+            o[1] *= r
+            o[2] *= r

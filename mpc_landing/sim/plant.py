@@ -13,6 +13,9 @@ thesis model.  Vertical speed and yaw rate are first order.  On top of that:
   towards the wind's, ``v(k+1) = F11 v + F10 tilt + G1 u + (1 - F11) w`` (the discrete form
   of ``dv/dt = c1 (c2 sin(tilt) - (v - w))``, notes/ardrone.md), with ``w`` the world wind
   velocity -- a steady mean plus a first-order Gauss-Markov gust -- rotated into the body frame;
+* an accelerometer: the horizontal specific force in the body frame is the drag alone (the
+  thrust is along the body z axis), ``c1 (w_b - v)``, with a constant bias and white noise
+  (its own Generator, so the other noise streams do not depend on it);
 * battery drift: the tilt->velocity and vertical-speed gains fall linearly with flight time;
 * parameter mismatch against the design model (a gain factor on the tilt->velocity coupling).
 
@@ -58,6 +61,9 @@ class PlantConfig:
     velocity_noise: float = 0.0  # m/s, std of body-velocity noise, >= 0
     altitude_noise: float = 0.0  # m, std of altitude noise, >= 0
     yaw_rate_noise: float = 0.0  # rad/s, std of yaw-rate noise, >= 0
+    accelerometer: bool = True  # navdata carries the horizontal specific force
+    accel_noise: float = 0.0  # m/s^2, std of the accelerometer's white noise, >= 0
+    accel_bias: tuple[float, float] = (0.0, 0.0)  # m/s^2, its constant bias, body x, y
     wind_mean: tuple[float, float] = (0.0, 0.0)  # m/s, steady world-frame wind velocity
     gust_std: float = 0.0  # m/s, stationary std of the gust velocity per axis, >= 0
     gust_tau: float = 2.0  # s, correlation time of the gusts, > 0
@@ -75,7 +81,7 @@ class PlantConfig:
         _check(0 < self.yaw_rate_max <= 6.11, "yaw_rate_max",
                f"must be in (0, 6.11] rad/s, got {self.yaw_rate_max}")
         for name in ("command_delay", "measurement_delay", "attitude_noise", "velocity_noise",
-                     "altitude_noise", "yaw_rate_noise", "gust_std"):
+                     "altitude_noise", "yaw_rate_noise", "accel_noise", "gust_std"):
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         _check(self.gust_tau > 0, "gust_tau", "must be > 0 s")
         _check(0 <= self.battery_drift <= 0.01, "battery_drift",
@@ -83,6 +89,7 @@ class PlantConfig:
         _check(0 < self.gain_mismatch <= 3, "gain_mismatch",
                f"must be in (0, 3], got {self.gain_mismatch}")
         _check(len(self.wind_mean) == 2, "wind_mean", "must have two components (x, y)")
+        _check(len(self.accel_bias) == 2, "accel_bias", "must have two components (x, y)")
         _check(self.endurance > 0, "endurance", f"must be > 0 s, got {self.endurance}")
 
     @property
@@ -152,9 +159,13 @@ class TruthPlant:
         self._ar = float(yaw_rate_model(c.dt).F[0, 0])
         self._gust_a = math.exp(-c.dt / c.gust_tau)
         self._gust_b = c.gust_std * math.sqrt(1.0 - self._gust_a ** 2)
+        self._drag = 1.0 - self._Fx[2]  # per step: c1 dt of dv/dt = ... - c1 (v - w)
         self._rng = np.random.default_rng(c.seed)
         self._normals: list[float] = []  # drawn ahead in blocks; consumed in order
         self._ni = 0
+        self._accel_rng = np.random.default_rng([c.seed, 1])
+        self._accel_normals: list[float] = []
+        self._ai = 0
         self._lim = (c.tilt_max, c.tilt_max, c.vz_max, c.yaw_rate_max)
         self.t = 0.0
         self._s = _State(0.0, 0.0, 0.0, 0.0, [float(v) for v in position], 0.0,
@@ -205,6 +216,22 @@ class TruthPlant:
             i = 0
         self._ni = i + k
         return self._normals[i:i + k]
+
+    def _accel(self) -> tuple[float, float] | None:
+        """The accelerometer's horizontal reading now (m/s^2, body): the drag, bias, noise."""
+        c, s = self.config, self._s
+        if not c.accelerometer:
+            return None
+        i = self._ai
+        if i + 2 > len(self._accel_normals):
+            self._accel_normals = self._accel_rng.standard_normal(_BLOCK).tolist()
+            i = 0
+        self._ai = i + 2
+        n, sd, k = self._accel_normals, c.accel_noise, self._drag / c.dt
+        wx, wy = c.wind_mean[0] + s.gust[0], c.wind_mean[1] + s.gust[1]
+        cy, sy = math.cos(s.yaw), math.sin(s.yaw)
+        return (k * (cy * wx + sy * wy - s.vbx) + c.accel_bias[0] + sd * n[i],
+                k * (-sy * wx + cy * wy - s.vby) + c.accel_bias[1] + sd * n[i + 1])
 
     def step(self, command: Command) -> Navdata:
         """Apply ``command`` (delayed, saturated) for one step; return the delayed navdata."""
@@ -273,4 +300,4 @@ class TruthPlant:
                        (s.vbx + nv * n[i + 3], s.vby + nv * n[i + 4]), s.vz + nv * n[i + 5],
                        s.pos[2] + nh * n[i + 6], s.yaw_rate + c.yaw_rate_noise * n[i + 7],
                        _FLYING,
-                       battery if battery > 0.0 else 0.0)
+                       battery if battery > 0.0 else 0.0, self._accel())

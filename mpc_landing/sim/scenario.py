@@ -35,6 +35,8 @@ _RANGES = {
     "velocity_noise": ("m/s", 0.0, 1.0, True),
     "altitude_noise": ("m", 0.0, 0.5, True),
     "yaw_rate_noise": ("rad/s", 0.0, 0.5, True),
+    "accel_noise": ("m/s^2", 0.0, 5.0, True),
+    "accel_bias": ("m/s^2", 0.0, 2.0, True),
     "gust_std": ("m/s", 0.0, 10.0, True),
     "gust_tau": ("s", 0.0, 60.0, False),
     "gain_mismatch": ("fraction", 0.0, 0.9, True),
@@ -87,6 +89,12 @@ class Scenario:
     velocity_noise: float = 0.03  # m/s, std, [0, 1]
     altitude_noise: float = 0.01  # m, std, [0, 0.5]
     yaw_rate_noise: float = 0.02  # rad/s, std, [0, 0.5]
+    # The accelerometer's horizontal reading in navdata (the rotor drag): white noise and a
+    # constant bias drawn per seed (std per axis).  10 mg of noise at 30 Hz and 20 mg of bias
+    # left after the flat trim: assumptions within the AR.Drone 2.0's published +-50 mg.
+    accelerometer: bool = True
+    accel_noise: float = 0.1  # m/s^2, std, [0, 5]
+    accel_bias: float = 0.2  # m/s^2, std per axis of the per-seed bias, [0, 2]
     wind_mean: tuple[float, float] = (0.0, 0.0)  # m/s, world x, y, each |.| <= 15
     gust_std: float = 0.0  # m/s, std of the gust velocity per axis (Gauss-Markov), [0, 10]
     gust_tau: float = 2.0  # s, correlation time of the gusts, (0, 60]
@@ -112,6 +120,9 @@ class Scenario:
         if self.robot not in ROBOTS:
             raise ScenarioError(f"robot: must be one of {', '.join(ROBOTS)}, got "
                                 f"{self.robot!r}")
+        if not isinstance(self.accelerometer, bool):
+            raise ScenarioError(f"accelerometer: must be true or false, got "
+                                f"{self.accelerometer!r}")
         for name, (unit, lo, hi, closed) in _RANGES.items():
             v = _number(name, getattr(self, name))
             if not ((lo <= v) if closed else (lo < v)) or v > hi:

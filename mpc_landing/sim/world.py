@@ -78,12 +78,16 @@ class SimWorld:
                               (float(pad0.velocity[0]), float(pad0.velocity[1])))
         gain = 1.0 + sc.gain_mismatch * (2.0 * rng.random() - 1.0)
         self.odometry_seed = int(rng.integers(1 << 31))
+        bias = rng.normal(0.0, sc.accel_bias, 2)
         self.config = PlantConfig(command_delay=sc.command_delay,
                                   measurement_delay=sc.measurement_delay,
                                   attitude_noise=sc.attitude_noise,
                                   velocity_noise=sc.velocity_noise,
                                   altitude_noise=sc.altitude_noise,
                                   yaw_rate_noise=sc.yaw_rate_noise,
+                                  accelerometer=sc.accelerometer,
+                                  accel_noise=sc.accel_noise,
+                                  accel_bias=(float(bias[0]), float(bias[1])),
                                   wind_mean=sc.wind_mean, gust_std=sc.gust_std,
                                   gust_tau=sc.gust_tau, gain_mismatch=gain,
                                   battery_drift=sc.battery_drift / 60.0, seed=plant_seed,

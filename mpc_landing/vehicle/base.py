@@ -49,6 +49,9 @@ class Navdata(NamedTuple):
     yaw_rate: float = 0.0  # rad/s, counter-clockwise > 0
     control_state: ControlState = ControlState.FLYING
     battery: float = 1.0  # fraction of a full charge, [0, 1]
+    # m/s^2, the accelerometer's horizontal specific force, body x (forward), y (left); None
+    # where the link does not report it.  On a multirotor it reads the rotor drag, c1 (w - v).
+    accel_body: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

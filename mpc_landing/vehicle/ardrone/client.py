@@ -19,7 +19,8 @@ Three threads, one socket each (facts in ``docs/ardrone.md``):
   detector; the fix carries the frame's time, arrival minus the configured video latency.
 
 The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navdata_demo`` ->
-the ACK bit -> ``AT*CTRL=5`` -> demo navdata; then the limits (``control:euler_angle_max``,
+the ACK bit -> ``AT*CTRL=5`` -> demo navdata -> ``general:navdata_options`` (demo and
+phys_measures: the accelerometer, in each sample's ``accel_body``); then the limits (``control:euler_angle_max``,
 ``control:control_vz_max``, ``control:control_yaw``, ``control:altitude_max``) and the
 bottom camera (``video:video_channel``), each CONFIG acknowledged the same way.
 """
@@ -46,6 +47,8 @@ RETRIGGER_AFTER = 0.1  # s without navdata
 STALE_COMMAND = 0.25  # s: an older command is not flown (hover)
 NAVDATA_HOVER = 0.25  # s of silent navdata: hover
 NAVDATA_LAND = 2.0  # s of silent navdata: land
+# demo + phys_measures (the accelerometer, for the lander's wind estimate)
+NAVDATA_OPTIONS = 1 << codec.TAG_DEMO | 1 << codec.TAG_PHYS_MEASURES
 SESSION = ("4d4c4e44", "4d4c5052", "4d4c4150")  # CONFIG_IDS: session, profile, application
 
 
@@ -127,6 +130,7 @@ class ARDroneClient:
                 self._nav_event.wait(left)
         if not self.state_bits & DEMO_BIT:
             self.configure("general:navdata_demo", "TRUE", ids=False)
+        self.configure("general:navdata_options", str(NAVDATA_OPTIONS))
         with self._lock:
             while self._nav is None:
                 left = deadline - time.monotonic()
@@ -277,7 +281,8 @@ class ARDroneClient:
                         rate = wrap_angle(d.yaw - prev[1]) / (t - prev[0])
                     prev = (t, d.yaw)
                     self._nav = Navdata(t, d.pitch, d.roll, d.yaw, d.velocity_body, d.vz,
-                                        d.altitude, rate, d.control_state, d.battery)
+                                        d.altitude, rate, d.control_state, d.battery,
+                                        packet.accel)
                 self._nav_event.notify_all()
 
     def _next_seq(self) -> int:

@@ -8,7 +8,8 @@ Facts in ``docs/ardrone.md`` (notes/ardrone.md):
 * Navdata (UDP 5554, little-endian): header (magic 0x55667788, state, sequence, vision flag),
   options (uint16 tag, uint16 size including its 4-byte header), the last one the checksum
   (tag 0xFFFF, size 8, the sum of all preceding bytes).  Options are skipped by their size;
-  the demo option (tag 0) is decoded to SI/REP-103 through :mod:`mpc_landing.units`.
+  the demo option (tag 0) is decoded to SI/REP-103 through :mod:`mpc_landing.units`, and the
+  phys_measures option (tag 3), when the client asked for it, gives the accelerometer.
 * PaVE video headers (TCP 5555): 64 or 68 bytes before each H.264 frame, frames split across
   reads reassembled by :class:`PaVEStream`.
 
@@ -26,7 +27,7 @@ from ..base import ControlState
 
 MAX_DATAGRAM = 1024
 NAVDATA_MAGIC = 0x55667788
-TAG_DEMO, TAG_CHECKSUM = 0, 0xFFFF
+TAG_DEMO, TAG_PHYS_MEASURES, TAG_CHECKSUM = 0, 3, 0xFFFF
 REF_BASE = (1 << 18) | (1 << 20) | (1 << 22) | (1 << 24) | (1 << 28)  # 290717696: land
 REF_TAKEOFF, REF_EMERGENCY = 1 << 9, 1 << 8
 
@@ -192,6 +193,7 @@ class NavdataPacket(NamedTuple):
     vision: int
     options: dict  # tag -> raw option bytes (after its 4-byte header); the checksum excluded
     demo: Demo | None
+    accel: tuple[float, float] | None = None  # m/s^2, phys_measures' x, y in REP-103 body
 
 
 # the demo option's first fields: ctrl_state, battery %, theta, phi, psi (mdeg), altitude
@@ -228,6 +230,32 @@ def _decode_demo(data: bytes) -> Demo:
                 float(units.roll_from_navdata(phi)), float(units.yaw_from_navdata(psi)),
                 float(units.altitude_from_navdata(alt)), (float(v[0]), float(v[1])),
                 float(v[2]), frames)
+
+
+# navdata_phys_measures_t (packed, 46 bytes with the header): accs_temp (float), gyro_temp
+# (uint16), phys_accs[3] (mg), phys_gyros[3] (deg/s), alim3V3, vrefEpson, vrefIDG (uint32).
+# The accelerometer's axes are the drone's x forward, y right, z down (ardrone_autonomy
+# negates y and z for ROS): y is flipped to and from REP-103.
+_PHYS = struct.Struct("<fH3f3fIII")
+_MG = 9.80665e-3  # m/s^2 per mg
+
+
+def encode_phys_measures(accel_body: tuple[float, float]) -> bytes:
+    """A phys_measures option (with its header) carrying the horizontal specific force
+    ``accel_body`` (m/s^2, REP-103 body); z reads gravity (-1000 mg), the rest zero."""
+    ax, ay = accel_body
+    body = _PHYS.pack(0.0, 0, ax / _MG, -ay / _MG, -1000.0, 0.0, 0.0, 0.0, 0, 0, 0)
+    return struct.pack("<HH", TAG_PHYS_MEASURES, 4 + len(body)) + body
+
+
+def _decode_phys(data: bytes) -> tuple[float, float]:
+    if len(data) < _PHYS.size:
+        raise CodecError(f"phys_measures option of {len(data) + 4} bytes is too short "
+                         f"({4 + _PHYS.size})")
+    ax, ay = _PHYS.unpack_from(data)[2:4]
+    if not (math.isfinite(ax) and math.isfinite(ay)):
+        raise CodecError("phys_measures option carries a non-finite acceleration")
+    return ax * _MG, -ay * _MG
 
 
 def encode_navdata(state: int, sequence: int, options=(), vision: int = 0) -> bytes:
@@ -274,7 +302,9 @@ def decode_navdata(packet: bytes) -> NavdataPacket:
     if not checked:
         raise CodecError("navdata without its checksum option")
     demo = _decode_demo(options[TAG_DEMO]) if TAG_DEMO in options else None
-    return NavdataPacket(state, seq, vision, options, demo)
+    phys = options.get(TAG_PHYS_MEASURES)
+    return NavdataPacket(state, seq, vision, options, demo,
+                         _decode_phys(phys) if phys is not None else None)
 
 
 # --- PaVE video frames -----------------------------------------------------------------------

@@ -16,7 +16,7 @@ What the firmware does, from ``docs/ardrone.md``:
 * a rising edge of the REF emergency bit cuts the motors (the emergency bit, LANDED once
   down) or, in emergency, resets it;
 * ``AT*CONFIG`` sets the ACK bit until ``AT*CTRL=5``; ``general:navdata_demo`` leaves the
-  bootstrap mode; the limit keys scale PCMD; ``control:altitude_max`` caps the climb.
+  bootstrap mode; ``general:navdata_options`` (a mask of option tags) adds phys_measures; the limit keys scale PCMD; ``control:altitude_max`` caps the climb.
 
 Emulator simplifications, stated: the motors cut by an emergency let the drone sink at the
 plant's limit rather than fall; contact under a down command stops the motors and reports
@@ -72,6 +72,7 @@ class EmulatedDrone:
         self.limits = {"tilt": 0.21, "vz": 0.7, "yaw": 1.75, "altitude": 3.0}  # SI
         self.config: dict[str, str] = {}
         self.demo = False  # navdata_demo (else bootstrap)
+        self.navdata_options = 1 << codec.TAG_DEMO  # the options sent in demo mode (mask)
         self.ack = False
         self.emergency = False
         self.battery_offset = 0.0  # injected drain (fraction)
@@ -143,6 +144,12 @@ class EmulatedDrone:
     def _configure(self, key: str, value: str) -> None:
         if key == "general:navdata_demo":
             self.demo = value.upper() == "TRUE"
+            return
+        if key == "general:navdata_options":
+            try:
+                self.navdata_options = int(value)
+            except ValueError:
+                pass  # the firmware keeps its mask
             return
         scale = {"control:euler_angle_max": ("tilt", 1.0, 0.0, 0.52),
                  "control:control_vz_max": ("vz", 1e-3, 0.2, 2.0),
@@ -247,8 +254,9 @@ class EmulatedDrone:
         return bits
 
     def navdata_packet(self) -> bytes:
-        """The next navdata packet: header and checksum in bootstrap mode, the demo option
-        too in demo mode."""
+        """The next navdata packet: header and checksum in bootstrap mode; in demo mode the
+        demo option too, and phys_measures (the accelerometer) if ``general:navdata_options``
+        asked for it."""
         self.navdata_sequence += 1
         options = []
         if self.demo:
@@ -256,4 +264,6 @@ class EmulatedDrone:
             options.append(codec.encode_demo(codec.Demo(
                 self.state, self.battery, nav.pitch, nav.roll, nav.yaw, nav.altitude,
                 nav.velocity_body, nav.vz, self.navdata_sequence)))
+            if self.navdata_options >> codec.TAG_PHYS_MEASURES & 1 and nav.accel_body:
+                options.append(codec.encode_phys_measures(nav.accel_body))
         return codec.encode_navdata(self.state_bits(), self.navdata_sequence, options)

@@ -3,7 +3,8 @@ with the same interface as the AR.Drone link, so :func:`~mpc_landing.trial.run_t
 either (facts: ``docs/mavlink.md``).
 
 Two threads: **receive** decodes the telemetry (pymavlink) into navdata in SI/REP-103
-(``units.py``: FRD/NED -> FLU/ENU), and the command acknowledgements and parameter values;
+(``units.py``: FRD/NED -> FLU/ENU; the accelerometer from PX4's ``HIGHRES_IMU`` or
+ArduPilot's ``SCALED_IMU``, when one came within 0.5 s), and the command acknowledgements and parameter values;
 **monitor** sends the companion's ``HEARTBEAT`` at 1 Hz, re-sends an unacknowledged command
 every 0.25 s (at most 4 times), and keeps the link's own stops: telemetry silent for 250 ms ->
 hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why.
@@ -34,6 +35,7 @@ from ..base import Command, ControlState, Limits, Navdata
 from .protocol import LANDED_STATES, Encoder, MavlinkError, mavlink_module, parse_endpoint
 
 G = 9.81
+MG = 9.80665e-3  # m/s^2 per mG (SCALED_IMU)
 K_VZ, K_I, I_MAX = 2.0, 1.0, 2.0
 THRUST_RANGE = (0.05, 0.95)
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
@@ -110,6 +112,7 @@ class MavlinkVehicle:
         # telemetry
         self._att = self._pos = None
         self._dist: tuple[float, float] | None = None  # (arrival, m)
+        self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
         self._landed_state = 0
         self._battery = 1.0
         self.armed = False
@@ -440,6 +443,10 @@ class MavlinkVehicle:
         elif kind == "LOCAL_POSITION_NED":
             self._pos = (msg.vx, msg.vy, msg.vz)
             self.position_ned = (msg.x, msg.y, msg.z)
+        elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
+            self._accel = (t, msg.xacc, -msg.yacc)
+        elif kind == "SCALED_IMU":  # ArduPilot: mG, body FRD
+            self._accel = (t, msg.xacc * MG, -msg.yacc * MG)
         elif kind == "DISTANCE_SENSOR":
             self._dist = (t, msg.current_distance / 100.0)
         elif kind == "EXTENDED_SYS_STATE":
@@ -467,8 +474,10 @@ class MavlinkVehicle:
         else:
             altitude = -self.position_ned[2] if self.position_ned is not None else 0.0
         state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
+        a = self._accel
+        accel = (a[1], a[2]) if a is not None and t - a[0] < 0.5 else None
         self._nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
-                            self._battery)
+                            self._battery, accel)
 
     def _run_monitor(self) -> None:
         beat = -math.inf

@@ -3,7 +3,8 @@
 One UDP socket on ``address:port`` (PX4 SITL's vehicle side: 14580) sends to ``peer`` (the
 companion's port, PX4's 14540) and to whoever sent to it last.  Telemetry (MAVLink 2, system 1,
 component 1) follows the world's steps: ``ATTITUDE``, ``ATTITUDE_QUATERNION``,
-``LOCAL_POSITION_NED`` and ``DISTANCE_SENSOR`` each step (30 Hz), ``EXTENDED_SYS_STATE`` and
+``LOCAL_POSITION_NED``, ``DISTANCE_SENSOR`` and the IMU (PX4 ``HIGHRES_IMU``, ArduPilot
+``SCALED_IMU``: the accelerometer) each step (30 Hz), ``EXTENDED_SYS_STATE`` and
 ``SYS_STATUS`` at 5 Hz, ``HEARTBEAT`` and ``BATTERY_STATUS`` at 1 Hz (PX4's onboard profile,
 bar the attitude's 100 Hz: the plant steps at 30 Hz).  The attitude, velocity and
 height come from the world's navdata (noisy, delayed like the AR.Drone's); the local position
@@ -34,6 +35,9 @@ MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
 MAV_DISTANCE_SENSOR_ULTRASOUND, MAV_SENSOR_ROTATION_PITCH_270 = 1, 25
 AUTOPILOT_VERSION_ID = 148
+MAV_AUTOPILOT_PX4 = 12
+HIGHRES_ACCEL_FIELDS = 7  # HIGHRES_IMU.fields_updated: xacc, yacc, zacc
+MG = 9.80665e-3  # m/s^2 per mG (SCALED_IMU)
 # MAVLINK2 | SET_ATTITUDE_TARGET | SET_POSITION_TARGET_LOCAL_NED | COMMAND_INT | PARAM_FLOAT
 CAPABILITIES = 8192 | 16 | 128 | 8 | 2
 EXTENDED_EVERY, SLOW_EVERY = 6, 30  # world steps
@@ -147,6 +151,14 @@ class MavlinkEmulator(EmulatorBase):
         out.append(tx.distance_sensor_encode(ms, 2, 700, max(0, round(100 * nav.altitude)),
                                              MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
                                              MAV_SENSOR_ROTATION_PITCH_270, 0))
+        if nav.accel_body is not None:  # the IMU, body FRD; z reads gravity (up, so -g)
+            ax, ay = nav.accel_body[0], -nav.accel_body[1]
+            if ap.flavour.autopilot == MAV_AUTOPILOT_PX4:
+                out.append(tx.highres_imu_encode(1000 * ms, ax, ay, -9.80665, *[0.0] * 10,
+                                                 HIGHRES_ACCEL_FIELDS))
+            else:
+                out.append(tx.scaled_imu_encode(ms, round(ax / MG), round(ay / MG), -1000,
+                                                0, 0, 0, 0, 0, 0))
         pct = round(100 * ap.battery)
         mv = round(1000 * (10.5 + 2.1 * ap.battery))
         if k % EXTENDED_EVERY == 0:
