@@ -102,6 +102,11 @@ def test_the_plants_accelerometer_reads_its_velocity_change_at_zero_tilt():
         assert nav.accel_body[1] == pytest.approx(dv[1], abs=1e-12)
         nav = nxt
     assert TruthPlant(PlantConfig(accelerometer=False)).measure().accel_body is None
+    # at rest in a steady wind it reads c1 w (body), scaled by a drag mismatch
+    f11 = float(x_axis_model().resample(THESIS_TS).F[1, 1])
+    for k in (1.0, 1.3):
+        calm = TruthPlant(PlantConfig(wind_mean=(0.0, 1.0), drag_mismatch=k), yaw=math.pi / 2)
+        assert calm.measure().accel_body == pytest.approx((k * (1 - f11) / THESIS_TS, 0.0))
 
 
 def _reference(navs, s=WindSettings(), Ts=THESIS_TS):

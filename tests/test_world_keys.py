@@ -23,6 +23,10 @@ from mpc_landing.vision.fixmodel import CameraFixModel, FixModelParams
     ({"gust_std": -1.0}, r"gust_std: must be in \[0, 10\] m/s"),
     ({"gust_tau": 0.0}, r"gust_tau: must be in \(0, 60\] s"),
     ({"gain_mismatch": 1.5}, "gain_mismatch"),
+    ({"drag_mismatch": -0.1}, r"drag_mismatch: must be in \[0, 0.9\] fraction"),
+    ({"accelerometer": "yes"}, "accelerometer: must be true or false"),
+    ({"accel_noise": 9.0}, r"accel_noise: must be in \[0, 5\] m/s\^2"),
+    ({"accel_bias": -1.0}, "accel_bias"),
     ({"camera_dropout": 2.0}, "camera_dropout: must be in"),
     ({"frame_rate": 0.0}, r"frame_rate: must be in \(0, 120\] Hz"),
     ({"battery_drift": 0.9}, "fraction of gain per minute"),
@@ -49,6 +53,7 @@ _value = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
 @settings(max_examples=300, deadline=None)
 @given(st.dictionaries(st.sampled_from(
     ["wind_mean", "gust_std", "gust_tau", "gain_mismatch", "camera_dropout", "frame_rate",
+     "accelerometer", "accel_noise", "accel_bias", "drag_mismatch",
      "camera_jitter", "battery_drift", "robot", "robot_speed", "robot_waypoints", "lighting",
      "robot_odometry_rate", "robot_odometry_latency", "robot_odometry_noise"]), _value,
     max_size=5))
@@ -107,6 +112,18 @@ def test_gain_mismatch_drawn_per_seed_within_its_band():
              for seed in range(40)}
     assert len(gains) == 40 and 0.8 <= min(gains) < 0.85 and 1.15 < max(gains) <= 1.2
     assert SimWorld(Scenario(), 0, ModelHeliport(), "surrogate").config.gain_mismatch == 1.0
+
+
+def test_the_accelerometer_keys_reach_the_plant():
+    sc = Scenario(drag_mismatch=0.2, accel_bias=0.2)
+    worlds = [SimWorld(sc, seed, ModelHeliport(), "surrogate") for seed in range(200)]
+    drags = [w.config.drag_mismatch for w in worlds]
+    assert 0.8 <= min(drags) < 0.82 and 1.18 < max(drags) <= 1.2
+    bias = np.array([w.config.accel_bias for w in worlds])
+    assert bias.std(axis=0) == pytest.approx((0.2, 0.2), rel=0.15)
+    assert worlds[0].navdata().accel_body is not None
+    off = SimWorld(Scenario(accelerometer=False), 0, ModelHeliport(), "surrogate")
+    assert off.navdata().accel_body is None and off.config.drag_mismatch == 1.0
 
 
 @pytest.mark.parametrize("vbx, vz, pitch, why", [(1.5, -0.5, 0.0, "would tip: 1.48 m/s"),

@@ -17,7 +17,8 @@ thesis model.  Vertical speed and yaw rate are first order.  On top of that:
   thrust is along the body z axis), ``c1 (w_b - v)``, with a constant bias and white noise
   (its own Generator, so the other noise streams do not depend on it);
 * battery drift: the tilt->velocity and vertical-speed gains fall linearly with flight time;
-* parameter mismatch against the design model (a gain factor on the tilt->velocity coupling).
+* parameter mismatch against the design model (a gain factor on the tilt->velocity coupling,
+  and one on the drag coefficient: the drone's velocity and its accelerometer both see it).
 
 All randomness comes from one ``numpy.random.Generator`` seeded from :class:`PlantConfig`.
 """
@@ -69,6 +70,7 @@ class PlantConfig:
     gust_tau: float = 2.0  # s, correlation time of the gusts, > 0
     battery_drift: float = 0.0  # 1/s, relative gain loss per second of flight, [0, 0.01]
     gain_mismatch: float = 1.0  # -, truth/design ratio of the tilt->velocity gain, (0, 3]
+    drag_mismatch: float = 1.0  # -, truth/design ratio of the drag coefficient c1, (0, 3]
     endurance: float = 720.0  # s, flight time on a full charge (AR.Drone 2: ~12 min), > 0
     model_p: tuple[float, float, float, float] = THESIS_P  # p0..p3 of the axis model
     seed: int = 0  # seed of the plant's numpy Generator
@@ -88,6 +90,8 @@ class PlantConfig:
                f"must be in [0, 0.01] 1/s, got {self.battery_drift}")
         _check(0 < self.gain_mismatch <= 3, "gain_mismatch",
                f"must be in (0, 3], got {self.gain_mismatch}")
+        _check(0 < self.drag_mismatch <= 3, "drag_mismatch",
+               f"must be in (0, 3], got {self.drag_mismatch}")
         _check(len(self.wind_mean) == 2, "wind_mean", "must have two components (x, y)")
         _check(len(self.accel_bias) == 2, "accel_bias", "must have two components (x, y)")
         _check(self.endurance > 0, "endurance", f"must be > 0 s, got {self.endurance}")
@@ -151,9 +155,11 @@ class TruthPlant:
         mx = x_axis_model(p).resample(c.dt)
         my = y_axis_model(p).resample(c.dt)
         # Tilt and body-velocity rows of the axis models; position integrated in world frame.
-        self._Fx = (float(mx.F[0, 0]), float(mx.F[1, 0]), float(mx.F[1, 1]))
+        # (the drag mismatch scales 1 - F11, the drag's share of the velocity per step)
+        kd = c.drag_mismatch
+        self._Fx = (float(mx.F[0, 0]), float(mx.F[1, 0]), 1.0 - kd * (1.0 - float(mx.F[1, 1])))
         self._Gx = (float(mx.G[0, 0]), float(mx.G[1, 0]))
-        self._Fy = (float(my.F[0, 0]), float(my.F[1, 0]), float(my.F[1, 1]))
+        self._Fy = (float(my.F[0, 0]), float(my.F[1, 0]), 1.0 - kd * (1.0 - float(my.F[1, 1])))
         self._Gy = (float(my.G[0, 0]), float(my.G[1, 0]))
         self._az = float(vertical_model(c.dt).F[0, 0])
         self._ar = float(yaw_rate_model(c.dt).F[0, 0])

@@ -40,6 +40,7 @@ _RANGES = {
     "gust_std": ("m/s", 0.0, 10.0, True),
     "gust_tau": ("s", 0.0, 60.0, False),
     "gain_mismatch": ("fraction", 0.0, 0.9, True),
+    "drag_mismatch": ("fraction", 0.0, 0.9, True),
     "battery_drift": ("fraction of gain per minute", 0.0, 0.5, True),
     "camera_latency": ("s", 0.0, 2.0, True),
     "camera_jitter": ("s", 0.0, 0.5, True),
@@ -99,6 +100,7 @@ class Scenario:
     gust_std: float = 0.0  # m/s, std of the gust velocity per axis (Gauss-Markov), [0, 10]
     gust_tau: float = 2.0  # s, correlation time of the gusts, (0, 60]
     gain_mismatch: float = 0.0  # the plant's tilt->velocity gain, drawn per seed in 1 +- this
+    drag_mismatch: float = 0.0  # the plant's drag coefficient, drawn per seed in 1 +- this
     battery_drift: float = 0.0  # fraction of the actuator gain lost per minute, [0, 0.5]
     camera_latency: float = 0.075  # s, [0, 2]
     camera_jitter: float = 0.01  # s, std of the latency, [0, 0.5]

@@ -79,6 +79,7 @@ class SimWorld:
         gain = 1.0 + sc.gain_mismatch * (2.0 * rng.random() - 1.0)
         self.odometry_seed = int(rng.integers(1 << 31))
         bias = rng.normal(0.0, sc.accel_bias, 2)
+        drag = 1.0 + sc.drag_mismatch * (2.0 * rng.random() - 1.0)
         self.config = PlantConfig(command_delay=sc.command_delay,
                                   measurement_delay=sc.measurement_delay,
                                   attitude_noise=sc.attitude_noise,
@@ -90,6 +91,7 @@ class SimWorld:
                                   accel_bias=(float(bias[0]), float(bias[1])),
                                   wind_mean=sc.wind_mean, gust_std=sc.gust_std,
                                   gust_tau=sc.gust_tau, gain_mismatch=gain,
+                                  drag_mismatch=drag,
                                   battery_drift=sc.battery_drift / 60.0, seed=plant_seed,
                                   **(limits or {}))
         self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
