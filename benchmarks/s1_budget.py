@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/s1_budget.py [SEEDS] [WORKERS] [--scenario s1_wind]
 
 Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
+without the accelerometer and with it worse or miscalibrated, then
 with one error source removed at a time, then with all the sensing errors removed, and last
 with the lander's wind estimate replaced by the plant's true air velocity (last also with the
 MPC's position weight raised).  That "oracle" rung
@@ -37,6 +38,10 @@ IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
 # (label, scenario changes, oracle wind, MPC settings changed)
 RUNGS = (("as it is", {}, False, {}),
          ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
+          False, {}),
+         ("accelerometer noise and bias x2 (0.2, 0.4 m/s^2)",
+          dict(accel_noise=0.2, accel_bias=0.4), False, {}),
+         ("drag coefficient +-20 % (the estimator's c1 wrong)", dict(drag_mismatch=0.2),
           False, {}),
          ("no gusts (steady wind kept)", dict(gust_std=0.0), False, {}),
          ("ideal camera (no latency, drop-outs, outliers; 30 Hz)", IDEAL_CAMERA, False, {}),
