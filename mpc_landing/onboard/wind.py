@@ -26,7 +26,6 @@ plain Python numbers.
 
 from __future__ import annotations
 
-import cmath
 import math
 from dataclasses import dataclass
 
@@ -74,10 +73,10 @@ class WindEstimator:
         self._ra = s.accel_std ** 2
         self._last: Navdata | None = None
         self._yaw = 0.0  # rad, the body frame the state is in
-        self._x = [0j, 0j, 0j]  # v (m/s), w (m/s), b (m/s^2), body frame, x + i y
-        # the covariance per axis: diagonal (real) and upper triangle (complex)
-        self._d = [1.0, s.initial_std ** 2, s.bias_std ** 2]
-        self._o = [0j, 0j, 0j]  # (0, 1), (0, 2), (1, 2)
+        self._x = (0j, 0j, 0j)  # v (m/s), w (m/s), b (m/s^2), body frame, x + i y
+        # the covariance per axis: the diagonal (real) p00, p11, p22 and the upper triangle
+        # (complex) p01, p02, p12
+        self._p = (1.0, s.initial_std ** 2, s.bias_std ** 2, 0j, 0j, 0j)
 
     @property
     def wind(self) -> tuple[float, float]:
@@ -88,7 +87,7 @@ class WindEstimator:
     @property
     def wind_std(self) -> float:
         """1-sigma of the air velocity (m/s, per axis)."""
-        return math.sqrt(self._d[1])
+        return math.sqrt(self._p[1])
 
     @property
     def drag(self) -> float:
@@ -113,69 +112,70 @@ class WindEstimator:
             return
         self._last = nav
         k = 0 if last is None else round((nav.t - last.t) / self.Ts)
-        d, o, x = self._d, self._o, self._x
         if not 1 <= k <= self.MAX_PERIODS:
             if last is None:
                 self._yaw = nav.yaw
             self._turn(nav.yaw)
-            x[0] = complex(*nav.velocity_body)
-            d[0], o[0], o[1] = self._r, 0j, 0j
+            _, w, b = self._x
+            _, p11, p22, _, _, p12 = self._p
+            v, p00, p01, p02 = complex(*nav.velocity_body), self._r, 0j, 0j
         else:
             f = self._f11
             g = 1.0 - f
             qv, qw, qb = self._q
-            v, w = x[0], x[1]
+            v, w, b = self._x
+            p00, p11, p22, p01, p02, p12 = self._p
             f10x, f10y = self._f10
             # predict over the last k periods, in the last sample's body frame, the tilt
             # interpolated between the two samples (k = 1: the last sample's)
             for j in range(k):
                 a = j / k
-                u = complex(f10x * (last.pitch + a * (nav.pitch - last.pitch)),
-                            f10y * (last.roll + a * (nav.roll - last.roll)))
-                v = f * v + g * w + u
+                v = f * v + g * w + complex(f10x * (last.pitch + a * (nav.pitch - last.pitch)),
+                                            f10y * (last.roll + a * (nav.roll - last.roll)))
                 # P <- F P F' + Q, F = [[f, g, 0], [0, 1, 0], [0, 0, 1]]
-                d[0] = f * f * d[0] + 2.0 * f * g * o[0].real + g * g * d[1] + qv
-                o[0] = f * o[0] + g * d[1]
-                o[1] = f * o[1] + g * o[2]
-                d[1] += qw
-                d[2] += qb
-            x[0] = v
-            self._turn(nav.yaw)
-        self._fuse((1.0, 0.0, 0.0), complex(*nav.velocity_body), self._r)
-        if nav.accel_body is not None:
-            c1 = self._c1
-            self._fuse((-c1, c1, 1.0), complex(*nav.accel_body), self._ra)
-
-    def _fuse(self, h: tuple[float, float, float], z: complex, r: float) -> None:
-        """The measurement ``z = h . x + n`` (var ``r`` per axis): ``y = P h'``,
-        ``s = h P h' + r``, ``x += y (z - h x) / s``, ``P -= y y^H / s``."""
-        d, o, x = self._d, self._o, self._x
-        h0, h1, h2 = h
-        y0 = d[0] * h0 + o[0] * h1 + o[1] * h2
-        y1 = o[0].conjugate() * h0 + d[1] * h1 + o[2] * h2
-        y2 = o[1].conjugate() * h0 + o[2].conjugate() * h1 + d[2] * h2
-        s = (h0 * y0 + h1 * y1 + h2 * y2).real + r
-        e = (z - (h0 * x[0] + h1 * x[1] + h2 * x[2])) / s
-        x[0] += y0 * e
-        x[1] += y1 * e
-        x[2] += y2 * e
-        d[0] -= abs(y0) ** 2 / s
-        d[1] -= abs(y1) ** 2 / s
-        d[2] -= abs(y2) ** 2 / s
-        o[0] -= y0 * y1.conjugate() / s
-        o[1] -= y0 * y2.conjugate() / s
-        o[2] -= y1 * y2.conjugate() / s
+                p00 = f * f * p00 + 2.0 * f * g * p01.real + g * g * p11 + qv
+                p01 = f * p01 + g * p11
+                p02 = f * p02 + g * p12
+                p11 += qw
+                p22 += qb
+            dy = nav.yaw - self._yaw
+            if dy != 0.0:  # (see _turn)
+                self._yaw = nav.yaw
+                r = complex(math.cos(dy), -math.sin(dy))
+                v, w, p02, p12 = v * r, w * r, p02 * r, p12 * r
+        # Each measurement z = h x + n (var r per axis): y = P h', s = h P h' + r,
+        # x += y (z - h x) / s, P -= y y^H / s.  The velocity, h = (1, 0, 0):
+        y1, y2 = p01.conjugate(), p02.conjugate()
+        sv = p00 + self._r
+        e = (complex(*nav.velocity_body) - v) / sv
+        v, w, b = v + p00 * e, w + y1 * e, b + y2 * e
+        p00, p11, p22, p01, p02, p12 = (p00 - p00 * p00 / sv, p11 - abs(y1) ** 2 / sv,
+                                        p22 - abs(y2) ** 2 / sv, p01 - p00 * p01 / sv,
+                                        p02 - p00 * p02 / sv, p12 - y1 * p02 / sv)
+        if nav.accel_body is not None:  # the accelerometer, h = (-c1, c1, 1)
+            c = self._c1
+            y0 = c * (p01 - p00) + p02
+            y1 = c * (p11 - p01.conjugate()) + p12
+            y2 = c * (p12.conjugate() - p02.conjugate()) + p22
+            sa = (c * (y1 - y0) + y2).real + self._ra
+            e = (complex(*nav.accel_body) - (c * (w - v) + b)) / sa
+            v, w, b = v + y0 * e, w + y1 * e, b + y2 * e
+            p00, p11, p22 = (p00 - abs(y0) ** 2 / sa, p11 - abs(y1) ** 2 / sa,
+                             p22 - abs(y2) ** 2 / sa)
+            p01, p02, p12 = (p01 - y0 * y1.conjugate() / sa, p02 - y0 * y2.conjugate() / sa,
+                             p12 - y1 * y2.conjugate() / sa)
+        self._x = (v, w, b)
+        self._p = (p00, p11, p22, p01, p02, p12)
 
     def _turn(self, yaw: float) -> None:
         """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
-        are world-fixed, so their body components turn by the opposite of the yaw change;
-        the bias is the sensor's, body-fixed."""
+        are world-fixed, so their body components turn by the opposite of the yaw change
+        (``exp(-i d)``, and with them their covariance with the bias, which is the sensor's,
+        body-fixed)."""
         dy = yaw - self._yaw
         self._yaw = yaw
         if dy != 0.0:
-            r = cmath.exp(-1j * dy)
-            x, o = self._x, self._o
-            x[0] *= r
-            x[1] *= r
-            o[1] *= r
-            o[2] *= r
+            r = complex(math.cos(dy), -math.sin(dy))
+            (v, w, b), p = self._x, self._p
+            self._x = (v * r, w * r, b)
+            self._p = (*p[:4], p[4] * r, p[5] * r)
