@@ -26,10 +26,6 @@ def test_workspace_half_side_follows_the_simulated_table_2():
 
 def test_go_no_go_uses_uncertainty_and_error_against_the_working_space():
     assert predicted_touchdown_error(inp(rel=(0.03, 0.04), rel_std=0.01)) == pytest.approx(0.07)
-    # the air-velocity estimate's drift adds to the estimate's sigma in quadrature
-    assert predicted_touchdown_error(inp(rel=(0.03, 0.04), rel_std=0.03, drift_std=0.04)) \
-        == pytest.approx(0.15)
-    assert not go_for_descent(inp(rel=(0.05, 0.0), rel_std=0.02, drift_std=0.04), S)
     assert go_for_descent(inp(rel=(0.05, 0.0), rel_std=0.02), S)  # 0.09 < 0.7 x 0.197
     assert not go_for_descent(inp(rel=(0.05, 0.0), rel_std=0.05), S)  # 0.15: too uncertain
     # the same error is a no-go at 30 deg of yaw (smaller working space)

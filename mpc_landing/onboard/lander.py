@@ -93,7 +93,6 @@ class Lander:
         self.sequencer = Sequencer(s.sequencer)
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
         self._nav: deque[tuple[float, Navdata]] = deque()
-        self._blind = s.sequencer.final_height / s.land_vz  # s below the camera's view
 
     @property
     def done(self) -> bool:
@@ -153,14 +152,10 @@ class Lander:
         rel = (-x[0], -x[1])
         tracking = not est.lost or seq.state == State.FINAL
         yaw_offset = wrap_angle(-x[4])
-        wind = self.wind
-        # the drift an air-velocity error dw causes, uncorrected, over the blind final descent
-        # T (from rest: dw c1 T^2 / 2)
-        drift = 0.0 if wind is None else wind.wind_std * wind.drag * self._blind ** 2 / 2.0
         # (positional: the two per-step records below cost 2 % of a step by keyword)
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
                                  on_ground, nav.battery, rep.status, rep.positions, rep.error,
-                                 rep.framed, rep.framed_unsupported, drift))
+                                 rep.framed, rep.framed_unsupported))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()
@@ -169,7 +164,7 @@ class Lander:
             st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
                               (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
                               nav.yaw_rate, (x[2] + ovx, x[3] + ovy), x[5], yaw_offset,
-                              wind.wind if wind is not None else (0.0, 0.0))
+                              self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone))

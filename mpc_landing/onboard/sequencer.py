@@ -7,9 +7,8 @@ States (PX4's precision-land structure, extended with the cooperative heliport):
          -> CENTER -> DONE                      (FAILED from anywhere, with a reason)
 
 Guards, one per transition, are plain functions of :class:`Inputs` (unit-tested).  The
-descent is a go/no-go on the *predicted touchdown error* -- 2-sigma of the estimate's horizontal
-uncertainty and of the drift the air-velocity estimate's uncertainty could cause in the blind
-final descent, plus the present tracking error -- against the heliport's working space for the
+descent is a go/no-go on the *predicted touchdown error* -- the estimate's 2-sigma horizontal
+uncertainty plus the present tracking error -- against the heliport's working space for the
 present yaw offset (Table 2, recomputed by the centering physics), not a fixed radius.
 Recoveries: a lost target climbs and re-acquires (bounded retries); a pad running away during
 the descent triggers a go-around; every state has a timeout; a silent or faulty heliport, or a
@@ -150,7 +149,6 @@ class Inputs(NamedTuple):
     heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
     heliport_framed: object | None = None  # last F reply (heliport.protocol.FramedStatus)
     heliport_framed_unsupported: bool = False  # the heliport does not answer F
-    drift_std: float = 0.0  # m, 1-sigma of the drift the air-velocity error could cause
 
 
 class Outputs(NamedTuple):
@@ -175,9 +173,9 @@ class Event(NamedTuple):
 # --- guards ---------------------------------------------------------------------------------
 
 def predicted_touchdown_error(inp: Inputs) -> float:
-    """2-sigma of the estimate and the disturbance drift, plus the present horizontal error
-    (m)."""
-    return 2.0 * math.hypot(inp.rel_std, inp.drift_std) + math.hypot(*inp.rel)
+    """2-sigma of the estimate plus the present horizontal error (m).  (Adding the drift an
+    air-velocity error could cause in the blind descent cost landings: docs/results.md.)"""
+    return 2.0 * inp.rel_std + math.hypot(*inp.rel)
 
 
 def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:

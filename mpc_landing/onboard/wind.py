@@ -90,11 +90,6 @@ class WindEstimator:
         return math.sqrt(self._p[1])
 
     @property
-    def drag(self) -> float:
-        """c1 (1/s): the air-velocity error's acceleration per m/s."""
-        return self._c1
-
-    @property
     def accel_bias(self) -> tuple[float, float]:
         """The accelerometer's estimated bias (m/s^2, body x, y)."""
         b = self._x[2]
