@@ -628,3 +628,37 @@ def test_the_emulated_autopilot_keeps_a_moving_targets_velocity():
         if k % 3 == 0:
             tg = Target(t, 0.5 * t, 0.0, tg)  # (two arrived within one step)
     assert tg.vx == pytest.approx(0.5, abs=0.01) and tg.vy == pytest.approx(0.0, abs=1e-9)
+
+
+def _wire(kind: str, *values):
+    """A telemetry message of system 1 as the client's receiver gets it (pymavlink both ways)."""
+    enc = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    (msg,) = mavutil.mavlink.MAVLink(None).parse_buffer(
+        getattr(enc, f"{kind}_encode")(*values).pack(enc))
+    return msg
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=6,
+                max_size=6))
+def test_non_finite_telemetry_is_dropped_and_navdata_stays_finite(v):
+    client = MavlinkVehicle("udpin:127.0.0.1:14617")
+    try:
+        client.system = 1
+        client._take(_wire("local_position_ned", 1, 0.0, 0.0, -1.0, 0.1, 0.2, 0.0), 0.0, None)
+        client._take(_wire("highres_imu", 1, 0.1, 0.2, -9.8, *[0.0] * 10, 7), 0.0, None)
+        client._take(_wire("attitude", 1, 0.1, 0.0, 0.3, 0.0, 0.0, 0.0), 0.0, None)
+        good = client.navdata()
+        client._take(_wire("local_position_ned", 2, *v), 0.1, None)
+        client._take(_wire("highres_imu", 2, v[0], v[1], -9.8, *[0.0] * 10, 7), 0.1, None)
+        client._take(_wire("attitude", 2, v[2], v[3], v[4], 0.0, 0.0, v[5]), 0.1, None)
+        nav = client.navdata()
+        values = (nav.pitch, nav.roll, nav.yaw, *nav.velocity_body, nav.vz, nav.altitude,
+                  nav.yaw_rate, *nav.accel_body)
+        assert all(math.isfinite(x) for x in values)
+        finite = all(math.isfinite(x) for x in v)
+        assert (client.bad_telemetry == 0) == finite
+        if not all(math.isfinite(x) for x in (v[2], v[3], v[4], v[5])):
+            assert nav == good  # the attitude was dropped: no new sample
+    finally:
+        client.close()

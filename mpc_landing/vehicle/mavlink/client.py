@@ -36,6 +36,10 @@ from .protocol import LANDED_STATES, Encoder, MavlinkError, mavlink_module, pars
 
 G = 9.81
 MG = 9.80665e-3  # m/s^2 per mG (SCALED_IMU)
+# the float fields read from each telemetry message (a message with a non-finite one is dropped)
+_FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
+                 "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
+                 "HIGHRES_IMU": ("xacc", "yacc")}
 K_VZ, K_I, I_MAX = 2.0, 1.0, 2.0
 THRUST_RANGE = (0.05, 0.95)
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
@@ -113,6 +117,7 @@ class MavlinkVehicle:
         self._att = self._pos = None
         self._dist: tuple[float, float] | None = None  # (arrival, m)
         self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
+        self.bad_telemetry = 0  # telemetry messages dropped for a non-finite value
         self._landed_state = 0
         self._battery = 1.0
         self.armed = False
@@ -434,6 +439,10 @@ class MavlinkVehicle:
             self.system_status, self.custom_mode = msg.system_status, msg.custom_mode
             return
         if self.system is None or msg.get_srcSystem() != self.system:
+            return
+        fields = _FLOAT_FIELDS.get(kind)
+        if fields is not None and not all(math.isfinite(getattr(msg, f)) for f in fields):
+            self.bad_telemetry += 1  # a NaN or infinity is no measurement: dropped
             return
         if kind == "ATTITUDE":
             self._att = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
