@@ -20,9 +20,9 @@ Three threads, one socket each (facts in ``docs/ardrone.md``):
 
 The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navdata_demo`` ->
 the ACK bit -> ``AT*CTRL=5`` -> demo navdata -> ``general:navdata_options`` (demo and
-phys_measures: the accelerometer, in each sample's ``accel_body``); then the limits (``control:euler_angle_max``,
-``control:control_vz_max``, ``control:control_yaw``, ``control:altitude_max``) and the
-bottom camera (``video:video_channel``), each CONFIG acknowledged the same way.
+phys_measures: the accelerometer, in each sample's ``accel_body``); then the limits
+(``control:euler_angle_max``, ``control:control_vz_max``, ``control:control_yaw``,
+``control:altitude_max``) and the bottom camera (``video:video_channel``), each CONFIG acknowledged the same way.
 """
 
 from __future__ import annotations

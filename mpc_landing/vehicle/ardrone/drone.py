@@ -16,7 +16,8 @@ What the firmware does, from ``docs/ardrone.md``:
 * a rising edge of the REF emergency bit cuts the motors (the emergency bit, LANDED once
   down) or, in emergency, resets it;
 * ``AT*CONFIG`` sets the ACK bit until ``AT*CTRL=5``; ``general:navdata_demo`` leaves the
-  bootstrap mode; ``general:navdata_options`` (a mask of option tags) adds phys_measures; the limit keys scale PCMD; ``control:altitude_max`` caps the climb.
+  bootstrap mode; ``general:navdata_options`` (a mask of option tags) adds phys_measures;
+  the limit keys scale PCMD; ``control:altitude_max`` caps the climb.
 
 Emulator simplifications, stated: the motors cut by an emergency let the drone sink at the
 plant's limit rather than fall; contact under a down command stops the motors and reports

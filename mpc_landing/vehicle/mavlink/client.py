@@ -4,7 +4,8 @@ either (facts: ``docs/mavlink.md``).
 
 Two threads: **receive** decodes the telemetry (pymavlink) into navdata in SI/REP-103
 (``units.py``: FRD/NED -> FLU/ENU; the accelerometer from PX4's ``HIGHRES_IMU`` or
-ArduPilot's ``SCALED_IMU``, when one came within 0.5 s), and the command acknowledgements and parameter values;
+ArduPilot's ``SCALED_IMU``, when one came within 0.5 s), and the command acknowledgements
+and parameter values;
 **monitor** sends the companion's ``HEARTBEAT`` at 1 Hz, re-sends an unacknowledged command
 every 0.25 s (at most 4 times), and keeps the link's own stops: telemetry silent for 250 ms ->
 hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why.
