@@ -22,7 +22,8 @@ The handshake (:meth:`connect`): trigger -> bootstrap navdata -> ``general:navda
 the ACK bit -> ``AT*CTRL=5`` -> demo navdata -> ``general:navdata_options`` (demo and
 phys_measures: the accelerometer, in each sample's ``accel_body``); then the limits
 (``control:euler_angle_max``, ``control:control_vz_max``, ``control:control_yaw``,
-``control:altitude_max``) and the bottom camera (``video:video_channel``), each CONFIG acknowledged the same way.
+``control:altitude_max``) and the bottom camera (``video:video_channel``), each CONFIG
+acknowledged the same way.
 """
 
 from __future__ import annotations
