@@ -7,8 +7,9 @@ Format (``docs/flightlog.md``; times in s of the trial clock, SI, REP-103):
   ``trial`` (drone, heliport, code version, wall-clock start) and, at the end, ``outcome``.
 * ``steps``: one row per control step ``k`` -- the navdata the lander was given (with its
   arrival time ``nav_t``; its accelerometer ``ax``, ``ay``, NULL where the link has none), the
-  heliport replies it was given, the lander's command, the command actually sent (the safety guard may replace it), the heliport request, the mode and
-  the estimate ``rel`` (drone - pad, m).
+  heliport replies it was given, the lander's command, the command actually sent (the safety
+  guard may replace it), the heliport request, the mode and the estimate ``rel`` (drone - pad,
+  m).
 * ``fixes``: the camera fixes handed to step ``k`` (pixel, covariance, yaw, markers), with the
   frame's arrival time.
 * ``odometry``: the robot's odometry messages handed to step ``k``.
