@@ -142,16 +142,21 @@ def _reference(navs, s=WindSettings(), Ts=THESIS_TS):
                           [0 * eye, 0 * eye, eye]])
             kf.x, kf.P, yaw = T @ kf.x, T @ kf.P @ T.T, nav.yaw
         kf.update(np.array(nav.velocity_body), R=s.velocity_std ** 2 * eye, H=hv)
-        kf.update(np.array(nav.accel_body), R=s.accel_std ** 2 * eye, H=ha)
+        if nav.accel_body is not None:
+            kf.update(np.array(nav.accel_body), R=s.accel_std ** 2 * eye, H=ha)
         c, sn = math.cos(yaw), math.sin(yaw)
         out.append((c * kf.x[2] - sn * kf.x[3], sn * kf.x[2] + c * kf.x[3],
                     math.sqrt(kf.P[2, 2])))
     return out
 
 
-def test_the_complex_filter_agrees_with_a_full_matrix_filter():
+@pytest.mark.parametrize("accelerometer", [True, False])
+def test_the_complex_filter_agrees_with_a_full_matrix_filter(accelerometer):
+    # (without the accelerometer the bias is unobservable and this is the 2-state filter of
+    # the velocity alone)
     cfg = PlantConfig(gust_std=1.0, velocity_noise=0.03, attitude_noise=0.002,
-                      accel_noise=0.1, accel_bias=(0.1, -0.1), seed=6)
+                      accelerometer=accelerometer, accel_noise=0.1, accel_bias=(0.1, -0.1),
+                      seed=6)
     plant = TruthPlant(cfg, position=(0.0, 0.0, 1.0), yaw=0.4)
     rng = np.random.default_rng(6)
     navs = [plant.measure()]
