@@ -30,6 +30,8 @@ import numpy as np
 
 MDEG_PER_RAD: float = 180_000.0 / math.pi  # millidegrees per radian
 MM_PER_M: float = 1000.0  # millimetres per metre
+STANDARD_GRAVITY: float = 9.80665  # m/s^2
+MS2_PER_MG: float = STANDARD_GRAVITY / 1000.0  # m/s^2 per milli-g (accelerometers)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -79,6 +81,17 @@ def velocity_to_navdata(v_body):
     """REP-103 body velocity (m/s, shape (3,)) -> navdata (vx, vy, vz) in mm/s."""
     vx, vy, vz = np.asarray(v_body, dtype=float) * MM_PER_M
     return np.array([vx, -vy, -vz])
+
+
+def accel_from_navdata(ax_mg: float, ay_mg: float) -> tuple[float, float]:
+    """Navdata horizontal accelerometer (phys_accs, mg; x fwd, y right) -> REP-103 body
+    (m/s^2; x fwd, y left)."""
+    return ax_mg * MS2_PER_MG, -ay_mg * MS2_PER_MG
+
+
+def accel_to_navdata(ax: float, ay: float) -> tuple[float, float]:
+    """Inverse of :func:`accel_from_navdata`."""
+    return ax / MS2_PER_MG, -ay / MS2_PER_MG
 
 
 def altitude_from_navdata(altitude_mm):

@@ -133,11 +133,10 @@ class WindEstimator:
                 p02 = f * p02 + g * p12
                 p11 += qw
                 p22 += qb
-            dy = nav.yaw - self._yaw
-            if dy != 0.0:  # (see _turn)
-                self._yaw = nav.yaw
-                r = complex(math.cos(dy), -math.sin(dy))
-                v, w, p02, p12 = v * r, w * r, p02 * r, p12 * r
+            self._x, self._p = (v, w, b), (p00, p11, p22, p01, p02, p12)
+            self._turn(nav.yaw)
+            v, w, b = self._x
+            p00, p11, p22, p01, p02, p12 = self._p
         # Each measurement z = h x + n (var r per axis): y = P h', s = h P h' + r,
         # x += y (z - h x) / s, P -= y y^H / s.  The velocity, h = (1, 0, 0):
         y1, y2 = p01.conjugate(), p02.conjugate()

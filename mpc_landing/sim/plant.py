@@ -20,7 +20,8 @@ thesis model.  Vertical speed and yaw rate are first order.  On top of that:
 * parameter mismatch against the design model (a gain factor on the tilt->velocity coupling,
   and one on the drag coefficient: the drone's velocity and its accelerometer both see it).
 
-All randomness comes from one ``numpy.random.Generator`` seeded from :class:`PlantConfig`.
+All randomness comes from ``numpy.random.Generator`` s seeded from :class:`PlantConfig`'s
+``seed``: one for the motion and navdata noise, one for the accelerometer's.
 """
 
 from __future__ import annotations
@@ -44,6 +45,23 @@ def _check(cond: bool, name: str, msg: str):
 
 
 _BLOCK = 1024  # standard normals drawn per Generator call
+
+
+class _Normals:
+    """A Generator's standard normals, drawn ahead in blocks and handed out in order: the
+    Generator fills an array in the order single draws would come, so the stream is the same
+    as drawing ``k`` at a time."""
+
+    def __init__(self, rng: np.random.Generator):
+        self._rng, self._buf, self._i = rng, [], 0
+
+    def take(self, k: int) -> list[float]:
+        i = self._i
+        if i + k > len(self._buf):
+            self._buf = self._buf[i:] + self._rng.standard_normal(_BLOCK).tolist()
+            i = 0
+        self._i = i + k
+        return self._buf[i:i + k]
 
 
 _FLYING = ControlState.FLYING  # (an Enum member read costs ~70 ns; every step reads it)
@@ -165,13 +183,9 @@ class TruthPlant:
         self._ar = float(yaw_rate_model(c.dt).F[0, 0])
         self._gust_a = math.exp(-c.dt / c.gust_tau)
         self._gust_b = c.gust_std * math.sqrt(1.0 - self._gust_a ** 2)
-        self._drag = 1.0 - self._Fx[2]  # per step: c1 dt of dv/dt = ... - c1 (v - w)
-        self._rng = np.random.default_rng(c.seed)
-        self._normals: list[float] = []  # drawn ahead in blocks; consumed in order
-        self._ni = 0
-        self._accel_rng = np.random.default_rng([c.seed, 1])
-        self._accel_normals: list[float] = []
-        self._ai = 0
+        self._c1 = (1.0 - self._Fx[2]) / c.dt  # 1/s, the drag of dv/dt = ... - c1 (v - w)
+        self._noise = _Normals(np.random.default_rng(c.seed))
+        self._accel_noise = _Normals(np.random.default_rng([c.seed, 1]))
         self._lim = (c.tilt_max, c.tilt_max, c.vz_max, c.yaw_rate_max)
         self.t = 0.0
         self._s = _State(0.0, 0.0, 0.0, 0.0, [float(v) for v in position], 0.0,
@@ -212,32 +226,17 @@ class TruthPlant:
         g = 1.0 - self.config.battery_drift * (self.t if t is None else t)
         return g if g > 0.5 else 0.5
 
-    def _draw(self, k: int) -> list[float]:
-        """The next ``k`` standard normals of the plant's Generator.  Drawn ahead in blocks:
-        the Generator fills an array in the order single draws would come, so the stream is
-        the same as drawing ``k`` at a time."""
-        i = self._ni
-        if i + k > len(self._normals):
-            self._normals = self._normals[i:] + self._rng.standard_normal(_BLOCK).tolist()
-            i = 0
-        self._ni = i + k
-        return self._normals[i:i + k]
-
     def _accel(self) -> tuple[float, float] | None:
         """The accelerometer's horizontal reading now (m/s^2, body): the drag, bias, noise."""
         c, s = self.config, self._s
         if not c.accelerometer:
             return None
-        i = self._ai
-        if i + 2 > len(self._accel_normals):
-            self._accel_normals = self._accel_rng.standard_normal(_BLOCK).tolist()
-            i = 0
-        self._ai = i + 2
-        n, sd, k = self._accel_normals, c.accel_noise, self._drag / c.dt
+        nx, ny = self._accel_noise.take(2)
+        k, sd = self._c1, c.accel_noise
         wx, wy = c.wind_mean[0] + s.gust[0], c.wind_mean[1] + s.gust[1]
         cy, sy = math.cos(s.yaw), math.sin(s.yaw)
-        return (k * (cy * wx + sy * wy - s.vbx) + c.accel_bias[0] + sd * n[i],
-                k * (-sy * wx + cy * wy - s.vby) + c.accel_bias[1] + sd * n[i + 1])
+        return (k * (cy * wx + sy * wy - s.vbx) + c.accel_bias[0] + sd * nx,
+                k * (-sy * wx + cy * wy - s.vby) + c.accel_bias[1] + sd * ny)
 
     def step(self, command: Command) -> Navdata:
         """Apply ``command`` (delayed, saturated) for one step; return the delayed navdata."""
@@ -269,11 +268,11 @@ class TruthPlant:
         vx += (1.0 - Fx[2]) * (cy * wx + sy * wy)
         vy += (1.0 - Fy[2]) * (-sy * wx + cy * wy)
         if c.gust_std > 0:  # this step's 2 gust normals, then the navdata's 8
-            n = self._draw(10)
+            n = self._noise.take(10)
             a, b = self._gust_a, self._gust_b
             s.gust = (a * s.gust[0] + b * n[0], a * s.gust[1] + b * n[1])
         else:
-            n = [0.0, 0.0, *self._draw(8)]
+            n = [0.0, 0.0, *self._noise.take(8)]
         # World position integrates the previous body velocity (thesis row [0, Ts, 1]).
         pos = s.pos
         pos[0] += dt * (cy * vx_old - sy * vy_old)
@@ -294,7 +293,7 @@ class TruthPlant:
 
     def measure(self) -> Navdata:
         """A navdata sample of the present true state (draws the sensor noise)."""
-        return self._navdata(self._draw(8), 0)
+        return self._navdata(self._noise.take(8), 0)
 
     def _navdata(self, n: list[float], i: int) -> Navdata:
         """The navdata of the present true state with the normals ``n[i:i + 8]``."""

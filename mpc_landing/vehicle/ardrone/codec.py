@@ -235,16 +235,15 @@ def _decode_demo(data: bytes) -> Demo:
 # navdata_phys_measures_t (packed, 46 bytes with the header): accs_temp (float), gyro_temp
 # (uint16), phys_accs[3] (mg), phys_gyros[3] (deg/s), alim3V3, vrefEpson, vrefIDG (uint32).
 # The accelerometer's axes are the drone's x forward, y right, z down (ardrone_autonomy
-# negates y and z for ROS): y is flipped to and from REP-103.
+# negates y and z for ROS): converted through :mod:`mpc_landing.units`.
 _PHYS = struct.Struct("<fH3f3fIII")
-_MG = 9.80665e-3  # m/s^2 per mg
 
 
 def encode_phys_measures(accel_body: tuple[float, float]) -> bytes:
     """A phys_measures option (with its header) carrying the horizontal specific force
     ``accel_body`` (m/s^2, REP-103 body); z reads gravity (-1000 mg), the rest zero."""
-    ax, ay = accel_body
-    body = _PHYS.pack(0.0, 0, ax / _MG, -ay / _MG, -1000.0, 0.0, 0.0, 0.0, 0, 0, 0)
+    ax, ay = units.accel_to_navdata(*accel_body)
+    body = _PHYS.pack(0.0, 0, ax, ay, -1000.0, 0.0, 0.0, 0.0, 0, 0, 0)
     return struct.pack("<HH", TAG_PHYS_MEASURES, 4 + len(body)) + body
 
 
@@ -255,7 +254,7 @@ def _decode_phys(data: bytes) -> tuple[float, float]:
     ax, ay = _PHYS.unpack_from(data)[2:4]
     if not (math.isfinite(ax) and math.isfinite(ay)):
         raise CodecError("phys_measures option carries a non-finite acceleration")
-    return ax * _MG, -ay * _MG
+    return units.accel_from_navdata(ax, ay)
 
 
 def encode_navdata(state: int, sequence: int, options=(), vision: int = 0) -> bytes:

@@ -28,15 +28,14 @@ import threading
 import time
 from collections import deque
 
-from ...units import (enu_to_ned, ned_to_frd, euler_flu_to_frd, euler_frd_to_flu,
-                      ned_to_enu, quaternion_from_euler_frd, world_to_body,
+from ...units import (MS2_PER_MG, enu_to_ned, euler_flu_to_frd, euler_frd_to_flu, frd_to_flu,
+                      ned_to_enu, ned_to_frd, quaternion_from_euler_frd, world_to_body,
                       yaw_enu_to_ned)
 from ...vision.stream import VideoFixes
 from ..base import Command, ControlState, Limits, Navdata
 from .protocol import LANDED_STATES, Encoder, MavlinkError, mavlink_module, parse_endpoint
 
 G = 9.81
-MG = 9.80665e-3  # m/s^2 per mG (SCALED_IMU)
 # the float fields read from each telemetry message (a message with a non-finite one is dropped)
 _FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
                  "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
@@ -454,9 +453,11 @@ class MavlinkVehicle:
             self._pos = (msg.vx, msg.vy, msg.vz)
             self.position_ned = (msg.x, msg.y, msg.z)
         elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
-            self._accel = (t, msg.xacc, -msg.yacc)
+            x, y, _ = frd_to_flu(msg.xacc, msg.yacc, 0.0)
+            self._accel = (t, x, y)
         elif kind == "SCALED_IMU":  # ArduPilot: mG, body FRD
-            self._accel = (t, msg.xacc * MG, -msg.yacc * MG)
+            x, y, _ = frd_to_flu(msg.xacc * MS2_PER_MG, msg.yacc * MS2_PER_MG, 0.0)
+            self._accel = (t, x, y)
         elif kind == "DISTANCE_SENSOR":
             self._dist = (t, msg.current_distance / 100.0)
         elif kind == "EXTENDED_SYS_STATE":

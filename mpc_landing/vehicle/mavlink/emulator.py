@@ -25,19 +25,18 @@ import socket
 import threading
 import time
 
-from ...units import body_to_world, enu_to_ned, euler_flu_to_frd, quaternion_from_euler_frd
+from ...units import (MS2_PER_MG, STANDARD_GRAVITY, body_to_world, enu_to_ned,
+                      euler_flu_to_frd, flu_to_frd, quaternion_from_euler_frd)
 from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
                          VideoServer, check_loopback)
-from .autopilot import EmulatedAutopilot
+from .autopilot import PX4, EmulatedAutopilot
 from .protocol import Encoder, mavlink_module
 
 MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
 MAV_DISTANCE_SENSOR_ULTRASOUND, MAV_SENSOR_ROTATION_PITCH_270 = 1, 25
 AUTOPILOT_VERSION_ID = 148
-MAV_AUTOPILOT_PX4 = 12
 HIGHRES_ACCEL_FIELDS = 7  # HIGHRES_IMU.fields_updated: xacc, yacc, zacc
-MG = 9.80665e-3  # m/s^2 per mG (SCALED_IMU)
 # MAVLINK2 | SET_ATTITUDE_TARGET | SET_POSITION_TARGET_LOCAL_NED | COMMAND_INT | PARAM_FLOAT
 CAPABILITIES = 8192 | 16 | 128 | 8 | 2
 EXTENDED_EVERY, SLOW_EVERY = 6, 30  # world steps
@@ -151,14 +150,14 @@ class MavlinkEmulator(EmulatorBase):
         out.append(tx.distance_sensor_encode(ms, 2, 700, max(0, round(100 * nav.altitude)),
                                              MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
                                              MAV_SENSOR_ROTATION_PITCH_270, 0))
-        if nav.accel_body is not None:  # the IMU, body FRD; z reads gravity (up, so -g)
-            ax, ay = nav.accel_body[0], -nav.accel_body[1]
-            if ap.flavour.autopilot == MAV_AUTOPILOT_PX4:
-                out.append(tx.highres_imu_encode(1000 * ms, ax, ay, -9.80665, *[0.0] * 10,
+        if nav.accel_body is not None:  # the IMU, body FRD; z reads gravity
+            ax, ay, az = flu_to_frd(*nav.accel_body, STANDARD_GRAVITY)
+            if ap.flavour is PX4:
+                out.append(tx.highres_imu_encode(1000 * ms, ax, ay, az, *[0.0] * 10,
                                                  HIGHRES_ACCEL_FIELDS))
             else:
-                out.append(tx.scaled_imu_encode(ms, round(ax / MG), round(ay / MG), -1000,
-                                                0, 0, 0, 0, 0, 0))
+                mg = [round(a / MS2_PER_MG) for a in (ax, ay, az)]
+                out.append(tx.scaled_imu_encode(ms, *mg, 0, 0, 0, 0, 0, 0))
         pct = round(100 * ap.battery)
         mv = round(1000 * (10.5 + 2.1 * ap.battery))
         if k % EXTENDED_EVERY == 0:
