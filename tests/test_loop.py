@@ -105,3 +105,12 @@ def test_seed_study_on_two_processes_equals_one():
     a = seed_study(sc, "lqr-k3", 4, mechanics="surrogate")
     b = seed_study(sc, "lqr-k3", 4, workers=2, mechanics="surrogate")
     assert a == b and a["seeds"] == 4 and 0 <= a["success_wilson95"][0] <= 1
+
+
+def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
+    # S1 seed 146: a 2.9 m/s cross gust in the last 0.35 m holds the roll at its 12 deg limit
+    # and drifted the drone off the pad (before the miss go-around); now it climbs and lands
+    r = run_landing(Scenario.load("s1_wind"), "mpc", seed=146, mechanics="surrogate")
+    reasons = [reason for _, _, reason in r.states]
+    assert any(x.startswith("touchdown would miss") for x in reasons), reasons
+    assert r.success and r.touchdown_error_m < 0.197

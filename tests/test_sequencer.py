@@ -5,7 +5,8 @@ import pytest
 from mpc_landing.heliport.protocol import FramedStatus, Status
 from mpc_landing.onboard.sequencer import (Inputs, Sequencer, SequencerSettings, State, aligned,
                                    centering_verified, go_for_descent, nearest_alignment,
-                                   pad_ran_away, predicted_touchdown_error,
+                                   pad_ran_away, predicted_contact_error,
+                                   predicted_touchdown_error, touchdown_would_miss,
                                    workspace_half_side)
 
 S = SequencerSettings()
@@ -222,3 +223,37 @@ def test_a_committed_descent_keeps_sinking_and_its_contact_is_a_touchdown():
         pytest.approx(-s.final_sink_depth)
     seq.step(1.2, inp(height=0.0, rel=(0.3, 0.0), on_ground=True))
     assert seq.state == State.TOUCHDOWN and "contact" in seq.events[-1].reason
+
+
+def test_the_contact_point_is_extrapolated_over_the_time_to_contact():
+    # 0.3 m above the pad sinking at 0.75 m/s: contact in 0.4 s, 0.1 m/s of drift adds 0.04 m
+    d = inp(height=0.3, vz=-0.75, rel=(0.03, 0.0), rel_velocity=(0.1, 0.0))
+    assert predicted_contact_error(d, S) == pytest.approx(0.07)
+    # a sink slower than final_sink (just started) counts as final_sink: 0.3 / 0.6 = 0.5 s
+    d = inp(height=0.3, vz=-0.1, rel=(0.0, 0.03), rel_velocity=(0.0, -0.2))
+    assert predicted_contact_error(d, S) == pytest.approx(0.07)
+    # drifting back towards the centre is no miss, however far off it is now
+    assert not touchdown_would_miss(inp(height=0.3, vz=-0.6, rel=(0.25, 0.0),
+                                        rel_velocity=(-0.5, 0.0)), S)
+    assert touchdown_would_miss(inp(height=0.3, vz=-0.6, rel=(0.1, 0.0),
+                                    rel_velocity=(0.3, 0.0)), S)  # 0.25 > 0.197
+    # below miss_floor the contact comes before any climb
+    assert not touchdown_would_miss(inp(height=0.1, vz=-0.6, rel=(0.3, 0.0)), S)
+    with pytest.raises(ValueError, match="final_sink"):
+        SequencerSettings(final_sink=0.0)
+
+
+def test_a_blind_descent_that_would_miss_goes_around():
+    seq = Sequencer(SequencerSettings(miss_hold=0.1))
+    seq.state, seq.entered = State.FINAL, 0.0
+    drift = inp(height=0.3, vz=-0.5, rel=(0.12, 0.0), rel_velocity=(0.25, 0.0))
+    seq.step(0.05, drift)
+    assert seq.state == State.FINAL  # not held long enough yet
+    seq.step(0.10, inp(height=0.28, vz=-0.5))  # a step back on course resets the hold
+    seq.step(0.15, drift)
+    seq.step(0.22, drift)
+    assert seq.state == State.FINAL
+    out = seq.step(0.26, drift)
+    assert seq.state == State.ACQUIRE and "touchdown would miss" in seq.events[-1].reason
+    assert out.height_ref == pytest.approx(0.3 + S.search_climb)
+    assert seq.retries == 1

@@ -93,6 +93,7 @@ class Lander:
         self.sequencer = Sequencer(s.sequencer)
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
         self._nav: deque[tuple[float, Navdata]] = deque()
+        self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
 
     @property
     def done(self) -> bool:
@@ -130,7 +131,8 @@ class Lander:
             hist.popleft()
         if self.wind is not None:
             self.wind.update(nav)
-        est.predict(t, body_to_world(nav.yaw, *nav.velocity_body), nav.yaw_rate)
+        self.velocity = v = body_to_world(nav.yaw, *nav.velocity_body)  # m/s, world
+        est.predict(t, v, nav.yaw_rate)
         for fix in sensors.fixes:
             nv = self._navdata_at(fix.t)
             est.update_camera(fix_to_measurement(
@@ -152,10 +154,12 @@ class Lander:
         rel = (-x[0], -x[1])
         tracking = not est.lost or seq.state == State.FINAL
         yaw_offset = wrap_angle(-x[4])
+        v = self.velocity
         # (positional: the two per-step records below cost 2 % of a step by keyword)
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
                                  on_ground, nav.battery, rep.status, rep.positions, rep.error,
-                                 rep.framed, rep.framed_unsupported))
+                                 rep.framed, rep.framed_unsupported,
+                                 (v[0] - x[2], v[1] - x[3]), nav.vz))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.done or on_ground:
             cmd = Command()

@@ -11,7 +11,9 @@ descent is a go/no-go on the *predicted touchdown error* -- the estimate's 2-sig
 uncertainty plus the present tracking error -- against the heliport's working space for the
 present yaw offset (Table 2, recomputed by the centering physics), not a fixed radius.
 Recoveries: a lost target climbs and re-acquires (bounded retries); a pad running away during
-the descent triggers a go-around; every state has a timeout; a silent or faulty heliport, or a
+the descent triggers a go-around, and so does a blind final descent whose predicted contact
+point (the drift extrapolated over the time to contact) leaves the working space; every state
+has a timeout; a silent or faulty heliport, or a
 centering that does not verify, ends in FAILED.  "Centered" means *measured*: the framed status
 ``F`` of a heliport with flap feedback says C with the potentiometers at closed; a stalled flap
 (``J``, a jam) is a failure.  A heliport without feedback (flags) or without ``F`` (the thesis
@@ -98,6 +100,11 @@ class SequencerSettings:
     go_margin: float = 0.7  # descend while predicted error < margin x working space, (0, 1]
     go_around_factor: float = 2.0  # go around when the error exceeds this x working space ...
     go_around_time: float = 1.5  # s ... that long
+    miss_margin: float = 1.0  # committed or blind: go around when the predicted contact
+    # point is off this x working space ...
+    miss_hold: float = 0.1  # s ... that long ...
+    miss_floor: float = 0.12  # m ... above this height (below it, contact comes first)
+    final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
     max_retries: int = 3  # target-lost climbs and go-arounds together, >= 0
     timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
@@ -112,7 +119,8 @@ class SequencerSettings:
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
         for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
-                     "approach_radius", "approach_hold", "go_around_time"):
+                     "approach_radius", "approach_hold", "go_around_time", "miss_hold",
+                     "miss_floor"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
@@ -120,6 +128,8 @@ class SequencerSettings:
              f">= search_height ({self.search_height} m)")
         need("align_tolerance", 0 < self.align_tolerance <= math.pi / 4, "in (0, pi/4] rad")
         need("go_margin", 0 < self.go_margin <= 1, "in (0, 1]")
+        need("miss_margin", 0 < self.miss_margin < math.inf, "finite and > 0")
+        need("final_sink", 0 < self.final_sink <= 2, "in (0, 2] m/s")
         need("go_around_factor", 1 <= self.go_around_factor < math.inf, "finite and >= 1")
         need("max_retries", isinstance(self.max_retries, int) and self.max_retries >= 0,
              "an integer >= 0")
@@ -149,6 +159,8 @@ class Inputs(NamedTuple):
     heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
     heliport_framed: object | None = None  # last F reply (heliport.protocol.FramedStatus)
     heliport_framed_unsupported: bool = False  # the heliport does not answer F
+    rel_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, drone - pad, estimated (world)
+    vz: float = 0.0  # m/s, the drone's vertical speed, up > 0
 
 
 class Outputs(NamedTuple):
@@ -180,6 +192,21 @@ def predicted_touchdown_error(inp: Inputs) -> float:
 
 def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:
     return predicted_touchdown_error(inp) < s.go_margin * workspace_half_side(inp.yaw_offset)
+
+
+def predicted_contact_error(inp: Inputs, s: SequencerSettings) -> float:
+    """Where the drone meets the pad if drone and pad keep their velocities (m from its
+    centre): the time to contact is the height over the sink (at least ``final_sink``)."""
+    tc = max(inp.height, 0.0) / max(-inp.vz, s.final_sink)
+    return math.hypot(inp.rel[0] + tc * inp.rel_velocity[0],
+                      inp.rel[1] + tc * inp.rel_velocity[1])
+
+
+def touchdown_would_miss(inp: Inputs, s: SequencerSettings) -> bool:
+    """The sink under way would put the hull outside the working space (a gust the tilt
+    limit cannot hold, docs/results.md), and there is height left to climb away."""
+    return inp.height > s.miss_floor and predicted_contact_error(inp, s) > \
+        s.miss_margin * workspace_half_side(inp.yaw_offset)
 
 
 def pad_ran_away(inp: Inputs, s: SequencerSettings) -> bool:
@@ -373,6 +400,8 @@ class Sequencer:
     def _final(self, t: float, inp: Inputs) -> None:
         if inp.on_ground:
             self._go(t, State.TOUCHDOWN, "contact")
+        elif self._held("miss", touchdown_would_miss(inp, self.s), t, self.s.miss_hold):
+            self._retry(t, "touchdown would miss: go around", inp)
 
     def _touchdown(self, t: float, inp: Inputs) -> str | None:
         if inp.on_ground:
