@@ -1,13 +1,14 @@
-"""``bench loop`` of two source trees in one process, interleaved run by run.
+"""``bench loop`` of two or more source trees in one process, interleaved run by run.
 
-    .venv/bin/python benchmarks/loop_ab.py OLD_TREE NEW_TREE [--rounds 10]
+    .venv/bin/python benchmarks/loop_ab.py OLD_TREE NEW_TREE [MORE_TREES ...] [--rounds 10]
     e.g.  git worktree add /tmp/base 1ec3dd5 && .venv/bin/python benchmarks/loop_ab.py /tmp/base .
 
 Each tree's ``mpc_landing`` is copied (with its ``experiments/``) under a private name into a
 temporary directory and imported side by side, so both fly in the same interpreter, alternating
 landing by landing: slow phases of a shared machine hit both alike, which separate processes
 (``loop_compare.sh``) do not guarantee.  Prints per controller the best and the lower-quartile
-microseconds per plant step of each tree, their ratio, and the real-time factors.
+microseconds per plant step of each tree, its ratio to the first tree's, and the real-time
+factors.
 """
 
 import argparse
@@ -31,18 +32,19 @@ def load(tree: Path, name: str, into: Path):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("old", type=Path)
-    ap.add_argument("new", type=Path)
+    ap.add_argument("trees", type=Path, nargs="+", metavar="TREE")
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--controllers", default="lqr-k3,mpc")
     args = ap.parse_args()
-    for tree in (args.old, args.new):
+    if len(args.trees) < 2:
+        sys.exit("loop_ab: give at least two trees")
+    for tree in args.trees:
         if not (tree / "mpc_landing").is_dir():
             sys.exit(f"loop_ab: {tree} holds no mpc_landing package")
     with tempfile.TemporaryDirectory() as tmp:
-        trees = {"old": load(args.old.resolve(), "tree_old", Path(tmp)),
-                 "new": load(args.new.resolve(), "tree_new", Path(tmp))}
+        trees = {str(tree): load(tree.resolve(), f"tree_{i}", Path(tmp))
+                 for i, tree in enumerate(args.trees)}
         us: dict = {}
         for r in range(args.rounds):
             for ctl in args.controllers.split(","):
@@ -56,14 +58,13 @@ def main() -> None:
                     us.setdefault((ctl, label), []).append(
                         (1e6 * wall / len(res.t), res.duration_s / wall))
     for ctl in args.controllers.split(","):
-        row = []
-        for label in ("old", "new"):
+        first = None
+        for label in trees:
             runs = sorted(us[(ctl, label)])
-            row.append(runs[0])
-            row_txt = (f"best {runs[0][0]:6.1f} us/step ({runs[0][1]:5.0f}x real time), "
-                       f"q25 {runs[len(runs) // 4][0]:6.1f}")
-            print(f"{ctl:7s} {label}: {row_txt}")
-        print(f"{ctl:7s} new/old time per step {row[1][0] / row[0][0]:.3f}")
+            first = first or runs[0][0]
+            print(f"{ctl:7s} {label}: best {runs[0][0]:6.1f} us/step ({runs[0][1]:5.0f}x real "
+                  f"time), q25 {runs[len(runs) // 4][0]:6.1f}, time per step / first's "
+                  f"{runs[0][0] / first:.3f}")
 
 
 if __name__ == "__main__":
