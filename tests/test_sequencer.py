@@ -257,3 +257,28 @@ def test_a_blind_descent_that_would_miss_goes_around():
     assert seq.state == State.ACQUIRE and "touchdown would miss" in seq.events[-1].reason
     assert out.height_ref == pytest.approx(0.3 + S.search_climb)
     assert seq.retries == 1
+
+
+def test_contact_during_a_retry_climb_is_a_touchdown_the_centering_judges():
+    seq = Sequencer()
+    seq.state, seq.entered = State.ACQUIRE, 0.0
+    out = seq.step(0.1, inp(height=0.0, tracking=False, on_ground=True))
+    assert [e.state for e in seq.events[-2:]] == [State.TOUCHDOWN, State.CENTER]
+    assert seq.events[-2].reason == "contact in acquire" and out.heliport == "close"
+
+
+def test_a_committed_descent_below_the_camera_does_not_lose_the_target():
+    s = SequencerSettings(final_height=0.35)
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    seq.step(1.0, inp(height=0.6))  # go, below twice the final height: committed
+    seq.step(1.1, inp(height=0.3, rel=(0.3, 0.0), tracking=False))  # no-go, blind, no fix
+    assert seq.state == State.DESCEND
+    seq.step(1.2, inp(height=0.0, on_ground=True))
+    assert seq.state == State.TOUCHDOWN
+    # above the final height the camera should see the pad: a loss is a loss
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    seq.step(1.0, inp(height=0.6))
+    seq.step(1.1, inp(height=0.5, tracking=False))
+    assert seq.state == State.ACQUIRE and "target lost" in seq.events[-1].reason

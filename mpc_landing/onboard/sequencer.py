@@ -70,7 +70,8 @@ def workspace_half_side(yaw_offset: float) -> float:
 # state groups (module constants: the step runs every plant step)
 _ENDED = (State.DONE, State.FAILED)
 _ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are off
-_OVER_PAD = (State.APPROACH, State.ALIGN, State.DESCEND)  # need the target tracked
+_CONTACT_IS_TOUCHDOWN = (State.OPEN, State.ACQUIRE, State.APPROACH, State.ALIGN)  # (a climb
+# that starts low, a retry from the blind zone, may meet the pad first: the centering judges it)
 _ACTIVE = frozenset(State) - {State.IDLE, State.DONE, State.FAILED}  # failure checks apply
 
 _TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
@@ -347,6 +348,8 @@ class Sequencer:
             elif st in self._timeouts and t - self.entered > self._timeouts[st]:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
                          f"{self._timeouts[st]:.0f} s")
+        if inp.on_ground and self.state in _CONTACT_IS_TOUCHDOWN:
+            self._go(t, State.TOUCHDOWN, f"contact in {self.state.value}")
         transition = _TRANSITIONS.get(self.state)
         req = transition(self, t, inp) if transition is not None else None
         return _OUTPUTS.get(self.state, Sequencer._out_land)(self, inp, req)
@@ -389,8 +392,8 @@ class Sequencer:
         s = self.s
         if inp.on_ground:  # a committed sink reached the pad
             self._go(t, State.TOUCHDOWN, "contact during the committed descent")
-        elif not inp.tracking:
-            self._retry(t, "target lost", inp)
+        elif not inp.tracking and not (self._committed and inp.height <= s.final_height):
+            self._retry(t, "target lost", inp)  # (committed below the camera: blind, as FINAL)
         elif self._held("away", pad_ran_away(inp, s), t, s.go_around_time):
             self._retry(t, "pad ran away: go around", inp)
         elif inp.height <= s.final_height and go_for_descent(inp, s):
