@@ -162,19 +162,22 @@ def test_gate_rejects_injected_outliers():
     assert np.linalg.norm(open_.x[:2] - [0.2, -0.1]) > np.linalg.norm(gated.x[:2] - [0.2, -0.1])
 
 
-def test_target_lost_after_timeout_and_reacquired_from_two_fixes():
+def test_target_lost_after_timeout_and_reacquired_from_three_fixes():
     est = PadEstimator(EstimatorSettings(lost_after=2.0, lost_after_max=2.0))
     rng = np.random.default_rng(4)
-    est.predict(DT, (0, 0), 0)
-    d = est.update_camera(_fix(DT, np.array([0.5, 0.5]), 0.02, rng))
-    assert not d.accepted and d.note == "candidate" and est.status == "searching"
-    est.predict(2 * DT, (0, 0), 0)
-    d = est.update_camera(_fix(2 * DT, np.array([0.5, 0.5]), 0.02, rng))
+    for k in (1, 2):
+        est.predict(k * DT, (0, 0), 0)
+        d = est.update_camera(_fix(k * DT, np.array([0.5, 0.5]), 0.02, rng))
+        assert not d.accepted and d.note == "candidate" and est.status == "searching"
+    est.predict(3 * DT, (0, 0), 0)
+    d = est.update_camera(_fix(3 * DT, np.array([0.5, 0.5]), 0.02, rng))
     assert d.accepted and d.reinitialised and est.status == "tracking"
-    for k in range(3, 100):
+    assert d.note == "acquired from 3 fixes"
+    for k in range(4, 100):
         est.predict(k * DT, (0, 0), 0)
     assert est.status == "lost"
-    est.update_camera(_fix(99 * DT, np.array([-1.0, 2.0]), 0.02, rng))
+    for k in (98, 99):
+        est.update_camera(_fix(k * DT, np.array([-1.0, 2.0]), 0.02, rng))
     est.predict(100 * DT, (0, 0), 0)
     d = est.update_camera(_fix(100 * DT, np.array([-1.0, 2.0]), 0.02, rng))
     assert d.reinitialised and est.status == "tracking"
@@ -182,17 +185,54 @@ def test_target_lost_after_timeout_and_reacquired_from_two_fixes():
 
 
 def test_an_outlier_cannot_start_the_filter():
-    """The first fix is an outlier 3 m off: its pair disagrees, and the filter starts from
-    the next two good fixes instead."""
+    """The first fix is an outlier 3 m off: its set disagrees, and the filter starts from
+    the next three good fixes instead."""
     est = PadEstimator()
     rng = np.random.default_rng(5)
     truth = np.array([0.4, -0.2])
     for k, r in enumerate([truth + [3.0, 0.0], truth, truth, truth], start=1):
         est.predict(k * DT, (0, 0), 0)
         d = est.update_camera(_fix(k * DT, r, 0.02, rng))
-        if k == 2:
+        if k == 3:
             assert not d.accepted and "disagreed" in d.note
     assert est.status == "tracking" and np.linalg.norm(est.x[:2] - truth) < 0.05
+
+
+def test_a_pair_with_one_bad_fix_cannot_set_the_velocity():
+    """S0 seed 309 (two-fix acquisition): the drone flies at 0.7 m/s over a standing pad at
+    15 fixes/s, and the second fix of the first pair is 11 cm off.  Two fixes 1/15 s apart
+    read that as a 1 m/s pad velocity, and every later fix was gated out.  The third fix of
+    the set disagrees, the set drops its oldest, and the next set starts the filter with the
+    pad's velocity right to 0.15 m/s; no later fix is refused."""
+    dt = 1 / 15
+    est = PadEstimator()
+    rng = np.random.default_rng(6)
+    v_drone = np.array([0.7, -0.4])
+    for k in range(1, 20):
+        t = k * dt
+        est.predict(t, tuple(v_drone), 0.0)
+        r = np.array([0.8, 0.3]) - v_drone * t  # pad - drone
+        if k == 2:
+            r = r + [0.10, 0.05]
+        d = est.update_camera(_fix(t, r, 0.01, rng))
+        if k == 3:
+            assert not d.accepted and "disagreed" in d.note
+    assert est.status == "tracking" and d.accepted
+    assert np.linalg.norm(est.x[2:4]) < 0.15  # the pad's velocity: 0
+    assert not any(x.kind == "camera" and not x.accepted and x.t > 5 * dt
+                   for x in est.diagnostics)
+
+    two = PadEstimator(EstimatorSettings(acquire_fixes=2))  # the old rule locks out
+    rng = np.random.default_rng(6)
+    rejected = 0
+    for k in range(1, 12):
+        t = k * dt
+        two.predict(t, tuple(v_drone), 0.0)
+        r = np.array([0.8, 0.3]) - v_drone * t
+        if k == 2:
+            r = r + [0.10, 0.05]
+        rejected += not two.update_camera(_fix(t, r, 0.01, rng)).accepted
+    assert rejected == 10  # the candidate, then every fix
 
 
 def test_no_lock_out_after_a_run_of_rejections():
@@ -320,7 +360,7 @@ def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
     s = EstimatorSettings(gate=False)
     rng = np.random.default_rng(4)
     est = PadEstimator(s)
-    for t in (0.0, DT):  # acquired from two fixes on time; the reference starts from here
+    for t in (0.0, DT, 2 * DT):  # acquired from three fixes on time; the reference starts here
         est.predict(t, (0.0, 0.0), 0.0)
         est.update_camera(Measurement(t, (0.6, -0.3), np.eye(2) * 0.02 ** 2))
     assert est.status == "tracking"
@@ -328,7 +368,7 @@ def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
     steps = 200
     odo = [(float(rng.uniform(0, 1)), float(rng.uniform(-1, 1))) for _ in range(steps + 1)]
     arrivals = {}  # step of arrival -> [(kind, step of the measurement, value)]
-    for k in range(2, steps + 1):
+    for k in range(3, steps + 1):
         t = k * DT
         if k % 2 == 0:  # camera at 15 Hz, 0 to 4 steps late
             z = (0.6 - 0.3 * t + rng.normal(0, 0.02), -0.3 + 0.1 * t + rng.normal(0, 0.02))
@@ -352,7 +392,7 @@ def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
     F = np.eye(6)
     F[0, 2] = F[1, 3] = F[4, 5] = DT
     late = 0
-    for k in range(2, steps + 7):
+    for k in range(3, steps + 7):
         t = k * DT
         u = odo[k] if k <= steps else (0.0, 0.0)
         est.predict(t, u, 0.0)

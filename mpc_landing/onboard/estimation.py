@@ -68,6 +68,7 @@ class EstimatorSettings:
     history: float = 1.5  # s of predictions kept for late fixes (older ones are refused)
     gate: bool = True  # apply the chi^2 gate
     reinit_after: int = 10  # camera fixes gated out in a row -> re-acquire (no lock-out)
+    acquire_fixes: int = 3  # mutually consistent fixes that (re-)acquire the target, >= 2
 
     def __post_init__(self):
         for name in ("pad_accel_std", "pad_yaw_accel_std", "odometry_velocity_std",
@@ -82,6 +83,9 @@ class EstimatorSettings:
             raise ValueError(f"lost_std must be > 0 m, got {self.lost_std}")
         if not self.history >= 0:
             raise ValueError("history must be >= 0 s")
+        if not (isinstance(self.acquire_fixes, int) and self.acquire_fixes >= 2):
+            raise ValueError(f"acquire_fixes must be an integer >= 2, got "
+                             f"{self.acquire_fixes!r}")
         if not (isinstance(self.reinit_after, int) and self.reinit_after >= 1):
             raise ValueError(f"reinit_after must be an integer >= 1, got {self.reinit_after!r}")
 
@@ -139,7 +143,7 @@ class PadEstimator:
         self.initialised = False
         self.last_accepted: float | None = None
         self.diagnostics: list[UpdateDiagnostics] = []
-        self._candidate: tuple | None = None  # the first fix of a re-acquisition
+        self._candidates: list = []  # the fixes of a (re-)acquisition so far
         self._rejections = 0  # camera fixes gated out in a row
         self._hist: deque[_Record] = deque()
 
@@ -265,32 +269,42 @@ class PadEstimator:
 
     # --- internals ------------------------------------------------------------------
     def _acquire(self, t, z, R, psi, var_psi, why: str) -> UpdateDiagnostics:
-        """(Re-)acquisition from two mutually consistent fixes: the first is held as a
-        candidate; the next initialises the filter from it and must pass the gate, else it
-        becomes the candidate.  The filter keeps predicting (e.g. from the robot's prior)
-        meanwhile."""
-        c = self._candidate
+        """(Re-)acquisition from ``acquire_fixes`` mutually consistent fixes within
+        ``lost_after``: the filter restarts from the first, and each later one must pass the
+        gate.  Two fixes 1/15 s apart fix the position but hardly the velocity (a 5 cm error in
+        one is 0.8 m/s); the third checks the velocity the first two imply.  A set that
+        disagrees drops its oldest fix and waits for the next.  The filter keeps predicting
+        (e.g. from the robot's prior) meanwhile."""
+        cands = [c for c in self._candidates if 0 < t - c[0] <= self.settings.lost_after]
+        cands.append((t, z, R, psi, var_psi))
         dof = 2 if psi is None else 3
-        if c is None or not 0 < t - c[0] <= self.settings.lost_after:
-            self._candidate = (t, z, R, psi, var_psi)
+        if len(cands) < self.settings.acquire_fixes:
+            self._candidates = cands
             d = UpdateDiagnostics(t, "camera", (0.0,) * dof, math.nan, dof, False, self.t - t,
                                   False, "candidate" + (f"; {why}" if why else ""))
             self.diagnostics.append(d)
             return d
         saved = (self.mean, self._p, [_Record(r.t, r.x, r.p, r.u, r.fused and list(r.fused))
                                        for r in self._hist],
-                 self.initialised, self.last_accepted)
-        self._initialise(*c)
-        d = self._update(t, "camera", lambda x, p: cv_update(x, p, z, R, psi, var_psi))
+                 self.initialised, self.last_accepted, len(self.diagnostics))
+        self._initialise(*cands[0])
+        for c in cands[1:]:
+            _, cz, cR, cpsi, cvar = c
+            d = self._update(c[0], "camera",
+                             lambda x, p, cz=cz, cR=cR, cpsi=cpsi, cvar=cvar:
+                             cv_update(x, p, cz, cR, cpsi, cvar))
+            if not d.accepted:
+                break
+        del self.diagnostics[saved[5]:]
         if d.accepted:
-            self._candidate, self._rejections = None, 0
-            d = d._replace(reinitialised=True, note=why or "acquired from two fixes")
+            self._candidates, self._rejections = [], 0
+            d = d._replace(reinitialised=True, note=why or f"acquired from {len(cands)} fixes")
         else:
-            self.mean, self._p, hist, self.initialised, self.last_accepted = saved
+            self.mean, self._p, hist, self.initialised, self.last_accepted, _ = saved
             self._hist = deque(hist)
-            self._candidate = (t, z, R, psi, var_psi)
-            d = d._replace(note="candidate: the pair disagreed")
-        self.diagnostics[-1] = d
+            self._candidates = cands[1:]
+            d = d._replace(t=t, note="candidates: the set disagreed")
+        self.diagnostics.append(d)
         return d
 
     def _replay(self, x, p, t, records) -> None:
