@@ -27,7 +27,7 @@ fix whose normalised innovation squared exceeds :data:`GATE_CHI2` for its degree
 is rejected.  With no accepted fix for ``lost_after`` seconds the target is lost once the
 position's 1-sigma exceeds ``lost_std`` (predicting on odometry -- the drone's, and the
 robot's when it reports -- keeps an estimate good for a while), and after ``lost_after_max``
-in any case; two consistent fixes re-initialise.
+in any case; three consistent fixes (``acquire_fixes``) re-initialise.
 
 The state splits exactly: the yaw pair ``(psi, omega)`` never correlates with the position
 quartet (no model term or measurement couples them), so the covariance is kept as its blocks
