@@ -7,6 +7,7 @@ import pytest
 
 from mpc_landing.heliport.link import ModelHeliport
 from mpc_landing.loop import run_landing
+from mpc_landing.onboard.sequencer import SequencerSettings
 from mpc_landing.sim.scenario import Scenario, ScenarioError
 
 
@@ -108,9 +109,13 @@ def test_seed_study_on_two_processes_equals_one():
 
 
 def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
-    # S1 seed 146: a 2.9 m/s cross gust in the last 0.35 m holds the roll at its 12 deg limit
-    # and drifted the drone off the pad (before the miss go-around); now it climbs and lands
-    r = run_landing(Scenario.load("s1_wind"), "mpc", seed=146, mechanics="surrogate")
+    # S1 seed 373: a gust in the last 0.35 m holds the tilt at its 12 deg limit; without the
+    # miss go-around the drone drifts off the pad, with it it climbs, comes back and lands
+    sc = Scenario.load("s1_wind")
+    blind = run_landing(sc, "mpc", seed=373, mechanics="surrogate",
+                        sequencer=SequencerSettings(miss_margin=1e9))
+    assert blind.failure == "touched down off the pad"
+    r = run_landing(sc, "mpc", seed=373, mechanics="surrogate")
     reasons = [reason for _, _, reason in r.states]
     assert any(x.startswith("touchdown would miss") for x in reasons), reasons
     assert r.success and r.touchdown_error_m < 0.197
