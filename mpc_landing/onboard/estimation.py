@@ -286,7 +286,8 @@ class PadEstimator:
             return d
         saved = (self.mean, self._p, [_Record(r.t, r.x, r.p, r.u, r.fused and list(r.fused))
                                        for r in self._hist],
-                 self.initialised, self.last_accepted, len(self.diagnostics))
+                 self.initialised, self.last_accepted)
+        n_diagnostics = len(self.diagnostics)  # the trial's own entries are replaced by one
         self._initialise(*cands[0])
         for c in cands[1:]:
             _, cz, cR, cpsi, cvar = c
@@ -295,12 +296,12 @@ class PadEstimator:
                              cv_update(x, p, cz, cR, cpsi, cvar))
             if not d.accepted:
                 break
-        del self.diagnostics[saved[5]:]
+        del self.diagnostics[n_diagnostics:]
         if d.accepted:
             self._candidates, self._rejections = [], 0
             d = d._replace(reinitialised=True, note=why or f"acquired from {len(cands)} fixes")
         else:
-            self.mean, self._p, hist, self.initialised, self.last_accepted, _ = saved
+            self.mean, self._p, hist, self.initialised, self.last_accepted = saved
             self._hist = deque(hist)
             self._candidates = cands[1:]
             d = d._replace(t=t, note="candidates: the set disagreed")

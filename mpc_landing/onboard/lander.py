@@ -22,7 +22,7 @@ from ..units import body_to_world, wrap_angle
 from ..vehicle.base import Command, ControlState, Navdata
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
-from .sequencer import Event, Inputs, Sequencer, SequencerSettings, State
+from .sequencer import Event, Inputs, Sequencer, SequencerSettings
 from .wind import WindEstimator, WindSettings
 
 
@@ -152,7 +152,7 @@ class Lander:
         n_events = len(events)
         height = nav.altitude - s.pad_height
         rel = (-x[0], -x[1])
-        tracking = not est.lost or seq.state == State.FINAL
+        tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])
         v = self.velocity
         # (positional: the two per-step records below cost 2 % of a step by keyword)
