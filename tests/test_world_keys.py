@@ -21,6 +21,8 @@ from mpc_landing.vision.fixmodel import CameraFixModel, FixModelParams
     ({"wind_mean": [1.0]}, "wind_mean: must be 2 numbers"),
     ({"wind_mean": [20.0, 0.0]}, r"wind_mean: each component must be in \[-15, 15\] m/s"),
     ({"gust_std": -1.0}, r"gust_std: must be in \[0, 10\] m/s"),
+    ({"tilt_max": 0.6}, r"tilt_max: must be in \(0, 0.52\] rad, got 0.6"),
+    ({"tilt_max": 0.0}, r"tilt_max: must be in \(0, 0.52\] rad"),
     ({"gust_tau": 0.0}, r"gust_tau: must be in \(0, 60\] s"),
     ({"gain_mismatch": 1.5}, "gain_mismatch"),
     ({"drag_mismatch": -0.1}, r"drag_mismatch: must be in \[0, 0.9\] fraction"),
@@ -53,7 +55,7 @@ _value = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
 @settings(max_examples=300, deadline=None)
 @given(st.dictionaries(st.sampled_from(
     ["wind_mean", "gust_std", "gust_tau", "gain_mismatch", "camera_dropout", "frame_rate",
-     "accelerometer", "accel_noise", "accel_bias", "drag_mismatch",
+     "accelerometer", "accel_noise", "accel_bias", "drag_mismatch", "tilt_max",
      "camera_jitter", "battery_drift", "robot", "robot_speed", "robot_waypoints", "lighting",
      "robot_odometry_rate", "robot_odometry_latency", "robot_odometry_noise"]), _value,
     max_size=5))
@@ -65,10 +67,12 @@ def test_any_values_give_a_scenario_or_one_scenario_error(kw):
 
 
 def test_reference_scenarios_load():
-    for name in ("s0_calm", "s1_wind", "s2_curves"):
+    for name in ("s0_calm", "s1_wind", "s2_curves", "s1_wind_tilt20"):
         sc = Scenario.load(name)
         raw = tomllib.loads((EXPERIMENTS / f"{name}.toml").read_text())
         assert sc.name == name and all(k in sc.values() for k in raw)
+    s1, tilted = Scenario.load("s1_wind"), Scenario.load("s1_wind_tilt20")
+    assert {k for k, v in s1.values().items() if tilted.values()[k] != v} == {"name", "tilt_max"}
 
 
 def test_waypoints_path_closed_form():
@@ -124,6 +128,19 @@ def test_the_accelerometer_keys_reach_the_plant():
     assert worlds[0].navdata().accel_body is not None
     off = SimWorld(Scenario(accelerometer=False), 0, ModelHeliport(), "surrogate")
     assert off.navdata().accel_body is None and off.config.drag_mismatch == 1.0
+
+
+def test_the_tilt_limit_key_saturates_the_plant():
+    from mpc_landing.vehicle.base import Command
+
+    assert Scenario().tilt_max == math.radians(12.0)  # the AR.Drone's euler_angle_max
+    for limit in (math.radians(12.0), 0.35):
+        w = SimWorld(Scenario(tilt_max=limit), 0, ModelHeliport(), "surrogate")
+        assert w.config.tilt_max == limit
+        for _ in range(400):  # tilt(k+1) = 0.97 tilt + 0.03 u: settles on the saturated u
+            w.plant.step(Command(pitch=0.5, roll=-0.5))
+        assert w.plant.state.pitch == pytest.approx(limit, rel=1e-3)
+        assert w.plant.state.roll == pytest.approx(-limit, rel=1e-3)
 
 
 @pytest.mark.parametrize("vbx, vz, pitch, why", [(1.5, -0.5, 0.0, "would tip: 1.48 m/s"),

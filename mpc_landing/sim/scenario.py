@@ -37,6 +37,7 @@ _RANGES = {
     "yaw_rate_noise": ("rad/s", 0.0, 0.5, True),
     "accel_noise": ("m/s^2", 0.0, 5.0, True),
     "accel_bias": ("m/s^2", 0.0, 2.0, True),
+    "tilt_max": ("rad", 0.0, 0.52, False),
     "gust_std": ("m/s", 0.0, 10.0, True),
     "gust_tau": ("s", 0.0, 60.0, False),
     "gain_mismatch": ("fraction", 0.0, 0.9, True),
@@ -90,6 +91,8 @@ class Scenario:
     velocity_noise: float = 0.03  # m/s, std, [0, 1]
     altitude_noise: float = 0.01  # m, std, [0, 0.5]
     yaw_rate_noise: float = 0.02  # rad/s, std, [0, 0.5]
+    tilt_max: float = math.radians(12.0)  # rad, the drone's configured tilt limit (AR.Drone
+    # control:euler_angle_max: 0.21 rad by default, up to 0.52), (0, 0.52]
     # The accelerometer's horizontal reading in navdata (the rotor drag): white noise and a
     # constant bias drawn per seed (std per axis).  10 mg of noise at 30 Hz and 20 mg of bias
     # left after the flat trim: assumptions within the AR.Drone 2.0's published +-50 mg.

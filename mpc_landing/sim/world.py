@@ -93,7 +93,7 @@ class SimWorld:
                                   gust_tau=sc.gust_tau, gain_mismatch=gain,
                                   drag_mismatch=drag,
                                   battery_drift=sc.battery_drift / 60.0, seed=plant_seed,
-                                  **(limits or {}))
+                                  **{"tilt_max": sc.tilt_max, **(limits or {})})
         self.plant = TruthPlant(self.config, position=sc.start, yaw=sc.start_yaw)
         self.dt = self.config.dt
         self.heliport, self.mechanics = heliport, mechanics
