@@ -3,12 +3,12 @@
     .venv/bin/python benchmarks/s1_budget.py [SEEDS] [WORKERS] [--scenario s1_wind]
 
 Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
-without the accelerometer and with it worse or miscalibrated, then
-with one error source removed at a time, then with all the sensing errors removed, and last
-with the lander's wind estimate replaced by the plant's true air velocity (last also with the
-MPC's position weight raised).  That "oracle" rung
-is a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
-cannot); it bounds what a better wind estimator could buy.
+without the accelerometer and with it worse or miscalibrated, then with one error source
+removed at a time, then with all the sensing errors removed, then with the lander's wind
+estimate replaced by the plant's true air velocity (also with the MPC's position weight
+raised), and last with the drone's tilt limit raised from 12 to 20 deg.  The "oracle" rungs
+are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
+cannot); they bound what a better wind estimator could buy.
 
 Per rung: success with its Wilson 95 % interval, the touchdown error median / p95 of the
 landings, and where the p95 comes from -- the estimate's error at touchdown (|estimated -
@@ -35,6 +35,7 @@ EXACT_GAIN = dict(gain_mismatch=0.0)
 CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
                      yaw_rate_noise=0.0)
 IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
+TILT20 = dict(tilt_max=0.35)  # rad: control:euler_angle_max raised from 0.21
 # (label, scenario changes, oracle wind, MPC settings changed)
 RUNGS = (("as it is", {}, False, {}),
          ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
@@ -50,7 +51,10 @@ RUNGS = (("as it is", {}, False, {}),
          ("all three above", IDEAL, False, {}),
          ("oracle wind", {}, True, {}),
          ("oracle wind, all three above", IDEAL, True, {}),
-         ("oracle wind, all three, MPC q_pos x4 (64)", IDEAL, True, dict(q_pos=64.0)))
+         ("oracle wind, all three, MPC q_pos x4 (64)", IDEAL, True, dict(q_pos=64.0)),
+         ("tilt limit 20 deg (s1_wind_tilt20)", TILT20, False, {}),
+         ("tilt limit 20 deg, oracle wind, all three, q_pos x4", {**TILT20, **IDEAL}, True,
+          dict(q_pos=64.0)))
 
 
 _MPC = registry.CONTROLLERS["mpc"]
