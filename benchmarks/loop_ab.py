@@ -8,7 +8,10 @@ temporary directory and imported side by side, so both fly in the same interpret
 landing by landing: slow phases of a shared machine hit both alike, which separate processes
 (``loop_compare.sh``) do not guarantee.  Prints per controller the best and the lower-quartile
 microseconds per plant step of each tree, its ratio to the first tree's, and the real-time
-factors.
+factors, with the workload beside: the steps flown and the camera fixes fused (each costs
+about 25 us, half a step).  The trees fly the same seeded scenario but not always the same
+landing (a controller that loses the pad fuses fewer fixes and searches instead): compare the
+ratios where the workloads agree.
 """
 
 import argparse
@@ -27,7 +30,30 @@ def load(tree: Path, name: str, into: Path):
     shutil.copytree(tree / "experiments", root / "experiments")
     sys.path.insert(0, str(root))
     bench = importlib.import_module(f"{name}.bench")
-    return bench.loop_bench_setup, importlib.import_module(f"{name}.loop").run_landing
+    return bench.loop_bench_setup, importlib.import_module(f"{name}.loop").run_landing, name
+
+
+def counted_fixes(package: str, fly) -> int:
+    """The camera fixes the pad filter is given during ``fly()`` (the filter's module moved
+    into ``onboard/`` with issue 11)."""
+    for mod in ("onboard.estimation", "estimation"):
+        try:
+            cls = importlib.import_module(f"{package}.{mod}").PadEstimator
+            break
+        except ImportError:
+            continue
+    orig, n = cls.update_camera, [0]
+
+    def counting(self, m):
+        n[0] += 1
+        return orig(self, m)
+
+    cls.update_camera = counting
+    try:
+        fly()
+    finally:
+        cls.update_camera = orig
+    return n[0]
 
 
 def main() -> None:
@@ -46,25 +72,29 @@ def main() -> None:
         trees = {str(tree): load(tree.resolve(), f"tree_{i}", Path(tmp))
                  for i, tree in enumerate(args.trees)}
         us: dict = {}
+        fixes: dict = {}
         for r in range(args.rounds):
             for ctl in args.controllers.split(","):
-                for label, (setup, run) in trees.items():
+                for label, (setup, run, package) in trees.items():
                     sc, hold = setup(args.seconds)
-                    if r == 0:  # warm up: imports, CasADi's problem, caches
-                        run(sc, ctl, 0, mechanics="surrogate", sequencer=hold)
+                    if r == 0:  # warm up (imports, CasADi's problem, caches), counting fixes
+                        fixes[(ctl, label)] = counted_fixes(package, lambda: run(
+                            sc, ctl, 0, mechanics="surrogate", sequencer=hold))
                     t0 = time.perf_counter()
                     res = run(sc, ctl, 0, mechanics="surrogate", sequencer=hold)
                     wall = time.perf_counter() - t0
                     us.setdefault((ctl, label), []).append(
-                        (1e6 * wall / len(res.t), res.duration_s / wall))
+                        (1e6 * wall / len(res.t), res.duration_s / wall, len(res.t)))
     for ctl in args.controllers.split(","):
         first = None
         for label in trees:
             runs = sorted(us[(ctl, label)])
             first = first or runs[0][0]
+            steps, nf = runs[0][2], fixes[(ctl, label)]
             print(f"{ctl:7s} {label}: best {runs[0][0]:6.1f} us/step ({runs[0][1]:5.0f}x real "
                   f"time), q25 {runs[len(runs) // 4][0]:6.1f}, time per step / first's "
-                  f"{runs[0][0] / first:.3f}")
+                  f"{runs[0][0] / first:.3f}; {steps} steps, {nf} fixes "
+                  f"({nf / steps:.3f} a step)")
 
 
 if __name__ == "__main__":

@@ -305,7 +305,8 @@ def vision_bench(frames: int = 200, seed: int = 0) -> dict:
 
 
 def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
-    """Microseconds per predict and per camera update of :class:`PadEstimator`."""
+    """Microseconds per predict and per camera update of :class:`PadEstimator`, and per
+    navdata update of the wind filter."""
     from .onboard.estimation import Measurement, PadEstimator
 
     rng = np.random.default_rng(seed)
@@ -333,9 +334,24 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
         t0 = time.perf_counter()
         est.update_camera(m)
         tl.append(time.perf_counter() - t0)
+    # the wind filter (the MPC's lander runs it every step): a turning drone with the
+    # accelerometer
+    from .onboard.wind import WindEstimator
+    from .vehicle.base import Navdata
+
+    wind, tw = WindEstimator(), []
+    for k in range(steps):
+        n = rng.normal(size=4)
+        nav = Navdata(k * dt, 0.02 + 0.002 * n[0], -0.01, 0.3 + 0.01 * k,
+                      (0.2 + 0.03 * n[1], -0.1 + 0.03 * n[2]), 0.0, 1.0,
+                      accel_body=(0.1 * n[3], 0.05))
+        t0 = time.perf_counter()
+        wind.update(nav)
+        tw.append(time.perf_counter() - t0)
     us = lambda ts: {"median_us": float(np.median(ts[1:]) * 1e6),  # noqa: E731
                      "p99_us": float(np.percentile(ts[1:], 99) * 1e6)}
-    return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl)}
+    return {"predict": us(tp), "update": us(tu), "update_late_100ms": us(tl),
+            "wind_update": us(tw)}
 
 
 def loop_bench_setup(seconds: float = 60.0):
