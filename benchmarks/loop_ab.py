@@ -62,6 +62,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--controllers", default="lqr-k3,mpc")
+    ap.add_argument("--seed", type=int, default=0, help="the landing's seed (bench loop: 0)")
     args = ap.parse_args()
     if len(args.trees) < 2:
         sys.exit("loop_ab: give at least two trees")
@@ -79,9 +80,9 @@ def main() -> None:
                     sc, hold = setup(args.seconds)
                     if r == 0:  # warm up (imports, CasADi's problem, caches), counting fixes
                         fixes[(ctl, label)] = counted_fixes(package, lambda: run(
-                            sc, ctl, 0, mechanics="surrogate", sequencer=hold))
+                            sc, ctl, args.seed, mechanics="surrogate", sequencer=hold))
                     t0 = time.perf_counter()
-                    res = run(sc, ctl, 0, mechanics="surrogate", sequencer=hold)
+                    res = run(sc, ctl, args.seed, mechanics="surrogate", sequencer=hold)
                     wall = time.perf_counter() - t0
                     us.setdefault((ctl, label), []).append(
                         (1e6 * wall / len(res.t), res.duration_s / wall, len(res.t)))
