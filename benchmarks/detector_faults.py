@@ -15,13 +15,13 @@ Prints one JSON line per kind with the figure, its Wilson interval where it is a
 the clean figure.
 """
 
-import argparse
 import json
 import math
 
 import cv2
 import numpy as np
 
+from mpc_landing.cli.common import Parser, count, seed
 from mpc_landing.stats import wilson_interval
 from mpc_landing.units import wrap_angle
 from mpc_landing.vision.blob import BlobDetector
@@ -132,9 +132,9 @@ def _rate(k, n):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("n", type=int, nargs="?", default=100)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = Parser(prog="detector_faults", description=__doc__.splitlines()[0])
+    ap.add_argument("n", type=count(1, 10**6), nargs="?", default=100)
+    ap.add_argument("--seed", type=seed, default=0)
     args = ap.parse_args()
     for i, kind in enumerate(("distractor", "edge_ring", "far", "cast", "logo")):
         rng = np.random.default_rng([args.seed, i])

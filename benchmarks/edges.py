@@ -14,6 +14,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from mpc_landing.cli.common import Parser, controller, count
 from mpc_landing.loop import seed_study
 from mpc_landing.sim.scenario import Scenario
 
@@ -26,16 +27,21 @@ SWEEPS = {
 
 
 def main(argv: list[str]) -> int:
+    ap = Parser(prog="edges", description=__doc__.splitlines()[0])
+    ap.add_argument("seeds", type=count(), nargs="?", default=100)
+    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
+    ap.add_argument("controllers", type=controller, nargs="*", metavar="CONTROLLER")
+    ap.add_argument("--plot", action="store_true", help="redraw the figure from the CSV")
+    args = ap.parse_args(argv)
     docs = Path(__file__).resolve().parents[1] / "docs"
-    if argv[:1] == ["--plot"]:  # redraw docs/edges.png from docs/edges.csv
+    if args.plot:  # redraw docs/edges.png from docs/edges.csv
         with open(docs / "edges.csv") as f:
             rows = [{**r, "value": float(r["value"]), "seeds": int(r["seeds"]),
                      "success": int(r["success"]), "wilson_low": float(r["wilson_low"]),
                      "wilson_high": float(r["wilson_high"])} for r in csv.DictReader(f)]
         return plot(rows, docs, sorted({r["controller"] for r in rows}), rows[0]["seeds"])
-    seeds = int(argv[0]) if argv else 100
-    workers = int(argv[1]) if len(argv) > 1 else 2
-    controllers = argv[2:] or ["mpc", "lqr-i"]
+    seeds, workers = args.seeds, args.workers
+    controllers = args.controllers or ["mpc", "lqr-i"]
     base = Scenario.load("moving")
     rows = []
     for key, (label, values) in SWEEPS.items():

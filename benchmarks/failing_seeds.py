@@ -6,11 +6,10 @@ Flies seeds 0..SEEDS-1 of the scenario (camera model) and prints one line per fa
 the reason, the touchdown error if it touched down, and its state sequence with times.
 """
 
-import argparse
 from concurrent.futures import ProcessPoolExecutor
 
+from mpc_landing.cli.common import Parser, controller, count, scenario
 from mpc_landing.loop import run_landing
-from mpc_landing.sim.scenario import Scenario
 from mpc_landing.stats import count_failures
 
 
@@ -21,13 +20,13 @@ def _fly(job):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scenario")
-    ap.add_argument("seeds", type=int)
-    ap.add_argument("workers", type=int, nargs="?", default=2)
-    ap.add_argument("--controller", default="mpc")
+    ap = Parser(prog="failing_seeds", description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", type=scenario)
+    ap.add_argument("seeds", type=count())
+    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
+    ap.add_argument("--controller", type=controller, default="mpc")
     args = ap.parse_args()
-    sc = Scenario.load(args.scenario)
+    sc = args.scenario
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(_fly, [(sc, args.controller, s) for s in range(args.seeds)],
                              chunksize=8))

@@ -18,6 +18,7 @@ from scipy.stats import chi2
 
 import mpc_landing.onboard.lander as lander_mod
 import mpc_landing.sim.world as world_mod
+from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.loop import run_landing
 from mpc_landing.sim.scenario import Scenario
 
@@ -49,8 +50,11 @@ def nees_of_landing(scenario: Scenario, seed: int) -> np.ndarray:
 
 
 def main(argv: list[str]) -> int:
-    sc = Scenario.load(argv[0] if argv else "s1_wind")
-    seeds = int(argv[1]) if len(argv) > 1 else 40
+    ap = Parser(prog="filter_consistency", description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", type=scenario, nargs="?", default="s1_wind")
+    ap.add_argument("seeds", type=count(), nargs="?", default=40)
+    args = ap.parse_args(argv)
+    sc, seeds = args.scenario, args.seeds
     inside, means = 0, []
     for seed in range(seeds):
         n = nees_of_landing(sc, seed)

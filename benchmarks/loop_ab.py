@@ -14,13 +14,14 @@ landing (a controller that loses the pad fuses fewer fixes and searches instead)
 ratios where the workloads agree.
 """
 
-import argparse
 import importlib
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from mpc_landing.cli.common import Parser, controller, count, number, seed
 
 
 def load(tree: Path, name: str, into: Path):
@@ -31,6 +32,11 @@ def load(tree: Path, name: str, into: Path):
     sys.path.insert(0, str(root))
     bench = importlib.import_module(f"{name}.bench")
     return bench.loop_bench_setup, importlib.import_module(f"{name}.loop").run_landing, name
+
+
+def controllers(text: str) -> list[str]:
+    """``--controllers``: comma-separated registered controller names."""
+    return [controller(name) for name in text.split(",")]
 
 
 def counted_fixes(package: str, fly) -> int:
@@ -57,12 +63,12 @@ def counted_fixes(package: str, fly) -> int:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(prog="loop_ab", description=__doc__.splitlines()[0])
     ap.add_argument("trees", type=Path, nargs="+", metavar="TREE")
-    ap.add_argument("--rounds", type=int, default=10)
-    ap.add_argument("--seconds", type=float, default=60.0)
-    ap.add_argument("--controllers", default="lqr-k3,mpc")
-    ap.add_argument("--seed", type=int, default=0, help="the landing's seed (bench loop: 0)")
+    ap.add_argument("--rounds", type=count(1, 10**4), default=10)
+    ap.add_argument("--seconds", type=number(0.0, 3600.0, "s"), default=60.0)
+    ap.add_argument("--controllers", type=controllers, default="lqr-k3,mpc")
+    ap.add_argument("--seed", type=seed, default=0, help="the landing's seed (bench loop: 0)")
     args = ap.parse_args()
     if len(args.trees) < 2:
         sys.exit("loop_ab: give at least two trees")
@@ -75,7 +81,7 @@ def main() -> None:
         us: dict = {}
         fixes: dict = {}
         for r in range(args.rounds):
-            for ctl in args.controllers.split(","):
+            for ctl in args.controllers:
                 for label, (setup, run, package) in trees.items():
                     sc, hold = setup(args.seconds)
                     if r == 0:  # warm up (imports, CasADi's problem, caches), counting fixes
@@ -86,7 +92,7 @@ def main() -> None:
                     wall = time.perf_counter() - t0
                     us.setdefault((ctl, label), []).append(
                         (1e6 * wall / len(res.t), res.duration_s / wall, len(res.t)))
-    for ctl in args.controllers.split(","):
+    for ctl in args.controllers:
         first = None
         for label in trees:
             runs = sorted(us[(ctl, label)])

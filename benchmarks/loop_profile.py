@@ -7,12 +7,12 @@ Each component's public entry point is wrapped with a timer for one run (the wra
 about 0.3 us a call); "loop body" is the rest: the glue in the loop, the lander and the world.
 """
 
-import argparse
 import time
 from collections import Counter
 
 import mpc_landing.onboard.lander as lander
 from mpc_landing.bench import loop_bench_setup
+from mpc_landing.cli.common import Parser, number
 from mpc_landing.control.axes import AxisPair
 from mpc_landing.control.mpc import LandingMPC
 from mpc_landing.heliport.link import ModelHeliport
@@ -32,9 +32,9 @@ SPOTS = [(TruthPlant, "step", "plant"), (PadEstimator, "predict", "filter predic
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(prog="loop_profile", description=__doc__.splitlines()[0])
     ap.add_argument("--controller", default="mpc", choices=("mpc", "lqr-k3"))
-    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--seconds", type=number(0.0, 3600.0, "s"), default=60.0)
     args = ap.parse_args()
     spent, calls = Counter(), Counter()
 

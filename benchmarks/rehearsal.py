@@ -12,27 +12,33 @@ replayed bit for bit, and in target mode the LANDING_TARGET errors against the t
 and those sent with the vehicle within 0.4 m of the pad: the pad in its camera's view).
 """
 
-import argparse
 import json
 import os
 import tempfile
 
 import numpy as np
 
+from mpc_landing.cli.common import Parser, count, number, scenario
 from mpc_landing.flightlog import replay
 from mpc_landing.stats import wilson_interval
 from mpc_landing.trial import TrialSettings
 from mpc_landing.vehicle.rehearsal import rehearse
 
 
+def _scenario_path(text: str) -> str:
+    """The scenario as given (the emulator loads it too), checked here first."""
+    scenario(text)
+    return text
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("n", nargs="?", type=int, default=20)
-    ap.add_argument("scenario", nargs="?", default="s0_calm")
+    ap = Parser(prog="rehearsal", description=__doc__.splitlines()[0])
+    ap.add_argument("n", nargs="?", type=count(1, 10**5), default=20)
+    ap.add_argument("scenario", nargs="?", type=_scenario_path, default="s0_calm")
     ap.add_argument("logdir", nargs="?", help="keep the flight logs there")
     ap.add_argument("--vehicle", default="ardrone", choices=("ardrone", "px4", "ardupilot"))
     ap.add_argument("--mode", default="offboard", choices=("offboard", "target"))
-    ap.add_argument("--max-distance", type=float, default=4.0)
+    ap.add_argument("--max-distance", type=number(0.0, 100.0, "m"), default=4.0)
     args = ap.parse_args()
     n, address = args.n, "127.0.0.2" if args.vehicle == "ardrone" else "127.0.0.3"
     settings = TrialSettings(max_distance=args.max_distance)

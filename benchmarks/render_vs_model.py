@@ -14,22 +14,26 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from scipy.stats import fisher_exact, mannwhitneyu
 
+from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.loop import run_landing
-from mpc_landing.sim.scenario import Scenario
 from mpc_landing.stats import wilson_interval
 
 
 def _one(args):
-    name, camera, seed = args
-    r = run_landing(Scenario.load(name), "mpc", seed, camera=camera)
+    sc, camera, seed = args
+    r = run_landing(sc, "mpc", seed, camera=camera)
     return camera, r.success, r.touchdown_error_m if r.success else None, r.failure
 
 
 def main(argv: list[str]) -> int:
-    name = argv[0] if argv else "s1_wind"
-    seeds = int(argv[1]) if len(argv) > 1 else 50
-    workers = int(argv[2]) if len(argv) > 2 else 2
-    jobs = [(name, cam, s) for cam in ("model", "render") for s in range(seeds)]
+    ap = Parser(prog="render_vs_model", description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", type=scenario, nargs="?", default="s1_wind")
+    ap.add_argument("seeds", type=count(), nargs="?", default=50)
+    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
+    args = ap.parse_args(argv)
+    sc, seeds, workers = args.scenario, args.seeds, args.workers
+    name = sc.name
+    jobs = [(sc, cam, s) for cam in ("model", "render") for s in range(seeds)]
     with ProcessPoolExecutor(workers) as pool:
         rows = list(pool.map(_one, jobs))
     out = {}

@@ -22,10 +22,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 import mpc_landing.loop as loop
+from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.control import registry
 from mpc_landing.control.mpc import LandingMPC, MPCSettings
 from mpc_landing.onboard.lander import Lander
-from mpc_landing.sim.scenario import Scenario
 from mpc_landing.sim.world import SimWorld
 from mpc_landing.stats import wilson_interval
 
@@ -103,17 +103,29 @@ def _fly(job):
             float(np.linalg.norm(true_rel[k_fin])))
 
 
+def rung_numbers(text: str) -> list[int]:
+    """``--rungs``: comma-separated rung numbers, 1 .. len(RUNGS)."""
+    try:
+        chosen = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") \
+            from None
+    bad = [i for i in chosen if not 1 <= i <= len(RUNGS)]
+    if bad:
+        raise argparse.ArgumentTypeError(f"rungs are 1 .. {len(RUNGS)}, got {bad}")
+    return chosen
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("seeds", type=int, nargs="?", default=200)
-    ap.add_argument("workers", type=int, nargs="?", default=2)
-    ap.add_argument("--scenario", default="s1_wind")
-    ap.add_argument("--rungs", default=None,
+    ap = Parser(prog="s1_budget", description=__doc__.splitlines()[0])
+    ap.add_argument("seeds", type=count(), nargs="?", default=200)
+    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
+    ap.add_argument("--scenario", type=scenario, default="s1_wind")
+    ap.add_argument("--rungs", type=rung_numbers, default=None,
                     help="comma-separated rung numbers (1-based) to fly; default all")
     args = ap.parse_args()
-    chosen = range(1, len(RUNGS) + 1) if args.rungs is None else \
-        [int(v) for v in args.rungs.split(",")]
-    base = Scenario.load(args.scenario)
+    chosen = range(1, len(RUNGS) + 1) if args.rungs is None else args.rungs
+    base = args.scenario
     print(f"{base.name}, MPC, {args.seeds} seeds a rung (camera model)")
     print(f"{'rung':55s} {'success (Wilson 95 %)':>26s} {'error median / p95':>19s}"
           f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}")

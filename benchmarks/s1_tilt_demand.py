@@ -13,7 +13,6 @@ scenario's tilt limit (zero-mean Gaussian; the steady cross wind adds to it on o
 The closed form (discrete Lyapunov equation) is checked by simulating the same loop.
 """
 
-import argparse
 import dataclasses
 import math
 
@@ -21,6 +20,7 @@ import numpy as np
 import scipy.linalg
 from scipy.stats import norm
 
+from mpc_landing.cli.common import Parser, scenario
 from mpc_landing.control.mpc import MPCSettings
 from mpc_landing.model import THESIS_P, x_axis_model
 from mpc_landing.sim.scenario import Scenario
@@ -80,10 +80,9 @@ def simulated(sc: Scenario, mpc: MPCSettings, steps: int = 200_000, seed: int = 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="s1_wind")
-    args = ap.parse_args()
-    sc = Scenario.load(args.scenario)
+    ap = Parser(prog="s1_tilt_demand", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", type=scenario, default="s1_wind")
+    sc = ap.parse_args().scenario
     base = MPCSettings()
     lim = sc.tilt_max
     rayleigh95 = math.sqrt(-2.0 * math.log(0.05))

@@ -14,10 +14,10 @@ landing the companion-link timeout (COM_DL_LOSS_T 2 s after the last 1 Hz heartb
 """
 
 import json
-import sys
 
 import numpy as np
 
+from mpc_landing.cli.common import Parser, count
 from mpc_landing.vehicle.drills import DRILLS, run_drill
 
 
@@ -39,8 +39,12 @@ def measures(r):
 
 
 def main() -> None:
-    k = int(sys.argv[1]) if len(sys.argv) > 1 else 3
-    vehicle = sys.argv[2] if len(sys.argv) > 2 else "ardrone"
+    ap = Parser(prog="safety_stops", description=__doc__.splitlines()[0])
+    ap.add_argument("k", type=count(1, 1000), nargs="?", default=3)
+    ap.add_argument("vehicle", nargs="?", default="ardrone",
+                    choices=("ardrone", "px4", "ardupilot"))
+    args = ap.parse_args()
+    k, vehicle = args.k, args.vehicle
     table = {}
     for kind in DRILLS:
         rows = []

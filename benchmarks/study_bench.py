@@ -9,16 +9,18 @@ ledger's writes against the trials' own time (<= 3 %), Dask against the pool (wi
 
 import json
 import os
-import sys
 import tempfile
 from pathlib import Path
 
+from mpc_landing.cli.common import Parser, count
 from mpc_landing.study.config import parse
 from mpc_landing.study.runner import run
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 400
+    ap = Parser(prog="study_bench", description=__doc__.splitlines()[0])
+    ap.add_argument("n", type=count(1, 10**6), nargs="?", default=400)
+    n = ap.parse_args().n
     study = parse({"study": {"name": "bench", "seeds": n, "controllers": ["mpc"]},
                    "base": {"scenario": "s0_calm"}})
     out = {}

@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from mpc_landing.cli.common import Parser, count
 from mpc_landing.study.config import load
 from mpc_landing.study.ledger import Ledger
 from mpc_landing.study.runner import run
@@ -25,9 +26,23 @@ from mpc_landing.study.runner import run
 SMOKE = Path(__file__).resolve().parents[1] / "experiments" / "studies" / "smoke.toml"
 
 
+def _trials(db: Path) -> int:
+    """Trials in the ledger so far (0 if a kill came before the ledger was made)."""
+    if not db.exists():
+        return 0
+    with sqlite3.connect(db) as con:
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        except sqlite3.OperationalError:
+            return 0
+
+
 def main() -> None:
-    kills = int(sys.argv[1]) if len(sys.argv) > 1 else 20
-    seeds = int(sys.argv[2]) if len(sys.argv) > 2 else 150
+    ap = Parser(prog="study_kill_resume", description=__doc__.splitlines()[0])
+    ap.add_argument("kills", type=count(1, 10**4), nargs="?", default=20)
+    ap.add_argument("seeds", type=count(1, 10**6), nargs="?", default=150)
+    args = ap.parse_args()
+    kills, seeds = args.kills, args.seeds
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "kill.toml"
         cfg.write_text(SMOKE.read_text().replace("seeds = 3", f"seeds = {seeds}"))
@@ -48,8 +63,7 @@ def main() -> None:
                 os.killpg(p.pid, signal.SIGKILL)
                 landed += 1
             p.wait(timeout=60)
-            n = sqlite3.connect(db).execute("SELECT COUNT(*) FROM trials").fetchone()[0]
-            if n == 4 * seeds:
+            if _trials(db) == 4 * seeds:
                 break
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=600)
         got = {r["id"]: r["summary"] for r in Ledger(db).rows()}

@@ -8,11 +8,11 @@ from __future__ import annotations
 import sys
 
 from . import bench, drone, heliport, land, study, thesis, vision
-from .common import UsageError, _Parser
+from .common import UsageError, Parser
 
 
 def build_parser():
-    p = _Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
+    p = Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     for module in (thesis, bench, vision, heliport, land, study, drone):
         module.add_parsers(sub)

@@ -63,6 +63,26 @@ def number(low: float, high: float, unit: str = "", low_open: bool = True):
     return parse
 
 
+def scenario(text: str):
+    """A scenario option: ``experiments/NAME.toml`` or a TOML file, loaded and validated."""
+    from ..sim.scenario import Scenario, ScenarioError
+
+    try:
+        return Scenario.load(text)
+    except ScenarioError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def controller(text: str) -> str:
+    """A registered landing controller's name."""
+    from ..control.registry import CONTROLLERS
+
+    if text not in CONTROLLERS:
+        raise argparse.ArgumentTypeError(f"unknown controller {text!r} (one of "
+                                         f"{', '.join(CONTROLLERS)})")
+    return text
+
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
@@ -107,7 +127,7 @@ def _emit(obj: dict, as_json: bool, lines: list[str]) -> None:
         print("\n".join(lines))
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """argparse with a one-line error message."""
 
     def error(self, message):

@@ -1,0 +1,48 @@
+"""The benchmark scripts check their arguments before any work: a bad one gets one line on
+stderr naming it and exit code 2, never a traceback."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASES = [
+    ("failing_seeds.py", ["nope", "10"], "scenario 'nope' not found"),
+    ("failing_seeds.py", ["s1_wind", "0"], "argument seeds: must be 1"),
+    ("failing_seeds.py", ["s1_wind", "10", "--controller", "nope"], "unknown controller 'nope'"),
+    ("filter_consistency.py", ["nope"], "scenario 'nope' not found"),
+    ("filter_consistency.py", ["s1_wind", "x"], "argument seeds: expected an integer"),
+    ("render_vs_model.py", ["s1_wind", "-1"], "argument seeds: must be 1"),
+    ("render_vs_model.py", ["s1_wind", "5", "0"], "argument workers: must be 1"),
+    ("s1_budget.py", ["--rungs", "1,99"], "rungs are 1 .. "),
+    ("s1_budget.py", ["--rungs", "one"], "expected comma-separated integers"),
+    ("s1_budget.py", ["--scenario", "nope"], "scenario 'nope' not found"),
+    ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
+    ("edges.py", ["0"], "argument seeds: must be 1"),
+    ("edges.py", ["10", "2", "nope"], "unknown controller 'nope'"),
+    ("loop_ab.py", [".", ".", "--rounds", "0"], "argument --rounds: must be 1"),
+    ("loop_ab.py", [".", ".", "--controllers", "mpc,nope"], "unknown controller 'nope'"),
+    ("loop_ab.py", [".", ".", "--seconds", "nan"], "argument --seconds: must be finite"),
+    ("loop_profile.py", ["--seconds", "-1"], "argument --seconds: must be finite"),
+    ("rehearsal.py", ["5", "nope"], "scenario 'nope' not found"),
+    ("rehearsal.py", ["5", "s0_calm", "--max-distance", "-2"], "argument --max-distance"),
+    ("detector_faults.py", ["0"], "argument n: must be 1"),
+    ("safety_stops.py", ["3", "glider"], "invalid choice: 'glider'"),
+    ("study_bench.py", ["x"], "argument n: expected an integer"),
+    ("study_kill_resume.py", ["0"], "argument kills: must be 1"),
+]
+
+
+@pytest.mark.parametrize("script, argv, needle", CASES,
+                         ids=[f"{s} {' '.join(a)}" for s, a, _ in CASES])
+def test_bad_argument_one_line_exit_2(script, argv, needle):
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *argv], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert needle in p.stderr, p.stderr
+    assert p.stdout == ""  # nothing ran
