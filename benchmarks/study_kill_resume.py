@@ -26,17 +26,6 @@ from mpc_landing.study.runner import run
 SMOKE = Path(__file__).resolve().parents[1] / "experiments" / "studies" / "smoke.toml"
 
 
-def _trials(db: Path) -> int:
-    """Trials in the ledger so far (0 if a kill came before the ledger was made)."""
-    if not db.exists():
-        return 0
-    with sqlite3.connect(db) as con:
-        try:
-            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
-        except sqlite3.OperationalError:
-            return 0
-
-
 def main() -> None:
     ap = Parser(prog="study_kill_resume", description=__doc__.splitlines()[0])
     ap.add_argument("kills", type=count(1, 10**4), nargs="?", default=20)
@@ -63,7 +52,10 @@ def main() -> None:
                 os.killpg(p.pid, signal.SIGKILL)
                 landed += 1
             p.wait(timeout=60)
-            if _trials(db) == 4 * seeds:
+            ledger = Ledger(db)  # (made empty if the kill came before the run made it)
+            finished = len(ledger.outcomes())
+            ledger.close()
+            if finished == 4 * seeds:
                 break
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=600)
         got = {r["id"]: r["summary"] for r in Ledger(db).rows()}
