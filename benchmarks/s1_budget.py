@@ -6,7 +6,8 @@ Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as
 without the accelerometer and with it worse or miscalibrated, then with one error source
 removed at a time, then with all the sensing errors removed, then with the lander's wind
 estimate replaced by the plant's true air velocity (also with the MPC's position weight
-raised), and last with the drone's tilt limit raised from 12 to 20 deg.  The "oracle" rungs
+raised), then with the tilt limit raised from 12 to 20 deg, and last at 12 deg with all of
+that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10).  The "oracle" rungs
 are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
 cannot); they bound what a better wind estimator could buy.
 
@@ -54,7 +55,9 @@ RUNGS = (("as it is", {}, False, {}),
          ("oracle wind, all three, MPC q_pos x4 (64)", IDEAL, True, dict(q_pos=64.0)),
          ("tilt limit 20 deg (s1_wind_tilt20)", TILT20, False, {}),
          ("tilt limit 20 deg, oracle wind, all three, q_pos x4", {**TILT20, **IDEAL}, True,
-          dict(q_pos=64.0)))
+          dict(q_pos=64.0)),
+         ("oracle wind, all three, q_pos x16 (256)", IDEAL, True, dict(q_pos=256.0)),
+         ("oracle wind, all three, r_tilt / 10 (1)", IDEAL, True, dict(r_tilt=1.0)))
 
 
 _MPC = registry.CONTROLLERS["mpc"]
