@@ -39,6 +39,23 @@ def check_loopback(address: str) -> str:
     return address
 
 
+def datagrams(sock: socket.socket, stop: threading.Event, size: int):
+    """The datagrams ``(data, address)`` that ``sock`` receives, until ``stop`` is set (checked
+    at each of the socket's timeouts) or the socket is closed."""
+    while not stop.is_set():
+        try:
+            yield sock.recvfrom(size)
+        except (TimeoutError, socket.timeout):
+            continue
+        except OSError:
+            return
+
+
+def touchdown_event(t: float, td) -> dict:
+    """The event of a touchdown (:class:`~mpc_landing.sim.world.Touchdown`) at ``t`` (s)."""
+    return {"event": "touchdown", "t": round(t, 3), **td._asdict()}
+
+
 class EventHeliport:
     """The heliport hardware as the emulated world sees it: a not-centred touchdown's jam is
     reported as an event (a rehearsal passes it on to the simulated MCU's servos)."""

@@ -20,7 +20,7 @@ import time
 
 from . import codec
 from ..emulation import (HEIGHT, WIDTH, EmulatorBase, EmulatorError, VideoServer,
-                         check_loopback)
+                         check_loopback, datagrams, touchdown_event)
 from .drone import EmulatedDrone
 
 NAVDATA_PORT, VIDEO_PORT, AT_PORT = 5554, 5555, 5556
@@ -106,9 +106,7 @@ class DroneEmulator(EmulatorBase):
                 self.on_event({"event": "state", "t": round(d.t, 3), "state": state.name})
             if td is not None and not self._touchdown_reported:
                 self._touchdown_reported = True
-                self.on_event({"event": "touchdown", "t": round(d.t, 3), "x": td.x, "y": td.y,
-                               "yaw": td.yaw, "centred": td.centred, "speed": td.speed,
-                               "sink": td.sink, "tilt": td.tilt})
+                self.on_event(touchdown_event(d.t, td))
             if packet is not None and self._client is not None and not (
                     self.unplugged or self.navdata_silent):
                 try:
@@ -118,13 +116,7 @@ class DroneEmulator(EmulatorBase):
 
     # --- UDP -----------------------------------------------------------------------------
     def _run_at(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, _ = self._at.recvfrom(4096)
-            except (TimeoutError, socket.timeout):
-                continue
-            except OSError:
-                return
+        for data, _ in datagrams(self._at, self._stop, 4096):
             if self.unplugged:
                 continue
             try:
@@ -137,13 +129,7 @@ class DroneEmulator(EmulatorBase):
                 self.commands_received += len(commands)
 
     def _run_trigger(self) -> None:
-        while not self._stop.is_set():
-            try:
-                _, addr = self._nav.recvfrom(64)
-            except (TimeoutError, socket.timeout):
-                continue
-            except OSError:
-                return
+        for _, addr in datagrams(self._nav, self._stop, 64):
             if not self.unplugged:
                 self._client = addr
 

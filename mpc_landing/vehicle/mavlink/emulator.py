@@ -28,7 +28,7 @@ import time
 from ...units import (MS2_PER_MG, STANDARD_GRAVITY, body_to_world, enu_to_ned,
                       euler_flu_to_frd, flu_to_frd, quaternion_from_euler_frd)
 from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
-                         VideoServer, check_loopback)
+                         VideoServer, check_loopback, datagrams, touchdown_event)
 from .autopilot import PX4, EmulatedAutopilot
 from .protocol import Encoder, mavlink_module
 
@@ -215,19 +215,11 @@ class MavlinkEmulator(EmulatorBase):
         td = ap.world.touchdown
         if td is not None and "touchdown" not in self._reported:
             self._reported["touchdown"] = True
-            self.on_event({"event": "touchdown", "t": round(ap.t, 3), "x": td.x, "y": td.y,
-                           "yaw": td.yaw, "centred": td.centred, "speed": td.speed,
-                           "sink": td.sink, "tilt": td.tilt})
+            self.on_event(touchdown_event(ap.t, td))
 
     # --- in ------------------------------------------------------------------------------
     def _run_receive(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, source = self._sock.recvfrom(65536)
-            except (TimeoutError, socket.timeout):
-                continue
-            except OSError:
-                return
+        for data, source in datagrams(self._sock, self._stop, 65536):
             if self.unplugged:
                 continue
             try:
