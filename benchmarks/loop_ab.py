@@ -9,7 +9,7 @@ landing by landing: slow phases of a shared machine hit both alike, which separa
 (``loop_compare.sh``) do not guarantee.  Prints per controller the best and the lower-quartile
 microseconds per plant step of each tree, its ratio to the first tree's, and the real-time
 factors, with the workload beside: the steps flown and the camera fixes fused (each costs
-about 25 us, half a step).  The trees fly the same seeded scenario but not always the same
+about 25 us, half a step); with ``--calls``, the function calls a step (Python and C).  The trees fly the same seeded scenario but not always the same
 landing (a controller that loses the pad fuses fewer fixes and searches instead): compare the
 ratios where the workloads agree.
 """
@@ -62,6 +62,26 @@ def counted_fixes(package: str, fly) -> int:
     return n[0]
 
 
+def calls_per_step(fly) -> tuple[float, float]:
+    """The Python-level and the C-level function calls per step of the landing ``fly()``
+    returns (counted with ``sys.setprofile``, one run): the interpreter's overhead, which the
+    timings cannot split out."""
+    n = [0, 0]
+
+    def count(frame, event, arg):
+        if event == "call":
+            n[0] += 1
+        elif event == "c_call":
+            n[1] += 1
+
+    sys.setprofile(count)
+    try:
+        res = fly()
+    finally:
+        sys.setprofile(None)
+    return n[0] / len(res.t), n[1] / len(res.t)
+
+
 def main() -> None:
     ap = Parser(prog="loop_ab", description=__doc__.splitlines()[0])
     ap.add_argument("trees", type=Path, nargs="+", metavar="TREE")
@@ -69,6 +89,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=number(0.0, 3600.0, "s"), default=60.0)
     ap.add_argument("--controllers", type=controllers, default="lqr-k3,mpc")
     ap.add_argument("--seed", type=seed, default=0, help="the landing's seed (bench loop: 0)")
+    ap.add_argument("--calls", action="store_true",
+                    help="also count the function calls per step (one more run a tree)")
     args = ap.parse_args()
     if len(args.trees) < 2:
         sys.exit("loop_ab: give at least two trees")
@@ -80,6 +102,7 @@ def main() -> None:
                  for i, tree in enumerate(args.trees)}
         us: dict = {}
         fixes: dict = {}
+        calls: dict = {}
         for r in range(args.rounds):
             for ctl in args.controllers:
                 for label, (setup, run, package) in trees.items():
@@ -87,6 +110,9 @@ def main() -> None:
                     if r == 0:  # warm up (imports, CasADi's problem, caches), counting fixes
                         fixes[(ctl, label)] = counted_fixes(package, lambda: run(
                             sc, ctl, args.seed, mechanics="surrogate", sequencer=hold))
+                        if args.calls:
+                            calls[(ctl, label)] = calls_per_step(lambda: run(
+                                sc, ctl, args.seed, mechanics="surrogate", sequencer=hold))
                     t0 = time.perf_counter()
                     res = run(sc, ctl, args.seed, mechanics="surrogate", sequencer=hold)
                     wall = time.perf_counter() - t0
@@ -101,7 +127,9 @@ def main() -> None:
             print(f"{ctl:7s} {label}: best {runs[0][0]:6.1f} us/step ({runs[0][1]:5.0f}x real "
                   f"time), q25 {runs[len(runs) // 4][0]:6.1f}, time per step / first's "
                   f"{runs[0][0] / first:.3f}; {steps} steps, {nf} fixes "
-                  f"({nf / steps:.3f} a step)")
+                  f"({nf / steps:.3f} a step)" + (
+                      "; calls a step: {:.1f} Python, {:.1f} C".format(*calls[(ctl, label)])
+                      if args.calls else ""))
 
 
 if __name__ == "__main__":
