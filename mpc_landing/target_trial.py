@@ -15,7 +15,7 @@ after ``align_timeout``).  The landing starts on the robot's report (the autopil
 the target at altitude before it sinks) so that the camera comes to see the pad.  After
 touchdown the
 heliport closes and its status is verified as in the simulated landings
-(:func:`~mpc_landing.onboard.sequencer.judge_centering`).  The safety stops are the offboard
+(:func:`~mpc_landing.onboard.guards.judge_centering`).  The safety stops are the offboard
 trials' (:class:`~mpc_landing.trial.SafetyGuard`, and the link's own).
 """
 
@@ -27,8 +27,9 @@ import sys
 import numpy as np
 
 from .heliport.link import HeliportReplies, serve
+from .onboard.guards import judge_centering, nearest_alignment
 from .onboard.lander import Decision, Sensors
-from .onboard.sequencer import Inputs, judge_centering, nearest_alignment
+from .onboard.sequencer import Inputs
 from .units import fold_quarter, ned_to_enu, wrap_angle
 from .trial import TrialError, TrialResult, TrialSettings, _wait_state, prepare
 from .wallclock import WallClock

@@ -6,7 +6,7 @@ States (PX4's precision-land structure, extended with the cooperative heliport):
     IDLE -> TAKEOFF -> OPEN -> ACQUIRE -> APPROACH -> ALIGN -> DESCEND -> FINAL -> TOUCHDOWN
          -> CENTER -> DONE                      (FAILED from anywhere, with a reason)
 
-Guards, one per transition, are plain functions of :class:`Inputs` (unit-tested).  The
+Guards, one per transition, are plain functions of :class:`Inputs` (:mod:`.guards`).  The
 descent is a go/no-go on the *predicted touchdown error* -- the estimate's 2-sigma horizontal
 uncertainty plus the present tracking error -- against the heliport's working space for the
 present yaw offset (Table 2, recomputed by the centering physics), not a fixed radius.
@@ -30,9 +30,8 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from typing import NamedTuple
 
-import numpy as np
-
-from ..units import fold_quarter
+from .guards import (aligned, go_for_descent, judge_centering, nearest_alignment,
+                     pad_ran_away, predicted_touchdown_error, touchdown_would_miss)
 
 
 class State(Enum):
@@ -52,19 +51,6 @@ class State(Enum):
     # Members are singletons compared by identity: hash them so too (Enum's own hash is a
     # Python-level call; the timeouts are looked up by state every step).
     __hash__ = object.__hash__
-
-
-# Working space (hull centre, half side, m) per yaw offset (deg), from the centering physics
-# with the thesis's sequence (mpc-landing heliport workspace); beyond the last bin: no-go.
-WORKSPACE_HALF = ((0.0, 0.197), (10.0, 0.162), (20.0, 0.138), (30.0, 0.134))
-
-
-def workspace_half_side(yaw_offset: float) -> float:
-    """Half side (m) of the working space for a yaw offset (rad, folded by the hull's 90 deg
-    symmetry); 0 beyond 30 deg."""
-    a = abs(math.degrees(fold_quarter(yaw_offset)))
-    ys, ds = zip(*WORKSPACE_HALF)
-    return 0.0 if a > ys[-1] else float(np.interp(a, ys, ds))
 
 
 # state groups (module constants: the step runs every plant step)
@@ -181,86 +167,6 @@ class Event(NamedTuple):
     t: float
     state: State
     reason: str
-
-
-# --- guards ---------------------------------------------------------------------------------
-
-def predicted_touchdown_error(inp: Inputs) -> float:
-    """2-sigma of the estimate plus the present horizontal error (m).  (Adding the drift an
-    air-velocity error could cause in the blind descent cost landings: docs/results.md.)"""
-    return 2.0 * inp.rel_std + math.hypot(*inp.rel)
-
-
-def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:
-    return predicted_touchdown_error(inp) < s.go_margin * workspace_half_side(inp.yaw_offset)
-
-
-def predicted_contact_error(inp: Inputs, s: SequencerSettings) -> float:
-    """Where the drone meets the pad if drone and pad keep their velocities (m from its
-    centre): the time to contact is the height over the sink (at least ``final_sink``)."""
-    tc = max(inp.height, 0.0) / max(-inp.vz, s.final_sink)
-    return math.hypot(inp.rel[0] + tc * inp.rel_velocity[0],
-                      inp.rel[1] + tc * inp.rel_velocity[1])
-
-
-def touchdown_would_miss(inp: Inputs, s: SequencerSettings) -> bool:
-    """The sink under way would put the hull outside the working space (a gust the tilt
-    limit cannot hold, docs/results.md), and there is height left to climb away."""
-    return inp.height > s.miss_floor and predicted_contact_error(inp, s) > \
-        s.miss_margin * workspace_half_side(inp.yaw_offset)
-
-
-def pad_ran_away(inp: Inputs, s: SequencerSettings) -> bool:
-    return math.hypot(*inp.rel) > s.go_around_factor * max(
-        workspace_half_side(inp.yaw_offset), 0.1)
-
-
-def aligned(inp: Inputs, s: SequencerSettings) -> bool:
-    a = fold_quarter(inp.yaw_offset)
-    return abs(a) <= s.align_tolerance
-
-
-CLOSED_MEASURED = 247  # a measured flap at or above this is closed (60 us of 1800, as F's B)
-
-
-def centering_verified(inp: Inputs) -> bool:
-    return inp.heliport_status == "C" and inp.heliport_positions == (255, 255, 255, 255)
-
-
-def judge_centering(inp: Inputs) -> tuple[str | None, str | None, str]:
-    """After the close request: ``(request, verdict, reason)``.  ``request`` is the heliport
-    query still needed (``framed``, or ``status`` / ``positions`` from the thesis firmware,
-    which has no F), ``verdict`` None (not yet), "measured", "unverified" or "failed"."""
-    if inp.heliport_framed_unsupported:  # the thesis firmware: only commanded positions
-        if inp.heliport_status != "C":
-            return "status", None, ""
-        if inp.heliport_positions is None:
-            return "positions", None, ""
-        if centering_verified(inp):
-            return None, "unverified", ("flaps commanded closed (unverified): S = C, "
-                                        "P = 255 255 255 255")
-        return None, "failed", f"centering not verified: P = {inp.heliport_positions}"
-    f = inp.heliport_framed
-    if f is None or f.status.value == "B":
-        return "framed", None, ""
-    if f.status.value == "J":
-        flaps = ", ".join(f"{i + 1} at {f.positions[i]}" for i in f.jammed)
-        return None, "failed", (f"flap stalled short of closed ({flaps}): the hull is not "
-                                f"centred")
-    if f.status.value != "C":
-        return "framed", None, ""
-    if not f.feedback:
-        return None, "unverified", ("flaps commanded closed (unverified): the heliport has "
-                                    "no flap feedback")
-    if min(f.positions) >= CLOSED_MEASURED:
-        return None, "measured", f"centered: measured positions {f.positions}"
-    return None, "failed", f"centering not verified: measured positions {f.positions}"
-
-
-def nearest_alignment(yaw_offset: float) -> float:
-    """The yaw offset (multiple of 90 deg) the square hull aligns to with the least turn."""
-    q = math.pi / 2
-    return round(yaw_offset / q) * q
 
 
 # --- the machine ----------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..heliport.mechanics import MechanicsParams, centre
-from ..onboard.sequencer import workspace_half_side
+from ..onboard.guards import workspace_half_side
 from ..units import body_to_world, fold_quarter, world_to_body, wrap_angle
 from ..vehicle.base import Command, ControlState
 from ..vision.camera import Pose
