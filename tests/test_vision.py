@@ -144,7 +144,7 @@ def test_blob_pixel_count_from_boundaries_is_exact():
     """Pick's theorem on the traced boundaries against counting the pixels."""
     import cv2
 
-    from mpc_landing.vision.blob import _pixel_count
+    from mpc_landing.vision.fitting import pixel_count
 
     rng = np.random.default_rng(7)
     for _ in range(40):
@@ -158,7 +158,7 @@ def test_blob_pixel_count_from_boundaries_is_exact():
         outer = [i for i in range(len(contours)) if hier[0, i, 3] == -1]
         assert len(outer) == 1
         holes = [contours[i] for i in range(len(contours)) if hier[0, i, 3] == outer[0]]
-        assert _pixel_count(contours[outer[0]], holes) == np.count_nonzero(img)
+        assert pixel_count(contours[outer[0]], holes) == np.count_nonzero(img)
 
 
 def test_homography_matches_opencv():
@@ -214,7 +214,7 @@ def test_concentric_circles_give_the_projected_centre_under_tilt():
     the image of the circles' centre exactly; a circle fit through the outer image is not."""
     import cv2
 
-    from mpc_landing.vision.blob import _concentric_centre, _fit_circle
+    from mpc_landing.vision.fitting import concentric_centre, fit_circle
 
     rng = np.random.default_rng(4)
     a = np.linspace(0, 2 * math.pi, 200, endpoint=False)
@@ -226,8 +226,8 @@ def test_concentric_circles_give_the_projected_centre_under_tilt():
         ring = lambda r: np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)])  # noqa: E731
         outer, inner = proj(ring(0.05)) * 700.0, proj(ring(0.04)) * 700.0
         centre = proj(np.zeros((1, 3)))[0] * 700.0
-        np.testing.assert_allclose(_concentric_centre(outer, inner), centre, atol=1e-6)
-        circle_err.append(np.linalg.norm(_fit_circle(outer)[0] - centre))
+        np.testing.assert_allclose(concentric_centre(outer, inner), centre, atol=1e-6)
+        circle_err.append(np.linalg.norm(fit_circle(outer)[0] - centre))
     assert max(circle_err) > 1.0  # px: the perspective error the two conics remove
 
 

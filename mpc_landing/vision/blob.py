@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
+from .fitting import concentric_centre, fit_circle, fit_two_arcs, pixel_count
 from .padfix import PadFix, _check_image, _image_yaw
 from .render import PadLayout
 
@@ -34,79 +35,6 @@ class BlobSettings:
     min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
     scale: int = 2  # work on the image subsampled by this factor (nearest pixel; speed)
     strict: bool = True  # False: the thesis's plain blob finding (largest blob per colour)
-
-
-def _pixel_count(outer: np.ndarray, holes) -> float:
-    """Pixels of a blob from its boundaries (``findContours``, ``CHAIN_APPROX_NONE``), by
-    Pick's theorem: ``A + B/2 + 1`` on and inside the outer boundary (polygon area A, B
-    boundary pixels), less ``A - B/2 + 1`` strictly inside each hole's boundary.  Exact for
-    blobs whose boundaries are simple polygons (no one-pixel-thin parts)."""
-    n = cv2.contourArea(outer) + len(outer) / 2 + 1
-    for h in holes:
-        n -= cv2.contourArea(h) - len(h) / 2 + 1
-    return n
-
-
-def _fit_conic(points: np.ndarray) -> np.ndarray | None:
-    """Algebraic least-squares conic through points (N, 2) (Hartley-normalised): the 3x3
-    symmetric matrix ``C`` of ``[x y 1] C [x y 1]' = 0``, or None unless an ellipse."""
-    m = points.mean(0)
-    d = points - m
-    sc = math.sqrt(2.0) / max(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
-    x, y = d[:, 0] * sc, d[:, 1] * sc
-    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    a, b, c, dd, e, f = np.linalg.eigh(D.T @ D)[1][:, 0]
-    if b * b - 4.0 * a * c >= 0.0:
-        return None
-    Cn = np.array([[a, b / 2, dd / 2], [b / 2, c, e / 2], [dd / 2, e / 2, f]])
-    T = np.array([[sc, 0.0, -sc * m[0]], [0.0, sc, -sc * m[1]], [0.0, 0.0, 1.0]])
-    return T.T @ Cn @ T
-
-
-def _concentric_centre(outer: np.ndarray, inner: np.ndarray) -> np.ndarray | None:
-    """Image of the common centre of two concentric circles from points on their images.
-
-    With conics ``C1`` (outer) and ``C2`` (inner), the centre's image is the eigenvector of
-    ``C2^-1 C1`` of its simple eigenvalue (the other two are equal): it has the same polar
-    line, the image of the line at infinity of the circles' plane, for both conics."""
-    C1, C2 = _fit_conic(outer), _fit_conic(inner)
-    if C1 is None or C2 is None:
-        return None
-    w, V = np.linalg.eig(np.linalg.solve(C2, C1))
-    if np.max(np.abs(w.imag)) > 1e-9 * np.max(np.abs(w)):
-        return None
-    w = w.real
-    i = int(np.argmax([abs(w[j] - 0.5 * (w[(j + 1) % 3] + w[(j + 2) % 3])) for j in range(3)]))
-    v = V[:, i].real
-    if abs(v[2]) < 1e-12:
-        return None
-    return v[:2] / v[2]
-
-
-def _fit_circle(points: np.ndarray):
-    """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
-    Solved by its 3x3 normal equations, in coordinates centred on the points' mean."""
-    m = points.mean(0)
-    x, y = points[:, 0] - m[0], points[:, 1] - m[1]
-    A = np.column_stack([x, y, np.ones_like(x)])
-    b = x * x + y * y
-    c0, c1, c2 = np.linalg.solve(A.T @ A, A.T @ b)
-    cx, cy = c0 / 2, c1 / 2
-    return np.array([cx + m[0], cy + m[1]]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
-
-
-def _fit_two_arcs(outer: np.ndarray, inner: np.ndarray, ratio: float):
-    """Concentric circles of radii R (``outer`` points) and ``ratio`` R (``inner``), jointly
-    (Kasa, linear): centre, R.  ``x^2 + y^2 = 2 a x + 2 b y + d`` on the outer circle and
-    ``... + d - (1 - ratio^2) R^2`` on the inner one."""
-    pts = np.vstack([outer, inner])
-    m = pts.mean(0)
-    x, y = pts[:, 0] - m[0], pts[:, 1] - m[1]
-    is_in = np.r_[np.zeros(len(outer)), np.ones(len(inner))]
-    A = np.column_stack([2 * x, 2 * y, np.ones_like(x), -is_in])
-    a, b, d, e = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
-    r2 = e / (1.0 - ratio * ratio) if len(inner) else d + a * a + b * b
-    return np.array([a + m[0], b + m[1]]), math.sqrt(max(r2, 0.0))
 
 
 class BlobDetector:
@@ -193,7 +121,7 @@ class BlobDetector:
             while child != -1:
                 holes.append(contours[child])
                 child = hier[0, child, 0]
-            area = _pixel_count(cnt, holes)
+            area = pixel_count(cnt, holes)
             if area < s.min_area_px:
                 continue
             ci = int(cidx[cnt[0, 0, 1], cnt[0, 0, 0]])
@@ -242,7 +170,7 @@ class BlobDetector:
         # focal length scaled to pixels so the tolerances below stay in pixels.
         xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
         inner, outer_r = self.layout.ring
-        centre, radius = _fit_circle(xn)
+        centre, radius = fit_circle(xn)
         dist = np.hypot(*(xn - centre).T)
         outer_arc = xn
         arcs = self._arcs(outer, inside, k)
@@ -250,12 +178,12 @@ class BlobDetector:
             # A ring the image cuts open has one boundary along both its arcs (the runs of
             # boundary between the image's edges): each run's own circle says which it is;
             # the two kinds are fitted as concentric circles of the layout's ratio.
-            radii = [_fit_circle(a)[1] for a in arcs]
+            radii = [fit_circle(a)[1] for a in arcs]
             cut = math.sqrt(max(radii) * min(radii))
             outs = [a for a, r in zip(arcs, radii) if r >= cut]
             ins = [a for a, r in zip(arcs, radii) if r < cut]
             if max(radii) > 1.1 * min(radii) and sum(map(len, outs)) >= 12:
-                centre, radius = _fit_two_arcs(np.vstack(outs), np.vstack(ins) if ins else
+                centre, radius = fit_two_arcs(np.vstack(outs), np.vstack(ins) if ins else
                                                np.empty((0, 2)), inner / outer_r)
                 outer_arc = np.vstack(outs)
                 dist = np.hypot(*(outer_arc - centre).T)
@@ -268,7 +196,7 @@ class BlobDetector:
         # another size is not our ring (the ratio survives the perspective of a small tilt)
         big_hole = max(holes, key=len).reshape(-1, 2) if holes else ()
         if len(big_hole) >= 12 and radius >= 12.0:
-            _, r_hole = _fit_circle(self.camera.pixel_to_normalized(big_hole * float(k))
+            _, r_hole = fit_circle(self.camera.pixel_to_normalized(big_hole * float(k))
                                     * self.camera.fx)
             if abs(r_hole / radius - inner / outer_r) > 0.05 + 1.0 * k / radius:
                 return None
@@ -280,7 +208,7 @@ class BlobDetector:
         hole = max(holes, key=len).reshape(-1, 2) if holes and radius >= 60.0 else ()
         if len(hole) >= 24:
             hole = hole[:: len(hole) // 240 + 1]
-            c2 = _concentric_centre(
+            c2 = concentric_centre(
                 outer_arc, self.camera.pixel_to_normalized(hole * float(k)) * self.camera.fx)
             if c2 is not None and np.hypot(*(c2 - centre)) < 0.1 * radius + 2.0:
                 centre = c2
