@@ -62,7 +62,8 @@ class _Autopilot:
     the emulator on ``address``:14640, the client on 127.0.0.1:14641."""
 
     def __init__(self, sc, seed, address, on_event, flavour):
-        from .mavlink.autopilot import LANDED_IN_AIR, EmulatedAutopilot
+        from .mavlink.autopilot import EmulatedAutopilot
+        from .mavlink.flavours import LANDED_IN_AIR
         from .mavlink.client import MavlinkVehicle
         from .mavlink.emulator import MavlinkEmulator
 

@@ -37,13 +37,17 @@ feed-forward, a position loop on the true position: the autopilot's estimate is 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from ... import units
 from ...model import vertical_model
 from ...sim.scenario import Scenario
 from ...sim.world import SimWorld
 from ..base import Command, ControlState
+from .flavours import (ALIASES, ARDUPILOT, FLAVOURS, IGNORE_ATTITUDE, IGNORE_THRUST,
+                       IGNORE_YAW_RATE, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND,
+                       LANDED_TAKEOFF, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED,
+                       MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4, px4_mode)
 from .protocol import LANDED_STATES
 
 G = 9.81
@@ -60,71 +64,6 @@ TARGET_VELOCITY_TAU = 0.5  # s, the smoothing of a moving target's velocity
 STREAM_WINDOW = 0.5  # s: a setpoint this recent lets offboard start
 DISARM_AFTER_LANDING = 2.0  # s
 PLANT_LIMITS = {"tilt_max": 0.52, "vz_max": 2.0, "yaw_rate_max": 3.5}
-
-# SET_ATTITUDE_TARGET type_mask bits
-IGNORE_ROLL_RATE, IGNORE_PITCH_RATE, IGNORE_YAW_RATE = 1, 2, 4
-IGNORE_THRUST, IGNORE_ATTITUDE = 64, 128
-
-# MAVLink enums used here (common.xml)
-MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD = 1, 12
-LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 0, 1, 2, 3, 4
-MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_FLIGHT_TERMINATION = 3, 4, 8
-
-
-@dataclass(frozen=True)
-class Flavour:
-    """What differs between the autopilots: ids, the modes' numbers, the parameters."""
-
-    name: str
-    autopilot: int  # HEARTBEAT.autopilot (MAV_AUTOPILOT)
-    modes: dict  # our mode -> HEARTBEAT.custom_mode
-    params: dict  # name -> default value
-    # our names for the parameters the emulation reads
-    tilt: str
-    tilt_scale: float  # parameter units per rad
-    setpoint_timeout: str
-    link_timeout: str
-    link_action: str  # its value that lands
-    link_lands: float
-    precland: str  # a non-zero value enables precision landing
-    hover_thrust: str
-    yaw_rate: str  # the autopilot's own yaw rate limit (deg/s; ArduPilot cdeg/s)
-    moving: str  # the parameter whose bit ``moving_bit`` says the landing target moves
-    moving_bit: int
-
-
-def _px4_mode(main: int, sub: int = 0) -> int:
-    """PX4's custom_mode: the main mode in bits 16-23, the sub mode in 24-31."""
-    return (main << 16) | (sub << 24)
-
-
-PX4 = Flavour(
-    "px4", 12,
-    {"manual": _px4_mode(1), "hold": _px4_mode(4, 3), "takeoff": _px4_mode(4, 2),
-     "land": _px4_mode(4, 6), "precland": _px4_mode(4, 9), "offboard": _px4_mode(6)},
-    {"MPC_TILTMAX_AIR": 45.0, "MPC_THR_HOVER": 0.5, "COM_OF_LOSS_T": 1.0,
-     "COM_OBL_RC_ACT": 0.0, "COM_DL_LOSS_T": 10.0, "NAV_DLL_ACT": 0.0, "MPC_Z_VEL_MAX_UP": 3.0,
-     "MPC_Z_VEL_MAX_DN": 1.5, "MPC_LAND_SPEED": 0.7, "MPC_YAWRAUTO_MAX": 45.0,
-     "LNDMC_ALT_MAX": 10.0, "MIS_TAKEOFF_ALT": 2.5, "LTEST_MODE": 0.0, "PLD_HACC_RAD": 0.2},
-    "MPC_TILTMAX_AIR", math.degrees(1.0), "COM_OF_LOSS_T", "COM_DL_LOSS_T", "NAV_DLL_ACT", 3.0,
-    "", "MPC_THR_HOVER", "MPC_YAWRAUTO_MAX", "LTEST_MODE", 1)
-
-ARDUPILOT = Flavour(
-    "ardupilot", 3,
-    {"manual": 0, "hold": 5, "guided": 4, "land": 9, "offboard": 20},
-    {"ANGLE_MAX": 3000.0, "MOT_THST_HOVER": 0.35, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0,
-     "FS_GCS_TIMEOUT": 5.0, "PILOT_SPEED_UP": 250.0, "LAND_SPEED": 50.0,
-     "FENCE_ALT_MAX": 100.0, "PLND_ENABLED": 0.0, "PLND_TYPE": 0.0, "PLND_OPTIONS": 0.0,
-     "PLND_XY_DIST_MAX": 0.0, "ATC_SLEW_YAW": 6000.0},
-    "ANGLE_MAX", 100.0 * math.degrees(1.0), "GUID_TIMEOUT", "FS_GCS_TIMEOUT", "FS_GCS_ENABLE",
-    5.0, "PLND_ENABLED", "MOT_THST_HOVER", "ATC_SLEW_YAW", "PLND_OPTIONS", 1)
-
-FLAVOURS = {"px4": PX4, "ardupilot": ARDUPILOT}
-# ArduPilot flies its take-off in GUIDED and a precision landing in LAND
-_ALIASES = {"ardupilot": {"takeoff": "guided", "precland": "land"}}
-
 
 class Target:
     """A ``LANDING_TARGET`` as the autopilot took it: the pad's world (ENU) position and its
@@ -190,7 +129,7 @@ class EmulatedAutopilot:
     @property
     def custom_mode(self) -> int:
         f = self.flavour
-        return f.modes.get(_ALIASES.get(f.name, {}).get(self.mode, self.mode), 0)
+        return f.modes.get(ALIASES.get(f.name, {}).get(self.mode, self.mode), 0)
 
     @property
     def battery(self) -> float:
@@ -261,7 +200,7 @@ class EmulatedAutopilot:
     def _set_mode(self, p: tuple, t: float) -> int:
         f = self.flavour
         if f is PX4:
-            value = _px4_mode(int(round(p[1])), int(round(p[2])))
+            value = px4_mode(int(round(p[1])), int(round(p[2])))
         else:
             value = int(round(p[1]))
         mode = next((m for m, v in f.modes.items() if v == value), None)

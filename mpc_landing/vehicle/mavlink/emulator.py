@@ -29,7 +29,8 @@ from ...units import (MS2_PER_MG, STANDARD_GRAVITY, body_to_world, enu_to_ned,
                       euler_flu_to_frd, flu_to_frd, quaternion_from_euler_frd)
 from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
                          VideoServer, check_loopback, datagrams, touchdown_event)
-from .autopilot import PX4, EmulatedAutopilot
+from .autopilot import EmulatedAutopilot
+from .flavours import PX4
 from .protocol import Encoder, mavlink_module
 
 MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
