@@ -95,7 +95,7 @@ def run_target_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 phase = "final"
                 drone.land()
                 event("land", f"precision landing (yaw offset {math.degrees(offset):.1f} deg)")
-            position = drone.position_ned
+            position = drone.telemetry.position_ned
             if est.initialised and est.position_std <= target_std and position is not None \
                     and not landed:
                 e, n, _ = ned_to_enu(*position)  # (the vehicle's local position, + rel)

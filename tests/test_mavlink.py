@@ -312,7 +312,7 @@ def test_mavsdk_decodes_the_clients_landing_target():
         client._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         client._sock.bind(("127.0.0.1", 0))
         client.autopilot, client.system = "px4", 1
-        client._nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 1.2)
+        client.telemetry.nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 1.2)
         got = []
         for _ in range(30):  # heartbeats until MAVSDK sees the companion as a system
             client._heartbeat()
@@ -657,8 +657,24 @@ def test_non_finite_telemetry_is_dropped_and_navdata_stays_finite(v):
                   nav.yaw_rate, *nav.accel_body)
         assert all(math.isfinite(x) for x in values)
         finite = all(math.isfinite(x) for x in v)
-        assert (client.bad_telemetry == 0) == finite
+        assert (client.telemetry.bad == 0) == finite
         if not all(math.isfinite(x) for x in (v[2], v[3], v[4], v[5])):
             assert nav == good  # the attitude was dropped: no new sample
     finally:
         client.close()
+
+
+def test_vertical_speed_thrust_follows_its_closed_form():
+    from mpc_landing.vehicle.mavlink.thrust import G, K_I, K_VZ, VerticalSpeedThrust
+
+    th = VerticalSpeedThrust(hover=0.4)
+    # first setpoint: no integral yet, T = T_hover (1 + K_VZ err / g) / cos
+    assert th.thrust(0.0, 0.5, 0.1, 0.9) == pytest.approx(0.4 * (1 + K_VZ * 0.4 / G) / 0.9)
+    # 0.1 s later the integral holds K_I err dt
+    i = K_I * 0.4 * 0.1
+    assert th.thrust(0.1, 0.5, 0.1, 0.9) == pytest.approx(0.4 * (1 + (K_VZ * 0.4 + i) / G) / 0.9)
+    # a gap integrates as 0.2 s at most; the tilt's cosine is floored at 0.5; T within range
+    i += K_I * 0.4 * 0.2
+    assert th.thrust(5.0, 0.5, 0.1, 0.1) == pytest.approx(0.4 * (1 + (K_VZ * 0.4 + i) / G) / 0.5)
+    assert th.thrust(5.1, 10.0, -10.0, 1.0) == 0.95
+    assert VerticalSpeedThrust(0.4).thrust(0.0, -10.0, 10.0, 1.0) == 0.05

@@ -2,20 +2,16 @@
 with the same interface as the AR.Drone link, so :func:`~mpc_landing.trial.run_trial` flies
 either (facts: ``docs/mavlink.md``).
 
-Two threads: **receive** decodes the telemetry (pymavlink) into navdata in SI/REP-103
-(``units.py``: FRD/NED -> FLU/ENU; the accelerometer from PX4's ``HIGHRES_IMU`` or
-ArduPilot's ``SCALED_IMU``, when one came within 0.5 s), and the command acknowledgements
-and parameter values;
+Two threads: **receive** decodes (pymavlink) the telemetry into navdata in SI/REP-103
+(:mod:`.telemetry`), and the command acknowledgements and parameter values;
 **monitor** sends the companion's ``HEARTBEAT`` at 1 Hz, re-sends an unacknowledged command
 every 0.25 s (at most 4 times), and keeps the link's own stops: telemetry silent for 250 ms ->
 hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why.
 
 Offboard (:meth:`send`): each command becomes a ``SET_ATTITUDE_TARGET``: the tilt as the
 attitude quaternion with the present heading, the yaw rate as the body yaw rate (roll and
-pitch rates ignored), and the vertical speed through the **thrust model**
-``T = T_hover (1 + a / g) / (cos(roll) cos(pitch))``, ``a = K_VZ (vz_cmd - vz) + integral``
-(``K_VZ`` = 2 1/s, integral gain 1 1/s^2, |integral| <= 2 m/s^2), with the autopilot's own
-hover thrust (PX4 ``MPC_THR_HOVER``, ArduPilot ``MOT_THST_HOVER``, read at set-up).  The mode
+pitch rates ignored), and the vertical speed through the thrust model of :mod:`.thrust`,
+with the autopilot's own hover thrust (read at set-up).  The mode
 switch (PX4 OFFBOARD, ArduPilot GUIDED_NOGPS) is asked once a few setpoints have gone out
 (both refuse it without a stream).
 """
@@ -28,20 +24,15 @@ import threading
 import time
 from collections import deque
 
-from ...units import (MS2_PER_MG, enu_to_ned, euler_flu_to_frd, euler_frd_to_flu, frd_to_flu,
-                      ned_to_enu, ned_to_frd, quaternion_from_euler_frd, world_to_body,
+from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_frd, quaternion_from_euler_frd,
                       yaw_enu_to_ned)
 from ...vision.stream import VideoFixes
 from ..base import Command, ControlState, Limits, Navdata
-from .protocol import LANDED_STATES, Encoder, MavlinkError, mavlink_module, parse_endpoint
+from .protocol import Encoder, MavlinkError, mavlink_module, parse_endpoint
+from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
+from .telemetry import KINDS as TELEMETRY, Telemetry
+from .thrust import VerticalSpeedThrust
 
-G = 9.81
-# the float fields read from each telemetry message (a message with a non-finite one is dropped)
-_FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
-                 "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
-                 "HIGHRES_IMU": ("xacc", "yacc")}
-K_VZ, K_I, I_MAX = 2.0, 1.0, 2.0
-THRUST_RANGE = (0.05, 0.95)
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
 TELEMETRY_LAND = 2.0  # s of silent telemetry: land
 RETRY_EVERY, RETRIES = 0.25, 4
@@ -51,38 +42,6 @@ MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID = 18, 8
 MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION = 6, 8
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 ATTITUDE_MASK = 1 | 2  # SET_ATTITUDE_TARGET: ignore the roll and pitch rates
-# (main mode, sub mode) for PX4, the mode number for ArduPilot Copter
-PX4_MODES = {"hold": (4, 3), "offboard": (6, 0), "land": (4, 6)}
-ARDUPILOT_MODES = {"hold": 5, "offboard": 20, "land": 9, "guided": 4}
-
-
-# m: in target mode the precision landing sinks only this close to the target (PX4
-# PLD_HACC_RAD, ArduPilot PLND_XY_DIST_MAX; both default to 0.2 m, the edge of the hull's
-# working space at 0 deg, 0.197 m): half of that space, so that it lands where the flaps centre
-PRECLAND_RADIUS = 0.1
-
-
-def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
-    """The parameters a trial sets: the limits, the failsafes that mirror the AR.Drone link's
-    stops (setpoints lost 0.25 s -> hold; companion link lost 2 s -> land), and in target mode
-    precision landing on a moving target."""
-    if autopilot == "px4":
-        p = {"MPC_TILTMAX_AIR": math.degrees(limits.tilt_max), "MPC_Z_VEL_MAX_UP": limits.vz_max,
-             "MPC_Z_VEL_MAX_DN": limits.vz_max,
-             "MPC_YAWRAUTO_MAX": math.degrees(limits.yaw_rate_max),
-             "LNDMC_ALT_MAX": limits.altitude_max, "COM_OF_LOSS_T": 0.25,
-             "COM_OBL_RC_ACT": 5.0, "COM_DL_LOSS_T": 2.0, "NAV_DLL_ACT": 3.0}
-        if target_mode:
-            p["LTEST_MODE"] = 1.0  # the landing target moves
-            p["PLD_HACC_RAD"] = PRECLAND_RADIUS
-        return p
-    p = {"ANGLE_MAX": 100.0 * math.degrees(limits.tilt_max),
-         "PILOT_SPEED_UP": 100.0 * limits.vz_max, "FENCE_ALT_MAX": limits.altitude_max,
-         "GUID_TIMEOUT": 0.25, "FS_GCS_ENABLE": 5.0, "FS_GCS_TIMEOUT": 2.0}
-    if target_mode:
-        p.update({"PLND_ENABLED": 1.0, "PLND_TYPE": 1.0, "PLND_OPTIONS": 1.0,
-                  "PLND_XY_DIST_MAX": PRECLAND_RADIUS})
-    return p
 
 
 class MavlinkVehicle:
@@ -111,30 +70,18 @@ class MavlinkVehicle:
             (self.host, self.port)
         self.system = self.autopilot = None  # the vehicle's system id, "px4" / "ardupilot"
         self.limits = Limits()
-        self.hover_thrust = 0.5
+        self._thrust = VerticalSpeedThrust()
         self.fault: str | None = None
-        # telemetry
-        self._att = self._pos = None
-        self._dist: tuple[float, float] | None = None  # (arrival, m)
-        self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
-        self.bad_telemetry = 0  # telemetry messages dropped for a non-finite value
-        self._landed_state = 0
-        self._battery = 1.0
+        self.telemetry = Telemetry()
         self.armed = False
         self.system_status = 0
         self.custom_mode = 0
-        self._nav: Navdata | None = None
-        self._telemetry_t = -math.inf
-        self.navdata_times: deque[float] = deque(maxlen=600)
-        self.position_ned: tuple[float, float, float] | None = None  # m, local
         # commands
         self._acks: dict[int, int] = {}  # command -> MAV_RESULT
         self._pending: dict[int, list] = {}  # command -> [params, sent at, tries]
         self._params: dict[str, float] = {}
         self._setpoints = 0
         self._wanted_mode: str | None = None  # what the loop asked the autopilot for
-        self._integral = 0.0
-        self._last_send = None
         self.sent: deque[tuple[float, str]] = deque(maxlen=100000)
         self.safety: list[tuple[float, str]] = []  # the link's own stops
         self._safety_state: str | None = None
@@ -165,12 +112,13 @@ class MavlinkVehicle:
         self._heartbeat()
         deadline = time.monotonic() + timeout
         with self._lock:
-            while self.autopilot is None or self._nav is None or self._pos is None:
+            tel = self.telemetry
+            while self.autopilot is None or tel.nav is None or tel.velocity_ned is None:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
                 self._changed.wait(left)
-            ready = self._pos is not None and self._nav is not None
+            ready = tel.velocity_ned is not None and tel.nav is not None
         if not ready:
             self.close()  # (not under the lock: the threads it joins take it)
             raise MavlinkError(f"no PX4 or ArduPilot heartbeat, ATTITUDE and "
@@ -268,7 +216,7 @@ class MavlinkVehicle:
         for name, value in autopilot_params(self.autopilot, limits, self.target_mode).items():
             self.set_param(name, value, timeout)
         self.limits = limits
-        self.hover_thrust = self.get_param("MPC_THR_HOVER" if self.autopilot == "px4" else
+        self._thrust.hover = self.get_param("MPC_THR_HOVER" if self.autopilot == "px4" else
                                            "MOT_THST_HOVER", timeout)
 
     def flat_trim(self) -> None:
@@ -335,13 +283,13 @@ class MavlinkVehicle:
     # --- the Vehicle protocol ------------------------------------------------------------
     def navdata(self) -> Navdata:
         with self._lock:
-            if self._nav is None:
+            if self.telemetry.nav is None:
                 raise MavlinkError("no telemetry yet")
-            return self._nav
+            return self.telemetry.nav
 
     def send(self, command: Command) -> None:
         """Fly ``command`` (SI) from now on: one ``SET_ATTITUDE_TARGET`` at once."""
-        nav = self._nav
+        nav = self.telemetry.nav
         if nav is None:
             return
         t = self.now()
@@ -350,14 +298,7 @@ class MavlinkVehicle:
         roll = max(-lim.tilt_max, min(lim.tilt_max, command.roll))
         vz_cmd = max(-lim.vz_max, min(lim.vz_max, command.vz))
         rate = max(-lim.yaw_rate_max, min(lim.yaw_rate_max, command.yaw_rate))
-        dt = 0.0 if self._last_send is None else min(t - self._last_send, 0.2)
-        self._last_send = t
-        err = vz_cmd - nav.vz
-        self._integral = max(-I_MAX, min(I_MAX, self._integral + K_I * err * dt))
-        accel = K_VZ * err + self._integral
-        tilt = max(math.cos(nav.roll) * math.cos(nav.pitch), 0.5)
-        thrust = self.hover_thrust * (1.0 + accel / G) / tilt
-        thrust = max(THRUST_RANGE[0], min(THRUST_RANGE[1], thrust))
+        thrust = self._thrust.thrust(t, vz_cmd, nav.vz, math.cos(nav.roll) * math.cos(nav.pitch))
         q = quaternion_from_euler_frd(*euler_flu_to_frd(roll, pitch, nav.yaw))
         self.feed.commanded()
         self._send(self._tx.set_attitude_target_encode(
@@ -376,7 +317,7 @@ class MavlinkVehicle:
         """One ``LANDING_TARGET`` (type 2, vision fiducial, position form) for the pad at
         ``pad_world`` (m, ENU, the vehicle's local frame) / ``rel_world`` (pad - vehicle):
         PX4 in local NED, ArduPilot in body FRD."""
-        nav = self._nav
+        nav = self.telemetry.nav
         if nav is None:
             return
         if self.autopilot == "px4":
@@ -395,7 +336,17 @@ class MavlinkVehicle:
     # --- what the vehicle says -----------------------------------------------------------
     @property
     def control_state(self) -> ControlState | None:
-        return None if self._nav is None else self._nav.control_state
+        return None if self.telemetry.nav is None else self.telemetry.nav.control_state
+
+    @property
+    def hover_thrust(self) -> float:
+        """The autopilot's hover thrust (fraction), read at :meth:`setup`."""
+        return self._thrust.hover
+
+    @property
+    def navdata_times(self):
+        """When the latest navdata samples came (s, :meth:`now`; the last 600)."""
+        return self.telemetry.times
 
     @property
     def emergency_state(self) -> bool:
@@ -440,55 +391,14 @@ class MavlinkVehicle:
             return
         if self.system is None or msg.get_srcSystem() != self.system:
             return
-        fields = _FLOAT_FIELDS.get(kind)
-        if fields is not None and not all(math.isfinite(getattr(msg, f)) for f in fields):
-            self.bad_telemetry += 1  # a NaN or infinity is no measurement: dropped
-            return
-        if kind == "ATTITUDE":
-            self._att = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
-            self._telemetry_t = t
-            self.navdata_times.append(t)
-            self._navdata(t)
-        elif kind == "LOCAL_POSITION_NED":
-            self._pos = (msg.vx, msg.vy, msg.vz)
-            self.position_ned = (msg.x, msg.y, msg.z)
-        elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
-            x, y, _ = frd_to_flu(msg.xacc, msg.yacc, 0.0)
-            self._accel = (t, x, y)
-        elif kind == "SCALED_IMU":  # ArduPilot: mG, body FRD
-            x, y, _ = frd_to_flu(msg.xacc * MS2_PER_MG, msg.yacc * MS2_PER_MG, 0.0)
-            self._accel = (t, x, y)
-        elif kind == "DISTANCE_SENSOR":
-            self._dist = (t, msg.current_distance / 100.0)
-        elif kind == "EXTENDED_SYS_STATE":
-            self._landed_state = msg.landed_state
-        elif kind == "SYS_STATUS":
-            if msg.battery_remaining >= 0:
-                self._battery = msg.battery_remaining / 100.0
+        if kind in TELEMETRY:
+            self.telemetry.take(msg, t)
         elif kind == "COMMAND_ACK":
             if msg.result != 5:  # (5: in progress)
                 self._acks[msg.command] = msg.result
                 self._pending.pop(msg.command, None)
         elif kind == "PARAM_VALUE":
             self._params[msg.param_id.rstrip("\x00")] = float(msg.param_value)
-
-    def _navdata(self, t: float) -> None:
-        """A navdata sample from the latest telemetry (on each ATTITUDE)."""
-        roll, pitch, yaw = euler_frd_to_flu(*self._att[:3])
-        vx = vy = vz = 0.0
-        if self._pos is not None:
-            ve, vn, vu = ned_to_enu(*self._pos)
-            vx, vy = world_to_body(yaw, ve, vn)
-            vz = vu
-        if self._dist is not None and t - self._dist[0] < 0.5:
-            altitude = self._dist[1]
-        else:
-            altitude = -self.position_ned[2] if self.position_ned is not None else 0.0
-        state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
-        a = self._accel
-        accel = (a[1], a[2]) if a is not None and t - a[0] < 0.5 else None
-        self._nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
-                            self._battery, accel)
 
     def _run_monitor(self) -> None:
         beat = -math.inf
@@ -507,13 +417,13 @@ class MavlinkVehicle:
                             continue
                         entry[1], entry[2] = now, tries + 1
                         resend.append((cmd, p, tries + 1))
-                age = now - self._telemetry_t
+                age = now - self.telemetry.t
                 stop = None
-                if self._nav is not None and age > TELEMETRY_LAND:
+                if self.telemetry.nav is not None and age > TELEMETRY_LAND:
                     stop = "land"
                     self.fault = self.fault or (f"telemetry silent for {TELEMETRY_LAND:g} s: "
                                                 f"landing")
-                elif self._nav is not None and age > TELEMETRY_HOLD:
+                elif self.telemetry.nav is not None and age > TELEMETRY_HOLD:
                     stop = "hold"
                 changed = stop != self._safety_state
                 if changed and stop is None and self.fault is None:
