@@ -186,3 +186,45 @@ def test_on_a_steady_turn_the_first_move_is_the_inverted_model_reference():
     assert cmd.pitch == pytest.approx(u0(0, vx, 0), abs=1e-5)
     assert cmd.roll == pytest.approx(u0(3, vy, 1), abs=1e-5)
     assert cmd.yaw_rate == pytest.approx(w, abs=1e-5)
+
+
+@pytest.mark.parametrize("case", ["far pad", "pad out of view, low", "descent in the cone"])
+def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
+    """The solver gets the least-distance form of the QP (mpc_qp: H = R'R, z = R^-1 y); its
+    solution must solve the QP as posed, min 1/2 z'Hz + g'z s.t. A z <= uba, lbx <= z <= ubx:
+    feasible, and the KKT conditions hold with multipliers >= 0 on the binding rows (found by
+    scipy's NNLS), which for a convex QP certifies the optimum."""
+    from scipy.optimize import nnls
+
+    from mpc_landing.control.mpc_qp import _problem
+
+    p = _problem(MPCSettings(command_delay=0.1))
+    x0 = {"far pad": [0.0, 0.0, -3.0, 0.0, 0.0, 2.0, 0.0, 1.5, 0.0, 0.2],
+          "pad out of view, low": [0.05, 0.3, 0.4, 0.0, -0.2, -0.3, -0.2, 0.5, 0.0, 0.0],
+          "descent in the cone": [0.0, 0.1, 0.15, 0.0, 0.0, -0.1, -0.3, 0.6, 0.0, 0.0]}[case]
+    args = [np.array(x0, dtype=float), np.tile([0.02, -0.01, -0.1, 0.0], 3),
+            np.array([0.5, 0.1]), np.array([0.05]), np.array([0.2]), np.array([0.1]),
+            np.array([1.0, 1.0]), np.array([0.1, 0.9])]
+    z = np.array(p.function(*args, np.zeros(p._n))[0]).ravel()
+    g, uba = (np.array(v).ravel() for v in p.qp_data(*args))
+    n = len(z)
+    lo, hi = np.isfinite(p.lbx), np.isfinite(p.ubx)
+    C = np.vstack([p._A, -np.eye(n)[lo], np.eye(n)[hi]])  # C z <= d
+    d = np.concatenate([uba, -p.lbx[lo], p.ubx[hi]])
+    assert np.all(C @ z <= d + 1e-8)
+    binding = np.abs(C @ z - d) <= 1e-7
+    assert binding[:len(uba)].any() and binding[len(uba):].any()  # rows and bounds bind
+    grad = p.H @ z + g
+    lam, res = nnls(C[binding].T, -grad)  # H z + g + C_b' lam = 0, lam >= 0
+    assert res <= 1e-7 * np.linalg.norm(grad)
+
+
+def test_qpoases_gets_the_qp_as_posed_and_agrees_with_daqp():
+    """daqp is handed the least-distance form, the other solvers the QP as posed: the two
+    paths of mpc_qp, solved by two independent solvers, agree on a constrained case."""
+    state = LandingState(tilt=(0.02, -0.01), velocity_body=(0.3, -0.2),
+                         rel_position=(0.4, -0.3), height=0.5, vz=-0.2)
+    ref = LandingReference(height=0.2)
+    cmds = [LandingMPC(MPCSettings(command_delay=0.1, qp_solver=qp)).step(0.0, state, ref)
+            for qp in ("daqp", "qpoases")]
+    np.testing.assert_allclose(cmds[0], cmds[1], atol=1e-7)

@@ -20,7 +20,8 @@ first move *is* the LQ gain's), where the velocity reference is the pad's veloci
 move-blocked (first block one step, growing after), which leaves a few decision variables per
 axis and a constant Hessian and constraint matrix: only the gradient and the bounds depend on
 the parameters, and the whole problem -- parameters to first move -- is one CasADi
-``Function`` around a ``conic`` solver (daqp by default), called through ``Function.buffer``.
+``Function`` around a ``conic`` solver (daqp by default, given the QP in its least-distance
+form, :mod:`.mpc_qp`), called through ``Function.buffer``.
 
 Constraints:
 

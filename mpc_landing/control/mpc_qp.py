@@ -251,18 +251,38 @@ def _build(s: MPCSettings) -> _Problem:
         opts.update(printLevel="none")
     elif s.qp_solver == "osqp":
         opts.update(osqp={"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7})
-    solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
-                                          "a": ca.DM(A).sparsity()}, opts)
     z0 = ca.MX.sym("z0", n)
-    sol = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
-                 ubx=ca.DM(ubx), x0=z0)
-    z = sol["x"]
+    if s.qp_solver == "daqp":
+        # daqp gets the QP in its least-distance form: with H = R'R (Cholesky, once, here)
+        # and z = R^-1 y, min 1/2 y'y + (R^-T g)'y s.t. A R^-1 y <= uba and the bounds on z
+        # as rows of R^-1.  Given H, this dual active-set solver makes that transformation
+        # at every call; made here, a call of the bench landing takes ~0.75 of the time
+        # (benchmarks/mpc_ldp.py; qpOASES and OSQP are slower on it, and get the QP as posed).
+        Rc = np.linalg.cholesky(H).T
+        Ri = scipy.linalg.solve_triangular(Rc, np.eye(n))
+        A_ldp = np.vstack([A @ Ri, Ri])
+        solver = ca.conic("qp", s.qp_solver, {"h": ca.DM.eye(n).sparsity(),
+                                              "a": ca.DM(A_ldp).sparsity()}, opts)
+        sol = solver(h=ca.DM.eye(n), g=ca.mtimes(ca.DM(Ri.T), g), a=ca.DM(A_ldp),
+                     lba=ca.vertcat(-ca.inf * ca.DM.ones(m), ca.DM(lbx)),
+                     uba=ca.vertcat(uba, ca.DM(ubx)), lbx=-ca.inf, ubx=ca.inf,
+                     x0=ca.mtimes(ca.DM(Rc), z0))
+        z = ca.mtimes(ca.DM(Ri), sol["x"])
+    else:
+        solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
+                                              "a": ca.DM(A).sparsity()}, opts)
+        z = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
+                   ubx=ca.DM(ubx), x0=z0)["x"]
     # the checks of the solution, inside the function: the largest violation of a row or a
     # bound, and a sum that is finite only when every element is
     viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
     p.function = ca.Function("landing_mpc",
                              [x0, pend, vp, rp, href, yref, enable, dw, z0],
                              [z, ca.vertcat(viol, ca.sum1(z)), xd])
+    # the QP as posed (daqp gets its least-distance form), for checks: the same parameters
+    # -> gradient g and row bounds uba of min 1/2 z'Hz + g'z, A z <= uba, lbx <= z <= ubx
+    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw],
+                            [g, uba])
     p.H, p.lbx, p.ubx = H, lbx, ubx
     return p
 
