@@ -43,7 +43,8 @@ def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=No
         sensors = Sensors(t, vehicle.navdata(), camera.fixes(t), odometry, replies)
         decision = lander.step(t, sensors)
         command = decision.command
-        if not lander.done:
+        done = lander.done  # (only step and abort change it)
+        if not done:
             if guard is not None:
                 command = guard(t, sensors, decision)
                 if command is None:
@@ -55,7 +56,7 @@ def fly(lander: Lander, vehicle, camera, heliport, dt: float, steps: int, log=No
         replies = serve(heliport, decision.heliport, replies)
         if log is not None:
             log(t, sensors, decision)
-        if lander.done:
+        if done:
             break
         if vehicle.fault is not None:
             lander.abort(t, vehicle.fault)
