@@ -27,6 +27,8 @@ CASES = [
     ("loop_ab.py", [".", ".", "--controllers", "mpc,nope"], "unknown controller 'nope'"),
     ("loop_ab.py", [".", ".", "--seconds", "nan"], "argument --seconds: must be finite"),
     ("loop_profile.py", ["--seconds", "-1"], "argument --seconds: must be finite"),
+    ("mpc_ldp.py", ["--seconds", "0"], "argument --seconds: must be finite"),
+    ("mpc_ldp.py", ["--rounds", "x"], "argument --rounds: expected an integer"),
     ("rehearsal.py", ["5", "nope"], "scenario 'nope' not found"),
     ("rehearsal.py", ["5", "s0_calm", "--max-distance", "-2"], "argument --max-distance"),
     ("detector_faults.py", ["0"], "argument n: must be 1"),
