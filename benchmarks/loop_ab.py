@@ -9,9 +9,10 @@ landing by landing: slow phases of a shared machine hit both alike, which separa
 (``loop_compare.sh``) do not guarantee.  Prints per controller the best and the lower-quartile
 microseconds per plant step of each tree, its ratio to the first tree's, and the real-time
 factors, with the workload beside: the steps flown and the camera fixes fused (each costs
-about 25 us, half a step); with ``--calls``, the function calls a step (Python and C).  The trees fly the same seeded scenario but not always the same
-landing (a controller that loses the pad fuses fewer fixes and searches instead): compare the
-ratios where the workloads agree.
+about 25 us, half a step); with ``--calls``, the function calls a step (Python and C).  The
+trees fly the same seeded scenario but not always the same landing (a controller that loses
+the pad fuses fewer fixes and searches instead): compare the ratios where the workloads
+agree.
 """
 
 import importlib

@@ -31,7 +31,7 @@ from mpc_landing.loop import run_landing
 
 def record(seconds: float) -> tuple[list, object]:
     """The parameter vectors of every MPC call in the bench landing, and its settings."""
-    calls, settings = [], []
+    calls, settings = [], set()
     step = mpc_module.LandingMPC.step
 
     def recording(self, t, state, reference):
@@ -42,11 +42,11 @@ def record(seconds: float) -> tuple[list, object]:
             trigger()
 
         self._trigger = kept
+        settings.add(self.settings)
         try:
             return step(self, t, state, reference)
         finally:
             self._trigger = trigger
-            settings[:] = [self.settings]
 
     mpc_module.LandingMPC.step = recording
     try:
@@ -54,7 +54,8 @@ def record(seconds: float) -> tuple[list, object]:
         run_landing(sc, "mpc", 0, mechanics="surrogate", sequencer=hold)
     finally:
         mpc_module.LandingMPC.step = step
-    return calls, settings[0]
+    (only,) = settings  # (one MPC flies the landing)
+    return calls, only
 
 
 def posed_function(p) -> ca.Function:
@@ -97,22 +98,19 @@ def main() -> None:
     calls, settings = record(args.seconds)
     p = _problem(settings)
     ours, posed = p.function, posed_function(p)
-    best = {"posed": np.inf, "ours": np.inf}
+    best, z = {"posed": np.inf, "ours": np.inf}, {}
     for _ in range(args.rounds):
         for key, f in (("posed", posed), ("ours", ours)):
-            sec, z = replay(f, calls)
+            sec, z[key] = replay(f, calls)
             best[key] = min(best[key], sec)
-            if key == "posed":
-                z_posed = z
-            else:
-                z_ours = z
     nb = p.n_blocks * 4
     print(f"{len(calls)} MPC calls of the bench landing ({args.seconds:g} s), {p._n} variables, "
           f"{p._m} rows, daqp; best of {args.rounds} rounds, us per call:")
     print(f"  QP as posed         {1e6 * best['posed']:7.1f}")
-    print(f"  least-distance form {1e6 * best['ours']:7.1f}  (ratio {best['ours'] / best['posed']:.2f})")
+    print(f"  least-distance form {1e6 * best['ours']:7.1f}  "
+          f"(ratio {best['ours'] / best['posed']:.2f})")
     print(f"  largest difference of the planned moves: "
-          f"{float(np.abs(z_ours[:, :nb] - z_posed[:, :nb]).max()):.1e}")
+          f"{float(np.abs(z['ours'][:, :nb] - z['posed'][:, :nb]).max()):.1e}")
 
 
 if __name__ == "__main__":

@@ -336,7 +336,8 @@ class MavlinkVehicle:
     # --- what the vehicle says -----------------------------------------------------------
     @property
     def control_state(self) -> ControlState | None:
-        return None if self.telemetry.nav is None else self.telemetry.nav.control_state
+        nav = self.telemetry.nav
+        return None if nav is None else nav.control_state
 
     @property
     def hover_thrust(self) -> float:

@@ -30,7 +30,7 @@ from ...units import (MS2_PER_MG, STANDARD_GRAVITY, body_to_world, enu_to_ned,
 from ..emulation import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
                          VideoServer, check_loopback, datagrams, touchdown_event)
 from .autopilot import EmulatedAutopilot
-from .flavours import PX4
+from .flavours import MAV_STATE_ACTIVE, MAV_STATE_FLIGHT_TERMINATION, MAV_STATE_STANDBY, PX4
 from .protocol import Encoder, mavlink_module
 
 MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
@@ -174,7 +174,8 @@ class MavlinkEmulator(EmulatorBase):
         ap = self.ap
         base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if ap.armed
                                                     else 0)
-        status = 8 if ap.terminated else (4 if ap.armed else 3)
+        status = MAV_STATE_FLIGHT_TERMINATION if ap.terminated else (
+            MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY)
         return self._tx.heartbeat_encode(MAV_TYPE_QUADROTOR, ap.flavour.autopilot, base,
                                          ap.custom_mode, status)
 
