@@ -15,8 +15,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from mpc_landing.cli.common import Parser, controller, count
-from mpc_landing.loop import seed_study
-from mpc_landing.sim.scenario import Scenario
+from mpc_landing.trials.loop import seed_study
+from mpc_landing.world.scenario import Scenario
 
 SWEEPS = {
     "robot_speed": ("pad speed (m/s)", (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)),

@@ -9,7 +9,7 @@ the reason, the touchdown error if it touched down, and its state sequence with 
 from concurrent.futures import ProcessPoolExecutor
 
 from mpc_landing.cli.common import Parser, controller, count, scenario
-from mpc_landing.loop import run_landing
+from mpc_landing.trials.simulated import run_landing
 from mpc_landing.stats import count_failures
 
 

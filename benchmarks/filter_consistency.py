@@ -17,10 +17,10 @@ import numpy as np
 from scipy.stats import chi2
 
 import mpc_landing.onboard.lander as lander_mod
-import mpc_landing.sim.world as world_mod
+import mpc_landing.world.world as world_mod
 from mpc_landing.cli.common import Parser, count, scenario
-from mpc_landing.loop import run_landing
-from mpc_landing.sim.scenario import Scenario
+from mpc_landing.trials.simulated import run_landing
+from mpc_landing.world.scenario import Scenario
 
 
 def nees_of_landing(scenario: Scenario, seed: int) -> np.ndarray:

@@ -32,7 +32,11 @@ def load(tree: Path, name: str, into: Path):
     shutil.copytree(tree / "experiments", root / "experiments")
     sys.path.insert(0, str(root))
     bench = importlib.import_module(f"{name}.bench")
-    return bench.loop_bench_setup, importlib.import_module(f"{name}.loop").run_landing, name
+    try:  # (the layout of issue 29; trees before it kept run_landing in loop.py)
+        simulated = importlib.import_module(f"{name}.trials.simulated")
+    except ModuleNotFoundError:
+        simulated = importlib.import_module(f"{name}.loop")
+    return bench.loop_bench_setup, simulated.run_landing, name
 
 
 def controllers(text: str) -> list[str]:

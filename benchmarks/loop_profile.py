@@ -16,11 +16,11 @@ from mpc_landing.cli.common import Parser, number
 from mpc_landing.control.axes import AxisPair
 from mpc_landing.control.mpc import LandingMPC
 from mpc_landing.heliport.link import ModelHeliport
-from mpc_landing.loop import run_landing
+from mpc_landing.trials.simulated import run_landing
 from mpc_landing.onboard.estimation import PadEstimator
 from mpc_landing.onboard.sequencer import Sequencer
-from mpc_landing.sim.platform import SpeedProfile
-from mpc_landing.sim.plant import TruthPlant
+from mpc_landing.world.platform import SpeedProfile
+from mpc_landing.world.plant import TruthPlant
 from mpc_landing.vision.fixmodel import CameraFixModel
 
 SPOTS = [(TruthPlant, "step", "plant"), (PadEstimator, "predict", "filter predict"),

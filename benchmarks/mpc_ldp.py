@@ -26,7 +26,7 @@ from mpc_landing.bench import loop_bench_setup
 from mpc_landing.cli.common import Parser, count, number
 from mpc_landing.control import mpc as mpc_module
 from mpc_landing.control.mpc_qp import _problem
-from mpc_landing.loop import run_landing
+from mpc_landing.trials.simulated import run_landing
 
 
 def record(seconds: float) -> tuple[list, object]:

@@ -19,10 +19,10 @@ import tempfile
 import numpy as np
 
 from mpc_landing.cli.common import Parser, count, number, scenario
-from mpc_landing.flightlog import replay
+from mpc_landing.trials.flightlog import replay
 from mpc_landing.stats import wilson_interval
-from mpc_landing.trial import TrialSettings
-from mpc_landing.vehicle.rehearsal import rehearse
+from mpc_landing.trials.live import TrialSettings
+from mpc_landing.trials.rehearsal import rehearse
 
 
 def _scenario_path(text: str) -> str:

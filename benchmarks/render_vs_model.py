@@ -15,7 +15,7 @@ import numpy as np
 from scipy.stats import fisher_exact, mannwhitneyu
 
 from mpc_landing.cli.common import Parser, count, scenario
-from mpc_landing.loop import run_landing
+from mpc_landing.trials.simulated import run_landing
 from mpc_landing.stats import wilson_interval
 
 

@@ -22,12 +22,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-import mpc_landing.loop as loop
+import mpc_landing.trials.simulated as loop
 from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.control import registry
 from mpc_landing.control.mpc import LandingMPC, MPCSettings
 from mpc_landing.onboard.lander import Lander
-from mpc_landing.sim.world import SimWorld
+from mpc_landing.world.world import SimWorld
 from mpc_landing.stats import wilson_interval
 
 IDEAL_CAMERA = dict(camera_latency=0.0, camera_jitter=0.0, camera_dropout=0.0,

@@ -23,7 +23,7 @@ from scipy.stats import norm
 from mpc_landing.cli.common import Parser, scenario
 from mpc_landing.control.mpc import MPCSettings
 from mpc_landing.model import THESIS_P, x_axis_model
-from mpc_landing.sim.scenario import Scenario
+from mpc_landing.world.scenario import Scenario
 
 
 def closed_loop(sc: Scenario, mpc: MPCSettings):

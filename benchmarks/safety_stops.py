@@ -18,7 +18,7 @@ import json
 import numpy as np
 
 from mpc_landing.cli.common import Parser, count
-from mpc_landing.vehicle.drills import DRILLS, run_drill
+from mpc_landing.trials.drills import DRILLS, run_drill
 
 
 def measures(r):

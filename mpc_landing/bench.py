@@ -24,8 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .control.mpc import NU, NX, LandingMPC, LandingReference, LandingState, MPCSettings
-from .sim.plant import Command, PlantConfig, TruthPlant
-from .sim.platform import constant_velocity
+from .world.plant import Command, PlantConfig, TruthPlant
+from .world.platform import constant_velocity
 from .units import wrap_angle
 
 
@@ -337,7 +337,7 @@ def estimator_bench(steps: int = 5000, seed: int = 0) -> dict:
     # the wind filter (the MPC's lander runs it every step): a turning drone with the
     # accelerometer
     from .onboard.wind import WindEstimator
-    from .vehicle.base import Navdata
+    from .messages import Navdata
 
     wind, tw = WindEstimator(), []
     for k in range(steps):
@@ -359,7 +359,7 @@ def loop_bench_setup(seconds: float = 60.0):
     (held in APPROACH for the whole time)."""
     from dataclasses import replace as _replace
 
-    from .sim.scenario import Scenario
+    from .world.scenario import Scenario
     from .onboard.sequencer import SequencerSettings, State
 
     base = SequencerSettings()
@@ -375,7 +375,7 @@ def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     the filter and the field-of-view constraint: the costliest phase) so that every run
     simulates ``seconds``.  Each controller flies ``repeats`` times (the same seeded run);
     the median and the best wall time are reported (this machine is shared)."""
-    from .loop import run_landing
+    from .trials.simulated import run_landing
 
     sc, hold = loop_bench_setup(seconds)
     out = {}

@@ -14,9 +14,9 @@ import time
 
 import pytest
 
-from mpc_landing.vehicle.ardrone.client import ARDroneClient, ARDroneError
-from mpc_landing.vehicle.base import Limits
-from mpc_landing.vehicle.base import Command, ControlState
+from mpc_landing.links.ardrone import ARDroneClient, ARDroneError
+from mpc_landing.messages import Limits
+from mpc_landing.messages import Command, ControlState
 
 pytest.importorskip("pyardrone")
 from pyardrone.navdata.options import Cks, Demo, Metadata, PhysMeasures  # noqa: E402

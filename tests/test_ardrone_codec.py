@@ -9,11 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpc_landing import units
-from mpc_landing.vehicle.ardrone.codec import (
+from mpc_landing.protocols.ardrone import (
     MAX_DATAGRAM, ATCommand, CodecError, Demo, PaVE, PaVEStream, arg_float, comwdg, config,
     ctrl, decode_at, decode_navdata, encode_demo, encode_navdata, encode_pave,
     encode_phys_measures, float_arg, pcmd, pack_datagrams, ref)
-from mpc_landing.vehicle.base import ControlState
+from mpc_landing.messages import ControlState
 
 
 def test_the_notes_examples():

@@ -11,14 +11,14 @@ import time
 import numpy as np
 import pytest
 
-from mpc_landing.sim.scenario import Scenario
-from mpc_landing.vehicle.ardrone import codec
-from mpc_landing.vehicle.ardrone.drone import (ACK_BIT, BOOTSTRAP_BIT, COM_LOST_BIT,
-                                               COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT,
-                                               EmulatedDrone)
-from mpc_landing.vehicle.ardrone.emulator import DroneEmulator
-from mpc_landing.vehicle.emulation import EmulatorError, check_loopback
-from mpc_landing.vehicle.base import ControlState as CS
+from mpc_landing.world.scenario import Scenario
+from mpc_landing.protocols import ardrone as codec
+from mpc_landing.protocols.ardrone import (ACK_BIT, BOOTSTRAP_BIT, COM_LOST_BIT,
+                                          COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT)
+from mpc_landing.world.emulators.drone import EmulatedDrone
+from mpc_landing.world.emulators.ardrone import DroneEmulator
+from mpc_landing.world.emulators.base import EmulatorError, check_loopback
+from mpc_landing.messages import ControlState as CS
 
 ADDRESS = "127.0.0.3"
 

@@ -12,7 +12,7 @@ import pytest
 from mpc_landing.control.axes import AxisPair, AxisPairSettings, MirroredAxis
 from mpc_landing.control.base import LandingReference, LandingState
 from mpc_landing.control.registry import CONTROLLERS, landing_controller
-from mpc_landing.sim.plant import PlantConfig, TruthPlant
+from mpc_landing.world.plant import PlantConfig, TruthPlant
 from mpc_landing.units import world_to_body
 
 TILT = math.radians(12.0)
@@ -86,8 +86,8 @@ def test_lq_with_integral_action_removes_a_steady_wind_offset():
 
     from mpc_landing.control.registry import spec
     from mpc_landing.model import x_axis_model
-    from mpc_landing.sim.plant import PlantConfig, TruthPlant
-    from mpc_landing.vehicle.base import Command
+    from mpc_landing.world.plant import PlantConfig, TruthPlant
+    from mpc_landing.messages import Command
 
     def hold(name):
         ctl = spec(name).axis(math.radians(12.0), 0.0)

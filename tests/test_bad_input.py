@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpc_landing.cli import main
-from mpc_landing.sim.scenario import _RANGES, Scenario, ScenarioError
+from mpc_landing.world.scenario import _RANGES, Scenario, ScenarioError
 
 
 def _toml(v) -> str:

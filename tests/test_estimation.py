@@ -10,7 +10,7 @@ from mpc_landing.onboard.estimation import (EstimatorSettings, Measurement, PadE
                                             fix_to_measurement)
 from mpc_landing.onboard.kalman import GATE_CHI2, blocks_to_matrix, cv_predict, cv_update
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
-from mpc_landing.vision.detect import PadFix
+from mpc_landing.messages import PadFix
 
 DT = 1 / 30
 

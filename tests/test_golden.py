@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mpc_landing.loop import run_landing
-from mpc_landing.sim.scenario import Scenario
+from mpc_landing.trials.simulated import run_landing
+from mpc_landing.world.scenario import Scenario
 
 GOLDEN = Path(__file__).parent / "golden" / "landings.json"
 CASES = [(sc, ctl, seed) for sc in ("static", "moving") for ctl in ("mpc", "lqr-k3")

@@ -346,10 +346,10 @@ def test_a_jam_with_the_firmware_in_the_loop_fails_the_landing(monkeypatch):
     """The hull lands outside the working space (forced): the mechanics jam flap 1 on the
     simulated MCU's servo, its potentiometer reads the stall, F says J, the landing fails.
     The same landing without the jam is centred and measured."""
-    import mpc_landing.sim.world as world
+    import mpc_landing.world.world as world
     from mpc_landing.heliport.link import SerialHeliport
-    from mpc_landing.loop import run_landing
-    from mpc_landing.sim.scenario import Scenario
+    from mpc_landing.trials.simulated import run_landing
+    from mpc_landing.world.scenario import Scenario
 
     results = []
     for jam in (False, True):

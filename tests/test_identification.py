@@ -7,7 +7,7 @@ from identification.arx import ArxModel, fit_arx, regressor
 from identification.rls import RLS
 from identification.stepfit import fit_axis_step, nrmse_fit
 from mpc_landing.model import THESIS_P, plant32
-from mpc_landing.sim.plant import Command, PlantConfig, TruthPlant
+from mpc_landing.world.plant import Command, PlantConfig, TruthPlant
 from mpc_landing.units import MDEG_PER_RAD, pitch_to_navdata
 
 A32, B32 = plant32()

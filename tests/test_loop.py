@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from mpc_landing.heliport.link import ModelHeliport
-from mpc_landing.loop import run_landing
+from mpc_landing.trials.simulated import run_landing
 from mpc_landing.onboard.sequencer import SequencerSettings
-from mpc_landing.sim.scenario import Scenario, ScenarioError
+from mpc_landing.world.scenario import Scenario, ScenarioError
 
 
 @pytest.mark.parametrize("name", ["static", "moving"])
@@ -100,7 +100,7 @@ def test_land_cli_json(capsys):
 
 
 def test_seed_study_on_two_processes_equals_one():
-    from mpc_landing.loop import seed_study
+    from mpc_landing.trials.loop import seed_study
 
     sc = Scenario.load("s0_calm")
     a = seed_study(sc, "lqr-k3", 4, mechanics="surrogate")

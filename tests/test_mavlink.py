@@ -16,13 +16,13 @@ from hypothesis import strategies as st
 
 from mpc_landing import units
 from mpc_landing.heliport.link import ModelHeliport
-from mpc_landing.sim.scenario import Scenario
-from mpc_landing.vehicle.base import Command, ControlState, Limits, Navdata
-from mpc_landing.vehicle.mavlink.autopilot import EmulatedAutopilot
-from mpc_landing.vehicle.mavlink.client import MavlinkVehicle
-from mpc_landing.vehicle.mavlink.emulator import MavlinkEmulator
-from mpc_landing.vehicle.mavlink.protocol import parse_endpoint
-from mpc_landing.vehicle.robot import RobotLinkError, decode
+from mpc_landing.world.scenario import Scenario
+from mpc_landing.messages import Command, ControlState, Limits, Navdata
+from mpc_landing.world.emulators.autopilot import EmulatedAutopilot
+from mpc_landing.links.mavlink.client import MavlinkVehicle
+from mpc_landing.world.emulators.mavlink import MavlinkEmulator
+from mpc_landing.protocols.mavlink import parse_endpoint
+from mpc_landing.links.robot import RobotLinkError, decode
 
 pymavlink = pytest.importorskip("pymavlink")
 from pymavlink import mavutil  # noqa: E402
@@ -345,14 +345,14 @@ def test_mavsdk_decodes_the_clients_landing_target():
 def _trial(mode, flavour, scenario, seed, address, port, peer):
     import numpy as np
 
-    from mpc_landing.sim.world import PAD_HEIGHT
-    from mpc_landing.target_trial import run_target_trial
-    from mpc_landing.trial import TrialSettings, run_trial
-    from mpc_landing.vehicle.emulation import robot_report
-    from mpc_landing.vehicle.robot import RobotLink
+    from mpc_landing.heliport.workspace import PAD_HEIGHT
+    from mpc_landing.trials.target import run_target_trial
+    from mpc_landing.trials.live import TrialSettings, run_trial
+    from mpc_landing.world.emulators.base import robot_report
+    from mpc_landing.links.robot import RobotLink
     from mpc_landing.vision.camera import AR_DRONE2_BOTTOM
     from mpc_landing.vision.detect import FiducialDetector
-    from mpc_landing.vision.stream import H264StreamCamera
+    from mpc_landing.links.camera import H264StreamCamera
 
     pytest.importorskip("av")
     hp = ModelHeliport()
@@ -450,7 +450,7 @@ def test_robot_odometry_decoder_examples():
 
 @pytest.fixture(scope="module")
 def drill():
-    from mpc_landing.vehicle.drills import run_drill
+    from mpc_landing.trials.drills import run_drill
 
     cache = {}
 
@@ -506,11 +506,11 @@ def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsy
     """`mpc-landing fly --mavlink ... --camera tcp:...` itself, against the MAVLink emulator
     (in this process) and the firmware on the simulated MCU's pty; its log replays."""
     from mpc_landing.cli import main
-    from mpc_landing.flightlog import replay
+    from mpc_landing.trials.flightlog import replay
     from mpc_landing.heliport.client import HeliportClient
     from mpc_landing.heliport.firmware import SimulatedHeliport
     from mpc_landing.heliport.protocol import Status
-    from mpc_landing.vehicle.emulation import EventHeliport
+    from mpc_landing.world.emulators.base import EventHeliport
 
     pytest.importorskip("av")
     with SimulatedHeliport(speed=1.0) as sim:
@@ -546,11 +546,11 @@ def test_capture_camera_turns_a_video_file_into_fixes(tmp_path):
     cv2 = pytest.importorskip("cv2")
     import numpy as np
 
-    from mpc_landing.sim.camera import render_view
+    from mpc_landing.world.camera import render_view
     from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
     from mpc_landing.vision.detect import FiducialDetector
     from mpc_landing.vision.render import Lighting
-    from mpc_landing.vision.stream import CaptureCamera
+    from mpc_landing.links.camera import CaptureCamera
 
     path = tmp_path / "pad.avi"
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (640, 360))
@@ -573,7 +573,7 @@ def test_capture_camera_turns_a_video_file_into_fixes(tmp_path):
 
 
 def test_connect_without_a_vehicle_names_what_is_missing():
-    from mpc_landing.vehicle.mavlink.protocol import MavlinkError
+    from mpc_landing.protocols.mavlink import MavlinkError
 
     t0 = time.monotonic()
     with pytest.raises(MavlinkError, match="no PX4 or ArduPilot heartbeat"):
@@ -586,9 +586,9 @@ def test_robot_odometry_link_end_to_end():
     velocities arrive, stamped on the client's clock at arrival minus the message's age."""
     import numpy as np
 
-    from mpc_landing.sim.odometry import SimRobotOdometry
-    from mpc_landing.vehicle.emulation import RobotOdometryServer
-    from mpc_landing.vehicle.robot import RobotLink
+    from mpc_landing.world.odometry import SimRobotOdometry
+    from mpc_landing.world.emulators.base import RobotOdometryServer
+    from mpc_landing.links.robot import RobotLink
 
     sc = Scenario.load("experiments/target_moving.toml")
     odo = SimRobotOdometry(sc.robot_profile(), 10.0, 0.1, 0.0, np.random.default_rng(0))
@@ -619,7 +619,7 @@ def test_robot_odometry_link_end_to_end():
 def test_the_emulated_autopilot_keeps_a_moving_targets_velocity():
     """Targets 33 ms apart moving at 0.5 m/s give that velocity, and a second target in the
     same world step (the same arrival time) does not reset it."""
-    from mpc_landing.vehicle.mavlink.autopilot import Target
+    from mpc_landing.world.emulators.autopilot import Target
 
     tg = None
     for k in range(120):  # (4 s: the 0.5 s smoothing has converged)
@@ -665,7 +665,8 @@ def test_non_finite_telemetry_is_dropped_and_navdata_stays_finite(v):
 
 
 def test_vertical_speed_thrust_follows_its_closed_form():
-    from mpc_landing.vehicle.mavlink.thrust import G, K_I, K_VZ, VerticalSpeedThrust
+    from mpc_landing.links.mavlink.thrust import K_I, K_VZ, VerticalSpeedThrust
+    G = 9.80665  # m/s^2, standard gravity (the closed form's own constant)
 
     th = VerticalSpeedThrust(hover=0.4)
     # first setpoint: no integral yet, T = T_hover (1 + K_VZ err / g) / cos

@@ -146,7 +146,7 @@ def test_air_velocity_shifts_the_hover_tilt_to_the_closed_form():
 def test_offset_free_in_steady_wind_on_the_truth_plant():
     """Closed loop on the truth plant in a 1 m/s wind: with the wind known the position error
     goes to zero; without it the MPC keeps an offset."""
-    from mpc_landing.sim.plant import PlantConfig, TruthPlant
+    from mpc_landing.world.plant import PlantConfig, TruthPlant
 
     def hover(wind_known):
         plant = TruthPlant(PlantConfig(wind_mean=(1.0, 0.0)), position=(0.0, 0.0, 1.35))

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from mpc_landing.heliport.link import HeliportReplies
-from mpc_landing.onboard.lander import Decision, Lander, LanderSettings, Sensors
-from mpc_landing.vehicle.base import Command, ControlState, Navdata
+from mpc_landing.messages import HeliportReplies
+from mpc_landing.messages import Decision, Sensors
+from mpc_landing.onboard.lander import Lander, LanderSettings
+from mpc_landing.messages import Command, ControlState, Navdata
 
 PKG = Path(__file__).resolve().parents[1] / "mpc_landing"
-FORBIDDEN = ("mpc_landing.sim", "mpc_landing.thesis", "mpc_landing.loop")
+FORBIDDEN = ("mpc_landing.world", "mpc_landing.thesis", "mpc_landing.trials.loop")
 
 
 def _imports(path: Path) -> set[str]:
@@ -63,7 +64,7 @@ def test_the_part_that_flies_imports_nothing_of_the_simulator(path):
 
 def test_the_walk_sees_a_forbidden_import(tmp_path):
     # the checker itself: the loop (which builds the world) is caught
-    assert any(m.startswith("mpc_landing.sim") for m in _closure(PKG / "loop.py"))
+    assert any(m.startswith("mpc_landing.world") for m in _closure(PKG / "loop.py"))
 
 
 def _nav(t, altitude, state=ControlState.FLYING, yaw_rate=0.0):
@@ -145,7 +146,7 @@ def test_settings_are_frozen_and_hold_no_mutable_containers():
     ("camera_outliers", -0.5, "camera_outliers"), ("robot_speed", 1e12, "robot_speed"),
     ("robot", "hovercraft", "robot: must be one of"), ("duration", True, "a number")])
 def test_scenario_names_the_bad_field(field, value, message):
-    from mpc_landing.sim.scenario import Scenario, ScenarioError
+    from mpc_landing.world.scenario import Scenario, ScenarioError
 
     with pytest.raises(ScenarioError, match=message):
         Scenario(**{field: value})

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mpc_landing.model import x_axis_model, y_axis_model
-from mpc_landing.sim.plant import Command, PlantConfig, TruthPlant
+from mpc_landing.world.plant import Command, PlantConfig, TruthPlant
 
 
 def run(plant, commands):

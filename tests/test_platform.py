@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.sim import platform as P
+from mpc_landing.world import platform as P
 
 
 def test_standing():

@@ -6,7 +6,8 @@ from mpc_landing.heliport.protocol import FramedStatus, Status
 from mpc_landing.onboard.guards import (aligned, centering_verified, go_for_descent,
                                         nearest_alignment, pad_ran_away,
                                         predicted_contact_error, predicted_touchdown_error,
-                                        touchdown_would_miss, workspace_half_side)
+                                        touchdown_would_miss)
+from mpc_landing.heliport.workspace import workspace_half_side
 from mpc_landing.onboard.sequencer import Inputs, Sequencer, SequencerSettings, State
 
 S = SequencerSettings()

@@ -83,7 +83,7 @@ def test_a_trial_is_exactly_land(tmp_path, capsys):
     assert land == summary
 
 
-from mpc_landing.loop import run_landing as _REAL_RUN_LANDING  # noqa: E402
+from mpc_landing.trials.simulated import run_landing as _REAL_RUN_LANDING  # noqa: E402
 
 
 def _crash_on_seed_1(scenario, controller, seed, **kw):
@@ -108,7 +108,7 @@ def test_resume_refusals_and_retry(tmp_path, monkeypatch):
     with pytest.raises(StudyError, match="holds study 'smoke'"):
         runner.run(parse(d), db, progress=False)
     # a crashed trial is recorded with its traceback; --retry-failed reruns it
-    import mpc_landing.loop as loop
+    import mpc_landing.trials.simulated as loop
 
     db2 = tmp_path / "c.sqlite"
     monkeypatch.setattr(loop, "run_landing", _crash_on_seed_1)  # (forked workers inherit it)
@@ -190,8 +190,8 @@ def test_report_from_the_ledger(tmp_path):
 
 def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
     """`land --seeds` through the study runner gives the statistics seed_study computes."""
-    from mpc_landing.loop import seed_study
-    from mpc_landing.sim.scenario import Scenario
+    from mpc_landing.trials.loop import seed_study
+    from mpc_landing.world.scenario import Scenario
 
     code = main(["land", "--scenario", "s0_calm", "--controller", "lqr-k3", "--seeds", "4",
                  "--seed-start", "0", "--workers", "2", "--json", "--db",

@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from mpc_landing import trial
+from mpc_landing.trials import live as trial
 from mpc_landing.cli import main
-from mpc_landing.flightlog import FlightLog, FlightLogError, replay, trial_result
-from mpc_landing.trial import TrialSettings
-from mpc_landing.wallclock import WallClock
+from mpc_landing.trials.flightlog import FlightLog, FlightLogError, replay, trial_result
+from mpc_landing.trials.live import TrialSettings
+from mpc_landing.trials.wallclock import WallClock
 
 pytest.importorskip("av")
 
@@ -25,7 +25,7 @@ pytest.importorskip("av")
 
 @pytest.fixture(scope="module")
 def drill():
-    from mpc_landing.vehicle.drills import run_drill
+    from mpc_landing.trials.drills import run_drill
 
     cache = {}
 
@@ -280,8 +280,8 @@ def test_trial_settings_are_validated():
 
 
 def test_the_emulator_process_takes_faults_on_stdin():
-    from mpc_landing.vehicle.ardrone.client import ARDroneClient
-    from mpc_landing.vehicle.rehearsal import EmulatorProcess
+    from mpc_landing.links.ardrone import ARDroneClient
+    from mpc_landing.trials.rehearsal import EmulatorProcess
 
     with EmulatorProcess("127.0.0.11", "s0_calm", 0, video=False) as em:
         assert em.ready["prior"]["std"] > 0 and len(em.ready["prior"]["rel"]) == 2
@@ -304,10 +304,10 @@ def test_fly_command_lands_the_emulator_on_the_simulated_mcu(tmp_path, capsys):
     from mpc_landing.heliport.client import HeliportClient
     from mpc_landing.heliport.firmware import SimulatedHeliport
     from mpc_landing.heliport.protocol import Status
-    from mpc_landing.sim.scenario import Scenario
-    from mpc_landing.vehicle.ardrone.drone import EmulatedDrone
-    from mpc_landing.vehicle.ardrone.emulator import DroneEmulator
-    from mpc_landing.vehicle.emulation import EventHeliport
+    from mpc_landing.world.scenario import Scenario
+    from mpc_landing.world.emulators.drone import EmulatedDrone
+    from mpc_landing.world.emulators.ardrone import DroneEmulator
+    from mpc_landing.world.emulators.base import EventHeliport
 
     with SimulatedHeliport(speed=1.0) as sim:
         with HeliportClient(sim.port, timeout=3.0) as hc:

@@ -10,8 +10,8 @@ from filterpy.kalman import KalmanFilter
 from mpc_landing.model import THESIS_TS, x_axis_model, y_axis_model
 
 from mpc_landing.onboard.wind import WindEstimator, WindSettings
-from mpc_landing.sim.plant import PlantConfig, TruthPlant
-from mpc_landing.vehicle.base import Command
+from mpc_landing.world.plant import PlantConfig, TruthPlant
+from mpc_landing.messages import Command
 
 
 def _fly(config, steps, yaw=0.0, seed=0, every=1, settings=WindSettings()):

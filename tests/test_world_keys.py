@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mpc_landing.sim.odometry import SimRobotOdometry
-from mpc_landing.sim.platform import Waypoints, constant_velocity
-from mpc_landing.sim.scenario import EXPERIMENTS, Scenario, ScenarioError
-from mpc_landing.sim.world import SimWorld
+from mpc_landing.world.odometry import SimRobotOdometry
+from mpc_landing.world.platform import Waypoints, constant_velocity
+from mpc_landing.world.scenario import EXPERIMENTS, Scenario, ScenarioError
+from mpc_landing.world.world import SimWorld
 from mpc_landing.heliport.link import ModelHeliport
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
 from mpc_landing.vision.fixmodel import CameraFixModel, FixModelParams
@@ -131,7 +131,7 @@ def test_the_accelerometer_keys_reach_the_plant():
 
 
 def test_the_tilt_limit_key_saturates_the_plant():
-    from mpc_landing.vehicle.base import Command
+    from mpc_landing.messages import Command
 
     assert Scenario().tilt_max == math.radians(12.0)  # the AR.Drone's euler_angle_max
     for limit in (math.radians(12.0), 0.35):
@@ -148,7 +148,7 @@ def test_the_tilt_limit_key_saturates_the_plant():
                                                  (0.2, -0.5, 0.35, "touchdown tilted 19.5 deg"),
                                                  (0.2, -0.5, 0.0, None)])
 def test_a_touchdown_that_would_tip_or_bounce_fails(vbx, vz, pitch, why):
-    from mpc_landing.vehicle.base import Command
+    from mpc_landing.messages import Command
 
     world = SimWorld(Scenario(start=(0.0, 0.0, 0.36), start_yaw=0.0), 0, ModelHeliport(),
                      "surrogate")

@@ -65,7 +65,7 @@ def number(low: float, high: float, unit: str = "", low_open: bool = True):
 
 def scenario(text: str):
     """A scenario option: ``experiments/NAME.toml`` or a TOML file, loaded and validated."""
-    from ..sim.scenario import Scenario, ScenarioError
+    from ..world.scenario import Scenario, ScenarioError
 
     try:
         return Scenario.load(text)

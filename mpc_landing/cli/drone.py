@@ -15,7 +15,7 @@ def loopback(text: str) -> str:
     """An emulator's address: loopback only (argparse type)."""
     import argparse
 
-    from ..vehicle.emulation import EmulatorError, check_loopback
+    from ..world.emulators.base import EmulatorError, check_loopback
 
     try:
         return check_loopback(text)
@@ -29,7 +29,7 @@ def cmd_emulate(args) -> int:
 
     import numpy as np
 
-    from ..vehicle.emulation import robot_report
+    from ..world.emulators.base import robot_report
 
     lock = threading.Lock()
 
@@ -89,7 +89,7 @@ def cmd_emulate(args) -> int:
 
 
 def _settings(args):
-    from ..trial import TrialSettings
+    from ..trials.live import TrialSettings
 
     try:
         return TrialSettings(controller=args.controller, max_height=args.max_height,
@@ -119,14 +119,14 @@ def _trial_lines(head: str, s: dict) -> list[str]:
 
 
 def cmd_fly(args) -> int:
-    from ..flightlog import FlightLog, FlightLogError
+    from ..trials.flightlog import FlightLog, FlightLogError
     from ..heliport.client import HeliportClient, HeliportError
     from ..heliport.link import SerialHeliport
-    from ..target_trial import run_target_trial
-    from ..trial import TrialError, run_trial
-    from ..vehicle.ardrone.client import ARDroneClient, ARDroneError
-    from ..vehicle.mavlink.protocol import MavlinkError
-    from ..vehicle.robot import RobotLink
+    from ..trials.target import run_target_trial
+    from ..trials.live import TrialError, run_trial
+    from ..links.ardrone import ARDroneClient, ARDroneError
+    from ..protocols.mavlink import MavlinkError
+    from ..links.robot import RobotLink
 
     s = _settings(args)
     if args.mode == "target" and args.mavlink is None:
@@ -179,11 +179,11 @@ def cmd_rehearse(args) -> int:
     from ..heliport.client import HeliportError
     from ..heliport.firmware import FirmwareError
     from ..stats import wilson_interval
-    from ..trial import TrialError
-    from ..vehicle.ardrone.client import ARDroneError
-    from ..vehicle.emulation import EmulatorError
-    from ..vehicle.mavlink.protocol import MavlinkError
-    from ..vehicle.rehearsal import RehearsalError, rehearse
+    from ..trials.live import TrialError
+    from ..links.ardrone import ARDroneError
+    from ..world.emulators.base import EmulatorError
+    from ..protocols.mavlink import MavlinkError
+    from ..trials.rehearsal import RehearsalError, rehearse
 
     sc = load_scenario(args.scenario)
     s = _settings(args)
@@ -249,7 +249,7 @@ def _pct(values, q):
 
 
 def cmd_replay(args) -> int:
-    from ..flightlog import FlightLogError, replay, trial_result
+    from ..trials.flightlog import FlightLogError, replay, trial_result
 
     try:
         r = replay(args.log)

@@ -12,8 +12,8 @@ def cmd_land(args) -> int:
     from ..heliport.firmware import FirmwareError, SimulatedHeliport
     from ..heliport.protocol import Status
     from ..heliport.link import SerialHeliport
-    from ..loop import run_landing
-    from ..sim.scenario import Scenario, ScenarioError
+    from ..trials.simulated import run_landing
+    from ..world.scenario import Scenario, ScenarioError
 
     try:
         scenario = Scenario.load(args.scenario)

@@ -7,7 +7,7 @@ from .common import UsageError
 
 
 def load_scenario(name: str):
-    from ..sim.scenario import Scenario, ScenarioError
+    from ..world.scenario import Scenario, ScenarioError
 
     try:
         return Scenario.load(name)
@@ -17,23 +17,23 @@ def load_scenario(name: str):
 
 def build_emulator(args, emit):
     """The emulator the arguments ask for (started), its world, and its fault switches."""
-    from ..vehicle.emulation import EmulatorError, EventHeliport
+    from ..world.emulators.base import EmulatorError, EventHeliport
 
     sc = load_scenario(args.scenario)
     heliport = EventHeliport(emit)
     try:
         if args.mavlink is None:
-            from ..vehicle.ardrone.drone import EmulatedDrone
-            from ..vehicle.ardrone.emulator import DroneEmulator
+            from ..world.emulators.drone import EmulatedDrone
+            from ..world.emulators.ardrone import DroneEmulator
 
             drone = EmulatedDrone(sc, args.seed, heliport=heliport)
             em = DroneEmulator(drone, args.address, video=not args.no_video, on_event=emit,
                                seed=args.seed)
             silent = "navdata_silent"
         else:
-            from ..vehicle.mavlink.autopilot import EmulatedAutopilot
-            from ..vehicle.mavlink.emulator import MavlinkEmulator
-            from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
+            from ..world.emulators.autopilot import EmulatedAutopilot
+            from ..world.emulators.mavlink import MavlinkEmulator
+            from ..protocols.mavlink import MavlinkError, parse_endpoint
 
             try:
                 _, host, port = parse_endpoint(args.mavlink)
@@ -58,11 +58,11 @@ def host_port(text: str, what: str) -> tuple[str, int]:
 
 def mavlink_vehicle(args):
     """The MAVLink vehicle of ``fly --mavlink``, its camera attached (validated first)."""
-    from ..vehicle.mavlink.client import MavlinkVehicle
-    from ..vehicle.mavlink.protocol import MavlinkError, parse_endpoint
+    from ..links.mavlink.client import MavlinkVehicle
+    from ..protocols.mavlink import MavlinkError, parse_endpoint
     from ..vision.camera import AR_DRONE2_BOTTOM
     from ..vision.detect import FiducialDetector
-    from ..vision.stream import CaptureCamera, H264StreamCamera
+    from ..links.camera import CaptureCamera, H264StreamCamera
 
     try:
         parse_endpoint(args.mavlink)

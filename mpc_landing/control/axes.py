@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 from ..units import wrap_angle, world_to_body
-from ..vehicle.base import Command
+from ..messages import Command
 from .base import Controller, LandingReference, LandingState, clip_abs
 from .mpc import LandingMPC, MPCSettings
 

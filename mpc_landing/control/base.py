@@ -17,7 +17,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..vehicle.base import Command
+from ..messages import Command
 
 
 @runtime_checkable

@@ -1,11 +1,10 @@
 """The landing MPC's condensed QP (see :mod:`.mpc` for the formulation): the stacked model,
 the LQ fallback and terminal weight, and the CasADi function from parameters to first move,
-built once per :class:`~.mpc.MPCSettings`."""
+built once per :class:`~.mpc_settings.MPCSettings`."""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -13,10 +12,8 @@ import scipy.linalg
 import scipy.sparse
 
 from ..model import vertical_model, x_axis_model, y_axis_model, yaw_rate_model
+from .mpc_settings import MPCSettings
 from .tuning import dlqr_scipy
-
-if TYPE_CHECKING:
-    from .mpc import MPCSettings
 
 NX, NU = 10, 4  # stacked state [tx, vx, ex, ty, vy, ey, vz, h, r, psi], inputs [px, py, vz, r]
 _BIG = 1e6

@@ -13,23 +13,14 @@
 from __future__ import annotations
 
 import time
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
+from ..messages import HeliportReplies
 from .client import HeliportError, HeliportTimeout
 from .emulator import FirmwareModel
 from .protocol import FRAME_LEN, FramedStatus, ProtocolError, decode_framed
 
 REQUESTS = ("open", "close", "status", "positions", "framed")
-
-
-class HeliportReplies(NamedTuple):
-    """The heliport's last answers, as the lander sees them."""
-
-    status: str | None = None  # last S reply (C, O, I, B), None if none since the last change
-    positions: tuple[int, ...] | None = None  # last P reply
-    error: str | None = None  # the driver's error, if the heliport failed to answer
-    framed: FramedStatus | None = None  # last F reply (measured positions, a jam)
-    framed_unsupported: bool = False  # the heliport does not answer F (the thesis firmware)
 
 
 class HeliportLink(Protocol):

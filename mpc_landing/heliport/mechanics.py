@@ -32,6 +32,11 @@ from .emulator import FirmwareModel
 from .protocol import PULSE_MAX_US, PULSE_MIN_US
 
 HULL_SIDE = 0.530  # m, thesis Sect. 5.1
+# m/s^2: the centering physics' gravity, the value its working space (Table 2) was computed
+# with.  Not units.STANDARD_GRAVITY on purpose: with 9.80665 the 30 deg centering of the
+# thesis sequence tips to the other side of a contact bifurcation (127 mm against 273 mm,
+# tests/test_mechanics.py), a sensitivity of the contact model, not of g.
+MUJOCO_GRAVITY = 9.81
 HULL_MASS = 0.42  # kg, AR.Drone with the indoor hull
 
 
@@ -99,7 +104,7 @@ def _mjcf(p: MechanicsParams) -> str:
     return f"""
 <mujoco model="heliport">
   <compiler angle="radian"/>
-  <option timestep="{p.timestep}" gravity="0 0 -9.81" integrator="implicitfast"/>
+  <option timestep="{p.timestep}" gravity="0 0 -{MUJOCO_GRAVITY}" integrator="implicitfast"/>
   <worldbody>
     <geom name="base" type="box" pos="0 0 -0.004" size="{h} {h} 0.004"
           friction="{p.friction_base} 0.005 0.0001" contype="2" conaffinity="1"/>

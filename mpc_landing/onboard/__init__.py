@@ -1,1 +1,1 @@
-"""What flies: the estimator, the sequencer and the lander (imports nothing from sim/)."""
+"""What flies: the estimator, the sequencer and the lander (imports neither the links nor the world)."""

@@ -1,31 +1,13 @@
-"""The sequencer's guards: plain functions of its :class:`~.sequencer.Inputs` (unit-tested),
-and the heliport's working space they judge a descent against (Table 2, recomputed by the
-centering physics)."""
+"""The sequencer's guards: plain functions of its :class:`~.states.Inputs` (unit-tested),
+judging a descent against the heliport's working space (:mod:`mpc_landing.heliport.workspace`)."""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
-import numpy as np
-
+from ..heliport.workspace import workspace_half_side
 from ..units import fold_quarter
-
-if TYPE_CHECKING:
-    from .sequencer import Inputs, SequencerSettings
-
-# Working space (hull centre, half side, m) per yaw offset (deg), from the centering physics
-# with the thesis's sequence (mpc-landing heliport workspace); beyond the last bin: no-go.
-WORKSPACE_HALF = ((0.0, 0.197), (10.0, 0.162), (20.0, 0.138), (30.0, 0.134))
-
-
-def workspace_half_side(yaw_offset: float) -> float:
-    """Half side (m) of the working space for a yaw offset (rad, folded by the hull's 90 deg
-    symmetry); 0 beyond 30 deg."""
-    a = abs(math.degrees(fold_quarter(yaw_offset)))
-    ys, ds = zip(*WORKSPACE_HALF)
-    return 0.0 if a > ys[-1] else float(np.interp(a, ys, ds))
-
+from .states import Inputs, SequencerSettings
 
 def predicted_touchdown_error(inp: Inputs) -> float:
     """2-sigma of the estimate plus the present horizontal error (m).  (Adding the drift an

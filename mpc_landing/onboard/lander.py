@@ -5,7 +5,7 @@ what a real drone has (DESIGN.md): the latest navdata, the camera fixes that arr
 robot's odometry messages that arrived, and the heliport's last replies.  The lander keeps a
 short navdata history to cast each (late) fix with the attitude and height of its frame, feeds
 the pad filter, steps the sequencer and the controller, and returns the command, the heliport
-request and the sequencer's new events.  It imports nothing from :mod:`mpc_landing.sim`.
+request and the sequencer's new events.  It imports nothing from :mod:`mpc_landing.world`.
 """
 
 from __future__ import annotations
@@ -13,13 +13,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 from ..control.base import LandingReference, LandingState
 from ..control.registry import landing_controller, spec
-from ..heliport.link import HeliportReplies
+from ..heliport.workspace import PAD_HEIGHT
 from ..units import body_to_world, wrap_angle
-from ..vehicle.base import Command, ControlState, Navdata
+from ..messages import Command, ControlState, Decision, Navdata, Sensors
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
 from .sequencer import Event, Inputs, Sequencer, SequencerSettings
@@ -28,35 +27,12 @@ from .wind import WindEstimator, WindSettings
 
 _LANDED = ControlState.LANDED  # (an Enum member read costs ~70 ns; every step reads it)
 
-class RobotOdometry(NamedTuple):
-    """A message of the ground robot's own odometry."""
-
-    t: float  # s, time of the measurement
-    velocity: tuple[float, float]  # m/s, the pad's world velocity
-
-
-class Sensors(NamedTuple):
-    t: float  # s, now
-    navdata: Navdata  # the latest sample received
-    fixes: tuple = ()  # PadFix es that arrived since the last step (stamped with frame time)
-    robot_odometry: tuple[RobotOdometry, ...] = ()  # messages that arrived since the last step
-    heliport: HeliportReplies = HeliportReplies()
-
-
-class Decision(NamedTuple):
-    command: Command
-    heliport: str | None  # request: "open", "close", "status", "positions", or None
-    events: tuple[Event, ...]  # the sequencer's transitions in this step
-    rel: tuple[float, float]  # m, estimated drone - pad (world), for logs
-    mode: str  # the sequencer's mode: climb, track, land
-
-
 @dataclass(frozen=True)
 class LanderSettings:
     """The lander's configuration (SI)."""
 
     controller: str = "mpc"  # a registered controller (control.registry)
-    pad_height: float = 0.35  # m, the pad's top above the floor, [0, 5)
+    pad_height: float = PAD_HEIGHT  # m, the pad's top above the floor, [0, 5)
     tilt_max: float = math.radians(12.0)  # rad, the drone's configured tilt limit, (0, 0.52]
     command_delay: float = 0.1  # s, the command link's latency the controllers model, [0, 1]
     climb_gain: float = 1.2  # 1/s, vertical speed per m of height error outside "track"

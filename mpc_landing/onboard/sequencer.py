@@ -26,31 +26,9 @@ The clock is injected (``t`` of every :meth:`Sequencer.step`); entry times are k
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from enum import Enum
-from typing import NamedTuple
-
+from .states import Event, Inputs, Outputs, SequencerSettings, State
 from .guards import (aligned, go_for_descent, judge_centering, nearest_alignment,
                      pad_ran_away, predicted_touchdown_error, touchdown_would_miss)
-
-
-class State(Enum):
-    IDLE = "idle"
-    TAKEOFF = "takeoff"
-    OPEN = "open"
-    ACQUIRE = "acquire"
-    APPROACH = "approach"
-    ALIGN = "align"
-    DESCEND = "descend"
-    FINAL = "final"
-    TOUCHDOWN = "touchdown"
-    CENTER = "center"
-    DONE = "done"
-    FAILED = "failed"
-
-    # Members are singletons compared by identity: hash them so too (Enum's own hash is a
-    # Python-level call; the timeouts are looked up by state every step).
-    __hash__ = object.__hash__
 
 
 # state groups (module constants: the step runs every plant step)
@@ -59,115 +37,6 @@ _ON_PAD = (State.TOUCHDOWN, State.CENTER)  # no battery abort: the motors are of
 _CONTACT_IS_TOUCHDOWN = (State.OPEN, State.ACQUIRE, State.APPROACH, State.ALIGN)  # (a climb
 # that starts low, a retry from the blind zone, may meet the pad first: the centering judges it)
 _ACTIVE = frozenset(State) - {State.IDLE, State.DONE, State.FAILED}  # failure checks apply
-
-_TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
-             (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
-             (State.FINAL, 8.0), (State.TOUCHDOWN, 2.0), (State.CENTER, 12.0))
-
-
-@dataclass(frozen=True)
-class SequencerSettings:
-    """Heights, times and tolerances of the landing (SI); checked on construction."""
-
-    approach_height: float = 1.5  # m above the pad, > 0
-    search_height: float = 2.7  # m above the pad, where ACQUIRE looks for it (camera: 3 m), > 0
-    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0
-    search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
-    search_rate: float = 0.4  # rad/s, angular rate around the spiral
-    search_climb: float = 0.7  # m, climb on target loss, >= 0 ...
-    max_search_height: float = 2.85  # m ... up to this (below the camera's 3 m), >= search
-    takeoff_height: float = 1.0  # m above the pad, > 0
-    final_height: float = 0.35  # m: below it the camera no longer sees the pad, > 0
-    final_sink_depth: float = 1.0  # m below the pad the FINAL height reference sits (a
-    # reference that far keeps the sink at the drone's limit: blind for ~0.6 s, not ~1.5 s)
-    acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
-    approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ... (>= 0)
-    approach_hold: float = 1.0  # s ... held that long, >= 0
-    align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN, (0, pi/4]
-    go_margin: float = 0.7  # descend while predicted error < margin x working space, (0, 1]
-    go_around_factor: float = 2.0  # go around when the error exceeds this x working space ...
-    go_around_time: float = 1.5  # s ... that long
-    miss_margin: float = 1.0  # FINAL (blind): go around when the predicted contact point is
-    # off this x working space ...
-    miss_hold: float = 0.1  # s ... that long ...
-    miss_floor: float = 0.12  # m ... above this height (below it, contact comes first)
-    final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
-    max_retries: int = 3  # target-lost climbs and go-arounds together, >= 0
-    timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
-    min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
-
-    def __post_init__(self):
-        def need(name, ok, what):
-            if not ok:
-                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
-
-        for name in ("approach_height", "search_height", "takeoff_height", "final_height",
-                     "max_search_height", "final_sink_depth"):
-            v = getattr(self, name)
-            need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
-        for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
-                     "approach_radius", "approach_hold", "go_around_time", "miss_hold",
-                     "miss_floor"):
-            v = getattr(self, name)
-            need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
-        need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
-        need("max_search_height", self.max_search_height >= self.search_height,
-             f">= search_height ({self.search_height} m)")
-        need("align_tolerance", 0 < self.align_tolerance <= math.pi / 4, "in (0, pi/4] rad")
-        need("go_margin", 0 < self.go_margin <= 1, "in (0, 1]")
-        need("miss_margin", 0 < self.miss_margin < math.inf, "finite and > 0")
-        need("final_sink", 0 < self.final_sink <= 2, "in (0, 2] m/s")
-        need("go_around_factor", 1 <= self.go_around_factor < math.inf, "finite and >= 1")
-        need("max_retries", isinstance(self.max_retries, int) and self.max_retries >= 0,
-             "an integer >= 0")
-        need("min_battery", 0 <= self.min_battery < 1, "in [0, 1)")
-        need("timeouts", isinstance(self.timeouts, tuple) and all(
-            isinstance(st, State) and v > 0 for st, v in self.timeouts),
-            "a tuple of (State, seconds > 0) pairs")
-
-    def with_timeout(self, state: State, seconds: float) -> "SequencerSettings":
-        """A copy with ``state``'s timeout set to ``seconds`` (``math.inf``: none)."""
-        rest = tuple(p for p in self.timeouts if p[0] != state)
-        return replace(self, timeouts=rest + ((state, float(seconds)),))
-
-
-class Inputs(NamedTuple):
-    """What the sequencer sees at one step."""
-
-    height: float  # m above the pad
-    tracking: bool  # the estimator tracks the pad
-    rel: tuple[float, float]  # m, drone - pad, estimated
-    rel_std: float  # m, horizontal 1-sigma of the estimate (sqrt of the largest eigenvalue)
-    yaw_offset: float  # rad, drone - pad, estimated
-    on_ground: bool = False  # touched down
-    battery: float = 1.0  # fraction
-    heliport_status: str | None = None  # last S reply (C, O, I, B), None if none yet
-    heliport_positions: tuple[int, ...] | None = None  # last P reply
-    heliport_error: str | None = None  # the driver's error, if the heliport failed to answer
-    heliport_framed: object | None = None  # last F reply (heliport.protocol.FramedStatus)
-    heliport_framed_unsupported: bool = False  # the heliport does not answer F
-    rel_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, drone - pad, estimated (world)
-    vz: float = 0.0  # m/s, the drone's vertical speed, up > 0
-
-
-class Outputs(NamedTuple):
-    """What the sequencer asks for."""
-
-    mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off)
-    height_ref: float  # m above the pad
-    yaw_offset_ref: float  # rad
-    fov: bool  # impose the field-of-view constraint
-    cone: bool  # impose the descent cone
-    heliport: str | None = None  # request: "open", "close", "status", "positions"
-    offset: tuple[float, float] = (0.0, 0.0)  # m, fly this far from the pad estimate (search)
-    offset_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, how fast that offset moves
-
-
-class Event(NamedTuple):
-    t: float
-    state: State
-    reason: str
-
 
 # --- the machine ----------------------------------------------------------------------------
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 from ..model import THESIS_P, THESIS_TS, x_axis_model, y_axis_model
 from ..units import body_to_world
-from ..vehicle.base import Navdata
+from ..messages import Navdata
 
 
 @dataclass(frozen=True)

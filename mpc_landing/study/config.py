@@ -30,7 +30,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from ..control.registry import CONTROLLERS
-from ..sim.scenario import Scenario, ScenarioError
+from ..world.scenario import Scenario, ScenarioError
 from ..tomlfile import read_toml
 
 CAMERAS = ("model", "render")

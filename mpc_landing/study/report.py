@@ -131,7 +131,7 @@ def figures(df, swept) -> dict[str, bytes]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..onboard.guards import WORKSPACE_HALF
+    from ..heliport.workspace import WORKSPACE_HALF
 
     figs = {}
     for key in swept:

@@ -38,7 +38,7 @@ def code_version() -> str:
 
 def run_trial(trial) -> tuple:
     """``(id, outcome, summary, traceback, seconds)``; never raises."""
-    from ..loop import run_landing
+    from ..trials.simulated import run_landing
 
     t0 = time.perf_counter()
     try:

@@ -3,7 +3,7 @@
 The loop is the same for every controller: ``u = controller.step(t, y, r)``, then the plant
 advances.  ``command_delay`` whole samples of transport delay sit between the controller and
 the plant.  Used by :mod:`mpc_landing.reproduce` and the tests; the full four-axis loop with the
-truth plant lives in :mod:`mpc_landing.sim.plant`.
+truth plant lives in :mod:`mpc_landing.world.plant`.
 """
 
 from __future__ import annotations

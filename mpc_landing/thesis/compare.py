@@ -35,9 +35,9 @@ import numpy as np
 
 from ..control.registry import CONTROLLERS
 from ..model import THESIS_TS, x_axis_model
-from ..sim.plant import PlantConfig, TruthPlant
-from ..sim.platform import accelerate_brake
-from ..vehicle.base import Command
+from ..world.plant import PlantConfig, TruthPlant
+from ..world.platform import accelerate_brake
+from ..messages import Command
 
 TS = THESIS_TS
 

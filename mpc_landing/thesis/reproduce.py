@@ -30,7 +30,7 @@ from ..control.tuning import (critical_parameters, critical_parameters_alg3, del
                              takahashi_gains)
 from ..model import (THESIS_P, THESIS_TS, AxisModel, arx_polynomials, plant32,
                     thesis_axis_model, x_axis_model)
-from ..sim.plant import Command, PlantConfig, TruthPlant
+from ..world.plant import Command, PlantConfig, TruthPlant
 from ..units import MDEG_PER_RAD, pitch_to_navdata
 
 TABLES_5_6 = DATA / "tables_5_6.csv"  # the thesis's Tables 5-6 (data/README.md)

@@ -6,28 +6,13 @@ image left the drone's left, see :mod:`mpc_landing.vision.camera`)."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
+from ..messages import PadFix
 from .camera import CameraModel
 
-
-class PadFix(NamedTuple):
-    """One detection of the pad."""
-
-    t: float  # s, time the frame was taken
-    center_px: np.ndarray  # (2,) pixel of the pad centre (distorted image; or a float pair)
-    yaw: float | None  # rad, pad yaw relative to the drone
-    cov_px: np.ndarray  # (2, 2) px^2, covariance of center_px (or nested float pairs)
-    yaw_var: float | None  # rad^2
-    markers: tuple[str, ...]  # which markers were used
-    detector: str
-
-    def to_dict(self) -> dict:
-        return {"found": True, "t": self.t, "center_px": [float(v) for v in self.center_px],
-                "yaw_rad": self.yaw, "cov_px": np.asarray(self.cov_px, dtype=float).tolist(), "yaw_var": self.yaw_var,
-                "markers": list(self.markers), "detector": self.detector}
+__all__ = ["PadFix"]  # (the record lives in messages; the detectors' helpers here)
 
 
 def _image_yaw(d_img: np.ndarray) -> float:

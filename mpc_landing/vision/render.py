@@ -22,6 +22,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from ..heliport.workspace import PAD_HEIGHT
 from .camera import AR_DRONE2_BOTTOM, CameraModel, Pose
 
 # BGR colours of the pattern
@@ -80,7 +81,7 @@ class Lighting:
 class RenderSettings:
     camera: CameraModel = AR_DRONE2_BOTTOM
     layout: PadLayout = field(default_factory=PadLayout)
-    pad_height: float = 0.35  # m, pad top above the floor (the robot)
+    pad_height: float = PAD_HEIGHT  # m, pad top above the floor (the robot)
     floor_seed: int = 0
     pad_resolution: float = 0.0005  # m per texture pixel
     floor_resolution: float = 0.005  # m per texture pixel

@@ -1,0 +1,438 @@
+"""A PX4 or ArduPilot vehicle over MAVLink: a :class:`~mpc_landing.messages.Vehicle`
+with the same interface as the AR.Drone link, so :func:`~mpc_landing.trials.live.run_trial` flies
+either (facts: ``docs/mavlink.md``).
+
+Two threads: **receive** decodes (pymavlink) the telemetry into navdata in SI/REP-103
+(:mod:`.telemetry`), and the command acknowledgements and parameter values;
+**monitor** sends the companion's ``HEARTBEAT`` at 1 Hz, re-sends an unacknowledged command
+every 0.25 s (at most 4 times), and keeps the link's own stops: telemetry silent for 250 ms ->
+hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why.
+
+Offboard (:meth:`send`): each command becomes a ``SET_ATTITUDE_TARGET``: the tilt as the
+attitude quaternion with the present heading, the yaw rate as the body yaw rate (roll and
+pitch rates ignored), and the vertical speed through the thrust model of :mod:`.thrust`,
+with the autopilot's own hover thrust (read at set-up).  The mode
+switch (PX4 OFFBOARD, ArduPilot GUIDED_NOGPS) is asked once a few setpoints have gone out
+(both refuse it without a stream).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections import deque
+
+from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_frd, quaternion_from_euler_frd,
+                      yaw_enu_to_ned)
+from ..camera import VideoFixes
+from ...messages import Command, ControlState, Limits, Navdata
+from ...protocols.mavlink import Encoder, MavlinkError, mavlink_module, parse_endpoint
+from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
+from .telemetry import KINDS as TELEMETRY, Telemetry
+from .thrust import VerticalSpeedThrust
+
+TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
+TELEMETRY_LAND = 2.0  # s of silent telemetry: land
+RETRY_EVERY, RETRIES = 0.25, 4
+SETPOINTS_BEFORE_OFFBOARD = 3
+MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
+MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID = 18, 8
+MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION = 6, 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+ATTITUDE_MASK = 1 | 2  # SET_ATTITUDE_TARGET: ignore the roll and pitch rates
+
+
+class MavlinkVehicle:
+    """The link to one autopilot.  ``endpoint``: ``udpin:HOST:PORT`` (listen there: PX4's
+    companion port 14540) or ``udpout:HOST:PORT`` (send there first).  ``camera``: a camera
+    of :mod:`mpc_landing.links.camera` (its :attr:`video` is the loop's camera), or None.
+    Times are seconds of :meth:`now`."""
+
+    def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
+                 source: tuple[int, int] = (1, 191), target_mode: bool = False,
+                 takeoff_altitude: float = 1.0):
+        self.kind, self.host, self.port = parse_endpoint(endpoint)
+        self.camera, self.target_mode = camera, target_mode
+        self.takeoff_altitude = takeoff_altitude
+        self._t0 = time.monotonic()
+        self.feed = camera.video if camera is not None else VideoFixes(None, self.now)
+        self._encoder = Encoder(*source)
+        self._tx = self._encoder.mav
+        self._rx = mavlink_module().MAVLink(None, srcSystem=source[0], srcComponent=source[1])
+        self._rx.robust_parsing = True
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.vehicle: tuple[str, int] | None = None if self.kind == "udpin" else \
+            (self.host, self.port)
+        self.system = self.autopilot = None  # the vehicle's system id, "px4" / "ardupilot"
+        self.limits = Limits()
+        self._thrust = VerticalSpeedThrust()
+        self.fault: str | None = None
+        self.telemetry = Telemetry()
+        self.armed = False
+        self.system_status = 0
+        self.custom_mode = 0
+        # commands
+        self._acks: dict[int, int] = {}  # command -> MAV_RESULT
+        self._pending: dict[int, list] = {}  # command -> [params, sent at, tries]
+        self._params: dict[str, float] = {}
+        self._setpoints = 0
+        self._wanted_mode: str | None = None  # what the loop asked the autopilot for
+        self.sent: deque[tuple[float, str]] = deque(maxlen=100000)
+        self.safety: list[tuple[float, str]] = []  # the link's own stops
+        self._safety_state: str | None = None
+
+    def now(self) -> float:
+        return time.monotonic() - self._t0
+
+    def attach(self, camera) -> None:
+        """Take ``camera`` (built on this link's clock, :meth:`now`) as the loop's camera."""
+        self.camera, self.feed = camera, camera.video
+
+    # --- life ----------------------------------------------------------------------------
+    def connect(self, timeout: float = 5.0) -> "MavlinkVehicle":
+        """Open the socket and wait for the autopilot's heartbeat."""
+        try:
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._sock.bind((self.host, self.port) if self.kind == "udpin" else
+                            ("127.0.0.1" if self.host.startswith("127.") else "", 0))
+            self._sock.settimeout(0.1)
+        except OSError as exc:
+            raise MavlinkError(f"cannot open {self.kind}:{self.host}:{self.port}: "
+                               f"{exc.strerror or exc}") from None
+        for target in (self._run_receive, self._run_monitor):
+            th = threading.Thread(target=target, name=f"mavlink-{target.__name__}",
+                                  daemon=True)
+            th.start()
+            self._threads.append(th)
+        self._heartbeat()
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            tel = self.telemetry
+            while self.autopilot is None or tel.nav is None or tel.velocity_ned is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._changed.wait(left)
+            ready = tel.velocity_ned is not None and tel.nav is not None
+        if not ready:
+            self.close()  # (not under the lock: the threads it joins take it)
+            raise MavlinkError(f"no PX4 or ArduPilot heartbeat, ATTITUDE and "
+                               f"LOCAL_POSITION_NED on {self.kind}:{self.host}:{self.port} "
+                               f"within {timeout:g} s")
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        for th in self._threads:
+            if th is not threading.current_thread():
+                th.join(timeout=2.0)
+        if self.camera is not None:
+            self.camera.close()
+        s = getattr(self, "_sock", None)
+        if s is not None:
+            s.close()
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- out -----------------------------------------------------------------------------
+    def _send(self, msg) -> None:
+        buf = self._encoder.pack(msg)
+        if self.vehicle is not None:
+            try:
+                self._sock.sendto(buf, self.vehicle)
+            except OSError:
+                pass
+
+    def _heartbeat(self) -> None:
+        self._send(self._tx.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER,
+                                             MAV_AUTOPILOT_INVALID, 0, 0, 4))
+
+    def command(self, cmd: int, *params: float, wait: float | None = 1.5) -> int | None:
+        """``COMMAND_LONG`` ``cmd`` with up to 7 params, re-sent until acknowledged.  With
+        ``wait`` (s), returns the MAV_RESULT or raises :class:`MavlinkError`; else None at
+        once (the monitor keeps re-sending)."""
+        p = (list(params) + [0.0] * 7)[:7]
+        with self._lock:
+            self._acks.pop(cmd, None)
+            self._pending[cmd] = [p, self.now(), 0]
+        self._send_command(cmd, p, 0)
+        if wait is None:
+            return None
+        deadline = time.monotonic() + wait
+        with self._lock:
+            while cmd not in self._acks:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self._pending.pop(cmd, None)
+                    raise MavlinkError(f"the autopilot did not acknowledge command {cmd} "
+                                       f"within {wait:g} s")
+                self._changed.wait(left)
+            return self._acks[cmd]
+
+    def _send_command(self, cmd: int, p: list, confirmation: int) -> None:
+        self._send(self._tx.command_long_encode(self.system or 1, 1, cmd, confirmation, *p))
+
+    def set_param(self, name: str, value: float, timeout: float = 1.0) -> float:
+        """``PARAM_SET`` until the autopilot echoes it; returns the value it kept."""
+        for _ in range(3):
+            with self._lock:
+                self._params.pop(name, None)
+            self._send(self._tx.param_set_encode(self.system or 1, 1, name.encode(),
+                                                 float(value), 9))
+            deadline = time.monotonic() + timeout / 3
+            with self._lock:
+                while name not in self._params and time.monotonic() < deadline:
+                    self._changed.wait(deadline - time.monotonic())
+                if name in self._params:
+                    return self._params[name]
+        raise MavlinkError(f"the autopilot did not take parameter {name}={value:g}")
+
+    def get_param(self, name: str, timeout: float = 1.0) -> float:
+        with self._lock:
+            self._params.pop(name, None)
+        self._send(self._tx.param_request_read_encode(self.system or 1, 1, name.encode(), -1))
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while name not in self._params:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise MavlinkError(f"the autopilot has no parameter {name}")
+                self._changed.wait(left)
+            return self._params[name]
+
+    # --- set-up and flight ---------------------------------------------------------------
+    def setup(self, limits: Limits, timeout: float = 1.0) -> None:
+        """The limits and failsafes as autopilot parameters (:func:`autopilot_params`); the
+        hover thrust for the thrust model."""
+        for name, value in autopilot_params(self.autopilot, limits, self.target_mode).items():
+            self.set_param(name, value, timeout)
+        self.limits = limits
+        self._thrust.hover = self.get_param("MPC_THR_HOVER" if self.autopilot == "px4" else
+                                           "MOT_THST_HOVER", timeout)
+
+    def flat_trim(self) -> None:
+        """Nothing: an autopilot calibrates its sensors itself (the AR.Drone needs FTRIM)."""
+
+    def _mode_params(self, mode: str) -> tuple:
+        if self.autopilot == "px4":
+            main, sub = PX4_MODES[mode]
+            return 176, 1.0, float(main), float(sub)
+        return 176, 1.0, float(ARDUPILOT_MODES[mode])
+
+    def _refuse(self, what: str, result: int) -> None:
+        if result != 0:
+            raise MavlinkError(f"the autopilot refused {what} (MAV_RESULT {result})")
+
+    def takeoff(self) -> None:
+        """Arm and take off to :attr:`takeoff_altitude` (ArduPilot: in GUIDED)."""
+        if self.autopilot == "ardupilot":
+            self._refuse("GUIDED", self.command(*self._mode_params("guided")))
+        self._refuse("arming", self.command(400, 1.0))
+        self._refuse("take-off", self.command(22, *[0.0] * 6, self.takeoff_altitude))
+        with self._lock:
+            self._wanted_mode = None
+            self._setpoints = 0
+
+    def _ask_mode(self, mode: str) -> None:
+        with self._lock:
+            if self._wanted_mode == mode:
+                return
+            self._wanted_mode = mode
+        if mode == "land" and self.autopilot == "px4":
+            # the precision-landing mode: 2 = required (target mode), 0 = none
+            self.command(21, 0.0, 2.0 if self.target_mode else 0.0, wait=None)
+        else:
+            self.command(*self._mode_params(mode), wait=None)
+
+    def land(self) -> None:
+        self._ask_mode("land")
+
+    def yaw_to(self, heading: float) -> None:
+        """Hold position and turn to ``heading`` (rad, ENU): PX4 ``MAV_CMD_DO_REPOSITION``
+        (position NaN: where it is), ArduPilot GUIDED then ``MAV_CMD_CONDITION_YAW``
+        (absolute).  Blocks until acknowledged."""
+        deg = math.degrees(yaw_enu_to_ned(heading)) % 360.0
+        with self._lock:
+            self._wanted_mode = "hold"
+        if self.autopilot == "px4":
+            nan = float("nan")
+            self._refuse("the heading", self.command(192, -1.0, 0.0, 0.0, deg, nan, nan, nan))
+        else:
+            self._refuse("GUIDED", self.command(*self._mode_params("guided")))
+            self._refuse("the heading", self.command(115, deg, 0.0, 0.0, 0.0))
+
+    def hover(self) -> None:
+        self._ask_mode("hold")
+
+    def emergency(self) -> None:
+        """Stop the motors: PX4 flight termination, ArduPilot a forced disarm."""
+        if self.autopilot == "px4":
+            self.command(185, 1.0, wait=None)
+        else:
+            self.command(400, 0.0, 21196.0, wait=None)
+
+    # --- the Vehicle protocol ------------------------------------------------------------
+    def navdata(self) -> Navdata:
+        with self._lock:
+            if self.telemetry.nav is None:
+                raise MavlinkError("no telemetry yet")
+            return self.telemetry.nav
+
+    def send(self, command: Command) -> None:
+        """Fly ``command`` (SI) from now on: one ``SET_ATTITUDE_TARGET`` at once."""
+        nav = self.telemetry.nav
+        if nav is None:
+            return
+        t = self.now()
+        lim = self.limits
+        pitch = max(-lim.tilt_max, min(lim.tilt_max, command.pitch))
+        roll = max(-lim.tilt_max, min(lim.tilt_max, command.roll))
+        vz_cmd = max(-lim.vz_max, min(lim.vz_max, command.vz))
+        rate = max(-lim.yaw_rate_max, min(lim.yaw_rate_max, command.yaw_rate))
+        thrust = self._thrust.thrust(t, vz_cmd, nav.vz, math.cos(nav.roll) * math.cos(nav.pitch))
+        q = quaternion_from_euler_frd(*euler_flu_to_frd(roll, pitch, nav.yaw))
+        self.feed.commanded()
+        self._send(self._tx.set_attitude_target_encode(
+            int(1000 * t) & 0xFFFFFFFF, self.system or 1, 1, ATTITUDE_MASK, q, 0.0, 0.0,
+            -rate, thrust))
+        sent = self.now()
+        self.sent.append((sent, "setpoint"))
+        self.feed.sent(sent)
+        with self._lock:
+            self._setpoints += 1
+            ask = self._setpoints >= SETPOINTS_BEFORE_OFFBOARD and self._wanted_mode is None
+        if ask:
+            self._ask_mode("offboard")
+
+    def landing_target(self, t: float, pad_world, rel_world, pad_height: float) -> None:
+        """One ``LANDING_TARGET`` (type 2, vision fiducial, position form) for the pad at
+        ``pad_world`` (m, ENU, the vehicle's local frame) / ``rel_world`` (pad - vehicle):
+        PX4 in local NED, ArduPilot in body FRD."""
+        nav = self.telemetry.nav
+        if nav is None:
+            return
+        if self.autopilot == "px4":
+            x, y, z = enu_to_ned(pad_world[0], pad_world[1], pad_height)
+            frame = 1
+        else:
+            roll, pitch, yaw = euler_flu_to_frd(nav.roll, nav.pitch, nav.yaw)
+            n, e, d = enu_to_ned(rel_world[0], rel_world[1], pad_height - nav.altitude)
+            x, y, z = ned_to_frd((n, e, d), roll, pitch, yaw)
+            frame = 12
+        dist = math.sqrt(x * x + y * y + z * z)
+        self._send(self._tx.landing_target_encode(
+            int(1e6 * t), 0, frame, 0.0, 0.0, dist, 0.0, 0.0, x, y, z, (1.0, 0.0, 0.0, 0.0),
+            2, 1))
+
+    # --- what the vehicle says -----------------------------------------------------------
+    @property
+    def control_state(self) -> ControlState | None:
+        nav = self.telemetry.nav
+        return None if nav is None else nav.control_state
+
+    @property
+    def hover_thrust(self) -> float:
+        """The autopilot's hover thrust (fraction), read at :meth:`setup`."""
+        return self._thrust.hover
+
+    @property
+    def navdata_times(self):
+        """When the latest navdata samples came (s, :meth:`now`; the last 600)."""
+        return self.telemetry.times
+
+    @property
+    def emergency_state(self) -> bool:
+        return self.system_status in (MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION)
+
+    # --- threads -------------------------------------------------------------------------
+    def _run_receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, source = self._sock.recvfrom(65536)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                time.sleep(0.1)
+                continue
+            t = self.now()
+            try:
+                messages = self._rx.parse_buffer(data) or []
+            except Exception:  # (pymavlink raises its own and struct errors on bad bytes)
+                continue
+            with self._lock:
+                for msg in messages:
+                    self._take(msg, t, source)
+                self._changed.notify_all()
+
+    def _take(self, msg, t: float, source) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            return
+        if kind == "HEARTBEAT":
+            if msg.autopilot not in (MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA):
+                return
+            if self.system is None:
+                self.system = msg.get_srcSystem()
+                self.autopilot = "px4" if msg.autopilot == MAV_AUTOPILOT_PX4 else "ardupilot"
+                if self.vehicle is None:
+                    self.vehicle = source
+            self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            self.system_status, self.custom_mode = msg.system_status, msg.custom_mode
+            return
+        if self.system is None or msg.get_srcSystem() != self.system:
+            return
+        if kind in TELEMETRY:
+            self.telemetry.take(msg, t)
+        elif kind == "COMMAND_ACK":
+            if msg.result != 5:  # (5: in progress)
+                self._acks[msg.command] = msg.result
+                self._pending.pop(msg.command, None)
+        elif kind == "PARAM_VALUE":
+            self._params[msg.param_id.rstrip("\x00")] = float(msg.param_value)
+
+    def _run_monitor(self) -> None:
+        beat = -math.inf
+        while not self._stop.wait(0.05):
+            now = self.now()
+            if now - beat >= 1.0:
+                beat = now
+                self._heartbeat()
+            with self._lock:
+                resend = []
+                for cmd, entry in list(self._pending.items()):
+                    p, at, tries = entry
+                    if now - at >= RETRY_EVERY:
+                        if tries >= RETRIES:
+                            del self._pending[cmd]
+                            continue
+                        entry[1], entry[2] = now, tries + 1
+                        resend.append((cmd, p, tries + 1))
+                age = now - self.telemetry.t
+                stop = None
+                if self.telemetry.nav is not None and age > TELEMETRY_LAND:
+                    stop = "land"
+                    self.fault = self.fault or (f"telemetry silent for {TELEMETRY_LAND:g} s: "
+                                                f"landing")
+                elif self.telemetry.nav is not None and age > TELEMETRY_HOLD:
+                    stop = "hold"
+                changed = stop != self._safety_state
+                if changed and stop is None and self.fault is None:
+                    # telemetry is back after a hold: the next setpoints ask for offboard
+                    self._wanted_mode, self._setpoints = None, 0
+                self._safety_state = stop
+            for cmd, p, tries in resend:
+                self._send_command(cmd, p, tries)
+            if changed and stop is not None:
+                self.safety.append((now, stop))
+                self._ask_mode(stop)

@@ -1,0 +1,41 @@
+"""What a trial asks of a PX4 or ArduPilot autopilot: the parameters it sets and the numbers
+of the modes it switches to (``docs/mavlink.md``)."""
+
+from __future__ import annotations
+
+import math
+
+from ...messages import Limits
+
+# (main mode, sub mode) for PX4, the mode number for ArduPilot Copter
+PX4_MODES = {"hold": (4, 3), "offboard": (6, 0), "land": (4, 6)}
+ARDUPILOT_MODES = {"hold": 5, "offboard": 20, "land": 9, "guided": 4}
+
+
+# m: in target mode the precision landing sinks only this close to the target (PX4
+# PLD_HACC_RAD, ArduPilot PLND_XY_DIST_MAX; both default to 0.2 m, the edge of the hull's
+# working space at 0 deg, 0.197 m): half of that space, so that it lands where the flaps centre
+PRECLAND_RADIUS = 0.1
+
+
+def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
+    """The parameters a trial sets: the limits, the failsafes that mirror the AR.Drone link's
+    stops (setpoints lost 0.25 s -> hold; companion link lost 2 s -> land), and in target mode
+    precision landing on a moving target."""
+    if autopilot == "px4":
+        p = {"MPC_TILTMAX_AIR": math.degrees(limits.tilt_max), "MPC_Z_VEL_MAX_UP": limits.vz_max,
+             "MPC_Z_VEL_MAX_DN": limits.vz_max,
+             "MPC_YAWRAUTO_MAX": math.degrees(limits.yaw_rate_max),
+             "LNDMC_ALT_MAX": limits.altitude_max, "COM_OF_LOSS_T": 0.25,
+             "COM_OBL_RC_ACT": 5.0, "COM_DL_LOSS_T": 2.0, "NAV_DLL_ACT": 3.0}
+        if target_mode:
+            p["LTEST_MODE"] = 1.0  # the landing target moves
+            p["PLD_HACC_RAD"] = PRECLAND_RADIUS
+        return p
+    p = {"ANGLE_MAX": 100.0 * math.degrees(limits.tilt_max),
+         "PILOT_SPEED_UP": 100.0 * limits.vz_max, "FENCE_ALT_MAX": limits.altitude_max,
+         "GUID_TIMEOUT": 0.25, "FS_GCS_ENABLE": 5.0, "FS_GCS_TIMEOUT": 2.0}
+    if target_mode:
+        p.update({"PLND_ENABLED": 1.0, "PLND_TYPE": 1.0, "PLND_OPTIONS": 1.0,
+                  "PLND_XY_DIST_MAX": PRECLAND_RADIUS})
+    return p

@@ -1,0 +1,90 @@
+"""A MAVLink vehicle's telemetry as navdata in SI/REP-103 (``units.py``: FRD/NED -> FLU/ENU).
+
+:class:`Telemetry` takes the decoded messages of the vehicle's system and keeps the latest
+:class:`~mpc_landing.messages.Navdata`, made on each ``ATTITUDE`` from it and the latest
+``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one came within 0.5 s; else
+the local position's), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
+accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
+0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from ...units import MS2_PER_MG, euler_frd_to_flu, frd_to_flu, ned_to_enu, world_to_body
+from ...messages import ControlState, Navdata
+from ...protocols.mavlink import LANDED_STATES
+
+# the float fields read from each telemetry message (a message with a non-finite one is dropped)
+_FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
+                 "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
+                 "HIGHRES_IMU": ("xacc", "yacc")}
+FRESH = 0.5  # s: a height or accelerometer reading this recent goes into the navdata
+KINDS = frozenset({*_FLOAT_FIELDS, "SCALED_IMU", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE",
+                   "SYS_STATUS"})
+
+
+class Telemetry:
+    """The latest navdata from a vehicle's telemetry messages (times: the link's clock)."""
+
+    def __init__(self):
+        self.nav: Navdata | None = None  # the latest sample, None before an ATTITUDE
+        self.t = -math.inf  # s, when the latest ATTITUDE came
+        self.times: deque[float] = deque(maxlen=600)  # s, the ATTITUDE arrivals
+        self.position_ned: tuple[float, float, float] | None = None  # m, local
+        self.velocity_ned: tuple[float, float, float] | None = None  # m/s, local
+        self.bad = 0  # messages dropped for a non-finite value
+        self._att = None  # (roll, pitch, yaw, yaw rate), FRD
+        self._dist: tuple[float, float] | None = None  # (arrival, m)
+        self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
+        self._landed_state = 0
+        self._battery = 1.0
+
+    def take(self, msg, t: float) -> None:
+        """Fuse one message of a kind in :data:`KINDS` that came at ``t`` (s)."""
+        kind = msg.get_type()
+        fields = _FLOAT_FIELDS.get(kind)
+        if fields is not None and not all(math.isfinite(getattr(msg, f)) for f in fields):
+            self.bad += 1
+            return
+        if kind == "ATTITUDE":
+            self._att = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
+            self.t = t
+            self.times.append(t)
+            self._navdata(t)
+        elif kind == "LOCAL_POSITION_NED":
+            self.velocity_ned = (msg.vx, msg.vy, msg.vz)
+            self.position_ned = (msg.x, msg.y, msg.z)
+        elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
+            x, y, _ = frd_to_flu(msg.xacc, msg.yacc, 0.0)
+            self._accel = (t, x, y)
+        elif kind == "SCALED_IMU":  # ArduPilot: mG, body FRD
+            x, y, _ = frd_to_flu(msg.xacc * MS2_PER_MG, msg.yacc * MS2_PER_MG, 0.0)
+            self._accel = (t, x, y)
+        elif kind == "DISTANCE_SENSOR":
+            self._dist = (t, msg.current_distance / 100.0)
+        elif kind == "EXTENDED_SYS_STATE":
+            self._landed_state = msg.landed_state
+        elif kind == "SYS_STATUS":
+            if msg.battery_remaining >= 0:
+                self._battery = msg.battery_remaining / 100.0
+
+    def _navdata(self, t: float) -> None:
+        """A navdata sample from the latest telemetry (on each ATTITUDE)."""
+        roll, pitch, yaw = euler_frd_to_flu(*self._att[:3])
+        vx = vy = vz = 0.0
+        if self.velocity_ned is not None:
+            ve, vn, vu = ned_to_enu(*self.velocity_ned)
+            vx, vy = world_to_body(yaw, ve, vn)
+            vz = vu
+        if self._dist is not None and t - self._dist[0] < FRESH:
+            altitude = self._dist[1]
+        else:
+            altitude = -self.position_ned[2] if self.position_ned is not None else 0.0
+        state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
+        a = self._accel
+        accel = (a[1], a[2]) if a is not None and t - a[0] < FRESH else None
+        self.nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
+                           self._battery, accel)

@@ -1,0 +1,62 @@
+"""The MAVLink boundary: pymavlink's MAVLink 2 codec (the optional extra ``[mavlink]``) and the
+endpoint addresses the CLI takes."""
+
+from __future__ import annotations
+
+import re
+import threading
+
+from ..messages import ControlState
+
+# EXTENDED_SYS_STATE.landed_state -> the vehicle interface's control state
+LANDED_STATES = {1: ControlState.LANDED, 2: ControlState.FLYING, 3: ControlState.TAKING_OFF,
+                 4: ControlState.LANDING}
+
+
+class MavlinkError(RuntimeError):
+    """The vehicle did not answer as MAVLink says, or the backend cannot run."""
+
+
+def mavlink_module():
+    """pymavlink's MAVLink 2 ``common`` dialect (``LANDING_TARGET`` with its position fields)."""
+    try:
+        from pymavlink.dialects.v20 import common
+    except ImportError:
+        raise MavlinkError("the MAVLink backend needs pymavlink: "
+                           "pip install 'mpc-landing[mavlink]'") from None
+    return common
+
+
+class Encoder:
+    """pymavlink's MAVLink 2 encoder for one (system, component): :attr:`mav` builds the
+    messages (``mav.heartbeat_encode(...)``), :meth:`pack` turns them into bytes with the
+    link's sequence number, from any thread."""
+
+    def __init__(self, system: int, component: int):
+        self.mav = mavlink_module().MAVLink(None, srcSystem=system, srcComponent=component)
+        self._lock = threading.Lock()
+
+    def pack(self, msg) -> bytes:
+        with self._lock:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+
+_ENDPOINT = re.compile(r"^(udp|udpin|udpout):([0-9.]+):([0-9]{1,5})$")
+
+
+def parse_endpoint(text: str) -> tuple[str, str, int]:
+    """``udp:HOST:PORT`` (as ``udpin``: listen there), ``udpin:HOST:PORT`` or
+    ``udpout:HOST:PORT`` (send there) -> ``(kind, host, port)``; ValueError naming the text."""
+    m = _ENDPOINT.match(text.strip())
+    if m is None:
+        raise ValueError(f"MAVLink endpoint {text!r}: want udp:HOST:PORT, udpin:HOST:PORT or "
+                         f"udpout:HOST:PORT")
+    kind, host, port = m.group(1), m.group(2), int(m.group(3))
+    if not 0 < port < 65536:
+        raise ValueError(f"MAVLink endpoint {text!r}: port {port} outside 1-65535")
+    parts = host.split(".")
+    if len(parts) != 4 or any(int(p) > 255 for p in parts):
+        raise ValueError(f"MAVLink endpoint {text!r}: {host} is not an IPv4 address")
+    return ("udpin" if kind == "udp" else kind), host, port

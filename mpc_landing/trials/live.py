@@ -1,0 +1,378 @@
+"""Live landing trials: pre-flight checks, the wall clock, the safety stops, one landing.
+
+The lander and the loop are the simulation's (:class:`~mpc_landing.onboard.lander.Lander`,
+:func:`~mpc_landing.trials.loop.fly`); here they meet a live vehicle (the AR.Drone link), a live
+heliport (the serial driver) and wall time.  Safety stops (``docs/trials.md``):
+
+* navdata silent for 250 ms -> hover, for 2 s -> land: the vehicle's own sender thread
+  (:mod:`~mpc_landing.links.ardrone`), whatever the loop does;
+* Ctrl-C -> land; a second Ctrl-C (or Enter on the terminal) -> emergency (motors off);
+* geofence: higher than ``max_height`` above the pad, or farther than ``max_distance`` from
+  the pad's last estimate -> land;
+* battery below ``land_battery`` -> land;
+* an abort of the sequencer (FAILED) -> hover for ``abort_hover`` s and report, then land.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from ..heliport.client import HeliportError
+from ..heliport.workspace import PAD_HEIGHT
+from ..heliport.protocol import Status
+from .loop import fly
+from ..onboard.lander import Lander, LanderSettings
+from ..onboard.sequencer import State
+from ..messages import Command, ControlState, Limits
+from .wallclock import WallClock
+
+
+class TrialError(RuntimeError):
+    """A trial that must not start (a failed pre-flight check) or cannot go on."""
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """One trial's settings (SI)."""
+
+    controller: str = "mpc"
+    pad_height: float = PAD_HEIGHT  # m, the pad's top above the floor
+    command_delay: float = 0.1  # s, the command latency the controllers model
+    limits: Limits = field(default_factory=Limits)
+    dt: float = 0.033  # s, the control period (the controllers' sample time)
+    duration: float = 120.0  # s, the longest flight
+    min_navdata_rate: float = 10.0  # Hz, pre-flight
+    min_frames: int = 5  # frames decoded in the pre-flight window
+    min_battery: float = 0.3  # fraction, pre-flight
+    land_battery: float = 0.2  # fraction: below it in flight, land
+    max_height: float = 3.0  # m above the pad: higher, land
+    max_distance: float = 4.0  # m from the pad's last estimate: farther, land
+    abort_hover: float = 5.0  # s of hover after a sequencer abort before landing
+    preflight_window: float = 1.0  # s
+    heliport_timeout: float = 8.0  # s for the flaps to report O
+    takeoff_timeout: float = 10.0  # s to leave the ground
+    landed_timeout: float = 15.0  # s to be down after a land command
+
+    def __post_init__(self):
+        checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
+                  ("command_delay", 0 <= self.command_delay <= 1, "in [0, 1] s"),
+                  ("dt", 0.01 <= self.dt <= 0.2, "in [0.01, 0.2] s"),
+                  ("duration", 0 < self.duration <= 3600, "in (0, 3600] s"),
+                  ("min_navdata_rate", 0 <= self.min_navdata_rate <= 1000, "in [0, 1000] Hz"),
+                  ("min_frames", 0 <= self.min_frames <= 1000, "in [0, 1000]"),
+                  ("min_battery", 0 <= self.min_battery <= 1, "in [0, 1]"),
+                  ("land_battery", 0 <= self.land_battery <= 1, "in [0, 1]"),
+                  ("max_height", 0 < self.max_height <= 100, "in (0, 100] m"),
+                  ("max_distance", 0 < self.max_distance <= 1000, "in (0, 1000] m"),
+                  ("abort_hover", 0 <= self.abort_hover <= 600, "in [0, 600] s"),
+                  ("preflight_window", 0.1 <= self.preflight_window <= 60, "in [0.1, 60] s"),
+                  ("heliport_timeout", 0 < self.heliport_timeout <= 120, "in (0, 120] s"),
+                  ("takeoff_timeout", 0 < self.takeoff_timeout <= 120, "in (0, 120] s"),
+                  ("landed_timeout", 0 < self.landed_timeout <= 120, "in (0, 120] s"))
+        for name, ok, what in checks:
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+
+class TrialResult(NamedTuple):
+    success: bool
+    centering: str | None
+    failure: str | None
+    events: list  # (t, state, reason)
+    stops: list  # (t, kind, detail): the safety stops that fired
+    latencies_s: list  # frame arrival -> the command after its fix was sent
+    command_periods_s: list  # between datagrams while the lander flew
+    navdata_rate_hz: float  # pre-flight
+    frames: int  # decoded
+    duration_s: float
+    control_state: str  # the drone's state at the end
+
+    def summary(self) -> dict:
+        def pct(v, q):
+            return float(np.percentile(v, q)) if len(v) else None
+
+        lat, per = self.latencies_s, self.command_periods_s
+        return {"success": self.success, "centering": self.centering, "failure": self.failure,
+                "events": [{"t": round(t, 3), "state": s, "reason": r}
+                           for t, s, r in self.events],
+                "stops": [{"t": round(t, 3), "kind": k, "detail": d} for t, k, d in self.stops],
+                "latency_median_s": pct(lat, 50), "latency_p99_s": pct(lat, 99),
+                "latencies": len(lat), "command_period_median_s": pct(per, 50),
+                "command_period_p1_s": pct(per, 1), "command_period_p99_s": pct(per, 99),
+                "navdata_rate_hz": self.navdata_rate_hz, "frames": self.frames,
+                "duration_s": self.duration_s, "control_state": self.control_state}
+
+
+# --- the heliport, logged --------------------------------------------------------------------
+
+class LoggedHeliport:
+    """A heliport link whose traffic goes into the flight log."""
+
+    def __init__(self, link, log, now):
+        self.link, self.log, self.now = link, log, now
+
+    def advance(self, dt: float) -> None:
+        self.link.advance(dt)
+
+    def _call(self, name: str, *args):
+        try:
+            reply = getattr(self.link, name)(*args)
+        except HeliportError as exc:
+            if self.log is not None:
+                self.log.heliport(self.now(), name, f"error: {exc}")
+            raise
+        if self.log is not None:
+            self.log.heliport(self.now(), name, "" if reply is None else str(reply))
+        return reply
+
+    def status(self):
+        return self._call("status")
+
+    def positions(self):
+        return self._call("positions")
+
+    def framed(self):
+        return self._call("framed")
+
+    def open(self):
+        return self._call("open")
+
+    def close(self):
+        return self._call("close")
+
+
+# --- the guard -------------------------------------------------------------------------------
+
+class SafetyGuard:
+    """The loop's safety stops; ``interrupt()`` is the operator (Ctrl-C)."""
+
+    def __init__(self, drone, settings: TrialSettings, record):
+        self.drone, self.s, self.record = drone, settings, record
+        self.interrupts = 0
+        self.stop: str | None = None  # "land" or "emergency", once fired
+
+    def interrupt(self) -> None:
+        self.interrupts += 1
+        if self.interrupts >= 2:  # at once, from the signal handler: motors off
+            self.drone.emergency()
+            self.record(self.drone.now(), "emergency", "second interrupt")
+            self.stop = "emergency"
+
+    def _land(self, t: float, why: str) -> None:
+        self.drone.land()
+        self.record(t, "land", why)
+        self.stop = "land"
+
+    def __call__(self, t: float, sensors, decision) -> Command | None:
+        s, nav = self.s, sensors.navdata
+        if self.stop is not None:
+            return None
+        if self.interrupts >= 1:
+            self._land(t, "operator interrupt")
+            return None
+        airborne = nav.control_state not in (ControlState.LANDED, ControlState.DEFAULT)
+        if airborne and nav.battery < s.land_battery:
+            self._land(t, f"battery {100 * nav.battery:.0f} % below {100 * s.land_battery:.0f} %")
+            return None
+        height = nav.altitude - s.pad_height
+        if airborne and height > s.max_height:
+            self._land(t, f"geofence: {height:.2f} m above the pad (limit {s.max_height:g} m)")
+            return None
+        dist = math.hypot(*decision.rel)
+        if airborne and dist > s.max_distance:
+            self._land(t, f"geofence: {dist:.2f} m from the pad's estimate "
+                          f"(limit {s.max_distance:g} m)")
+            return None
+        if decision.mode == "land":
+            self.drone.land()  # motors off on the pad (the drone's own landing)
+        return decision.command
+
+
+# --- one trial -------------------------------------------------------------------------------
+
+def preflight(drone, heliport, s: TrialSettings) -> float:
+    """Check navdata rate, battery, the drone landed, camera frames, the heliport open (O).
+    Returns the navdata rate; raises :class:`TrialError` listing every failed check."""
+    frames0 = drone.feed.frames_decoded
+    t0 = drone.now()
+    time.sleep(s.preflight_window)
+    times = [t for t in list(drone.navdata_times) if t >= t0]
+    rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else 0.0
+    problems = []
+    if rate < s.min_navdata_rate:
+        problems.append(f"navdata at {rate:.1f} Hz (need {s.min_navdata_rate:g})")
+    nav = drone.navdata()
+    if nav.battery < s.min_battery:
+        problems.append(f"battery {100 * nav.battery:.0f} % (need {100 * s.min_battery:.0f} %)")
+    if nav.control_state != ControlState.LANDED or drone.emergency_state:
+        problems.append(f"the drone is {nav.control_state.name.lower()}"
+                        f"{' in emergency' if drone.emergency_state else ''}, not landed")
+    frames = drone.feed.frames_decoded - frames0
+    if frames < s.min_frames:
+        problems.append(f"{frames} camera frames in {s.preflight_window:g} s "
+                        f"(need {s.min_frames})")
+    try:
+        heliport.open()
+        deadline = time.monotonic() + s.heliport_timeout
+        status = None
+        while time.monotonic() < deadline:
+            status = heliport.status()
+            if status == Status.OPEN.value:
+                break
+            time.sleep(0.1)
+            heliport.advance(0.1)
+        if status != Status.OPEN.value:
+            problems.append(f"the heliport answers {status!r}, not O, after "
+                            f"{s.heliport_timeout:g} s")
+    except HeliportError as exc:
+        problems.append(f"heliport: {exc}")
+    if problems:
+        raise TrialError("pre-flight: " + "; ".join(problems))
+    return rate
+
+
+def _wait_state(drone, states, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if drone.control_state in states:
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
+    """What every trial does before it takes off: the vehicle's set-up, the logged heliport,
+    the pre-flight checks, a lander, the safety guard (and, on the main thread, its signal
+    handler).  Returns ``(link, navdata rate, lander, guard, restore, stops)``; the guard's
+    stops go into ``stops`` and the log.  The caller then hands the GIL over within 0.5 ms,
+    not Python's default 5 ms (the link's threads and the loop share it: a waiting thread's
+    jitter), and restores both at the end."""
+    stops: list = []
+
+    def record(t, kind, detail):
+        stops.append((t, kind, detail))
+        if log is not None:
+            log.stop(t, kind, detail)
+
+    drone.setup(s.limits)
+    link = LoggedHeliport(heliport, log, drone.now)
+    rate = preflight(drone, link, s)
+    lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
+                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay))
+    guard = SafetyGuard(drone, s, record)
+    restore = _install(guard) if install_signals else None
+    return link, rate, lander, guard, restore, stops
+
+
+def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
+              install_signals: bool = True, robot=None) -> TrialResult:
+    """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
+
+    ``drone``: a connected :class:`~mpc_landing.links.ardrone.ARDroneClient` or
+    :class:`~mpc_landing.links.mavlink.client.MavlinkVehicle`;
+    ``heliport``: a heliport link (:class:`~mpc_landing.heliport.link.SerialHeliport`);
+    ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m), or a function
+    returning it when the landing starts (a moving pad's report must be fresh), or None;
+    ``log``: a :class:`~mpc_landing.trials.flightlog.FlightLog` or None; ``robot``: the ground
+    robot's odometry link (:class:`~mpc_landing.links.robot.RobotLink`) or None."""
+    now, feed = drone.now, drone.feed
+    link, rate, lander, guard, restore, stops = prepare(drone, heliport, s, log,
+                                                        install_signals)
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(0.0005)
+    try:
+        drone.flat_trim()
+        t_start = now()
+        drone.takeoff()
+        if not _wait_state(drone, (ControlState.TAKING_OFF, ControlState.HOVERING,
+                                   ControlState.FLYING), s.takeoff_timeout):
+            drone.land()
+            raise TrialError(f"the drone did not take off within {s.takeoff_timeout:g} s")
+        report = prior() if callable(prior) else prior
+        rel, vel, std = report if report is not None else (None, (0.0, 0.0), 0.3)
+        lander.start(t_start, rel, vel, std)
+        if log is not None:
+            log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
+                               "tilt_max": s.limits.tilt_max,
+                               "command_delay": s.command_delay})
+            log.put("start", {"t": t_start, "prior_rel": None if rel is None else list(rel),
+                              "prior_velocity": list(vel), "prior_std": std})
+        sent_from = len(drone.sent)
+
+        def step_log(t, sensors, decision):
+            if log is not None:
+                log.step(t, sensors, decision, arrivals=feed.last_arrivals)
+
+        feed.fixes(now())  # (the frames before the lander's start are not its own)
+        clock = WallClock(s.dt, now, feed)
+        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
+            clock=clock, guard=guard)
+        sent = [t for t, _ in list(drone.sent)[sent_from:]]
+        seq = lander.sequencer
+        if drone.fault is not None:  # (the link's own stop: it lands by itself)
+            guard.record(now(), "land", drone.fault)
+        elif guard.stop is not None:
+            pass  # (landing or in emergency already)
+        elif seq.state == State.FAILED:
+            drone.hover()
+            guard.record(now(), "hover", f"sequencer abort: {seq.failure}")
+            deadline = time.monotonic() + s.abort_hover
+            while time.monotonic() < deadline and guard.interrupts == 0:
+                time.sleep(0.05)
+            if guard.stop != "emergency":
+                drone.land()
+                guard.record(now(), "land", "after the abort's hover")
+        else:  # done (on the pad), or out of time
+            drone.land()
+        if drone.fault is None and not _wait_state(drone, (ControlState.LANDED,),
+                                                   s.landed_timeout):
+            guard.record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
+    finally:
+        sys.setswitchinterval(switch)
+        if restore is not None:
+            restore()
+    seq = lander.sequencer
+    success = seq.state == State.DONE
+    events = [(e.t, e.state.value, e.reason) for e in seq.events]
+    result = TrialResult(success, seq.centering, None if success else seq.failure or
+                         (stops[-1][2] if stops else "did not finish"), events, stops,
+                         list(feed.latencies), list(np.diff(sent)) if len(sent) > 1 else [],
+                         rate, feed.frames_decoded, now() - t_start,
+                         (drone.control_state or ControlState.DEFAULT).name)
+    if log is not None:
+        log.put("outcome", {"success": success, "centering": seq.centering,
+                            "failure": result.failure})
+    return result
+
+
+def _install(guard: SafetyGuard):
+    """SIGINT -> the guard (first: land, second: emergency); Enter on a terminal ->
+    emergency.  Returns the function that restores the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.signal(signal.SIGINT, lambda *_: guard.interrupt())
+    done = threading.Event()
+    if sys.stdin is not None and sys.stdin.isatty():
+        def key():
+            import select
+
+            while not done.is_set():
+                r, _, _ = select.select([sys.stdin], [], [], 0.2)
+                if r and sys.stdin.readline() is not None:
+                    guard.interrupts = max(guard.interrupts, 1)
+                    guard.interrupt()
+                    return
+        threading.Thread(target=key, daemon=True).start()
+
+    def restore():
+        done.set()
+        signal.signal(signal.SIGINT, previous)
+    return restore

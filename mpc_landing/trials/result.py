@@ -1,0 +1,103 @@
+"""The outcome of one landing: time series, transitions, touchdown, and its plot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..onboard.sequencer import State
+
+
+@dataclass(frozen=True, kw_only=True)
+class LandingResult:
+    """Time series, transitions and outcome of one landing (built by keyword)."""
+
+    scenario: str  # the scenario's name
+    scenario_values: dict  # every field of the scenario, as flown
+    controller: str
+    seed: int
+    t: np.ndarray
+    drone: np.ndarray  # (n, 3) world position
+    pad: np.ndarray  # (n, 2)
+    rel_est: np.ndarray  # (n, 2) estimated drone - pad
+    tilt: np.ndarray  # (n, 2) pitch, roll commanded
+    height: np.ndarray  # (n,) above the pad
+    states: list  # (t, state, reason)
+    success: bool
+    centered: bool
+    touchdown_error_m: float | None
+    yaw_offset_deg: float | None
+    duration_s: float
+    failure: str | None
+    tilt_max: float = math.radians(12.0)
+    touchdown_speed_m_s: float | None = None  # horizontal, over the pad, at contact
+    touchdown_sink_m_s: float | None = None  # vertical, down > 0
+    touchdown_tilt_deg: float | None = None
+    centering: str | None = None  # how DONE knew: "measured" (flap feedback) or "unverified"
+    touchdown_xy_m: tuple[float, float] | None = None  # hull centre in the pad frame at contact
+
+    def summary(self) -> dict:
+        return {"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
+                "scenario_values": self.scenario_values, "success": self.success, "centered": self.centered,
+                "centering": self.centering,
+                "touchdown_error_m": self.touchdown_error_m,
+                "touchdown_xy_m": None if self.touchdown_xy_m is None else
+                list(self.touchdown_xy_m),
+                "touchdown_speed_m_s": self.touchdown_speed_m_s,
+                "touchdown_sink_m_s": self.touchdown_sink_m_s,
+                "touchdown_tilt_deg": self.touchdown_tilt_deg,
+                "yaw_offset_deg": self.yaw_offset_deg, "duration_s": self.duration_s,
+                "failure": self.failure,
+                "events": [{"t": round(t, 3), "state": s, "reason": r}
+                           for t, s, r in self.states]}
+
+    def to_dataframe(self):
+        import pandas as pd
+
+        return pd.DataFrame({"t": self.t, "x": self.drone[:, 0], "y": self.drone[:, 1],
+                             "z": self.drone[:, 2], "pad_x": self.pad[:, 0],
+                             "pad_y": self.pad[:, 1], "rel_est_x": self.rel_est[:, 0],
+                             "rel_est_y": self.rel_est[:, 1], "pitch_cmd": self.tilt[:, 0],
+                             "roll_cmd": self.tilt[:, 1], "height": self.height})
+
+    def plot(self, path) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+        a = ax[0, 0]
+        a.plot(self.pad[:, 0], self.pad[:, 1], "k-", label="pad")
+        a.plot(self.drone[:, 0], self.drone[:, 1], "-", label="drone")
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_title("top view (world, m)")
+        a.legend(fontsize=8)
+        a = ax[0, 1]
+        a.plot(self.t, self.height)
+        a.set_ylabel("height above the pad [m]")
+        a = ax[1, 0]
+        a.plot(self.t, np.degrees(self.tilt[:, 0]), label="pitch cmd")
+        a.plot(self.t, np.degrees(self.tilt[:, 1]), label="roll cmd")
+        for sg in (1, -1):
+            a.axhline(sg * math.degrees(self.tilt_max), color="k", ls=":", lw=0.8)
+        a.set_ylabel("tilt [deg]")
+        a.legend(fontsize=8)
+        a = ax[1, 1]
+        order = [s.value for s in State]
+        ts = [e[0] for e in self.states] + [self.duration_s]
+        for i, (t0, s, _) in enumerate(self.states):
+            a.barh(order.index(s), ts[i + 1] - t0, left=t0)
+        a.set_yticks(range(len(order)), order, fontsize=7)
+        a.set_xlabel("t [s]")
+        a.set_title("state timeline")
+        for a in ax.flat:
+            if a is not ax[0, 0]:
+                a.set_xlabel("t [s]")
+        fig.suptitle(f"{self.scenario} / {self.controller}: "
+                     f"{'centered' if self.centered else self.failure or 'not centered'}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)

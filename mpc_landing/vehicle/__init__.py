@@ -1,1 +1,0 @@
-"""Vehicles behind one interface: the types (base.py) and the live links."""

@@ -1,0 +1,1 @@
+"""The emulated drone firmware and autopilot behind their protocols, over loopback sockets."""
