@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mpc_landing.cli.common import Parser, controller, count
-from mpc_landing.trials.loop import seed_study
+from mpc_landing.study.seeds import seed_statistics
 from mpc_landing.world.scenario import Scenario
 
 SWEEPS = {
@@ -49,7 +49,7 @@ def main(argv: list[str]) -> int:
             sc = replace(base, name=f"edge-{key}-{v}",
                          **{key: (0.0, v) if key == "wind_mean" else v})
             for c in controllers:
-                out = seed_study(sc, c, seeds, workers=workers)
+                out = seed_statistics(sc, c, seeds, workers=workers)
                 lo, hi = out["success_wilson95"]
                 rows.append({"parameter": key, "value": v, "controller": c, "seeds": seeds,
                              "success": out["success"], "wilson_low": lo, "wilson_high": hi,

@@ -84,6 +84,16 @@ class Vehicle(Protocol):
         """Apply ``command`` until the next one (one control period)."""
 
 
+class TargetSetpoint(NamedTuple):
+    """Target mode's command (the autopilot flies its own precision landing): what to do and
+    where the pad is, for the link to stream (MAVLink ``LANDING_TARGET``)."""
+
+    action: str  # "hold" (its own hover), "turn" (hold and turn to ``heading``), "land"
+    rel: tuple[float, float] | None  # m, pad - drone (world); None: too uncertain to send
+    heading: float = 0.0  # rad, REP-103 yaw to turn to ("turn")
+    pad_height: float = 0.0  # m, the pad's top above the floor (the target's height)
+
+
 class PadFix(NamedTuple):
     """One detection of the pad (a camera's output, :mod:`mpc_landing.vision`)."""
 
@@ -132,8 +142,8 @@ class Sensors(NamedTuple):
 class Decision(NamedTuple):
     """What the lander decides at one control period."""
 
-    command: Command
+    command: Command | TargetSetpoint  # (a TargetSetpoint in target mode)
     heliport: str | None  # request: "open", "close", "status", "positions", or None
     events: tuple[Event, ...]  # the sequencer's transitions in this step
     rel: tuple[float, float]  # m, estimated drone - pad (world), for logs
-    mode: str  # the sequencer's mode: climb, track, land
+    mode: str  # the sequencer's mode: climb, track, land; target (the autopilot flies)

@@ -99,12 +99,12 @@ def test_land_cli_json(capsys):
     assert {"touchdown_error_m", "yaw_offset_deg", "duration_s", "events"} <= out.keys()
 
 
-def test_seed_study_on_two_processes_equals_one():
-    from mpc_landing.trials.loop import seed_study
+def test_seed_statistics_on_two_processes_equal_one():
+    from mpc_landing.study.seeds import seed_statistics
 
     sc = Scenario.load("s0_calm")
-    a = seed_study(sc, "lqr-k3", 4, mechanics="surrogate")
-    b = seed_study(sc, "lqr-k3", 4, workers=2, mechanics="surrogate")
+    a = seed_statistics(sc, "lqr-k3", 4, workers=1)
+    b = seed_statistics(sc, "lqr-k3", 4, workers=2)
     assert a == b and a["seeds"] == 4 and 0 <= a["success_wilson95"][0] <= 1
 
 

@@ -346,7 +346,6 @@ def _trial(mode, flavour, scenario, seed, address, port, peer):
     import numpy as np
 
     from mpc_landing.heliport.workspace import PAD_HEIGHT
-    from mpc_landing.trials.target import run_target_trial
     from mpc_landing.trials.live import TrialSettings, run_trial
     from mpc_landing.world.emulators.base import robot_report
     from mpc_landing.links.robot import RobotLink
@@ -369,10 +368,9 @@ def _trial(mode, flavour, scenario, seed, address, port, peer):
         if scenario.robot_odometry_rate > 0:
             robot = RobotLink(address, 5601, v.now).start()
         s = TrialSettings(pad_height=PAD_HEIGHT, command_delay=scenario.command_delay,
-                          max_distance=10.0, duration=60.0)
+                          max_distance=10.0, duration=60.0, mode=mode)
         rng = np.random.default_rng(seed)
-        run = run_target_trial if mode == "target" else run_trial
-        r = run(v, hp, s, prior=lambda: tuple(robot_report(ap.world, rng)),
+        r = run_trial(v, hp, s, prior=lambda: tuple(robot_report(ap.world, rng)),
                 install_signals=False, robot=robot)
         time.sleep(0.2)
     finally:
@@ -397,7 +395,8 @@ def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
     r, ap, events = _trial("target", "ardupilot", S0, 1, "127.0.0.15", 14622, 14623)
     assert r.success and r.centering == "measured", r.failure
     states = [state for _, state, _ in r.events]
-    assert states[:2] == ["takeoff", "land"] and "touchdown" in states
+    assert states[:3] == ["takeoff", "open", "approach"], states
+    assert states[-3:] == ["touchdown", "center", "done"], states
     assert any(e["event"] == "state" and e["mode"] == "land" for e in events)
     assert len(ap.targets) > 50
     errors = sorted(math.hypot(dx, dy) for _, dx, dy, _ in ap.targets)

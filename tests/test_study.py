@@ -189,16 +189,27 @@ def test_report_from_the_ledger(tmp_path):
 
 
 def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
-    """`land --seeds` through the study runner gives the statistics seed_study computes."""
-    from mpc_landing.trials.loop import seed_study
+    """`land --seeds` through the study runner gives the statistics of the same landings
+    flown one by one (numpy's percentiles, the Wilson interval's closed form)."""
+    import numpy as np
+
+    from mpc_landing.stats import wilson_interval
     from mpc_landing.world.scenario import Scenario
 
     code = main(["land", "--scenario", "s0_calm", "--controller", "lqr-k3", "--seeds", "4",
                  "--seed-start", "0", "--workers", "2", "--json", "--db",
                  str(tmp_path / "l.sqlite")])
     out = json.loads(capsys.readouterr().out)
-    ref = seed_study(Scenario.load("s0_calm"), "lqr-k3", 4, workers=2)
-    assert code == 0 and out["success"] == ref["success"]
+    flown = [_REAL_RUN_LANDING(Scenario.load("s0_calm"), "lqr-k3", s) for s in range(4)]
+    errs = [r.touchdown_error_m for r in flown if r.success]
+    ok = sum(r.success for r in flown)
+    ref = {"success": ok, "touchdown_error_median_m": float(np.percentile(errs, 50)),
+           "touchdown_error_p95_m": float(np.percentile(errs, 95)),
+           "touchdown_error_worst_m": max(errs),
+           "time_to_land_median_s": float(np.median([r.duration_s for r in flown
+                                                     if r.success]))}
+    assert code == 0 and out["success"] == ok
+    assert out["success_wilson95"] == pytest.approx(list(wilson_interval(ok, 4)), rel=1e-12)
     for k in ("touchdown_error_median_m", "touchdown_error_p95_m", "touchdown_error_worst_m",
               "time_to_land_median_s"):
         assert out[k] == pytest.approx(ref[k], rel=1e-12), k

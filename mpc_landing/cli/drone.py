@@ -94,7 +94,8 @@ def _settings(args):
     try:
         return TrialSettings(controller=args.controller, max_height=args.max_height,
                              max_distance=args.max_distance, land_battery=args.land_battery,
-                             duration=args.duration, command_delay=args.command_delay)
+                             duration=args.duration, command_delay=args.command_delay,
+                             mode=args.mode)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 
@@ -122,7 +123,6 @@ def cmd_fly(args) -> int:
     from ..trials.flightlog import FlightLog, FlightLogError
     from ..heliport.client import HeliportClient, HeliportError
     from ..heliport.link import SerialHeliport
-    from ..trials.target import run_target_trial
     from ..trials.live import TrialError, run_trial
     from ..links.ardrone import ARDroneClient, ARDroneError
     from ..protocols.mavlink import MavlinkError
@@ -153,9 +153,8 @@ def cmd_fly(args) -> int:
                     log = FlightLog(args.log / f"trial-{time.strftime('%Y%m%d-%H%M%S')}.sqlite")
                     log.put("trial", {"kind": "live", "drone": where, "mode": args.mode,
                                       "heliport": args.heliport})
-                run = run_target_trial if args.mode == "target" else run_trial
-                result = run(drone, SerialHeliport(hc, 1.0), s, prior=prior, log=log,
-                             robot=robot)
+                result = run_trial(drone, SerialHeliport(hc, 1.0), s, prior=prior, log=log,
+                                   robot=robot)
             finally:
                 if robot is not None:
                     robot.close()

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from .common import UsageError, _emit, count, image_out, seed
 
 
@@ -74,36 +72,13 @@ def cmd_land(args) -> int:
 
 
 def _seeds_as_study(scenario, args) -> dict:
-    """``--seeds N``: a one-cell study (the study runner and its ledger, ``--db`` to keep it),
-    summarised like a study report's cell."""
-    import tempfile
+    from ..study.seeds import seed_statistics
 
-    from ..study.config import Study
-    from ..study.report import cell_table, trials_frame
-    from ..study.runner import run
-
-    source = {"study": {"name": "land", "seeds": args.seeds, "seed_start": args.seed_start,
-                        "controllers": [args.controller], "camera": args.camera},
-              "base": scenario.values(), "sweep": []}
-    study = Study(name="land", seeds=args.seeds, seed_start=args.seed_start,
-                  controllers=(args.controller,), camera=args.camera, base=scenario,
-                  overrides={}, sweeps=(), source=source)
-    with tempfile.TemporaryDirectory() as tmp:
-        db = Path(args.db) if args.db else Path(tmp) / "land.sqlite"
-        try:
-            run(study, db, workers=args.workers, progress=not args.json)
-        except ValueError as exc:  # (StudyError: a --db of another study or config)
-            raise UsageError(str(exc)) from None
-        df, _, _, _ = trials_frame(db)
-    (c,) = cell_table(df, [])
-    return {"scenario": scenario.name, "controller": args.controller, "seeds": args.seeds,
-            "seed_start": args.seed_start, "success": c["success"],
-            "success_wilson95": list(c["wilson95"]),
-            "touchdown_error_median_m": c["error_median_m"],
-            "touchdown_error_p95_m": c["error_p95_m"], "touchdown_error_worst_m": c["error_max_m"],
-            "yaw_offset_p95_deg": c["yaw_p95_deg"], "time_to_land_median_s": c["time_median_s"],
-            "touchdown_speed_p95_m_s": c["touchdown_speed_p95_m_s"],
-            "touchdown_sink_p95_m_s": c["touchdown_sink_p95_m_s"], "failures": c["failures"]}
+    try:
+        return seed_statistics(scenario, args.controller, args.seeds, args.seed_start,
+                               args.camera, args.workers, args.db, progress=not args.json)
+    except ValueError as exc:  # (StudyError: a --db of another study or config)
+        raise UsageError(str(exc)) from None
 
 
 def add_parsers(sub) -> None:

@@ -5,7 +5,13 @@ what a real drone has (DESIGN.md): the latest navdata, the camera fixes that arr
 robot's odometry messages that arrived, and the heliport's last replies.  The lander keeps a
 short navdata history to cast each (late) fix with the attitude and height of its frame, feeds
 the pad filter, steps the sequencer and the controller, and returns the command, the heliport
-request and the sequencer's new events.  It imports nothing from :mod:`mpc_landing.world`.
+request and the sequencer's new events.  It imports neither the links nor the world.
+
+Two modes (``LanderSettings.mode``): "offboard", the lander's controller flies (the command is
+a :class:`~mpc_landing.messages.Command`); "target", the autopilot's own precision landing
+flies and the lander tracks the pad and says where it is (a
+:class:`~mpc_landing.messages.TargetSetpoint`, sent while the estimate's 1-sigma is below
+``target_std``), the sequencer in its target mode judging the touchdown and the centering.
 """
 
 from __future__ import annotations
@@ -18,14 +24,18 @@ from ..control.base import LandingReference, LandingState
 from ..control.registry import landing_controller, spec
 from ..heliport.workspace import PAD_HEIGHT
 from ..units import body_to_world, wrap_angle
-from ..messages import Command, ControlState, Decision, Navdata, Sensors
+from ..messages import Command, ControlState, Decision, Navdata, Sensors, TargetSetpoint
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
-from .sequencer import Event, Inputs, Sequencer, SequencerSettings
+from .sequencer import Inputs, Sequencer, SequencerSettings, State
 from .wind import WindEstimator, WindSettings
 
 
 _LANDED = ControlState.LANDED  # (an Enum member read costs ~70 ns; every step reads it)
+MODES = ("offboard", "target")
+# target mode: what the autopilot is asked to do in each sequencer state (else "land")
+_TARGET_ACTIONS = {State.IDLE: "hold", State.TAKEOFF: "hold", State.OPEN: "hold",
+                   State.ALIGN: "turn"}
 
 @dataclass(frozen=True)
 class LanderSettings:
@@ -43,16 +53,23 @@ class LanderSettings:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     wind: WindSettings = field(default_factory=WindSettings)
     sequencer: SequencerSettings = field(default_factory=SequencerSettings)
+    mode: str = "offboard"  # "offboard" (the controller flies) or "target" (the autopilot)
+    # m, target mode: a pad estimate more uncertain (1-sigma) is not sent (the autopilot closes
+    # on the target at altitude and sinks only within its acceptance radius: a coarse one helps)
+    target_std: float = 1.5
 
     def __post_init__(self):
         spec(self.controller)  # a ValueError naming the known ones
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
                   ("tilt_max", 0 < self.tilt_max <= 0.52, "in (0, 0.52] rad"),
                   ("command_delay", 0 <= self.command_delay <= 1, "in [0, 1] s"),
                   ("climb_gain", 0 < self.climb_gain < math.inf, "> 0 1/s"),
                   ("vz_max", 0 < self.vz_max <= 2, "in (0, 2] m/s"),
                   ("land_vz", 0 < self.land_vz <= 2, "in (0, 2] m/s"),
-                  ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"))
+                  ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"),
+                  ("target_std", 0 < self.target_std < math.inf, "finite and > 0 m"))
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
@@ -66,7 +83,8 @@ class Lander:
         self.estimator = PadEstimator(s.estimator)
         # the air velocity, estimated for the controllers that use it (the offset-free MPC)
         self.wind = WindEstimator(s.wind) if spec(s.controller).uses_wind else None
-        self.sequencer = Sequencer(s.sequencer)
+        self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
+        self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
         self._nav: deque[tuple[float, Navdata]] = deque()
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
@@ -97,8 +115,7 @@ class Lander:
     def track(self, t: float, sensors: Sensors) -> None:
         """The estimation half of a step: the navdata history, the wind, the pad filter
         (odometry, then the fixes that arrived, each cast with its frame's navdata, then the
-        robot's messages).  :meth:`step` does it first; a target-mode trial (the autopilot
-        flies) does only this."""
+        robot's messages).  :meth:`step` does it first."""
         s, est = self.settings, self.estimator
         nav = sensors.navdata
         hist = self._nav
@@ -131,12 +148,19 @@ class Lander:
         tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])
         v = self.velocity
+        if seq.target and on_ground and height < -0.5 * s.pad_height and not seq.done:
+            # (an autopilot's altitude is above the floor it rose from)
+            seq.fail(t, f"touched down off the pad: {nav.altitude:.2f} m above the floor, "
+                        f"the pad's top is at {s.pad_height:.2f} m")
         # (positional: the two per-step records below cost 2 % of a step by keyword)
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
                                  on_ground, nav.battery, rep.status, rep.positions, rep.error,
                                  rep.framed, rep.framed_unsupported,
                                  (v[0] - x[2], v[1] - x[3]), nav.vz))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
+        if seq.target:
+            return Decision(self._target_setpoint(nav, x, yaw_offset, out, on_ground),
+                            out.heliport, new_events, rel, out.mode)
         if seq.done or on_ground:
             cmd = Command()
         elif out.mode == "track" and (tracking or est.initialised):
@@ -154,3 +178,20 @@ class Lander:
             vz = s.climb_gain * (out.height_ref - height)
             cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
         return Decision(cmd, out.heliport, new_events, rel, out.mode)
+
+    def _target_setpoint(self, nav: Navdata, x, yaw_offset: float, out,
+                         on_ground: bool) -> TargetSetpoint:
+        """Target mode: the autopilot's action for the sequencer's state, and the pad (pad -
+        drone, world) while the estimate is good to ``target_std`` and the vehicle flies."""
+        est, seq = self.estimator, self.sequencer
+        action = _TARGET_ACTIONS.get(seq.state, "land")
+        if action == "turn":
+            if self._heading is None:  # (fixed on entering ALIGN: the hull's nearest heading)
+                self._heading = wrap_angle(nav.yaw - yaw_offset + out.yaw_offset_ref)
+        else:
+            self._heading = None
+        send = est.initialised and est.position_std <= self.settings.target_std \
+            and not on_ground and not seq.done
+        return TargetSetpoint(action, (x[0], x[1]) if send else None,
+                              0.0 if self._heading is None else self._heading,
+                              self.settings.pad_height)

@@ -20,6 +20,18 @@ centering that does not verify, ends in FAILED.  "Centered" means *measured*: th
 firmware: ``S -> C`` and ``P -> 255 255 255 255``) ends DONE with "flaps commanded closed
 (unverified)", and :attr:`Sequencer.centering` says "unverified".
 
+Target mode (``Sequencer(settings, target=True)``: the autopilot's own precision landing
+flies, the lander streams the pad)::
+
+    IDLE -> TAKEOFF -> OPEN -> APPROACH [-> ALIGN] -> FINAL -> TOUCHDOWN -> CENTER -> DONE
+
+APPROACH and FINAL are the autopilot's landing on the streamed target (no timeout: the
+trial's duration bounds them); once the camera tracks the pad at a yaw offset beyond
+``align_tolerance``, ALIGN holds and turns to the nearest of the hull's four headings (neither
+autopilot turns to the target while it lands, and the square hull centres only within a few
+degrees of yaw, Table 2), for at most ``target_align_timeout``.  Touchdown, centering and its
+verification are the offboard mode's.
+
 The clock is injected (``t`` of every :meth:`Sequencer.step`); entry times are kept.
 """
 
@@ -41,9 +53,15 @@ _ACTIVE = frozenset(State) - {State.IDLE, State.DONE, State.FAILED}  # failure c
 # --- the machine ----------------------------------------------------------------------------
 
 class Sequencer:
-    def __init__(self, settings: SequencerSettings = SequencerSettings()):
+    def __init__(self, settings: SequencerSettings = SequencerSettings(), target: bool = False):
         self.s = settings
+        self.target = target
         self._timeouts = dict(settings.timeouts)
+        if target:  # (the autopilot's landing: the trial's duration bounds it)
+            self._timeouts.pop(State.APPROACH, None)
+            self._timeouts.pop(State.FINAL, None)
+        self._transitions = _TARGET_TRANSITIONS if target else _TRANSITIONS
+        self._outputs = _TARGET_OUTPUTS if target else _OUTPUTS
         self.state = State.IDLE
         self.entered = 0.0
         self.events: list[Event] = []
@@ -125,9 +143,9 @@ class Sequencer:
                          f"{self._timeouts[st]:.0f} s")
         if inp.on_ground and self.state in _CONTACT_IS_TOUCHDOWN:
             self._go(t, State.TOUCHDOWN, f"contact in {self.state.value}")
-        transition = _TRANSITIONS.get(self.state)
+        transition = self._transitions.get(self.state)
         req = transition(self, t, inp) if transition is not None else None
-        return _OUTPUTS.get(self.state, Sequencer._out_land)(self, inp, req)
+        return self._outputs.get(self.state, Sequencer._out_land)(self, inp, req)
 
     # --- transitions: one per state, each returns the heliport request (or None) -----------
     def _takeoff(self, t: float, inp: Inputs) -> str | None:
@@ -195,6 +213,36 @@ class Sequencer:
             self._done(t, verdict, reason)
         return request
 
+    # --- target mode's transitions (the autopilot flies) ----------------------------------
+    def _target_takeoff(self, t: float, inp: Inputs) -> str | None:
+        if not inp.on_ground:  # (the trial waited for the autopilot's own take-off)
+            self._go(t, State.OPEN, f"airborne at {inp.height:.2f} m")
+            return "open"
+        return None
+
+    def _target_open(self, t: float, inp: Inputs) -> str | None:
+        if inp.heliport_status != "O":
+            return "status"
+        self._go(t, State.APPROACH, "heliport open: precision landing on the streamed target")
+        return None
+
+    def _target_approach(self, t: float, inp: Inputs) -> None:
+        if inp.tracking and not aligned(inp, self.s):
+            self._yaw_target = nearest_alignment(inp.yaw_offset)
+            self._go(t, State.ALIGN, f"yaw offset {math.degrees(inp.yaw_offset):.1f} deg")
+
+    def _target_align(self, t: float, inp: Inputs) -> None:
+        if aligned(inp, self.s) or t - self.entered > self.s.target_align_timeout:
+            self._go(t, State.FINAL, f"precision landing (yaw offset "
+                     f"{math.degrees(inp.yaw_offset):.1f} deg)")
+
+    def _target_final(self, t: float, inp: Inputs) -> None:
+        if inp.on_ground:
+            self._go(t, State.TOUCHDOWN, "the autopilot reports it is on the ground")
+
+    def _out_target(self, inp: Inputs, req: str | None) -> Outputs:
+        return Outputs("target", 0.0, self._yaw_target, False, False, req)
+
     def _done(self, t: float, how: str, reason: str) -> None:
         self.centering = how
         self._go(t, State.DONE, reason)
@@ -251,3 +299,10 @@ _OUTPUTS = {State.IDLE: Sequencer._out_climb, State.TAKEOFF: Sequencer._out_clim
             State.OPEN: Sequencer._out_open, State.ACQUIRE: Sequencer._out_acquire,
             State.APPROACH: Sequencer._out_approach, State.ALIGN: Sequencer._out_align,
             State.DESCEND: Sequencer._out_descend, State.FINAL: Sequencer._out_final}
+_TARGET_TRANSITIONS = {State.TAKEOFF: Sequencer._target_takeoff,
+                       State.OPEN: Sequencer._target_open,
+                       State.APPROACH: Sequencer._target_approach,
+                       State.ALIGN: Sequencer._target_align, State.FINAL: Sequencer._target_final,
+                       State.TOUCHDOWN: Sequencer._touchdown, State.CENTER: Sequencer._center}
+_TARGET_OUTPUTS = dict.fromkeys((State.IDLE, State.TAKEOFF, State.OPEN, State.APPROACH,
+                                 State.ALIGN, State.FINAL), Sequencer._out_target)

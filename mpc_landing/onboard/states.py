@@ -63,6 +63,7 @@ class SequencerSettings:
     max_retries: int = 3  # target-lost climbs and go-arounds together, >= 0
     timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
+    target_align_timeout: float = 8.0  # s, target mode: turning longer, land as it is, > 0
 
     def __post_init__(self):
         def need(name, ok, what):
@@ -89,6 +90,7 @@ class SequencerSettings:
         need("max_retries", isinstance(self.max_retries, int) and self.max_retries >= 0,
              "an integer >= 0")
         need("min_battery", 0 <= self.min_battery < 1, "in [0, 1)")
+        need("target_align_timeout", 0 < self.target_align_timeout < math.inf, "finite and > 0")
         need("timeouts", isinstance(self.timeouts, tuple) and all(
             isinstance(st, State) and v > 0 for st, v in self.timeouts),
             "a tuple of (State, seconds > 0) pairs")
@@ -121,7 +123,8 @@ class Inputs(NamedTuple):
 class Outputs(NamedTuple):
     """What the sequencer asks for."""
 
-    mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off)
+    mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off),
+    # "target" (target mode: the autopilot's precision landing flies)
     height_ref: float  # m above the pad
     yaw_offset_ref: float  # rad
     fov: bool  # impose the field-of-view constraint

@@ -170,10 +170,8 @@ class ReplayResult(NamedTuple):
 
 def recorded_inputs(db):
     """Per step: (t, Sensors, recorded command, request, mode)."""
-    from ..heliport.link import HeliportReplies
-    from ..onboard.lander import RobotOdometry, Sensors
-    from ..messages import Command, ControlState, Navdata
-    from ..vision.padfix import PadFix
+    from ..messages import (Command, ControlState, HeliportReplies, Navdata, PadFix,
+                            RobotOdometry, Sensors)
 
     fixes: dict[int, list] = {}
     for k, t, u, v, yaw, c00, c01, c10, c11, yv, markers, det, _ in db.execute(

@@ -15,10 +15,7 @@ heliport (the serial driver) and wall time.  Safety stops (``docs/trials.md``):
 
 from __future__ import annotations
 
-import math
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -29,9 +26,10 @@ from ..heliport.client import HeliportError
 from ..heliport.workspace import PAD_HEIGHT
 from ..heliport.protocol import Status
 from .loop import fly
-from ..onboard.lander import Lander, LanderSettings
+from ..onboard.lander import MODES, Lander, LanderSettings
 from ..onboard.sequencer import State
-from ..messages import Command, ControlState, Limits
+from ..messages import ControlState, Limits
+from .safety import SafetyGuard, install
 from .wallclock import WallClock
 
 
@@ -44,6 +42,8 @@ class TrialSettings:
     """One trial's settings (SI)."""
 
     controller: str = "mpc"
+    mode: str = "offboard"  # "offboard" (the lander flies) or "target" (the autopilot's precision
+    # landing flies, the lander streams the pad: a MAVLink vehicle in target mode)
     pad_height: float = PAD_HEIGHT  # m, the pad's top above the floor
     command_delay: float = 0.1  # s, the command latency the controllers model
     limits: Limits = field(default_factory=Limits)
@@ -80,6 +80,8 @@ class TrialSettings:
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
 
 
 class TrialResult(NamedTuple):
@@ -149,53 +151,6 @@ class LoggedHeliport:
         return self._call("close")
 
 
-# --- the guard -------------------------------------------------------------------------------
-
-class SafetyGuard:
-    """The loop's safety stops; ``interrupt()`` is the operator (Ctrl-C)."""
-
-    def __init__(self, drone, settings: TrialSettings, record):
-        self.drone, self.s, self.record = drone, settings, record
-        self.interrupts = 0
-        self.stop: str | None = None  # "land" or "emergency", once fired
-
-    def interrupt(self) -> None:
-        self.interrupts += 1
-        if self.interrupts >= 2:  # at once, from the signal handler: motors off
-            self.drone.emergency()
-            self.record(self.drone.now(), "emergency", "second interrupt")
-            self.stop = "emergency"
-
-    def _land(self, t: float, why: str) -> None:
-        self.drone.land()
-        self.record(t, "land", why)
-        self.stop = "land"
-
-    def __call__(self, t: float, sensors, decision) -> Command | None:
-        s, nav = self.s, sensors.navdata
-        if self.stop is not None:
-            return None
-        if self.interrupts >= 1:
-            self._land(t, "operator interrupt")
-            return None
-        airborne = nav.control_state not in (ControlState.LANDED, ControlState.DEFAULT)
-        if airborne and nav.battery < s.land_battery:
-            self._land(t, f"battery {100 * nav.battery:.0f} % below {100 * s.land_battery:.0f} %")
-            return None
-        height = nav.altitude - s.pad_height
-        if airborne and height > s.max_height:
-            self._land(t, f"geofence: {height:.2f} m above the pad (limit {s.max_height:g} m)")
-            return None
-        dist = math.hypot(*decision.rel)
-        if airborne and dist > s.max_distance:
-            self._land(t, f"geofence: {dist:.2f} m from the pad's estimate "
-                          f"(limit {s.max_distance:g} m)")
-            return None
-        if decision.mode == "land":
-            self.drone.land()  # motors off on the pad (the drone's own landing)
-        return decision.command
-
-
 # --- one trial -------------------------------------------------------------------------------
 
 def preflight(drone, heliport, s: TrialSettings) -> float:
@@ -239,6 +194,12 @@ def preflight(drone, heliport, s: TrialSettings) -> float:
     return rate
 
 
+# the states that count as taken off, by mode (target: the autopilot's take-off altitude)
+_TAKEN_OFF = {"offboard": (ControlState.TAKING_OFF, ControlState.HOVERING, ControlState.FLYING),
+              "target": (ControlState.FLYING,)}
+_ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)
+
+
 def _wait_state(drone, states, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -266,9 +227,10 @@ def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
     link = LoggedHeliport(heliport, log, drone.now)
     rate = preflight(drone, link, s)
     lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
-                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay))
+                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay,
+                                   mode=s.mode))
     guard = SafetyGuard(drone, s, record)
-    restore = _install(guard) if install_signals else None
+    restore = install(guard) if install_signals else None
     return link, rate, lander, guard, restore, stops
 
 
@@ -282,8 +244,16 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
     ``prior``: (rel, velocity, std) from the robot (pad - drone, m; m/s; m), or a function
     returning it when the landing starts (a moving pad's report must be fresh), or None;
     ``log``: a :class:`~mpc_landing.trials.flightlog.FlightLog` or None; ``robot``: the ground
-    robot's odometry link (:class:`~mpc_landing.links.robot.RobotLink`) or None."""
+    robot's odometry link (:class:`~mpc_landing.links.robot.RobotLink`) or None.
+
+    In target mode (``s.mode``) the vehicle is a MAVLink one made with ``target_mode=True``;
+    the take-off waits for its own take-off altitude (FLYING: a land request during its climb
+    would end it), and the log has no steps (the autopilot flew: nothing to replay)."""
     now, feed = drone.now, drone.feed
+    target = s.mode == "target"
+    if target and not getattr(drone, "target_mode", False):
+        raise TrialError("target mode: the vehicle must be a MAVLink one in target mode "
+                         "(fly --mavlink ... --mode target)")
     link, rate, lander, guard, restore, stops = prepare(drone, heliport, s, log,
                                                         install_signals)
     switch = sys.getswitchinterval()
@@ -292,36 +262,35 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
         drone.flat_trim()
         t_start = now()
         drone.takeoff()
-        if not _wait_state(drone, (ControlState.TAKING_OFF, ControlState.HOVERING,
-                                   ControlState.FLYING), s.takeoff_timeout):
+        if not _wait_state(drone, _TAKEN_OFF[s.mode], s.takeoff_timeout):
             drone.land()
-            raise TrialError(f"the drone did not take off within {s.takeoff_timeout:g} s")
+            raise TrialError(f"the vehicle did not take off within {s.takeoff_timeout:g} s")
         report = prior() if callable(prior) else prior
         rel, vel, std = report if report is not None else (None, (0.0, 0.0), 0.3)
         lander.start(t_start, rel, vel, std)
         if log is not None:
             log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
                                "tilt_max": s.limits.tilt_max,
-                               "command_delay": s.command_delay})
+                               "command_delay": s.command_delay, "mode": s.mode})
             log.put("start", {"t": t_start, "prior_rel": None if rel is None else list(rel),
                               "prior_velocity": list(vel), "prior_std": std})
         sent_from = len(drone.sent)
 
         def step_log(t, sensors, decision):
-            if log is not None:
-                log.step(t, sensors, decision, arrivals=feed.last_arrivals)
+            log.step(t, sensors, decision, arrivals=feed.last_arrivals)
 
         feed.fixes(now())  # (the frames before the lander's start are not its own)
         clock = WallClock(s.dt, now, feed)
-        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
-            clock=clock, guard=guard)
+        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt),
+            step_log if log is not None and not target else None, robot=robot, clock=clock,
+            guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]
         seq = lander.sequencer
         if drone.fault is not None:  # (the link's own stop: it lands by itself)
             guard.record(now(), "land", drone.fault)
         elif guard.stop is not None:
             pass  # (landing or in emergency already)
-        elif seq.state == State.FAILED:
+        elif seq.state == State.FAILED and drone.control_state not in _ON_GROUND:
             drone.hover()
             guard.record(now(), "hover", f"sequencer abort: {seq.failure}")
             deadline = time.monotonic() + s.abort_hover
@@ -348,31 +317,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                          rate, feed.frames_decoded, now() - t_start,
                          (drone.control_state or ControlState.DEFAULT).name)
     if log is not None:
+        if target:
+            log.put("target_events", [{"t": t, "state": st, "reason": r} for t, st, r in events])
         log.put("outcome", {"success": success, "centering": seq.centering,
                             "failure": result.failure})
     return result
-
-
-def _install(guard: SafetyGuard):
-    """SIGINT -> the guard (first: land, second: emergency); Enter on a terminal ->
-    emergency.  Returns the function that restores the previous handler."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    previous = signal.signal(signal.SIGINT, lambda *_: guard.interrupt())
-    done = threading.Event()
-    if sys.stdin is not None and sys.stdin.isatty():
-        def key():
-            import select
-
-            while not done.is_set():
-                r, _, _ = select.select([sys.stdin], [], [], 0.2)
-                if r and sys.stdin.readline() is not None:
-                    guard.interrupts = max(guard.interrupts, 1)
-                    guard.interrupt()
-                    return
-        threading.Thread(target=key, daemon=True).start()
-
-    def restore():
-        done.set()
-        signal.signal(signal.SIGINT, previous)
-    return restore

@@ -1,7 +1,7 @@
 """A trial rehearsed on one machine: the vehicle emulator (a child process, ``mpc-landing drone
 emulate``: the AR.Drone 2.0, or with ``--mavlink`` a PX4 / ArduPilot autopilot) and the heliport
 firmware on the simulated MCU, flown by :func:`~mpc_landing.trials.live.run_trial` (or, in MAVLink
-target mode, :func:`~mpc_landing.trials.target.run_target_trial`) through the real links (UDP/TCP
+target mode too) through the real links (UDP/TCP
 on loopback, the serial driver on a pty).
 
 The emulator prints its events as JSON lines: ``ready``, ``state``, ``report`` (asked on stdin:
@@ -145,7 +145,8 @@ def rehearse(scenario_path, seed: int = 0, controller: str = "mpc",
         raise RehearsalError(f"mode {mode!r}: offboard, or target with a MAVLink vehicle")
     sc = Scenario.load(scenario_path)
     s = settings or TrialSettings()
-    s = replace(s, controller=controller, pad_height=PAD_HEIGHT, command_delay=sc.command_delay)
+    s = replace(s, controller=controller, pad_height=PAD_HEIGHT, command_delay=sc.command_delay,
+                mode=mode)
     extra = () if vehicle == "ardrone" else ("--mavlink", f"udp:127.0.0.1:{port}",
                                              "--autopilot", vehicle)
     with SimulatedHeliport(speed=1.0) as sim, HeliportClient(sim.port, timeout=3.0) as hc:
@@ -171,14 +172,8 @@ def rehearse(scenario_path, seed: int = 0, controller: str = "mpc",
                                       "scenario": sc.name, "seed": seed, "drone": address,
                                       "heliport": sim.port})
                 link = SerialHeliport(hc, 1.0, sim)
-                if mode == "target":
-                    from .target import run_target_trial
-
-                    result = run_target_trial(drone, link, s, prior=prior, log=log,
-                                              install_signals=install_signals, robot=robot)
-                else:
-                    result = run_trial(drone, link, s, prior=prior, log=log,
-                                       install_signals=install_signals, robot=robot)
+                result = run_trial(drone, link, s, prior=prior, log=log,
+                                   install_signals=install_signals, robot=robot)
             finally:
                 if robot is not None:
                     robot.close()

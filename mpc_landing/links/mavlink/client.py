@@ -24,10 +24,10 @@ import threading
 import time
 from collections import deque
 
-from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_frd, quaternion_from_euler_frd,
-                      yaw_enu_to_ned)
+from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_enu, ned_to_frd,
+                      quaternion_from_euler_frd, yaw_enu_to_ned)
 from ..camera import VideoFixes
-from ...messages import Command, ControlState, Limits, Navdata
+from ...messages import Command, ControlState, Limits, Navdata, TargetSetpoint
 from ...protocols.mavlink import Encoder, MavlinkError, mavlink_module, parse_endpoint
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
 from .telemetry import KINDS as TELEMETRY, Telemetry
@@ -82,6 +82,7 @@ class MavlinkVehicle:
         self._params: dict[str, float] = {}
         self._setpoints = 0
         self._wanted_mode: str | None = None  # what the loop asked the autopilot for
+        self._heading: float | None = None  # rad, target mode: the heading last turned to
         self.sent: deque[tuple[float, str]] = deque(maxlen=100000)
         self.safety: list[tuple[float, str]] = []  # the link's own stops
         self._safety_state: str | None = None
@@ -287,10 +288,14 @@ class MavlinkVehicle:
                 raise MavlinkError("no telemetry yet")
             return self.telemetry.nav
 
-    def send(self, command: Command) -> None:
-        """Fly ``command`` (SI) from now on: one ``SET_ATTITUDE_TARGET`` at once."""
+    def send(self, command: Command | TargetSetpoint) -> None:
+        """Fly ``command`` (SI) from now on: one ``SET_ATTITUDE_TARGET`` at once; in target
+        mode a :class:`~mpc_landing.messages.TargetSetpoint` (:meth:`_target`)."""
         nav = self.telemetry.nav
         if nav is None:
+            return
+        if isinstance(command, TargetSetpoint):
+            self._target(command)
             return
         t = self.now()
         lim = self.limits
@@ -312,6 +317,29 @@ class MavlinkVehicle:
             ask = self._setpoints >= SETPOINTS_BEFORE_OFFBOARD and self._wanted_mode is None
         if ask:
             self._ask_mode("offboard")
+
+    def _target(self, sp: TargetSetpoint) -> None:
+        """Target mode: the autopilot's own landing, told where the pad is.  "land" asks for
+        its (precision) LAND mode, "turn" holds and turns to the setpoint's heading (once per
+        heading), "hold" leaves it hovering; the pad goes out as ``LANDING_TARGET`` while the
+        setpoint carries it and the vehicle's local position is known."""
+        if sp.action == "turn":
+            if self._heading != sp.heading:
+                self._heading = sp.heading
+                self.yaw_to(sp.heading)
+        else:
+            self._heading = None
+            if sp.action == "land":
+                self.land()
+        position = self.telemetry.position_ned
+        if sp.rel is None or position is None:
+            return
+        e, n, _ = ned_to_enu(*position)  # (the vehicle's local position, + rel)
+        self.feed.commanded()
+        self.landing_target(self.now(), (e + sp.rel[0], n + sp.rel[1]), sp.rel, sp.pad_height)
+        sent = self.now()
+        self.sent.append((sent, "target"))
+        self.feed.sent(sent)
 
     def landing_target(self, t: float, pad_world, rel_world, pad_height: float) -> None:
         """One ``LANDING_TARGET`` (type 2, vision fiducial, position form) for the pad at
