@@ -1,4 +1,4 @@
-# The two set-up commands a user needs: `make demo` and `make test`.
+# The two set-up commands a user needs: `make demo` and `make test` (`make quick`: the fast tier).
 # Each does its whole set-up on a fresh machine (a virtualenv in .venv with the package).
 PYTHON ?= python3
 VENV   := .venv
@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= report
 
-.PHONY: demo test venv avr clean
+.PHONY: demo test quick venv avr clean
 
 venv: $(STAMP)
 
@@ -34,8 +34,17 @@ demo: $(STAMP) avr
 	$(VENV)/bin/mpc-landing reproduce --out $(OUT)
 	@echo "Landing figure: $(OUT)/landing.png   Report: $(OUT)/REPORT.md"
 
+# Two processes, one test file each at a time (--dist loadfile: a file's module fixtures and
+# its loopback addresses stay in one process).  `make test` is the full suite CI runs;
+# `make quick` leaves out the slow kinds (pyproject.toml's markers).
+PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile
+SLOW   := rehearsal or simavr or pool or study
+
 test: $(STAMP) avr
-	$(PY) -m pytest -q
+	$(PYTEST)
+
+quick: $(STAMP) avr
+	$(PYTEST) -m "not ($(SLOW))"
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -207,6 +207,7 @@ def test_keepalive_watchdog_and_a_stale_command_hovers(fake):
         assert _until(lambda: "COMWDG" in fake.names()[n0:], 1.0)
 
 
+@pytest.mark.rehearsal
 def test_silent_navdata_hovers_then_lands_and_sets_the_fault(fake):
     with ARDroneClient(ADDRESS, video=False) as c:
         c.takeoff()

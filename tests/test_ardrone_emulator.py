@@ -147,6 +147,7 @@ def test_the_emulator_serves_loopback_only():
 
 # --- a third-party client flies it --------------------------------------------------------------
 
+@pytest.mark.rehearsal
 def test_pyardrone_takes_off_flies_and_lands_the_emulator():
     pyardrone = pytest.importorskip("pyardrone")
     from pyardrone import at

@@ -45,6 +45,7 @@ def test_bad_input_one_line_exit_2(capsys, argv, needle):
     assert "Traceback" not in err
 
 
+@pytest.mark.study
 def test_reproduce_writes_report(capsys, tmp_path):
     code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
     assert code == 0

@@ -14,6 +14,8 @@ from mpc_landing.heliport.protocol import Status, position_to_pulse
 
 SPEED = 4.0  # simulated seconds per wall second
 
+pytestmark = pytest.mark.simavr  # (every test here runs the firmware on the simulated ATmega8)
+
 
 @pytest.fixture
 def heliport():

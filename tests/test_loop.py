@@ -99,6 +99,7 @@ def test_land_cli_json(capsys):
     assert {"touchdown_error_m", "yaw_offset_deg", "duration_s", "events"} <= out.keys()
 
 
+@pytest.mark.pool
 def test_seed_statistics_on_two_processes_equal_one():
     from mpc_landing.study.seeds import seed_statistics
 

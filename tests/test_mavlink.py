@@ -51,6 +51,7 @@ def _until(pred, timeout):
 
 # --- the emulator, flown by pymavlink and MAVSDK ---------------------------------------------
 
+@pytest.mark.rehearsal
 @pytest.mark.parametrize("flavour,autopilot", [("px4", 12), ("ardupilot", 3)])
 def test_emulator_speaks_mavlink_to_pymavlink(flavour, autopilot):
     ap, em = _emulator(flavour)
@@ -144,6 +145,7 @@ def test_emulator_survives_random_datagrams():
         em.stop()
 
 
+@pytest.mark.rehearsal
 def test_mavsdk_flies_the_emulator_offboard():
     mavsdk = pytest.importorskip("mavsdk")
     from mavsdk.plugins.action import Action
@@ -381,6 +383,7 @@ def _trial(mode, flavour, scenario, seed, address, port, peer):
     return r, ap, events
 
 
+@pytest.mark.rehearsal
 def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
     r, ap, events = _trial("offboard", "px4", S0, 0, "127.0.0.14", 14620, 14621)
     assert r.success and r.centering == "measured", r.failure
@@ -391,6 +394,7 @@ def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
     assert 0.025 < per[len(per) // 2] < 0.04  # ~30 Hz setpoints
 
 
+@pytest.mark.rehearsal
 def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
     r, ap, events = _trial("target", "ardupilot", S0, 1, "127.0.0.15", 14622, 14623)
     assert r.success and r.centering == "measured", r.failure
@@ -460,6 +464,7 @@ def drill():
     return get
 
 
+@pytest.mark.rehearsal
 def test_unplugged_link_the_autopilot_holds_then_lands(drill):
     r = drill("unplug")
     # COM_OF_LOSS_T = 0.25 s without setpoints: hold; COM_DL_LOSS_T = 2 s without the
@@ -471,6 +476,7 @@ def test_unplugged_link_the_autopilot_holds_then_lands(drill):
     assert "telemetry silent" in r.trial.failure
 
 
+@pytest.mark.rehearsal
 def test_silent_telemetry_the_link_holds_then_lands(drill):
     r = drill("silence")
     assert r.reaction("HOVERING") < 1.0  # the client's hold at 250 ms of silence
@@ -478,6 +484,7 @@ def test_silent_telemetry_the_link_holds_then_lands(drill):
     assert [k for _, k in r.client_stops][:2] == ["hold", "land"]
 
 
+@pytest.mark.rehearsal
 def test_ctrl_c_lands_and_a_second_one_terminates(drill):
     r = drill("interrupt")
     assert r.reaction("LANDING") < 0.5
@@ -485,6 +492,7 @@ def test_ctrl_c_lands_and_a_second_one_terminates(drill):
     assert [k for _, k, _ in r.trial.stops] == ["land", "emergency"]
 
 
+@pytest.mark.rehearsal
 @pytest.mark.parametrize("kind,word,within", [("geofence", "geofence", 0.5),
                                                ("battery", "battery", 0.7)])
 def test_geofence_and_battery_land(drill, kind, word, within):
@@ -493,6 +501,7 @@ def test_geofence_and_battery_land(drill, kind, word, within):
     assert word in r.trial.stops[0][2]
 
 
+@pytest.mark.rehearsal
 def test_sequencer_abort_holds_reports_then_lands(drill):
     r = drill("abort")
     assert [k for _, k, _ in r.trial.stops] == ["hover", "land"]
@@ -501,6 +510,8 @@ def test_sequencer_abort_holds_reports_then_lands(drill):
     assert states[i:i + 2] == ["HOVERING", "LANDING"]
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsys):
     """`mpc-landing fly --mavlink ... --camera tcp:...` itself, against the MAVLink emulator
     (in this process) and the firmware on the simulated MCU's pty; its log replays."""

@@ -92,6 +92,7 @@ def _crash_on_seed_1(scenario, controller, seed, **kw):
     return _REAL_RUN_LANDING(scenario, controller, seed, **kw)
 
 
+@pytest.mark.pool
 def test_resume_refusals_and_retry(tmp_path, monkeypatch):
     db = tmp_path / "l.sqlite"
     st = load(SMOKE)
@@ -123,6 +124,8 @@ def test_resume_refusals_and_retry(tmp_path, monkeypatch):
     assert out["ran"] == 4 and out["crashed"] == 0
 
 
+@pytest.mark.study
+@pytest.mark.pool
 def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_ledger(tmp_path):
     cfg = tmp_path / "k.toml"
     cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 12"))
@@ -164,6 +167,7 @@ def test_study_cli_bad_input(capsys, argv, needle):
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.pool
 def test_report_from_the_ledger(tmp_path):
     import pandas as pd
     from scipy.stats import binomtest
@@ -188,6 +192,7 @@ def test_report_from_the_ledger(tmp_path):
         assert mcnemar_exact(b, c) == pytest.approx(ref, rel=1e-12)
 
 
+@pytest.mark.pool
 def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
     """`land --seeds` through the study runner gives the statistics of the same landings
     flown one by one (numpy's percentiles, the Wilson interval's closed form)."""
@@ -219,6 +224,7 @@ def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
     assert cell["done"] == cell["planned"] == 4 and cell["success"] == ref["success"]
 
 
+@pytest.mark.pool
 def test_dask_local_cluster_gives_the_pool_s_ledger(tmp_path):
     st = load(SMOKE)
     runner.run(st, tmp_path / "pool.sqlite", workers=2, progress=False)
@@ -237,6 +243,7 @@ def test_dask_local_cluster_gives_the_pool_s_ledger(tmp_path):
             assert a[f] == pytest.approx(b[f], rel=1e-9, abs=1e-12), f
 
 
+@pytest.mark.pool
 def test_an_unreachable_dask_scheduler_leaves_no_ledger(capsys, tmp_path):
     db = tmp_path / "x.sqlite"
     code = main(["study", "run", str(SMOKE), "--db", str(db), "--dask", "tcp://127.0.0.9:9"])
@@ -273,6 +280,8 @@ def test_random_sample_mode():
         parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "samples": 3}))
 
 
+@pytest.mark.study
+@pytest.mark.pool
 def test_ctrl_c_stops_cleanly_and_the_rest_resumes(tmp_path):
     cfg = tmp_path / "i.toml"
     cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 60"))
@@ -312,6 +321,7 @@ def test_the_example_studies_parse():
         assert load(p).trials("v"), p
 
 
+@pytest.mark.pool
 def test_a_new_code_version_runs_new_trials_and_the_report_shows_the_last(tmp_path,
                                                                             monkeypatch):
     from mpc_landing.study.report import trials_frame

@@ -36,6 +36,7 @@ def drill():
     return get
 
 
+@pytest.mark.rehearsal
 def test_unplugged_link_the_drone_hovers_then_lands_by_itself(drill):
     r = drill("unplug")
     assert r.reaction("HOVERING") < 1.0  # the firmware: 250 ms without commands
@@ -45,6 +46,7 @@ def test_unplugged_link_the_drone_hovers_then_lands_by_itself(drill):
     assert "navdata silent" in r.trial.failure
 
 
+@pytest.mark.rehearsal
 def test_silent_navdata_the_link_hovers_then_lands(drill):
     r = drill("silence")
     assert r.reaction("HOVERING") < 1.0  # the client's hover at 250 ms of silence
@@ -52,6 +54,7 @@ def test_silent_navdata_the_link_hovers_then_lands(drill):
     assert [k for _, k in r.client_stops][:2] == ["hover", "land"]
 
 
+@pytest.mark.rehearsal
 def test_ctrl_c_lands_and_a_second_one_cuts_the_motors(drill):
     r = drill("interrupt")
     assert r.reaction("LANDING") < 0.5
@@ -61,6 +64,7 @@ def test_ctrl_c_lands_and_a_second_one_cuts_the_motors(drill):
     assert not r.trial.success
 
 
+@pytest.mark.rehearsal
 def test_geofence_lands(drill):
     r = drill("geofence")
     assert r.reaction("LANDING") < 0.5  # from the fence crossed (truth) to landing
@@ -68,12 +72,14 @@ def test_geofence_lands(drill):
     assert r.reaction("LANDED") is not None
 
 
+@pytest.mark.rehearsal
 def test_low_battery_lands(drill):
     r = drill("battery")
     assert r.reaction("LANDING") < 0.5
     assert "battery" in r.trial.stops[0][2]
 
 
+@pytest.mark.rehearsal
 def test_sequencer_abort_hovers_reports_then_lands(drill):
     r = drill("abort")
     kinds = [k for _, k, _ in r.trial.stops]
@@ -195,6 +201,8 @@ def rehearsal(tmp_path_factory):
     return code, report, run
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_a_rehearsal_lands_with_measured_centering(rehearsal):
     code, report, run = rehearsal
     assert code == 0 and report["success_measured"] == 1, run
@@ -204,6 +212,8 @@ def test_a_rehearsal_lands_with_measured_centering(rehearsal):
     assert run["stops"] == [] and run["control_state"] == "LANDED"
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_the_rehearsal_replays_bit_for_bit(rehearsal):
     r = replay(rehearsal[2]["log"])
     assert r.steps > 200 and r.identical == r.steps and r.events_identical
@@ -215,6 +225,8 @@ def test_the_rehearsal_replays_bit_for_bit(rehearsal):
     assert n > 100 and with_accel == n
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_a_format_1_log_without_the_accelerometer_is_read(rehearsal, tmp_path):
     path = tmp_path / "format1.sqlite"
     src, dst = sqlite3.connect(rehearsal[2]["log"]), sqlite3.connect(path)
@@ -229,6 +241,8 @@ def test_a_format_1_log_without_the_accelerometer_is_read(rehearsal, tmp_path):
     assert r.steps == replay(rehearsal[2]["log"]).steps and r.identical < r.steps
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_replay_finds_a_changed_command_and_plots(rehearsal, tmp_path, capsys):
     path = tmp_path / "tampered.sqlite"
     log = rehearsal[2]["log"]
@@ -279,6 +293,7 @@ def test_trial_settings_are_validated():
             TrialSettings(**{field: bad})
 
 
+@pytest.mark.rehearsal
 def test_the_emulator_process_takes_faults_on_stdin():
     from mpc_landing.links.ardrone import ARDroneClient
     from mpc_landing.trials.rehearsal import EmulatorProcess
@@ -298,6 +313,8 @@ def test_the_emulator_process_takes_faults_on_stdin():
     assert any(e.get("fault") == "battery 0.12" for e in em.events)
 
 
+@pytest.mark.simavr
+@pytest.mark.rehearsal
 def test_fly_command_lands_the_emulator_on_the_simulated_mcu(tmp_path, capsys):
     """`mpc-landing fly` itself, against the emulator (in this process) and the firmware on
     the simulated MCU (its pty is the serial port a real heliport's USB adapter would be)."""
