@@ -233,3 +233,87 @@ def test_no_navdata_is_a_clear_error():
     c = ARDroneClient("127.0.0.8", video=False)  # nothing serves there
     with pytest.raises(ARDroneError, match="no navdata"):
         c.connect(timeout=0.5)
+
+
+# --- hostile input (issue 30): each of these failed on 30cb691 -------------------------------
+
+def _packet(seq, **values):
+    """A well-formed navdata packet (pyardrone's structs) with the given demo values."""
+    v = dict(VALUES, **values)
+    body = bytes(Metadata(header=0x55667788, state=DEMO, sequence_number=seq & 0xFFFFFFFF))
+    body += bytes(Demo(tag=0, size=ctypes.sizeof(Demo), **v))
+    return body + bytes(Cks(tag=0xFFFF, size=8, value=sum(body) & 0xFFFFFFFF))
+
+
+def _fresh(c, within=0.25, timeout=1.5):
+    """The client's navdata is taken again: a sample newer than now - ``within``."""
+    t0 = c.now()
+    return _until(lambda: c.navdata().t > t0 and c.now() - c.navdata().t < within, timeout)
+
+
+def test_a_stray_sequence_number_is_no_wall(fake):
+    # 30cb691: one packet numbered 2^32 - 1 made the client drop every later one
+    with ARDroneClient(ADDRESS, video=False) as c:
+        assert _fresh(c)
+        fake.nav.sendto(_packet(2**32 - 1), fake.client)
+        time.sleep(0.05)
+        assert _fresh(c) and _fresh(c)  # the real stream goes on
+        assert c.fault is None
+
+
+def test_a_restarted_drone_is_followed(fake):
+    with ARDroneClient(ADDRESS, video=False) as c:
+        assert _fresh(c)
+        fake.seq = 40000  # far ahead: a jump, followed once the next packet confirms it
+        time.sleep(0.1)
+        assert _fresh(c)
+        fake.seq = 0  # the drone restarted: it counts from 1 again
+        time.sleep(0.1)
+        assert _fresh(c)
+        assert c.rejected.get("navdata: late, repeated or a jump", 0) <= 2
+
+
+def test_a_nan_command_hovers_and_the_sender_lives(fake):
+    # 30cb691: Command(nan, ...) killed the only AT sender; land and emergency did nothing
+    with ARDroneClient(ADDRESS, video=False) as c:
+        c.takeoff()
+        for bad in (Command(math.nan, 0.0, 0.0, 0.0), Command(0.0, math.inf, 0.0, 0.0)):
+            c.send(bad)
+            time.sleep(0.1)  # (the sender's rounds run on it)
+        t0 = time.monotonic()
+        c.land()
+        assert _until(lambda: any(x[1] == "REF" and x[0] > t0 and not int(x[2][0]) & 1 << 9
+                                  for x in fake.commands), 1.0)
+        pcmds = [x for x in fake.commands if x[1] == "PCMD" and x[0] > t0 - 0.5]
+        assert pcmds and all(math.isfinite(_f(a)) for x in pcmds for a in x[2][1:])
+        assert c.fault is None and c.rejected["command: not finite"] == 2
+
+
+@pytest.mark.parametrize("field, value", [
+    ("theta", 5e36), ("phi", -5e36), ("vx", 3e38), ("vy", -3e38), ("vz", 3e38),
+    ("altitude", 2_000_000_000), ("altitude", -2_000_000_000)])
+def test_absurd_navdata_never_reaches_the_lander(fake, field, value):
+    # 30cb691: pitch 5e33 rad, velocity 3e35 m/s, altitude +-2e6 m reached the lander
+    with ARDroneClient(ADDRESS, video=False) as c:
+        assert _fresh(c)
+        for _ in range(5):
+            fake.nav.sendto(_packet(fake.seq + 1, **{field: value}), fake.client)
+            time.sleep(0.01)
+            n = c.navdata()
+            assert abs(n.pitch) <= math.pi / 2 and abs(n.roll) <= math.pi / 2, n
+            assert max(abs(n.velocity_body[0]), abs(n.velocity_body[1]), abs(n.vz)) <= 15, n
+            assert -1.0 <= n.altitude <= 100.0, n
+        assert sum(k for r, k in c.rejected.items() if "out of bounds" in r) == 5
+
+
+def test_a_yaw_jump_is_no_yaw_rate_of_hundreds(fake):
+    # 30cb691: a yaw 180 deg off for one packet gave a yaw rate of 231 rad/s
+    with ARDroneClient(ADDRESS, video=False) as c:
+        assert _fresh(c)
+        fake.nav.sendto(_packet(fake.seq + 1, psi=-90000.0), fake.client)
+        time.sleep(0.004)
+        fake.nav.sendto(_packet(fake.seq + 2), fake.client)
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:
+            assert abs(c.navdata().yaw_rate) <= 4 * math.pi  # (twice the SDK's 350 deg/s)
+            time.sleep(0.004)

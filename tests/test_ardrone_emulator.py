@@ -3,6 +3,7 @@ emulated firmware's states, sequence numbers, limits, watchdog and emergency fro
 protocol facts (docs/ardrone.md); random datagrams never stop it.  Every network loop here is
 bounded in count and time; the emulator serves 127.0.0.3 only."""
 
+import json
 import math
 import socket
 import struct
@@ -255,3 +256,80 @@ def test_navdata_floats_follow_the_sdk_units_pyardrone_reads():
     accs = NavData(d.navdata_packet()).phys_measures.phys_accs
     assert accs[0] == pytest.approx(ax / 9.80665e-3, rel=1e-5)
     assert accs[1] == pytest.approx(-ay / 9.80665e-3, rel=1e-5)
+
+
+# --- hostile input (issue 30): each of these failed on 30cb691 -------------------------------
+
+def test_a_pcmd_integer_beyond_32_bits_is_one_bad_command():
+    # 30cb691: AT*PCMD with an integer outside int32 killed the AT thread (struct.error)
+    f = Feeder()
+    f.d.receive([codec.ATCommand("PCMD", 1, (1, 2**31 + 5, 0, 0, 0))], f.d.t)  # decoded raw
+    f.d.receive(codec.decode_at(b"AT*PCMD=2,1,0,-1082130432,0,0\r"), f.d.t)  # pitch -1
+    assert f.d._pcmd is not None and f.d._pcmd.pitch > 0  # the next command is applied
+    for text in (b"AT*PCMD=3,1,99999999999,0,0,0\r", b"AT*PCMD=3,1,-4294967296,0,0,0\r"):
+        with pytest.raises(codec.CodecError, match="32"):
+            codec.decode_at(text)
+
+
+def test_a_huge_sequence_number_is_dropped_not_a_wall():
+    # 30cb691: a command numbered with 900 digits made every later command drop
+    with pytest.raises(codec.CodecError, match="sequence number"):
+        codec.decode_at(b"AT*REF=" + b"9" * 900 + b",290718208\r")
+    d = EmulatedDrone(_scenario(), 0)
+    with DroneEmulator(d, ADDRESS, video=False) as em:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            tx.sendto(b"AT*PCMD=" + b"9" * 900 + b",1,0,0,0,0\r", (ADDRESS, 5556))
+            tx.sendto(b"AT*CONFIG=5,\"control:altitude_max\",\"2500\"\r", (ADDRESS, 5556))
+            assert _until(lambda: em.drone.config.get("control:altitude_max") == "2500", 1.0)
+            assert em.bad_datagrams == 1 and all(th.is_alive() for th in em._threads)
+        finally:
+            tx.close()
+
+
+def test_an_emulator_thread_that_dies_is_seen():
+    d = EmulatedDrone(_scenario(), 0)
+    em = DroneEmulator(d, ADDRESS, video=False)
+
+    def boom():
+        raise RuntimeError("injected")
+
+    em._run_threads(boom)
+    assert _until(lambda: em.failure is not None, 1.0)
+    assert "boom thread: RuntimeError: injected" in em.failure
+
+
+def test_the_emulator_process_serves_on_when_stdin_closes():
+    # 30cb691: `mpc-landing drone emulate &` in a script (stdin /dev/null) exited at once
+    import signal
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "mpc_landing.cli", "drone", "emulate",
+                          "--address", "127.0.0.17", "--no-video"], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert json.loads(p.stdout.readline())["event"] == "ready"
+        time.sleep(1.0)
+        assert p.poll() is None  # still serving
+        rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(0.5)
+        try:
+            got = None
+            for _ in range(10):
+                rx.sendto(b"\x01\x00\x00\x00", ("127.0.0.17", 5554))
+                try:
+                    got = codec.decode_navdata(rx.recvfrom(4096)[0])
+                    break
+                except socket.timeout:
+                    continue
+            assert got is not None
+        finally:
+            rx.close()
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(10) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)

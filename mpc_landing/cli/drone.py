@@ -79,11 +79,17 @@ def cmd_emulate(args) -> int:
                 else:
                     continue
             emit({"event": "injected", "t": round(drone.t, 3), "fault": line.strip()})
-        stop.set()
+        else:  # (end of file: the console is gone, the emulator serves on)
+            return
+        stop.set()  # (quit)
 
-    threading.Thread(target=commands, daemon=True).start()
+    if args.console:
+        threading.Thread(target=commands, daemon=True).start()
     while not stop.wait(0.2):
-        pass
+        if emulator.failure is not None:  # (a dead thread: never a process that looks alive)
+            emulator.stop()
+            emit({"event": "failed", "reason": emulator.failure})
+            raise UsageError(f"emulator: {emulator.failure}")
     emulator.stop()
     return 0
 
@@ -290,13 +296,16 @@ def add_parsers(sub) -> None:
     dr = sub.add_parser("drone", help="the vehicle emulators (AR.Drone 2.0, PX4, ArduPilot)")
     dsub = dr.add_subparsers(dest="drone_command", required=True)
     em = dsub.add_parser("emulate", help="a simulated drone behind the AR.Drone SDK protocol "
-                         "or MAVLink on a loopback address (JSON events on stdout; stdin: "
-                         "unplug, plug, silence, speak, battery F, report, targets, quit)")
+                         "or MAVLink on a loopback address (JSON events on stdout; it serves "
+                         "until SIGINT or SIGTERM)")
     em.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="loopback address to serve")
     em.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
     em.add_argument("--seed", type=seed, default=0)
     em.add_argument("--no-video", action="store_true", help="no camera stream")
+    em.add_argument("--console", action="store_true",
+                    help="read faults from stdin: unplug, plug, silence, speak, battery F, "
+                    "report, targets, quit (its end of file ends the console, not the emulator)")
     em.add_argument("--mavlink", metavar="udp:HOST:PORT",
                     help="a MAVLink autopilot instead of the AR.Drone: telemetry to HOST:PORT "
                     "(PX4's companion port: udp:127.0.0.1:14540)")

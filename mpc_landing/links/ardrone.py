@@ -3,16 +3,21 @@
 Three threads, one socket each (facts in ``docs/ardrone.md``):
 
 * **navdata** (UDP 5554): sends the trigger and re-sends it while nothing arrives for 100 ms;
-  decodes each packet (:mod:`.codec`), drops one whose sequence number is not larger than
-  the last, and keeps the latest sample in SI with its arrival time.  The demo option has no
-  yaw rate: it is the wrapped difference of successive yaws over their arrival times.
+  decodes each packet (:mod:`mpc_landing.protocols.ardrone`), drops one whose sequence number
+  is not newer modulo 2^32 (:class:`~.gates.SequenceGate`: a restarted drone is followed, a
+  stray number is no wall) and one with an absurd field (:class:`~.gates.NavdataBounds`), and
+  keeps the latest sample in SI with its arrival time; :attr:`rejected` counts what was
+  dropped, by reason.  The demo option has no yaw rate: it is the wrapped difference of
+  successive yaws over their arrival times.
 * **sender** (UDP 5556): the only writer of AT commands.  Every datagram carries the queued
   one-shot commands (CONFIG, CTRL, FTRIM), ``AT*REF`` (take off, land, emergency) and
   ``AT*PCMD``, and ``AT*COMWDG`` while the drone shows the com-watchdog bit.  It sends at
   once when :meth:`send` hands it a new command, and otherwise every ``period`` (30 ms) as a
   keep-alive.  Its own safety stops, whatever the caller does: a command older than 250 ms
   or navdata silent for 250 ms -> hover (PCMD flag 0); navdata silent for 2 s -> land
-  (and :attr:`fault` says why).
+  (and :attr:`fault` says why).  A command that is not finite is not taken (hover, counted);
+  an error in one round is counted and the next round goes on.  A thread that ends anyway
+  sets :attr:`fault`, and the trial lands.
 * **video** (TCP 5555): PaVE frames reassembled, H.264 decoded with PyAV from the first IDR
   frame into :attr:`feed` (:class:`~mpc_landing.links.camera.VideoFixes`, the camera
   interface): each frame stamped with its arrival time and run through the fiducial
@@ -38,6 +43,7 @@ from .. import units
 from ..units import wrap_angle
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .camera import H264Decoder, VideoFixes
+from .gates import NavdataBounds, SequenceGate, finite_command
 from ..messages import Command, ControlState, Limits, Navdata
 from ..protocols import ardrone as codec
 from ..protocols.ardrone import (ACK_BIT, AT_PORT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT,
@@ -76,7 +82,7 @@ class ARDroneClient:
         self.camera, self.video_latency, self.video_channel = camera, video_latency, video_channel
         self._t0 = time.monotonic()
         self.limits = Limits()
-        self.fault: str | None = None
+        self._fault: str | None = None
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._lock = threading.Lock()
@@ -84,7 +90,11 @@ class ARDroneClient:
         # navdata
         self._nav: Navdata | None = None
         self._nav_t = -math.inf  # arrival of the latest packet
-        self._nav_seq = 0
+        self._nav_gate = SequenceGate(32)
+        self.bounds = NavdataBounds()
+        self.rejected: dict[str, int] = {}  # what the gates dropped, by reason
+        self._packets = 0  # navdata packets taken
+        self._prev_yaw: tuple[float, float] | None = None  # (t, yaw) of the last demo sample
         self.state_bits = 0
         self._nav_event = threading.Condition(self._lock)
         self.navdata_times: deque[float] = deque(maxlen=600)  # arrivals, for the rate check
@@ -122,7 +132,7 @@ class ARDroneClient:
             self._threads.append(th)
         deadline = time.monotonic() + timeout
         with self._lock:
-            while self._nav_seq == 0:
+            while self._packets == 0:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self.close()
@@ -235,17 +245,38 @@ class ARDroneClient:
         return self.now() - self._nav_t
 
     def send(self, command: Command) -> None:
-        """Fly ``command`` (SI) from now on; the sender sends it at once."""
+        """Fly ``command`` (SI) from now on; the sender sends it at once.  A command that is
+        not finite is not flown: the drone hovers (counted in :attr:`rejected`)."""
+        if not finite_command(command):
+            self._reject("command: not finite")
+            self.hover()
+            return
         with self._lock:
             self._command, self._command_t, self._hover = command, self.now(), False
         self.feed.commanded()
         self._wake.set()
 
+    def _reject(self, why: str) -> None:
+        self.rejected[why] = self.rejected.get(why, 0) + 1
+
+    @property
+    def fault(self) -> str | None:
+        """Why the flight must end (the link's own stop), or None: navdata silent for 2 s,
+        or one of the link's threads ended."""
+        if self._fault is None and self._threads and not self._stop.is_set():
+            dead = [th.name for th in self._threads if not th.is_alive()]
+            if dead:
+                self._fault = f"the link's {', '.join(dead)} thread ended"
+        return self._fault
+
+    @fault.setter
+    def fault(self, value: str | None) -> None:
+        self._fault = value
+
     # --- threads -----------------------------------------------------------------------------
     def _run_navdata(self) -> None:
         target = (self.address, NAVDATA_PORT)
         sock = self._nav_sock
-        prev = None  # (t, yaw) of the previous demo sample
         while not self._stop.is_set():
             if self.now() - self._nav_t > RETRIGGER_AFTER:
                 try:
@@ -261,30 +292,43 @@ class ARDroneClient:
                     return
                 time.sleep(RETRIGGER_AFTER)
                 continue
-            t = self.now()
-            if addr[0] != self.address:
-                continue
-            try:
-                packet = codec.decode_navdata(data)
-            except codec.CodecError:
-                continue
-            with self._lock:
-                if packet.sequence <= self._nav_seq and packet.sequence > 1:
-                    continue  # late or repeated
-                self._nav_seq = packet.sequence
-                self.state_bits = packet.state
-                self._nav_t = t
-                self.navdata_times.append(t)
-                d = packet.demo
-                if d is not None:
-                    rate = 0.0
-                    if prev is not None and t - prev[0] > 1e-3:
-                        rate = wrap_angle(d.yaw - prev[1]) / (t - prev[0])
-                    prev = (t, d.yaw)
-                    self._nav = Navdata(t, d.pitch, d.roll, d.yaw, d.velocity_body, d.vz,
-                                        d.altitude, rate, d.control_state, d.battery,
-                                        packet.accel)
-                self._nav_event.notify_all()
+            self.take_navdata(data, addr, self.now())
+
+    def take_navdata(self, data: bytes, addr, t: float) -> bool:
+        """One navdata datagram from ``addr`` at ``t`` through the gates: taken (True) or
+        dropped and counted in :attr:`rejected`, by reason."""
+        if addr[0] != self.address:
+            self._reject("navdata: from another host")
+            return False
+        try:
+            packet = codec.decode_navdata(data)
+        except codec.CodecError:
+            self._reject("navdata: malformed")
+            return False
+        with self._lock:
+            d, nav, prev = packet.demo, None, self._prev_yaw
+            if d is not None:
+                rate = 0.0
+                if prev is not None and t - prev[0] > 1e-3:
+                    rate = wrap_angle(d.yaw - prev[1]) / (t - prev[0])
+                nav = Navdata(t, d.pitch, d.roll, d.yaw, d.velocity_body, d.vz,
+                              d.altitude, rate, d.control_state, d.battery, packet.accel)
+                bad = self.bounds.violation(nav)
+                if bad is not None:  # (before the sequence: an absurd packet moves nothing)
+                    self._reject(f"navdata: {bad} out of bounds")
+                    return False
+            if not self._nav_gate.accept(packet.sequence):
+                self._reject("navdata: late, repeated or a jump")
+                return False
+            if nav is not None:
+                self._prev_yaw = (t, d.yaw)
+                self._nav = nav
+            self._packets += 1
+            self.state_bits = packet.state
+            self._nav_t = t
+            self.navdata_times.append(t)
+            self._nav_event.notify_all()
+        return True
 
     def _next_seq(self) -> int:
         self._seq += 1
@@ -325,15 +369,19 @@ class ARDroneClient:
                 cmds.append(codec.ref(self._next_seq(), takeoff=self._takeoff,
                                       emergency=emergency))
                 hover = self._hover or stop is not None or not fresh_cmd
-                if hover:
-                    cmds.append(codec.pcmd(self._next_seq(), 0.0, 0.0, 0.0, 0.0,
-                                           progressive=False))
-                else:
+                pcmd = None
+                if not hover:
                     c, lim = self._command, self.limits
-                    fr = units.command_to_pcmd(c.pitch, c.roll, c.vz, c.yaw_rate,
-                                               tilt_max=lim.tilt_max, vz_max=lim.vz_max,
-                                               yaw_rate_max=lim.yaw_rate_max)
-                    cmds.append(codec.pcmd(self._next_seq(), *(float(v) for v in fr)))
+                    try:
+                        fr = units.command_to_pcmd(c.pitch, c.roll, c.vz, c.yaw_rate,
+                                                   tilt_max=lim.tilt_max, vz_max=lim.vz_max,
+                                                   yaw_rate_max=lim.yaw_rate_max)
+                        pcmd = codec.pcmd(self._next_seq(), *(float(v) for v in fr))
+                    except (codec.CodecError, ValueError) as exc:  # (hover this round)
+                        self._reject(f"command: {exc}")
+                        hover = True
+                cmds.append(pcmd if pcmd is not None else codec.pcmd(
+                    self._next_seq(), 0.0, 0.0, 0.0, 0.0, progressive=False))
                 if self.state_bits & COM_WATCHDOG_BIT:
                     cmds.append(codec.comwdg(self._next_seq()))
             try:
@@ -341,6 +389,8 @@ class ARDroneClient:
                     self._at_sock.sendto(datagram, target)
             except OSError:
                 pass
+            except codec.CodecError as exc:  # (a value the protocol cannot carry: next round)
+                self._reject(f"AT: {exc}")
             sent = self.now()
             last = sent
             self.sent.append((sent, "hover" if hover else "pcmd"))

@@ -53,7 +53,10 @@ def float_arg(x: float) -> int:
 
 
 def arg_float(i: int) -> float:
-    return struct.unpack("<f", struct.pack("<i", i))[0]
+    """The float a 32-bit argument carries (signed as sent, or its unsigned reading)."""
+    if not -2**31 <= i < 2**32:
+        raise CodecError(f"AT float argument {i} is not 32 bits")
+    return struct.unpack("<f", struct.pack("<I", i & 0xFFFFFFFF))[0]
 
 
 class ATCommand(NamedTuple):
@@ -136,10 +139,12 @@ def pack_datagrams(commands) -> list[bytes]:
 def _arg(text: str):
     if len(text) >= 2 and text[0] == text[-1] == '"':
         return text[1:-1]
-    try:
-        return int(text)
-    except ValueError:
-        raise CodecError(f"AT argument {text!r} is neither an integer nor a string") from None
+    if len(text) > 11 or not text.lstrip("-").isdigit():  # (32 bits: at most 10 digits)
+        raise CodecError(f"AT argument {text[:20]!r} is neither a 32-bit integer nor a string")
+    value = int(text)
+    if not -2**31 <= value < 2**32:
+        raise CodecError(f"AT integer argument {value} out of 32 bits")
+    return value
 
 
 def decode_at(datagram: bytes) -> list[ATCommand]:
@@ -170,10 +175,10 @@ def decode_at(datagram: bytes) -> list[ATCommand]:
         if quoted:
             raise CodecError(f"AT*{name}: an unclosed string")
         fields_.append(cur)
-        try:
-            seq = int(fields_[0])
-        except ValueError:
-            raise CodecError(f"AT*{name}: sequence number {fields_[0]!r}") from None
+        seq_text = fields_[0]
+        if not (0 < len(seq_text) <= 10 and seq_text.isdigit()) or int(seq_text) >= 2**32:
+            raise CodecError(f"AT*{name}: sequence number {seq_text[:20]!r} (0 .. 2^32-1)")
+        seq = int(seq_text)
         out.append(ATCommand(name, seq, tuple(_arg(f) for f in fields_[1:])))
     return out
 

@@ -33,7 +33,8 @@ class EmulatorProcess:
     def __init__(self, address: str, scenario: str, seed: int, on_event=None,
                  video: bool = True, extra: tuple = ()):
         self.args = [sys.executable, "-m", "mpc_landing.cli", "drone", "emulate", "--address",
-                     address, "--scenario", str(scenario), "--seed", str(seed), *extra]
+                     address, "--scenario", str(scenario), "--seed", str(seed), "--console",
+                     *extra]
         if not video:
             self.args.append("--no-video")
         self.on_event = on_event or (lambda e: None)

@@ -125,7 +125,7 @@ class DroneEmulator(EmulatorBase):
                 self.bad_datagrams += 1
                 continue
             with self.lock:
-                self.drone.receive(commands, self.drone.t)
+                self.drone.receive(commands, self.drone.t)  # (a bad command: ignored there)
                 self.commands_received += len(commands)
 
     def _run_trigger(self) -> None:

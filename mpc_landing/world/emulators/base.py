@@ -77,13 +77,24 @@ class EmulatorBase:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._video: VideoServer | None = None
+        self.failure: str | None = None  # a thread that ended on an error, and why
 
     def _run_threads(self, *targets) -> None:
         for target in targets:
-            th = threading.Thread(target=target, daemon=True,
+            th = threading.Thread(target=self._guarded, args=(target,), daemon=True,
                                   name=f"{type(self).__name__}-{target.__name__}")
             th.start()
             self._threads.append(th)
+
+    def _guarded(self, target) -> None:
+        """Run one of the emulator's threads; an error that ends it is kept in
+        :attr:`failure` (the serving process then exits non-zero: never an emulator that
+        looks alive and ignores its commands)."""
+        try:
+            target()
+        except Exception as exc:  # noqa: BLE001 - reported, the process ends on it
+            if self.failure is None:
+                self.failure = f"{target.__name__.lstrip('_')} thread: {type(exc).__name__}: {exc}"
 
     def _close_sockets(self) -> None:
         for name in self.SOCKETS:

@@ -76,6 +76,7 @@ class EmulatedDrone:
         self.emergency = False
         self.battery_offset = 0.0  # injected drain (fraction)
         self._seq = -1  # last AT sequence number accepted
+        self.malformed = 0  # commands ignored as malformed (bad arguments)
         self._ref_takeoff = False
         self._takeoff_armed = True  # the take-off bit was off since the last landing
         self._wdg = False  # the com-watchdog bit: a gap seen, no COMWDG since
@@ -101,7 +102,8 @@ class EmulatedDrone:
                 self._seq = c.seq
             try:
                 self._apply(c, t)
-            except (ValueError, IndexError, TypeError):
+            except (ValueError, IndexError, TypeError):  # (CodecError is a ValueError)
+                self.malformed += 1
                 continue  # a malformed command is ignored, as by the drone
 
     def _apply(self, c: codec.ATCommand, t: float) -> None:

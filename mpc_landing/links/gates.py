@@ -1,0 +1,78 @@
+"""What a link lets through to the lander: sequence numbers taken modulo their width, and the
+plausibility of every navdata field, bounded by what the vehicle itself can do.  Pure; each
+link counts what its gates drop (``rejected``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..messages import Command, Navdata
+
+
+class SequenceGate:
+    """Sequence numbers modulo ``2**bits``.  A number ahead of the last by at most
+    ``max_gap`` is new; one behind it (or equal) is late or repeated and dropped.  A number
+    further away is a jump: it is dropped, and taken as the new count only when the next
+    number follows it within ``max_gap`` (a restarted drone or autopilot counts from 1 again:
+    one packet is lost).  So one stray number is never a wall."""
+
+    def __init__(self, bits: int = 32, max_gap: int = 1000):
+        self.modulus, self.max_gap = 1 << bits, max_gap
+        self.last: int | None = None
+        self._jump: int | None = None  # a far number, waiting for the next to confirm it
+
+    def accept(self, seq: int) -> bool:
+        m = self.modulus
+        seq %= m
+        if self.last is None or 0 < (seq - self.last) % m <= self.max_gap:
+            self.last, self._jump = seq, None
+            return True
+        if self._jump is not None and 0 < (seq - self._jump) % m <= self.max_gap:
+            self.last, self._jump = seq, None  # the count restarted (or jumped) there
+            return True
+        behind = 0 <= (self.last - seq) % m <= self.max_gap
+        self._jump = None if behind else seq
+        return False
+
+
+@dataclass(frozen=True)
+class NavdataBounds:
+    """Navdata beyond these is absurd for the vehicle and dropped (SI).  The AR.Drone 2.0's
+    own limits set them: its firmware flies at most 30 deg of tilt (``euler_angle_max``
+    0.52 rad), 2 m/s vertically (``control_vz_max``), 350 deg/s of yaw (``control_yaw``
+    6.1 rad/s), about 5 m/s forward, and its ceiling is ``altitude_max`` <= 100 m; each bound
+    leaves a margin for a gust or a bump above that."""
+
+    tilt: float = math.pi / 2  # rad, |pitch|, |roll|: beyond, the vehicle is upside down
+    yaw: float = math.pi + 1e-6  # rad, |yaw| (reported wrapped)
+    speed: float = 15.0  # m/s, |body velocity| per axis (3x the AR.Drone's top speed)
+    vz: float = 10.0  # m/s, |vertical speed| (5x its limit)
+    altitude: tuple[float, float] = (-1.0, 100.0)  # m (its highest altitude_max)
+    yaw_rate: float = 4.0 * math.pi  # rad/s, |yaw rate| (2x its 6.1 rad/s limit)
+    accel: float = 50.0  # m/s^2, |horizontal specific force| per axis (5 g)
+
+    def violation(self, nav: Navdata) -> str | None:
+        """The first field of ``nav`` out of bounds (or not finite), named; None if none."""
+        vx, vy = nav.velocity_body
+        checks = (("pitch", nav.pitch, self.tilt), ("roll", nav.roll, self.tilt),
+                  ("yaw", nav.yaw, self.yaw), ("velocity x", vx, self.speed),
+                  ("velocity y", vy, self.speed), ("vertical speed", nav.vz, self.vz),
+                  ("yaw rate", nav.yaw_rate, self.yaw_rate))
+        for name, value, bound in checks:
+            if not abs(value) <= bound:  # (NaN fails too)
+                return name
+        lo, hi = self.altitude
+        if not lo <= nav.altitude <= hi:
+            return "altitude"
+        if not 0.0 <= nav.battery <= 1.0:
+            return "battery"
+        if nav.accel_body is not None and not all(abs(a) <= self.accel
+                                                  for a in nav.accel_body):
+            return "accelerometer"
+        return None
+
+
+def finite_command(command: Command) -> bool:
+    """Every field of ``command`` is a finite number."""
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in command)
