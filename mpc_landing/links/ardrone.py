@@ -43,7 +43,7 @@ from .. import units
 from ..units import wrap_angle
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .camera import H264Decoder, VideoFixes
-from .gates import NavdataBounds, SequenceGate, finite_command
+from .gates import NavdataBounds, SequenceGate, dead_thread, finite_command
 from ..messages import Command, ControlState, Limits, Navdata
 from ..protocols import ardrone as codec
 from ..protocols.ardrone import (ACK_BIT, AT_PORT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT,
@@ -263,10 +263,8 @@ class ARDroneClient:
     def fault(self) -> str | None:
         """Why the flight must end (the link's own stop), or None: navdata silent for 2 s,
         or one of the link's threads ended."""
-        if self._fault is None and self._threads and not self._stop.is_set():
-            dead = [th.name for th in self._threads if not th.is_alive()]
-            if dead:
-                self._fault = f"the link's {', '.join(dead)} thread ended"
+        if self._fault is None:
+            self._fault = dead_thread(self._threads, self._stop.is_set())
         return self._fault
 
     @fault.setter

@@ -73,6 +73,20 @@ class NavdataBounds:
         return None
 
 
+# A PX4 / ArduPilot multicopter: PX4's MPC_XY_VEL_MAX tops at 20 m/s and MPC_Z_VEL_MAX_* at
+# 8 m/s; the local frame's altitude is above home, and its origin may lie some way off.
+MULTICOPTER = NavdataBounds(speed=30.0, vz=15.0, altitude=(-100.0, 1000.0))
+LOCAL_POSITION_MAX = 10_000.0  # m, |x|, |y|, |z| of a local position
+
+
 def finite_command(command: Command) -> bool:
     """Every field of ``command`` is a finite number."""
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in command)
+
+
+def dead_thread(threads, stopping: bool) -> str | None:
+    """A link's fault when one of its ``threads`` ended while it was not ``stopping``."""
+    if stopping or not threads:
+        return None
+    dead = [th.name for th in threads if not th.is_alive()]
+    return f"the link's {', '.join(dead)} thread ended" if dead else None

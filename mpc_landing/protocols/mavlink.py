@@ -3,6 +3,7 @@ endpoint addresses the CLI takes."""
 
 from __future__ import annotations
 
+import math
 import re
 import threading
 
@@ -41,6 +42,27 @@ class Encoder:
             buf = msg.pack(self.mav)
             self.mav.seq = (self.mav.seq + 1) % 256
         return buf
+
+
+def param_int(value: float, default: int) -> int:
+    """A command parameter that holds an integer; NaN (MAVLink: "unused", as MAVSDK sends
+    it) or an infinity is ``default``."""
+    return round(value) if math.isfinite(value) and abs(value) < 2**53 else default
+
+
+def parse_datagram(mav, data: bytes) -> list:
+    """The messages of one UDP datagram, parsed by ``mav`` (a pymavlink ``MAVLink``) from a
+    clean state: a datagram holds whole frames, so nothing carries over from the one before
+    (a junk header announcing 200 bytes would swallow the next datagrams).  Bad bytes are
+    skipped (robust parsing, ``BAD_DATA``); a ValueError if pymavlink raises anyway."""
+    mav.buf, mav.buf_index = bytearray(), 0
+    mav.expected_length = mavlink_module().HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    mav.robust_parsing = True
+    try:
+        return [m for m in (mav.parse_buffer(bytes(data)) or []) if m.get_type() != "BAD_DATA"]
+    except Exception as exc:  # noqa: BLE001 - pymavlink raises its own and struct errors
+        raise ValueError(f"MAVLink datagram: {type(exc).__name__}: {exc}") from None
 
 
 _ENDPOINT = re.compile(r"^(udp|udpin|udpout):([0-9.]+):([0-9]{1,5})$")

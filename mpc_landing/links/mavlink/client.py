@@ -6,12 +6,20 @@ Two threads: **receive** decodes (pymavlink) the telemetry into navdata in SI/RE
 (:mod:`.telemetry`), and the command acknowledgements and parameter values;
 **monitor** sends the companion's ``HEARTBEAT`` at 1 Hz, re-sends an unacknowledged command
 every 0.25 s (at most 4 times), and keeps the link's own stops: telemetry silent for 250 ms ->
-hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why.
+hold (the autopilot's hold mode), for 2 s -> land, and :attr:`fault` says why (also when a
+thread ended).
+
+The vehicle is chosen by a stated rule: with ``udpout`` the endpoint itself; with ``udpin``
+the source of the first PX4 or ArduPilot heartbeat that arrives there.  From then on only its
+datagrams are taken, and a heartbeat from any other host is counted in :attr:`foreign`.  Each
+datagram is parsed on its own (whole frames, no carry-over: junk costs that datagram only);
+what is dropped is counted in :attr:`rejected` (and the telemetry's gates, :mod:`.telemetry`).
 
 Offboard (:meth:`send`): each command becomes a ``SET_ATTITUDE_TARGET``: the tilt as the
 attitude quaternion with the present heading, the yaw rate as the body yaw rate (roll and
 pitch rates ignored), and the vertical speed through the thrust model of :mod:`.thrust`,
-with the autopilot's own hover thrust (read at set-up).  The mode
+with the autopilot's own hover thrust (read at set-up, refused outside 0.1-0.9).  A command
+that is not finite is not sent: the vehicle holds (counted).  The mode
 switch (PX4 OFFBOARD, ArduPilot GUIDED_NOGPS) is asked once a few setpoints have gone out
 (both refuse it without a stream).
 """
@@ -28,15 +36,18 @@ from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_enu, ned_to_frd,
                       quaternion_from_euler_frd, yaw_enu_to_ned)
 from ..camera import VideoFixes
 from ...messages import Command, ControlState, Limits, Navdata, TargetSetpoint
-from ...protocols.mavlink import Encoder, MavlinkError, mavlink_module, parse_endpoint
+from ...protocols.mavlink import (Encoder, MavlinkError, mavlink_module, parse_datagram,
+                                  parse_endpoint)
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
 from .telemetry import KINDS as TELEMETRY, Telemetry
+from ..gates import dead_thread, finite_command
 from .thrust import VerticalSpeedThrust
 
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
 TELEMETRY_LAND = 2.0  # s of silent telemetry: land
 RETRY_EVERY, RETRIES = 0.25, 4
 SETPOINTS_BEFORE_OFFBOARD = 3
+HOVER_RANGE = (0.1, 0.9)  # the hover thrust a set-up accepts (a fraction of full)
 MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
 MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID = 18, 8
 MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION = 6, 8
@@ -61,7 +72,6 @@ class MavlinkVehicle:
         self._encoder = Encoder(*source)
         self._tx = self._encoder.mav
         self._rx = mavlink_module().MAVLink(None, srcSystem=source[0], srcComponent=source[1])
-        self._rx.robust_parsing = True
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._stop = threading.Event()
@@ -71,7 +81,9 @@ class MavlinkVehicle:
         self.system = self.autopilot = None  # the vehicle's system id, "px4" / "ardupilot"
         self.limits = Limits()
         self._thrust = VerticalSpeedThrust()
-        self.fault: str | None = None
+        self._fault: str | None = None
+        self.rejected: dict[str, int] = {}  # what the link dropped, by reason
+        self.foreign: dict[tuple[str, int], int] = {}  # heartbeats from other hosts
         self.telemetry = Telemetry()
         self.armed = False
         self.system_status = 0
@@ -217,8 +229,13 @@ class MavlinkVehicle:
         for name, value in autopilot_params(self.autopilot, limits, self.target_mode).items():
             self.set_param(name, value, timeout)
         self.limits = limits
-        self._thrust.hover = self.get_param("MPC_THR_HOVER" if self.autopilot == "px4" else
-                                           "MOT_THST_HOVER", timeout)
+        name = "MPC_THR_HOVER" if self.autopilot == "px4" else "MOT_THST_HOVER"
+        hover = self.get_param(name, timeout)
+        if not HOVER_RANGE[0] <= hover <= HOVER_RANGE[1]:  # (NaN fails too)
+            raise MavlinkError(f"the autopilot's {name} is {hover!r}, not a hover thrust in "
+                               f"{HOVER_RANGE[0]:g}-{HOVER_RANGE[1]:g}: set it first (the "
+                               f"attitude setpoints' thrust is scaled by it)")
+        self._thrust.hover = hover
 
     def flat_trim(self) -> None:
         """Nothing: an autopilot calibrates its sensors itself (the AR.Drone needs FTRIM)."""
@@ -297,6 +314,10 @@ class MavlinkVehicle:
         if isinstance(command, TargetSetpoint):
             self._target(command)
             return
+        if not finite_command(command):  # (never a saturated setpoint: hold)
+            self._reject("command: not finite")
+            self.hover()
+            return
         t = self.now()
         lim = self.limits
         pitch = max(-lim.tilt_max, min(lim.tilt_max, command.pitch))
@@ -317,6 +338,21 @@ class MavlinkVehicle:
             ask = self._setpoints >= SETPOINTS_BEFORE_OFFBOARD and self._wanted_mode is None
         if ask:
             self._ask_mode("offboard")
+
+    def _reject(self, why: str) -> None:
+        self.rejected[why] = self.rejected.get(why, 0) + 1
+
+    @property
+    def fault(self) -> str | None:
+        """Why the flight must end (the link's own stop), or None: telemetry silent for 2 s,
+        or one of the link's threads ended."""
+        if self._fault is None:
+            self._fault = dead_thread(self._threads, self._stop.is_set())
+        return self._fault
+
+    @fault.setter
+    def fault(self, value: str | None) -> None:
+        self._fault = value
 
     def _target(self, sp: TargetSetpoint) -> None:
         """Target mode: the autopilot's own landing, told where the pad is.  "land" asks for
@@ -393,15 +429,25 @@ class MavlinkVehicle:
                     return
                 time.sleep(0.1)
                 continue
-            t = self.now()
-            try:
-                messages = self._rx.parse_buffer(data) or []
-            except Exception:  # (pymavlink raises its own and struct errors on bad bytes)
-                continue
-            with self._lock:
-                for msg in messages:
-                    self._take(msg, t, source)
-                self._changed.notify_all()
+            self.take_datagram(data, source, self.now())
+
+    def take_datagram(self, data: bytes, source, t: float) -> None:
+        """One datagram from ``source``: parsed on its own (a datagram holds whole frames:
+        nothing carries over, so junk costs that datagram only), from the vehicle only."""
+        try:
+            messages = parse_datagram(self._rx, data)
+        except ValueError:
+            self._reject("datagram: malformed")
+            return
+        if self.vehicle is not None and source != self.vehicle:
+            self._reject("datagram: from another host")
+            if any(m.get_type() == "HEARTBEAT" for m in messages):  # (logged, not taken)
+                self.foreign[source] = self.foreign.get(source, 0) + 1
+            return
+        with self._lock:
+            for msg in messages:
+                self._take(msg, t, source)
+            self._changed.notify_all()
 
     def _take(self, msg, t: float, source) -> None:
         kind = msg.get_type()

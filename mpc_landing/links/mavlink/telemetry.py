@@ -5,7 +5,9 @@
 ``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one came within 0.5 s; else
 the local position's), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
 accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
-0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted.
+0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted
+(:attr:`Telemetry.bad`), and so is a local position beyond 10 km and a navdata sample out of
+a multicopter's bounds (:data:`~mpc_landing.links.gates.MULTICOPTER`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from collections import deque
 from ...units import MS2_PER_MG, euler_frd_to_flu, frd_to_flu, ned_to_enu, world_to_body
 from ...messages import ControlState, Navdata
 from ...protocols.mavlink import LANDED_STATES
+from ..gates import LOCAL_POSITION_MAX, MULTICOPTER
 
 # the float fields read from each telemetry message (a message with a non-finite one is dropped)
 _FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
@@ -55,6 +58,9 @@ class Telemetry:
             self.times.append(t)
             self._navdata(t)
         elif kind == "LOCAL_POSITION_NED":
+            if not all(abs(v) <= LOCAL_POSITION_MAX for v in (msg.x, msg.y, msg.z)):
+                self.bad += 1
+                return
             self.velocity_ned = (msg.vx, msg.vy, msg.vz)
             self.position_ned = (msg.x, msg.y, msg.z)
         elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
@@ -86,5 +92,9 @@ class Telemetry:
         state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
         a = self._accel
         accel = (a[1], a[2]) if a is not None and t - a[0] < FRESH else None
-        self.nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
-                           self._battery, accel)
+        nav = Navdata(t, pitch, roll, yaw, (vx, vy), vz, altitude, -self._att[3], state,
+                      self._battery, accel)
+        if MULTICOPTER.violation(nav) is not None:  # (absurd: never handed to the lander)
+            self.bad += 1
+            return
+        self.nav = nav

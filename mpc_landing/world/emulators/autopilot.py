@@ -49,7 +49,7 @@ from ...protocols.mavlink_flavours import (ALIASES, ARDUPILOT, FLAVOURS, IGNORE_
                        IGNORE_YAW_RATE, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND,
                        LANDED_TAKEOFF, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED,
                        MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4, px4_mode)
-from ...protocols.mavlink import LANDED_STATES
+from ...protocols.mavlink import LANDED_STATES, param_int
 
 TAKEOFF_VZ = 1.0  # m/s
 HOLD_VELOCITY_GAIN = 0.25  # rad of tilt per m/s of velocity error
@@ -83,6 +83,11 @@ class Target:
         a = math.exp(-(t - before.t) / TARGET_VELOCITY_TAU)
         self.vx = a * before.vx + (1 - a) * (x - before.x) / (t - before.t)
         self.vy = a * before.vy + (1 - a) * (y - before.y) / (t - before.t)
+
+# Parameters whose value the world divides by or scales with: a PARAM_SET outside the range the
+# autopilot documents keeps the old value (PX4 MPC_THR_HOVER 0.1-0.8; ArduPilot MOT_THST_HOVER
+# 0.125-0.6875), as a real one would not fly on 0 either.
+PARAM_RANGES = {"MPC_THR_HOVER": (0.1, 0.8), "MOT_THST_HOVER": (0.125, 0.6875)}
 
 
 class EmulatedAutopilot:
@@ -151,7 +156,7 @@ class EmulatedAutopilot:
                     return MAV_RESULT_DENIED
                 self.armed = True
                 return MAV_RESULT_ACCEPTED
-            if self.airborne and round(p[1]) != 21196:
+            if self.airborne and param_int(p[1], 0) != 21196:
                 return MAV_RESULT_DENIED  # (a disarm in the air must be forced)
             self._disarm(t, "disarmed in the air" if self.airborne else None)
             return MAV_RESULT_ACCEPTED
@@ -171,7 +176,7 @@ class EmulatedAutopilot:
         if cmd == 21:  # MAV_CMD_NAV_LAND
             if not self.airborne:
                 return MAV_RESULT_DENIED
-            self.precision = round(p[1]) in (1, 2)  # PX4: opportunistic / required
+            self.precision = param_int(p[1], 0) in (1, 2)  # PX4: opportunistic / required
             self._land()
             return MAV_RESULT_ACCEPTED
         if cmd == 176:  # MAV_CMD_DO_SET_MODE
@@ -188,8 +193,10 @@ class EmulatedAutopilot:
             return MAV_RESULT_ACCEPTED
         if cmd == 115 and self.flavour is ARDUPILOT and self.airborne and \
                 self.mode in ("guided", "takeoff"):  # MAV_CMD_CONDITION_YAW (GUIDED only)
-            if round(p[3]) == 1:  # relative, clockwise for direction 1
-                sign = -1.0 if round(p[2]) != -1 else 1.0
+            if not math.isfinite(p[0]):
+                return MAV_RESULT_DENIED  # (no angle to turn to)
+            if param_int(p[3], 0) == 1:  # relative, clockwise for direction 1
+                sign = -1.0 if param_int(p[2], 0) != -1 else 1.0
                 self._yaw_target = units.wrap_angle(self.world.state.yaw
                                                     + sign * math.radians(p[0]))
             else:
@@ -200,9 +207,9 @@ class EmulatedAutopilot:
     def _set_mode(self, p: tuple, t: float) -> int:
         f = self.flavour
         if f is PX4:
-            value = px4_mode(int(round(p[1])), int(round(p[2])))
+            value = px4_mode(param_int(p[1], 0), param_int(p[2], 0))
         else:
-            value = int(round(p[1]))
+            value = param_int(p[1], -1)
         mode = next((m for m, v in f.modes.items() if v == value), None)
         if mode is None:
             return MAV_RESULT_UNSUPPORTED
@@ -245,9 +252,11 @@ class EmulatedAutopilot:
 
     def param_set(self, name: str, value: float) -> float | None:
         """A ``PARAM_SET``: the value kept, or None for an unknown name (no reply)."""
-        if name not in self.params or not math.isfinite(value):
+        if name not in self.params:
             return None
-        self.params[name] = float(value)
+        lo, hi = PARAM_RANGES.get(name, (-math.inf, math.inf))
+        if math.isfinite(value) and lo <= value <= hi:  # (else the value kept is echoed)
+            self.params[name] = float(value)
         return self.params[name]
 
     def attitude_target(self, t: float, type_mask: int, q, body_yaw_rate: float,

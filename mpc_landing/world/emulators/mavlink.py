@@ -31,15 +31,17 @@ from .base import (ROBOT_PORT, EmulatorBase, EmulatorError, RobotOdometryServer,
                          VideoServer, check_loopback, datagrams, touchdown_event)
 from .autopilot import EmulatedAutopilot
 from ...protocols.mavlink_flavours import MAV_STATE_ACTIVE, MAV_STATE_FLIGHT_TERMINATION, MAV_STATE_STANDBY, PX4
-from ...protocols.mavlink import Encoder, mavlink_module
+from ...protocols.mavlink import Encoder, mavlink_module, param_int, parse_datagram
 
 MAV_TYPE_QUADROTOR, MAV_PARAM_TYPE_REAL32 = 2, 9
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
 MAV_DISTANCE_SENSOR_ULTRASOUND, MAV_SENSOR_ROTATION_PITCH_270 = 1, 25
 AUTOPILOT_VERSION_ID = 148
 HIGHRES_ACCEL_FIELDS = 7  # HIGHRES_IMU.fields_updated: xacc, yacc, zacc
-# MAVLINK2 | SET_ATTITUDE_TARGET | SET_POSITION_TARGET_LOCAL_NED | COMMAND_INT | PARAM_FLOAT
-CAPABILITIES = 8192 | 16 | 128 | 8 | 2
+# MAV_PROTOCOL_CAPABILITY_*: what the emulator does: MAVLink 2 (8192), SET_ATTITUDE_TARGET
+# (64), COMMAND_INT (8), PARAM_FLOAT (2).  Not SET_POSITION_TARGET_LOCAL_NED (128): it
+# flies attitude setpoints only, and a ground station that sees it advertised sends those.
+CAPABILITIES = 8192 | 64 | 8 | 2
 EXTENDED_EVERY, SLOW_EVERY = 6, 30  # world steps
 
 
@@ -68,7 +70,6 @@ class MavlinkEmulator(EmulatorBase):
         self._encoder = Encoder(1, 1)
         self._tx = self._encoder.mav
         self._rx = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
-        self._rx.robust_parsing = True
         self._reported: dict = {}
 
     # --- life ----------------------------------------------------------------------------
@@ -225,8 +226,8 @@ class MavlinkEmulator(EmulatorBase):
             if self.unplugged:
                 continue
             try:
-                messages = self._rx.parse_buffer(data) or []
-            except Exception:  # (pymavlink raises its own and struct errors on bad bytes)
+                messages = parse_datagram(self._rx, data)  # (one datagram, no carry-over)
+            except ValueError:
                 self.bad_datagrams += 1
                 continue
             self._last_source = source
@@ -260,7 +261,7 @@ class MavlinkEmulator(EmulatorBase):
                 p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
             # AUTOPILOT_VERSION, asked by REQUEST_MESSAGE or the older capabilities request
             version = msg.command == 520 or (msg.command == 512 and
-                                             round(p[0]) == AUTOPILOT_VERSION_ID)
+                                             param_int(p[0], 0) == AUTOPILOT_VERSION_ID)
             result = 0 if version else ap.command(msg.command, p, t)
             out = [tx.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
                                          msg.get_srcComponent())]

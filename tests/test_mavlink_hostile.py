@@ -1,0 +1,259 @@
+"""The MAVLink link and emulator against hostile and third-party input (issue 30): junk
+datagrams, spoofed telemetry, non-finite commands and parameters, a bad hover thrust; each
+test here failed on 30cb691.  The peers are pymavlink (a vehicle and a ground station) and
+MAVSDK; loopback only, every loop bounded in count and time."""
+
+import math
+import socket
+import threading
+import time
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mpc_landing.links.mavlink.client import MavlinkVehicle
+from mpc_landing.messages import Command, Limits
+from mpc_landing.protocols.mavlink import MavlinkError, mavlink_module
+
+pytest.importorskip("pymavlink")
+from pymavlink import mavutil  # noqa: E402
+
+from test_mavlink import FakeVehicle, _emulator, _until  # noqa: E402
+
+JUNK_200 = bytes([0xFD, 200, 0, 0, 7, 1, 1, 30, 0, 0]) + bytes(20)  # a v2 header: 200 bytes
+
+
+def _connected(port, **fake_kw):
+    client = MavlinkVehicle(f"udpin:127.0.0.1:{port}")
+    t = threading.Thread(target=lambda: client.connect(5.0), daemon=True)
+    t.start()
+    time.sleep(0.2)
+    fake = FakeVehicle(port, **fake_kw).start()
+    t.join(6.0)
+    assert client.autopilot == "px4", "the client did not connect"
+    return client, fake
+
+
+def _close(client, fake):
+    fake.stop()
+    client.close()
+
+
+def _vehicle_address(fake):
+    return fake.c.port.getsockname()
+
+
+# --- the client ------------------------------------------------------------------------------
+
+def test_one_junk_datagram_costs_no_telemetry_after_it():
+    # 30cb691: a v2 header announcing 200 bytes dropped the next ~8 ATTITUDE messages
+    mav = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # (pymavlink's frames, by hand)
+    vehicle.bind(("127.0.0.1", 0))
+    client = MavlinkVehicle("udpin:127.0.0.1:14640")
+    where = ("127.0.0.1", 14640)
+
+    def frames(k):
+        return [mav.heartbeat_encode(2, 12, 1, 0, 3).pack(mav),
+                mav.attitude_encode(k, 0.01, 0.02, 0.03, 0.0, 0.0, 0.0).pack(mav),
+                mav.local_position_ned_encode(k, 1.0, 2.0, -1.5, 0.0, 0.0, 0.0).pack(mav)]
+
+    done = threading.Event()
+
+    def serve():  # until the client has connected
+        k = 0
+        while not done.is_set() and k < 500:
+            k += 1
+            for f in frames(k):
+                vehicle.sendto(f, where)
+            time.sleep(0.02)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        client.connect(5.0)
+        done.set()
+        th.join(2.0)
+        taken = 0
+        for k in range(1000, 1010):
+            n = len(client.telemetry.times)
+            vehicle.sendto(JUNK_200, where)
+            vehicle.sendto(mav.attitude_encode(k, 0.01, 0.02, 0.03, 0.0, 0.0, 0.0).pack(mav),
+                           where)
+            taken += _until(lambda: len(client.telemetry.times) == n + 1, 0.3)
+        assert taken == 10  # every ATTITUDE after a junk datagram
+    finally:
+        done.set()
+        client.close()
+        vehicle.close()
+
+
+def test_telemetry_from_another_host_is_not_taken_and_its_heartbeat_is_logged():
+    # 30cb691: a spoofed altitude of 42 m from another address with the vehicle's id was taken
+    client, fake = _connected(14641)
+    spoof = mavutil.mavlink_connection("udpout:127.0.0.1:14641", source_system=1,
+                                       source_component=1)
+    try:
+        assert _until(lambda: abs(client.navdata().altitude - 1.5) < 0.01, 2.0)
+        for k in range(30):
+            spoof.mav.heartbeat_send(2, 12, 1, 0, 3)
+            spoof.mav.local_position_ned_send(k, 0.0, 0.0, -42.0, 0.0, 0.0, 0.0)
+            spoof.mav.distance_sensor_send(k, 2, 5000, 4200, 1, 0, 25, 0)
+            spoof.mav.attitude_send(k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            time.sleep(0.01)
+            assert abs(client.navdata().altitude - 1.5) < 0.01  # the fake's 1.5 m
+        assert client.foreign and client.rejected["datagram: from another host"] >= 30
+    finally:
+        spoof.close()
+        _close(client, fake)
+
+
+@pytest.mark.parametrize("bad", [Command(math.nan, 0, 0, 0), Command(0, math.inf, 0, 0),
+                                 Command(0, 0, -math.inf, 0), Command(0, 0, 0, math.nan)])
+def test_a_non_finite_command_is_never_a_saturated_setpoint(bad):
+    # 30cb691: NaN or inf went out as 12 deg of tilt, thrust 0.57, the largest yaw rate
+    client, fake = _connected(14642)
+    try:
+        client.setup(Limits())
+        n = len(fake.of("SET_ATTITUDE_TARGET"))
+        client.send(bad)
+        time.sleep(0.15)
+        assert len(fake.of("SET_ATTITUDE_TARGET")) == n  # nothing went out for it
+        assert client.rejected["command: not finite"] == 1
+        assert _until(lambda: any(m.command == 176 for m in fake.of("COMMAND_LONG")), 1.0)
+    finally:
+        _close(client, fake)
+
+
+@pytest.mark.parametrize("hover", [math.nan, 7.0, 0.0, -0.3, 0.95])
+def test_a_bad_hover_thrust_refuses_the_set_up(hover):
+    # 30cb691: NaN or 7.0 gave a thrust of 0.95 to hold height, 0 gave 0.05
+    client, fake = _connected(14643)
+    try:
+        fake.params["MPC_THR_HOVER"] = hover
+        with pytest.raises(MavlinkError, match="MPC_THR_HOVER"):
+            client.setup(Limits())
+    finally:
+        _close(client, fake)
+
+
+def _attitude_frames(mav, n, t0=0):
+    return [mav.attitude_encode(t0 + k, 0.01, 0.02, 0.03, 0.0, 0.0, 0.0).pack(mav)
+            for k in range(n)]
+
+
+junk = st.one_of(
+    st.binary(max_size=300),
+    st.builds(lambda n, rest: bytes([0xFD, n]) + rest, st.integers(0, 255),
+              st.binary(max_size=60)),
+    st.builds(lambda n, rest: bytes([0xFE, n]) + rest, st.integers(0, 255),
+              st.binary(max_size=60)))
+
+
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(junk)
+def test_fuzz_the_clients_receive_path(data):
+    """1000 hostile datagrams, each followed by a valid ATTITUDE: the junk is all that is lost,
+    no thread ends, and every navdata sample stays within the gates."""
+    client = MavlinkVehicle("udpin:127.0.0.1:14644")
+    client.system, client.autopilot, client.vehicle = 1, "px4", ("127.0.0.1", 9)
+    mav = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
+    client.take_datagram(data, ("127.0.0.1", 9), 0.0)
+    n = len(client.telemetry.times)
+    (frame,) = _attitude_frames(mav, 1)
+    client.take_datagram(frame, ("127.0.0.1", 9), 1.0)
+    assert len(client.telemetry.times) == n + 1 and client.telemetry.t == 1.0
+    nav = client.telemetry.nav
+    assert nav is None or all(math.isfinite(v) for v in (nav.pitch, nav.roll, nav.yaw,
+                                                         nav.vz, nav.altitude, nav.yaw_rate))
+
+
+# --- the emulator -----------------------------------------------------------------------------
+
+def _gcs(port):
+    c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    assert c.wait_heartbeat(timeout=5) is not None
+    return c
+
+
+def _ack(c, command, timeout=2.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = c.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if m is not None and m.command == command:
+            return m
+    return None
+
+
+@pytest.mark.parametrize("command, params", [
+    (21, [math.nan] * 7),  # MAV_CMD_NAV_LAND as MAVSDK's action.land() sends it
+    (176, [1.0, 4.0, math.nan, math.nan, math.nan, math.nan, math.nan]),  # DO_SET_MODE
+    (115, [math.nan, math.nan, math.nan, math.nan, 0, 0, 0]),  # CONDITION_YAW
+    (400, [0.0, math.inf, math.nan, 0, 0, 0, 0]),  # disarm, in the air or not
+])
+def test_nan_parameters_are_acked_and_the_emulator_lives(command, params):
+    # 30cb691: round(nan) killed the emulator's receive thread; it answered nothing more
+    ap, em = _emulator("ardupilot", address="127.0.0.18", port=14650, peer=14651)
+    c = _gcs(14651)
+    try:
+        c.mav.command_long_send(1, 1, command, 0, *params)
+        assert _ack(c, command) is not None
+        c.mav.command_long_send(1, 1, 400, 0, 1.0, 0, 0, 0, 0, 0, 0)  # arm: still answered
+        assert _ack(c, 400) is not None and em.failure is None
+    finally:
+        c.close()
+        em.stop()
+
+
+def test_a_hover_thrust_of_zero_is_refused_and_the_world_lives():
+    # 30cb691: PARAM_SET MPC_THR_HOVER=0 in OFFBOARD killed the world thread
+    ap, em = _emulator("px4", address="127.0.0.19", port=14652, peer=14653)
+    c = _gcs(14653)
+    try:
+        for value in (0.0, math.nan, 7.0):
+            c.mav.param_set_send(1, 1, b"MPC_THR_HOVER", value, 9)
+            m = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
+            assert m is not None and 0.1 <= m.param_value <= 0.9  # the value it kept
+        n = 0
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            n += c.recv_match(type="ATTITUDE", blocking=True, timeout=0.2) is not None
+        assert n > 10 and em.failure is None  # telemetry goes on
+    finally:
+        c.close()
+        em.stop()
+
+
+def test_one_junk_datagram_costs_the_emulator_no_command():
+    # 30cb691: one junk datagram dropped the next 5 valid commands
+    ap, em = _emulator("px4", address="127.0.0.20", port=14654, peer=14655)
+    c = _gcs(14655)
+    try:
+        for _ in range(5):
+            c.port.sendto(JUNK_200, ("127.0.0.20", 14654))
+            c.mav.command_long_send(1, 1, 520, 0, 1, 0, 0, 0, 0, 0, 0)  # AUTOPILOT_VERSION
+            assert _ack(c, 520, 1.0) is not None
+    finally:
+        c.close()
+        em.stop()
+
+
+def test_autopilot_version_advertises_what_the_emulator_does():
+    # 30cb691: 16 (PARAM_ENCODE_BYTEWISE, called SET_ATTITUDE_TARGET) and 128
+    # (SET_POSITION_TARGET_LOCAL_NED, ignored): MAVSDK's velocity offboard fell into the hold
+    common = mavlink_module()
+    ap, em = _emulator("px4", address="127.0.0.21", port=14656, peer=14657)
+    c = _gcs(14657)
+    try:
+        c.mav.command_long_send(1, 1, 520, 0, 1, 0, 0, 0, 0, 0, 0)
+        m = c.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=2.0)
+        assert m is not None
+        caps = m.capabilities
+        assert caps & common.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+        assert caps & common.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        assert not caps & common.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        assert not caps & common.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    finally:
+        c.close()
+        em.stop()
