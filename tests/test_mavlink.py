@@ -649,8 +649,9 @@ def _wire(kind: str, *values):
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=6,
-                max_size=6))
+@given(st.lists(st.one_of(st.floats(-1.0, 1.0, width=32),  # (plausible when finite: the
+                          st.sampled_from([math.nan, math.inf, -math.inf])),  # bounds' own
+                min_size=6, max_size=6))  # test is tests/test_mavlink_hostile.py)
 def test_non_finite_telemetry_is_dropped_and_navdata_stays_finite(v):
     client = MavlinkVehicle("udpin:127.0.0.1:14617")
     try:

@@ -31,7 +31,9 @@ def _connected(port, **fake_kw):
     time.sleep(0.2)
     fake = FakeVehicle(port, **fake_kw).start()
     t.join(6.0)
-    assert client.autopilot == "px4", "the client did not connect"
+    if client.autopilot != "px4":  # (no thread left behind for the next tests)
+        _close(client, fake)
+        pytest.fail("the client did not connect")
     return client, fake
 
 
@@ -51,8 +53,8 @@ def test_one_junk_datagram_costs_no_telemetry_after_it():
     mav = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # (pymavlink's frames, by hand)
     vehicle.bind(("127.0.0.1", 0))
-    client = MavlinkVehicle("udpin:127.0.0.1:14640")
-    where = ("127.0.0.1", 14640)
+    client = MavlinkVehicle("udpin:127.0.0.1:14680")
+    where = ("127.0.0.1", 14680)
 
     def frames(k):
         return [mav.heartbeat_encode(2, 12, 1, 0, 3).pack(mav),
@@ -91,8 +93,8 @@ def test_one_junk_datagram_costs_no_telemetry_after_it():
 
 def test_telemetry_from_another_host_is_not_taken_and_its_heartbeat_is_logged():
     # 30cb691: a spoofed altitude of 42 m from another address with the vehicle's id was taken
-    client, fake = _connected(14641)
-    spoof = mavutil.mavlink_connection("udpout:127.0.0.1:14641", source_system=1,
+    client, fake = _connected(14681)
+    spoof = mavutil.mavlink_connection("udpout:127.0.0.1:14681", source_system=1,
                                        source_component=1)
     try:
         assert _until(lambda: abs(client.navdata().altitude - 1.5) < 0.01, 2.0)
@@ -113,7 +115,7 @@ def test_telemetry_from_another_host_is_not_taken_and_its_heartbeat_is_logged():
                                  Command(0, 0, -math.inf, 0), Command(0, 0, 0, math.nan)])
 def test_a_non_finite_command_is_never_a_saturated_setpoint(bad):
     # 30cb691: NaN or inf went out as 12 deg of tilt, thrust 0.57, the largest yaw rate
-    client, fake = _connected(14642)
+    client, fake = _connected(14682)
     try:
         client.setup(Limits())
         n = len(fake.of("SET_ATTITUDE_TARGET"))
@@ -129,7 +131,7 @@ def test_a_non_finite_command_is_never_a_saturated_setpoint(bad):
 @pytest.mark.parametrize("hover", [math.nan, 7.0, 0.0, -0.3, 0.95])
 def test_a_bad_hover_thrust_refuses_the_set_up(hover):
     # 30cb691: NaN or 7.0 gave a thrust of 0.95 to hold height, 0 gave 0.05
-    client, fake = _connected(14643)
+    client, fake = _connected(14683)
     try:
         fake.params["MPC_THR_HOVER"] = hover
         with pytest.raises(MavlinkError, match="MPC_THR_HOVER"):
@@ -156,7 +158,7 @@ junk = st.one_of(
 def test_fuzz_the_clients_receive_path(data):
     """1000 hostile datagrams, each followed by a valid ATTITUDE: the junk is all that is lost,
     no thread ends, and every navdata sample stays within the gates."""
-    client = MavlinkVehicle("udpin:127.0.0.1:14644")
+    client = MavlinkVehicle("udpin:127.0.0.1:14684")
     client.system, client.autopilot, client.vehicle = 1, "px4", ("127.0.0.1", 9)
     mav = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
     client.take_datagram(data, ("127.0.0.1", 9), 0.0)
@@ -194,8 +196,8 @@ def _ack(c, command, timeout=2.0):
 ])
 def test_nan_parameters_are_acked_and_the_emulator_lives(command, params):
     # 30cb691: round(nan) killed the emulator's receive thread; it answered nothing more
-    ap, em = _emulator("ardupilot", address="127.0.0.18", port=14650, peer=14651)
-    c = _gcs(14651)
+    ap, em = _emulator("ardupilot", address="127.0.0.18", port=14690, peer=14691)
+    c = _gcs(14691)
     try:
         c.mav.command_long_send(1, 1, command, 0, *params)
         assert _ack(c, command) is not None
@@ -208,8 +210,8 @@ def test_nan_parameters_are_acked_and_the_emulator_lives(command, params):
 
 def test_a_hover_thrust_of_zero_is_refused_and_the_world_lives():
     # 30cb691: PARAM_SET MPC_THR_HOVER=0 in OFFBOARD killed the world thread
-    ap, em = _emulator("px4", address="127.0.0.19", port=14652, peer=14653)
-    c = _gcs(14653)
+    ap, em = _emulator("px4", address="127.0.0.19", port=14692, peer=14693)
+    c = _gcs(14693)
     try:
         for value in (0.0, math.nan, 7.0):
             c.mav.param_set_send(1, 1, b"MPC_THR_HOVER", value, 9)
@@ -227,11 +229,11 @@ def test_a_hover_thrust_of_zero_is_refused_and_the_world_lives():
 
 def test_one_junk_datagram_costs_the_emulator_no_command():
     # 30cb691: one junk datagram dropped the next 5 valid commands
-    ap, em = _emulator("px4", address="127.0.0.20", port=14654, peer=14655)
-    c = _gcs(14655)
+    ap, em = _emulator("px4", address="127.0.0.20", port=14694, peer=14695)
+    c = _gcs(14695)
     try:
         for _ in range(5):
-            c.port.sendto(JUNK_200, ("127.0.0.20", 14654))
+            c.port.sendto(JUNK_200, ("127.0.0.20", 14694))
             c.mav.command_long_send(1, 1, 520, 0, 1, 0, 0, 0, 0, 0, 0)  # AUTOPILOT_VERSION
             assert _ack(c, 520, 1.0) is not None
     finally:
@@ -240,11 +242,11 @@ def test_one_junk_datagram_costs_the_emulator_no_command():
 
 
 def test_autopilot_version_advertises_what_the_emulator_does():
-    # 30cb691: 16 (PARAM_ENCODE_BYTEWISE, called SET_ATTITUDE_TARGET) and 128
-    # (SET_POSITION_TARGET_LOCAL_NED, ignored): MAVSDK's velocity offboard fell into the hold
+    # 30cb691: 16 (PARAM_ENCODE_BYTEWISE, called SET_ATTITUDE_TARGET) and not 64; 128
+    # (SET_POSITION_TARGET_LOCAL_NED) while it ignored those (it flies them now)
     common = mavlink_module()
-    ap, em = _emulator("px4", address="127.0.0.21", port=14656, peer=14657)
-    c = _gcs(14657)
+    ap, em = _emulator("px4", address="127.0.0.21", port=14696, peer=14697)
+    c = _gcs(14697)
     try:
         c.mav.command_long_send(1, 1, 520, 0, 1, 0, 0, 0, 0, 0, 0)
         m = c.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=2.0)
@@ -252,8 +254,61 @@ def test_autopilot_version_advertises_what_the_emulator_does():
         caps = m.capabilities
         assert caps & common.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
         assert caps & common.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        assert caps & common.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
         assert not caps & common.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-        assert not caps & common.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     finally:
         c.close()
+        em.stop()
+
+
+@pytest.mark.rehearsal
+def test_mavsdk_flies_the_emulator_velocity_and_attitude_offboard_then_lands():
+    # 30cb691: MAVSDK's velocity offboard fell into the setpoints-lost hold after 1 s, and its
+    # action.land() (NaN parameters) left the emulator answering nothing, hovering forever
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Attitude, Offboard, VelocityNedYaw
+    from mavsdk.plugins.telemetry import LandedState, Telemetry
+
+    ap, em = _emulator("px4", address="127.0.0.22", port=14698, peer=14699)
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.GROUND_STATION))
+    try:
+        assert int(m.add_any_connection("udpin://127.0.0.1:14699")) == 0
+        system = m.first_autopilot(5.0)
+        assert system is not None
+        action, off, tel = Action(system), Offboard(system), Telemetry(system)
+        action.arm()
+        action.set_takeoff_altitude(1.5)
+        action.takeoff()
+        assert _until(lambda: ap.landed_state == 2, 8.0)  # in the air
+        time.sleep(1.0)
+        v = VelocityNedYaw(north_m_s=0.6, east_m_s=0.0, down_m_s=0.0, yaw_deg=0.0)
+        off.set_velocity_ned(v)
+        off.start()
+        for _ in range(50):  # 2.5 s of velocity setpoints: north at 0.6 m/s
+            off.set_velocity_ned(v)
+            time.sleep(0.05)
+        with em.lock:
+            mode, s = ap.mode, ap.world.state
+        assert mode == "offboard"  # (not the setpoints-lost hold)
+        ve, vn = s.velocity_body[0] * math.cos(s.yaw), s.velocity_body[0] * math.sin(s.yaw)
+        assert vn > 0.3 and abs(ve) < 0.2, (ve, vn)
+        a = Attitude(roll_deg=4.0, pitch_deg=0.0, yaw_deg=0.0, thrust_value=0.5)
+        for _ in range(30):  # then attitude setpoints: 4 deg of roll (right, FRD)
+            off.set_attitude(a)
+            time.sleep(0.05)
+        with em.lock:
+            applied = ap.last_command
+        assert math.degrees(applied.roll) == pytest.approx(4.0, abs=1e-3)
+        off.stop()
+        action.land()  # (MAVSDK: NaN in the unused parameters)
+        landed = False
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and not landed:
+            landed = tel.landed_state() == LandedState.ON_GROUND
+            time.sleep(0.1)
+        assert landed and em.failure is None
+    finally:
+        m.destroy()
         em.stop()

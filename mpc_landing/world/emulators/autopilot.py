@@ -45,10 +45,11 @@ from ...model import vertical_model
 from ..scenario import Scenario
 from ..world import SimWorld
 from ...messages import Command, ControlState
-from ...protocols.mavlink_flavours import (ALIASES, ARDUPILOT, FLAVOURS, IGNORE_ATTITUDE, IGNORE_THRUST,
-                       IGNORE_YAW_RATE, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND,
-                       LANDED_TAKEOFF, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED,
-                       MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4, px4_mode)
+from ...protocols.mavlink_flavours import (
+    ALIASES, ARDUPILOT, FLAVOURS, IGNORE_ATTITUDE, IGNORE_THRUST, IGNORE_YAW_RATE, LANDED_IN_AIR,
+    LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF, MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED,
+    MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4,
+    px4_mode)
 from ...protocols.mavlink import LANDED_STATES, param_int
 
 TAKEOFF_VZ = 1.0  # m/s
@@ -87,6 +88,9 @@ class Target:
 # Parameters whose value the world divides by or scales with: a PARAM_SET outside the range the
 # autopilot documents keeps the old value (PX4 MPC_THR_HOVER 0.1-0.8; ArduPilot MOT_THST_HOVER
 # 0.125-0.6875), as a real one would not fly on 0 either.
+# SET_POSITION_TARGET_LOCAL_NED: its type mask's "ignore" bits, and the frames it flies
+POSITION_TARGET_IGNORE_POSITION, POSITION_TARGET_IGNORE_VELOCITY = 1 | 2 | 4, 8 | 16 | 32
+POSITION_TARGET_IGNORE_YAW, POSITION_TARGET_IGNORE_YAW_RATE = 1024, 2048
 PARAM_RANGES = {"MPC_THR_HOVER": (0.1, 0.8), "MOT_THST_HOVER": (0.125, 0.6875)}
 
 
@@ -115,6 +119,7 @@ class EmulatedAutopilot:
         self.landed_state = LANDED_ON_GROUND
         self.precision = False  # the land command asked for precision landing (PX4)
         self._setpoint = None  # (t, type_mask, roll, pitch, yaw, yaw_rate, thrust)
+        self._velocity_setpoint = None  # (world velocity (e, n), up, yaw or None, rate or None)
         self._setpoint_count = 0
         self._target: Target | None = None
         # (t, target - truth x, y, the vehicle's true horizontal distance from the pad), m
@@ -268,6 +273,32 @@ class EmulatedAutopilot:
         roll, pitch, yaw = units.euler_frd_from_quaternion(q) if any(q) else (0.0, 0.0, 0.0)
         self._setpoint = (t, int(type_mask), roll, pitch, yaw, body_yaw_rate,
                           min(max(thrust, 0.0), 1.0))
+        self._velocity_setpoint = None
+        self._setpoint_count += 1
+
+    def position_target(self, t: float, frame: int, type_mask: int, velocity_ned,
+                        yaw: float, yaw_rate: float) -> None:
+        """A ``SET_POSITION_TARGET_LOCAL_NED`` with a velocity (MAVSDK's own offboard:
+        ``set_velocity_ned``, ``set_velocity_body``), flown by the autopilot's velocity loop.
+        Position and acceleration targets are not flown: such a setpoint is ignored."""
+        if type_mask & POSITION_TARGET_IGNORE_VELOCITY or \
+                (type_mask & POSITION_TARGET_IGNORE_POSITION) != POSITION_TARGET_IGNORE_POSITION:
+            return
+        if not all(math.isfinite(v) for v in velocity_ned):
+            return
+        n, e, d = velocity_ned
+        if frame == MAV_FRAME_BODY_NED:  # (x forward, y right, z down, turned by the yaw)
+            ve, vn = units.body_to_world(self.world.state.yaw, n, -e)
+        elif frame == MAV_FRAME_LOCAL_NED:
+            ve, vn = e, n
+        else:
+            return
+        heading = None if type_mask & POSITION_TARGET_IGNORE_YAW or not math.isfinite(yaw) \
+            else units.yaw_ned_to_enu(yaw)
+        rate = None if type_mask & POSITION_TARGET_IGNORE_YAW_RATE or \
+            not math.isfinite(yaw_rate) else -yaw_rate
+        self._setpoint = (t, int(type_mask), 0.0, 0.0, 0.0, 0.0, 0.0)  # (its time: the stream)
+        self._velocity_setpoint = ((ve, vn), -d, heading, rate)
         self._setpoint_count += 1
 
     def landing_target(self, t: float, frame: int, x: float, y: float, z: float,
@@ -419,6 +450,12 @@ class EmulatedAutopilot:
         return vz
 
     def _offboard(self, s) -> Command:
+        if self._velocity_setpoint is not None:
+            v_world, vz, heading, rate = self._velocity_setpoint
+            if heading is not None:
+                self._yaw_target = heading
+            cmd = self._velocity(s, v_world, vz)
+            return cmd if rate is None or heading is not None else cmd._replace(yaw_rate=rate)
         _, mask, roll_frd, pitch_frd, yaw_ned, yaw_rate_frd, thrust = self._setpoint
         lim = self._tilt_limit()
         if mask & IGNORE_ATTITUDE:

@@ -39,9 +39,9 @@ MAV_DISTANCE_SENSOR_ULTRASOUND, MAV_SENSOR_ROTATION_PITCH_270 = 1, 25
 AUTOPILOT_VERSION_ID = 148
 HIGHRES_ACCEL_FIELDS = 7  # HIGHRES_IMU.fields_updated: xacc, yacc, zacc
 # MAV_PROTOCOL_CAPABILITY_*: what the emulator does: MAVLink 2 (8192), SET_ATTITUDE_TARGET
-# (64), COMMAND_INT (8), PARAM_FLOAT (2).  Not SET_POSITION_TARGET_LOCAL_NED (128): it
-# flies attitude setpoints only, and a ground station that sees it advertised sends those.
-CAPABILITIES = 8192 | 64 | 8 | 2
+# (64), SET_POSITION_TARGET_LOCAL_NED (128: velocity setpoints, flown by its velocity loop),
+# COMMAND_INT (8), PARAM_FLOAT (2).
+CAPABILITIES = 8192 | 128 | 64 | 8 | 2
 EXTENDED_EVERY, SLOW_EVERY = 6, 30  # world steps
 
 
@@ -283,6 +283,10 @@ class MavlinkEmulator(EmulatorBase):
             return [self._param(name) for name in ap.params]
         if kind == "SET_ATTITUDE_TARGET":
             ap.attitude_target(t, msg.type_mask, tuple(msg.q), msg.body_yaw_rate, msg.thrust)
+            return []
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            ap.position_target(t, msg.coordinate_frame, msg.type_mask,
+                               (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate)
             return []
         if kind == "LANDING_TARGET":
             ap.landing_target(t, msg.frame, msg.x, msg.y, msg.z, bool(msg.position_valid))
