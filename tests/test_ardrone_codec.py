@@ -14,6 +14,7 @@ from mpc_landing.protocols.ardrone import (
     ctrl, decode_at, decode_navdata, encode_demo, encode_navdata, encode_pave,
     encode_phys_measures, float_arg, pcmd, pack_datagrams, ref)
 from mpc_landing.messages import ControlState
+from mpc_landing.protocols import ardrone as codec
 
 
 def test_the_notes_examples():
@@ -186,3 +187,29 @@ def test_phys_measures_pyardrone_reads_ours(ax, ay):
     assert tuple(theirs.phys_accs) == pytest.approx(
         (ax / 9.80665e-3, -ay / 9.80665e-3, -1000.0), rel=1e-6, abs=1e-3)
     assert decode_navdata(pkt).accel == pytest.approx((ax, ay), rel=1e-6, abs=1e-5)
+
+
+def test_each_pave_frame_is_decoded_when_its_own_bytes_arrive():
+    """The emulator's H.264 (libx264, an IDR every 15 frames) in PaVE, fed to the client's path
+    frame by frame: each frame's image comes out of the call that gets its bytes, from the
+    first IDR on (30cb691: one frame late, the image stamped a frame period after arrival)."""
+    pytest.importorskip("av")
+    import numpy as np
+
+    from mpc_landing.links.camera import H264Decoder
+    from mpc_landing.world.emulators.base import HEIGHT, WIDTH, H264Encoder
+
+    enc, dec, stream = H264Encoder(30.0), H264Decoder(), codec.PaVEStream()
+    rng = np.random.default_rng(5)
+    out = []
+    for k in range(40):
+        img = np.full((HEIGHT, WIDTH, 3), 40 + 5 * k % 200, np.uint8)
+        img[rng.integers(0, HEIGHT - 40):, :40] = 255  # (something that moves)
+        for payload, key in enc.encode(img, 33 * k):
+            head = codec.PaVE(2, 4, 64, len(payload), WIDTH, 368, WIDTH, HEIGHT, k, 33 * k,
+                              1 if key else 3)
+            (frame,) = stream.feed(codec.encode_pave(head, payload))
+            got = dec.decode(frame[1], keyframe=frame[0].frame_type == 1)
+            out.append((k, key, len(got)))
+    first_key = next(k for k, key, _ in out if key)
+    assert [n for k, _, n in out if k >= first_key] == [1] * (40 - first_key), out

@@ -102,13 +102,23 @@ class H264Decoder:
         self.started = False
 
     def decode(self, data: bytes, keyframe: bool | None = None) -> list:
-        """Images decoded from ``data``; ``keyframe`` says whether ``data`` is an IDR access
-        unit when the framing knows it (else the parser's packets say)."""
+        """Images decoded from ``data``.  ``keyframe`` given: ``data`` is one whole access
+        unit (the framing knows it, as PaVE does) and goes to the decoder as one packet, so its
+        image comes out now, not when the next frame's bytes arrive (the parser can end an
+        access unit only at the next start code: a frame period late).  Else ``data`` is any
+        cut of an Annex-B stream and the parser finds the access units."""
         av = self._av
-        if keyframe is not None and not self.started:
-            if not keyframe:
+        if keyframe is not None:
+            if not self.started:
+                if not keyframe:
+                    return []
+                self.started = True
+            try:
+                return [f.to_ndarray(format="bgr24")
+                        for f in self._ctx.decode(av.Packet(bytes(data)))]
+            except av.error.FFmpegError:
+                self.started = False
                 return []
-            self.started = True
         try:
             images = []
             for packet in self._ctx.parse(data):

@@ -17,6 +17,7 @@ flies and the lander tracks the pad and says where it is (a
 from __future__ import annotations
 
 import math
+from math import isfinite
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -172,6 +173,12 @@ class Lander:
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone))
+            if not (isfinite(cmd[0]) and isfinite(cmd[1]) and isfinite(cmd[2])
+                    and isfinite(cmd[3])):  # (never sent: the trial holds or lands)
+                seq.fail(t, f"the {s.controller} controller commanded a non-finite value "
+                            f"{tuple(cmd)}")
+                new_events = tuple(events[n_events:])
+                cmd = Command()
         elif out.mode == "land":
             cmd = Command(0.0, 0.0, -s.land_vz, 0.0)
         else:  # climb / hover on the drone's own loops
