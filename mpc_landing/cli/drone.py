@@ -264,17 +264,23 @@ def cmd_replay(args) -> int:
     if res is not None:
         res.plot(args.plot)
     out = {"steps": r.steps, "identical": r.identical, "first_difference": r.first_difference,
-           "max_abs_difference": r.max_abs_difference, "events_identical": r.events_identical}
+           "max_abs_difference": r.max_abs_difference, "events_identical": r.events_identical,
+           "differences": list(r.differences), "complete": r.complete,
+           "incomplete": r.incomplete}
     lines = [f"{args.log}: {r.identical}/{r.steps} steps issue the recorded command, request "
              f"and mode bit for bit; sequencer events "
              f"{'identical' if r.events_identical else 'differ'}"]
-    if r.first_difference:
-        lines.append(f"first difference: {r.first_difference} (largest |difference| "
-                     f"{r.max_abs_difference:.3g})")
+    if not r.complete:
+        lines.append(f"incomplete log: {r.incomplete}")
+    lines += [f"difference: {d}" for d in r.differences[:20]]
+    if len(r.differences) > 20:
+        lines.append(f"... and {len(r.differences) - 20} more differences")
+    if r.differences:
+        lines.append(f"largest |command difference| {r.max_abs_difference:.3g}")
     if args.plot is not None:
         lines.append(f"figure: {args.plot}")
     _emit(out, args.json, lines)
-    return 0 if r.identical == r.steps and r.events_identical else 1
+    return 0 if r.complete and not r.differences and r.events_identical else 1
 
 
 def _trial_options(p) -> None:

@@ -2,9 +2,11 @@
 
 Format (``docs/flightlog.md``; times in s of the trial clock, SI, REP-103):
 
-* ``meta(key, value)``: JSON values -- ``format`` (1), ``lander`` (the settings replay needs:
-  controller, pad_height, tilt_max, command_delay), ``start`` (t, prior rel, velocity, std),
-  ``trial`` (drone, heliport, code version, wall-clock start) and, at the end, ``outcome``.
+* ``meta(key, value)``: JSON values -- ``format`` (:data:`FORMAT`), ``lander`` (the settings
+  replay needs: controller, pad_height, tilt_max, command_delay), ``start`` (t, prior rel,
+  velocity, std), ``trial`` (drone, heliport, code version, wall-clock start) and, at the end,
+  ``outcome`` and ``end`` (the rows written to each table: a log without it, or with fewer
+  rows, was cut short).
 * ``steps``: one row per control step ``k`` -- the navdata the lander was given (with its
   arrival time ``nav_t``; its accelerometer ``ax``, ``ay``, NULL where the link has none), the
   heliport replies it was given, the lander's command, the command actually sent (the safety
@@ -18,7 +20,11 @@ Format (``docs/flightlog.md``; times in s of the trial clock, SI, REP-103):
 
 :func:`replay` builds a fresh lander from ``meta``, feeds it the recorded inputs step by step
 and compares its commands with the recorded ones, bit for bit (a float64 round-trips SQLite's
-REAL exactly).
+REAL exactly), and the commands sent with the lander's (the guard passes them through or
+stops): every step that differs is reported.  Columns are read by name; a damaged log
+(SQLite's integrity check, a missing table or column, a value of the wrong type, a NULL or a
+non-finite number where the lander needs one, steps out of order, bad JSON) is one
+:class:`FlightLogError` naming what is wrong.
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-FORMAT = 2  # 2 added the accelerometer (ax, ay); format 1 logs are read too
+FORMAT = 3  # 2 added the accelerometer (ax, ay), 3 the end marker; 1 and 2 are read too
+FORMATS = (1, 2, 3)
+_TABLES = ("meta", "steps", "fixes", "odometry", "events", "stops", "heliport")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -89,7 +97,7 @@ class FlightLog:
         self.db.executescript(_SCHEMA)
         self.put("format", FORMAT)
         self._k = 0
-        self._events = 0
+        self._rows = dict.fromkeys(("steps", "fixes", "odometry", "events"), 0)
 
     def put(self, key: str, value) -> None:
         self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
@@ -110,6 +118,10 @@ class FlightLog:
              None if h.positions is None else json.dumps(list(h.positions)), h.error,
              _framed_json(h.framed), int(h.framed_unsupported), *c, *s, decision.heliport,
              decision.mode, *decision.rel, *(n.accel_body or (None, None))))
+        self._rows["steps"] += 1
+        self._rows["fixes"] += len(sensors.fixes)
+        self._rows["odometry"] += len(sensors.robot_odometry)
+        self._rows["events"] += len(decision.events)
         arrivals = list(arrivals) + [None] * (len(sensors.fixes) - len(arrivals))
         for f, arrival in zip(sensors.fixes, arrivals):
             cov = np.asarray(f.cov_px, dtype=float)
@@ -134,6 +146,7 @@ class FlightLog:
 
     def close(self) -> None:
         try:
+            self.put("end", self._rows)  # (the end marker: what a complete log holds)
             self.db.commit()
             self.db.execute("PRAGMA journal_mode=DELETE")  # (back to one file)
             self.db.close()
@@ -142,22 +155,47 @@ class FlightLog:
 
 
 def open_log(path) -> sqlite3.Connection:
-    """A flight log to read; a clear error for a missing or foreign file."""
+    """A flight log to read (rows by column name); a clear error for a missing, foreign or
+    damaged file."""
     p = Path(path)
     if not p.is_file():
         raise FlightLogError(f"flight log {p}: no such file")
     try:
         db = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
+        db.row_factory = sqlite3.Row
+        check = db.execute("PRAGMA quick_check").fetchone()[0]
+        if check != "ok":
+            db.close()
+            raise FlightLogError(f"flight log {p} is damaged (SQLite: {check})")
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "meta" not in tables:
+            db.close()
+            raise FlightLogError(f"{p} is not a flight log (no meta table)")
         fmt = db.execute("SELECT value FROM meta WHERE key='format'").fetchone()
     except sqlite3.DatabaseError as exc:
         raise FlightLogError(f"{p} is not a flight log ({exc})") from None
-    if fmt is None or json.loads(fmt[0]) not in (1, FORMAT):
-        raise FlightLogError(f"{p} is not a flight log of format 1 or {FORMAT}")
+    try:
+        version = json.loads(fmt[0]) if fmt is not None else None
+    except (json.JSONDecodeError, TypeError):
+        version = None
+    if version not in FORMATS:
+        db.close()
+        raise FlightLogError(f"{p} is not a flight log of format {', '.join(map(str, FORMATS))}")
+    missing = [t for t in _TABLES if t not in tables]
+    if missing:
+        db.close()
+        raise FlightLogError(f"flight log {p} has no {', '.join(missing)} table")
     return db
 
 
 def meta(db) -> dict:
-    return {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
+    out = {}
+    for key, value in db.execute("SELECT key, value FROM meta"):
+        try:
+            out[key] = json.loads(value)
+        except (json.JSONDecodeError, TypeError):
+            raise FlightLogError(f"flight log: meta {key!r} is not JSON") from None
+    return out
 
 
 class ReplayResult(NamedTuple):
@@ -166,32 +204,107 @@ class ReplayResult(NamedTuple):
     first_difference: str | None  # the first step that differs, described
     max_abs_difference: float  # the largest |command component difference|
     events_identical: bool
+    differences: tuple[str, ...] = ()  # every step that differs (the lander's or the sent)
+    complete: bool = True  # the log has its end marker and every row it counts
+    incomplete: str | None = None  # why not
+
+
+def _columns(db, table: str, need) -> None:
+    have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
+    missing = [c for c in need if c not in have]
+    if missing:
+        raise FlightLogError(f"flight log: table {table} has no column "
+                             f"{', '.join(missing)} (another schema)")
+
+
+_STEP_NUMBERS = ("t", "nav_t", "pitch", "roll", "yaw", "vbx", "vby", "vz", "altitude",
+                 "yaw_rate", "battery", "cmd_pitch", "cmd_roll", "cmd_vz", "cmd_yaw_rate",
+                 "sent_pitch", "sent_roll", "sent_vz", "sent_yaw_rate")
+_FIX_NUMBERS = ("t", "u", "v", "c00", "c01", "c10", "c11")
+
+
+def _number(row, name: str, where: str, optional: bool = False):
+    v = row[name]
+    if v is None and optional:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        raise FlightLogError(f"flight log: {where}: {name} is {v!r}, not a finite number")
+    return float(v)
+
+
+def _json(text, where: str, name: str):
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        raise FlightLogError(f"flight log: {where}: {name} is not JSON ({text!r:.40})") from None
 
 
 def recorded_inputs(db):
-    """Per step: (t, Sensors, recorded command, request, mode)."""
+    """Per step: (k, t, Sensors, recorded command, sent command, request, mode)."""
+    from ..heliport.protocol import ProtocolError
     from ..messages import (Command, ControlState, HeliportReplies, Navdata, PadFix,
                             RobotOdometry, Sensors)
 
+    _columns(db, "steps", ("k", *_STEP_NUMBERS, "control_state", "hp_status", "hp_positions",
+                           "hp_error", "hp_framed", "hp_framed_unsupported", "request", "mode"))
+    _columns(db, "fixes", ("k", *_FIX_NUMBERS, "yaw", "yaw_var", "markers", "detector"))
+    _columns(db, "odometry", ("k", "t", "vx", "vy"))
+    accel = "ax" in {r[1] for r in db.execute("PRAGMA table_info(steps)")}
     fixes: dict[int, list] = {}
-    for k, t, u, v, yaw, c00, c01, c10, c11, yv, markers, det, _ in db.execute(
-            "SELECT * FROM fixes ORDER BY rowid"):
-        fixes.setdefault(k, []).append(PadFix(t, np.array([u, v]), yaw,
-                                              np.array([[c00, c01], [c10, c11]]), yv,
-                                              tuple(json.loads(markers)), det))
+    for r in db.execute("SELECT * FROM fixes ORDER BY rowid"):
+        where = f"fix of step {r['k']!r}"
+        t, u, v, c00, c01, c10, c11 = (_number(r, n, where) for n in _FIX_NUMBERS)
+        markers = _json(r["markers"], where, "markers")
+        if not isinstance(markers, list) or not isinstance(r["detector"], str):
+            raise FlightLogError(f"flight log: {where}: markers or detector of another type")
+        fixes.setdefault(r["k"], []).append(PadFix(
+            t, np.array([u, v]), _number(r, "yaw", where, True),
+            np.array([[c00, c01], [c10, c11]]), _number(r, "yaw_var", where, True),
+            tuple(markers), r["detector"]))
     odo: dict[int, list] = {}
-    for k, t, vx, vy in db.execute("SELECT * FROM odometry ORDER BY rowid"):
-        odo.setdefault(k, []).append(RobotOdometry(t, (vx, vy)))
-    out = []
-    for row in db.execute("SELECT * FROM steps ORDER BY k"):
-        (k, t, nt, p, r, y, vbx, vby, vz, alt, yr, cs, bat, hs, hpos, herr, hfr, hun,
-         cp, cr, cvz, cyr, *_sent, req, mode, _rx, _ry), accel = row[:30], row[30:]
-        accel = tuple(accel) if accel and accel[0] is not None else None  # (format 1: none)
-        nav = Navdata(nt, p, r, y, (vbx, vby), vz, alt, yr, ControlState(cs), bat, accel)
-        rep = HeliportReplies(hs, None if hpos is None else tuple(json.loads(hpos)), herr,
-                              _framed_from(hfr), bool(hun))
-        out.append((t, Sensors(t, nav, tuple(fixes.get(k, ())), tuple(odo.get(k, ())), rep),
-                    Command(cp, cr, cvz, cyr), req, mode))
+    for r in db.execute("SELECT * FROM odometry ORDER BY rowid"):
+        where = f"odometry of step {r['k']!r}"
+        odo.setdefault(r["k"], []).append(RobotOdometry(
+            _number(r, "t", where), (_number(r, "vx", where), _number(r, "vy", where))))
+    out, prev_t = [], -np.inf
+    for i, r in enumerate(db.execute("SELECT * FROM steps ORDER BY rowid")):
+        where = f"step {i}"
+        if r["k"] != i:
+            raise FlightLogError(f"flight log: {where} is numbered {r['k']!r} (steps out of "
+                                 f"order or missing)")
+        n = {name: _number(r, name, where) for name in _STEP_NUMBERS}
+        if n["t"] < prev_t:
+            raise FlightLogError(f"flight log: {where}: time {n['t']} before the step before")
+        prev_t = n["t"]
+        try:
+            state = ControlState(r["control_state"])
+        except ValueError:
+            raise FlightLogError(f"flight log: {where}: control state "
+                                 f"{r['control_state']!r} is not one") from None
+        acc = None
+        if accel and r["ax"] is not None:
+            acc = (_number(r, "ax", where), _number(r, "ay", where))
+        nav = Navdata(n["nav_t"], n["pitch"], n["roll"], n["yaw"], (n["vbx"], n["vby"]),
+                      n["vz"], n["altitude"], n["yaw_rate"], state, n["battery"], acc)
+        positions = _json(r["hp_positions"], where, "hp_positions")
+        try:
+            framed = _framed_from(r["hp_framed"])
+        except (json.JSONDecodeError, TypeError, ValueError, ProtocolError):
+            raise FlightLogError(f"flight log: {where}: hp_framed is not a framed status") \
+                from None
+        rep = HeliportReplies(r["hp_status"], None if positions is None else tuple(positions),
+                              r["hp_error"], framed, bool(r["hp_framed_unsupported"]))
+        sensors = Sensors(n["t"], nav, tuple(fixes.get(i, ())), tuple(odo.get(i, ())), rep)
+        out.append((i, n["t"], sensors,
+                    Command(n["cmd_pitch"], n["cmd_roll"], n["cmd_vz"], n["cmd_yaw_rate"]),
+                    Command(n["sent_pitch"], n["sent_roll"], n["sent_vz"], n["sent_yaw_rate"]),
+                    r["request"], r["mode"]))
+    stray = (set(fixes) | set(odo)) - set(range(len(out)))
+    if stray:
+        raise FlightLogError(f"flight log: fixes or odometry of step {min(stray)}, which the "
+                             f"steps do not hold")
     return out
 
 
@@ -203,37 +316,70 @@ def lander_from(m: dict):
     if ls is None or start is None:
         raise FlightLogError("the flight log has no lander settings or start (a trial that "
                              "never started)")
-    lander = Lander(LanderSettings(controller=ls["controller"], pad_height=ls["pad_height"],
-                                   tilt_max=ls["tilt_max"], command_delay=ls["command_delay"]))
-    prior = start.get("prior_rel")
-    lander.start(start["t"], None if prior is None else tuple(prior),
-                 tuple(start.get("prior_velocity", (0.0, 0.0))), start.get("prior_std", 0.3))
+    try:
+        lander = Lander(LanderSettings(controller=ls["controller"], pad_height=ls["pad_height"],
+                                       tilt_max=ls["tilt_max"],
+                                       command_delay=ls["command_delay"]))
+        prior = start.get("prior_rel")
+        lander.start(float(start["t"]), None if prior is None else tuple(prior),
+                     tuple(start.get("prior_velocity", (0.0, 0.0))),
+                     start.get("prior_std", 0.3))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise FlightLogError(f"flight log: the lander settings or start are damaged "
+                             f"({type(exc).__name__}: {exc})") from None
     return lander
 
 
+def _completeness(db, m: dict) -> str | None:
+    """Why the log is not complete (no end marker, fewer rows than it counts), or None."""
+    end = m.get("end")
+    if m.get("format", 1) < 3:
+        return None  # (older logs have no end marker: nothing to hold them to)
+    if not isinstance(end, dict):
+        return "no end marker: the log was not closed (the trial was cut short, or the file)"
+    for table in ("steps", "fixes", "odometry", "events"):
+        n = db.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
+        if n != end.get(table):
+            return f"{table}: {n} rows, the end marker counts {end.get(table)!r}"
+    return None
+
+
 def replay(path) -> ReplayResult:
-    """Re-run the lander on the log's recorded inputs; compare its commands bit for bit."""
+    """Re-run the lander on the log's recorded inputs; compare its commands bit for bit, and
+    the commands sent with them."""
     db = open_log(path)
     try:
         m = meta(db)
         lander = lander_from(m)
         rows = recorded_inputs(db)
-        recorded_events = [(t, s, r) for t, s, r in db.execute("SELECT * FROM events")]
+        recorded_events = [(r["t"], r["state"], r["reason"])
+                           for r in db.execute("SELECT * FROM events ORDER BY rowid")]
+        incomplete = _completeness(db, m)
+    except sqlite3.DatabaseError as exc:
+        raise FlightLogError(f"flight log {path} is damaged ({exc})") from None
     finally:
         db.close()
-    same, first, worst = 0, None, 0.0
+    same, worst, diffs = 0, 0.0, []
     events = []
-    for k, (t, sensors, cmd, req, mode) in enumerate(rows):
-        d = lander.step(t, sensors)
+    for k, t, sensors, cmd, sent, req, mode in rows:
+        try:
+            d = lander.step(t, sensors)
+        except Exception as exc:  # noqa: BLE001 - a recorded input the lander cannot take
+            raise FlightLogError(f"flight log: step {k} (t = {t:.3f} s): the lander fails on "
+                                 f"the recorded inputs ({type(exc).__name__}: {exc})") from None
         events += [(e.t, e.state.value, e.reason) for e in d.events]
         diff = max(abs(a - b) for a, b in zip(d.command, cmd))
         worst = max(worst, diff)
         if tuple(d.command) == tuple(cmd) and d.heliport == req and d.mode == mode:
             same += 1
-        elif first is None:
-            first = (f"step {k} (t = {t:.3f} s): replayed {tuple(d.command)}, {d.heliport}, "
-                     f"{d.mode}; recorded {tuple(cmd)}, {req}, {mode}")
-    return ReplayResult(len(rows), same, first, worst, events == recorded_events)
+        else:
+            diffs.append(f"step {k} (t = {t:.3f} s): replayed {tuple(d.command)}, {d.heliport},"
+                         f" {d.mode}; recorded {tuple(cmd)}, {req}, {mode}")
+        if tuple(sent) != tuple(cmd):  # (the guard sends the lander's command or none)
+            diffs.append(f"step {k} (t = {t:.3f} s): sent {tuple(sent)}, the lander's command "
+                         f"{tuple(cmd)}")
+    return ReplayResult(len(rows), same, diffs[0] if diffs else None, worst,
+                        events == recorded_events, tuple(diffs), incomplete is None, incomplete)
 
 
 def trial_result(path):
@@ -245,9 +391,10 @@ def trial_result(path):
     db = open_log(path)
     try:
         m = meta(db)
-        rows = db.execute("SELECT t, yaw, vbx, vby, altitude, cmd_pitch, cmd_roll, rel_x, "
-                          "rel_y FROM steps ORDER BY k").fetchall()
-        events = db.execute("SELECT * FROM events").fetchall()
+        rows = [tuple(r) for r in db.execute(
+            "SELECT t, yaw, vbx, vby, altitude, cmd_pitch, cmd_roll, rel_x, rel_y FROM steps "
+            "ORDER BY k")]
+        events = [tuple(r) for r in db.execute("SELECT t, state, reason FROM events")]
     finally:
         db.close()
     if not rows:
