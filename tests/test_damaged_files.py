@@ -181,3 +181,136 @@ def test_a_tampered_log_is_never_identical(good_log, tmp_path, capsys, name, dam
 
 def test_there_are_at_least_forty_damaged_logs():
     assert len(DAMAGED) + len(TAMPERED) >= 40
+
+
+# --- ledgers given to run, status and report; study files given to run --------------------
+
+TINY = """[study]
+name = "tiny"
+seeds = 2
+controllers = ["lqr-k3"]
+[base]
+scenario = "s0_calm"
+duration = 30.0
+"""
+
+
+@pytest.fixture(scope="module")
+def good_ledger(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ledger")
+    (d / "tiny.toml").write_text(TINY)
+    assert main(["study", "run", str(d / "tiny.toml"), "--db", str(d / "good.sqlite"),
+                 "--workers", "1", "--json"]) == 0
+    return d
+
+
+_SUMMARY_WRONG = json.dumps({"success": "yes", "centered": 1, "duration_s": "long"})
+LEDGERS = [
+    ("meta without config", _sql("DELETE FROM meta WHERE key = 'config'")),
+    ("bad json in config", _sql("UPDATE meta SET value = '{study' WHERE key = 'config'")),
+    ("config as a list", _sql("UPDATE meta SET value = '[1, 2]' WHERE key = 'config'")),
+    ("config as a number", _sql("UPDATE meta SET value = '7' WHERE key = 'config'")),
+    ("config sweep damaged", _sql("UPDATE meta SET value = '{\"study\": {}, \"sweep\": 5}' "
+                                  "WHERE key = 'config'")),
+    ("summary of the wrong types", _sql(f"UPDATE trials SET summary = '{_SUMMARY_WRONG}'")),
+    ("summary not json", _sql("UPDATE trials SET summary = '{' WHERE rowid = 1")),
+    ("summary a list", _sql("UPDATE trials SET summary = '[]' WHERE rowid = 1")),
+    ("landed without a summary", _sql("UPDATE trials SET summary = NULL WHERE rowid = 1")),
+    ("unknown outcome", _sql("UPDATE trials SET outcome = 'teleported' WHERE rowid = 1")),
+    ("crashed with an empty traceback",
+     _sql("UPDATE trials SET outcome = 'crashed', summary = NULL, traceback = '' "
+          "WHERE rowid = 1")),
+    ("trials of another schema", _sql("DROP TABLE trials",
+                                      "CREATE TABLE trials (id TEXT, colour TEXT)")),
+    ("meta table dropped", _sql("DROP TABLE meta")),
+    ("another study's name", _sql("UPDATE meta SET value = 'other' WHERE key = 'name'")),
+    ("another fingerprint", _sql("UPDATE meta SET value = 'x' WHERE key = 'fingerprint'")),
+    ("last run not json", _sql("UPDATE meta SET value = '{' WHERE key = 'last_run'")),
+    ("a text file", "text"),
+    ("a page overwritten", "garble"),
+]
+
+
+def _ledger_copy(d, tmp_path, damage):
+    path = tmp_path / "damaged.sqlite"
+    if damage == "text":
+        path.write_text("not a ledger\n")
+    elif damage == "garble":
+        shutil.copy(d / "good.sqlite", path)
+        data = bytearray(path.read_bytes())
+        data[0:4096] = bytes(range(256)) * 16
+        path.write_bytes(bytes(data))
+    else:
+        _copy(d / "good.sqlite", path, damage, None)
+    return path
+
+
+def _one_line_or_ok(code, out, err):
+    assert "Traceback" not in out + err
+    assert code in (0, 1, 2), code
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("name, damage", LEDGERS, ids=[c[0] for c in LEDGERS])
+def test_a_damaged_ledger_is_one_clear_line_for_run_status_and_report(good_ledger, tmp_path,
+                                                                        capsys, name, damage):
+    path = _ledger_copy(good_ledger, tmp_path, damage)
+    for argv in (["study", "run", str(good_ledger / "tiny.toml"), "--db", str(path),
+                  "--workers", "1", "--json"],
+                 ["study", "status", str(path), "--json"],
+                 ["study", "report", str(path), "--out", str(tmp_path / "rep"), "--json"]):
+        code = main(argv)
+        out, err = capsys.readouterr()
+        _one_line_or_ok(code, out, err)
+
+
+STUDIES = [
+    ("nested 600 deep", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n"
+     "[base]\nx = " + "[" * 600 + "]" * 600 + "\n", "deeper than 16"),
+    ("nested 20 deep", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n"
+     "[base]\nx = " + "[" * 20 + "]" * 20 + "\n", "deeper than 16"),
+    ("base = 5", "base = 5\n[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n",
+     "[base]"),
+    ("[[base]]", "[[base]]\nx = 1\n[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n",
+     "[base]"),
+    ("10^10 trials", "[study]\nname = 'x'\nseeds = 1000000\ncontrollers = ['mpc', 'lqr']\n"
+     "[[sweep]]\nkey = 'gust_std'\nrange = { start = 0.0, stop = 1.0, num = 10000 }\n",
+     "at most 1000000"),
+    ("ansi escapes in the name", "[study]\nname = \"\\u001b[31mred\\u001b[0m\"\nseeds = 1\n"
+     "controllers = ['mpc']\n", "control characters"),
+    ("a newline in the name", "[study]\nname = \"a\\nb\"\nseeds = 1\ncontrollers = ['mpc']\n",
+     "control characters"),
+    ("no study table", "[base]\nscenario = 's0_calm'\n", "[study]"),
+    ("seeds zero", "[study]\nname = 'x'\nseeds = 0\ncontrollers = ['mpc']\n", "seeds"),
+    ("seeds text", "[study]\nname = 'x'\nseeds = 'ten'\ncontrollers = ['mpc']\n", "seeds"),
+    ("no controllers", "[study]\nname = 'x'\nseeds = 1\ncontrollers = []\n", "controllers"),
+    ("an unknown controller", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['warp']\n",
+     "warp"),
+    ("an unknown sweep key", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n"
+     "[[sweep]]\nkey = 'colour'\nvalues = [1.0]\n", "sweep[0].key"),
+    ("sweep values nan", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n"
+     "[[sweep]]\nkey = 'gust_std'\nvalues = [nan]\n", "finite"),
+    ("a scenario key out of range", "[study]\nname = 'x'\nseeds = 1\ncontrollers = ['mpc']\n"
+     "[base]\ngust_std = -4.0\n", "gust_std"),
+    ("not toml", "[study\nname = \n", "not valid TOML"),
+    ("binary", b"\xff\xfe\x00garbage", "UTF-8"),
+]
+
+
+@pytest.mark.parametrize("name, text, needle", STUDIES, ids=[c[0] for c in STUDIES])
+def test_a_damaged_study_file_is_one_clear_line(tmp_path, capsys, name, text, needle):
+    path = tmp_path / "study.toml"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    code = main(["study", "run", str(path), "--db", str(tmp_path / "x.sqlite"), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and "Traceback" not in out + err, (out, err)
+    assert len(err.strip().splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x.sqlite").exists()  # (refused before any work)
+
+
+def test_at_least_sixty_damaged_files():
+    assert len(DAMAGED) + len(TAMPERED) + len(LEDGERS) + len(STUDIES) >= 60

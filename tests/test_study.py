@@ -350,3 +350,80 @@ def test_a_ledger_from_before_the_code_column_is_migrated(tmp_path):
     con.commit()
     con.close()
     assert Ledger(db).codes() == {"abc": 1}
+
+
+# --- one run per ledger, and no worker outlives its run (issue 30) -------------------------
+
+def test_a_second_run_on_a_ledger_in_use_is_refused(tmp_path, capsys):
+    # 30cb691: two `study run` processes on one ledger computed every trial twice
+    db = tmp_path / "smoke.sqlite"
+    holder = Ledger(db)
+    holder.lock()  # (what a running `study run` holds)
+    try:
+        code = main(["study", "run", str(SMOKE), "--db", str(db), "--json"])
+        err = capsys.readouterr().err
+        assert code == 2 and "in use by another study run" in err and str(os.getpid()) in err
+        assert len(err.strip().splitlines()) == 1
+    finally:
+        holder.close()
+    assert Ledger(db).outcomes() == {}  # (nothing ran)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.pool
+def test_the_workers_end_with_their_parent(tmp_path):
+    # 30cb691: a kill of the parent alone left the pool workers running
+    import signal
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "mpc_landing.cli", "study", "run", str(SMOKE),
+                          "--db", str(tmp_path / "s.sqlite"), "--workers", "2", "--json"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30.0
+        workers: list[int] = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            workers = [c for c in _children(p.pid) if _alive(c)]
+            time.sleep(0.1)
+        assert len(workers) >= 2, "the pool did not start"
+        p.send_signal(signal.SIGKILL)
+        p.wait(5)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)
+
+
+def test_a_locked_or_full_ledger_is_one_line_saying_it_resumes():
+    import sqlite3
+
+    from mpc_landing.study.ledger import database_error
+
+    for text, needle in (("database is locked", "locked by another process"),
+                         ("database or disk is full", "disk full")):
+        msg = str(database_error("l.sqlite", sqlite3.OperationalError(text)))
+        assert needle in msg and "run again" in msg and "\n" not in msg

@@ -39,10 +39,8 @@ def cmd_study_run(args) -> int:
 
 
 def cmd_study_status(args) -> int:
-    import json
-
     from ..study.config import StudyError, parse
-    from ..study.ledger import Ledger
+    from ..study.ledger import Ledger, config_of
     from ..study.runner import code_version, status
 
     db = Path(args.db)
@@ -52,9 +50,7 @@ def cmd_study_status(args) -> int:
         led = Ledger(db)
         meta = led.meta()
         led.close()
-        if "config" not in meta:
-            raise StudyError(f"DB: {db} holds no study yet")
-        study = parse(json.loads(meta["config"]), str(db))
+        study = parse(config_of(db, meta), str(db))
         rows, codes = status(study, db)
     except StudyError as exc:
         raise UsageError(str(exc)) from None

@@ -34,6 +34,7 @@ from ..world.scenario import Scenario, ScenarioError
 from ..tomlfile import read_toml
 
 CAMERAS = ("model", "render")
+MAX_TRIALS = 10**6  # trials in one study (cells x seeds): a run's plan fits in memory
 _STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera", "mode", "samples",
                "sample_seed"}
 
@@ -203,6 +204,8 @@ def parse(data: dict, origin: str = "study") -> Study:
     name = st.get("name")
     if not isinstance(name, str) or not name.strip():
         raise StudyError(f"study.name: must be a non-empty string, got {name!r}")
+    if not name.isprintable():  # (it is printed to terminals and embedded in reports)
+        raise StudyError(f"study.name: control characters in {name!r}")
     seeds = _int("study.seeds", st.get("seeds"), 1, 10**6)
     seed_start = _int("study.seed_start", st.get("seed_start", 0), 0, 2**62)
     ctls = st.get("controllers")
@@ -217,9 +220,9 @@ def parse(data: dict, origin: str = "study") -> Study:
     camera = st.get("camera", "model")
     if camera not in CAMERAS:
         raise StudyError(f"study.camera: one of {', '.join(CAMERAS)}, got {camera!r}")
-    base_t = dict(data.get("base", {}))
     if not isinstance(data.get("base", {}), dict):
-        raise StudyError("[base]: must be a table")
+        raise StudyError(f"[base]: must be a table, got {type(data.get('base')).__name__}")
+    base_t = dict(data.get("base", {}))
     scen = base_t.pop("scenario", "static")
     if not isinstance(scen, str):
         raise StudyError(f"base.scenario: must be a name or a path, got {scen!r}")
@@ -236,6 +239,13 @@ def parse(data: dict, origin: str = "study") -> Study:
     if not isinstance(sweeps_t, list):
         raise StudyError("[[sweep]]: must be an array of tables")
     sweeps = tuple(_sweep_values(i, sw) for i, sw in enumerate(sweeps_t))
+    points = math.prod(len(v) for _, v in sweeps)
+    if st.get("mode", "grid") == "random" and isinstance(st.get("samples"), int):
+        points = st["samples"]
+    if points * len(ctls) * seeds > MAX_TRIALS:
+        raise StudyError(f"{points * len(ctls) * seeds} trials ({points} points x "
+                         f"{len(ctls)} controllers x {seeds} seeds): at most {MAX_TRIALS} in "
+                         f"one study (split it)")
     keys = [k for k, _ in sweeps]
     if len(set(keys)) != len(keys):
         raise StudyError("sweep: a key swept twice")

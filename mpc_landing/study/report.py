@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..stats import count_failures, wilson_interval
-from .ledger import Ledger
+from .ledger import Ledger, config_of
 
 
 def trials_frame(db):
@@ -34,8 +34,12 @@ def trials_frame(db):
         meta = led.meta()
         if not meta:
             raise ValueError(f"{db}: an empty ledger (no study has run into it)")
-        config = json.loads(meta["config"])
-        swept = [sw["key"] for sw in config.get("sweep", [])]
+        config = config_of(db, meta)
+        sweep = config.get("sweep", [])
+        if not isinstance(sweep, list) or not all(isinstance(sw, dict) and "key" in sw
+                                                  for sw in sweep):
+            raise ValueError(f"DB: {db}: its study config's sweep is damaged")
+        swept = [sw["key"] for sw in sweep]
         rows = []
         for r in led.rows(meta.get("code_version")):  # the trials of the last run's code
             s = r["summary"] or {}
@@ -51,7 +55,8 @@ def trials_frame(db):
                          "touchdown_speed_m_s": s.get("touchdown_speed_m_s"),
                          "touchdown_sink_m_s": s.get("touchdown_sink_m_s"),
                          "failure": s.get("failure") if r["outcome"] != "crashed" else
-                         "crashed: " + (r["traceback"] or "").strip().splitlines()[-1],
+                         "crashed: " + ((r["traceback"] or "").strip().splitlines()
+                                        or ["(no traceback)"])[-1],
                          "centering": s.get("centering"), "seconds": r["seconds"],
                          **{k: vals.get("name" if k == "scenario" else k) for k in swept}})
         return pd.DataFrame(rows), meta, config, swept
@@ -179,6 +184,14 @@ def _fmt(v, scale=1.0, digits=0):
     return "-" if v is None else f"{scale * v:.{digits}f}"
 
 
+def _json_or_empty(text) -> dict:
+    try:
+        value = json.loads(text) if text else {}
+    except (json.JSONDecodeError, TypeError):
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
 def write(db, out: str | Path) -> dict:
     """Write the report into ``out``; returns its paths and the tables."""
     df, meta, config, swept = trials_frame(db)
@@ -197,7 +210,7 @@ def write(db, out: str | Path) -> dict:
             "machine": f"{platform.node()} {platform.machine()}",
             "python": platform.python_version(),
             "trial_seconds_total": float(df["seconds"].sum()), "config": config,
-            "last_run": json.loads(meta.get("last_run", "{}"))}
+            "last_run": _json_or_empty(meta.get("last_run"))}
     head = (["cell", "controller"] + swept +
             ["success (Wilson 95 %)", "error mm med / p95 / max", "yaw p95 deg", "time s",
              "failures"])

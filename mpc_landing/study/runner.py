@@ -8,11 +8,14 @@ abandoned, the ledger holding exactly the finished ones.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 import itertools
 import json
 import os
+import signal
+import sqlite3
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -20,7 +23,7 @@ from pathlib import Path
 
 from ..stats import wilson_interval
 from .config import Study
-from .ledger import Ledger
+from .ledger import Ledger, database_error
 
 PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -58,9 +61,19 @@ def plan(study: Study, ledger: Ledger, version: str, retry_failed: bool = False)
     return trials, todo
 
 
+def _end_with_parent() -> None:
+    """A pool worker's start: the kernel sends it SIGTERM when its parent dies (Linux
+    ``PR_SET_PDEATHSIG``), so a killed ``study run`` leaves no worker behind."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # (not Linux: the pool's own shutdown only)
+        pass
+
+
 def _pool_results(todo, workers: int):
     """Trial results as they finish, on a process pool (at most 2 x workers in flight)."""
-    pool = ProcessPoolExecutor(workers)
+    pool = ProcessPoolExecutor(workers, initializer=_end_with_parent)
     queue = iter(todo)
     pending = {pool.submit(run_trial, t) for t in itertools.islice(queue, 2 * workers)}
     try:
@@ -123,6 +136,7 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
     ledger = None
     try:
         ledger = Ledger(db)
+        ledger.lock()  # (a second run on this ledger is refused)
         ledger.claim(study)
         version = code_version()
         trials, todo = plan(study, ledger, version, retry_failed)
@@ -149,6 +163,8 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
                                             "backend": "dask " + dask if dask else "pool"}))
         return {"planned": len(trials), "skipped": len(trials) - len(todo), "ran": ran,
                 "crashed": crashed, "seconds": wall, "ledger_seconds": t_ledger}
+    except sqlite3.Error as exc:  # (a lock held too long, a full disk: the ledger is intact)
+        raise database_error(db, exc) from None
     finally:
         if ledger is not None:
             ledger.close()
@@ -164,6 +180,8 @@ def status(study: Study, db: str | Path) -> list[dict]:
     try:
         ledger.claim(study)
         outcomes = ledger.outcomes()
+        for row in ledger.rows():  # (a damaged row: one clear line, here too)
+            pass
         by_cell: dict[int, list] = {}
         for t in study.trials(code_version()):
             by_cell.setdefault(t.cell, []).append(t)
