@@ -91,6 +91,11 @@ OPTIONS = [
     (["compare", "--seed", "-2"], "--seed"), (["compare", "--scenario", "nope"], "--scenario"),
     (["compare", "--plots", "{tmp}/binary.toml"], "--plots"),
     (["tune", "lqr", "--q", "1,2,nan"], "--q"), (["tune", "lqr", "--r", "inf"], "--r"),
+    # 30cb691: these two slipped through (an LQ solve of over 25 s; a pose 1e300 m away)
+    (["tune", "lqr", "--q", "1e308,1e308,1e308"], "--q"),
+    (["tune", "lqr", "--q", "1e8,1e8,1e8", "--r", "1e-8"], "--q / --r"),
+    (["vision", "render", "--pose", "1e300,0,1,0", "--out", "{tmp}/x.png"], "--pose"),
+    (["vision", "render", "--pose", "0,0,1,1e300", "--out", "{tmp}/x.png"], "--pose"),
     # live trials: never a non-loopback emulator, every option checked before a socket opens
     (["drone", "emulate", "--address", "10.0.0.1"], "loopback"),
     (["drone", "emulate", "--address", "192.168.1.1"], "loopback"),

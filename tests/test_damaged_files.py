@@ -314,3 +314,35 @@ def test_a_damaged_study_file_is_one_clear_line(tmp_path, capsys, name, text, ne
 
 def test_at_least_sixty_damaged_files():
     assert len(DAMAGED) + len(TAMPERED) + len(LEDGERS) + len(STUDIES) >= 60
+
+
+# --- names made into files, reports and terminal lines ---------------------------------------
+
+def test_a_file_name_from_a_scenario_name_stays_in_its_folder(tmp_path):
+    # 30cb691: name = "x/../../../ESCAPED" wrote two levels above --log
+    from mpc_landing.trials.rehearsal import file_name
+
+    for name in ("x/../../../ESCAPED", "../../etc/passwd", "..", "/abs", "a\\b", "\x1b[31m",
+                 "ok-name_1.2"):
+        f = file_name(f"rehearsal-px4-{name}-seed0", ".sqlite")
+        assert "/" not in f and "\\" not in f and not f.startswith(".")
+        assert (tmp_path / f).resolve().parent == tmp_path.resolve()
+        assert f.isprintable() and f.endswith(".sqlite")
+
+
+def test_the_report_escapes_what_it_embeds(good_ledger, tmp_path, capsys):
+    # 30cb691: report.md embedded names raw: <script>, and a | or a newline broke its tables
+    from mpc_landing.study.report import md_text
+
+    assert md_text("<script>alert(1)</script>") == "&lt;script&gt;alert(1)&lt;/script&gt;"
+    assert md_text("a|b\nc") == "a\\|b c"
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / "evil.toml").write_text(TINY.replace('name = "tiny"', 'name = "a|b <script>x"'))
+    assert main(["study", "run", str(d / "evil.toml"), "--workers", "1", "--json"]) == 0
+    assert main(["study", "report", str(d / "evil.sqlite"), "--out", str(d / "rep")]) == 0
+    md = (d / "rep" / "report.md").read_text().split("```json")[0]  # (a code block: literal)
+    page = (d / "rep" / "index.html").read_text()
+    assert "<script>" not in md and "<script>" not in page
+    assert "# Study a\\|b &lt;script&gt;x" in md
+    capsys.readouterr()

@@ -99,7 +99,9 @@ def add_parsers(sub) -> None:
     r.add_argument("--db", help="the ledger (default: CONFIG with .sqlite)")
     r.add_argument("--retry-failed", action="store_true", help="rerun crashed trials")
     r.add_argument("--dask", help="run on Dask: 'local' (a LocalCluster of --workers) or a "
-                   "scheduler address (tcp://host:port)")
+                   "scheduler address (tcp://host:port).  Trust: the results a cluster returns "
+                   "are unpickled here, so a cluster you do not control can run code in this "
+                   "process; use only your own")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_study_run)
     s = ssub.add_parser("status", help="progress and success per cell of a ledger")

@@ -9,16 +9,21 @@ import numpy as np
 from .common import UsageError, _emit, _floats, folder_out, readable_file, seed
 
 
+WEIGHT_MAX = 1e8  # LQ weights (navdata units): beyond, the Riccati solve is ill-conditioned
+
+
 def cmd_tune_lqr(args) -> int:
     from ..control.tuning import dlqr
     from ..model import thesis_axis_model
 
     q = _floats(args.q, "--q", 3)
     r = _floats(args.r, "--r", 1)[0]
-    if min(q) < 0:
-        raise UsageError(f"--q: weights must be >= 0, got {args.q!r}")
-    if r <= 0:
-        raise UsageError(f"--r: must be > 0, got {args.r!r}")
+    if min(q) < 0 or max(q) > WEIGHT_MAX:
+        raise UsageError(f"--q: weights must be in [0, {WEIGHT_MAX:g}], got {args.q!r}")
+    if not 1.0 / WEIGHT_MAX <= r <= WEIGHT_MAX:
+        raise UsageError(f"--r: must be in [{1 / WEIGHT_MAX:g}, {WEIGHT_MAX:g}], got {args.r!r}")
+    if max(q) / r > WEIGHT_MAX:  # (the Riccati equation's conditioning: q / r)
+        raise UsageError(f"--q / --r: at most {WEIGHT_MAX:g}, got {max(q) / r:g}")
     model = thesis_axis_model()
     K, _, poles = dlqr(model.F, model.G, np.diag(q), [[r]])
     k = K.ravel()

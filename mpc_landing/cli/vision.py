@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,11 @@ def _pose(text: str):
     from ..vision.camera import Pose
 
     x, y, z, yaw = _floats(text, "--pose", 4)
+    if not (abs(x) <= 10.0 and abs(y) <= 10.0):
+        raise UsageError(f"--pose: x, y = {x}, {y} m: the pad is out of the camera's view "
+                         f"beyond 10 m")
+    if not abs(yaw) <= 2 * math.pi:
+        raise UsageError(f"--pose: yaw = {yaw} rad: give it within +-2 pi")
     if not 0.05 <= z <= 10.0:
         raise UsageError(f"--pose: height z = {z} m is outside the camera's reach "
                          "(0.05 .. 10 m above the pad)")

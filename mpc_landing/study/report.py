@@ -184,6 +184,13 @@ def _fmt(v, scale=1.0, digits=0):
     return "-" if v is None else f"{scale * v:.{digits}f}"
 
 
+def md_text(text) -> str:
+    """``text`` for a Markdown cell or heading: HTML's specials escaped (no ``<script>``), a
+    ``|`` escaped, a newline or any other control character a space (a table stays a table)."""
+    s = html.escape(str(text), quote=False).replace("|", "\\|")
+    return "".join(ch if ch.isprintable() else " " for ch in s)
+
+
 def _json_or_empty(text) -> dict:
     try:
         value = json.loads(text) if text else {}
@@ -233,10 +240,10 @@ def write(db, out: str | Path) -> dict:
              "error A-B mm, median (bootstrap 95 %)"]
 
     def md_table(h, rs):
-        return "\n".join(["| " + " | ".join(h) + " |", "|" + "---|" * len(h)] +
-                         ["| " + " | ".join(r) + " |" for r in rs])
+        return "\n".join(["| " + " | ".join(map(md_text, h)) + " |", "|" + "---|" * len(h)] +
+                         ["| " + " | ".join(map(md_text, r)) + " |" for r in rs])
 
-    md = [f"# Study {meta['name']}", "",
+    md = [f"# Study {md_text(meta['name'])}", "",
           f"{len(df)} trials; trial time {info['trial_seconds_total']:.0f} s on "
           f"{info['machine']} (Python {info['python']}); code version "
           f"{info['code_version']} (the package's source hash, of the last run); the last "

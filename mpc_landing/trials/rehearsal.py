@@ -27,6 +27,13 @@ class RehearsalError(RuntimeError):
     pass
 
 
+def file_name(stem: str, suffix: str) -> str:
+    """A file name made from user strings (a scenario's name): letters, digits, ``.``, ``_``
+    and ``-`` only, no leading dot: it stays in the folder it is joined to."""
+    safe = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "._-") else "_" for ch in stem)
+    return safe.lstrip(".")[:200] + suffix
+
+
 class EmulatorProcess:
     """``mpc-landing drone emulate`` as a child process; ``on_event`` sees its events."""
 
@@ -167,7 +174,9 @@ def rehearse(scenario_path, seed: int = 0, controller: str = "mpc",
             try:
                 if log_dir is not None:
                     Path(log_dir).mkdir(parents=True, exist_ok=True)
-                    path = Path(log_dir) / f"rehearsal-{vehicle}-{sc.name}-seed{seed}-{time.strftime('%Y%m%d-%H%M%S')}.sqlite"
+                    path = Path(log_dir) / file_name(
+                        f"rehearsal-{vehicle}-{sc.name}-seed{seed}-"
+                        f"{time.strftime('%Y%m%d-%H%M%S')}", ".sqlite")
                     log = FlightLog(path)
                     log.put("trial", {"kind": "rehearsal", "vehicle": vehicle, "mode": mode,
                                       "scenario": sc.name, "seed": seed, "drone": address,
