@@ -1,6 +1,7 @@
-"""What a link lets through to the lander: sequence numbers taken modulo their width, and the
-plausibility of every navdata field, bounded by what the vehicle itself can do.  Pure; each
-link counts what its gates drop (``rejected``)."""
+"""What a link lets through to the lander: sequence numbers taken modulo their width
+(:class:`~mpc_landing.protocols.sequence.SequenceGate`), and the plausibility of every navdata
+field, bounded by what the vehicle itself can do.  Pure; each link counts what its gates drop
+(``rejected``)."""
 
 from __future__ import annotations
 
@@ -8,32 +9,9 @@ import math
 from dataclasses import dataclass
 
 from ..messages import Command, Navdata
+from ..protocols.sequence import SequenceGate
 
-
-class SequenceGate:
-    """Sequence numbers modulo ``2**bits``.  A number ahead of the last by at most
-    ``max_gap`` is new; one behind it (or equal) is late or repeated and dropped.  A number
-    further away is a jump: it is dropped, and taken as the new count only when the next
-    number follows it within ``max_gap`` (a restarted drone or autopilot counts from 1 again:
-    one packet is lost).  So one stray number is never a wall."""
-
-    def __init__(self, bits: int = 32, max_gap: int = 1000):
-        self.modulus, self.max_gap = 1 << bits, max_gap
-        self.last: int | None = None
-        self._jump: int | None = None  # a far number, waiting for the next to confirm it
-
-    def accept(self, seq: int) -> bool:
-        m = self.modulus
-        seq %= m
-        if self.last is None or 0 < (seq - self.last) % m <= self.max_gap:
-            self.last, self._jump = seq, None
-            return True
-        if self._jump is not None and 0 < (seq - self._jump) % m <= self.max_gap:
-            self.last, self._jump = seq, None  # the count restarted (or jumped) there
-            return True
-        behind = 0 <= (self.last - seq) % m <= self.max_gap
-        self._jump = None if behind else seq
-        return False
+__all__ = ["SequenceGate", "NavdataBounds", "MULTICOPTER", "finite_command", "dead_thread"]
 
 
 @dataclass(frozen=True)

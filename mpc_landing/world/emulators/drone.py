@@ -34,6 +34,7 @@ from ..scenario import Scenario
 from ..world import SimWorld
 from ...messages import Command, ControlState, Navdata
 from ...protocols import ardrone as codec
+from ...protocols.sequence import SequenceGate
 from ...protocols.ardrone import (ACK_BIT, ALTITUDE_BIT, BATTERY_LOW_BIT, BOOTSTRAP_BIT,
                                   CAMERA_BIT, COM_LOST_BIT, COM_WATCHDOG_BIT, CONTROL_BIT,
                                   DEMO_BIT, EMERGENCY_BIT, FLYING_BIT, MOTORS_BIT, VIDEO_BIT)
@@ -75,7 +76,7 @@ class EmulatedDrone:
         self.ack = False
         self.emergency = False
         self.battery_offset = 0.0  # injected drain (fraction)
-        self._seq = -1  # last AT sequence number accepted
+        self._gate = SequenceGate(32)  # the AT sequence numbers (below the last: dropped)
         self.malformed = 0  # commands ignored as malformed (bad arguments)
         self._ref_takeoff = False
         self._takeoff_armed = True  # the take-off bit was off since the last landing
@@ -95,11 +96,9 @@ class EmulatedDrone:
         self._traffic_t = t
         for c in commands:
             if c.seq <= 1:  # a client (re)starting its numbering
-                self._seq = c.seq
-            elif c.seq < self._seq:
-                continue  # the SDK drops a command numbered below the last
-            else:
-                self._seq = c.seq
+                self._gate.last = c.seq
+            elif not self._gate.accept(c.seq):
+                continue  # the SDK drops a command numbered below the last (and a stray jump)
             try:
                 self._apply(c, t)
             except (ValueError, IndexError, TypeError):  # (CodecError is a ValueError)
