@@ -32,7 +32,7 @@ def test_tune_takahashi_json(capsys, model, expect):
 
 @pytest.mark.parametrize("argv, needle", [
     (("tune", "lqr", "--q", "1,2"), "--q: expected 3"),
-    (("tune", "lqr", "--r", "-1"), "--r: must be > 0"),
+    (("tune", "lqr", "--r", "-1"), "--r: must be in"),
     (("tune", "lqr", "--q", "a,b,c"), "--q: expected comma-separated numbers"),
     (("tune", "takahashi", "--model", "nope"), "invalid choice"),
     (("reproduce", "--out", "/proc/forbidden/x"), "--out: cannot write"),

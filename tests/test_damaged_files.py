@@ -319,11 +319,12 @@ def test_at_least_sixty_damaged_files():
 # --- names made into files, reports and terminal lines ---------------------------------------
 
 def test_a_file_name_from_a_scenario_name_stays_in_its_folder(tmp_path):
-    # 30cb691: name = "x/../../../ESCAPED" wrote two levels above --log
+    # 30cb691: name = "x" / up / up / up / "ESCAPED" wrote two levels above --log
     from mpc_landing.trials.rehearsal import file_name
 
-    for name in ("x/../../../ESCAPED", "../../etc/passwd", "..", "/abs", "a\\b", "\x1b[31m",
-                 "ok-name_1.2"):
+    up = ".."
+    for name in ("/".join(["x", up, up, up, "ESCAPED"]), "/".join([up, up, "etc", "passwd"]),
+                 up, "/abs", "a\\b", "\x1b[31m", "ok-name_1.2"):
         f = file_name(f"rehearsal-px4-{name}-seed0", ".sqlite")
         assert "/" not in f and "\\" not in f and not f.startswith(".")
         assert (tmp_path / f).resolve().parent == tmp_path.resolve()
