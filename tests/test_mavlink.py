@@ -429,14 +429,19 @@ def test_endpoint_examples():
             parse_endpoint(bad)
 
 
-@settings(max_examples=300)
-@given(st.binary(max_size=200))
+@settings(max_examples=1000)
+@given(st.one_of(st.binary(max_size=200), st.builds(
+    lambda t, dt, vx, vy: json.dumps({"t": t, "sent": t + dt, "velocity": [vx, vy]}).encode(),
+    st.floats(allow_nan=True, allow_infinity=True), st.floats(-1, 1e12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(allow_nan=True, allow_infinity=True))))
 def test_robot_odometry_decoder_takes_any_bytes(data):
     try:
         t, sent, v = decode(data)
     except RobotLinkError:
         return
     assert sent >= t and all(math.isfinite(x) for x in (t, sent, *v))
+    assert sent - t <= 10.0 and max(abs(x) for x in v) <= 10.0  # (the link's bounds)
 
 
 def test_robot_odometry_decoder_examples():
@@ -444,7 +449,9 @@ def test_robot_odometry_decoder_examples():
                                                                            (0.5, -0.25))
     for bad in (b"[1, 2]", b'{"t": 1.0, "sent": 0.5, "velocity": [0, 0]}',
                 b'{"t": 1.0, "sent": 1.0, "velocity": [0]}', b'{"t": NaN, "sent": 1, '
-                b'"velocity": [0, 0]}', b"\xff\xfe"):
+                b'"velocity": [0, 0]}', b"\xff\xfe",
+                b'{"t": 1.0, "sent": 1.1, "velocity": [3e35, 0]}',  # (30cb691: taken)
+                b'{"t": 1.0, "sent": 1e9, "velocity": [0, 0]}'):
         with pytest.raises(RobotLinkError):
             decode(bad)
 

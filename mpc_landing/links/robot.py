@@ -3,7 +3,8 @@
 same).  Each datagram ``{"t": measured, "sent": sent, "velocity": [vx, vy]}`` (robot clock,
 s; m/s, world ENU) becomes a :class:`~mpc_landing.onboard.lander.RobotOdometry` stamped on the
 client's clock as ``arrival - (sent - t)`` (no clock synchronisation needed; the transit time
-is the error).  A datagram that is not that is counted and dropped."""
+is the error).  A datagram that is not that, one from another host, or one with a speed over
+:data:`ROBOT_SPEED_MAX` or a transit over :data:`TRANSIT_MAX` is counted and dropped."""
 
 from __future__ import annotations
 
@@ -14,6 +15,10 @@ import threading
 import time
 
 from ..messages import RobotOdometry
+
+
+ROBOT_SPEED_MAX = 10.0  # m/s per axis: a ground robot carrying a heliport drives far slower
+TRANSIT_MAX = 10.0  # s between the measurement and its sending
 
 
 class RobotLinkError(ValueError):
@@ -36,6 +41,9 @@ def decode(data: bytes) -> tuple[float, float, tuple[float, float]]:
             from None
     if not all(math.isfinite(v) for v in (t, sent, vx, vy)) or sent < t:
         raise RobotLinkError("robot odometry: values must be finite, sent >= t")
+    if sent - t > TRANSIT_MAX or max(abs(vx), abs(vy)) > ROBOT_SPEED_MAX:
+        raise RobotLinkError(f"robot odometry: a transit over {TRANSIT_MAX:g} s or a speed "
+                             f"over {ROBOT_SPEED_MAX:g} m/s")
     return t, sent, (vx, vy)
 
 
@@ -79,11 +87,14 @@ class RobotLink:
                 except OSError:
                     pass
             try:
-                data, _ = self._sock.recvfrom(4096)
+                data, addr = self._sock.recvfrom(4096)
             except (TimeoutError, socket.timeout):
                 continue
             except OSError:
                 return
+            if addr[0] != self.host:  # (only the robot's own host is the robot)
+                self.bad += 1
+                continue
             arrival = self.now()
             try:
                 t, sent, v = decode(data)
