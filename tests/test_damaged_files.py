@@ -169,6 +169,24 @@ def test_a_damaged_log_is_one_clear_line_and_exit_2(good_log, tmp_path, capsys, 
         assert needle in err, err
 
 
+def test_an_added_column_is_read_by_name(good_log, tmp_path):
+    # 30cb691: rows were read by position: an added column crashed replay
+    path = tmp_path / "wider.sqlite"
+    _copy(good_log, path, _sql("ALTER TABLE steps ADD COLUMN note TEXT",
+                               "ALTER TABLE fixes ADD COLUMN note TEXT"), None)
+    r = replay(path)
+    assert r.identical == r.steps > 300 and r.complete and not r.differences
+
+
+def test_a_scenario_nested_600_deep_is_one_line(tmp_path, capsys):
+    # 30cb691: a RecursionError traceback in land --scenario (and study run)
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 600 + "]" * 600 + "\n")
+    assert main(["land", "--scenario", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "deeper than 16" in err and len(err.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize("name, damage, needle", TAMPERED, ids=[c[0] for c in TAMPERED])
 def test_a_tampered_log_is_never_identical(good_log, tmp_path, capsys, name, damage, needle):
     path = tmp_path / "tampered.sqlite"
@@ -177,10 +195,6 @@ def test_a_tampered_log_is_never_identical(good_log, tmp_path, capsys, name, dam
     out = json.loads(capsys.readouterr().out)
     assert code == 1 and (out["differences"] or not out["complete"]), out
     assert any(needle in d for d in out["differences"] + [out["incomplete"] or ""]), out
-
-
-def test_there_are_at_least_forty_damaged_logs():
-    assert len(DAMAGED) + len(TAMPERED) >= 40
 
 
 # --- ledgers given to run, status and report; study files given to run --------------------

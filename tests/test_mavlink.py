@@ -398,7 +398,7 @@ def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
 def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
     r, ap, events = _trial("target", "ardupilot", S0, 1, "127.0.0.15", 14622, 14623)
     assert r.success and r.centering == "measured", r.failure
-    states = [state for _, state, _ in r.events]
+    states = [state for _, state, _ in r.states]
     assert states[:3] == ["takeoff", "open", "approach"], states
     assert states[-3:] == ["touchdown", "center", "done"], states
     assert any(e["event"] == "state" and e["mode"] == "land" for e in events)

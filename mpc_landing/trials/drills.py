@@ -102,7 +102,7 @@ class DrillResult(NamedTuple):
     injected: float | None  # wall time of the injection (s, monotonic)
     transitions: list  # (wall time, state name or "EMERGENCY") of the emulated drone after it
     client_stops: list  # (wall time, what) of the link's own stops
-    trial: object  # TrialResult
+    trial: object  # the trial's LandingResult
     clock0: float  # wall time of the trial clock's zero (the trial's stops are on it)
 
     def reaction(self, state: str, since: float | None = None) -> float | None:

@@ -386,7 +386,7 @@ def trial_result(path):
     """The trial as a :class:`~mpc_landing.trials.result.LandingResult` for its plot: the drone's
     track dead-reckoned from navdata (body velocity turned by the yaw), the pad where the
     estimate put it (there is no truth in a live trial)."""
-    from .result import LandingResult
+    from .result import LandingResult, dead_reckoned
 
     db = open_log(path)
     try:
@@ -401,10 +401,7 @@ def trial_result(path):
         raise FlightLogError(f"flight log {path} has no steps")
     a = np.array(rows, dtype=float)
     t = a[:, 0]
-    dt = np.diff(t, prepend=t[0])
-    c, s = np.cos(a[:, 1]), np.sin(a[:, 1])
-    vx, vy = c * a[:, 2] - s * a[:, 3], s * a[:, 2] + c * a[:, 3]
-    drone = np.column_stack([np.cumsum(vx * dt), np.cumsum(vy * dt), a[:, 4]])
+    drone = dead_reckoned(t, a[:, 1], a[:, 2], a[:, 3], a[:, 4])
     rel = a[:, 7:9]
     pad = drone[:, :2] - rel
     ls, out = m["lander"], m.get("outcome", {})

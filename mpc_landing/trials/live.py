@@ -18,8 +18,6 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
-
 import numpy as np
 
 from ..heliport.client import HeliportError
@@ -29,6 +27,7 @@ from .loop import fly
 from ..onboard.lander import MODES, Lander, LanderSettings
 from ..onboard.sequencer import State
 from ..messages import ControlState, Limits
+from .result import LandingResult, dead_reckoned
 from .safety import SafetyGuard, install
 from .wallclock import WallClock
 
@@ -82,35 +81,6 @@ class TrialSettings:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-
-
-class TrialResult(NamedTuple):
-    success: bool
-    centering: str | None
-    failure: str | None
-    events: list  # (t, state, reason)
-    stops: list  # (t, kind, detail): the safety stops that fired
-    latencies_s: list  # frame arrival -> the command after its fix was sent
-    command_periods_s: list  # between datagrams while the lander flew
-    navdata_rate_hz: float  # pre-flight
-    frames: int  # decoded
-    duration_s: float
-    control_state: str  # the drone's state at the end
-
-    def summary(self) -> dict:
-        def pct(v, q):
-            return float(np.percentile(v, q)) if len(v) else None
-
-        lat, per = self.latencies_s, self.command_periods_s
-        return {"success": self.success, "centering": self.centering, "failure": self.failure,
-                "events": [{"t": round(t, 3), "state": s, "reason": r}
-                           for t, s, r in self.events],
-                "stops": [{"t": round(t, 3), "kind": k, "detail": d} for t, k, d in self.stops],
-                "latency_median_s": pct(lat, 50), "latency_p99_s": pct(lat, 99),
-                "latencies": len(lat), "command_period_median_s": pct(per, 50),
-                "command_period_p1_s": pct(per, 1), "command_period_p99_s": pct(per, 99),
-                "navdata_rate_hz": self.navdata_rate_hz, "frames": self.frames,
-                "duration_s": self.duration_s, "control_state": self.control_state}
 
 
 # --- the heliport, logged --------------------------------------------------------------------
@@ -235,7 +205,7 @@ def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
 
 
 def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
-              install_signals: bool = True, robot=None) -> TrialResult:
+              install_signals: bool = True, robot=None) -> LandingResult:
     """Fly one landing: set-up, pre-flight, take-off, the lander in the loop, the stops.
 
     ``drone``: a connected :class:`~mpc_landing.links.ardrone.ARDroneClient` or
@@ -276,14 +246,19 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                               "prior_velocity": list(vel), "prior_std": std})
         sent_from = len(drone.sent)
 
+        track: list = []  # (t, yaw, vbx, vby, altitude, pitch cmd, roll cmd, rel x, rel y)
+
         def step_log(t, sensors, decision):
-            log.step(t, sensors, decision, arrivals=feed.last_arrivals)
+            n, c = sensors.navdata, decision.command
+            tilt = (c.pitch, c.roll) if not target else (n.pitch, n.roll)
+            track.append((t, n.yaw, *n.velocity_body, n.altitude, *tilt, *decision.rel))
+            if log is not None and not target:  # (target mode: the autopilot flew, no replay)
+                log.step(t, sensors, decision, arrivals=feed.last_arrivals)
 
         feed.fixes(now())  # (the frames before the lander's start are not its own)
         clock = WallClock(s.dt, now, feed)
-        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt),
-            step_log if log is not None and not target else None, robot=robot, clock=clock,
-            guard=guard)
+        fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
+            clock=clock, guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]
         seq = lander.sequencer
         if drone.fault is not None:  # (the link's own stop: it lands by itself)
@@ -311,11 +286,19 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
     seq = lander.sequencer
     success = seq.state == State.DONE
     events = [(e.t, e.state.value, e.reason) for e in seq.events]
-    result = TrialResult(success, seq.centering, None if success else seq.failure or
-                         (stops[-1][2] if stops else "did not finish"), events, stops,
-                         list(feed.latencies), list(np.diff(sent)) if len(sent) > 1 else [],
-                         rate, feed.frames_decoded, now() - t_start,
-                         (drone.control_state or ControlState.DEFAULT).name)
+    a = np.array(track, dtype=float).reshape(-1, 9)
+    result = LandingResult(
+        scenario="live", scenario_values={}, controller=s.controller, seed=0, t=a[:, 0],
+        drone=dead_reckoned(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4]),
+        pad=dead_reckoned(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])[:, :2] - a[:, 7:9],
+        rel_est=a[:, 7:9], tilt=a[:, 5:7], height=a[:, 4] - s.pad_height, states=events,
+        success=success, centered=success, touchdown_error_m=None, yaw_offset_deg=None,
+        duration_s=now() - t_start, failure=None if success else seq.failure or
+        (stops[-1][2] if stops else "did not finish"), tilt_max=s.limits.tilt_max,
+        centering=seq.centering, stops=tuple(stops), latencies_s=tuple(feed.latencies),
+        command_periods_s=tuple(np.diff(sent)) if len(sent) > 1 else (),
+        navdata_rate_hz=rate, frames=feed.frames_decoded,
+        control_state=(drone.control_state or ControlState.DEFAULT).name)
     if log is not None:
         if target:
             log.put("target_events", [{"t": t, "state": st, "reason": r} for t, st, r in events])

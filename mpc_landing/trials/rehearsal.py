@@ -119,7 +119,7 @@ class EmulatorProcess:
 
 
 class RehearsalResult(NamedTuple):
-    trial: object  # TrialResult
+    trial: object  # the trial's LandingResult
     touchdown: dict | None  # the emulator's truth at contact
     error_m: float | None  # horizontal touchdown error (truth)
     log: str | None  # the flight log's path

@@ -1,4 +1,7 @@
-"""The outcome of one landing: time series, transitions, touchdown, and its plot."""
+"""The outcome of one landing, simulated or live (the one result type): time series,
+transitions, touchdown, and its plot; a live trial adds its safety stops, latencies, command
+periods and link figures (there is no truth in a live trial: the track is dead-reckoned from
+navdata, :func:`dead_reckoned`)."""
 
 from __future__ import annotations
 
@@ -37,6 +40,17 @@ class LandingResult:
     touchdown_tilt_deg: float | None = None
     centering: str | None = None  # how DONE knew: "measured" (flap feedback) or "unverified"
     touchdown_xy_m: tuple[float, float] | None = None  # hull centre in the pad frame at contact
+    # a live trial's (None / empty in a simulated landing)
+    stops: tuple = ()  # (t, kind, detail): the safety stops that fired
+    latencies_s: tuple = ()  # frame arrival -> the command after its fix was sent
+    command_periods_s: tuple = ()  # between datagrams while the lander flew
+    navdata_rate_hz: float | None = None  # pre-flight
+    frames: int | None = None  # decoded
+    control_state: str | None = None  # the vehicle's state at the end
+
+    @property
+    def live(self) -> bool:
+        return self.navdata_rate_hz is not None
 
     def summary(self) -> dict:
         return {"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
@@ -51,7 +65,19 @@ class LandingResult:
                 "yaw_offset_deg": self.yaw_offset_deg, "duration_s": self.duration_s,
                 "failure": self.failure,
                 "events": [{"t": round(t, 3), "state": s, "reason": r}
-                           for t, s, r in self.states]}
+                           for t, s, r in self.states], **(self._live() if self.live else {})}
+
+    def _live(self) -> dict:
+        def pct(v, q):
+            return float(np.percentile(v, q)) if len(v) else None
+
+        lat, per = self.latencies_s, self.command_periods_s
+        return {"stops": [{"t": round(t, 3), "kind": k, "detail": d} for t, k, d in self.stops],
+                "latency_median_s": pct(lat, 50), "latency_p99_s": pct(lat, 99),
+                "latencies": len(lat), "command_period_median_s": pct(per, 50),
+                "command_period_p1_s": pct(per, 1), "command_period_p99_s": pct(per, 99),
+                "navdata_rate_hz": self.navdata_rate_hz, "frames": self.frames,
+                "control_state": self.control_state}
 
     def to_dataframe(self):
         import pandas as pd
@@ -101,3 +127,13 @@ class LandingResult:
         fig.tight_layout()
         fig.savefig(path, dpi=100)
         plt.close(fig)
+
+
+def dead_reckoned(t, yaw, vbx, vby, altitude) -> np.ndarray:
+    """The drone's track from navdata alone, ``(n, 3)`` m: the body velocity turned by the yaw
+    and summed over the steps, the altitude as z (a live trial has no truth)."""
+    t, yaw = np.asarray(t, float), np.asarray(yaw, float)
+    dt = np.diff(t, prepend=t[0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    vx, vy = c * np.asarray(vbx) - s * np.asarray(vby), s * np.asarray(vbx) + c * np.asarray(vby)
+    return np.column_stack([np.cumsum(vx * dt), np.cumsum(vy * dt), np.asarray(altitude)])
