@@ -43,7 +43,7 @@ from .. import units
 from ..units import wrap_angle
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .camera import H264Decoder, VideoFixes
-from .gates import NavdataBounds, SequenceGate, dead_thread, finite_command
+from .gates import LinkHealth, NavdataBounds, SequenceGate, finite_command
 from ..messages import Command, ControlState, Limits, Navdata
 from ..protocols import ardrone as codec
 from ..protocols.ardrone import (ACK_BIT, AT_PORT, COM_WATCHDOG_BIT, DEMO_BIT, EMERGENCY_BIT,
@@ -71,7 +71,7 @@ def limit_config(limits: Limits) -> list[tuple[str, str]]:
             ("control:altitude_max", f"{round(1000 * limits.altitude_max)}")]
 
 
-class ARDroneClient:
+class ARDroneClient(LinkHealth):
     """The link to one drone at ``address``.  Times are seconds of :meth:`now` (monotonic,
     from the client's creation)."""
 
@@ -255,21 +255,6 @@ class ARDroneClient:
             self._command, self._command_t, self._hover = command, self.now(), False
         self.feed.commanded()
         self._wake.set()
-
-    def _reject(self, why: str) -> None:
-        self.rejected[why] = self.rejected.get(why, 0) + 1
-
-    @property
-    def fault(self) -> str | None:
-        """Why the flight must end (the link's own stop), or None: navdata silent for 2 s,
-        or one of the link's threads ended."""
-        if self._fault is None:
-            self._fault = dead_thread(self._threads, self._stop.is_set())
-        return self._fault
-
-    @fault.setter
-    def fault(self, value: str | None) -> None:
-        self._fault = value
 
     # --- threads -----------------------------------------------------------------------------
     def _run_navdata(self) -> None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..messages import Command, Navdata
 from ..protocols.sequence import SequenceGate
 
-__all__ = ["SequenceGate", "NavdataBounds", "MULTICOPTER", "finite_command", "dead_thread"]
+__all__ = ["SequenceGate", "NavdataBounds", "MULTICOPTER", "finite_command", "LinkHealth"]
 
 
 @dataclass(frozen=True)
@@ -62,9 +62,23 @@ def finite_command(command: Command) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in command)
 
 
-def dead_thread(threads, stopping: bool) -> str | None:
-    """A link's fault when one of its ``threads`` ended while it was not ``stopping``."""
-    if stopping or not threads:
-        return None
-    dead = [th.name for th in threads if not th.is_alive()]
-    return f"the link's {', '.join(dead)} thread ended" if dead else None
+class LinkHealth:
+    """What each link keeps of its own health (a mixin; the link sets ``_fault``,
+    ``rejected``, ``_threads`` and ``_stop``): what its gates dropped, by reason, and why the
+    flight must end -- the link's own stop, or one of its threads that ended while it was not
+    stopping (never a link that looks alive and ignores its commands)."""
+
+    def _reject(self, why: str) -> None:
+        self.rejected[why] = self.rejected.get(why, 0) + 1
+
+    @property
+    def fault(self) -> str | None:
+        if self._fault is None and self._threads and not self._stop.is_set():
+            dead = [th.name for th in self._threads if not th.is_alive()]
+            if dead:
+                self._fault = f"the link's {', '.join(dead)} thread ended"
+        return self._fault
+
+    @fault.setter
+    def fault(self, value: str | None) -> None:
+        self._fault = value

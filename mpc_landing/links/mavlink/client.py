@@ -40,7 +40,7 @@ from ...protocols.mavlink import (Encoder, MavlinkError, mavlink_module, parse_d
                                   parse_endpoint)
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
 from .telemetry import KINDS as TELEMETRY, Telemetry
-from ..gates import dead_thread, finite_command
+from ..gates import LinkHealth, finite_command
 from .thrust import VerticalSpeedThrust
 
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
@@ -55,7 +55,7 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 ATTITUDE_MASK = 1 | 2  # SET_ATTITUDE_TARGET: ignore the roll and pitch rates
 
 
-class MavlinkVehicle:
+class MavlinkVehicle(LinkHealth):
     """The link to one autopilot.  ``endpoint``: ``udpin:HOST:PORT`` (listen there: PX4's
     companion port 14540) or ``udpout:HOST:PORT`` (send there first).  ``camera``: a camera
     of :mod:`mpc_landing.links.camera` (its :attr:`video` is the loop's camera), or None.
@@ -338,21 +338,6 @@ class MavlinkVehicle:
             ask = self._setpoints >= SETPOINTS_BEFORE_OFFBOARD and self._wanted_mode is None
         if ask:
             self._ask_mode("offboard")
-
-    def _reject(self, why: str) -> None:
-        self.rejected[why] = self.rejected.get(why, 0) + 1
-
-    @property
-    def fault(self) -> str | None:
-        """Why the flight must end (the link's own stop), or None: telemetry silent for 2 s,
-        or one of the link's threads ended."""
-        if self._fault is None:
-            self._fault = dead_thread(self._threads, self._stop.is_set())
-        return self._fault
-
-    @fault.setter
-    def fault(self, value: str | None) -> None:
-        self._fault = value
 
     def _target(self, sp: TargetSetpoint) -> None:
         """Target mode: the autopilot's own landing, told where the pad is.  "land" asks for
