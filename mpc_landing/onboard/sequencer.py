@@ -217,7 +217,9 @@ class Sequencer:
     def _target_takeoff(self, t: float, inp: Inputs) -> str | None:
         if not inp.on_ground:  # (the trial waited for the autopilot's own take-off)
             self._go(t, State.OPEN, f"airborne at {inp.height:.2f} m")
-            return "open"
+            # the pre-flight opened the flaps: check them, do not run their sequence again
+            # (the vehicle holds meanwhile, and a moving pad would drive off)
+            return "status"
         return None
 
     def _target_open(self, t: float, inp: Inputs) -> str | None:

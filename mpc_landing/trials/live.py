@@ -236,13 +236,15 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
             drone.land()
             raise TrialError(f"the vehicle did not take off within {s.takeoff_timeout:g} s")
         report = prior() if callable(prior) else prior
+        t_prior = now()  # (the report's time: in target mode the climb takes seconds, and a
+        # moving pad's report stamped at the take-off would be seconds stale)
         rel, vel, std = report if report is not None else (None, (0.0, 0.0), 0.3)
-        lander.start(t_start, rel, vel, std)
+        lander.start(t_prior, rel, vel, std)
         if log is not None:
             log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
                                "tilt_max": s.limits.tilt_max,
                                "command_delay": s.command_delay, "mode": s.mode})
-            log.put("start", {"t": t_start, "prior_rel": None if rel is None else list(rel),
+            log.put("start", {"t": t_prior, "prior_rel": None if rel is None else list(rel),
                               "prior_velocity": list(vel), "prior_std": std})
         sent_from = len(drone.sent)
 
