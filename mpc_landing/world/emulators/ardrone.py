@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import socket
 import threading
-import time
 
 
 from ...protocols import ardrone as codec
@@ -87,16 +86,8 @@ class DroneEmulator(EmulatorBase):
     # --- the world's clock ---------------------------------------------------------------
     def _run_world(self) -> None:
         d = self.drone
-        period = d.dt / self.speed
-        t0, k = time.monotonic(), 0
         last_state = d.state
-        while not self._stop.is_set():
-            k += 1
-            delay = t0 + k * period - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.5:  # starved (a loaded machine): do not run to catch up
-                t0, k = time.monotonic(), 0
+        for k in self._paced(d.dt / self.speed):
             with self.lock:
                 d.step()
                 packet = d.navdata_packet() if k % NAVDATA_EVERY == 0 else None

@@ -86,6 +86,20 @@ class EmulatorBase:
             th.start()
             self._threads.append(th)
 
+    def _paced(self, period: float):
+        """The world's step numbers ``k`` = 1, 2, ..., each ``period`` s of wall time after the
+        one before, until :meth:`stop`; a machine so starved that a step is 0.5 s late
+        starts the count again (k = 0) rather than run to catch up."""
+        t0, k = time.monotonic(), 0
+        while not self._stop.is_set():
+            k += 1
+            delay = t0 + k * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.5:
+                t0, k = time.monotonic(), 0
+            yield k
+
     def _guarded(self, target) -> None:
         """Run one of the emulator's threads; an error that ends it is kept in
         :attr:`failure` (the serving process then exits non-zero: never an emulator that

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import socket
 import threading
-import time
 
 from ...units import (MS2_PER_MG, STANDARD_GRAVITY, body_to_world, enu_to_ned,
                       euler_flu_to_frd, flu_to_frd, quaternion_from_euler_frd)
@@ -183,18 +182,10 @@ class MavlinkEmulator(EmulatorBase):
     # --- the world's clock ---------------------------------------------------------------
     def _run_world(self) -> None:
         ap = self.ap
-        period = ap.dt / self.speed
-        t0, k = time.monotonic(), 0
         with self.lock:
             first = [self._heartbeat()]
         self._send(first)
-        while not self._stop.is_set():
-            k += 1
-            delay = t0 + k * period - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.5:  # starved (a loaded machine): do not run to catch up
-                t0, k = time.monotonic(), 0
+        for k in self._paced(ap.dt / self.speed):
             with self.lock:
                 ap.step()
                 out = self._telemetry(k)
