@@ -272,35 +272,63 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
     return out
 
 
-def vision_bench(frames: int = 200, seed: int = 0) -> dict:
-    """Median and p99 ms per frame of each detector on a rendered descent (3 m -> 0.3 m) at
-    the AR.Drone 1 video size (320x240) and the AR.Drone 2 bottom size (640x360)."""
-    import math as _m
+def vision_bench(frames: int = 480, seed: int = 0) -> dict:
+    """Each detector against OpenCV's ArUco detector with its default parameters, side by
+    side on the same frames: landings (3 m -> 0.3 m, 40 frames each) over the real
+    photographs (:mod:`.vision.photos`).  Each detector keeps its state along a landing (it
+    looks first where the pad was); the frames where it searched the whole frame (the first,
+    and those after a miss or with a large pad) are reported apart.  Median and p99 ms."""
+    import os
+    import platform
 
-    from .vision.camera import AR_DRONE2_BOTTOM, CameraModel, Pose
+    import cv2
+
+    from .vision import photos
     from .vision.detect import DETECTORS
-    from .vision.render import RenderSettings, render
 
-    c2 = AR_DRONE2_BOTTOM
-    s = 0.5  # the same lens at half size
-    c320 = CameraModel("320x240", 320, 240, c2.fx * s, c2.fy * s, 160.0, 120.0, c2.dist)
-    rng = np.random.default_rng(seed)
-    out = {}
-    for cam in (c320, c2):
-        imgs = [render(Pose(rng.uniform(-0.1, 0.1) * h, rng.uniform(-0.1, 0.1) * h, h,
-                            rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05),
-                            rng.uniform(-_m.pi, _m.pi)), RenderSettings(camera=cam),
-                       noise_std=2.0, rng=rng)
-                for h in np.linspace(3.0, 0.3, frames)]
-        size = f"{cam.width}x{cam.height}"
-        for name, Det in DETECTORS.items():
-            det = Det(cam)
-            ts, hits = [], 0
-            for img in imgs:
+    landings = [photos.descent(np.random.default_rng([seed, i]), 40,
+                               photo=photos.PHOTOS[i % len(photos.PHOTOS)])
+                for i in range(max(1, -(-frames // 40)))]
+    aruco = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                    cv2.aruco.DetectorParameters())
+    times = {name: [] for name in ("aruco_default", *DETECTORS)}
+    whole = {name: [] for name in DETECTORS}
+    found = {name: 0 for name in DETECTORS}
+    in_view = 0
+    for frames_ in landings:
+        dets = {name: D() for name, D in DETECTORS.items()}
+        for f in frames_:  # in turn on each frame, each with the frame in cache (a frame
+            # just decoded is), so none pays the others' memory loads
+            cv2.mean(f.image)
+            t0 = time.perf_counter()
+            aruco.detectMarkers(f.image)
+            times["aruco_default"].append(time.perf_counter() - t0)
+            in_view += f.pad_in_view
+            for name, det in dets.items():
+                tracked = det.tracking
+                cv2.mean(f.image)
                 t0 = time.perf_counter()
-                hits += det.detect(img) is not None
-                ts.append(time.perf_counter() - t0)
-            out[f"{name}_{size}"] = {**Timing.of(ts).__dict__, "detection_rate": hits / frames}
+                fix = det.detect(f.image)
+                times[name].append(time.perf_counter() - t0)
+                whole[name].append(not tracked)
+                found[name] += fix is not None and f.pad_in_view
+    ms = {k: np.asarray(v) * 1e3 for k, v in times.items()}
+    base = float(np.median(ms["aruco_default"]))
+    out = {"aruco_default": {"median_ms": base,
+                             "p99_ms": float(np.percentile(ms["aruco_default"], 99))}}
+    for name in DETECTORS:
+        t, w = ms[name], np.asarray(whole[name])
+        out[name] = {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
+                     "whole_frame_share": float(w.mean()),
+                     "whole_frame_median_ms": float(np.median(t[w])) if w.any() else None,
+                     "window_median_ms": float(np.median(t[~w])) if (~w).any() else None,
+                     "found": found[name] / max(in_view, 1),
+                     "speed_vs_aruco_default": base / float(np.median(t))}
+    out["frames"] = {"landings": len(landings), "frames": sum(map(len, landings)),
+                     "pad_centre_in_view": in_view, "size": "640x360",
+                     "machine": f"{platform.machine()}, {os.cpu_count()} cpus, "
+                                f"{platform.processor() or platform.platform()}, OpenCV "
+                                f"{cv2.__version__} ({cv2.getNumThreads()} threads)"}
     return out
 
 

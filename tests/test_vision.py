@@ -164,7 +164,7 @@ def test_blob_pixel_count_from_boundaries_is_exact():
 def test_homography_matches_opencv():
     import cv2
 
-    from mpc_landing.vision.fiducial import _apply, _homography
+    from mpc_landing.vision.fitting import apply_homography as _apply, homography as _homography
 
     rng = np.random.default_rng(11)
     for _ in range(50):
@@ -261,7 +261,10 @@ def _faults_module():
 @pytest.mark.parametrize("kind, check", [
     ("distractor", lambda r: r["yaw_over_20deg"] == 0),  # before: 9 of 181 in 300 frames
     ("edge_ring", lambda r: r["off_over_5px"] == 0),  # before: 44 of 297
-    ("far", lambda r: r["p95_px"] < 1.0),  # a glare on a small ring; before: p95 8.65 px
+    # a glare on a small ring; before: p95 8.65 px.  The ring's robust circle fit holds it
+    # to ~1.3 px; the discs no longer outvote it unless all four give a homography (three
+    # give an affine map, 4-12 px off at 1.1-1.5 m and 11 deg of tilt on real frames)
+    ("far", lambda r: r["p95_px"] < 2.0),
     ("cast", lambda r: r["found"] >= 38),  # before: 88 %, now as without the cast (99 %)
     ("logo", lambda r: r["false_fixes"] == 0),  # before: every frame
 ])

@@ -34,8 +34,20 @@ def cmd_bench_vision(args) -> int:
     from ..bench import vision_bench
 
     out = vision_bench(args.frames)
-    _emit(out, args.json, [f"{k:<22} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms  "
-                           f"detected {100 * v['detection_rate']:.0f} %" for k, v in out.items()])
+    lines = [f"{out['frames']['frames']} frames (640x360) of {out['frames']['landings']} "
+             f"landings over real photographs; {out['frames']['machine']}"]
+    for k, v in out.items():
+        if k == "frames":
+            continue
+        line = f"{k:<14} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms"
+        if "found" in v:
+            line += (f"  found {100 * v['found']:.1f} %  whole-frame searches "
+                     f"{100 * v['whole_frame_share']:.0f} % (median "
+                     f"{v['whole_frame_median_ms'] or float('nan'):.3f}"
+                     f" ms; windowed {v['window_median_ms'] or float('nan'):.3f} ms)  "
+                     f"{v['speed_vs_aruco_default']:.2f}x OpenCV ArUco default")
+        lines.append(line)
+    _emit(out, args.json, lines)
     return 0
 
 
@@ -70,7 +82,8 @@ def add_parsers(sub) -> None:
     bm.add_argument("--json", action="store_true")
     bm.set_defaults(func=cmd_bench_mpc)
     for name, helptext, opt, kind, default, func in (
-            ("vision", "ms per frame of each detector", "--frames", count(1, 10**5), 200,
+            ("vision", "ms per frame of each detector and of OpenCV ArUco", "--frames",
+             count(1, 10**5), 480,
              cmd_bench_vision),
             ("estimator", "us per predict and update of the pad filter", "--steps",
              count(1, 10**7), 5000, cmd_bench_estimator),

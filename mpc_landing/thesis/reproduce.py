@@ -302,7 +302,9 @@ def glitch_section(seed: int = 0):
     from ..vision.render import Lighting, render
 
     cam = AR_DRONE2_BOTTOM
-    thesis = BlobDetector(cam, settings=BlobSettings(strict=False))
+    # the thesis's adaptive threshold: brighter than the scene's level (Sect. 6.2)
+    thesis = BlobDetector(cam, settings=BlobSettings(strict=False, value_factor=1.05,
+                                                     min_value=0))
     strict = BlobDetector(cam)
     gated, open_ = PadEstimator(), PadEstimator(EstimatorSettings(gate=False))
     rows = []

@@ -5,32 +5,45 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .fitting import concentric_centre, fit_circle, fit_two_arcs, pixel_count
-from .padfix import PadFix, _check_image, _image_yaw
+from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs,
+                      homography, median, plane_yaw)
+from .padfix import PadFix, _check_image
 from .render import PadLayout
+
+
+@lru_cache(maxsize=64)
+def _pairs(n: int):
+    """The index pairs (i < j) of n candidates."""
+    return np.triu_indices(n, 1)
 
 
 @dataclass
 class _Adaptation:
     level: float | None = None  # the detector's idea of the scene brightness (grey levels)
-    balance: np.ndarray | None = None  # BGR gains that make the scene's mean grey
 
 
 @dataclass(frozen=True)
 class BlobSettings:
-    """Colour classification (OpenCV HSV: H 0-179) and lighting adaptation."""
+    """Colour classification (OpenCV HSV: H 0-179) and lighting adaptation.
 
-    hues: tuple = (("red", 170, 8), ("yellow", 22, 38), ("green", 45, 80),
-                   ("blue", 100, 125), ("magenta", 140, 160))
+    The hue classes are the nearest of the pad's five hues (red 0, yellow 27, green 62,
+    blue 113, magenta 150), split half-way: a white-balance cast of +-15 % moves no colour
+    across a border.  (A grey-world model did that on rendered floors, and on real
+    photographs moved the ring's magenta to blue: real floors are not grey on average.)"""
+
+    hues: tuple = (("red", 165, 13), ("yellow", 14, 44), ("green", 45, 87),
+                   ("blue", 88, 130), ("magenta", 131, 164))
     min_saturation: int = 120  # 0-255
-    value_factor: float = 1.05  # a blob's brightness must exceed factor x scene level
+    value_factor: float = 0.8  # a blob's brightness must exceed factor x scene level
+    min_value: int = 64  # ... and this (0-255: below it a pixel's saturation is noise)
     adaptation: float = 0.15  # per frame, how fast the scene level follows the image
-    white_balance: bool = True  # grey-world colour model, adapting like the level
+    candidates: int = 6  # blobs of the right size kept per colour, the roundest first
     min_area_px: int = 6  # at the working (half) resolution
     min_fill: float = 0.55  # disc: area / bounding-box area (pi/4 for a perfect disc)
     scale: int = 2  # work on the image subsampled by this factor (nearest pixel; speed)
@@ -64,6 +77,8 @@ class BlobDetector:
                  layout: PadLayout = PadLayout(), settings: BlobSettings = BlobSettings()):
         self.camera, self.layout, self.settings = camera, layout, settings
         self._state = _Adaptation()
+        self._track = None  # (window, scale) where to look first in the next frame
+        self._K, self._dist = camera.K, np.array(camera.dist, dtype=np.float64)
         self._discs = {d.colour: d for d in layout.discs}
         # per disc colour: index, centre in image-oriented pad axes (complex), radius
         self._colour_index = {c: n for n, c in enumerate(self._discs)}
@@ -78,84 +93,161 @@ class BlobDetector:
 
     def reset(self):
         self._state = _Adaptation()
+        self._track = None
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the next frame is searched first where the pad was."""
+        return self._track is not None
 
     def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
         _check_image(image, self.camera)
         if image.ndim != 3:
             raise ValueError("image: the colour detector needs a colour image")
-        s, k = self.settings, self.settings.scale
-        # nearest-neighbour subsampling: working pixel (i, j) is full pixel (k i, k j)
-        small = cv2.resize(image, (image.shape[1] // k, image.shape[0] // k),
-                           interpolation=cv2.INTER_NEAREST) if k > 1 else image
-        st = self._state
-        if s.white_balance and s.strict:
-            # A colour cast (white balance, tinted light) moves every hue; the grey-world
-            # model (the scene's mean is grey) undoes it, adapting at the level's rate.
-            mean = np.array(cv2.mean(small)[:3]) + 1.0
-            gains = mean.mean() / mean
-            st.balance = gains if st.balance is None else \
-                st.balance + s.adaptation * (gains - st.balance)
-            small = cv2.convertScaleAbs(small * st.balance[None, None, :])
-        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
-        level = float(cv2.mean(hsv)[2])
+        s, st = self.settings, self._state
+        # the scene's brightness (HSV value: the largest channel), from every 8th pixel
+        sample = cv2.resize(image, (image.shape[1] // 8, image.shape[0] // 8),
+                            interpolation=cv2.INTER_NEAREST)
+        level = float(cv2.mean(cv2.max(cv2.max(sample[..., 0], sample[..., 1]),
+                                       sample[..., 2]))[0])
         st.level = level if st.level is None else st.level + s.adaptation * (level - st.level)
-        vmin = int(min(254, s.value_factor * st.level))
-        # Colour index of every saturated, bright pixel (a hue LUT); the blobs are the outer
-        # boundaries of the mask (with their holes); a blob's colour is the index of its
-        # first pixel in raster order, where its boundary starts.
+        # First where the pad was, at the scale its size allows; the whole frame when lost.
+        track, self._track = self._track, None
+        if track is not None:
+            fix = self._search(image, t, *track)
+            if fix is not None:
+                return fix
+        return self._search(image, t, None, s.scale)
+
+    def _search(self, image: np.ndarray, t: float, window, k: int) -> PadFix | None:
+        """Find the pad in ``window`` (x0, y0, x1, y1; None: the frame) subsampled by ``k``
+        (nearest pixel: working pixel (i, j) is full pixel (x0 + k j, y0 + k i))."""
+        s = self.settings
+        x0, y0, x1, y1 = window or (0, 0, image.shape[1], image.shape[0])
+        origin = np.array([x0, y0], float)
+        crop = image[y0:y1, x0:x1]
+        if k > 1:  # nearest pixel, an exact factor: working (i, j) is crop pixel (k i, k j)
+            w, h = (x1 - x0) // k, (y1 - y0) // k
+            crop = cv2.resize(crop[:h * k, :w * k], (w, h), interpolation=cv2.INTER_NEAREST)
+        hsv = cv2.cvtColor(crop, cv2.COLOR_BGR2HSV)
+        vmin = int(min(254, max(s.min_value, s.value_factor * self._state.level)))
+        # The blobs: 8-connected components of the saturated, bright pixels, each with its
+        # pixel count, box and centroid.  A disc's colour is the hue class (a LUT) at its
+        # centroid; a blob whose centroid is not on it (a ring) takes its first pixel's.
         mask = cv2.inRange(hsv, (0, s.min_saturation, vmin), (179, 255, 255))
-        cidx = cv2.LUT(hsv[..., 0], self._lut)
-        contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-        found: dict = {}
-        best: dict = {}
-        names = [c for c, _, _ in s.hues]
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        hue = hsv[..., 0]
         H, W = mask.shape
-        for i, cnt in enumerate(contours):
-            if hier[0, i, 3] != -1:
-                continue  # a hole
-            x, y, w, h = cv2.boundingRect(cnt)
-            if not 0.5 < w / h < 2.0:
-                continue
-            holes = []
-            child = hier[0, i, 2]
-            while child != -1:
-                holes.append(contours[child])
-                child = hier[0, child, 0]
-            area = pixel_count(cnt, holes)
-            if area < s.min_area_px:
-                continue
-            ci = int(cidx[cnt[0, 0, 1], cnt[0, 0, 0]])
-            if ci == 0:
-                continue
-            colour = names[ci - 1]
-            fill = area / (w * h)
-            if colour != "magenta" and (x == 0 or y == 0 or x + w >= W or y + h >= H):
-                continue  # a disc the image cuts has a biased centroid
-            ok = fill < 0.6 if colour == "magenta" else fill >= s.min_fill
-            if ok:
-                best.setdefault(colour, []).append((area, i, holes))
-        for colour, cands in best.items():
-            cands.sort(key=lambda c: -c[0])
-            if colour == "magenta" and s.strict:
-                for area, i, holes in cands[:3]:
-                    ring = self._ring(contours[i], holes, (W, H), k)
-                    if ring is not None:
-                        found["ring"] = ring
-                        break
-            else:  # the thesis's blob finding (not strict): the largest blob of each colour
-                found[colour] = [(self._centroid(contours[i]) * k, area * k * k)
-                                 for area, i, _ in cands[:3 if s.strict else 1]]
-        return self._fit(found, t, hsv[..., 2], k)
+        bx, by, bw, bh, area = stats.T
+        fill = area / (bw * bh)
+        # the largest disc a pad shows (at 0.3 m, with the size check's 1.6 tolerance)
+        max_disc = math.pi * (1.6 * max(self._radius) * self.camera.fx / 0.3 / k) ** 2
+        cut = (bx == 0) | (by == 0) | (bx + bw >= W) | (by + bh >= H)
+        disc_like = (fill >= s.min_fill) & ~cut & ((area <= max_disc) | (not s.strict))
+        ok = (area >= s.min_area_px) & (2 * bw > bh) & (2 * bh > bw) & (disc_like | (fill < 0.6))
+        ok[0] = False  # the background
+        labs = np.nonzero(ok)[0]
+        cu = np.clip(np.rint(cents[labs, 0]).astype(int), 0, W - 1)
+        cv = np.clip(np.rint(cents[labs, 1]).astype(int), 0, H - 1)
+        on = labels[cv, cu] == labs
+        colour_of = np.where(on, self._lut[hue[cv, cu]], 0).astype(int)
+        for j in np.nonzero(~on & (fill[labs] < 0.6))[0].tolist():
+            # a ring-like blob: the colour of its first pixel in raster order (its top row)
+            lab = int(labs[j])
+            top, left = int(by[lab]), int(bx[lab])
+            first = left + int(np.argmax(labels[top, left:left + int(bw[lab])] == lab))
+            colour_of[j] = self._lut[hue[top, first]]
+        names = [c for c, _, _ in s.hues]
+        magenta = names.index("magenta") + 1
+        found: dict = {}
+        rings = [(-area[lab], lab) for lab, ci in zip(labs.tolist(), colour_of.tolist())
+                 if ci == magenta and fill[lab] < 0.6]  # a ring (the thesis: a blob)
+        if rings and s.strict:
+            for _, lab in sorted(rings)[:s.candidates]:  # the largest first
+                ring = self._ring(*self._boundaries(labels, stats[lab], lab), (W, H), k,
+                                  origin)
+                if ring is not None:
+                    found["ring"] = ring
+                    break
+        elif rings:
+            found["magenta"] = [(cents[min(rings)[1]] * k + origin,
+                                 float(area[min(rings)[1]]) * k * k)]
+        # Discs: the roundest first (a disc's fill is pi/4; the thesis: the largest); with
+        # the ring, also those of its size (the layout's ratio, +-60 %) within reach of it,
+        # the nearest in size first, which the fit tries first (clutter of the discs'
+        # colours, round as they are, crowds them out of the roundest).
+        d = (colour_of > 0) & (colour_of != magenta) & disc_like[labs]
+        dl, dc = labs[d], colour_of[d]
+        rank = np.abs(fill[dl] - math.pi / 4) if s.strict else -area[dl].astype(float)
+        n_keep = s.candidates if s.strict else 1
+        discs = self._candidates(dl, dc, rank, n_keep, cents, area, k, origin)
+        near = {}
+        if "ring" in found:
+            (ru, rv), rr = found["ring"]
+            r_disc = rr * float(np.max(self._radius)) / self.layout.ring[1] / k
+            reach = rr * self.layout.size / math.sqrt(2) / self.layout.ring[1]
+            size = np.sqrt(area[dl] / math.pi) / r_disc
+            by_ring = (np.hypot(cents[dl, 0] * k + x0 - ru, cents[dl, 1] * k + y0 - rv)
+                       < reach) & (size > 0.6) & (size < 1.6)
+            near = self._candidates(dl[by_ring], dc[by_ring], np.abs(np.log(size[by_ring])),
+                                    n_keep, cents, area, k, origin)
+        return self._fit(found, near, discs, t, hsv[..., 2], k, origin)
+
+    def _candidates(self, labs, colours, rank, n, cents, area, k, origin) -> dict:
+        """Per colour name, the ``n`` best-ranked blobs: (centre px, area px)."""
+        names = [c for c, _, _ in self.settings.hues]
+        out = {}
+        for ci in np.unique(colours).tolist():
+            sel = np.nonzero(colours == ci)[0]
+            sel = sel[np.argsort(rank[sel], kind="stable")][:n]
+            out[names[ci - 1]] = [(cents[labs[j]] * k + origin, float(area[labs[j]]) * k * k)
+                                  for j in sel.tolist()]
+        return out
+
+    def _normalise(self, px: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) -> ideal normalised coordinates: OpenCV's undistortion (its five
+        fixed-point steps leave < 1e-4 px for this lens; a third of the camera model's
+        table lookup's time on a contour's points)."""
+        px = np.asarray(px, dtype=np.float64).reshape(-1, 1, 2)
+        return cv2.undistortPoints(px, self._K, self._dist).reshape(-1, 2)
+
+    def _next_track(self, centre: np.ndarray, extent: float):
+        """Where to look in the next frame: a window around the pad (its extent, grown for
+        the motion between frames), at the coarsest scale that leaves the ring's band 1.75
+        working px wide (the settings' scale to 4); None when that is the full search."""
+        if not self.settings.strict:
+            return None
+        band = extent * (self.layout.ring[1] - self.layout.ring[0]) / (
+            self.layout.size / 2 * math.sqrt(2))
+        k = int(min(4, max(self.settings.scale, band // 1.75)))
+        r = 1.15 * extent + 12.0
+        W, H = self.camera.width, self.camera.height
+        x0, y0 = max(0, int(centre[0] - r)), max(0, int(centre[1] - r))
+        x1, y1 = min(W, int(centre[0] + r) + 1), min(H, int(centre[1] + r) + 1)
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return None
+        window = (x0, y0, x1, y1) if (x1 - x0) * (y1 - y0) < 0.85 * W * H else None
+        if window is None and k == self.settings.scale:
+            return None
+        return window, k
 
     @staticmethod
-    def _centroid(cnt: np.ndarray) -> np.ndarray:
-        """Centroid of a blob from its boundary polygon (a disc's, to a fraction of a px)."""
-        m = cv2.moments(cnt)
-        if m["m00"] <= 0:  # a blob one pixel thin: its boundary points
-            return cnt.reshape(-1, 2).mean(0)
-        return np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+    def _boundaries(labels: np.ndarray, stat: np.ndarray, lab: int):
+        """A blob's outer boundary and its holes' (``findContours``), in working pixels."""
+        bx, by, bw, bh = (int(v) for v in stat[:4])
+        ax, ay = max(bx - 1, 0), max(by - 1, 0)
+        crop = (labels[ay:by + bh + 1, ax:bx + bw + 1] == lab).astype(np.uint8)
+        contours, hier = cv2.findContours(crop, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE,
+                                          offset=(ax, ay))
+        top = [i for i in range(len(contours)) if hier[0, i, 3] == -1]
+        i = max(top, key=lambda j: len(contours[j]))
+        holes, child = [], hier[0, i, 2]
+        while child != -1:
+            holes.append(contours[child])
+            child = hier[0, child, 0]
+        return contours[i], holes
 
-    def _ring(self, outer: np.ndarray, holes: list, size, k: int):
+    def _ring(self, outer: np.ndarray, holes: list, size, k: int, origin: np.ndarray):
         """Centre (px, full resolution) of a ring from its outer boundary, or None."""
         w, h = size
         outer = outer.reshape(-1, 2)
@@ -164,16 +256,25 @@ class BlobDetector:
         pts = outer[inside]  # not on the image border
         if len(pts) < 12 or (not holes and inside.all()):
             return None  # (a ring without its hole must be one the image cuts open)
-        if len(pts) > 240:  # a large ring: a subsample of its contour fits as well
-            pts = pts[:: len(pts) // 240 + 1]
+        if len(pts) > 120:  # a large ring: a subsample of its contour fits as well
+            pts = pts[:: len(pts) // 120 + 1]
         # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
         # focal length scaled to pixels so the tolerances below stay in pixels.
-        xn = self.camera.pixel_to_normalized(pts * float(k)) * self.camera.fx
+        xn = self._normalise(pts * float(k) + origin) * self.camera.fx
         inner, outer_r = self.layout.ring
         centre, radius = fit_circle(xn)
         dist = np.hypot(*(xn - centre).T)
+        # a glare or a reflection bulges part of the rim: refit on the points on the circle
+        for _ in range(3):
+            off = np.abs(dist - radius)
+            keep = off <= max(float(k), 2.0 * float(median(off)))
+            if keep.all() or keep.sum() < 12:
+                break
+            centre, radius = fit_circle(xn[keep])
+            dist = np.hypot(*(xn - centre).T)
         outer_arc = xn
-        arcs = self._arcs(outer, inside, k)
+        opened = False  # the image cuts the ring's hole open: its inner arc is seen
+        arcs = self._arcs(outer, inside, k, origin)
         if len(arcs) >= 2:
             # A ring the image cuts open has one boundary along both its arcs (the runs of
             # boundary between the image's edges): each run's own circle says which it is;
@@ -187,18 +288,44 @@ class BlobDetector:
                                                np.empty((0, 2)), inner / outer_r)
                 outer_arc = np.vstack(outs)
                 dist = np.hypot(*(outer_arc - centre).T)
+                opened = bool(ins)
+        # the ring's hole, not pinholes of noise: a quarter of the layout's inner circle
+        least = 0.25 * math.pi * (radius * inner / outer_r / k) ** 2
+        holes = [hl for hl in holes if cv2.contourArea(hl) >= least]
+        if not holes and not opened:
+            # A ring broken by a shadow or a dark patch is a C: its one boundary runs along
+            # both circles, which a split by the distance from the centre separates.
+            d = np.hypot(*(xn - centre).T)
+            big = float(np.percentile(d, 90))
+            split = d > 0.5 * (1.0 + inner / outer_r) * big
+            if split.sum() >= 12 and (~split).sum() >= 12:
+                c2, r2 = fit_two_arcs(xn[split], xn[~split], inner / outer_r)
+                do = np.abs(np.hypot(*(xn[split] - c2).T) - r2)
+                di = np.abs(np.hypot(*(xn[~split] - c2).T) - r2 * inner / outer_r)
+                if max(median(do), median(di)) <= 0.1 * r2 + 1.0:
+                    centre, radius, outer_arc, opened = c2, r2, xn[split], True
+                    dist = np.hypot(*(outer_arc - centre).T)
+        if not holes and not opened:
+            return None  # a disc the image cuts (a ring cut open shows its inner arc)
         # the outer boundary of a ring is a circle (no smaller than the ring at 3.2 m, the
         # camera's range); anything else is not our ring
         if len(outer_arc) < 12 or (radius < 0.8 * outer_r * self.camera.fx / 3.2
-                or np.median(np.abs(dist - radius)) > 0.1 * radius + 1.0):
+                or median(np.abs(dist - radius)) > 0.1 * radius + 1.0):
             return None
         # ... and its closed hole is the layout's inner circle: a round logo with a hole of
         # another size is not our ring (the ratio survives the perspective of a small tilt)
+        # (one round hole: a logo's word across its centre splits the hole in parts)
         big_hole = max(holes, key=len).reshape(-1, 2) if holes else ()
+        if len(big_hole) > 120:
+            big_hole = big_hole[:: len(big_hole) // 120 + 1]
         if len(big_hole) >= 12 and radius >= 12.0:
-            _, r_hole = fit_circle(self.camera.pixel_to_normalized(big_hole * float(k))
-                                    * self.camera.fx)
-            if abs(r_hole / radius - inner / outer_r) > 0.05 + 1.0 * k / radius:
+            hole_areas = [cv2.contourArea(hl) for hl in holes]
+            xh = self._normalise(big_hole * float(k) + origin) * self.camera.fx
+            c_hole, r_hole = fit_circle(xh)
+            if (abs(r_hole / radius - inner / outer_r) > 0.05 + 1.0 * k / radius
+                    or max(hole_areas) < 0.8 * sum(hole_areas)
+                    or median(np.abs(np.hypot(*(xh - c_hole).T) - r_hole))
+                    > 0.1 * r_hole + 1.0):
                 return None
         # With its hole, the two concentric boundaries give the image of the ring's centre
         # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
@@ -207,21 +334,22 @@ class BlobDetector:
         # leaves two short arcs, too little for two conics: its circle stands.
         hole = max(holes, key=len).reshape(-1, 2) if holes and radius >= 60.0 else ()
         if len(hole) >= 24:
-            hole = hole[:: len(hole) // 240 + 1]
+            hole = hole[:: len(hole) // 120 + 1]
             c2 = concentric_centre(
-                outer_arc, self.camera.pixel_to_normalized(hole * float(k)) * self.camera.fx)
+                outer_arc,
+                self._normalise(hole * float(k) + origin) * self.camera.fx)
             if c2 is not None and np.hypot(*(c2 - centre)) < 0.1 * radius + 2.0:
                 centre = c2
         centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
         # a ring has a hole: the centre is not on the blob (inside a hole, or outside the
         # outer boundary when the image cuts the ring open)
-        c = (float(centre[0]) / k, float(centre[1]) / k)
+        c = (float(centre[0] - origin[0]) / k, float(centre[1] - origin[1]) / k)
         if (cv2.pointPolygonTest(outer, c, False) > 0
                 and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
             return None
         return centre, radius
 
-    def _arcs(self, outer: np.ndarray, inside: np.ndarray, k: int) -> list:
+    def _arcs(self, outer: np.ndarray, inside: np.ndarray, k: int, origin: np.ndarray) -> list:
         """The runs of a boundary between its stretches on the image border (each of at
         least 8 points), in the fitting coordinates of :meth:`_ring`."""
         if inside.all() or not inside.any():
@@ -238,7 +366,7 @@ class BlobDetector:
         if run:
             runs.append(run)
         cam = self.camera
-        return [cam.pixel_to_normalized(outer[r] * float(k)) * cam.fx
+        return [self._normalise(outer[r] * float(k) + origin) * cam.fx
                 for r in runs if len(r) >= 8]
 
     def _similarity(self, obj, img):
@@ -266,7 +394,7 @@ class BlobDetector:
         flat = [(c, px, area) for c in self._discs if c in found for px, area in found[c]]
         if len(flat) < 2:
             return None
-        xns = cam.pixel_to_normalized(np.array([px for _, px, _ in flat]))
+        xns = self._normalise(np.array([px for _, px, _ in flat]))
         # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}), all
         # pairs of candidates of two colours at once.
         ci = np.array([self._colour_index[c] for c, _, _ in flat])
@@ -274,7 +402,7 @@ class BlobDetector:
         iz = xns[:, 0] + 1j * xns[:, 1]
         rr = np.sqrt(np.array([a for _, _, a in flat]) / math.pi) / cam.fx
         rad = self._radius[ci]
-        I, J = np.triu_indices(len(flat), 1)
+        I, J = _pairs(len(flat))
         keep = ci[I] != ci[J]
         I, J = I[keep], J[keep]
         if not len(I):
@@ -287,7 +415,7 @@ class BlobDetector:
         n_col = ((ok @ (ci[:, None] == np.arange(len(self._colour_index)))) > 0).sum(1)
         if ring_n is not None:  # the pad's centre (the similarity's translation) at the ring
             c0 = iz[I] - z * oz[I]
-            at_ring = np.abs(c0 - complex(ring_n[0], ring_n[1])) < 0.03 * np.abs(z)
+            at_ring = np.abs(c0 - complex(ring_n[0], ring_n[1])) < 0.06 * np.abs(z)
             n_col = np.where(at_ring, n_col, 0)
         p_best = int(np.argmax(n_col))
         if n_col[p_best] < 2:
@@ -303,27 +431,43 @@ class BlobDetector:
             if c not in best or err[p_best, k_] < best[c][1]:
                 best[c] = (xns[k_], err[p_best, k_])
         colours = list(best)
-        fit = self._similarity(np.array([obj[c] for c in colours]),
-                               np.array([best[c][0] for c in colours]))
-        return fit, colours
+        o = np.array([obj[c] for c in colours])
+        q = np.array([best[c][0] for c in colours])
+        # The map pad -> image: a similarity from two discs; the perspective of a tilted
+        # camera (~3 px at 2 m and 11 deg) needs more: an affine map from three discs, the
+        # plane's homography from four (each exact: no dof is left to average noise).
+        if len(colours) == 4:
+            H = homography(o, q)
+        elif len(colours) == 3:
+            A = np.linalg.solve(np.column_stack([o, np.ones(3)]), q).T
+            H = np.vstack([A, [0.0, 0.0, 1.0]])
+        else:
+            scale, R, c = self._similarity(o, q)
+            H = np.vstack([np.column_stack([scale * R, c]), [0.0, 0.0, 1.0]])
+        return H, colours
 
-    def _fit(self, found: dict, t: float, value: np.ndarray, k: int) -> PadFix | None:
+    def _fit(self, found: dict, near: dict, cands: dict, t: float, value: np.ndarray, k: int,
+             origin: np.ndarray) -> PadFix | None:
+        """The pad from the ring (``found``), the disc candidates of the ring's size near it
+        (``near``) and all of them (``cands``)."""
         cam = self.camera
         if not self.settings.strict:
             # The thesis: the centre pixel of the blobs found, no model of the pattern.
+            found = {**found, **cands}
             if not found:
                 return None
             centre_px = np.mean([c[0][0] for c in found.values()], axis=0)
             return PadFix(t, centre_px, None, np.eye(2), None, tuple(found), self.name)
         centre_px = yaw = None
         used: list[str] = []
+        found = dict(found)
         ring = found.pop("ring", None)
         discs = None
         if ring is not None:
-            ring_n = cam.pixel_to_normalized(np.asarray(ring[0], dtype=float)[None])[0]
-            discs = self._discs_fit(found, ring_n)
+            ring_n = self._normalise(np.asarray(ring[0], dtype=float)[None])[0]
+            discs = self._discs_fit(near, ring_n) or self._discs_fit(cands, ring_n)
             if discs is None:
-                other = self._discs_fit(found)
+                other = self._discs_fit(cands)
                 if other is not None and len(other[1]) >= 3:
                     ring = None  # three or more discs agree elsewhere: not our ring
                     discs = other
@@ -332,27 +476,27 @@ class BlobDetector:
                     # would be in view: alone, it is a round thing on the floor
                     ring = None
         else:
-            discs = self._discs_fit(found)
+            discs = self._discs_fit(cands)
         if ring is not None:
             found["ring"] = ring[0]
         if discs is not None and "ring" not in found and len(discs[1]) == 2:
             # Two discs and no ring: only a pad whose centre is out of view (else the ring
             # would be seen) with its black paint between the two discs.
-            (scale, R, centre_n), colours = discs
-            c_px = cam.normalized_to_pixel(centre_n)[0]
+            H, colours = discs
             pa, pb = (np.array([-self._discs[c].center[1], -self._discs[c].center[0]])
                       for c in colours)
-            mid = cam.normalized_to_pixel(centre_n + scale * (0.5 * (pa + pb)) @ R.T)[0]
-            mu, mv = np.round(mid / k).astype(int)
+            c_px, mid = cam.normalized_to_pixel(
+                apply_homography(H, np.array([[0.0, 0.0], 0.5 * (pa + pb)])))
+            mu, mv = np.round((mid - origin) / k).astype(int)
             dark = (0 <= mv < value.shape[0] and 0 <= mu < value.shape[1]
                     and value[mv, mu] < 0.6 * self._state.level)
             if cam.in_image(c_px, 10.0)[0] or not dark:
                 discs = None
         if discs is not None:
-            (scale, R, centre_n), colours = discs
-            centre_px = cam.normalized_to_pixel(centre_n)[0]
-            ahead = cam.normalized_to_pixel(centre_n + scale * np.array([0.0, -0.1]) @ R.T)[0]
-            yaw = _image_yaw(ahead - centre_px)
+            H, colours = discs
+            # (image-oriented pad axes: the pad's +x is (0, -1))
+            centre_px = cam.normalized_to_pixel(apply_homography(H, np.zeros((1, 2))))[0]
+            yaw = plane_yaw(H, (0.0, -1.0))
             used = colours
         if "ring" in found:
             # The ring sits at the centre: its fit is exact where the discs' similarity fit
@@ -361,12 +505,21 @@ class BlobDetector:
             # or a reflection moves; there three or more discs that agree are better.
             ring_px = np.asarray(found["ring"], dtype=float)
             small = ring[1] < self.layout.ring[1] * cam.fx / 1.1
-            if not (small and centre_px is not None and len(used) >= 3
+            if not (small and centre_px is not None and len(used) == 4
                     and np.hypot(*(ring_px - centre_px)) > 1.5):
                 centre_px = ring_px
                 used = used + ["ring"]
         if centre_px is None:
             return None
+        # the pad's extent in the image (px, from its centre to its farthest corner)
+        if discs is not None:
+            q = self.layout.size / 2
+            corners = cam.normalized_to_pixel(apply_homography(
+                discs[0], np.array([[q, q], [q, -q], [-q, -q], [-q, q]])))
+            extent = float(np.max(np.hypot(*(corners - centre_px).T)))
+        else:
+            extent = ring[1] * self.layout.size / 2 * math.sqrt(2) / self.layout.ring[1]
+        self._track = self._next_track(np.asarray(centre_px, float), extent)
         var = 0.5 if len(used) > 1 else 1.0  # px^2 (see the calibration in measurement.py)
         yaw_var = math.radians(3.0) ** 2 if yaw is not None else None
         return PadFix(t, np.asarray(centre_px, dtype=float), yaw, np.eye(2) * var, yaw_var,

@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .padfix import PadFix, _check_image, _image_yaw
+from .fitting import apply_homography, homography, plane_yaw
+from .padfix import PadFix, _check_image
 from .render import PadLayout
 
 
@@ -48,6 +49,11 @@ class FiducialDetector:
     def reset(self):
         self._side = 0.0
         self._roi = None
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the next frame is searched first where the pad was."""
+        return self._roi is not None
 
     def _set_roi(self, corners_px: np.ndarray, shape) -> None:
         self._roi = _roi_around(corners_px, shape)
@@ -102,10 +108,9 @@ class FiducialDetector:
         self._side = math.sqrt(float(np.min(side[:, 0] ** 2 + side[:, 1] ** 2)))
         self._set_roi(img_px, image.shape)
         xn = self.camera.pixel_to_normalized(img_px)
-        H = _homography(obj, xn)
-        proj = _apply(H, obj)
-        centre_n, ahead_n = _apply(H, np.array([[0.0, 0.0], [0.1, 0.0]]))
-        centre, ahead = self.camera.normalized_to_pixel(np.array([centre_n, ahead_n]))
+        H = homography(obj, xn)
+        proj = apply_homography(H, obj)
+        centre = self.camera.normalized_to_pixel(apply_homography(H, np.zeros((1, 2))))[0]
         # Corner noise: the fit's residual (2n - 8 dof) pooled with a prior (few corners
         # leave few or no dof), then propagated as for a similarity fit with isotropic
         # noise: translation s2/n, rotation and scale s2/sum(r^2), r the corners' distances
@@ -119,7 +124,16 @@ class FiducialDetector:
         sr2 = float(np.sum(r ** 2))
         D = centre - img_px.mean(0)
         cov = np.eye(2) * (s2 * (1.0 / n + 2.0 * float(D @ D) / sr2) + CENTRE_FLOOR_PX ** 2)
-        return PadFix(t, centre, _image_yaw(ahead - centre), cov,
+        # The yaw of the pad's 3-D axis needs the homography's perspective row, which one
+        # small marker (under 80 px) does not determine: its corners' noise moves that row
+        # more than the tilt does; there the axis's image direction is the better reading.
+        if len(used) >= 2 or self._side >= 80.0:
+            yaw = plane_yaw(H, (1.0, 0.0))
+        else:
+            ahead = self.camera.normalized_to_pixel(
+                apply_homography(H, np.array([[0.1, 0.0]])))[0]
+            yaw = math.atan2(centre[0] - ahead[0], centre[1] - ahead[1])
+        return PadFix(t, centre, yaw, cov,
                       s2 / sr2 + YAW_FLOOR ** 2, tuple(used), self.name)
 
 
@@ -130,40 +144,6 @@ def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0)
     h, w = shape[:2]
     x0, y0 = max(0, int(c[0] - r)), max(0, int(c[1] - r))
     x1, y1 = min(w, int(c[0] + r) + 1), min(h, int(c[1] + r) + 1)
-    if (x1 - x0) * (y1 - y0) > 0.6 * w * h:  # hardly smaller than the frame: no gain
+    if (x1 - x0) * (y1 - y0) > 0.85 * w * h:  # hardly smaller than the frame: no gain
         return None
     return x0, y0, x1, y1
-
-
-def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
-    null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
-    the smallest eigenvalue (well conditioned after the normalisation)."""
-    def norm(p):
-        c = p.mean(0)
-        d = p - c
-        s = math.sqrt(2.0) / max(float(np.mean(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
-        return d * s, s, c
-
-    a, sa, ca_ = norm(src)
-    b, sb, cb = norm(dst)
-    n = len(a)
-    M = np.zeros((2 * n, 9))
-    M[0::2, 0:2], M[0::2, 2] = a, 1.0
-    M[0::2, 6:8] = -b[:, :1] * a
-    M[0::2, 8] = -b[:, 0]
-    M[1::2, 3:5], M[1::2, 5] = a, 1.0
-    M[1::2, 6:8] = -b[:, 1:] * a
-    M[1::2, 8] = -b[:, 1]
-    H = np.linalg.eigh(M.T @ M)[1][:, 0].reshape(3, 3)
-    # undo the normalisations: H = Td^-1 H Ts, Ts = [[sa, 0, -sa ca], [0, sa, ...], [0, 0, 1]]
-    Ts = np.array([[sa, 0.0, -sa * ca_[0]], [0.0, sa, -sa * ca_[1]], [0.0, 0.0, 1.0]])
-    Td_inv = np.array([[1.0 / sb, 0.0, cb[0]], [0.0, 1.0 / sb, cb[1]], [0.0, 0.0, 1.0]])
-    H = Td_inv @ H @ Ts
-    return H / H[2, 2]
-
-
-def _apply(H: np.ndarray, p: np.ndarray) -> np.ndarray:
-    q = p @ H[:2, :2].T + H[:2, 2]
-    w = p @ H[2, :2] + H[2, 2]
-    return q / w[:, None]

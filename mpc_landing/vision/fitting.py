@@ -58,14 +58,29 @@ def concentric_centre(outer: np.ndarray, inner: np.ndarray) -> np.ndarray | None
 
 def fit_circle(points: np.ndarray):
     """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
-    Solved by its 3x3 normal equations, in coordinates centred on the points' mean."""
+    In coordinates centred on the points' mean its normal equations for the centre are 2x2,
+    ``[Suu Suv; Suv Svv] c = (Suuu + Suvv, Svvv + Svuu) / 2``, solved by Cramer's rule."""
     m = points.mean(0)
-    x, y = points[:, 0] - m[0], points[:, 1] - m[1]
-    A = np.column_stack([x, y, np.ones_like(x)])
-    b = x * x + y * y
-    c0, c1, c2 = np.linalg.solve(A.T @ A, A.T @ b)
-    cx, cy = c0 / 2, c1 / 2
-    return np.array([cx + m[0], cy + m[1]]), math.sqrt(max(c2 + cx * cx + cy * cy, 0.0))
+    u, v = points[:, 0] - m[0], points[:, 1] - m[1]
+    uu, vv = u * u, v * v
+    suu, svv, suv = float(uu.sum()), float(vv.sum()), float(u @ v)
+    r = uu + vv
+    bu, bv = 0.5 * float(u @ r), 0.5 * float(v @ r)
+    det = suu * svv - suv * suv
+    if det == 0.0:
+        return m.copy(), 0.0
+    cu, cv = (bu * svv - bv * suv) / det, (suu * bv - suv * bu) / det
+    r2 = cu * cu + cv * cv + (suu + svv) / len(u)
+    return np.array([cu + m[0], cv + m[1]]), math.sqrt(r2)
+
+
+def median(a: np.ndarray) -> float:
+    """The median of a 1-D array (a partition: numpy's median costs ten times as much on the
+    few hundred points of a contour)."""
+    n = len(a)
+    h = n // 2
+    p = np.partition(a, h if n % 2 else (h - 1, h))
+    return float(p[h]) if n % 2 else 0.5 * float(p[h - 1] + p[h])
 
 
 def fit_two_arcs(outer: np.ndarray, inner: np.ndarray, ratio: float):
@@ -80,3 +95,48 @@ def fit_two_arcs(outer: np.ndarray, inner: np.ndarray, ratio: float):
     a, b, d, e = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
     r2 = e / (1.0 - ratio * ratio) if len(inner) else d + a * a + b * b
     return np.array([a + m[0], b + m[1]]), math.sqrt(max(r2, 0.0))
+
+
+def homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
+    null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
+    the smallest eigenvalue (well conditioned after the normalisation)."""
+    def norm(p):
+        c = p.mean(0)
+        d = p - c
+        s = math.sqrt(2.0) / max(float(np.mean(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
+        return d * s, s, c
+
+    a, sa, ca_ = norm(src)
+    b, sb, cb = norm(dst)
+    n = len(a)
+    M = np.zeros((2 * n, 9))
+    M[0::2, 0:2], M[0::2, 2] = a, 1.0
+    M[0::2, 6:8] = -b[:, :1] * a
+    M[0::2, 8] = -b[:, 0]
+    M[1::2, 3:5], M[1::2, 5] = a, 1.0
+    M[1::2, 6:8] = -b[:, 1:] * a
+    M[1::2, 8] = -b[:, 1]
+    H = np.linalg.eigh(M.T @ M)[1][:, 0].reshape(3, 3)
+    # undo the normalisations: H = Td^-1 H Ts, Ts = [[sa, 0, -sa ca], [0, sa, ...], [0, 0, 1]]
+    Ts = np.array([[sa, 0.0, -sa * ca_[0]], [0.0, sa, -sa * ca_[1]], [0.0, 0.0, 1.0]])
+    Td_inv = np.array([[1.0 / sb, 0.0, cb[0]], [0.0, 1.0 / sb, cb[1]], [0.0, 0.0, 1.0]])
+    H = Td_inv @ H @ Ts
+    return H / H[2, 2]
+
+
+def apply_homography(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Points (N, 2) through the homography ``H``."""
+    q = p @ H[:2, :2].T + H[:2, 2]
+    w = p @ H[2, :2] + H[2, 2]
+    return q / w[:, None]
+
+
+def plane_yaw(H: np.ndarray, axis) -> float:
+    """Yaw (rad) of a plane's direction ``axis`` (in ``H``'s input coordinates) in the body
+    frame of the camera, from the plane's homography ``H`` into undistorted normalised
+    coordinates: ``H ~ [r1 r2 t]`` of the plane's axes in the optical frame, so the direction
+    is ``H[:, :2] @ axis`` in 3-D (the image of the direction is bent by the perspective; the
+    3-D axis is not).  Optical -> body (FLU): x_opt = -y, y_opt = -x, z_opt = -z."""
+    d = H[:, :2] @ np.asarray(axis, dtype=float)
+    return math.atan2(-d[0], -d[1])

@@ -15,11 +15,6 @@ from .camera import CameraModel
 __all__ = ["PadFix"]  # (the record lives in messages; the detectors' helpers here)
 
 
-def _image_yaw(d_img: np.ndarray) -> float:
-    """Direction (du, dv) of the pad's +x axis in the image -> yaw in the body frame."""
-    return math.atan2(-d_img[0], -d_img[1])
-
-
 def _check_image(image: np.ndarray, camera: CameraModel):
     """An 8-bit grey (H, W) or BGR (H, W, 3) numpy image of the camera's size, else a
     ValueError saying what it is."""
