@@ -140,27 +140,6 @@ def test_similarity_fit_matches_umeyama():
         np.testing.assert_allclose(c2, ic - scale * oc @ R.T, atol=1e-10)
 
 
-def test_blob_pixel_count_from_boundaries_is_exact():
-    """Pick's theorem on the traced boundaries against counting the pixels."""
-    import cv2
-
-    from mpc_landing.vision.fitting import pixel_count
-
-    rng = np.random.default_rng(7)
-    for _ in range(40):
-        img = np.zeros((120, 160), np.uint8)
-        c = (int(rng.integers(40, 120)), int(rng.integers(40, 80)))
-        r = int(rng.integers(6, 30))
-        cv2.circle(img, c, r, 255, -1)
-        if rng.random() < 0.5:  # a ring
-            cv2.circle(img, c, int(r * rng.uniform(0.3, 0.7)), 0, -1)
-        contours, hier = cv2.findContours(img, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-        outer = [i for i in range(len(contours)) if hier[0, i, 3] == -1]
-        assert len(outer) == 1
-        holes = [contours[i] for i in range(len(contours)) if hier[0, i, 3] == outer[0]]
-        assert pixel_count(contours[outer[0]], holes) == np.count_nonzero(img)
-
-
 def test_homography_matches_opencv():
     import cv2
 

@@ -53,22 +53,24 @@ class BlobSettings:
 class BlobDetector:
     """The thesis's approach: colour classification + connected components, adapting its
     brightness threshold to the lighting with a first-order lag (so a lighting step makes it
-    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).  The components are
-    found by tracing their boundaries (``findContours``, with their holes) on the image
-    subsampled by ``scale``: a blob's size, fill and centroid come from its boundary.
+    misjudge for a few frames, as in the thesis's flights, Sect. 6.2).  The components
+    (``connectedComponentsWithStats``) are found on the image subsampled by ``scale``, or,
+    while the pad is tracked, in a window around it at the coarsest scale its size allows.
 
     Discs: at least two, of the right colours at the right places for their apparent size
-    (similarity fit), give the yaw, and the centre when the ring is not seen.  The ring: a
-    least-squares circle through its outer boundary (points on the image border left out);
-    a ring the image cuts is split into its outer and inner arcs and fitted as two
-    concentric circles; it gives no yaw.
+    (pairs of candidates propose similarities), give the yaw, and the centre when the ring
+    is not seen; the map pad -> image is then refitted on them (a similarity from two, an
+    affine map from three, the plane's homography from four).  The ring: a robust
+    least-squares circle through its outer boundary (points on the image border and bulges
+    of glare left out); a ring the image cuts is split into its outer and inner arcs and
+    fitted as two concentric circles; it gives no yaw.
 
-    Consistency checks (issue 13): a disc hypothesis must put the pad's centre on the ring
-    when the ring is seen; hypotheses that tie but disagree on the yaw give none; a ring must
-    have the layout's hole ratio (or be cut open by the image), be no smaller than at 3.2 m,
-    and, when small (1.5 m or higher), come with its discs; a small ring (1.1 m or higher)
-    that disagrees with three or more discs yields to them.  Colours are classified after a
-    grey-world white balance that adapts like the brightness level.
+    Consistency checks (issues 13 and 31): a disc hypothesis must put the pad's centre on
+    the ring (within 6 cm) when the ring is seen, and its discs are first sought at the
+    ring's size near it; hypotheses that tie but disagree on the yaw give none; a ring must
+    have one round hole of the layout's ratio (or be cut open by the image), be no smaller
+    than at 3.2 m, and, when small (1.5 m or higher), come with its discs; a small ring
+    (1.1 m or higher) that disagrees with all four discs yields to them.
     """
 
     name = "blob"

@@ -1,24 +1,11 @@
-"""The colour-blob detector's geometry: a blob's pixel count from its boundaries, and the
-centre of concentric rings from conics, circles and arcs fitted to their edges (least squares,
-numpy, OpenCV's polygon area)."""
+"""The detectors' geometry: the centre of concentric rings from conics, circles and arcs
+fitted to their edges (least squares, numpy), and plane homographies."""
 
 from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
-
-def pixel_count(outer: np.ndarray, holes) -> float:
-    """Pixels of a blob from its boundaries (``findContours``, ``CHAIN_APPROX_NONE``), by
-    Pick's theorem: ``A + B/2 + 1`` on and inside the outer boundary (polygon area A, B
-    boundary pixels), less ``A - B/2 + 1`` strictly inside each hole's boundary.  Exact for
-    blobs whose boundaries are simple polygons (no one-pixel-thin parts)."""
-    n = cv2.contourArea(outer) + len(outer) / 2 + 1
-    for h in holes:
-        n -= cv2.contourArea(h) - len(h) / 2 + 1
-    return n
-
 
 def fit_conic(points: np.ndarray) -> np.ndarray | None:
     """Algebraic least-squares conic through points (N, 2) (Hartley-normalised): the 3x3

@@ -1,11 +1,9 @@
 """What a detector returns: :class:`PadFix`, and the checks and conventions the detectors
-share (yaw: the angle of the pad's +x axis in the drone's level body frame, counter-
-clockwise, REP-103, i.e. ``pad yaw - drone yaw``; the image top is the drone's front and the
+share (yaw: the angle of the pad's +x axis in the drone's body frame, counter-clockwise,
+REP-103, i.e. ``pad yaw - drone yaw`` when level; the image top is the drone's front and the
 image left the drone's left, see :mod:`mpc_landing.vision.camera`)."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
