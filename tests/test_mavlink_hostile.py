@@ -10,7 +10,6 @@ import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from mpc_landing.links.mavlink.client import MavlinkVehicle
 from mpc_landing.messages import Command, Limits
@@ -19,6 +18,7 @@ from mpc_landing.protocols.mavlink import MavlinkError, mavlink_module
 pytest.importorskip("pymavlink")
 from pymavlink import mavutil  # noqa: E402
 
+from strategies import mavlink_junk  # noqa: E402
 from test_mavlink import FakeVehicle, _emulator, _until  # noqa: E402
 
 JUNK_200 = bytes([0xFD, 200, 0, 0, 7, 1, 1, 30, 0, 0]) + bytes(20)  # a v2 header: 200 bytes
@@ -145,16 +145,8 @@ def _attitude_frames(mav, n, t0=0):
             for k in range(n)]
 
 
-junk = st.one_of(
-    st.binary(max_size=300),
-    st.builds(lambda n, rest: bytes([0xFD, n]) + rest, st.integers(0, 255),
-              st.binary(max_size=60)),
-    st.builds(lambda n, rest: bytes([0xFE, n]) + rest, st.integers(0, 255),
-              st.binary(max_size=60)))
-
-
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(junk)
+@given(mavlink_junk)
 def test_fuzz_the_clients_receive_path(data):
     """1000 hostile datagrams, each followed by a valid ATTITUDE: the junk is all that is lost,
     no thread ends, and every navdata sample stays within the gates."""

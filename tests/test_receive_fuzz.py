@@ -10,6 +10,7 @@ import struct
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from strategies import mavlink_junk
 
 from mpc_landing.links.ardrone import ARDroneClient
 from mpc_landing.messages import ControlState
@@ -84,14 +85,6 @@ def test_fuzz_the_ardrone_emulators_at_commands(junk):
     assert d.config["control:altitude_max"] == "2500"  # the next valid command is applied
     s = d.world.state
     assert all(math.isfinite(v) for v in (*s.position, s.roll, s.pitch, s.yaw))
-
-
-mavlink_junk = st.one_of(
-    st.binary(max_size=300),
-    st.builds(lambda n, rest: bytes([0xFD, n]) + rest, st.integers(0, 255),
-              st.binary(max_size=60)),
-    st.builds(lambda n, rest: bytes([0xFE, n]) + rest, st.integers(0, 255),
-              st.binary(max_size=60)))
 
 
 @pytest.fixture(scope="module")

@@ -166,19 +166,11 @@ class ARDroneClient(LinkHealth):
     def close(self) -> None:
         self._stop.set()
         self._wake.set()
-        for th in self._threads:
-            if th is not threading.current_thread():
-                th.join(timeout=2.0)
+        self._join_threads()
         for name in ("_nav_sock", "_at_sock", "_vid_sock"):
             s = getattr(self, name, None)
             if s is not None:
                 s.close()
-
-    def __enter__(self):
-        return self.connect()
-
-    def __exit__(self, *exc):
-        self.close()
 
     # --- configuration ---------------------------------------------------------------------
     def _queue(self, *commands) -> None:

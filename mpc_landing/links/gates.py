@@ -6,6 +6,7 @@ field, bounded by what the vehicle itself can do.  Pure; each link counts what i
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 from ..messages import Command, Navdata
@@ -64,12 +65,25 @@ def finite_command(command: Command) -> bool:
 
 class LinkHealth:
     """What each link keeps of its own health (a mixin; the link sets ``_fault``,
-    ``rejected``, ``_threads`` and ``_stop``): what its gates dropped, by reason, and why the
+    ``rejected``, ``_threads`` and ``_stop``, and has ``connect`` and ``close``, which make it
+    a context manager): what its gates dropped, by reason, and why the
     flight must end -- the link's own stop, or one of its threads that ended while it was not
     stopping (never a link that looks alive and ignores its commands)."""
 
     def _reject(self, why: str) -> None:
         self.rejected[why] = self.rejected.get(why, 0) + 1
+
+    def _join_threads(self, timeout: float = 2.0) -> None:
+        """Wait for the link's threads (after ``_stop`` is set), but not for the caller's."""
+        for th in self._threads:
+            if th is not threading.current_thread():
+                th.join(timeout=timeout)
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc):
+        self.close()
 
     @property
     def fault(self) -> str | None:

@@ -92,6 +92,8 @@ class BlobDetector:
             h = np.arange(256)
             lut[((h >= lo) | (h <= hi)) if lo > hi else ((h >= lo) & (h <= hi))] = index
         self._lut = lut
+        self._names = [c for c, _, _ in settings.hues]
+        self._magenta = self._names.index("magenta") + 1
 
     def reset(self):
         self._state = _Adaptation()
@@ -159,8 +161,7 @@ class BlobDetector:
             top, left = int(by[lab]), int(bx[lab])
             first = left + int(np.argmax(labels[top, left:left + int(bw[lab])] == lab))
             colour_of[j] = self._lut[hue[top, first]]
-        names = [c for c, _, _ in s.hues]
-        magenta = names.index("magenta") + 1
+        magenta = self._magenta
         found: dict = {}
         rings = [(-area[lab], lab) for lab, ci in zip(labs.tolist(), colour_of.tolist())
                  if ci == magenta and fill[lab] < 0.6]  # a ring (the thesis: a blob)
@@ -172,8 +173,8 @@ class BlobDetector:
                     found["ring"] = ring
                     break
         elif rings:
-            found["magenta"] = [(cents[min(rings)[1]] * k + origin,
-                                 float(area[min(rings)[1]]) * k * k)]
+            lab = min(rings)[1]
+            found["magenta"] = [(cents[lab] * k + origin, float(area[lab]) * k * k)]
         # Discs: the roundest first (a disc's fill is pi/4; the thesis: the largest); with
         # the ring, also those of its size (the layout's ratio, +-60 %) within reach of it,
         # the nearest in size first, which the fit tries first (clutter of the discs'
@@ -197,12 +198,12 @@ class BlobDetector:
 
     def _candidates(self, labs, colours, rank, n, cents, area, k, origin) -> dict:
         """Per colour name, the ``n`` best-ranked blobs: (centre px, area px)."""
-        names = [c for c, _, _ in self.settings.hues]
         out = {}
         for ci in np.unique(colours).tolist():
             sel = np.nonzero(colours == ci)[0]
             sel = sel[np.argsort(rank[sel], kind="stable")][:n]
-            out[names[ci - 1]] = [(cents[labs[j]] * k + origin, float(area[labs[j]]) * k * k)
+            out[self._names[ci - 1]] = [(cents[labs[j]] * k + origin,
+                                         float(area[labs[j]]) * k * k)
                                   for j in sel.tolist()]
         return out
 
@@ -294,19 +295,6 @@ class BlobDetector:
         # the ring's hole, not pinholes of noise: a quarter of the layout's inner circle
         least = 0.25 * math.pi * (radius * inner / outer_r / k) ** 2
         holes = [hl for hl in holes if cv2.contourArea(hl) >= least]
-        if not holes and not opened:
-            # A ring broken by a shadow or a dark patch is a C: its one boundary runs along
-            # both circles, which a split by the distance from the centre separates.
-            d = np.hypot(*(xn - centre).T)
-            big = float(np.percentile(d, 90))
-            split = d > 0.5 * (1.0 + inner / outer_r) * big
-            if split.sum() >= 12 and (~split).sum() >= 12:
-                c2, r2 = fit_two_arcs(xn[split], xn[~split], inner / outer_r)
-                do = np.abs(np.hypot(*(xn[split] - c2).T) - r2)
-                di = np.abs(np.hypot(*(xn[~split] - c2).T) - r2 * inner / outer_r)
-                if max(median(do), median(di)) <= 0.1 * r2 + 1.0:
-                    centre, radius, outer_arc, opened = c2, r2, xn[split], True
-                    dist = np.hypot(*(outer_arc - centre).T)
         if not holes and not opened:
             return None  # a disc the image cuts (a ring cut open shows its inner arc)
         # the outer boundary of a ring is a circle (no smaller than the ring at 3.2 m, the

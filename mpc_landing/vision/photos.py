@@ -212,6 +212,12 @@ def _warp(src, H, size, border=cv2.BORDER_CONSTANT):
     return cv2.warpPerspective(src, H, size, flags=cv2.INTER_LINEAR, borderMode=border)
 
 
+@lru_cache(maxsize=4)
+def _opaque(shape) -> np.ndarray:
+    """A texture's coverage: all of it."""
+    return np.full(shape, 255, np.uint8)
+
+
 def _over(back: np.ndarray, front: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """``front`` over ``back`` (uint8 BGR) with the coverage ``alpha`` (uint8)."""
     a = alpha.astype(np.float32) * (1.0 / 255.0)
@@ -254,8 +260,7 @@ def compose(photo: Photo, *, x: float, y: float, h: float, roll: float, pitch: f
         cz, sz = math.cos(pyaw), math.sin(pyaw)
         P = np.array([[cz, -sz, px_], [sz, cz, py_], [0.0, 0.0, 1.0]])  # pad -> world
         Hp = view.plane_homography(0.0, K2, np.array([px_, py_])) @ P @ T
-        img = _over(img, _warp(ptex, Hp, size),
-                    _warp(np.full(ptex.shape[:2], 255, np.uint8), Hp, size))
+        img = _over(img, _warp(ptex, Hp, size), _warp(_opaque(ptex.shape[:2]), Hp, size))
     mx, my = _distortion_map(camera)
     img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
@@ -318,6 +323,7 @@ def photometric(img: np.ndarray, light: Light, rng: np.random.Generator) -> np.n
 
 
 def _truth(view_args, pad, camera, layout):
+    """OpenCV's pixels of the pad's centre and of its four corners."""
     view = _View(*view_args)
     px_, py_, pyaw = pad
     cz, sz = math.cos(pyaw), math.sin(pyaw)
@@ -326,7 +332,7 @@ def _truth(view_args, pad, camera, layout):
                         for a, b in ((half, half), (half, -half), (-half, -half),
                                      (-half, half))])
     centre = view.project(np.array([[px_, py_, 0.0]]), _K(camera), camera.dist)[0]
-    return view, centre, view.project(corners, _K(camera), camera.dist)
+    return centre, view.project(corners, _K(camera), camera.dist)
 
 
 def _inside(px: np.ndarray, camera: CameraModel, margin: float) -> bool:
@@ -355,7 +361,7 @@ def frame(kind: str, rng: np.random.Generator, camera: CameraModel = AR_DRONE2_B
         if not with_pad:
             pad = (x + 50.0, y + 50.0, pad_yaw)  # far out of view
             break
-        view, centre, corners = _truth(args, pad, camera, layout)
+        centre, corners = _truth(args, pad, camera, layout)
         if kind == "close":
             r_ring = layout.ring[1] * camera.fx / h
             ok = _inside(centre[None], camera, r_ring + 4.0)
@@ -375,9 +381,8 @@ def frame(kind: str, rng: np.random.Generator, camera: CameraModel = AR_DRONE2_B
     img = photometric(img, Light.draw(rng), rng)
     if not with_pad:
         return Frame(kind, photo.name, img, False, None, None, h)
-    _, centre, _ = _truth(args, pad, camera, layout)
     rel = (pad_yaw - yaw + math.pi) % (2 * math.pi) - math.pi
-    return Frame(kind, photo.name, img, True, centre, rel, h)
+    return Frame(kind, photo.name, img, True, centre, rel, h)  # centre: the accepted pose's
 
 
 def descent(rng: np.random.Generator, n: int = 60, camera: CameraModel = AR_DRONE2_BOTTOM,
@@ -399,7 +404,7 @@ def descent(rng: np.random.Generator, n: int = 60, camera: CameraModel = AR_DRON
         img = compose(photo, x=x, y=y, h=h, roll=roll, pitch=pitch, yaw=yaw, pad=pad,
                       camera=camera, layout=layout)
         img = photometric(img, light, rng)
-        _, centre, _ = _truth((x, y, h, roll, pitch, yaw), pad, camera, layout)
+        centre, _ = _truth((x, y, h, roll, pitch, yaw), pad, camera, layout)
         rel = (pad[2] - yaw + math.pi) % (2 * math.pi) - math.pi
         inside = _inside(centre[None], camera, 0.0)
         out.append(Frame("descent", photo.name, img, inside, centre, rel, h))

@@ -141,20 +141,12 @@ class MavlinkVehicle(LinkHealth):
 
     def close(self) -> None:
         self._stop.set()
-        for th in self._threads:
-            if th is not threading.current_thread():
-                th.join(timeout=2.0)
+        self._join_threads()
         if self.camera is not None:
             self.camera.close()
         s = getattr(self, "_sock", None)
         if s is not None:
             s.close()
-
-    def __enter__(self):
-        return self.connect()
-
-    def __exit__(self, *exc):
-        self.close()
 
     # --- out -----------------------------------------------------------------------------
     def _send(self, msg) -> None:
