@@ -34,13 +34,7 @@ def test_the_pad_is_found_where_it_is_on_real_floors(scores, name, kind):
     """>= 99 % found, centre p95 <= 2 px, yaw within 5 deg on >= 99 % of the yaws.
     Before (30cb691) the blob detector found 70/80 full and 63/80 close frames."""
     r = scores[name][kind]
-    # Not yet 99 % for the blob detector's close frames (145/150 on this set): at 1.2-1.4 m
-    # JPEG bleeds the ring into the centre marker's quiet zone, 2.3 mm inside the ring's
-    # inner edge, and splits its hole (3 frames); a small ring near the image's edge with one
-    # disc in view is taken for a round thing on the floor (2 frames).  The floor below
-    # holds what was reached.
-    least = 0.96 if (name, kind) == ("blob", "close") else 0.99
-    assert r["fixes"] >= least * r["frames"], r
+    assert r["fixes"] >= 0.99 * r["frames"], r
     assert r["p95_px"] <= 2.0, r
     assert r["yaw_within_5deg"] >= 0.99 * r["with_yaw"], r
 

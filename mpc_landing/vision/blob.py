@@ -70,7 +70,10 @@ class BlobDetector:
     ring's size near it; hypotheses that tie but disagree on the yaw give none; a ring must
     have one round hole of the layout's ratio (or be cut open by the image), be no smaller
     than at 3.2 m, and, when small (1.5 m or higher), come with its discs; a small ring
-    (1.1 m or higher) that disagrees with all four discs yields to them.
+    (1.1 m or higher) that disagrees with all four discs yields to them; three or more discs
+    that agree elsewhere overrule a ring.  A ring a shadow breaks (a C, no hole) counts only
+    with discs that agree with it; near the image's edge one disc of the right distance and
+    size can be enough.
     """
 
     name = "blob"
@@ -166,12 +169,14 @@ class BlobDetector:
         rings = [(-area[lab], lab) for lab, ci in zip(labs.tolist(), colour_of.tolist())
                  if ci == magenta and fill[lab] < 0.6]  # a ring (the thesis: a blob)
         if rings and s.strict:
-            for _, lab in sorted(rings)[:s.candidates]:  # the largest first
+            # the largest first; a whole ring before a broken one
+            for _, lab in sorted(rings)[:s.candidates]:
                 ring = self._ring(*self._boundaries(labels, stats[lab], lab), (W, H), k,
                                   origin)
-                if ring is not None:
+                if ring is not None and ("ring" not in found or not ring[2]):
                     found["ring"] = ring
-                    break
+                    if not ring[2]:
+                        break
         elif rings:
             lab = min(rings)[1]
             found["magenta"] = [(cents[lab] * k + origin, float(area[lab]) * k * k)]
@@ -186,7 +191,7 @@ class BlobDetector:
         discs = self._candidates(dl, dc, rank, n_keep, cents, area, k, origin)
         near = {}
         if "ring" in found:
-            (ru, rv), rr = found["ring"]
+            (ru, rv), rr, _ = found["ring"]
             r_disc = rr * float(np.max(self._radius)) / self.layout.ring[1] / k
             reach = rr * self.layout.size / math.sqrt(2) / self.layout.ring[1]
             size = np.sqrt(area[dl] / math.pi) / r_disc
@@ -251,14 +256,16 @@ class BlobDetector:
         return contours[i], holes
 
     def _ring(self, outer: np.ndarray, holes: list, size, k: int, origin: np.ndarray):
-        """Centre (px, full resolution) of a ring from its outer boundary, or None."""
+        """A ring from its outer boundary: its centre (px, full resolution), its radius and
+        whether it is broken (no hole: a C, which only discs that agree make our ring), or
+        None."""
         w, h = size
         outer = outer.reshape(-1, 2)
         u, v = outer[:, 0], outer[:, 1]
         inside = (u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)
         pts = outer[inside]  # not on the image border
-        if len(pts) < 12 or (not holes and inside.all()):
-            return None  # (a ring without its hole must be one the image cuts open)
+        if len(pts) < 12:
+            return None
         if len(pts) > 120:  # a large ring: a subsample of its contour fits as well
             pts = pts[:: len(pts) // 120 + 1]
         # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
@@ -295,8 +302,16 @@ class BlobDetector:
         # the ring's hole, not pinholes of noise: a quarter of the layout's inner circle
         least = 0.25 * math.pi * (radius * inner / outer_r / k) ** 2
         holes = [hl for hl in holes if cv2.contourArea(hl) >= least]
+        broken = False
         if not holes and not opened:
-            return None  # a disc the image cuts (a ring cut open shows its inner arc)
+            # no hole: the image cuts it without its inner arc (a disc), or a thin ring a
+            # shadow breaks (a C around most of its circle)
+            a = np.arctan2(*(xn - centre).T[::-1])
+            turn = np.count_nonzero(np.bincount(((a + math.pi) / (2 * math.pi) * 12)
+                                                .astype(int) % 12, minlength=12))
+            if not inside.all() or turn < 10:
+                return None
+            broken = True
         # the outer boundary of a ring is a circle (no smaller than the ring at 3.2 m, the
         # camera's range); anything else is not our ring
         if len(outer_arc) < 12 or (radius < 0.8 * outer_r * self.camera.fx / 3.2
@@ -337,7 +352,7 @@ class BlobDetector:
         if (cv2.pointPolygonTest(outer, c, False) > 0
                 and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
             return None
-        return centre, radius
+        return centre, radius, broken
 
     def _arcs(self, outer: np.ndarray, inside: np.ndarray, k: int, origin: np.ndarray) -> list:
         """The runs of a boundary between its stretches on the image border (each of at
@@ -436,6 +451,39 @@ class BlobDetector:
             H = np.vstack([np.column_stack([scale * R, c]), [0.0, 0.0, 1.0]])
         return H, colours
 
+    @staticmethod
+    def _centred(fit, ring_n: np.ndarray) -> bool:
+        """Whether a discs' fit puts the pad's centre at the ring (within 6 cm)."""
+        H = fit[0]
+        c = apply_homography(H, np.zeros((1, 2)))[0]
+        return float(np.hypot(*(c - ring_n))) < 0.06 * float(np.hypot(*H[:2, 0]))
+
+    def _one_disc(self, near: dict, ring_n: np.ndarray, ring_px: float, broken: bool):
+        """With the ring, one disc can tell the pad (near the image's edge the others are out
+        of view): a disc of its colour's corner's distance from the ring's centre and of the
+        disc's size, at the ring's scale (+-12 %, +-60 %), gives the similarity of the two
+        points; None if none, or if two such discs disagree on the yaw.  (A broken ring's
+        radius is its band's middle, a whole one's its outer edge.)"""
+        inner, outer = self.layout.ring
+        scale = ring_px / self.camera.fx / (0.5 * (inner + outer) if broken else outer)
+        r0 = complex(ring_n[0], ring_n[1])
+        fits = []
+        for colour, cands in near.items():
+            i = self._colour_index[colour]
+            oz, rad = self._obj_z[i], self._radius[i]
+            for px, area in cands:
+                q = self._normalise(px)[0]
+                z = (complex(q[0], q[1]) - r0) / oz
+                rr = math.sqrt(area / math.pi) / self.camera.fx
+                if abs(abs(z) / scale - 1.0) < 0.12 and 0.6 < rr / (scale * rad) < 1.6:
+                    fits.append((colour, z))
+        if not fits or any(abs(np.angle(z / fits[0][1])) > math.radians(10.0)
+                           for _, z in fits):
+            return None
+        colour, z = fits[0]
+        H = np.array([[z.real, -z.imag, r0.real], [z.imag, z.real, r0.imag], [0.0, 0.0, 1.0]])
+        return H, [colour]
+
     def _fit(self, found: dict, near: dict, cands: dict, t: float, value: np.ndarray, k: int,
              origin: np.ndarray) -> PadFix | None:
         """The pad from the ring (``found``), the disc candidates of the ring's size near it
@@ -456,15 +504,19 @@ class BlobDetector:
         if ring is not None:
             ring_n = self._normalise(np.asarray(ring[0], dtype=float)[None])[0]
             discs = self._discs_fit(near, ring_n) or self._discs_fit(cands, ring_n)
-            if discs is None:
-                other = self._discs_fit(cands)
-                if other is not None and len(other[1]) >= 3:
-                    ring = None  # three or more discs agree elsewhere: not our ring
-                    discs = other
-                elif ring[1] < self.layout.ring[1] * cam.fx / 1.5:
-                    # a ring this small means 1.5 m or higher, where the discs around it
-                    # would be in view: alone, it is a round thing on the floor
-                    ring = None
+            other = self._discs_fit(cands) if discs is None or len(discs[1]) < 3 else None
+            if other is not None and len(other[1]) >= 3 and not self._centred(other, ring_n):
+                ring = None  # three or more discs agree elsewhere: not our ring
+                discs = other
+            elif discs is None:
+                discs = self._one_disc(near, ring_n, ring[1], ring[2])
+            if ring is not None and discs is None and (
+                    ring[2] or ring[1] < self.layout.ring[1] * cam.fx / 1.5):
+                # a broken ring needs discs that agree with it; a whole ring this small
+                # means 1.5 m or higher, where the discs around it would be in view: alone,
+                # it is a round thing on the floor
+                ring = None
+                discs = other
         else:
             discs = self._discs_fit(cands)
         if ring is not None:
