@@ -230,7 +230,7 @@ class FakeVehicle:
                 self.received.append(m)
                 kind = m.get_type()
                 if kind == "COMMAND_LONG":
-                    mav.command_ack_send(m.command, 0, 0, 0, 255, 0)
+                    mav.command_ack_send(m.command, 0)
                 elif kind == "PARAM_SET":
                     self.params[m.param_id] = m.param_value
                     mav.param_value_send(m.param_id.encode(), m.param_value, 9, 1, 0)

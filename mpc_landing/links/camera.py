@@ -51,6 +51,16 @@ class VideoFixes:
                 self._fixes.append((fix, arrival))
             self._ready.notify_all()
 
+    def put(self, fix, arrival: float) -> None:
+        """A fix detected elsewhere (a companion's own detector, a simulated camera) whose
+        frame arrived at ``arrival``."""
+        with self._lock:
+            self.frames_decoded += 1
+            self._done.append((arrival, arrival))
+            self._last_done_arrival = arrival
+            self._fixes.append((fix, arrival))
+            self._ready.notify_all()
+
     # --- the camera interface --------------------------------------------------------------
     def fixes(self, t: float) -> tuple:
         """The fixes detected since the last call."""

@@ -29,7 +29,7 @@ from ..onboard.sequencer import State
 from ..messages import ControlState, Limits
 from .result import LandingResult, dead_reckoned
 from .safety import SafetyGuard, install
-from .wallclock import WallClock
+from .wallclock import AutopilotClock, WallClock
 
 
 class TrialError(RuntimeError):
@@ -258,7 +258,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 log.step(t, sensors, decision, arrivals=feed.last_arrivals)
 
         feed.fixes(now())  # (the frames before the lander's start are not its own)
-        clock = WallClock(s.dt, now, feed)
+        clock = AutopilotClock(s.dt, drone) if getattr(drone, "clock", "wall") == "autopilot" \
+            else WallClock(s.dt, now, feed)
         fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
             clock=clock, guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]

@@ -84,3 +84,22 @@ class WallClock:
                 self._due += max(0.0, self.now() - max(before, self._due))
         self._last = self.now()
         return self._last
+
+
+class AutopilotClock:
+    """Steps of ``dt`` in the autopilot's time (a SITL at a speed-up, the link's clock
+    ``"autopilot"``): step ``k`` waits until the vehicle's :meth:`now` reaches the first
+    step's time plus ``k dt``, at most ``timeout`` wall seconds (a silent autopilot: the link's
+    own stops then act).  A step computed late (the loop slower than the simulation) starts at
+    once, at its late time."""
+
+    def __init__(self, dt: float, vehicle, timeout: float = 1.0):
+        self.dt, self.vehicle, self.timeout = dt, vehicle, timeout
+        self._t0: float | None = None
+
+    def tick(self, k: int) -> float:
+        v = self.vehicle
+        if self._t0 is None:
+            self._t0 = v.now() - k * self.dt
+        v.wait_until(self._t0 + k * self.dt, self.timeout)
+        return v.now()

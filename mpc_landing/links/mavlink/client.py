@@ -41,7 +41,7 @@ from ...protocols.mavlink import (Encoder, MavlinkError, mavlink_module, parse_d
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
 from .telemetry import KINDS as TELEMETRY, Telemetry
 from ..gates import LinkHealth, finite_command
-from .thrust import VerticalSpeedThrust
+from .thrust import ClimbRateThrust, VerticalSpeedThrust
 
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
 TELEMETRY_LAND = 2.0  # s of silent telemetry: land
@@ -52,18 +52,34 @@ MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
 MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID = 18, 8
 MAV_STATE_EMERGENCY, MAV_STATE_FLIGHT_TERMINATION = 6, 8
 MAV_MODE_FLAG_SAFETY_ARMED = 128
-ATTITUDE_MASK = 1 | 2  # SET_ATTITUDE_TARGET: ignore the roll and pitch rates
+# SET_ATTITUDE_TARGET's type_mask: PX4 ignores the roll and pitch rates (bits 0, 1) and flies
+# the yaw rate; ArduPilot (4.6) drops a message that ignores some rates but not all, so it gets
+# all three (0, 0, the yaw rate: feed-forward about the present heading's quaternion)
+ATTITUDE_MASK = {"px4": 1 | 2, "ardupilot": 0}
+GUID_OPTIONS_THRUST = 8  # ArduPilot GUID_OPTIONS bit 3: the attitude target's thrust is thrust
+# the telemetry asked of the autopilot (message id -> Hz; ArduPilot streams LOCAL_POSITION_NED
+# only when asked): ATTITUDE, LOCAL_POSITION_NED, EXTENDED_SYS_STATE, SYS_STATUS, the IMU
+STREAMS = {30: 50.0, 32: 50.0, 245: 10.0, 1: 2.0}
+IMU_STREAM = {"px4": (105, 50.0), "ardupilot": (26, 50.0)}  # HIGHRES_IMU, SCALED_IMU
+CLOCKS = ("wall", "autopilot")
 
 
 class MavlinkVehicle(LinkHealth):
     """The link to one autopilot.  ``endpoint``: ``udpin:HOST:PORT`` (listen there: PX4's
     companion port 14540) or ``udpout:HOST:PORT`` (send there first).  ``camera``: a camera
     of :mod:`mpc_landing.links.camera` (its :attr:`video` is the loop's camera), or None.
-    Times are seconds of :meth:`now`."""
+    Times are seconds of :meth:`now`: with ``clock="wall"`` the wall clock since the link was
+    made, with ``clock="autopilot"`` the autopilot's ``time_boot_ms`` (a SITL at a speed-up:
+    the lander steps on simulated time; the link's silence stops stay in wall seconds)."""
 
     def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
                  source: tuple[int, int] = (1, 191), target_mode: bool = False,
-                 takeoff_altitude: float = 1.0):
+                 takeoff_altitude: float = 1.0, clock: str = "wall"):
+        if clock not in CLOCKS:
+            raise ValueError(f"clock: one of {', '.join(CLOCKS)}, got {clock!r}")
+        self.clock = clock
+        self._boot = 0.0  # s, the autopilot's latest time_boot_ms (clock "autopilot")
+        self._wall_telemetry = -math.inf  # monotonic s of the latest ATTITUDE
         self.kind, self.host, self.port = parse_endpoint(endpoint)
         self.camera, self.target_mode = camera, target_mode
         self.takeoff_altitude = takeoff_altitude
@@ -100,7 +116,20 @@ class MavlinkVehicle(LinkHealth):
         self._safety_state: str | None = None
 
     def now(self) -> float:
+        if self.clock == "autopilot":
+            return self._boot
         return time.monotonic() - self._t0
+
+    def wait_until(self, t: float, timeout: float) -> bool:
+        """Wait until :meth:`now` reaches ``t``, at most ``timeout`` wall seconds."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while self.now() < t:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._changed.wait(left)
+        return True
 
     def attach(self, camera) -> None:
         """Take ``camera`` (built on this link's clock, :meth:`now`) as the loop's camera."""
@@ -221,13 +250,19 @@ class MavlinkVehicle(LinkHealth):
         for name, value in autopilot_params(self.autopilot, limits, self.target_mode).items():
             self.set_param(name, value, timeout)
         self.limits = limits
+        if self.autopilot == "ardupilot" and not \
+                int(self.get_param("GUID_OPTIONS", timeout)) & GUID_OPTIONS_THRUST:
+            # ArduPilot's default: the thrust field is a climb rate (thrust.py)
+            self._thrust = ClimbRateThrust(self.get_param("WPNAV_SPEED_UP", timeout) / 100.0,
+                                           self.get_param("WPNAV_SPEED_DN", timeout) / 100.0)
+            return
         name = "MPC_THR_HOVER" if self.autopilot == "px4" else "MOT_THST_HOVER"
         hover = self.get_param(name, timeout)
         if not HOVER_RANGE[0] <= hover <= HOVER_RANGE[1]:  # (NaN fails too)
             raise MavlinkError(f"the autopilot's {name} is {hover!r}, not a hover thrust in "
                                f"{HOVER_RANGE[0]:g}-{HOVER_RANGE[1]:g}: set it first (the "
                                f"attitude setpoints' thrust is scaled by it)")
-        self._thrust.hover = hover
+        self._thrust = VerticalSpeedThrust(hover)
 
     def flat_trim(self) -> None:
         """Nothing: an autopilot calibrates its sensors itself (the AR.Drone needs FTRIM)."""
@@ -320,7 +355,8 @@ class MavlinkVehicle(LinkHealth):
         q = quaternion_from_euler_frd(*euler_flu_to_frd(roll, pitch, nav.yaw))
         self.feed.commanded()
         self._send(self._tx.set_attitude_target_encode(
-            int(1000 * t) & 0xFFFFFFFF, self.system or 1, 1, ATTITUDE_MASK, q, 0.0, 0.0,
+            int(1000 * t) & 0xFFFFFFFF, self.system or 1, 1, ATTITUDE_MASK[self.autopilot], q,
+            0.0, 0.0,
             -rate, thrust))
         sent = self.now()
         self.sent.append((sent, "setpoint"))
@@ -423,6 +459,12 @@ class MavlinkVehicle(LinkHealth):
             return
         with self._lock:
             for msg in messages:
+                if self.clock == "autopilot" and self.system is not None and \
+                        msg.get_srcSystem() == self.system:
+                    boot = getattr(msg, "time_boot_ms", None)
+                    if boot is not None and boot / 1000.0 > self._boot:
+                        self._boot = boot / 1000.0
+                    t = self._boot
                 self._take(msg, t, source)
             self._changed.notify_all()
 
@@ -444,6 +486,8 @@ class MavlinkVehicle(LinkHealth):
         if self.system is None or msg.get_srcSystem() != self.system:
             return
         if kind in TELEMETRY:
+            if kind == "ATTITUDE":
+                self._wall_telemetry = time.monotonic()
             self.telemetry.take(msg, t)
         elif kind == "COMMAND_ACK":
             if msg.result != 5:  # (5: in progress)
@@ -452,13 +496,24 @@ class MavlinkVehicle(LinkHealth):
         elif kind == "PARAM_VALUE":
             self._params[msg.param_id.rstrip("\x00")] = float(msg.param_value)
 
+    def _ask_streams(self) -> None:
+        """Ask for the telemetry (``MAV_CMD_SET_MESSAGE_INTERVAL``; not waited for)."""
+        imu = IMU_STREAM.get(self.autopilot)
+        for mid, hz in (*STREAMS.items(), *([imu] if imu else [])):
+            self._send_command(511, [float(mid), 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0], 0)
+
     def _run_monitor(self) -> None:
-        beat = -math.inf
+        beat = asked = -math.inf
         while not self._stop.wait(0.05):
             now = self.now()
-            if now - beat >= 1.0:
-                beat = now
+            wall = time.monotonic()
+            if wall - beat >= 1.0:
+                beat = wall
                 self._heartbeat()
+            if self.autopilot is not None and wall - asked >= 1.0 and (
+                    self.telemetry.nav is None or self.telemetry.velocity_ned is None):
+                asked = wall
+                self._ask_streams()
             with self._lock:
                 resend = []
                 for cmd, entry in list(self._pending.items()):
@@ -469,7 +524,8 @@ class MavlinkVehicle(LinkHealth):
                             continue
                         entry[1], entry[2] = now, tries + 1
                         resend.append((cmd, p, tries + 1))
-                age = now - self.telemetry.t
+                age = (wall - self._wall_telemetry if self.clock == "autopilot" else
+                       now - self.telemetry.t)
                 stop = None
                 if self.telemetry.nav is not None and age > TELEMETRY_LAND:
                     stop = "land"

@@ -32,8 +32,10 @@ def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
             p["LTEST_MODE"] = 1.0  # the landing target moves
             p["PLD_HACC_RAD"] = PRECLAND_RADIUS
         return p
+    # (WPNAV_SPEED_UP / _DN, cm/s: the climb rate the attitude target's thrust field spans)
     p = {"ANGLE_MAX": 100.0 * math.degrees(limits.tilt_max),
-         "PILOT_SPEED_UP": 100.0 * limits.vz_max, "FENCE_ALT_MAX": limits.altitude_max,
+         "WPNAV_SPEED_UP": 100.0 * limits.vz_max,
+         "WPNAV_SPEED_DN": 100.0 * limits.vz_max, "FENCE_ALT_MAX": limits.altitude_max,
          "GUID_TIMEOUT": 0.25, "FS_GCS_ENABLE": 5.0, "FS_GCS_TIMEOUT": 2.0}
     if target_mode:
         p.update({"PLND_ENABLED": 1.0, "PLND_TYPE": 1.0, "PLND_OPTIONS": 1.0,

@@ -26,7 +26,9 @@ off.  What the autopilot does, from the MAVLink definitions and the autopilots' 
   ArduPilot ``ANGLE_MAX`` cdeg); no climb above the altitude limit.
 
 The inner loops are the truth plant's (the AR.Drone's identified tilt and yaw-rate models).
-Thrust drives the vertical speed as ``dvz/dt = g (T cos(roll) cos(pitch) / T_hover - 1)``
+ArduPilot reads the thrust as a climb rate (4.6's default, ``GUID_OPTIONS`` bit 3 clear: 0.5
+holds, 1 climbs at ``WPNAV_SPEED_UP``, 0 sinks at ``WPNAV_SPEED_DN``).  Otherwise thrust
+drives the vertical speed as ``dvz/dt = g (T cos(roll) cos(pitch) / T_hover - 1)``
 (``T_hover``: PX4 ``MPC_THR_HOVER``, ArduPilot ``MOT_THST_HOVER``), realised through the
 plant's first-order vertical model by the speed command that gives that acceleration (so
 the acceleration saturates where that command reaches the plant's 2 m/s limit).  The
@@ -266,9 +268,12 @@ class EmulatedAutopilot:
 
     def attitude_target(self, t: float, type_mask: int, q, body_yaw_rate: float,
                         thrust: float) -> None:
-        """A ``SET_ATTITUDE_TARGET`` (MAVLink frames: FRD in NED)."""
+        """A ``SET_ATTITUDE_TARGET`` (MAVLink frames: FRD in NED).  ArduPilot drops one that
+        ignores some body rates but not all (4.6, ``handle_message_set_attitude_target``)."""
         values = (*q, body_yaw_rate, thrust)
         if not all(math.isfinite(v) for v in values):
+            return
+        if self.flavour is ARDUPILOT and int(type_mask) & 7 not in (0, 7):
             return
         roll, pitch, yaw = units.euler_frd_from_quaternion(q) if any(q) else (0.0, 0.0, 0.0)
         self._setpoint = (t, int(type_mask), roll, pitch, yaw, body_yaw_rate,
@@ -465,6 +470,14 @@ class EmulatedAutopilot:
             rate = YAW_GAIN * units.wrap_angle(yaw - s.yaw)
         else:
             rate = -yaw_rate_frd  # (FRD: clockwise > 0)
+        if self.flavour is ARDUPILOT and not int(self.params["GUID_OPTIONS"]) & 8 and \
+                not mask & IGNORE_THRUST:
+            # ArduPilot's default reading: the thrust field is a climb rate, 0.5 holding
+            # (WPNAV_SPEED_UP at 1, WPNAV_SPEED_DN at 0), which its altitude loop flies
+            up, down = self.params["WPNAV_SPEED_UP"] / 100.0, self.params["WPNAV_SPEED_DN"] / 100.0
+            vz = (thrust - 0.5) * 2.0 * (up if thrust > 0.5 else down)
+            return Command(max(-lim, min(lim, pitch)), max(-lim, min(lim, roll)),
+                           self._vz_limit(s, vz), rate)
         hover = self.params[self.flavour.hover_thrust]
         if mask & IGNORE_THRUST:
             thrust = hover / max(math.cos(s.roll) * math.cos(s.pitch), 0.5)

@@ -1,0 +1,120 @@
+"""A trial rehearsed on a real autopilot in SITL: ArduCopter or PX4 (:mod:`..world.sitl`)
+flies the vehicle with its own physics and EKF; the lander flies it through the MAVLink link
+(:class:`~mpc_landing.links.mavlink.client.MavlinkVehicle`, on the autopilot's clock), the
+heliport firmware runs on the simulated MCU behind the serial driver, and the world around
+the autopilot (:mod:`..world.sitl_world`) supplies the pad, the camera's fixes from SITL's truth
+and the touchdown.  The same :func:`~.live.run_trial` as a live trial.
+
+The pad stands on SITL's ground (its top at 0 m: the trial's ``pad_height``), where the
+scenario puts it relative to the vehicle's start.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from .rehearsal import RehearsalError, RehearsalResult, file_name
+
+SITL_VEHICLES = ("ardupilot-sitl", "px4-sitl")
+BOOT_TIMEOUT = 60.0  # wall s: heartbeat, attitude and local position
+READY_TIMEOUT = 120.0  # wall s: the pre-arm checks pass (ArduPilot's EKF: ~50 s simulated)
+ARDUPILOT_DEFAULTS = {  # precision landing from MAVLink LANDING_TARGET (PLND_TYPE 1), its
+    # Kalman filter (PLND_EST_TYPE 1): at boot, both need a reboot otherwise
+    "PLND_ENABLED": 1, "PLND_TYPE": 1, "PLND_EST_TYPE": 1}
+
+
+def sitl_params(kind: str, scenario) -> dict:
+    """The boot-time parameters of a SITL rehearsal: precision landing (ArduPilot) and the
+    scenario's steady wind as SITL's own (``SIM_WIND_SPD`` m/s, ``SIM_WIND_DIR`` deg, where the
+    wind comes from)."""
+    import math
+
+    p = dict(ARDUPILOT_DEFAULTS) if kind == "ardupilot-sitl" else {}
+    wx, wy = scenario.wind_mean
+    speed = math.hypot(wx, wy)
+    if kind == "ardupilot-sitl" and speed > 0:
+        # the wind blows toward (wx, wy) (ENU); SIM_WIND_DIR is the bearing it comes from
+        p.update(SIM_WIND_SPD=speed, SIM_WIND_DIR=(math.degrees(math.atan2(-wx, -wy))) % 360)
+    return p
+
+
+def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = "mpc",
+                  mode: str = "offboard", sitl=None, speedup: float = 5.0, instance: int = 0,
+                  log_dir=None, settings=None, install_signals: bool = False,
+                  mechanics: str = "physics") -> RehearsalResult:
+    """One landing on a SITL autopilot (``vehicle``: "ardupilot-sitl" or "px4-sitl"; ``sitl``:
+    its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``."""
+    from ..heliport.client import HeliportClient
+    from ..heliport.firmware import SimulatedHeliport
+    from ..heliport.link import SerialHeliport
+    from ..heliport.protocol import Status
+    from ..links.mavlink.client import MavlinkVehicle
+    from ..world.scenario import Scenario
+    from ..world.sitl import SitlProcess, kind_of, wait_for
+    from ..world.sitl_world import SitlTruth, SitlWorld
+    from .flightlog import FlightLog
+    from .live import TrialSettings, run_trial
+
+    if vehicle not in SITL_VEHICLES:
+        raise RehearsalError(f"vehicle: one of {', '.join(SITL_VEHICLES)}, got {vehicle!r}")
+    if mode not in ("offboard", "target"):
+        raise RehearsalError(f"mode {mode!r}: offboard or target")
+    sc = Scenario.load(scenario_path)
+    k = kind_of(vehicle)
+    s = settings or TrialSettings()
+    # (the pad lies on SITL's ground; the take-off and landing wait in the autopilot's time)
+    s = replace(s, controller=controller, pad_height=0.0, command_delay=sc.command_delay,
+                mode=mode, min_frames=0)
+    proc = SitlProcess(vehicle, sitl, speedup, instance, sitl_params(vehicle, sc))
+    # (the MCU at the autopilot's speed-up: the loop's heliport steps never wait for the wall)
+    with SimulatedHeliport(speed=speedup) as sim, HeliportClient(sim.port, timeout=3.0) as hc:
+        hc.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+        drone = MavlinkVehicle(proc.lander_endpoint, target_mode=mode == "target",
+                               clock="autopilot")
+        world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
+        truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample)
+        log = path = None
+        try:
+            truth.start()
+            proc.start()
+            drone.connect(BOOT_TIMEOUT)
+            wait_for(lambda: truth.prearm_ok or k.autopilot == "px4", READY_TIMEOUT,
+                     "pre-arm checks passing", proc)
+            wait_for(lambda: truth.latest is not None, 10.0, "truth from the simulation", proc)
+
+            def prior():  # (the robot's report when the landing starts: it drives from then)
+                world.start_motion(drone.now())
+                p = world.prior()
+                return p.rel, p.velocity, p.std
+
+            if log_dir is not None:
+                Path(log_dir).mkdir(parents=True, exist_ok=True)
+                path = Path(log_dir) / file_name(
+                    f"rehearsal-{vehicle}-{sc.name}-seed{seed}-{time.strftime('%Y%m%d-%H%M%S')}",
+                    ".sqlite")
+                log = FlightLog(path)
+                log.put("trial", {"kind": "rehearsal", "vehicle": vehicle, "mode": mode,
+                                  "scenario": sc.name, "seed": seed, "speedup": speedup,
+                                  "heliport": sim.port})
+            link = SerialHeliport(hc, speedup, sim)
+            result = run_trial(drone, link, s, prior=prior, log=log,
+                               install_signals=install_signals)
+            if truth.error is not None:
+                raise RehearsalError(f"the SITL truth link failed: {truth.error}")
+        except Exception:
+            said = " | ".join(truth.statustext[-8:])
+            if said:
+                print(f"{vehicle} said: {said}", flush=True)
+            raise
+        finally:
+            drone.close()
+            truth.close()
+            proc.stop()
+            if log is not None:
+                log.close()
+    td = world.touchdown
+    touchdown = None if td is None else {**td._asdict(), "t": world.touchdown_t,
+                                         "fixes": world.fixes}
+    return RehearsalResult(result, touchdown, world.error(), None if path is None else str(path))

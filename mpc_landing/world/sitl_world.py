@@ -1,0 +1,259 @@
+"""The world around a real autopilot in SITL: the truth read from the simulation, the pad on
+SITL's ground, the bottom camera's fixes made from the truth, and the touchdown with its
+centering.  SITL flies the vehicle with its own physics and EKF; this module supplies what
+SITL does not have, as :class:`~.world.SimWorld` does for the project's own plant.
+
+**Truth** (:class:`SitlTruth`, its own loopback link, never the lander's): ArduPilot's
+``SIM_STATE`` (the simulation's attitude, position and NED velocity) timed by the same link's
+``ATTITUDE.time_boot_ms``; PX4's ``HIL_STATE_QUATERNION`` (SIH's ground truth, ``time_usec``).
+Latitude/longitude become metres east/north of the first sample (flat earth: the trial spans
+metres), the height is above the ground the vehicle stood on at the start.
+
+**Camera** (:class:`SitlWorld`): frames at the scenario's frame rate in the autopilot's time,
+each through :class:`~mpc_landing.vision.fixmodel.CameraFixModel` from the true pose relative
+to the pad (latency, jitter, noise, outliers, drop-outs of the scenario), handed to the
+lander's camera feed (``put(fix, arrival)``) when they arrive.  **Touchdown**: the first sample
+at most 3 cm above the ground after the vehicle flew higher than 0.3 m, judged in the pad's
+frame; the centering by the heliport's mechanics (MuJoCo), a not-centred hull jams a flap of
+the simulated MCU, as in :class:`~.world.SimWorld`.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from ..protocols.mavlink import Encoder, mavlink_module, parse_datagram, parse_endpoint
+from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, wrap_angle
+from ..vision.camera import AR_DRONE2_BOTTOM, Pose
+from ..vision.fixmodel import CameraFixModel
+from .camera import scenario_fix_params
+from .world import PAD_BASE, PadPrior, Touchdown
+
+EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial (the flat-earth step of a few metres)
+TRUTH_RATE = 50.0  # Hz asked of the truth messages
+MSG_ATTITUDE, MSG_SIM_STATE, MSG_HIL_STATE_QUATERNION = 30, 108, 115
+GROUND_CONTACT = 0.03  # m above the start's ground: contact
+AIRBORNE = 0.3  # m: above this the vehicle has flown
+
+
+class TruthSample(NamedTuple):
+    """The vehicle's true state (REP-103: ENU position from the start, FLU attitude)."""
+
+    t: float  # s, autopilot time (time since its boot)
+    x: float  # m east of the first sample
+    y: float  # m north
+    z: float  # m above the ground at the first sample
+    roll: float  # rad
+    pitch: float
+    yaw: float  # rad, ENU (0 = east, counter-clockwise)
+    vx: float  # m/s east
+    vy: float  # m/s north
+    vz: float  # m/s up
+
+
+class SitlTruth:
+    """The truth link of one SITL autopilot (``autopilot``: "ardupilot" or "px4"), read by a
+    thread; ``on_sample(sample)`` sees each sample (on that thread)."""
+
+    def __init__(self, endpoint: str, autopilot: str, on_sample=None):
+        self.kind, self.host, self.port = parse_endpoint(endpoint)
+        self.autopilot = autopilot
+        self.on_sample = on_sample or (lambda s: None)
+        self.latest: TruthSample | None = None
+        self.samples = 0
+        self.statustext: list[str] = []
+        self.prearm_ok = False  # ArduPilot SYS_STATUS: the pre-arm checks pass
+        self._mav = mavlink_module().MAVLink(None, 255, 190)
+        self._encoder = Encoder(255, 190)
+        self._origin = None  # (lat, lon, alt) of the first sample, deg, deg, m
+        self._boot_ms = None  # ArduPilot: the truth link's latest ATTITUDE time
+        self._peer = None
+        self._stop = threading.Event()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((self.host, self.port))
+        self._sock.settimeout(0.1)
+        self._thread = threading.Thread(target=self._run, name="sitl-truth", daemon=True)
+        self.error: str | None = None
+
+    def start(self) -> "SitlTruth":
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._sock.close()
+
+    def _send(self, msg) -> None:
+        if self._peer is not None:
+            try:
+                self._sock.sendto(self._encoder.pack(msg), self._peer)
+            except OSError:
+                pass
+
+    def _ask_streams(self) -> None:
+        tx = self._encoder.mav
+        ids = ((MSG_ATTITUDE, MSG_SIM_STATE, 1) if self.autopilot == "ardupilot" else
+               (MSG_HIL_STATE_QUATERNION,))
+        for mid in ids:
+            rate = 2.0 if mid == 1 else TRUTH_RATE
+            self._send(tx.command_long_encode(1, 1, 511, 0, mid, 1e6 / rate, 0, 0, 0, 0, 0))
+        if self.autopilot == "px4":  # (a GCS: PX4 streams to it; ArduPilot would count it
+            # as its GCS, whose 2 s silence is its failsafe: the truth link is no GCS there)
+            self._send(tx.heartbeat_encode(6, 8, 0, 0, 4))
+
+    def _run(self) -> None:
+        asked = -math.inf
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if self._peer is not None and now - asked > (0.5 if self.samples == 0 else 2.0):
+                    asked = now
+                    self._ask_streams()
+                try:
+                    data, source = self._sock.recvfrom(65536)
+                except (TimeoutError, socket.timeout):
+                    continue
+                self._peer = self._peer or source
+                try:
+                    messages = parse_datagram(self._mav, data)
+                except ValueError:
+                    continue
+                for msg in messages:
+                    self._take(msg)
+        except Exception as exc:  # noqa: BLE001 - the world's thread reports, never dies silently
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _take(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "ATTITUDE":
+            self._boot_ms = msg.time_boot_ms
+        elif kind == "STATUSTEXT":
+            self.statustext.append(msg.text.rstrip("\x00"))
+        elif kind == "SYS_STATUS":
+            self.prearm_ok = bool(msg.onboard_control_sensors_health & 0x10000000)
+        elif kind == "SIM_STATE" and self._boot_ms is not None:
+            roll, pitch, yaw = euler_frd_to_flu(msg.roll, msg.pitch, msg.yaw)
+            self._sample(self._boot_ms / 1000.0, msg.lat_int * 1e-7, msg.lon_int * 1e-7,
+                         msg.alt, roll, pitch, yaw, msg.vn, msg.ve, msg.vd)
+        elif kind == "HIL_STATE_QUATERNION":
+            roll, pitch, yaw = euler_frd_to_flu(*euler_frd_from_quaternion(
+                msg.attitude_quaternion))
+            self._sample(msg.time_usec * 1e-6, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
+                         roll, pitch, yaw, msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+
+    def _sample(self, t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd) -> None:
+        if not all(map(math.isfinite, (t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd))):
+            return
+        if self._origin is None:
+            self._origin = (lat, lon, alt)
+        lat0, lon0, alt0 = self._origin
+        k = math.pi / 180.0 * EARTH_RADIUS
+        s = TruthSample(t, (lon - lon0) * k * math.cos(math.radians(lat0)), (lat - lat0) * k,
+                        alt - alt0, roll, pitch, yaw, ve, vn, -vd)
+        self.latest = s
+        self.samples += 1
+        self.on_sample(s)
+
+
+class SitlWorld:
+    """The pad, the camera and the touchdown around a SITL autopilot.
+
+    ``scenario``: the pad's motion (its robot, relative to the vehicle's start: the start is
+    the scenario's ``start``), the camera's latency, jitter, outliers and drop-outs;
+    ``feed``: the lander's camera (``put(fix, arrival)``); ``heliport``: the simulated MCU
+    (``jam(flap, us)``) or None; ``mechanics``: "physics" (MuJoCo) or "surrogate"."""
+
+    def __init__(self, scenario, seed: int, feed, heliport=None, mechanics: str = "physics"):
+        from ..heliport.workspace import workspace_half_side
+
+        self.scenario, self.feed, self.heliport = scenario, feed, heliport
+        self.mechanics, self._half_side = mechanics, workspace_half_side
+        rng = np.random.default_rng([seed, 32])
+        self._prior_rng = np.random.default_rng([seed, 33])
+        self.robot = scenario.robot_profile()
+        self.offset = -np.asarray(scenario.start[:2], dtype=float)  # pad world -> SITL's
+        params = scenario_fix_params(scenario)
+        self.source = CameraFixModel(params, AR_DRONE2_BOTTOM, rng)
+        self._period = 1.0 / params.frame_rate
+        self._lock = threading.Lock()
+        self._t0: float | None = None  # autopilot time the pad's motion starts
+        self._next = -math.inf
+        self._pending: list = []  # (arrival, PadFix)
+        self.flown = False
+        self.touchdown: Touchdown | None = None
+        self.touchdown_t: float | None = None
+        self.fixes = 0
+        self.truth: TruthSample | None = None
+        self.track: list = []  # (t, x, y, z, pad x, pad y)
+
+    def pad(self, t: float):
+        """The pad's state at autopilot time ``t`` (position in SITL's ENU frame)."""
+        s = self.robot.state(max(0.0, t - (self._t0 if self._t0 is not None else t)))
+        return s._replace(position=tuple(np.asarray(s.position) + self.offset))
+
+    def start_motion(self, t: float) -> None:
+        """The robot starts driving at autopilot time ``t`` (the lander's start)."""
+        with self._lock:
+            self._t0 = t
+
+    def prior(self, std: float = 0.3) -> PadPrior:
+        """The robot's report when the landing starts: pad - vehicle (m, truth plus noise of
+        ``std``), the pad's velocity."""
+        s = self.truth
+        p = self.pad(s.t)
+        rel = np.asarray(p.position) - (s.x, s.y) + self._prior_rng.normal(0.0, std, 2)
+        return PadPrior((float(rel[0]), float(rel[1])),
+                        (float(p.velocity[0]), float(p.velocity[1])), std)
+
+    def on_sample(self, s: TruthSample) -> None:
+        """One truth sample (the truth thread): camera frames, arrivals, contact."""
+        self.truth = s
+        pad = self.pad(s.t)
+        with self._lock:
+            self.track.append((s.t, s.x, s.y, s.z, *pad.position))
+            if s.z > AIRBORNE:
+                self.flown = True
+            if self.touchdown is None and self.flown and s.z <= GROUND_CONTACT:
+                self._contact(s, pad)
+            if self.touchdown is None and s.t >= self._next:
+                self._next = (math.floor(s.t / self._period) + 1) * self._period
+                fx = self.source.fix(s.t, Pose(s.x, s.y, s.z, s.roll, s.pitch, s.yaw),
+                                     pad.position, pad.yaw, 0.0)
+                if fx is not None:
+                    self._pending.append(fx)
+            due = [p for p in self._pending if p[0] <= s.t]
+            if due:
+                self._pending = [p for p in self._pending if p[0] > s.t]
+        for arrival, fix in due:
+            self.fixes += 1
+            self.feed.put(fix, arrival)
+
+    def _contact(self, s: TruthSample, pad) -> None:
+        from ..heliport.mechanics import centre
+
+        rx, ry = world_to_body(pad.yaw, s.x - pad.position[0], s.y - pad.position[1])
+        yaw = wrap_angle(s.yaw - pad.yaw)
+        if max(abs(rx), abs(ry)) >= PAD_BASE / 2:
+            ok = False  # down beside the pad
+        elif self.mechanics == "physics":
+            ok = centre(rx, ry, yaw).success
+        else:
+            ok = max(abs(rx), abs(ry)) <= self._half_side(yaw)
+        speed = math.hypot(s.vx - pad.velocity[0], s.vy - pad.velocity[1])
+        self.touchdown = Touchdown(rx, ry, yaw, bool(ok), speed, -s.vz,
+                                   max(abs(s.roll), abs(s.pitch)))
+        self.touchdown_t = s.t
+        if not ok and self.heliport is not None:
+            self.heliport.jam(0, 1800.0)  # a jammed hull holds a flap short of closed
+
+    def error(self) -> float | None:
+        td = self.touchdown
+        return None if td is None else math.hypot(td.x, td.y)
