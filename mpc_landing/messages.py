@@ -88,10 +88,12 @@ class TargetSetpoint(NamedTuple):
     """Target mode's command (the autopilot flies its own precision landing): what to do and
     where the pad is, for the link to stream (MAVLink ``LANDING_TARGET``)."""
 
-    action: str  # "hold" (its own hover), "turn" (hold and turn to ``heading``), "land"
+    action: str  # "hold" (its own hover), "turn" (hold and turn to ``heading``), "goto" (fly
+    # over the pad at the present height, its own position control), "land" (precision landing)
     rel: tuple[float, float] | None  # m, pad - drone (world); None: too uncertain to send
     heading: float = 0.0  # rad, REP-103 yaw to turn to ("turn")
     pad_height: float = 0.0  # m, the pad's top above the floor (the target's height)
+    height: float | None = None  # m above the pad to "goto" at (None: the present height)
 
 
 class PadFix(NamedTuple):

@@ -58,6 +58,11 @@ class LanderSettings:
     # m, target mode: a pad estimate more uncertain (1-sigma) is not sent (the autopilot closes
     # on the target at altitude and sinks only within its acceptance radius: a coarse one helps)
     target_std: float = 1.5
+    # m, target mode: in APPROACH the autopilot is asked to fly over the pad's estimate at the
+    # search height ("goto") until the camera tracks the pad within this of the vehicle; only then to
+    # land (ArduPilot's LAND sinks while it closes on the target: from an estimate that never
+    # put the pad in the camera's narrow view it lands beside it)
+    target_land_radius: float = 0.3
 
     def __post_init__(self):
         spec(self.controller)  # a ValueError naming the known ones
@@ -70,7 +75,8 @@ class LanderSettings:
                   ("vz_max", 0 < self.vz_max <= 2, "in (0, 2] m/s"),
                   ("land_vz", 0 < self.land_vz <= 2, "in (0, 2] m/s"),
                   ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"),
-                  ("target_std", 0 < self.target_std < math.inf, "finite and > 0 m"))
+                  ("target_std", 0 < self.target_std < math.inf, "finite and > 0 m"),
+                  ("target_land_radius", 0 < self.target_land_radius <= 5, "in (0, 5] m"))
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
@@ -149,7 +155,8 @@ class Lander:
         tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])
         v = self.velocity
-        if seq.target and on_ground and height < -0.5 * s.pad_height and not seq.done:
+        if seq.target and on_ground and s.pad_height > 0 and height < -0.5 * s.pad_height \
+                and not seq.done:
             # (an autopilot's altitude is above the floor it rose from)
             seq.fail(t, f"touched down off the pad: {nav.altitude:.2f} m above the floor, "
                         f"the pad's top is at {s.pad_height:.2f} m")
@@ -160,7 +167,7 @@ class Lander:
                                  (v[0] - x[2], v[1] - x[3]), nav.vz))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.target:
-            return Decision(self._target_setpoint(nav, x, yaw_offset, out, on_ground),
+            return Decision(self._target_setpoint(t, nav, x, yaw_offset, out, on_ground),
                             out.heliport, new_events, rel, out.mode)
         if seq.done or on_ground:
             cmd = Command()
@@ -186,12 +193,15 @@ class Lander:
             cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
         return Decision(cmd, out.heliport, new_events, rel, out.mode)
 
-    def _target_setpoint(self, nav: Navdata, x, yaw_offset: float, out,
+    def _target_setpoint(self, t: float, nav: Navdata, x, yaw_offset: float, out,
                          on_ground: bool) -> TargetSetpoint:
         """Target mode: the autopilot's action for the sequencer's state, and the pad (pad -
         drone, world) while the estimate is good to ``target_std`` and the vehicle flies."""
         est, seq = self.estimator, self.sequencer
         action = _TARGET_ACTIONS.get(seq.state, "land")
+        if seq.state == State.APPROACH and not (
+                not est.lost and math.hypot(x[0], x[1]) < self.settings.target_land_radius):
+            action = "goto"
         if action == "turn":
             if self._heading is None:  # (fixed on entering ALIGN: the hull's nearest heading)
                 self._heading = wrap_angle(nav.yaw - yaw_offset + out.yaw_offset_ref)
@@ -201,4 +211,5 @@ class Lander:
             and not on_ground and not seq.done
         return TargetSetpoint(action, (x[0], x[1]) if send else None,
                               0.0 if self._heading is None else self._heading,
-                              self.settings.pad_height)
+                              self.settings.pad_height,
+                              seq.s.search_height if action == "goto" else None)

@@ -18,11 +18,15 @@ from pathlib import Path
 from .rehearsal import RehearsalError, RehearsalResult, file_name
 
 SITL_VEHICLES = ("ardupilot-sitl", "px4-sitl")
+TARGET_TAKEOFF = 2.0  # m, target mode's take-off altitude
 BOOT_TIMEOUT = 60.0  # wall s: heartbeat, attitude and local position
 READY_TIMEOUT = 120.0  # wall s: the pre-arm checks pass (ArduPilot's EKF: ~50 s simulated)
 ARDUPILOT_DEFAULTS = {  # precision landing from MAVLink LANDING_TARGET (PLND_TYPE 1), its
-    # Kalman filter (PLND_EST_TYPE 1): at boot, both need a reboot otherwise
-    "PLND_ENABLED": 1, "PLND_TYPE": 1, "PLND_EST_TYPE": 1}
+    # Kalman filter (PLND_EST_TYPE 1): at boot, both need a reboot otherwise; and SITL's own
+    # downward rangefinder (RNGFND1_TYPE 100, 0.2-10 m), which precision landing needs (LAND
+    # slows its descent by the horizontal error only on a rangefinder's height)
+    "PLND_ENABLED": 1, "PLND_TYPE": 1, "PLND_EST_TYPE": 1,
+    "RNGFND1_TYPE": 100, "RNGFND1_MIN": 0.2, "RNGFND1_MAX": 10.0, "RNGFND1_ORIENT": 25}
 
 
 def sitl_params(kind: str, scenario) -> dict:
@@ -71,8 +75,11 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     # (the MCU at the autopilot's speed-up: the loop's heliport steps never wait for the wall)
     with SimulatedHeliport(speed=speedup) as sim, HeliportClient(sim.port, timeout=3.0) as hc:
         hc.wait_for(Status.CLOSED, 20.0)  # the power-up sequence
+        # (target mode: the autopilot's take-off to the approach height, where its precision
+        # landing has room to close on the target before it touches down)
         drone = MavlinkVehicle(proc.lander_endpoint, target_mode=mode == "target",
-                               clock="autopilot")
+                               clock="autopilot",
+                               takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0)
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
         truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample)
         log = path = None
@@ -100,7 +107,8 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                                   "heliport": sim.port})
             link = SerialHeliport(hc, speedup, sim)
             result = run_trial(drone, link, s, prior=prior, log=log,
-                               install_signals=install_signals)
+                               install_signals=install_signals,
+                               robot=world if sc.robot_odometry_rate > 0 else None)
             if truth.error is not None:
                 raise RehearsalError(f"the SITL truth link failed: {truth.error}")
         except Exception:

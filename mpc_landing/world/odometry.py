@@ -1,5 +1,6 @@
 """The ground robot's odometry link: its velocity reported at ``rate`` Hz, ``latency`` s late,
-with Gaussian noise (m/s per axis); ``messages(t)`` returns those that arrived by ``t``."""
+with Gaussian noise (m/s per axis), from ``start`` (s) on; ``messages(t)`` returns those that
+arrived by ``t``."""
 
 from __future__ import annotations
 
@@ -12,12 +13,12 @@ from ..messages import RobotOdometry
 
 class SimRobotOdometry:
     def __init__(self, robot, rate: float, latency: float, noise: float,
-                 rng: np.random.Generator):
+                 rng: np.random.Generator, start: float = 0.0):
         if not (rate >= 0 and latency >= 0 and noise >= 0):
             raise ValueError("robot odometry: rate, latency and noise must be >= 0")
         self.robot, self.latency, self.noise, self.rng = robot, latency, noise, rng
         self._period = 1.0 / rate if rate > 0 else math.inf
-        self._next = 0.0
+        self._next = start
         self._pending: list[tuple[float, RobotOdometry]] = []
 
     def messages(self, t: float) -> tuple[RobotOdometry, ...]:

@@ -178,6 +178,8 @@ class SitlWorld:
         self.mechanics, self._half_side = mechanics, workspace_half_side
         rng = np.random.default_rng([seed, 32])
         self._prior_rng = np.random.default_rng([seed, 33])
+        self._odometry_rng = np.random.default_rng([seed, 34])
+        self.odometry = None  # the robot's odometry link (from the landing's start), or None
         self.robot = scenario.robot_profile()
         self.offset = -np.asarray(scenario.start[:2], dtype=float)  # pad world -> SITL's
         params = scenario_fix_params(scenario)
@@ -200,9 +202,21 @@ class SitlWorld:
         return s._replace(position=tuple(np.asarray(s.position) + self.offset))
 
     def start_motion(self, t: float) -> None:
-        """The robot starts driving at autopilot time ``t`` (the lander's start)."""
+        """The robot starts driving at autopilot time ``t`` (the lander's start), and its
+        odometry link (the scenario's rate, latency and noise) reports from then."""
+        from .odometry import SimRobotOdometry
+
         with self._lock:
             self._t0 = t
+        sc = self.scenario
+        if sc.robot_odometry_rate > 0:
+            self.odometry = SimRobotOdometry(_Shifted(self), sc.robot_odometry_rate,
+                                             sc.robot_odometry_latency,
+                                             sc.robot_odometry_noise, self._odometry_rng, t)
+
+    def messages(self, t: float) -> tuple:
+        """The robot's odometry messages that arrived by ``t`` (the loop's ``robot``)."""
+        return () if self.odometry is None else self.odometry.messages(t)
 
     def prior(self, std: float = 0.3) -> PadPrior:
         """The robot's report when the landing starts: pad - vehicle (m, truth plus noise of
@@ -257,3 +271,13 @@ class SitlWorld:
     def error(self) -> float | None:
         td = self.touchdown
         return None if td is None else math.hypot(td.x, td.y)
+
+
+class _Shifted:
+    """The pad's motion in autopilot time, for the odometry link."""
+
+    def __init__(self, world: SitlWorld):
+        self.world = world
+
+    def state(self, t: float):
+        return self.world.pad(t)

@@ -62,6 +62,7 @@ GUID_OPTIONS_THRUST = 8  # ArduPilot GUID_OPTIONS bit 3: the attitude target's t
 STREAMS = {30: 50.0, 32: 50.0, 245: 10.0, 1: 2.0}
 IMU_STREAM = {"px4": (105, 50.0), "ardupilot": (26, 50.0)}  # HIGHRES_IMU, SCALED_IMU
 CLOCKS = ("wall", "autopilot")
+POSITION_ONLY = 0x0DF8  # SET_POSITION_TARGET_LOCAL_NED: ignore velocity, acceleration, yaw
 
 
 class MavlinkVehicle(LinkHealth):
@@ -372,15 +373,18 @@ class MavlinkVehicle(LinkHealth):
         its (precision) LAND mode, "turn" holds and turns to the setpoint's heading (once per
         heading), "hold" leaves it hovering; the pad goes out as ``LANDING_TARGET`` while the
         setpoint carries it and the vehicle's local position is known."""
+        position = self.telemetry.position_ned
         if sp.action == "turn":
             if self._heading != sp.heading:
                 self._heading = sp.heading
                 self.yaw_to(sp.heading)
         else:
             self._heading = None
-            if sp.action == "land":
-                self.land()
-        position = self.telemetry.position_ned
+            if sp.action == "land" or (sp.action == "goto" and self.autopilot == "px4"):
+                self.land()  # (PX4's precision landing closes on the target before it sinks)
+            elif sp.action == "goto" and sp.rel is not None and position is not None:
+                self._goto(position, sp.rel, None if sp.height is None else
+                           sp.pad_height + sp.height)
         if sp.rel is None or position is None:
             return
         e, n, _ = ned_to_enu(*position)  # (the vehicle's local position, + rel)
@@ -389,6 +393,18 @@ class MavlinkVehicle(LinkHealth):
         sent = self.now()
         self.sent.append((sent, "target"))
         self.feed.sent(sent)
+
+    def _goto(self, position_ned, rel_world, altitude: float | None) -> None:
+        """ArduPilot: GUIDED, and a ``SET_POSITION_TARGET_LOCAL_NED`` (position only) over the
+        pad (the vehicle's local position + ``rel_world``, ENU) at ``altitude`` (m, local; None:
+        the present one)."""
+        self._ask_mode("guided")
+        n, e, d = position_ned
+        if altitude is not None:
+            d = -altitude
+        self._send(self._tx.set_position_target_local_ned_encode(
+            int(1000 * self.now()) & 0xFFFFFFFF, self.system or 1, 1, 1, POSITION_ONLY,
+            n + rel_world[1], e + rel_world[0], d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     def landing_target(self, t: float, pad_world, rel_world, pad_height: float) -> None:
         """One ``LANDING_TARGET`` (type 2, vision fiducial, position form) for the pad at
