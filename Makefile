@@ -38,7 +38,7 @@ demo: $(STAMP) avr
 # its loopback addresses stay in one process).  `make test` is the full suite CI runs;
 # `make quick` leaves out the slow kinds (pyproject.toml's markers).
 PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile
-SLOW   := rehearsal or simavr or pool or study or photos
+SLOW   := rehearsal or simavr or pool or study or photos or sitl
 
 test: $(STAMP) avr
 	$(PYTEST)

@@ -235,7 +235,8 @@ class FakeVehicle:
                     self.params[m.param_id] = m.param_value
                     mav.param_value_send(m.param_id.encode(), m.param_value, 9, 1, 0)
                 elif kind == "PARAM_REQUEST_READ":
-                    mav.param_value_send(m.param_id.encode(), self.params[m.param_id], 9, 1, 0)
+                    mav.param_value_send(m.param_id.encode(), self.params.get(m.param_id, 0.0),
+                                         9, 1, 0)
             time.sleep(0.02)
 
     def of(self, kind):

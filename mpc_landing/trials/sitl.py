@@ -87,7 +87,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
             truth.start()
             proc.start()
             drone.connect(BOOT_TIMEOUT)
-            wait_for(lambda: truth.prearm_ok or k.autopilot == "px4", READY_TIMEOUT,
+            wait_for(lambda: truth.prearm_ok, READY_TIMEOUT,
                      "pre-arm checks passing", proc)
             wait_for(lambda: truth.latest is not None, 10.0, "truth from the simulation", proc)
 

@@ -140,7 +140,23 @@ class SitlProcess:
                             f"bin/ and etc/ together")
         env = {**os.environ, "PX4_SYS_AUTOSTART": "10040", "PX4_SIM_MODEL": "sihsim_quadx",
                "PX4_SIM_SPEED_FACTOR": f"{self.speedup:g}"}
-        return [str(self.binary), "-d", "-i", str(self.instance), str(etc)], env
+        return [str(self._px4_bin()), "-d", "-i", str(self.instance), str(etc)], env
+
+    def _px4_bin(self) -> Path:
+        """A ``bin/`` in the scratch directory: the binary and its ``px4-<module>`` client
+        links (the startup script runs each module as one).  A build copied without its
+        symbolic links (each ``px4-*`` a file holding "px4") works from here too."""
+        bindir = self.scratch / "bin"
+        bindir.mkdir()
+        shutil.copy2(self.binary, bindir / "px4")
+        for f in self.binary.parent.iterdir():
+            if not f.name.startswith("px4-"):
+                continue
+            if f.name.endswith(".sh"):
+                shutil.copy2(f, bindir / f.name)
+            elif f.is_symlink() or f.stat().st_size <= 8:
+                (bindir / f.name).symlink_to("px4")
+        return bindir / "px4"
 
     def start(self) -> "SitlProcess":
         self.scratch = Path(tempfile.mkdtemp(prefix=f"mpc-landing-{self.kind.name}-"))

@@ -4,8 +4,9 @@ centering.  SITL flies the vehicle with its own physics and EKF; this module sup
 SITL does not have, as :class:`~.world.SimWorld` does for the project's own plant.
 
 **Truth** (:class:`SitlTruth`, its own loopback link, never the lander's): ArduPilot's
-``SIM_STATE`` (the simulation's attitude, position and NED velocity) timed by the same link's
-``ATTITUDE.time_boot_ms``; PX4's ``HIL_STATE_QUATERNION`` (SIH's ground truth, ``time_usec``).
+``SIM_STATE`` (the simulation's attitude, position and NED velocity), PX4's
+``HIL_STATE_QUATERNION`` (SIH's ground truth), each timed by the same link's
+``ATTITUDE.time_boot_ms`` (SIM_STATE has no time; PX4 1.17 sends ``time_usec`` 0).
 Latitude/longitude become metres east/north of the first sample (flat earth: the trial spans
 metres), the height is above the ground the vehicle stood on at the start.
 
@@ -68,7 +69,7 @@ class SitlTruth:
         self.latest: TruthSample | None = None
         self.samples = 0
         self.statustext: list[str] = []
-        self.prearm_ok = False  # ArduPilot SYS_STATUS: the pre-arm checks pass
+        self.prearm_ok = False  # SYS_STATUS: the pre-arm checks pass (its health bit 28)
         self._mav = mavlink_module().MAVLink(None, 255, 190)
         self._encoder = Encoder(255, 190)
         self._origin = None  # (lat, lon, alt) of the first sample, deg, deg, m
@@ -99,24 +100,28 @@ class SitlTruth:
                 pass
 
     def _ask_streams(self) -> None:
+        """The truth messages at :data:`TRUTH_RATE`.  (PX4 sees this link as its GCS: it
+        gets a GCS's heartbeat, faster than PX4's data-link loss; ArduPilot gets none, as its
+        own GCS failsafe would count this link.)"""
         tx = self._encoder.mav
-        ids = ((MSG_ATTITUDE, MSG_SIM_STATE, 1) if self.autopilot == "ardupilot" else
-               (MSG_HIL_STATE_QUATERNION,))
+        ids = (MSG_ATTITUDE, MSG_SIM_STATE if self.autopilot == "ardupilot" else
+               MSG_HIL_STATE_QUATERNION, 1)
         for mid in ids:
             rate = 2.0 if mid == 1 else TRUTH_RATE
             self._send(tx.command_long_encode(1, 1, 511, 0, mid, 1e6 / rate, 0, 0, 0, 0, 0))
-        if self.autopilot == "px4":  # (a GCS: PX4 streams to it; ArduPilot would count it
-            # as its GCS, whose 2 s silence is its failsafe: the truth link is no GCS there)
-            self._send(tx.heartbeat_encode(6, 8, 0, 0, 4))
+
 
     def _run(self) -> None:
-        asked = -math.inf
+        asked = beat = -math.inf
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
                 if self._peer is not None and now - asked > (0.5 if self.samples == 0 else 2.0):
                     asked = now
                     self._ask_streams()
+                if self._peer is not None and self.autopilot == "px4" and now - beat > 0.1:
+                    beat = now  # (a GCS's heartbeat, 1 Hz of simulated time up to 10x)
+                    self._send(self._encoder.mav.heartbeat_encode(6, 8, 0, 0, 4))
                 try:
                     data, source = self._sock.recvfrom(65536)
                 except (TimeoutError, socket.timeout):
@@ -143,10 +148,12 @@ class SitlTruth:
             roll, pitch, yaw = euler_frd_to_flu(msg.roll, msg.pitch, msg.yaw)
             self._sample(self._boot_ms / 1000.0, msg.lat_int * 1e-7, msg.lon_int * 1e-7,
                          msg.alt, roll, pitch, yaw, msg.vn, msg.ve, msg.vd)
-        elif kind == "HIL_STATE_QUATERNION":
+        elif kind == "HIL_STATE_QUATERNION" and (msg.time_usec or self._boot_ms is not None):
             roll, pitch, yaw = euler_frd_to_flu(*euler_frd_from_quaternion(
                 msg.attitude_quaternion))
-            self._sample(msg.time_usec * 1e-6, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
+            # (PX4 1.17 sends time_usec 0: the link's ATTITUDE time then)
+            t = msg.time_usec * 1e-6 if msg.time_usec else self._boot_ms / 1000.0
+            self._sample(t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
                          roll, pitch, yaw, msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
 
     def _sample(self, t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd) -> None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import socket
+import struct
 import threading
 import time
 from collections import deque
@@ -109,6 +110,7 @@ class MavlinkVehicle(LinkHealth):
         self._acks: dict[int, int] = {}  # command -> MAV_RESULT
         self._pending: dict[int, list] = {}  # command -> [params, sent at, tries]
         self._params: dict[str, float] = {}
+        self._param_types: dict[str, int] = {}  # MAV_PARAM_TYPE, as the autopilot reports
         self._setpoints = 0
         self._wanted_mode: str | None = None  # what the loop asked the autopilot for
         self._heading: float | None = None  # rad, target mode: the heading last turned to
@@ -217,12 +219,23 @@ class MavlinkVehicle(LinkHealth):
         self._send(self._tx.command_long_encode(self.system or 1, 1, cmd, confirmation, *p))
 
     def set_param(self, name: str, value: float, timeout: float = 1.0) -> float:
-        """``PARAM_SET`` until the autopilot echoes it; returns the value it kept."""
+        """``PARAM_SET`` until the autopilot echoes it; returns the value it kept.  PX4 keeps
+        integer parameters bytewise (the int's bytes in the float field, its type given):
+        those are read first for their type, then sent so."""
+        kind = 9  # MAV_PARAM_TYPE_REAL32
+        if self.autopilot == "px4":
+            with self._lock:
+                kind = self._param_types.get(name)
+            if kind is None:
+                self.get_param(name, timeout)
+                with self._lock:
+                    kind = self._param_types.get(name, 9)
+        wire = _encode_param(float(value), kind) if self.autopilot == "px4" else float(value)
         for _ in range(3):
             with self._lock:
                 self._params.pop(name, None)
-            self._send(self._tx.param_set_encode(self.system or 1, 1, name.encode(),
-                                                 float(value), 9))
+            self._send(self._tx.param_set_encode(self.system or 1, 1, name.encode(), wire,
+                                                 kind))
             deadline = time.monotonic() + timeout / 3
             with self._lock:
                 while name not in self._params and time.monotonic() < deadline:
@@ -279,11 +292,19 @@ class MavlinkVehicle(LinkHealth):
             raise MavlinkError(f"the autopilot refused {what} (MAV_RESULT {result})")
 
     def takeoff(self) -> None:
-        """Arm and take off to :attr:`takeoff_altitude` (ArduPilot: in GUIDED)."""
+        """Arm and take off to :attr:`takeoff_altitude` (ArduPilot: in GUIDED, the altitude
+        relative; PX4: ``MIS_TAKEOFF_ALT``, the command's AMSL altitude NaN, as MAVSDK does)."""
         if self.autopilot == "ardupilot":
             self._refuse("GUIDED", self.command(*self._mode_params("guided")))
+        if self.autopilot == "px4":  # (its NAV_TAKEOFF altitude is AMSL: NaN takes this)
+            self.set_param("MIS_TAKEOFF_ALT", self.takeoff_altitude)
         self._refuse("arming", self.command(400, 1.0))
-        self._refuse("take-off", self.command(22, *[0.0] * 6, self.takeoff_altitude))
+        if self.autopilot == "px4":  # (params 4-7 NaN: its own yaw, here, MIS_TAKEOFF_ALT;
+            # latitude and longitude 0 would be a place: PX4 then does not climb)
+            nan = math.nan
+            self._refuse("take-off", self.command(22, 0.0, 0.0, 0.0, nan, nan, nan, nan))
+        else:
+            self._refuse("take-off", self.command(22, *[0.0] * 6, self.takeoff_altitude))
         with self._lock:
             self._wanted_mode = None
             self._setpoints = 0
@@ -510,7 +531,10 @@ class MavlinkVehicle(LinkHealth):
                 self._acks[msg.command] = msg.result
                 self._pending.pop(msg.command, None)
         elif kind == "PARAM_VALUE":
-            self._params[msg.param_id.rstrip("\x00")] = float(msg.param_value)
+            name = msg.param_id.rstrip("\x00")
+            self._param_types[name] = msg.param_type
+            self._params[name] = _decode_param(msg.param_value, msg.param_type) \
+                if self.autopilot == "px4" else float(msg.param_value)
 
     def _ask_streams(self) -> None:
         """Ask for the telemetry (``MAV_CMD_SET_MESSAGE_INTERVAL``; not waited for)."""
@@ -559,3 +583,22 @@ class MavlinkVehicle(LinkHealth):
             if changed and stop is not None:
                 self.safety.append((now, stop))
                 self._ask_mode(stop)
+
+
+# MAV_PARAM_TYPE 1-6 (u)int8/16/32: PX4 puts the integer's bytes in PARAM_SET / PARAM_VALUE's
+# float field (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); ArduPilot sends the value cast
+_INT_FORMATS = {1: "<B3x", 2: "<b3x", 3: "<H2x", 4: "<h2x", 5: "<I", 6: "<i"}
+
+
+def _encode_param(value: float, kind: int) -> float:
+    fmt = _INT_FORMATS.get(kind)
+    if fmt is None:
+        return value
+    return struct.unpack("<f", struct.pack(fmt, int(round(value))))[0]
+
+
+def _decode_param(wire: float, kind: int) -> float:
+    fmt = _INT_FORMATS.get(kind)
+    if fmt is None:
+        return float(wire)
+    return float(struct.unpack(fmt, struct.pack("<f", wire))[0])

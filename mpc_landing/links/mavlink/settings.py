@@ -21,12 +21,14 @@ PRECLAND_RADIUS = 0.1
 def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
     """The parameters a trial sets: the limits, the failsafes that mirror the AR.Drone link's
     stops (setpoints lost 0.25 s -> hold; companion link lost 2 s -> land), and in target mode
-    precision landing on a moving target."""
+    precision landing on a moving target.  PX4 gets no ceiling: 1.17 has no ``LNDMC_ALT_MAX``,
+    and its geofence's ``GF_MAX_VER_DIST`` = 3 m failed a SIH take-off at 1 m ("exceeding
+    maximum altitude above Home"); the trial's own ``max_height`` stop is the ceiling there."""
     if autopilot == "px4":
         p = {"MPC_TILTMAX_AIR": math.degrees(limits.tilt_max), "MPC_Z_VEL_MAX_UP": limits.vz_max,
              "MPC_Z_VEL_MAX_DN": limits.vz_max,
              "MPC_YAWRAUTO_MAX": math.degrees(limits.yaw_rate_max),
-             "LNDMC_ALT_MAX": limits.altitude_max, "COM_OF_LOSS_T": 0.25,
+             "COM_OF_LOSS_T": 0.25,
              "COM_OBL_RC_ACT": 5.0, "COM_DL_LOSS_T": 2.0, "NAV_DLL_ACT": 3.0}
         if target_mode:
             p["LTEST_MODE"] = 1.0  # the landing target moves

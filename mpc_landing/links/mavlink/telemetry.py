@@ -2,7 +2,8 @@
 
 :class:`Telemetry` takes the decoded messages of the vehicle's system and keeps the latest
 :class:`~mpc_landing.messages.Navdata`, made on each ``ATTITUDE`` from it and the latest
-``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one came within 0.5 s; else
+``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one in the sensor's own
+range came within 0.5 s; else
 the local position's), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
 accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
 0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted
@@ -70,7 +71,10 @@ class Telemetry:
             x, y, _ = frd_to_flu(msg.xacc * MS2_PER_MG, msg.yacc * MS2_PER_MG, 0.0)
             self._accel = (t, x, y)
         elif kind == "DISTANCE_SENSOR":
-            self._dist = (t, msg.current_distance / 100.0)
+            # a reading outside the sensor's own range is none (PX4's SIH sends 0 cm)
+            if msg.min_distance <= msg.current_distance <= msg.max_distance and \
+                    msg.current_distance > 0:
+                self._dist = (t, msg.current_distance / 100.0)
         elif kind == "EXTENDED_SYS_STATE":
             self._landed_state = msg.landed_state
         elif kind == "SYS_STATUS":

@@ -282,10 +282,18 @@ class EmulatedAutopilot:
         self._setpoint_count += 1
 
     def position_target(self, t: float, frame: int, type_mask: int, velocity_ned,
-                        yaw: float, yaw_rate: float) -> None:
+                        yaw: float, yaw_rate: float, position_ned=None) -> None:
         """A ``SET_POSITION_TARGET_LOCAL_NED`` with a velocity (MAVSDK's own offboard:
-        ``set_velocity_ned``, ``set_velocity_body``), flown by the autopilot's velocity loop.
-        Position and acceleration targets are not flown: such a setpoint is ignored."""
+        ``set_velocity_ned``, ``set_velocity_body``), flown by the autopilot's velocity loop;
+        in ArduPilot's GUIDED a position alone (local NED, the velocity ignored), held as the
+        hold point.  Other combinations are not flown: such a setpoint is ignored."""
+        if (self.flavour is ARDUPILOT and self.mode == "guided" and frame == MAV_FRAME_LOCAL_NED
+                and position_ned is not None and all(map(math.isfinite, position_ned))
+                and type_mask & POSITION_TARGET_IGNORE_VELOCITY == POSITION_TARGET_IGNORE_VELOCITY
+                and not type_mask & POSITION_TARGET_IGNORE_POSITION):
+            n, e, d = position_ned
+            self._hold = (e, n, -d)
+            return
         if type_mask & POSITION_TARGET_IGNORE_VELOCITY or \
                 (type_mask & POSITION_TARGET_IGNORE_POSITION) != POSITION_TARGET_IGNORE_POSITION:
             return
@@ -448,7 +456,7 @@ class EmulatedAutopilot:
         return min(self.params[f.tilt] / f.tilt_scale, PLANT_LIMITS["tilt_max"])
 
     def _vz_limit(self, s, vz: float) -> float:
-        ceiling = self.params["LNDMC_ALT_MAX"] if self.flavour is PX4 else \
+        ceiling = math.inf if self.flavour is PX4 else \
             self.params["FENCE_ALT_MAX"]
         if s.position[2] >= ceiling and vz > 0:
             return 0.0

@@ -277,7 +277,8 @@ class MavlinkEmulator(EmulatorBase):
             return []
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
             ap.position_target(t, msg.coordinate_frame, msg.type_mask,
-                               (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate)
+                               (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate,
+                               (msg.x, msg.y, msg.z))
             return []
         if kind == "LANDING_TARGET":
             ap.landing_target(t, msg.frame, msg.x, msg.y, msg.z, bool(msg.position_valid))
