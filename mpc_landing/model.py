@@ -205,3 +205,118 @@ def arx_polynomials(model: AxisModel):
 def plant32():
     """ARX polynomials ``(A, B)`` of the third-order test plant, eq. (32)."""
     return np.array(PLANT32_A), np.array(PLANT32_B)
+
+
+class ModelFileError(ValueError):
+    """A vehicle model file that cannot be read or holds no valid model."""
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """A vehicle's identified responses: the controllers' design model.  The horizontal axes
+    in the thesis's form (Sect. 4.3: ``p0..p3`` in navdata units at ``Ts``, pitch -> forward
+    velocity, roll by symmetry), the vertical speed and the yaw rate as unit-gain first-order
+    responses to their commands, and the command delay (s).  The default is the AR.Drone of
+    the thesis; ``mpc-landing identify`` writes one for another vehicle
+    (:meth:`save` / :meth:`load`: a TOML file)."""
+
+    name: str = "ar.drone"
+    p: tuple[float, float, float, float] = THESIS_P
+    vz_time_constant: float = VZ_TIME_CONSTANT  # s, > 0
+    yaw_rate_time_constant: float = YAW_RATE_TIME_CONSTANT  # s, > 0
+    delay: float = 0.1  # s, command -> response, in [0, 1]
+    Ts: float = THESIS_TS  # s, the sample period of p
+    source: str = "thesis Sect. 4.2 (Krajnik et al. 2011); Engel et al. 2012"
+
+    def __post_init__(self):
+        p = tuple(float(v) for v in self.p)
+        object.__setattr__(self, "p", p)
+        if len(p) != 4 or not all(np.isfinite(p)):
+            raise ValueError(f"p: four finite numbers p0..p3, got {self.p!r}")
+        p0, p1, p2, p3 = p
+        checks = (("p0", p0 > 0, "> 0 (the tilt follows its command)"),
+                  ("p1", 0 <= p1 < 1, "in [0, 1) (a stable tilt response)"),
+                  ("p2", p2 < 0, "< 0 (nose down flies forward, navdata signs)"),
+                  ("p3", 0 < p3 <= 1, "in (0, 1] (velocity: no growth by itself)"),
+                  ("vz_time_constant", 0 < self.vz_time_constant < 60, "in (0, 60) s"),
+                  ("yaw_rate_time_constant", 0 < self.yaw_rate_time_constant < 60,
+                   "in (0, 60) s"),
+                  ("delay", 0 <= self.delay <= 1, "in [0, 1] s"),
+                  ("Ts", 0 < self.Ts <= 1, "in (0, 1] s"))
+        for name, ok, what in checks:
+            if not ok:
+                value = dict(zip(("p0", "p1", "p2", "p3"), p)).get(name, getattr(self, name, None))
+                raise ValueError(f"{name} must be {what}, got {value!r}")
+
+    @property
+    def speed_per_tilt(self) -> float:
+        """Steady forward speed per radian of pitch (m/s / rad)."""
+        p0, p1, p2, p3 = self.p
+        nav = -p2 * p0 / ((1 - p1) * (1 - p3)) if p3 < 1 else np.inf
+        return float(nav * MDEG_PER_RAD / MM_PER_M)
+
+    @property
+    def tilt_time_constant(self) -> float:
+        return float(-self.Ts / np.log(self.p[1])) if self.p[1] > 0 else 0.0
+
+    @property
+    def velocity_time_constant(self) -> float:
+        return float(-self.Ts / np.log(self.p[3])) if self.p[3] < 1 else np.inf
+
+    def save(self, path, extra: dict | None = None) -> None:
+        """Write the model as TOML (with ``extra``: a table of scalars, e.g. the fits)."""
+        from pathlib import Path
+
+        def q(s):
+            return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+        lines = ["# A vehicle's identified model (mpc_landing.model.VehicleModel): the thesis's",
+                 "# horizontal axis p0..p3 (navdata units at Ts), first-order vertical speed and",
+                 "# yaw rate, the command delay.  Fly it: --model THIS_FILE.",
+                 f"name = {q(self.name)}", f"source = {q(self.source)}",
+                 f"p = [{', '.join(repr(v) for v in self.p)}]",
+                 f"Ts = {self.Ts!r}  # s", f"vz_time_constant = {self.vz_time_constant!r}  # s",
+                 f"yaw_rate_time_constant = {self.yaw_rate_time_constant!r}  # s",
+                 f"delay = {self.delay!r}  # s",
+                 f"# derived: {self.speed_per_tilt:.2f} m/s per rad of tilt, tilt time constant "
+                 f"{self.tilt_time_constant:.3f} s, velocity time constant "
+                 f"{self.velocity_time_constant:.2f} s"]
+        if extra:
+            lines.append("\n[identification]")
+            lines += [f"{k} = {q(v) if isinstance(v, str) else repr(float(v))}"
+                      for k, v in extra.items()]
+        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+    @classmethod
+    def load(cls, path) -> "VehicleModel":
+        """The model in a TOML file (:meth:`save`); a :class:`ModelFileError` naming what is
+        wrong."""
+        from .tomlfile import read_toml
+
+        data = read_toml(path, ModelFileError)
+        known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
+                 "delay"}
+        unknown = sorted(set(data) - known - {"identification"})
+        if unknown:
+            raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "
+                                 f"{', '.join(sorted(known))})")
+        if "p" not in data:
+            raise ModelFileError(f"{path}: no p (the horizontal axis p0..p3)")
+        kwargs = {k: v for k, v in data.items() if k in known}
+        for k, v in kwargs.items():
+            if k in ("name", "source"):
+                if not isinstance(v, str):
+                    raise ModelFileError(f"{path}: {k} must be a string, got {v!r}")
+            elif k == "p":
+                if not (isinstance(v, list) and all(isinstance(x, (int, float))
+                                                    and not isinstance(x, bool) for x in v)):
+                    raise ModelFileError(f"{path}: p must be a list of four numbers, got {v!r}")
+            elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ModelFileError(f"{path}: {k} must be a number, got {v!r}")
+        try:
+            return cls(**kwargs)
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: {exc}") from None
+
+
+AR_DRONE = VehicleModel()

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from ..model import vertical_model, x_axis_model, y_axis_model, yaw_rate_model
+from ..model import first_order_model, x_axis_model, y_axis_model
 from .mpc_settings import MPCSettings
 from .tuning import dlqr_scipy
 
@@ -24,8 +24,8 @@ def _stacked_model(s: MPCSettings):
     """Block-diagonal ``(F, G, E)``: ``x+ = F x + G u + E w``, ``w = [vpx, vpy, r_pad]``."""
     mx = x_axis_model(s.model_p).resample(s.Ts)
     my = y_axis_model(s.model_p).resample(s.Ts)
-    mz = vertical_model(s.Ts)
-    mr = yaw_rate_model(s.Ts)
+    mz = first_order_model(s.vz_time_constant, s.Ts)
+    mr = first_order_model(s.yaw_rate_time_constant, s.Ts)
     F = np.zeros((NX, NX))
     G = np.zeros((NX, NU))
     E = np.zeros((NX, 3))

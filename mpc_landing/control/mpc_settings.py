@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..model import THESIS_P, THESIS_TS
+from ..model import THESIS_P, THESIS_TS, VZ_TIME_CONSTANT, YAW_RATE_TIME_CONSTANT
 
 
 def _check(cond, name, msg):
@@ -60,6 +60,8 @@ class MPCSettings:
     terminal: str = "dare"  # "dare" (Riccati terminal weight) or "stage"
     qp_solver: str = "daqp"  # CasADi conic plugin: "daqp", "qpoases", "osqp", ...
     model_p: tuple[float, float, float, float] = THESIS_P  # p0..p3 of the design model
+    vz_time_constant: float = VZ_TIME_CONSTANT  # s, the design model's vertical speed, > 0
+    yaw_rate_time_constant: float = YAW_RATE_TIME_CONSTANT  # s, its yaw rate, > 0
 
     def __post_init__(self):
         _check(self.Ts > 0, "Ts", f"must be > 0 s, got {self.Ts}")
@@ -73,7 +75,8 @@ class MPCSettings:
         for name in ("q_pos", "q_vel", "q_tilt", "q_height", "q_vz", "q_yaw", "q_yaw_rate",
                      "fov_margin", "cone_radius", "slack_linear", "command_delay"):
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
-        for name in ("r_tilt", "r_vz", "r_yaw_rate", "slack_weight", "cone_slope"):
+        for name in ("r_tilt", "r_vz", "r_yaw_rate", "slack_weight", "cone_slope",
+                     "vz_time_constant", "yaw_rate_time_constant"):
             _check(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
         _check(len(self.fov_half_angles) == 2 and all(0 < a < math.pi / 2
                                                       for a in self.fov_half_angles),

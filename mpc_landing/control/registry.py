@@ -14,12 +14,13 @@ from typing import Callable
 
 import numpy as np
 
-from ..model import (THESIS_TS, arx_polynomials, thesis_axis_model, x_axis_model,
-                     y_axis_model)
+from ..model import (AR_DRONE, THESIS_TS, VehicleModel, arx_polynomials, thesis_axis_model,
+                     x_axis_model, y_axis_model)
 from ..units import MDEG_PER_RAD, MM_PER_M
 from .adaptive import AdaptivePID, AdaptivePIDSettings
 from .axes import AxisMPC, AxisPair, AxisPairSettings, MirroredAxis
-from .lqr import IntegralStateFeedback, si_controller, thesis_design
+from .lqr import (IntegralStateFeedback, si_controller, thesis_baseline_gains, thesis_design,
+                  thesis_lq_gains)
 from .mpc import LandingMPC, MPCSettings
 from .pid import PID, PIDSettings
 from .stc import SelfTuningRegulator, STCSettings
@@ -56,36 +57,51 @@ class ControllerSpec:
     name: str
     description: str
     axis: Callable[[float, float], object]  # (tilt_max rad, command_delay s) -> x-axis law
-    landing: Callable[[float, float], object]  # (tilt_max, command_delay) -> LandingController
+    # (tilt_max, command_delay, VehicleModel) -> LandingController
+    landing: Callable[[float, float, VehicleModel], object]
     uses_wind: bool = False  # the landing form reads LandingState.wind (the lander estimates it)
+    models: bool = False  # designed on any VehicleModel (else the AR.Drone's only)
+
+
+def _gains(name: str, model: VehicleModel):
+    """The thesis design ``name`` on ``model`` (the thesis's own, cached, for the AR.Drone)."""
+    if model == AR_DRONE:
+        return thesis_design(name)
+    m = thesis_axis_model(model.p, model.Ts)
+    if name == "pole":
+        return thesis_baseline_gains(10.0, m)
+    lq = thesis_lq_gains((100, 100, 100), 1.0, m)
+    return lq if name == "lqr" else type(lq)(lq.K1, lq.K2, 1.0)
 
 
 def _state_feedback(name: str, description: str) -> ControllerSpec:
     return ControllerSpec(
         name, description, lambda tilt, delay: si_controller(thesis_design(name), "x"),
-        lambda tilt, delay: AxisPair(si_controller(thesis_design(name), "x"),
-                                     si_controller(thesis_design(name), "y"),
-                                     AxisPairSettings(tilt_max=tilt)))
+        lambda tilt, delay, model: AxisPair(si_controller(_gains(name, model), "x"),
+                                            si_controller(_gains(name, model), "y"),
+                                            AxisPairSettings(tilt_max=tilt)), models=True)
 
 
 def _siso(name: str, description: str, make) -> ControllerSpec:
     return ControllerSpec(name, description, lambda tilt, delay: make(),
-                          lambda tilt, delay: AxisPair(make(), MirroredAxis(make()),
-                                                       AxisPairSettings(tilt_max=tilt)))
+                          lambda tilt, delay, model: AxisPair(make(), MirroredAxis(make()),
+                                                              AxisPairSettings(tilt_max=tilt)))
 
 
-def _lqi(axis: str, tilt: float) -> IntegralStateFeedback:
+def _lqi(axis: str, tilt: float, model: VehicleModel = AR_DRONE) -> IntegralStateFeedback:
     # the MPC's x-axis weights (SI) and q_int = 1 /(m^2 s^2): in `compare`, 16 % overshoot
     # on the 1 m step (integral action without set-point weighting) and an IAE in the gusty
     # wind of 4.1 m s against 24 for lqr-k3
-    m = x_axis_model() if axis == "x" else y_axis_model()
+    m = (x_axis_model if axis == "x" else y_axis_model)(model.p, model.Ts)
     s = MPCSettings()
     return IntegralStateFeedback(m, (s.q_tilt, s.q_vel, s.q_pos), s.r_tilt, q_int=1.0,
                                  u_limit=tilt)
 
 
-def _mpc_landing(tilt: float, delay: float) -> LandingMPC:
-    return LandingMPC(MPCSettings(tilt_max=tilt, command_delay=delay))
+def _mpc_settings(tilt: float, delay: float, model: VehicleModel = AR_DRONE) -> MPCSettings:
+    return MPCSettings(tilt_max=tilt, command_delay=delay, model_p=model.p,
+                       vz_time_constant=model.vz_time_constant,
+                       yaw_rate_time_constant=model.yaw_rate_time_constant)
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {s.name: s for s in (
@@ -100,11 +116,14 @@ CONTROLLERS: dict[str, ControllerSpec] = {s.name: s for s in (
     ControllerSpec("lqr-i", "LQ with integral action on the position error (not in the thesis: "
                    "the classical baseline for wind)",
                    lambda tilt, delay: _lqi("x", tilt),
-                   lambda tilt, delay: AxisPair(_lqi("x", tilt), _lqi("y", tilt),
-                                                AxisPairSettings(tilt_max=tilt))),
+                   lambda tilt, delay, model: AxisPair(_lqi("x", tilt, model),
+                                                       _lqi("y", tilt, model),
+                                                       AxisPairSettings(tilt_max=tilt)),
+                   models=True),
     ControllerSpec("mpc", "CasADi receding-horizon controller with tilt constraints",
                    lambda tilt, delay: AxisMPC(MPCSettings(tilt_max=tilt, command_delay=delay)),
-                   _mpc_landing, uses_wind=True),
+                   lambda tilt, delay, model: LandingMPC(_mpc_settings(tilt, delay, model)),
+                   uses_wind=True, models=True),
 )}
 
 
@@ -116,6 +135,13 @@ def spec(name: str) -> ControllerSpec:
         raise ValueError(f"controller: unknown {name!r} ({', '.join(CONTROLLERS)})") from None
 
 
-def landing_controller(name: str, tilt_max: float, command_delay: float):
-    """The landing controller ``name`` for a tilt limit (rad) and a command delay (s)."""
-    return spec(name).landing(tilt_max, command_delay)
+def landing_controller(name: str, tilt_max: float, command_delay: float,
+                       model: VehicleModel = AR_DRONE):
+    """The landing controller ``name`` for a tilt limit (rad), a command delay (s) and the
+    vehicle's model (a ValueError for a controller designed on the AR.Drone's only)."""
+    sp = spec(name)
+    if model != AR_DRONE and not sp.models:
+        raise ValueError(f"controller {name!r} is designed on the AR.Drone's model only; on "
+                         f"{model.name!r} fly one of "
+                         f"{', '.join(n for n, c in CONTROLLERS.items() if c.models)}")
+    return sp.landing(tilt_max, command_delay, model)

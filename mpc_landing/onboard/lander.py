@@ -26,6 +26,7 @@ from ..control.registry import landing_controller, spec
 from ..heliport.workspace import PAD_HEIGHT
 from ..units import body_to_world, wrap_angle
 from ..messages import Command, ControlState, Decision, Navdata, Sensors, TargetSetpoint
+from ..model import AR_DRONE, VehicleModel
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
 from .sequencer import Inputs, Sequencer, SequencerSettings, State
@@ -55,6 +56,7 @@ class LanderSettings:
     wind: WindSettings = field(default_factory=WindSettings)
     sequencer: SequencerSettings = field(default_factory=SequencerSettings)
     mode: str = "offboard"  # "offboard" (the controller flies) or "target" (the autopilot)
+    model: VehicleModel = AR_DRONE  # the vehicle's identified responses (the design model)
     # m, target mode: a pad estimate more uncertain (1-sigma) is not sent (the autopilot closes
     # on the target at altitude and sinks only within its acceptance radius: a coarse one helps)
     target_std: float = 1.5
@@ -89,10 +91,11 @@ class Lander:
         self.settings = s = settings
         self.estimator = PadEstimator(s.estimator)
         # the air velocity, estimated for the controllers that use it (the offset-free MPC)
-        self.wind = WindEstimator(s.wind) if spec(s.controller).uses_wind else None
+        self.wind = WindEstimator(s.wind, s.model.p) if spec(s.controller).uses_wind else None
         self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
         self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
-        self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay)
+        self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay,
+                                             s.model)
         self._nav: deque[tuple[float, Navdata]] = deque()
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
 

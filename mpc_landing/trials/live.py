@@ -27,6 +27,7 @@ from .loop import fly
 from ..onboard.lander import MODES, Lander, LanderSettings
 from ..onboard.sequencer import State
 from ..messages import ControlState, Limits
+from ..model import AR_DRONE, VehicleModel
 from .result import LandingResult, dead_reckoned
 from .safety import SafetyGuard, install
 from .wallclock import AutopilotClock, WallClock
@@ -46,6 +47,7 @@ class TrialSettings:
     pad_height: float = PAD_HEIGHT  # m, the pad's top above the floor
     command_delay: float = 0.1  # s, the command latency the controllers model
     limits: Limits = field(default_factory=Limits)
+    model: VehicleModel = AR_DRONE  # the vehicle's identified model (mpc-landing identify)
     dt: float = 0.033  # s, the control period (the controllers' sample time)
     duration: float = 120.0  # s, the longest flight
     min_navdata_rate: float = 10.0  # Hz, pre-flight
@@ -170,6 +172,23 @@ _TAKEN_OFF = {"offboard": (ControlState.TAKING_OFF, ControlState.HOVERING, Contr
 _ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)
 
 
+def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
+    """Wait for the take-off: offboard, the vehicle leaving the ground; target mode, the
+    autopilot's own take-off done (FLYING, and within 90 % of its take-off altitude: PX4
+    reports IN_AIR as it leaves the ground, and a land request during the climb ends it)."""
+    deadline = time.monotonic() + timeout
+    if not _wait_state(drone, _TAKEN_OFF[mode], timeout):
+        return False
+    target = getattr(drone, "takeoff_altitude", None)
+    if mode != "target" or target is None:
+        return True
+    while time.monotonic() < deadline:
+        if drone.navdata().altitude >= 0.9 * target:
+            return True
+        time.sleep(0.02)
+    return False
+
+
 def _wait_state(drone, states, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -198,7 +217,7 @@ def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
     rate = preflight(drone, link, s)
     lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
                                    tilt_max=s.limits.tilt_max, command_delay=s.command_delay,
-                                   mode=s.mode))
+                                   mode=s.mode, model=s.model))
     guard = SafetyGuard(drone, s, record)
     restore = install(guard) if install_signals else None
     return link, rate, lander, guard, restore, stops
@@ -232,7 +251,7 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
         drone.flat_trim()
         t_start = now()
         drone.takeoff()
-        if not _wait_state(drone, _TAKEN_OFF[s.mode], s.takeoff_timeout):
+        if not _wait_taken_off(drone, s.mode, s.takeoff_timeout):
             drone.land()
             raise TrialError(f"the vehicle did not take off within {s.takeoff_timeout:g} s")
         report = prior() if callable(prior) else prior

@@ -47,9 +47,11 @@ def sitl_params(kind: str, scenario) -> dict:
 def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = "mpc",
                   mode: str = "offboard", sitl=None, speedup: float = 5.0, instance: int = 0,
                   log_dir=None, settings=None, install_signals: bool = False,
-                  mechanics: str = "physics") -> RehearsalResult:
+                  mechanics: str = "physics", model=None) -> RehearsalResult:
     """One landing on a SITL autopilot (``vehicle``: "ardupilot-sitl" or "px4-sitl"; ``sitl``:
-    its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``."""
+    its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``; ``model``: the
+    vehicle's identified :class:`~mpc_landing.model.VehicleModel` (its delay is the command
+    delay the controllers model), else the AR.Drone's with the scenario's delay."""
     from ..heliport.client import HeliportClient
     from ..heliport.firmware import SimulatedHeliport
     from ..heliport.link import SerialHeliport
@@ -69,8 +71,9 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     k = kind_of(vehicle)
     s = settings or TrialSettings()
     # (the pad lies on SITL's ground; the take-off and landing wait in the autopilot's time)
-    s = replace(s, controller=controller, pad_height=0.0, command_delay=sc.command_delay,
-                mode=mode, min_frames=0)
+    s = replace(s, controller=controller, pad_height=0.0, mode=mode, min_frames=0,
+                command_delay=sc.command_delay if model is None else model.delay,
+                **({} if model is None else {"model": model}))
     proc = SitlProcess(vehicle, sitl, speedup, instance, sitl_params(vehicle, sc))
     # (the MCU at the autopilot's speed-up: the loop's heliport steps never wait for the wall)
     with SimulatedHeliport(speed=speedup) as sim, HeliportClient(sim.port, timeout=3.0) as hc:
@@ -123,6 +126,13 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
             if log is not None:
                 log.close()
     td = world.touchdown
-    touchdown = None if td is None else {**td._asdict(), "t": world.touchdown_t,
-                                         "fixes": world.fixes}
+    touchdown = None if td is None else {**{k: float(v) if k != "centred" else bool(v)
+                                            for k, v in td._asdict().items()},
+                                         "t": world.touchdown_t, "fixes": world.fixes}
+    if result.success and (td is None or not td.centred):
+        # (the flaps close fully on an empty pad too: the truth says whether the vehicle
+        # came down on it; the lander's verdict stands in the log, the rehearsal's is this)
+        result = replace(result, success=False, failure="the vehicle did not come down on "
+                         "the pad (SITL's truth)" if td is None else
+                         "the hull was not centred (SITL's truth)")
     return RehearsalResult(result, touchdown, world.error(), None if path is None else str(path))

@@ -1,0 +1,230 @@
+"""Identify a MAVLink vehicle's responses from step commands, as the thesis identified the
+AR.Drone (Sect. 4.2, Fig. 15): the horizontal axes in the thesis's form (``p0..p3`` by
+:func:`identification.stepfit.fit_axis_step`, pitch and roll each, navdata units), the vertical
+speed and the yaw rate as first-order responses (least squares on ``y(k+1) = a y(k) + b u(k-d)``),
+and the command delay ``d`` (the one that fits the tilt best).  The result is a
+:class:`~mpc_landing.model.VehicleModel` the controllers fly (``--model``).
+
+The flight (offboard, :class:`IdentifySettings`): take off to ``altitude``, hold level, then
+per axis a step and its opposite (so the vehicle comes back to rest), level in between:
+pitch, roll, vertical speed, yaw rate.  On a real vehicle fly it with room around it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ..messages import Command, ControlState, Limits
+from ..model import THESIS_TS, VehicleModel
+from ..units import MM_PER_M, pitch_to_navdata, roll_to_navdata
+from .wallclock import AutopilotClock, WallClock
+
+
+class IdentifyError(RuntimeError):
+    pass
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    altitude: float = 2.0  # m, where the steps are flown, (0.5, 10]
+    tilt: float = math.radians(6.0)  # rad, the tilt steps, (0, 0.3]
+    tilt_time: float = 1.5  # s each way, (0, 10]
+    vz: float = 0.4  # m/s, the vertical-speed steps, (0, 2]
+    vz_time: float = 1.5  # s each way
+    yaw_rate: float = 0.6  # rad/s, the yaw-rate steps, (0, 3]
+    yaw_time: float = 1.0  # s each way
+    settle: float = 2.0  # s level before and between steps
+    dt: float = THESIS_TS  # s, the command period (the model's Ts)
+    max_delay: float = 0.3  # s, the longest command delay tried
+
+    def __post_init__(self):
+        checks = (("altitude", 0.5 < self.altitude <= 10), ("tilt", 0 < self.tilt <= 0.3),
+                  ("tilt_time", 0 < self.tilt_time <= 10), ("vz", 0 < self.vz <= 2),
+                  ("vz_time", 0 < self.vz_time <= 10), ("yaw_rate", 0 < self.yaw_rate <= 3),
+                  ("yaw_time", 0 < self.yaw_time <= 10), ("settle", 0.5 <= self.settle <= 30),
+                  ("dt", 0.01 <= self.dt <= 0.2), ("max_delay", 0 <= self.max_delay <= 1))
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f"{name}: out of range, got {getattr(self, name)!r}")
+
+    def plan(self) -> list[tuple[str, float, Command]]:
+        """The flight: (axis, duration s, command) segments."""
+        level = Command(0.0, 0.0, 0.0, 0.0)
+        segs = [("level", self.settle, level)]
+        for axis, make, size, dur in (
+                ("pitch", lambda a: Command(a, 0.0, 0.0, 0.0), self.tilt, self.tilt_time),
+                ("roll", lambda a: Command(0.0, a, 0.0, 0.0), self.tilt, self.tilt_time),
+                ("vz", lambda a: Command(0.0, 0.0, a, 0.0), self.vz, self.vz_time),
+                ("yaw", lambda a: Command(0.0, 0.0, 0.0, a), self.yaw_rate, self.yaw_time)):
+            segs += [(axis, dur, make(size)), (axis, dur, make(-size)),
+                     (axis, self.settle, level)]
+        return segs
+
+
+class StepRecord(NamedTuple):
+    """Samples at the command period: the command and the navdata (SI, REP-103)."""
+
+    t: np.ndarray
+    axis: np.ndarray  # the plan segment's axis name per sample
+    command: np.ndarray  # (n, 4) pitch, roll, vz, yaw rate
+    attitude: np.ndarray  # (n, 2) pitch, roll
+    velocity: np.ndarray  # (n, 2) body x, y
+    vz: np.ndarray
+    yaw_rate: np.ndarray
+
+
+def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float = 120.0
+              ) -> StepRecord:
+    """Take off, fly :meth:`IdentifySettings.plan` offboard, land; the record.  ``vehicle``:
+    a connected, set-up :class:`~mpc_landing.links.mavlink.client.MavlinkVehicle`."""
+    vehicle.takeoff_altitude = s.altitude
+    vehicle.takeoff()
+    deadline = time.monotonic() + timeout
+    while vehicle.navdata().altitude < 0.9 * s.altitude:
+        if time.monotonic() > deadline or vehicle.fault is not None:
+            vehicle.land()
+            raise IdentifyError(f"the vehicle did not climb to {s.altitude:g} m "
+                                f"({vehicle.fault or 'timeout'})")
+        time.sleep(0.02)
+    clock = AutopilotClock(s.dt, vehicle) if vehicle.clock == "autopilot" else \
+        WallClock(s.dt, vehicle.now)
+    rows, k = [], 0
+    try:
+        for axis, duration, cmd in s.plan():
+            for _ in range(int(round(duration / s.dt))):
+                t = clock.tick(k)
+                k += 1
+                nav = vehicle.navdata()
+                hold = Command(cmd.pitch, cmd.roll,
+                               cmd.vz + (0.0 if axis == "vz" else
+                                         0.8 * (s.altitude - nav.altitude)), cmd.yaw_rate)
+                vehicle.send(hold)
+                rows.append((t, axis, cmd.pitch, cmd.roll, cmd.vz, cmd.yaw_rate, nav.pitch,
+                             nav.roll, *nav.velocity_body, nav.vz, nav.yaw_rate))
+                if vehicle.fault is not None:
+                    raise IdentifyError(f"the link stopped the flight: {vehicle.fault}")
+                if time.monotonic() > deadline:
+                    raise IdentifyError(f"the step flight took longer than {timeout:g} s")
+    finally:
+        vehicle.land()
+    a = np.array([r[2:] for r in rows], dtype=float)
+    return StepRecord(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+                      a[:, 0:4], a[:, 4:6], a[:, 6:8], a[:, 8], a[:, 9])
+
+
+def _first_order(u, y, max_lag: int):
+    """``y(k+1) = a y(k) + b u(k - d)``: the best d (least squares), a, b, the NRMSE fit %."""
+    from identification.stepfit import nrmse_fit
+
+    best = None
+    for d in range(max_lag + 1):
+        ud = np.concatenate([np.full(d, u[0]), u[:len(u) - d]])
+        (a, b), *_ = np.linalg.lstsq(np.column_stack([y[:-1], ud[:-1]]), y[1:], rcond=None)
+        sim = np.empty_like(y)
+        sim[0] = y[0]
+        for k in range(len(y) - 1):
+            sim[k + 1] = a * sim[k] + b * ud[k]
+        fit = nrmse_fit(y, sim)
+        if best is None or fit > best[3]:
+            best = (d, float(a), float(b), fit)
+    return best
+
+
+def fit_model(rec: StepRecord, s: IdentifySettings = IdentifySettings(),
+              name: str = "vehicle", source: str = "mpc-landing identify") -> tuple:
+    """The :class:`VehicleModel` of a step record and the fits (a dict of scalars)."""
+    from identification.stepfit import fit_axis_step
+
+    lags = int(round(s.max_delay / s.dt))
+    fits, axes = {}, []
+    for axis, col, to_nav, vsign in (("pitch", 0, pitch_to_navdata, 1.0),
+                                     ("roll", 1, roll_to_navdata, -1.0)):
+        sel = rec.axis == axis
+        if sel.sum() < 20:
+            raise IdentifyError(f"{axis}: too few samples ({int(sel.sum())})")
+        u = to_nav(rec.command[sel, col])
+        th = to_nav(rec.attitude[sel, col])
+        v = vsign * rec.velocity[sel, col] * MM_PER_M  # navdata: forward / right, mm/s
+        best = None
+        for d in range(lags + 1):
+            ud = np.concatenate([np.full(d, u[0]), u[:len(u) - d]])
+            try:
+                f = fit_axis_step(ud, th, v)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            score = f.fit_pitch + f.fit_velocity
+            if best is None or score > best[0]:
+                best = (score, d, f)
+        if best is None:
+            raise IdentifyError(f"{axis}: no fit")
+        _, d, f = best
+        p = np.array(f.p)
+        if axis == "roll":
+            p[2] = -p[2]  # (the roll model is the pitch model with +|p2|, navdata signs)
+        axes.append((p, d))
+        fits.update({f"{axis}_fit_tilt_pct": f.fit_pitch, f"{axis}_fit_velocity_pct":
+                     f.fit_velocity, f"{axis}_delay_s": d * s.dt,
+                     **{f"{axis}_p{i}": float(p[i]) for i in range(4)}})
+    p = np.mean([a[0] for a in axes], axis=0)
+    delay = float(np.mean([a[1] for a in axes])) * s.dt
+    out = {}
+    for axis, u, y in (("vz", rec.command[:, 2], rec.vz), ("yaw", rec.command[:, 3],
+                                                           rec.yaw_rate)):
+        sel = rec.axis == axis
+        d, a, b, fit = _first_order(u[sel], y[sel], lags)
+        if not 0 < a < 1:
+            raise IdentifyError(f"{axis}: not a stable first-order response (a = {a:.3f})")
+        out[axis] = -s.dt / math.log(a)
+        fits.update({f"{axis}_time_constant_s": out[axis], f"{axis}_gain": b / (1 - a),
+                     f"{axis}_delay_s": d * s.dt, f"{axis}_fit_pct": fit})
+    try:
+        model = VehicleModel(name, tuple(float(v) for v in p), out["vz"], out["yaw"],
+                             min(1.0, delay), s.dt, source)
+    except ValueError as exc:
+        raise IdentifyError(f"the fitted model is not a valid one: {exc}") from None
+    return model, fits
+
+
+def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "vehicle",
+             source: str = "mpc-landing identify") -> tuple:
+    """Set up ``vehicle``, fly the steps, fit: ``(model, fits, record)``."""
+    if vehicle.control_state not in (ControlState.LANDED, ControlState.DEFAULT):
+        raise IdentifyError(f"the vehicle is {vehicle.control_state.name.lower()}, not landed")
+    vehicle.setup(Limits(tilt_max=max(Limits().tilt_max, 1.5 * s.tilt),
+                         vz_max=max(Limits().vz_max, 1.5 * s.vz),
+                         yaw_rate_max=max(Limits().yaw_rate_max, 1.5 * s.yaw_rate),
+                         altitude_max=s.altitude + 2.0))
+    rec = fly_steps(vehicle, s)
+    model, fits = fit_model(rec, s, name, source)
+    return model, fits, rec
+
+
+def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySettings =
+                  IdentifySettings(), instance: int = 0) -> tuple:
+    """:func:`identify` on a SITL autopilot (``kind``: "ardupilot-sitl" or "px4-sitl")."""
+    from ..links.mavlink.client import MavlinkVehicle
+    from ..world.sitl import SitlProcess, kind_of, wait_for
+    from ..world.sitl_world import SitlTruth
+    from .sitl import BOOT_TIMEOUT, READY_TIMEOUT, sitl_params
+    from ..world.scenario import Scenario
+
+    k = kind_of(kind)
+    proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
+    drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot")
+    truth = SitlTruth(proc.truth_endpoint, k.autopilot)
+    try:
+        truth.start()
+        proc.start()
+        drone.connect(BOOT_TIMEOUT)
+        wait_for(lambda: truth.prearm_ok, READY_TIMEOUT, "pre-arm checks passing", proc)
+        return identify(drone, s, name=f"{kind} (SITL, quadrotor)",
+                        source=f"mpc-landing identify --vehicle {kind}, speed-up {speedup:g}")
+    finally:
+        drone.close()
+        truth.close()
+        proc.stop()
