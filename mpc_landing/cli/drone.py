@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
+from pathlib import Path
 
 from .common import UsageError, _emit, _floats, count, folder_out, image_out, number, \
     readable_file, seed
@@ -94,16 +96,33 @@ def cmd_emulate(args) -> int:
     return 0
 
 
+def _vehicle_model(args):
+    """The ``--model`` file's VehicleModel (validated at the edge), or None."""
+    from ..model import ModelFileError, VehicleModel
+
+    if getattr(args, "model", None) is None:
+        return None
+    try:
+        return VehicleModel.load(args.model)
+    except ModelFileError as exc:
+        raise UsageError(f"--model: {exc}") from None
+
+
 def _settings(args):
+    from ..control.registry import landing_controller
     from ..trials.live import TrialSettings
 
+    model = _vehicle_model(args)
     try:
-        return TrialSettings(controller=args.controller, max_height=args.max_height,
-                             max_distance=args.max_distance, land_battery=args.land_battery,
-                             duration=args.duration, command_delay=args.command_delay,
-                             mode=args.mode)
+        s = TrialSettings(controller=args.controller, max_height=args.max_height,
+                          max_distance=args.max_distance, land_battery=args.land_battery,
+                          duration=args.duration, command_delay=args.command_delay,
+                          mode=args.mode, **({} if model is None else {"model": model}))
+        if model is not None:  # (a controller with no design on this model: say so now)
+            landing_controller(s.controller, s.limits.tilt_max, s.command_delay, model)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    return s
 
 
 def _trial_lines(head: str, s: dict) -> list[str]:
@@ -195,15 +214,33 @@ def cmd_rehearse(args) -> int:
     if args.mode == "target" and args.vehicle == "ardrone":
         raise UsageError("--mode target: the autopilot lands, so it needs --vehicle px4 or "
                          "ardupilot")
+    from ..trials.identify import IdentifyError
+    from ..trials.sitl import SITL_VEHICLES, rehearse_sitl
+    from ..world.sitl import SitlError, sitl_binary
+
+    sitl = args.vehicle in SITL_VEHICLES
+    if sitl:
+        try:
+            binary = sitl_binary(args.vehicle, args.sitl)
+        except SitlError as exc:
+            raise UsageError(str(exc)) from None
+    elif args.sitl is not None:
+        raise UsageError("--sitl: only with --vehicle ardupilot-sitl or px4-sitl")
     runs = []
     for i in range(args.runs):
         sd = args.seed + i
         try:
-            r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
-                         install_signals=args.runs == 1, vehicle=args.vehicle, mode=args.mode,
-                         port=args.port)
+            if sitl:
+                r = rehearse_sitl(args.vehicle, args.scenario, sd, args.controller, args.mode,
+                                  binary, args.speedup, args.instance, args.log, s,
+                                  install_signals=args.runs == 1,
+                                  model=None if s.model.name == "ar.drone" else s.model)
+            else:
+                r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
+                             install_signals=args.runs == 1, vehicle=args.vehicle,
+                             mode=args.mode, port=args.port)
         except (FirmwareError, HeliportError, ARDroneError, MavlinkError, TrialError,
-                RehearsalError, EmulatorError) as exc:
+                RehearsalError, EmulatorError, SitlError, IdentifyError) as exc:
             raise UsageError(str(exc)) from None
         summ = r.trial.summary()
         summ.update(seed=sd, touchdown_error_m=r.error_m, touchdown=r.touchdown, log=r.log)
@@ -295,7 +332,58 @@ def _trial_options(p) -> None:
                    help="land when the battery falls below this fraction")
     p.add_argument("--duration", type=number(0, 3600, "s"), default=120.0,
                    help="the longest flight (s)")
+    p.add_argument("--model", type=readable_file,
+                   help="the vehicle's identified model (mpc-landing identify); default: the "
+                   "AR.Drone's (thesis Sect. 4.2)")
     p.add_argument("--json", action="store_true")
+
+
+def cmd_identify(args) -> int:
+    from ..protocols.mavlink import MavlinkError
+    from ..trials.identify import IdentifyError, IdentifySettings, identify, identify_sitl
+    from ..world.sitl import SitlError, sitl_binary
+
+    try:
+        s = IdentifySettings(altitude=args.altitude, tilt=math.radians(args.tilt))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out.exists() and not args.out.is_file():
+        raise UsageError(f"--out: {args.out} is not a file")
+    try:
+        if args.vehicle is not None:
+            binary = sitl_binary(args.vehicle, args.sitl)
+            print(f"identify: {args.vehicle} at speed-up {args.speedup:g} ...", flush=True)
+            model, fits, _ = identify_sitl(args.vehicle, binary, args.speedup, s)
+        else:
+            from ..links.mavlink.client import MavlinkVehicle
+
+            drone = MavlinkVehicle(args.mavlink)
+            try:
+                drone.connect()
+                model, fits, _ = identify(drone, s, name=args.name,
+                                          source=f"mpc-landing identify --mavlink {args.mavlink}")
+            finally:
+                drone.close()
+    except (SitlError, MavlinkError, IdentifyError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    model.save(args.out, fits)
+    out = {"model": str(args.out), "p": list(model.p), "speed_per_tilt": model.speed_per_tilt,
+           "tilt_time_constant": model.tilt_time_constant,
+           "velocity_time_constant": model.velocity_time_constant,
+           "vz_time_constant": model.vz_time_constant,
+           "yaw_rate_time_constant": model.yaw_rate_time_constant, "delay": model.delay,
+           "fits": fits}
+    _emit(out, args.json, [
+        f"{model.name}: p = {', '.join(f'{v:.4g}' for v in model.p)}",
+        f"  {model.speed_per_tilt:.1f} m/s per rad of tilt; tilt time constant "
+        f"{model.tilt_time_constant:.3f} s, velocity {model.velocity_time_constant:.2f} s; "
+        f"vertical speed {model.vz_time_constant:.3f} s, yaw rate "
+        f"{model.yaw_rate_time_constant:.3f} s; delay {model.delay:.3f} s",
+        f"  fits: pitch {fits['pitch_fit_tilt_pct']:.0f} / {fits['pitch_fit_velocity_pct']:.0f} %,"
+        f" roll {fits['roll_fit_tilt_pct']:.0f} / {fits['roll_fit_velocity_pct']:.0f} %, "
+        f"vz {fits['vz_fit_pct']:.0f} %, yaw {fits['yaw_fit_pct']:.0f} %",
+        f"model file: {args.out} (fly it: --model {args.out})"])
+    return 0
 
 
 def add_parsers(sub) -> None:
@@ -352,7 +440,17 @@ def add_parsers(sub) -> None:
     rh.add_argument("--runs", type=count(1, 10000), default=1)
     rh.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="the emulator's loopback address")
-    rh.add_argument("--vehicle", choices=("ardrone", "px4", "ardupilot"), default="ardrone")
+    rh.add_argument("--vehicle", choices=("ardrone", "px4", "ardupilot", "ardupilot-sitl",
+                                          "px4-sitl"), default="ardrone",
+                    help="the AR.Drone or autopilot emulator, or a real autopilot in SITL "
+                    "(ArduCopter, PX4 SIH; the binary from --sitl, ARDUPILOT_SITL or PX4_SITL)")
+    rh.add_argument("--sitl", help="the SITL binary (arducopter with copter.parm beside it, or "
+                    "PX4's bin/px4 with its etc/ beside bin/)")
+    rh.add_argument("--speedup", type=number(1, 50, low_open=False), default=5.0,
+                    help="SITL: simulated seconds per wall second (the lander steps on the "
+                    "autopilot's time)")
+    rh.add_argument("--instance", type=count(0, 9), default=0,
+                    help="SITL: the instance (its own ports: run several side by side)")
     rh.add_argument("--mode", choices=("offboard", "target"), default="offboard",
                     help="with a MAVLink vehicle: offboard (the lander flies) or target (the "
                     "autopilot lands on LANDING_TARGET)")
@@ -361,6 +459,26 @@ def add_parsers(sub) -> None:
     rh.add_argument("--log", type=folder_out, help="write each run's flight log here")
     rh.set_defaults(func=cmd_rehearse, command_delay=0.1)
     _trial_options(rh)
+
+    idp = sub.add_parser("identify", help="identify a MAVLink vehicle's responses from step "
+                         "commands (the thesis's axis model, Sect. 4.2) into a model file the "
+                         "controllers fly (--model)")
+    where = idp.add_mutually_exclusive_group(required=True)
+    where.add_argument("--vehicle", choices=("ardupilot-sitl", "px4-sitl"),
+                       help="a real autopilot in SITL (binary: --sitl, ARDUPILOT_SITL, PX4_SITL)")
+    where.add_argument("--mavlink", help="a vehicle's MAVLink endpoint (udpin:HOST:PORT); it "
+                       "takes off and flies the steps: give it room")
+    idp.add_argument("--sitl", help="the SITL binary")
+    idp.add_argument("--speedup", type=number(1, 50, low_open=False), default=5.0,
+                     help="SITL: simulated seconds per wall second")
+    idp.add_argument("--out", type=Path, required=True, help="the model file to write (TOML)")
+    idp.add_argument("--name", default="vehicle", help="the model's name (with --mavlink)")
+    idp.add_argument("--altitude", type=number(0.5, 10, "m"), default=2.0,
+                     help="where the steps are flown (m)")
+    idp.add_argument("--tilt", type=number(0, 17, "deg"), default=6.0,
+                     help="the tilt steps (deg)")
+    idp.add_argument("--json", action="store_true")
+    idp.set_defaults(func=cmd_identify)
 
     rp = sub.add_parser("replay", help="re-run the lander on a flight log's inputs")
     rp.add_argument("log", type=readable_file, help="a flight log (.sqlite)")
