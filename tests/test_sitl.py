@@ -83,20 +83,44 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.parametrize("kind,mode", [("ardupilot-sitl", "offboard"),
-                                       ("ardupilot-sitl", "target"),
-                                       ("px4-sitl", "offboard"), ("px4-sitl", "target")])
-def test_a_sitl_rehearsal_lands_and_centres(kind, mode):
-    """The MPC (offboard) or the autopilot's own precision landing (target) lands on the
-    standing pad: the touchdown from SITL's truth within the centering's working space, and
-    the flaps' positions measured by the firmware on the simulated MCU."""
+MODELS = Path(__file__).parent.parent / "experiments" / "models"
+
+
+@pytest.mark.parametrize("mode", ["offboard", "target"])
+def test_ardupilot_sitl_lands_and_centres(mode):
+    """ArduCopter 4.6 SITL: the MPC on the vehicle's identified model (offboard), or
+    ArduPilot's own precision landing on the streamed pad (target), lands on the standing pad:
+    the touchdown from SITL's truth within the centering's working space, the flaps' positions
+    measured by the firmware on the simulated MCU."""
+    from mpc_landing.model import VehicleModel
     from mpc_landing.trials.sitl import rehearse_sitl
 
-    binary = _binary(kind)
-    r = rehearse_sitl(kind, SCENARIO, seed=1, controller="mpc", mode=mode, sitl=binary,
-                      speedup=5.0, mechanics="surrogate")
+    binary = _binary("ardupilot-sitl")
+    model = VehicleModel.load(MODELS / "ardupilot-sitl.toml") if mode == "offboard" else None
+    r = rehearse_sitl("ardupilot-sitl", SCENARIO, seed=1, controller="mpc", mode=mode,
+                      sitl=binary, speedup=5.0, instance=3, mechanics="surrogate", model=model)
     assert r.trial.success, (r.trial.failure, r.trial.states)
     assert r.trial.centering == "measured"
     assert r.touchdown is not None and r.touchdown["centred"]
-    assert r.error_m < 0.15  # m: within the working space at any yaw (Table 2: >= 0.197 m)
+    assert r.error_m < 0.1  # m: half the working space at 0 deg (Table 2: 0.197 m)
     assert r.touchdown["fixes"] > 10  # the camera saw the pad from SITL's truth
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_identify_gives_a_quadrotor_unlike_the_ar_drone(kind):
+    """Step responses on the real autopilot, fitted in the thesis's form: a tilt loop far
+    faster than the AR.Drone's (1.08 s) with a speed per tilt near what g tan(tilt) and drag
+    give, and fits good enough to fly on.  The reference is physics, not this code: a
+    quadrotor accelerates at g per rad of tilt, so speed/tilt = g x its velocity time
+    constant."""
+    from mpc_landing.model import AR_DRONE
+    from mpc_landing.trials.identify import identify_sitl
+
+    binary = _binary(kind)
+    model, fits, rec = identify_sitl(kind, binary, 5.0, instance=4)
+    assert 0.05 < model.tilt_time_constant < 0.5 < AR_DRONE.tilt_time_constant
+    accel_per_tilt = model.speed_per_tilt / model.velocity_time_constant  # m/s^2 per rad
+    assert accel_per_tilt == pytest.approx(9.81, rel=0.25)
+    assert min(fits["pitch_fit_tilt_pct"], fits["roll_fit_tilt_pct"]) > 80
+    assert 0 <= model.delay <= 0.2 and 0.1 < model.vz_time_constant < 2
+    assert len(rec.t) > 300

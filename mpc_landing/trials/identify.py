@@ -216,7 +216,7 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
     k = kind_of(kind)
     proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
     drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot")
-    truth = SitlTruth(proc.truth_endpoint, k.autopilot)
+    truth = SitlTruth(proc.truth_endpoint, k.autopilot, peer=proc.truth_peer)
     try:
         truth.start()
         proc.start()

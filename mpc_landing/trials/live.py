@@ -174,7 +174,7 @@ _ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)
 
 def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
     """Wait for the take-off: offboard, the vehicle leaving the ground; target mode, the
-    autopilot's own take-off done (FLYING, and within 90 % of its take-off altitude: PX4
+    autopilot's own take-off done (FLYING, and at 80 % of its take-off altitude: PX4
     reports IN_AIR as it leaves the ground, and a land request during the climb ends it)."""
     deadline = time.monotonic() + timeout
     if not _wait_state(drone, _TAKEN_OFF[mode], timeout):
@@ -183,7 +183,7 @@ def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
     if mode != "target" or target is None:
         return True
     while time.monotonic() < deadline:
-        if drone.navdata().altitude >= 0.9 * target:
+        if drone.navdata().altitude >= 0.8 * target:
             return True
         time.sleep(0.02)
     return False

@@ -84,7 +84,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                                clock="autopilot",
                                takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0)
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
-        truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample)
+        truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample, proc.truth_peer)
         log = path = None
         try:
             truth.start()

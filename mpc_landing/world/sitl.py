@@ -12,8 +12,9 @@ autopilot's telemetry, commands) and the **truth** link, which only the simulate
   ArduPilot's ``copter.parm`` beside the binary plus this module's own file (precision landing
   from MAVLink, ``PLND_TYPE`` 1, and the scenario's ``SIM_WIND_*``).
 * PX4 (``bin/px4``, ``px4_sitl_default``, airframe 10040 ``sihsim_quadx``): it sends its
-  onboard link to 127.0.0.1:14540+N and its GCS link to 127.0.0.1:14550+N (PX4's own ports,
-  instance N); ``PX4_SIM_SPEED_FACTOR`` is its speed-up.
+  onboard link to 127.0.0.1:14540+N (PX4's own port, instance N); its GCS link (port 18570+N)
+  streams to whoever speaks to it first on loopback: the truth link; ``PX4_SIM_SPEED_FACTOR``
+  is its speed-up.
 """
 
 from __future__ import annotations
@@ -57,8 +58,10 @@ KINDS = {
 
 # ArduCopter: the lander's and the truth's UDP ports (instance N adds 10 N)
 ARDUPILOT_PORTS = (14720, 14721)
-# PX4's own: the onboard link sends to 14540 + N, the GCS link to 14550 + N
-PX4_PORTS = (14540, 14550)
+# PX4's own: the onboard link sends to 14540 + N; its GCS link listens on 18570 + N and sends
+# to 14550 (every instance: so the truth link binds its own port, 14600 + N, and speaks first)
+PX4_PORTS = (14540, 14600)
+PX4_GCS_PORT = 18570
 
 
 def kind_of(name: str) -> SitlKind:
@@ -113,6 +116,9 @@ class SitlProcess:
             lander, truth = (p + instance for p in PX4_PORTS)
         self.lander_endpoint = f"udpin:127.0.0.1:{lander}"
         self.truth_endpoint = f"udpin:127.0.0.1:{truth}"
+        # where the truth link sends first (PX4 then streams its GCS link to it), or None
+        self.truth_peer = None if self.kind.autopilot == "ardupilot" else \
+            ("127.0.0.1", PX4_GCS_PORT + instance)
         self.scratch: Path | None = None
         self.proc: subprocess.Popen | None = None
         self._log = None

@@ -60,9 +60,10 @@ class TruthSample(NamedTuple):
 
 class SitlTruth:
     """The truth link of one SITL autopilot (``autopilot``: "ardupilot" or "px4"), read by a
-    thread; ``on_sample(sample)`` sees each sample (on that thread)."""
+    thread; ``on_sample(sample)`` sees each sample (on that thread).  ``peer``: where to speak
+    first (PX4's GCS link streams to its first loopback peer); else the first sender."""
 
-    def __init__(self, endpoint: str, autopilot: str, on_sample=None):
+    def __init__(self, endpoint: str, autopilot: str, on_sample=None, peer=None):
         self.kind, self.host, self.port = parse_endpoint(endpoint)
         self.autopilot = autopilot
         self.on_sample = on_sample or (lambda s: None)
@@ -74,7 +75,8 @@ class SitlTruth:
         self._encoder = Encoder(255, 190)
         self._origin = None  # (lat, lon, alt) of the first sample, deg, deg, m
         self._boot_ms = None  # ArduPilot: the truth link's latest ATTITUDE time
-        self._peer = None
+        self._peer = peer  # (host, port) to speak to first (PX4's GCS link), else learnt
+        self._system = 1  # the autopilot's system id (PX4 instance N: N + 1), from its heartbeat
         self._stop = threading.Event()
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((self.host, self.port))
@@ -108,7 +110,8 @@ class SitlTruth:
                MSG_HIL_STATE_QUATERNION, 1)
         for mid in ids:
             rate = 2.0 if mid == 1 else TRUTH_RATE
-            self._send(tx.command_long_encode(1, 1, 511, 0, mid, 1e6 / rate, 0, 0, 0, 0, 0))
+            self._send(tx.command_long_encode(self._system, 1, 511, 0, mid, 1e6 / rate, 0, 0,
+                                              0, 0, 0))
 
 
     def _run(self) -> None:
@@ -138,7 +141,9 @@ class SitlTruth:
 
     def _take(self, msg) -> None:
         kind = msg.get_type()
-        if kind == "ATTITUDE":
+        if kind == "HEARTBEAT" and msg.autopilot in (3, 12):
+            self._system = msg.get_srcSystem()
+        elif kind == "ATTITUDE":
             self._boot_ms = msg.time_boot_ms
         elif kind == "STATUSTEXT":
             self.statustext.append(msg.text.rstrip("\x00"))

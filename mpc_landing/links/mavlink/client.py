@@ -314,9 +314,12 @@ class MavlinkVehicle(LinkHealth):
             if self._wanted_mode == mode:
                 return
             self._wanted_mode = mode
-        if mode == "land" and self.autopilot == "px4":
-            # the precision-landing mode: 2 = required (target mode), 0 = none
-            self.command(21, 0.0, 2.0 if self.target_mode else 0.0, wait=None)
+        if mode == "land" and self.autopilot == "px4" and self.target_mode:
+            # PX4's precision landing is its own mode, AUTO_PRECLAND (NAV_LAND with param2 = 2
+            # lands where it is: seen on PX4 1.17 SITL, "Landing at current position")
+            self.command(*self._mode_params("precland"), wait=None)
+        elif mode == "land" and self.autopilot == "px4":
+            self.command(21, 0.0, 0.0, wait=None)
         else:
             self.command(*self._mode_params(mode), wait=None)
 
@@ -395,14 +398,20 @@ class MavlinkVehicle(LinkHealth):
         heading), "hold" leaves it hovering; the pad goes out as ``LANDING_TARGET`` while the
         setpoint carries it and the vehicle's local position is known."""
         position = self.telemetry.position_ned
-        if sp.action == "turn":
+        if sp.action == "turn" and self.autopilot == "px4":
+            # (PX4 1.17 refuses DO_REPOSITION in OFFBOARD, MAV_RESULT 3: it turns where it is
+            # on an offboard position setpoint with the heading)
+            self._heading = sp.heading
+            if position is not None:
+                self._goto(position, (0.0, 0.0), None, sp.heading)
+        elif sp.action == "turn":
             if self._heading != sp.heading:
                 self._heading = sp.heading
                 self.yaw_to(sp.heading)
         else:
             self._heading = None
-            if sp.action == "land" or (sp.action == "goto" and self.autopilot == "px4"):
-                self.land()  # (PX4's precision landing closes on the target before it sinks)
+            if sp.action == "land":
+                self.land()
             elif sp.action == "goto" and sp.rel is not None and position is not None:
                 self._goto(position, sp.rel, None if sp.height is None else
                            sp.pad_height + sp.height)
@@ -415,17 +424,30 @@ class MavlinkVehicle(LinkHealth):
         self.sent.append((sent, "target"))
         self.feed.sent(sent)
 
-    def _goto(self, position_ned, rel_world, altitude: float | None) -> None:
-        """ArduPilot: GUIDED, and a ``SET_POSITION_TARGET_LOCAL_NED`` (position only) over the
-        pad (the vehicle's local position + ``rel_world``, ENU) at ``altitude`` (m, local; None:
-        the present one)."""
-        self._ask_mode("guided")
+    def _goto(self, position_ned, rel_world, altitude: float | None,
+              heading: float | None = None) -> None:
+        """A ``SET_POSITION_TARGET_LOCAL_NED`` (position only) over the pad (the vehicle's
+        local position + ``rel_world``, ENU) at ``altitude`` (m, local; None: the present
+        one), flown by the autopilot's position control: ArduPilot in GUIDED, PX4 in OFFBOARD
+        (asked once a few setpoints went out: PX4's precision landing would search for the
+        target only from where it is, and sinks while it closes)."""
+        if self.autopilot == "px4":
+            with self._lock:
+                self._setpoints += 1
+                ask = self._setpoints >= SETPOINTS_BEFORE_OFFBOARD
+            if ask:
+                self._ask_mode("offboard")
+        else:
+            self._ask_mode("guided")
         n, e, d = position_ned
         if altitude is not None:
             d = -altitude
+        mask, yaw = POSITION_ONLY, 0.0
+        if heading is not None:  # (and the heading: ENU -> NED)
+            mask, yaw = POSITION_ONLY & ~1024, yaw_enu_to_ned(heading)
         self._send(self._tx.set_position_target_local_ned_encode(
-            int(1000 * self.now()) & 0xFFFFFFFF, self.system or 1, 1, 1, POSITION_ONLY,
-            n + rel_world[1], e + rel_world[0], d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            int(1000 * self.now()) & 0xFFFFFFFF, self.system or 1, 1, 1, mask,
+            n + rel_world[1], e + rel_world[0], d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw, 0.0))
 
     def landing_target(self, t: float, pad_world, rel_world, pad_height: float) -> None:
         """One ``LANDING_TARGET`` (type 2, vision fiducial, position form) for the pad at

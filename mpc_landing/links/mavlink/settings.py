@@ -8,7 +8,7 @@ import math
 from ...messages import Limits
 
 # (main mode, sub mode) for PX4, the mode number for ArduPilot Copter
-PX4_MODES = {"hold": (4, 3), "offboard": (6, 0), "land": (4, 6)}
+PX4_MODES = {"hold": (4, 3), "offboard": (6, 0), "land": (4, 6), "precland": (4, 9)}
 ARDUPILOT_MODES = {"hold": 5, "offboard": 20, "land": 9, "guided": 4}
 
 

@@ -1,0 +1,132 @@
+"""Landings on real autopilots in SITL (issue 32): per autopilot, the MPC and the LQ flying
+offboard on the vehicle's identified model, and the autopilot's own precision landing fed by
+the same estimator (target mode), on the standing pad; each cell seeded landings with its
+success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
+land and the failures counted.
+
+    ARDUPILOT_SITL=../shared/sitl/arducopter PX4_SITL=../shared/px4-sitl/bin/px4 \\
+        .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
+        [--json docs/sitl_landings.json]
+
+The autopilots run side by side (one process each, their own ports); a cell's landings one
+after the other.  The models are experiments/models/<autopilot>.toml (``mpc-landing identify``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / "experiments" / "sitl_standing.toml"
+CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells: also lqr-i
+
+
+def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
+             speedup: float) -> dict:
+    from mpc_landing.model import VehicleModel
+    from mpc_landing.stats import failure_kind
+    from mpc_landing.trials.sitl import rehearse_sitl
+
+    model = VehicleModel.load(ROOT / "experiments" / "models" / f"{kind}.toml")
+    rows = []
+    for i in range(runs):
+        t0 = time.monotonic()
+        try:
+            r = rehearse_sitl(kind, SCENARIO, seed0 + i, controller, mode, speedup=speedup,
+                              model=model if mode == "offboard" else None)
+            ok, err, fail = r.trial.success, r.error_m, r.trial.failure
+            states = r.trial.states
+            t_land = next((t for t, st, _ in states if st == "touchdown"), None)
+            t_start = states[0][0] if states else None
+            dur = None if t_land is None or t_start is None else t_land - t_start
+        except Exception as exc:  # noqa: BLE001 - a landing that could not run counts, named
+            ok, err, fail, dur = False, None, f"{type(exc).__name__}: {exc}", None
+        rows.append({"seed": seed0 + i, "success": bool(ok), "error_m": err,
+                     "time_to_land_s": dur, "failure": fail,
+                     "wall_s": time.monotonic() - t0})
+        print(f"{kind} {controller} {mode} seed {seed0 + i}: {'ok' if ok else 'FAIL'} "
+              f"err {'-' if err is None else f'{1000 * err:.0f} mm'} "
+              f"{'' if ok else fail}", flush=True)
+    n_ok = sum(r["success"] for r in rows)
+    from mpc_landing.stats import wilson_interval
+
+    lo, hi = wilson_interval(n_ok, len(rows))
+    errs = [r["error_m"] for r in rows if r["success"] and r["error_m"] is not None]
+    times = [r["time_to_land_s"] for r in rows if r["success"] and r["time_to_land_s"]]
+    return {"autopilot": kind, "controller": controller if mode == "offboard" else
+            "autopilot precision landing", "mode": mode, "runs": len(rows), "success": n_ok,
+            "wilson95": [lo, hi],
+            "error_median_m": float(np.median(errs)) if errs else None,
+            "error_p95_m": float(np.percentile(errs, 95)) if errs else None,
+            "time_to_land_median_s": float(np.median(times)) if times else None,
+            "failures": dict(Counter(failure_kind(r["failure"]) for r in rows
+                                     if not r["success"])),
+            "wall_s": sum(r["wall_s"] for r in rows), "landings": rows}
+
+
+def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells) -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup) for c, m in cells]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--speedup", type=float, default=5.0)
+    ap.add_argument("--autopilots", default="ardupilot-sitl,px4-sitl")
+    ap.add_argument("--cells", default=",".join(f"{c}:{m}" for c, m in CELLS),
+                    help="controller:mode pairs (mode offboard or target)")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    cells = []
+    for item in a.cells.split(","):
+        c, _, m = item.strip().partition(":")
+        if m not in ("offboard", "target"):
+            ap.error(f"--cells: {item!r} is not CONTROLLER:offboard or CONTROLLER:target")
+        cells.append((c, m))
+    kinds = [k.strip() for k in a.autopilots.split(",") if k.strip()]
+    from mpc_landing.world.sitl import SitlError, sitl_binary
+
+    for k in kinds:
+        try:
+            sitl_binary(k)
+        except SitlError as exc:
+            print(f"sitl_landings: {exc}", file=sys.stderr)
+            return 2
+    t0 = time.monotonic()
+    with ProcessPoolExecutor(len(kinds)) as pool:
+        futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells)
+                   for k in kinds]
+        cells = [c for f in futures for c in f.result()]
+    print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
+          f"{a.speedup:g}, standing pad ({SCENARIO.name}); {time.monotonic() - t0:.0f} s wall")
+    print("| autopilot | lander | success | Wilson 95 % | error median | p95 | time to land "
+          "| failures |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in cells:
+        def mm(v):
+            return "-" if v is None else f"{1000 * v:.0f} mm"
+        lo, hi = c["wilson95"]
+        fails = ", ".join(f"{k} {v}" for k, v in c["failures"].items()) or "-"
+        t = "-" if c["time_to_land_median_s"] is None else f"{c['time_to_land_median_s']:.1f} s"
+        who = c["controller"] + (" (offboard, identified model)" if c["mode"] == "offboard"
+                                 else "")
+        print(f"| {c['autopilot']} | {who} | {c['success']}/{c['runs']} | "
+              f"{100 * lo:.0f}-{100 * hi:.0f} % | {mm(c['error_median_m'])} | "
+              f"{mm(c['error_p95_m'])} | {t} | {fails} |")
+    if a.json:
+        a.json.write_text(json.dumps({"runs": a.runs, "seed": a.seed, "speedup": a.speedup,
+                                      "cells": cells}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
