@@ -4,7 +4,7 @@ the same estimator (target mode), on the standing pad; each cell seeded landings
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
 land and the failures counted.
 
-    ARDUPILOT_SITL=../shared/sitl/arducopter PX4_SITL=../shared/px4-sitl/bin/px4 \\
+    ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
         .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
         [--json docs/sitl_landings.json]
 

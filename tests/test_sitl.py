@@ -2,7 +2,7 @@
 with their own physics and EKF; the lander flies it over MAVLink on the autopilot's clock.
 
 These run when ``ARDUPILOT_SITL`` / ``PX4_SITL`` name the binaries (``.ci/run`` sets them to
-``../shared/``'s builds when those exist); without them they skip, saying how to get each.
+the CI machine's builds when those exist); without them they skip, saying how to get each.
 Every socket is on loopback, every wait bounded (the rehearsal's own timeouts).
 """
 
