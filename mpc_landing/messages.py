@@ -94,6 +94,7 @@ class TargetSetpoint(NamedTuple):
     heading: float = 0.0  # rad, REP-103 yaw to turn to ("turn")
     pad_height: float = 0.0  # m, the pad's top above the floor (the target's height)
     height: float | None = None  # m above the pad to "goto" at (None: the present height)
+    offset: tuple[float, float] = (0.0, 0.0)  # m, "goto" this far from the pad (a search)
 
 
 class PadFix(NamedTuple):

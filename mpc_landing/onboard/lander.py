@@ -215,4 +215,5 @@ class Lander:
         return TargetSetpoint(action, (x[0], x[1]) if send else None,
                               0.0 if self._heading is None else self._heading,
                               self.settings.pad_height,
-                              seq.s.search_height if action == "goto" else None)
+                              seq.s.search_height if action == "goto" else None,
+                              out.offset if action == "goto" else (0.0, 0.0))

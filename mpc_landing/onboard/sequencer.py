@@ -245,6 +245,12 @@ class Sequencer:
     def _out_target(self, inp: Inputs, req: str | None) -> Outputs:
         return Outputs("target", 0.0, self._yaw_target, False, False, req)
 
+    def _out_target_approach(self, inp: Inputs, req: str | None) -> Outputs:
+        # (the autopilot flies over the estimate; without a fix for search_delay, over the
+        # spiral around it, as ACQUIRE searches offboard)
+        return Outputs("target", 0.0, self._yaw_target, False, False, req,
+                       *self._search_offset(inp))
+
     def _done(self, t: float, how: str, reason: str) -> None:
         self.centering = how
         self._go(t, State.DONE, reason)
@@ -306,5 +312,6 @@ _TARGET_TRANSITIONS = {State.TAKEOFF: Sequencer._target_takeoff,
                        State.APPROACH: Sequencer._target_approach,
                        State.ALIGN: Sequencer._target_align, State.FINAL: Sequencer._target_final,
                        State.TOUCHDOWN: Sequencer._touchdown, State.CENTER: Sequencer._center}
-_TARGET_OUTPUTS = dict.fromkeys((State.IDLE, State.TAKEOFF, State.OPEN, State.APPROACH,
-                                 State.ALIGN, State.FINAL), Sequencer._out_target)
+_TARGET_OUTPUTS = {**dict.fromkeys((State.IDLE, State.TAKEOFF, State.OPEN, State.ALIGN,
+                                    State.FINAL), Sequencer._out_target),
+                   State.APPROACH: Sequencer._out_target_approach}

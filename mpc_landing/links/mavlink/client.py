@@ -413,8 +413,8 @@ class MavlinkVehicle(LinkHealth):
             if sp.action == "land":
                 self.land()
             elif sp.action == "goto" and sp.rel is not None and position is not None:
-                self._goto(position, sp.rel, None if sp.height is None else
-                           sp.pad_height + sp.height)
+                self._goto(position, (sp.rel[0] + sp.offset[0], sp.rel[1] + sp.offset[1]),
+                           None if sp.height is None else sp.pad_height + sp.height)
         if sp.rel is None or position is None:
             return
         e, n, _ = ned_to_enu(*position)  # (the vehicle's local position, + rel)
