@@ -60,11 +60,15 @@ class LanderSettings:
     # m, target mode: a pad estimate more uncertain (1-sigma) is not sent (the autopilot closes
     # on the target at altitude and sinks only within its acceptance radius: a coarse one helps)
     target_std: float = 1.5
-    # m, target mode: in APPROACH the autopilot is asked to fly over the pad's estimate at the
-    # search height ("goto") until the camera tracks the pad within this of the vehicle; only then to
+    # m, target mode: in APPROACH the autopilot is asked to fly over the pad's estimate
+    # ("goto") until the camera tracks the pad within this of the vehicle; only then to
     # land (ArduPilot's LAND sinks while it closes on the target: from an estimate that never
     # put the pad in the camera's narrow view it lands beside it)
     target_land_radius: float = 0.3
+    # m above the pad the "goto" flies at: the camera sees +-1.0 x +-0.56 m of floor there, and
+    # an autopilot's overshoot stays under the trial's 3 m ceiling (the search height, 2.7 m,
+    # did not: 3.01 m)
+    target_goto_height: float = 2.2
 
     def __post_init__(self):
         spec(self.controller)  # a ValueError naming the known ones
@@ -78,7 +82,9 @@ class LanderSettings:
                   ("land_vz", 0 < self.land_vz <= 2, "in (0, 2] m/s"),
                   ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"),
                   ("target_std", 0 < self.target_std < math.inf, "finite and > 0 m"),
-                  ("target_land_radius", 0 < self.target_land_radius <= 5, "in (0, 5] m"))
+                  ("target_land_radius", 0 < self.target_land_radius <= 5, "in (0, 5] m"),
+                  ("target_goto_height", 0.3 <= self.target_goto_height <= 10,
+                   "in [0.3, 10] m"))
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
@@ -215,5 +221,5 @@ class Lander:
         return TargetSetpoint(action, (x[0], x[1]) if send else None,
                               0.0 if self._heading is None else self._heading,
                               self.settings.pad_height,
-                              seq.s.search_height if action == "goto" else None,
+                              self.settings.target_goto_height if action == "goto" else None,
                               out.offset if action == "goto" else (0.0, 0.0))
