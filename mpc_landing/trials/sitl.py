@@ -11,6 +11,7 @@ scenario puts it relative to the vehicle's start.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -117,7 +118,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         except Exception:
             said = " | ".join(truth.statustext[-8:])
             if said:
-                print(f"{vehicle} said: {said}", flush=True)
+                print(f"{vehicle} said: {said}", file=sys.stderr, flush=True)
             raise
         finally:
             drone.close()

@@ -206,7 +206,6 @@ class SitlWorld:
         self.touchdown_t: float | None = None
         self.fixes = 0
         self.truth: TruthSample | None = None
-        self.track: list = []  # (t, x, y, z, pad x, pad y)
 
     def pad(self, t: float):
         """The pad's state at autopilot time ``t`` (position in SITL's ENU frame)."""
@@ -244,7 +243,6 @@ class SitlWorld:
         self.truth = s
         pad = self.pad(s.t)
         with self._lock:
-            self.track.append((s.t, s.x, s.y, s.z, *pad.position))
             if s.z > AIRBORNE:
                 self.flown = True
             if self.touchdown is None and self.flown and s.z <= GROUND_CONTACT:
