@@ -46,3 +46,38 @@ def test_stc_on_the_drone_model_reverse_acting():
 def test_bad_settings():
     with pytest.raises(ValueError, match="alg3"):
         STCSettings(T0=1.0, theta0=(0, 0, 0, 0, 0, 0), method="alg3")
+
+
+def test_the_critical_parameters_are_recomputed_only_when_the_estimate_moved():
+    """retune_tol (issue 33): the costly frequency sweep runs when theta moved by more than
+    the tolerance since the last one, and the gains in between are those of that estimate;
+    retune_tol = 0 is the thesis's every-sample schedule."""
+    theta0 = (-2.0, 1.0, -0.3, 0.01, 0.02, 0.01)
+    ref = lambda k: np.where((k // 750) % 2 == 0, 1.0, 2.0)  # noqa: E731
+    calls = {}
+    for tol in (0.0, 1e-4):
+        stc = SelfTuningRegulator(STCSettings(T0=1.0, theta0=theta0, lam=0.998,
+                                              retune_tol=tol))
+        n = [0]
+        gains, tuned = stc._gains, []
+
+        def counted(theta, gains=gains, n=n):
+            n[0] += 1
+            tuned.append(theta.copy())
+            return gains(theta)
+
+        stc._gains = counted
+        r = simulate_arx(A, B, stc, ref, 3000)
+        calls[tol] = n[0]
+        ends = np.arange(749, 3000, 750)
+        np.testing.assert_allclose(r.y[ends], r.r[ends], atol=1e-3)  # it still tracks
+        if tol:  # between recomputations the estimate stayed within the tolerance
+            last = tuned[-1]
+            assert np.max(np.abs(stc.rls.theta - last)) <= tol * np.max(np.abs(last))
+    assert calls[0.0] >= 2990  # every sample (but for those with no new estimate)
+    assert calls[1e-4] < calls[0.0] / 10
+
+
+def test_a_retune_tolerance_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="retune_tol"):
+        STCSettings(T0=1.0, theta0=(-1.0, 0.1), retune_tol=1.5)

@@ -8,6 +8,10 @@ Each sample (thesis Sect. 3.2.6, Fig. 13):
    (``method="robust"``, :func:`~mpc_landing.control.tuning.critical_parameters`);
 3. eq. (25) gives K_P, T_I, T_D and the Takahashi PID, eq. (24), computes the command.
 
+Step 2 is the costly one (a frequency sweep of the estimate); it is redone only when the
+estimate has moved by more than ``retune_tol`` (relative, largest component) since the gains
+were last computed: between such moves the critical parameters are those of the same model.
+
 If step 2 fails (an estimate with no critical gain, early in the run), the previous gains are
 kept and the diagnostics say so.
 """
@@ -39,6 +43,8 @@ class STCSettings:
     u_min: float = -math.inf
     u_max: float = math.inf
     action: int = 1  # +1 direct, -1 reverse acting (negative plant gain)
+    retune_tol: float = 1e-4  # recompute the critical parameters when theta moved this much
+    # (relative, largest component) since the last computation; 0: every sample
 
     def __post_init__(self):
         if len(self.theta0) % 2 or not self.theta0:
@@ -49,6 +55,8 @@ class STCSettings:
             raise ValueError("method 'alg3' needs a second-order model (4 parameters)")
         if not self.T0 > 0:
             raise ValueError("T0 must be > 0 s")
+        if not 0 <= self.retune_tol < 1:
+            raise ValueError(f"retune_tol must be in [0, 1), got {self.retune_tol!r}")
 
     @property
     def order(self) -> int:
@@ -90,6 +98,8 @@ class SelfTuningRegulator:
                                    u_max=s.u_max, action=s.action))
         self.pid.reset(t, measurement, command)
         self._diag = None
+        self._tuned_theta: np.ndarray | None = None  # the estimate the gains were computed on
+        self._tuned_gains = None
 
     def _gains(self, theta):
         s = self.settings
@@ -124,7 +134,14 @@ class SelfTuningRegulator:
             phi = regressor(ys, self.u_hist + [0.0], k, n, n)
             err = self.rls.update(phi, y)
         self.y_hist.append(y)
-        gains = self._gains(self.rls.theta)
+        theta = self.rls.theta
+        last = self._tuned_theta
+        if last is None or np.max(np.abs(theta - last)) > s.retune_tol * max(
+                float(np.max(np.abs(last))), 1e-12):
+            self._tuned_theta = theta.copy()
+            self._tuned_gains = gains = self._gains(theta)
+        else:
+            gains = self._tuned_gains
         if gains is not None:
             self.pid.set_parameters(*gains)
         u = self.pid.step(t, measurement, reference)
