@@ -95,3 +95,12 @@ def test_vision_detect_rejects_text_and_wrong_size(capsys, tmp_path):
     cv2.imwrite(str(small), np.zeros((10, 10, 3), np.uint8))
     code, _, err = run(capsys, "vision", "detect", str(small))
     assert code == 2 and "does not match" in err
+
+
+def test_version_is_the_installed_distributions(capsys):
+    """--version prints the version the package was installed as (pyproject.toml), not a
+    second copy of it."""
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"mpc-landing {version('mpc_landing')}"

@@ -12,7 +12,10 @@ from .common import UsageError, Parser
 
 
 def build_parser():
+    from .. import __version__
+
     p = Parser(prog="mpc-landing", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"mpc-landing {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     for module in (thesis, bench, vision, heliport, land, study, drone):
         module.add_parsers(sub)
