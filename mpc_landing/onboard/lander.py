@@ -208,8 +208,8 @@ class Lander:
         drone, world) while the estimate is good to ``target_std`` and the vehicle flies."""
         est, seq = self.estimator, self.sequencer
         action = _TARGET_ACTIONS.get(seq.state, "land")
-        if seq.state == State.APPROACH and not (
-                not est.lost and math.hypot(x[0], x[1]) < self.settings.target_land_radius):
+        if seq.state == State.APPROACH and (
+                est.lost or math.hypot(x[0], x[1]) >= self.settings.target_land_radius):
             action = "goto"
         if action == "turn":
             if self._heading is None:  # (fixed on entering ALIGN: the hull's nearest heading)

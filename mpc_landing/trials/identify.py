@@ -208,23 +208,14 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
                   IdentifySettings(), instance: int = 0) -> tuple:
     """:func:`identify` on a SITL autopilot (``kind``: "ardupilot-sitl" or "px4-sitl")."""
     from ..links.mavlink.client import MavlinkVehicle
-    from ..world.sitl import SitlProcess, kind_of, wait_for
-    from ..world.sitl_world import SitlTruth
-    from .sitl import BOOT_TIMEOUT, READY_TIMEOUT, sitl_params
     from ..world.scenario import Scenario
+    from ..world.sitl import SitlProcess, kind_of
+    from ..world.sitl_world import SitlTruth
+    from .sitl import booted, sitl_params
 
-    k = kind_of(kind)
     proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
     drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot")
-    truth = SitlTruth(proc.truth_endpoint, k.autopilot, peer=proc.truth_peer)
-    try:
-        truth.start()
-        proc.start()
-        drone.connect(BOOT_TIMEOUT)
-        wait_for(lambda: truth.prearm_ok, READY_TIMEOUT, "pre-arm checks passing", proc)
+    truth = SitlTruth(proc.truth_endpoint, kind_of(kind).autopilot, peer=proc.truth_peer)
+    with booted(proc, drone, truth):
         return identify(drone, s, name=f"{kind} (SITL, quadrotor)",
                         source=f"mpc-landing identify --vehicle {kind}, speed-up {speedup:g}")
-    finally:
-        drone.close()
-        truth.close()
-        proc.stop()

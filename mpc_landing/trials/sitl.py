@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -43,6 +44,31 @@ def sitl_params(kind: str, scenario) -> dict:
         # the wind blows toward (wx, wy) (ENU); SIM_WIND_DIR is the bearing it comes from
         p.update(SIM_WIND_SPD=speed, SIM_WIND_DIR=(math.degrees(math.atan2(-wx, -wy))) % 360)
     return p
+
+
+@contextmanager
+def booted(proc, drone, truth):
+    """Start ``truth`` (a :class:`~..world.sitl_world.SitlTruth`) and ``proc`` (its
+    :class:`~..world.sitl.SitlProcess`), connect ``drone`` (the lander's MAVLink link) and wait
+    for the autopilot's pre-arm checks; on leaving, close all three (on an error first saying
+    the autopilot's last words on stderr)."""
+    from ..world.sitl import wait_for
+
+    try:
+        truth.start()
+        proc.start()
+        drone.connect(BOOT_TIMEOUT)
+        wait_for(lambda: truth.prearm_ok, READY_TIMEOUT, "pre-arm checks passing", proc)
+        yield
+    except Exception:
+        said = " | ".join(truth.statustext[-8:])
+        if said:
+            print(f"{proc.kind.name} said: {said}", file=sys.stderr, flush=True)
+        raise
+    finally:
+        drone.close()
+        truth.close()
+        proc.stop()
 
 
 def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = "mpc",
@@ -87,12 +113,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
         truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample, proc.truth_peer)
         log = path = None
-        try:
-            truth.start()
-            proc.start()
-            drone.connect(BOOT_TIMEOUT)
-            wait_for(lambda: truth.prearm_ok, READY_TIMEOUT,
-                     "pre-arm checks passing", proc)
+        with booted(proc, drone, truth):
             wait_for(lambda: truth.latest is not None, 10.0, "truth from the simulation", proc)
 
             def prior():  # (the robot's report when the landing starts: it drives from then)
@@ -110,22 +131,15 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                                   "scenario": sc.name, "seed": seed, "speedup": speedup,
                                   "heliport": sim.port})
             link = SerialHeliport(hc, speedup, sim)
-            result = run_trial(drone, link, s, prior=prior, log=log,
-                               install_signals=install_signals,
-                               robot=world if sc.robot_odometry_rate > 0 else None)
+            try:
+                result = run_trial(drone, link, s, prior=prior, log=log,
+                                   install_signals=install_signals,
+                                   robot=world if sc.robot_odometry_rate > 0 else None)
+            finally:
+                if log is not None:
+                    log.close()
             if truth.error is not None:
                 raise RehearsalError(f"the SITL truth link failed: {truth.error}")
-        except Exception:
-            said = " | ".join(truth.statustext[-8:])
-            if said:
-                print(f"{vehicle} said: {said}", file=sys.stderr, flush=True)
-            raise
-        finally:
-            drone.close()
-            truth.close()
-            proc.stop()
-            if log is not None:
-                log.close()
     td = world.touchdown
     touchdown = None if td is None else {**{k: float(v) if k != "centred" else bool(v)
                                             for k, v in td._asdict().items()},

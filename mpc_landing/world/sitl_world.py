@@ -25,6 +25,7 @@ import math
 import socket
 import threading
 import time
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -34,11 +35,12 @@ from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, 
 from ..vision.camera import AR_DRONE2_BOTTOM, Pose
 from ..vision.fixmodel import CameraFixModel
 from .camera import scenario_fix_params
-from .world import PAD_BASE, PadPrior, Touchdown
+from .world import PAD_BASE, PadPrior, Touchdown, centred
 
 EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial (the flat-earth step of a few metres)
 TRUTH_RATE = 50.0  # Hz asked of the truth messages
 MSG_ATTITUDE, MSG_SIM_STATE, MSG_HIL_STATE_QUATERNION = 30, 108, 115
+MAV_SYS_STATUS_PREARM_CHECK = 0x10000000  # SYS_STATUS sensor bit 28: pre-arm checks pass
 GROUND_CONTACT = 0.03  # m above the start's ground: contact
 AIRBORNE = 0.3  # m: above this the vehicle has flown
 
@@ -148,7 +150,7 @@ class SitlTruth:
         elif kind == "STATUSTEXT":
             self.statustext.append(msg.text.rstrip("\x00"))
         elif kind == "SYS_STATUS":
-            self.prearm_ok = bool(msg.onboard_control_sensors_health & 0x10000000)
+            self.prearm_ok = bool(msg.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK)
         elif kind == "SIM_STATE" and self._boot_ms is not None:
             roll, pitch, yaw = euler_frd_to_flu(msg.roll, msg.pitch, msg.yaw)
             self._sample(self._boot_ms / 1000.0, msg.lat_int * 1e-7, msg.lon_int * 1e-7,
@@ -184,10 +186,8 @@ class SitlWorld:
     (``jam(flap, us)``) or None; ``mechanics``: "physics" (MuJoCo) or "surrogate"."""
 
     def __init__(self, scenario, seed: int, feed, heliport=None, mechanics: str = "physics"):
-        from ..heliport.workspace import workspace_half_side
-
         self.scenario, self.feed, self.heliport = scenario, feed, heliport
-        self.mechanics, self._half_side = mechanics, workspace_half_side
+        self.mechanics = mechanics
         rng = np.random.default_rng([seed, 32])
         self._prior_rng = np.random.default_rng([seed, 33])
         self._odometry_rng = np.random.default_rng([seed, 34])
@@ -221,7 +221,9 @@ class SitlWorld:
             self._t0 = t
         sc = self.scenario
         if sc.robot_odometry_rate > 0:
-            self.odometry = SimRobotOdometry(_Shifted(self), sc.robot_odometry_rate,
+            # (the robot's motion in autopilot time: the pad's state, as SimRobotOdometry asks)
+            self.odometry = SimRobotOdometry(SimpleNamespace(state=self.pad),
+                                             sc.robot_odometry_rate,
                                              sc.robot_odometry_latency,
                                              sc.robot_odometry_noise, self._odometry_rng, t)
 
@@ -261,16 +263,10 @@ class SitlWorld:
             self.feed.put(fix, arrival)
 
     def _contact(self, s: TruthSample, pad) -> None:
-        from ..heliport.mechanics import centre
-
         rx, ry = world_to_body(pad.yaw, s.x - pad.position[0], s.y - pad.position[1])
         yaw = wrap_angle(s.yaw - pad.yaw)
-        if max(abs(rx), abs(ry)) >= PAD_BASE / 2:
-            ok = False  # down beside the pad
-        elif self.mechanics == "physics":
-            ok = centre(rx, ry, yaw).success
-        else:
-            ok = max(abs(rx), abs(ry)) <= self._half_side(yaw)
+        # (down beside the pad: not centred)
+        ok = max(abs(rx), abs(ry)) < PAD_BASE / 2 and centred(rx, ry, yaw, self.mechanics)
         speed = math.hypot(s.vx - pad.velocity[0], s.vy - pad.velocity[1])
         self.touchdown = Touchdown(rx, ry, yaw, bool(ok), speed, -s.vz,
                                    max(abs(s.roll), abs(s.pitch)))
@@ -281,13 +277,3 @@ class SitlWorld:
     def error(self) -> float | None:
         td = self.touchdown
         return None if td is None else math.hypot(td.x, td.y)
-
-
-class _Shifted:
-    """The pad's motion in autopilot time, for the odometry link."""
-
-    def __init__(self, world: SitlWorld):
-        self.world = world
-
-    def state(self, t: float):
-        return self.world.pad(t)

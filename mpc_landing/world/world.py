@@ -53,6 +53,15 @@ class Touchdown(NamedTuple):
     tilt: float = 0.0  # rad, the larger of |pitch|, |roll| at contact
 
 
+def centred(rx: float, ry: float, yaw: float, mechanics: str) -> bool:
+    """Whether the flaps centre a hull that came down at ``(rx, ry)`` (m, pad frame) and
+    ``yaw`` (rad, drone - pad): the centering physics ("physics", MuJoCo) or the working
+    space of Table 2 ("surrogate")."""
+    if mechanics == "physics":
+        return bool(centre(rx, ry, yaw).success)
+    return max(abs(rx), abs(ry)) <= workspace_half_side(yaw)
+
+
 class SimWorld:
     """One landing's world.  ``heliport`` is the heliport hardware the mechanics act on (its
     ``jam(flap)`` when the hull is not centred); ``mechanics`` is "physics" (MuJoCo) or
@@ -155,10 +164,7 @@ class SimWorld:
         if over and z >= PAD_HEIGHT - SIDE_STRIKE:
             self.on_pad = True
             yaw = wrap_angle(s.yaw - pad.yaw)
-            if self.mechanics == "physics":
-                ok = centre(rx, ry, yaw).success
-            else:
-                ok = max(abs(rx), abs(ry)) <= workspace_half_side(yaw)
+            ok = centred(rx, ry, yaw, self.mechanics)
             vx, vy = body_to_world(s.yaw, *s.velocity_body)
             speed = math.hypot(vx - pad.velocity[0], vy - pad.velocity[1])
             tilt = max(abs(s.pitch), abs(s.roll))

@@ -394,9 +394,11 @@ class MavlinkVehicle(LinkHealth):
 
     def _target(self, sp: TargetSetpoint) -> None:
         """Target mode: the autopilot's own landing, told where the pad is.  "land" asks for
-        its (precision) LAND mode, "turn" holds and turns to the setpoint's heading (once per
-        heading), "hold" leaves it hovering; the pad goes out as ``LANDING_TARGET`` while the
-        setpoint carries it and the vehicle's local position is known."""
+        its (precision) LAND mode, "goto" flies over the pad (plus the setpoint's search
+        offset, :meth:`_goto`), "turn" holds and turns to the setpoint's heading (once per
+        heading; PX4: an offboard position setpoint with it), "hold" leaves it hovering; the pad
+        goes out as ``LANDING_TARGET`` while the setpoint carries it and the vehicle's local
+        position is known."""
         position = self.telemetry.position_ned
         if sp.action == "turn" and self.autopilot == "px4":
             # (PX4 1.17 refuses DO_REPOSITION in OFFBOARD, MAV_RESULT 3: it turns where it is
