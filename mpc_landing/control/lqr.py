@@ -16,7 +16,7 @@ from operator import mul
 
 import numpy as np
 
-from ..model import AxisModel, si_gain_from_navdata, thesis_axis_model
+from ..model import THESIS_P, THESIS_TS, AxisModel, si_gain_from_navdata, thesis_axis_model
 from .base import check_limits, clip
 from .tuning import dlqr, dlqr_scipy, pole_placement_baseline
 
@@ -112,16 +112,18 @@ STATE_FEEDBACK = ("pole", "lqr", "lqr-k3")
 
 
 @lru_cache(maxsize=None)
-def thesis_design(name: str) -> ThesisGains:
-    """The compared state-feedback designs on the thesis model, by name: ``"lqr"`` (Q =
-    diag(100, 100, 100), R = 1), ``"lqr-k3"`` (its K1, K2 with K3 = 1) and ``"pole"`` (the
-    lab's baseline, K1 = 10).  A Riccati equation or a root search: designed once per
-    process."""
+def thesis_design(name: str, p: tuple = THESIS_P, Ts: float = THESIS_TS) -> ThesisGains:
+    """The compared state-feedback designs on the thesis model (or the axis model ``p0..p3``
+    at ``Ts`` of another vehicle, :class:`~mpc_landing.model.VehicleModel`), by name:
+    ``"lqr"`` (Q = diag(100, 100, 100), R = 1), ``"lqr-k3"`` (its K1, K2 with K3 = 1) and
+    ``"pole"`` (the lab's baseline, K1 = 10).  A Riccati equation or a root search: designed
+    once per process and model."""
+    model = thesis_axis_model(p, Ts)
     if name == "pole":
-        return thesis_baseline_gains(10.0)
+        return thesis_baseline_gains(10.0, model)
     if name not in STATE_FEEDBACK:
         raise ValueError(f"state feedback: unknown design {name!r} ({', '.join(STATE_FEEDBACK)})")
-    lq = thesis_lq_gains((100, 100, 100), 1.0)
+    lq = thesis_lq_gains((100, 100, 100), 1.0, model)
     return lq if name == "lqr" else ThesisGains(lq.K1, lq.K2, 1.0)
 
 

@@ -19,8 +19,7 @@ from ..model import (AR_DRONE, THESIS_TS, VehicleModel, arx_polynomials, thesis_
 from ..units import MDEG_PER_RAD, MM_PER_M
 from .adaptive import AdaptivePID, AdaptivePIDSettings
 from .axes import AxisMPC, AxisPair, AxisPairSettings, MirroredAxis
-from .lqr import (IntegralStateFeedback, si_controller, thesis_baseline_gains, thesis_design,
-                  thesis_lq_gains)
+from .lqr import IntegralStateFeedback, si_controller, thesis_design
 from .mpc import LandingMPC, MPCSettings
 from .pid import PID, PIDSettings
 from .stc import SelfTuningRegulator, STCSettings
@@ -63,22 +62,13 @@ class ControllerSpec:
     models: bool = False  # designed on any VehicleModel (else the AR.Drone's only)
 
 
-def _gains(name: str, model: VehicleModel):
-    """The thesis design ``name`` on ``model`` (the thesis's own, cached, for the AR.Drone)."""
-    if model == AR_DRONE:
-        return thesis_design(name)
-    m = thesis_axis_model(model.p, model.Ts)
-    if name == "pole":
-        return thesis_baseline_gains(10.0, m)
-    lq = thesis_lq_gains((100, 100, 100), 1.0, m)
-    return lq if name == "lqr" else type(lq)(lq.K1, lq.K2, 1.0)
-
-
 def _state_feedback(name: str, description: str) -> ControllerSpec:
     return ControllerSpec(
         name, description, lambda tilt, delay: si_controller(thesis_design(name), "x"),
-        lambda tilt, delay, model: AxisPair(si_controller(_gains(name, model), "x"),
-                                            si_controller(_gains(name, model), "y"),
+        lambda tilt, delay, model: AxisPair(si_controller(thesis_design(name, model.p,
+                                                                        model.Ts), "x"),
+                                            si_controller(thesis_design(name, model.p,
+                                                                        model.Ts), "y"),
                                             AxisPairSettings(tilt_max=tilt)), models=True)
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from ..messages import Command, ControlState, Limits
 from ..model import THESIS_TS, VehicleModel
 from ..units import MM_PER_M, pitch_to_navdata, roll_to_navdata
-from .wallclock import AutopilotClock, WallClock
+from .wallclock import loop_clock
 
 
 class IdentifyError(RuntimeError):
@@ -91,8 +91,7 @@ def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float 
             raise IdentifyError(f"the vehicle did not climb to {s.altitude:g} m "
                                 f"({vehicle.fault or 'timeout'})")
         time.sleep(0.02)
-    clock = AutopilotClock(s.dt, vehicle) if vehicle.clock == "autopilot" else \
-        WallClock(s.dt, vehicle.now)
+    clock = loop_clock(s.dt, vehicle)
     rows, k = [], 0
     try:
         for axis, duration, cmd in s.plan():

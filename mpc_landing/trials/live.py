@@ -30,7 +30,7 @@ from ..messages import ControlState, Limits
 from ..model import AR_DRONE, VehicleModel
 from .result import LandingResult, dead_reckoned
 from .safety import SafetyGuard, install
-from .wallclock import AutopilotClock, WallClock
+from .wallclock import loop_clock
 
 
 class TrialError(RuntimeError):
@@ -277,8 +277,7 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 log.step(t, sensors, decision, arrivals=feed.last_arrivals)
 
         feed.fixes(now())  # (the frames before the lander's start are not its own)
-        clock = AutopilotClock(s.dt, drone) if getattr(drone, "clock", "wall") == "autopilot" \
-            else WallClock(s.dt, now, feed)
+        clock = loop_clock(s.dt, drone, feed)
         fly(lander, drone, feed, link, s.dt, int(s.duration / s.dt), step_log, robot=robot,
             clock=clock, guard=guard)
         sent = [t for t, _ in list(drone.sent)[sent_from:]]

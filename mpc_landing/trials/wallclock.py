@@ -103,3 +103,11 @@ class AutopilotClock:
             self._t0 = v.now() - k * self.dt
         v.wait_until(self._t0 + k * self.dt, self.timeout)
         return v.now()
+
+
+def loop_clock(dt: float, vehicle, camera=None):
+    """The loop's clock for ``vehicle``: :class:`AutopilotClock` on a link whose clock is the
+    autopilot's (SITL), else :class:`WallClock` phase-locked to ``camera``."""
+    if getattr(vehicle, "clock", "wall") == "autopilot":
+        return AutopilotClock(dt, vehicle)
+    return WallClock(dt, vehicle.now, camera)
