@@ -214,6 +214,7 @@ def cmd_rehearse(args) -> int:
     if args.mode == "target" and args.vehicle == "ardrone":
         raise UsageError("--mode target: the autopilot lands, so it needs --vehicle px4 or "
                          "ardupilot")
+    from ..model import AR_DRONE
     from ..trials.identify import IdentifyError
     from ..trials.sitl import SITL_VEHICLES, rehearse_sitl
     from ..world.sitl import SitlError, sitl_binary
@@ -234,7 +235,7 @@ def cmd_rehearse(args) -> int:
                 r = rehearse_sitl(args.vehicle, args.scenario, sd, args.controller, args.mode,
                                   binary, args.speedup, args.instance, args.log, s,
                                   install_signals=args.runs == 1,
-                                  model=None if s.model.name == "ar.drone" else s.model)
+                                  model=None if s.model == AR_DRONE else s.model)
             else:
                 r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
                              install_signals=args.runs == 1, vehicle=args.vehicle,

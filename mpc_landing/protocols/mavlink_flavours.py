@@ -69,5 +69,7 @@ ARDUPILOT = Flavour(
     5.0, "PLND_ENABLED", "MOT_THST_HOVER", "ATC_SLEW_YAW", "PLND_OPTIONS", 1)
 
 FLAVOURS = {"px4": PX4, "ardupilot": ARDUPILOT}
+# ArduPilot GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET's thrust is a thrust (else a climb rate)
+GUID_OPTIONS_THRUST = 8
 # ArduPilot flies its take-off in GUIDED and a precision landing in LAND
 ALIASES = {"ardupilot": {"takeoff": "guided", "precland": "land"}}

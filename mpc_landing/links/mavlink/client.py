@@ -37,6 +37,7 @@ from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_enu, ned_to_frd,
                       quaternion_from_euler_frd, yaw_enu_to_ned)
 from ..camera import VideoFixes
 from ...messages import Command, ControlState, Limits, Navdata, TargetSetpoint
+from ...protocols.mavlink_flavours import GUID_OPTIONS_THRUST
 from ...protocols.mavlink import (Encoder, MavlinkError, mavlink_module, parse_datagram,
                                   parse_endpoint)
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
@@ -57,7 +58,6 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 # the yaw rate; ArduPilot (4.6) drops a message that ignores some rates but not all, so it gets
 # all three (0, 0, the yaw rate: feed-forward about the present heading's quaternion)
 ATTITUDE_MASK = {"px4": 1 | 2, "ardupilot": 0}
-GUID_OPTIONS_THRUST = 8  # ArduPilot GUID_OPTIONS bit 3: the attitude target's thrust is thrust
 # the telemetry asked of the autopilot (message id -> Hz; ArduPilot streams LOCAL_POSITION_NED
 # only when asked): ATTITUDE, LOCAL_POSITION_NED, EXTENDED_SYS_STATE, SYS_STATUS, the IMU
 STREAMS = {30: 50.0, 32: 50.0, 245: 10.0, 1: 2.0}

@@ -48,9 +48,9 @@ from ..scenario import Scenario
 from ..world import SimWorld
 from ...messages import Command, ControlState
 from ...protocols.mavlink_flavours import (
-    ALIASES, ARDUPILOT, FLAVOURS, IGNORE_ATTITUDE, IGNORE_THRUST, IGNORE_YAW_RATE, LANDED_IN_AIR,
-    LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF, MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED,
-    MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4,
+    ALIASES, ARDUPILOT, FLAVOURS, GUID_OPTIONS_THRUST, IGNORE_ATTITUDE, IGNORE_THRUST,
+    IGNORE_YAW_RATE, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF,
+    MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED, MAV_FRAME_LOCAL_NED, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, PX4,
     px4_mode)
 from ...protocols.mavlink import LANDED_STATES, param_int
 
@@ -478,8 +478,9 @@ class EmulatedAutopilot:
             rate = YAW_GAIN * units.wrap_angle(yaw - s.yaw)
         else:
             rate = -yaw_rate_frd  # (FRD: clockwise > 0)
-        if self.flavour is ARDUPILOT and not int(self.params["GUID_OPTIONS"]) & 8 and \
-                not mask & IGNORE_THRUST:
+        climb_rate = self.flavour is ARDUPILOT and \
+            not int(self.params["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST
+        if climb_rate and not mask & IGNORE_THRUST:
             # ArduPilot's default reading: the thrust field is a climb rate, 0.5 holding
             # (WPNAV_SPEED_UP at 1, WPNAV_SPEED_DN at 0), which its altitude loop flies
             up, down = self.params["WPNAV_SPEED_UP"] / 100.0, self.params["WPNAV_SPEED_DN"] / 100.0
