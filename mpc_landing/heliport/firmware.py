@@ -91,12 +91,15 @@ class SimulatedHeliport:
         return self
 
     def _drain(self) -> None:
-        # Keep reading, or the pipe fills and the simulation freezes.
-        for line in self._proc.stdout:
-            if line.startswith("PULSE "):
-                _, s, t, w = line.split()
-                with self._lock:
-                    self._pulses.append(Pulse(int(s), float(t), float(w)))
+        # Keep reading, or the pipe fills and the simulation freezes; until stop() closes it.
+        try:
+            for line in self._proc.stdout:
+                if line.startswith("PULSE "):
+                    _, s, t, w = line.split()
+                    with self._lock:
+                        self._pulses.append(Pulse(int(s), float(t), float(w)))
+        except (ValueError, OSError):  # (the pipe closed under the read: stopped)
+            pass
 
     def _command(self, line: str) -> None:
         if not self.running:

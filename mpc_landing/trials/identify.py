@@ -153,10 +153,13 @@ def fit_model(rec: StepRecord, s: IdentifySettings = IdentifySettings(),
         for d in range(lags + 1):
             ud = np.concatenate([np.full(d, u[0]), u[:len(u) - d]])
             try:
-                f = fit_axis_step(ud, th, v)
+                with np.errstate(over="ignore", invalid="ignore"):  # (a diverging delay)
+                    f = fit_axis_step(ud, th, v)
             except (ValueError, np.linalg.LinAlgError):
                 continue
             score = f.fit_pitch + f.fit_velocity
+            if not np.isfinite(score):
+                continue
             if best is None or score > best[0]:
                 best = (score, d, f)
         if best is None:
