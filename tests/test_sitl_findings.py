@@ -1,0 +1,70 @@
+"""What the real autopilots in SITL found (docs/sitl.md), pinned without a SITL: each defect
+the client or the emulator had, with a value seen on the real autopilot where there is one."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+pytest.importorskip("pymavlink")
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from mpc_landing.links.mavlink.client import ATTITUDE_MASK, _decode_param, _encode_param  # noqa: E402
+from mpc_landing.links.mavlink.telemetry import Telemetry  # noqa: E402
+from mpc_landing.links.mavlink.thrust import ClimbRateThrust  # noqa: E402
+from mpc_landing.world.emulators.autopilot import EmulatedAutopilot  # noqa: E402
+from mpc_landing.world.scenario import Scenario  # noqa: E402
+
+S0 = Scenario.load("experiments/s0_calm.toml")
+MAV = mavlink2.MAVLink(None, 1, 1)
+INT32 = mavlink2.MAV_PARAM_TYPE_INT32
+
+
+def test_px4_integer_parameters_travel_bytewise():
+    # PX4 1.17 SITL answered COM_DL_LOSS_T (INT32, value 10) with this float: 10's bytes
+    seen = 1.401298464324817e-44
+    assert _decode_param(seen, INT32) == 10.0
+    # and 2 must go out as the float whose bytes are the int 2 (a float 2.0 is 1073741824)
+    wire = _encode_param(2.0, INT32)
+    assert struct.unpack("<i", struct.pack("<f", wire))[0] == 2
+    assert struct.unpack("<i", struct.pack("<f", 2.0))[0] == 1073741824
+    assert _encode_param(0.25, mavlink2.MAV_PARAM_TYPE_REAL32) == 0.25
+
+
+def test_a_distance_sensor_outside_its_range_is_no_height():
+    # PX4 SIH on the ground: current_distance 0 cm, min 0, max 10000
+    tel = Telemetry()
+    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.21, 0.0, 0.0, 0.0), 1.0)
+    tel.take(MAV.distance_sensor_encode(0, 0, 10000, 0, 0, 0, 25, 0), 1.0)
+    tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0)
+    assert tel.nav.altitude == pytest.approx(0.21)  # the local position's, not 0
+    tel.take(MAV.distance_sensor_encode(0, 0, 10000, 184, 0, 0, 25, 0), 1.1)
+    tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.1)
+    assert tel.nav.altitude == pytest.approx(1.84)  # in flight: the rangefinder's
+
+
+def test_ardupilot_gets_every_body_rate_and_the_emulator_drops_a_partial_mask():
+    # ArduPilot 4.6 ignores a SET_ATTITUDE_TARGET that ignores some rates but not all
+    assert ATTITUDE_MASK["ardupilot"] & 7 in (0, 7)
+    ap = EmulatedAutopilot(S0, 0, "ardupilot")
+    ap.attitude_target(1.0, 1 | 2, (1.0, 0.0, 0.0, 0.0), 0.1, 0.5)
+    assert ap._setpoint is None
+    ap.attitude_target(1.0, ATTITUDE_MASK["ardupilot"], (1.0, 0.0, 0.0, 0.0), 0.1, 0.5)
+    assert ap._setpoint is not None
+
+
+def test_the_climb_rate_thrust_is_arducopters_mapping():
+    # ArduCopter 4.6: 0.5 holds, (thrust - 0.5) * 2 * WPNAV_SPEED_UP climbing, the same with
+    # WPNAV_SPEED_DN sinking
+    m = ClimbRateThrust(0.7, 0.5)
+    assert m.thrust(0.0, 0.0, 0.0, 1.0) == 0.5
+    for vz in (0.35, 0.7, -0.25, -0.5):
+        t = m.thrust(0.0, vz, 0.0, 1.0)
+        speed = 0.7 if t > 0.5 else 0.5
+        assert (t - 0.5) * 2.0 * speed == pytest.approx(vz)
+    assert m.thrust(0.0, 5.0, 0.0, 1.0) == 1.0 and m.thrust(0.0, -5.0, 0.0, 1.0) == 0.0
+    with pytest.raises(ValueError):
+        ClimbRateThrust(0.0, 1.0)
+    assert math.isfinite(m.hover)
