@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= report
 
-.PHONY: demo test quick venv avr clean
+.PHONY: demo test quick venv avr browser clean
 
 venv: $(STAMP)
 
@@ -21,6 +21,13 @@ avr:
 	@$(AVR_OK) || { echo "the AVR toolchain or simavr is still missing" >&2; exit 1; }
 	$(MAKE) -s -C firmware
 	$(MAKE) -s -C firmware/sim
+
+# Debian's Chromium, headless: the study report's test looks at the page as a reader would.
+browser:
+	@command -v chromium >/dev/null || { echo "installing chromium (headless, for the report test)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+	    --no-install-recommends chromium >/dev/null; }
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,13 +47,13 @@ demo: $(STAMP) avr
 PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile
 SLOW   := rehearsal or simavr or pool or study or photos or sitl
 
-test: $(STAMP) avr
+test: $(STAMP) avr browser
 	$(PYTEST)
 
 quick: $(STAMP) avr
 	$(PYTEST) -m "not ($(SLOW))"
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache test-output
 	$(MAKE) -s -C firmware clean
 	$(MAKE) -s -C firmware/sim clean

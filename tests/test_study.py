@@ -168,31 +168,6 @@ def test_study_cli_bad_input(capsys, argv, needle):
 
 
 @pytest.mark.pool
-def test_report_from_the_ledger(tmp_path):
-    import pandas as pd
-    from scipy.stats import binomtest
-
-    from mpc_landing.study.report import mcnemar_exact, write
-
-    db = tmp_path / "r.sqlite"
-    runner.run(load(SMOKE), db, workers=2, progress=False)
-    out = write(db, tmp_path / "rep")
-    rep = tmp_path / "rep"
-    for name in ("index.html", "report.md", "trials.parquet", "touchdown_points.png",
-                 "success_vs_camera_latency.png"):
-        assert (rep / name).stat().st_size > 500, name
-    df = pd.read_parquet(rep / "trials.parquet")
-    assert len(df) == 12 and set(df["controller"]) == {"mpc", "lqr-k3"}
-    assert "data:image/png;base64," in (rep / "index.html").read_text()
-    (pair,) = out["pairs"]
-    assert pair["pairs"] == 6 and pair["both_landed"] + pair["only_a_landed"] \
-        + pair["only_b_landed"] <= 6
-    for b, c in ((0, 0), (3, 0), (7, 2), (10, 11)):  # against scipy's exact binomial test
-        ref = 1.0 if b + c == 0 else binomtest(b, b + c, 0.5).pvalue
-        assert mcnemar_exact(b, c) == pytest.approx(ref, rel=1e-12)
-
-
-@pytest.mark.pool
 def test_land_seeds_is_a_one_cell_study(capsys, tmp_path):
     """`land --seeds` through the study runner gives the statistics of the same landings
     flown one by one (numpy's percentiles, the Wilson interval's closed form)."""

@@ -1,6 +1,6 @@
 """The drone's horizontal disturbance, estimated online from navdata alone.
 
-The identified axis models with air-relative drag (notes/ardrone.md, ``dv/dt = c1 (c2 sin(tilt)
+The identified axis models with air-relative drag (docs/ardrone.md, ``dv/dt = c1 (c2 sin(tilt)
 - (v - w))``), per body axis and navdata period ``Ts``::
 
     v(k+1) = F11 v(k) + F10 tilt(k) + (1 - F11) w_b(k)       w_b = R(yaw)' w (body frame)

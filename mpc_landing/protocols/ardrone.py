@@ -1,6 +1,6 @@
 """The AR.Drone 2.0 SDK protocol as pure codecs: bytes in, values out (no sockets).
 
-Facts in ``docs/ardrone.md`` (notes/ardrone.md):
+Facts in ``docs/ardrone.md``:
 
 * AT commands (UDP 5556): ``AT*NAME=seq[,arg...]\\r``; integers in decimal, strings quoted,
   floats as their IEEE-754 bit pattern printed as a signed 32-bit integer; several commands per

@@ -36,7 +36,7 @@ from ..tomlfile import read_toml
 CAMERAS = ("model", "render")
 MAX_TRIALS = 10**6  # trials in one study (cells x seeds): a run's plan fits in memory
 _STUDY_KEYS = {"name", "seeds", "seed_start", "controllers", "camera", "mode", "samples",
-               "sample_seed"}
+               "sample_seed", "description"}
 
 
 class StudyError(ValueError):
@@ -206,6 +206,9 @@ def parse(data: dict, origin: str = "study") -> Study:
         raise StudyError(f"study.name: must be a non-empty string, got {name!r}")
     if not name.isprintable():  # (it is printed to terminals and embedded in reports)
         raise StudyError(f"study.name: control characters in {name!r}")
+    desc = st.get("description", "")
+    if not isinstance(desc, str):
+        raise StudyError(f"study.description: must be a string, got {desc!r}")
     seeds = _int("study.seeds", st.get("seeds"), 1, 10**6)
     seed_start = _int("study.seed_start", st.get("seed_start", 0), 0, 2**62)
     ctls = st.get("controllers")

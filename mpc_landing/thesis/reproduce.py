@@ -254,8 +254,8 @@ def table3_section(path: Path = TABLES_5_6):
             if not ok and stat == "mean" and _printed(-th, us, 0):
                 note = ("the thesis prints +5; the 32 values of Tables 5-6 give -5.03 "
                         "(a lost minus sign: the median is -5 and 20 of 32 values are < 0)")
-            entries.append(Entry(f"Table 3 {key} {stat}", th, round(float(us), 2), "mm", ok,
-                                 note))
+            entries.append(Entry(f"Table 3 {key} {stat}", th, round(float(us), 2),
+                                 "mm²" if stat == "variance" else "mm", ok, note))
     return entries
 
 
@@ -271,7 +271,7 @@ def delay_section():
         Entry("LQ K3 = 8: command delay at which it loses stability (Sect. 6.2)",
               "oscillated in flight", round(1e3 * margins["LQ K3 = 8"], 1), "ms", None,
               "exact fractional-delay discretisation of the thesis model; the AR.Drone's "
-              "control latency is about 100 ms (notes/ardrone.md), plus video/Wi-Fi latency"),
+              "control latency is about 100 ms (docs/ardrone.md), plus video/Wi-Fi latency"),
         Entry("LQ K3 = 1: command delay at which it loses stability (Sect. 6.2)",
               "flown successfully", round(1e3 * margins["LQ K3 = 1"], 1), "ms", None,
               f"{margins['LQ K3 = 1'] / margins['LQ K3 = 8']:.1f}x the margin of K3 = 8"),

@@ -33,7 +33,7 @@ class FixModelParams:
     dropout: float = 0.0  # probability a frame is lost on the link, on top of the above
     outlier_rate: float = 0.0  # probability that a fix is an outlier
     outlier_std_px: float = 40.0  # px, spread of an outlier
-    latency: float = 0.075  # s, video latency (notes/ardrone.md, tum_ardrone)
+    latency: float = 0.075  # s, video latency (docs/ardrone.md, tum_ardrone)
     latency_jitter: float = 0.01  # s, std
     frame_rate: float = 15.0  # Hz
     min_height: float = 0.3  # m, below: the markers fill more than the image

@@ -11,7 +11,7 @@ thesis model.  Vertical speed and yaw rate are first order.  On top of that:
 * additive Gaussian sensor noise on attitude, velocity and altitude;
 * wind through the air-relative drag of the identified model: the body velocity relaxes
   towards the wind's, ``v(k+1) = F11 v + F10 tilt + G1 u + (1 - F11) w`` (the discrete form
-  of ``dv/dt = c1 (c2 sin(tilt) - (v - w))``, notes/ardrone.md), with ``w`` the world wind
+  of ``dv/dt = c1 (c2 sin(tilt) - (v - w))``, docs/ardrone.md), with ``w`` the world wind
   velocity -- a steady mean plus a first-order Gauss-Markov gust -- rotated into the body frame;
 * an accelerometer: the horizontal specific force in the body frame is the drag alone (the
   thrust is along the body z axis), ``c1 (w_b - v)``, with a constant bias and white noise
