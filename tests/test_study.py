@@ -255,28 +255,85 @@ def test_random_sample_mode():
         parse(_cfg(study={"name": "r", "seeds": 1, "controllers": ["mpc"], "samples": 3}))
 
 
+def _rows(db) -> int:
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+def _start_then_ctrl_c(cmd, db, presses=1):
+    """Start ``cmd`` in its own process group, wait (bounded) until its ledger holds a trial,
+    then send SIGINT to the group as a terminal's Ctrl-C does, ``presses`` times."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    deadline = time.monotonic() + 60
+    while _rows(db) < 1 and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    for _ in range(presses):
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.3)
+    out, err = p.communicate(timeout=120)
+    return p.returncode, out, err
+
+
 @pytest.mark.study
 @pytest.mark.pool
-def test_ctrl_c_stops_cleanly_and_the_rest_resumes(tmp_path):
+def test_ctrl_c_finishes_the_trials_in_flight_says_so_and_the_rest_resumes(tmp_path):
     cfg = tmp_path / "i.toml"
     cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 60"))
     db = tmp_path / "i.sqlite"
     cmd = [sys.executable, "-m", "mpc_landing.cli", "study", "run", str(cfg), "--db", str(db),
            "--workers", "2", "--json"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
-    time.sleep(3.5)
-    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C sends to the terminal's process group
-    out, err = p.communicate(timeout=60)
-    assert "Traceback" not in err
-    assert p.returncode in (0, 130)  # (0: it had already finished)
-    if p.returncode == 130:
-        assert "run again to resume" in out
-    done = sqlite3.connect(db).execute("SELECT COUNT(*), COUNT(DISTINCT id) FROM trials")
-    n, distinct = done.fetchone()
-    assert n == distinct
+    code, out, err = _start_then_ctrl_c(cmd, db)
+    assert "Traceback" not in err and code == 130, err
+    assert [ln for ln in err.splitlines() if ln.strip()] == \
+        [ln for ln in err.splitlines() if ln.startswith("stopping: finishing the ")]
+    assert len(err.strip().splitlines()) == 1
+    got = json.loads(out)
+    assert got["interrupted"] and got["stopped"].endswith("run again to resume")
+    n = _rows(db)
+    assert n == got["ran"] and got["not_started"] == 240 - n > 0  # (in flight: recorded)
+    assert n == len({r["id"] for r in Ledger(db).rows()})
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, timeout=300)
     assert len(list(Ledger(db).rows())) == 240
+
+
+@pytest.mark.study
+@pytest.mark.pool
+def test_a_second_ctrl_c_abandons_the_trials_in_flight_in_one_line(tmp_path):
+    cfg = tmp_path / "i.toml"  # (rendered frames: trials of seconds, the second press in flight)
+    cfg.write_text(SMOKE.read_text().replace("seeds = 3", "seeds = 60\ncamera = \"render\""))
+    db = tmp_path / "i.sqlite"
+    cmd = [sys.executable, "-m", "mpc_landing.cli", "study", "run", str(cfg), "--db", str(db),
+           "--workers", "2"]
+    code, out, err = _start_then_ctrl_c(cmd, db, presses=2)
+    assert "Traceback" not in err and code == 130, err
+    said = [ln.strip() for ln in err.replace("\r", "\n").splitlines()]
+    said = [ln for ln in said if ln and "%|" not in ln]  # (not the bar's own lines)
+    assert len(said) == 2, err
+    assert said[0].startswith("stopping: finishing the ")
+    assert said[1].startswith("stopped: the trials in flight were abandoned")
+    n = _rows(db)
+    assert 0 < n < 240 and n == len({r["id"] for r in Ledger(db).rows()})
+
+
+@pytest.mark.study
+@pytest.mark.pool
+def test_ctrl_c_in_land_seeds_prints_the_statistics_so_far(tmp_path):
+    db = tmp_path / "land.sqlite"
+    cmd = [sys.executable, "-m", "mpc_landing.cli", "land", "--scenario", "s0_calm", "--seeds",
+           "400", "--workers", "2", "--db", str(db)]
+    code, out, err = _start_then_ctrl_c(cmd, db)
+    assert "Traceback" not in err and code == 130, err
+    lines = out.strip().splitlines()
+    flown = _rows(db)
+    assert lines[0].startswith(f"stopped: {flown} of 400 landings flown") and 0 < flown < 400
+    assert f"landed and verified" in lines[1] and f"/{flown} landed" in lines[1]
 
 
 def test_another_program_s_database_is_refused_untouched(tmp_path):

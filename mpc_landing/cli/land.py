@@ -22,14 +22,24 @@ def cmd_land(args) -> int:
         if args.heliport != "model":
             raise UsageError("--seeds: flies with the model heliport only")
         out = _seeds_as_study(scenario, args)
+        if out["interrupted"]:
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # (a late second Ctrl-C: printing)
+        stopped = (f"stopped: {out['flown']} of {args.seeds} landings flown (the ones in "
+                   f"flight finished); {args.seeds - out['flown']} not started; the "
+                   f"statistics below are of those flown") if out["interrupted"] else None
+        if out["flown"] == 0:
+            _emit(out, args.json, [stopped])
+            return 130
         err_m, err_w = out["touchdown_error_median_m"], out["touchdown_error_worst_m"]
         err_p = out["touchdown_error_p95_m"]
         lo, hi = out["success_wilson95"]
         yaw, tl = out["yaw_offset_p95_deg"], out["time_to_land_median_s"]
         yaw_s = "-" if yaw is None else f"{yaw:.1f} deg"
         time_s = "-" if tl is None else f"{tl:.1f} s (median)"
-        _emit(out, args.json, [
-            f"{scenario.name} / {args.controller}: {out['success']}/{args.seeds} landed and "
+        _emit(out, args.json, ([stopped] if stopped else []) + [
+            f"{scenario.name} / {args.controller}: {out['success']}/{out['flown']} landed and "
             f"verified (Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %); touchdown error "
             f"median {'-' if err_m is None else f'{1000 * err_m:.0f} mm'}, p95 "
             f"{'-' if err_p is None else f'{1000 * err_p:.0f} mm'}, worst "
@@ -37,7 +47,7 @@ def cmd_land(args) -> int:
             f"land {time_s}",
             "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
                             or "none")])
-        return 0
+        return 130 if stopped else 0
     try:
         if args.heliport == "firmware":
             speed = 4.0

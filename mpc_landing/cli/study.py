@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 from pathlib import Path
 
 from .common import UsageError, _emit, count, folder_out
@@ -28,10 +30,18 @@ def cmd_study_run(args) -> int:
                   progress=not args.json, dask=args.dask)
     except StudyError as exc:
         raise UsageError(str(exc)) from None
-    except KeyboardInterrupt:
-        print(f"stopped: the ledger {db} holds every finished trial; run again to resume")
+    except KeyboardInterrupt:  # (the second Ctrl-C: the trials in flight abandoned)
+        print(f"stopped: the trials in flight were abandoned; the ledger {db} holds every "
+              f"finished trial; run again to resume", file=sys.stderr)
         return 130
     out["db"] = str(db)
+    if out["interrupted"]:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # (a late second Ctrl-C: nothing to stop)
+        out["stopped"] = (f"stopped: {out['ran']} trials recorded this run, the ones in flight "
+                          f"included; {out['not_started']} not started; the ledger {db} holds "
+                          f"every finished trial; run again to resume")
+        _emit(out, args.json, [out["stopped"]])
+        return 130
     _emit(out, args.json, [f"{study.name}: {out['planned']} trials planned, {out['skipped']} "
                            f"already done, {out['ran']} run ({out['crashed']} crashed) in "
                            f"{out['seconds']:.1f} s; ledger {db}"])

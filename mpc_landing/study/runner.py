@@ -2,8 +2,9 @@
 
 A trial is exactly ``mpc-landing land --scenario FILE --seed N --json`` with the cell's values
 (the same function, the same numbers).  Re-running resumes: finished trials are skipped
-(crashed ones rerun only with ``retry_failed``); Ctrl-C stops after the trials in flight are
-abandoned, the ledger holding exactly the finished ones.
+(crashed ones rerun only with ``retry_failed``).  The first Ctrl-C starts no new trial and
+records the ones in flight (one line says so); a second abandons those.  The ledger holds
+exactly the finished trials either way.
 """
 
 from __future__ import annotations
@@ -63,7 +64,9 @@ def plan(study: Study, ledger: Ledger, version: str, retry_failed: bool = False)
 
 def _end_with_parent() -> None:
     """A pool worker's start: the kernel sends it SIGTERM when its parent dies (Linux
-    ``PR_SET_PDEATHSIG``), so a killed ``study run`` leaves no worker behind."""
+    ``PR_SET_PDEATHSIG``), so a killed ``study run`` leaves no worker behind; Ctrl-C (SIGINT to
+    the terminal's process group) is the parent's to handle, so the worker ignores it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
@@ -71,19 +74,58 @@ def _end_with_parent() -> None:
         pass
 
 
-def _pool_results(todo, workers: int):
-    """Trial results as they finish, on a process pool (at most 2 x workers in flight)."""
+class Stop:
+    """Ctrl-C during a run: the first sets ``requested`` (no new trial starts; the ones in
+    flight finish and are recorded), the second raises KeyboardInterrupt (they are abandoned).
+    Installed only in the main thread; elsewhere Ctrl-C keeps Python's default."""
+
+    def __init__(self, announce=None):
+        self.requested = False
+        self.in_flight = 0
+        self._announce = announce
+        self._old = None
+
+    def __enter__(self):
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        if self._announce is not None:
+            self._announce(self.in_flight)
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def _pool_results(todo, workers: int, stop: Stop):
+    """Trial results as they finish, on a process pool (at most 2 x workers in flight; none
+    started once ``stop`` is requested)."""
     pool = ProcessPoolExecutor(workers, initializer=_end_with_parent)
     queue = iter(todo)
     pending = {pool.submit(run_trial, t) for t in itertools.islice(queue, 2 * workers)}
+    abandon = True
     try:
         while pending:
+            stop.in_flight = len(pending)
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            pending |= {pool.submit(run_trial, t)
-                        for t in itertools.islice(queue, len(finished))}
+            if not stop.requested:
+                pending |= {pool.submit(run_trial, t)
+                            for t in itertools.islice(queue, len(finished))}
             for f in finished:
                 yield f.result()
+        abandon = False
     finally:
+        if abandon:  # (a second Ctrl-C, or the caller stopped reading: end the workers now)
+            for proc in list((pool._processes or {}).values()):
+                proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -112,15 +154,20 @@ def run_trials(trials) -> list[tuple]:
     return [run_trial(t) for t in trials]
 
 
-def _dask_results(todo, client, workers: int):
+def _dask_results(todo, client, workers: int, stop: Stop):
     from distributed import as_completed
 
     size = max(1, min(8, len(todo) // (4 * workers)))  # >= 4 tasks per worker, <= 8 trials
     chunks = [todo[i:i + size] for i in range(0, len(todo), size)]
     futures = [client.submit(run_trials, c, pure=False) for c in chunks]
     try:
+        done = set()
         for f in as_completed(futures):
+            done.add(f.key)
             yield from f.result()
+            if stop.requested:  # (queued tasks cancelled; those running finish)
+                client.cancel([g for g in futures if g.key not in done and
+                               g.status == "pending"])
     finally:
         client.cancel(futures)
 
@@ -129,7 +176,9 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         progress: bool = True, dask: str | None = None) -> dict:
     """Run what is not done, on a process pool or (``dask``: "local" or an address) a Dask
     cluster; only this process writes the ledger.  Returns counts (planned, skipped, ran,
-    crashed, seconds, ledger_seconds: the time spent writing the ledger)."""
+    crashed, seconds, ledger_seconds: the time spent writing the ledger, interrupted: a
+    Ctrl-C stopped it, not_started: the trials it left).  A second Ctrl-C raises
+    KeyboardInterrupt, the finished trials recorded."""
     workers = workers or os.cpu_count() or 1
     # (the cluster first: an unreachable one leaves the ledger untouched)
     client, cluster = connect_dask(dask, workers) if dask is not None else (None, None)
@@ -144,17 +193,20 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         by_id = {t.id: t for t in todo}
         bar = _bar(len(trials), len(trials) - len(todo), progress)
         t0, ran, crashed, landed, t_ledger = time.perf_counter(), 0, 0, 0, 0.0
-        results = _dask_results(todo, client, workers) if client is not None else \
-            _pool_results(todo, workers)
+        stop = Stop(lambda n: bar.say(f"stopping: finishing the {n} trials in flight "
+                                      f"(Ctrl-C again abandons them)"))
+        results = _dask_results(todo, client, workers, stop) if client is not None else \
+            _pool_results(todo, workers, stop)
         try:
-            for tid, outcome, summary, tb, sec in results:
-                t1 = time.perf_counter()
-                ledger.record(by_id[tid], outcome, summary, tb, sec, version)
-                t_ledger += time.perf_counter() - t1
-                ran += 1
-                crashed += outcome == "crashed"
-                landed += outcome == "landed"
-                bar.update(1, landed, ran)
+            with stop:
+                for tid, outcome, summary, tb, sec in results:
+                    t1 = time.perf_counter()
+                    ledger.record(by_id[tid], outcome, summary, tb, sec, version)
+                    t_ledger += time.perf_counter() - t1
+                    ran += 1
+                    crashed += outcome == "crashed"
+                    landed += outcome == "landed"
+                    bar.update(1, landed, ran)
         finally:
             results.close()
             bar.close()
@@ -162,7 +214,8 @@ def run(study: Study, db: str | Path, workers: int | None = None, retry_failed: 
         ledger.note("last_run", json.dumps({"seconds": wall, "ran": ran, "workers": workers,
                                             "backend": "dask " + dask if dask else "pool"}))
         return {"planned": len(trials), "skipped": len(trials) - len(todo), "ran": ran,
-                "crashed": crashed, "seconds": wall, "ledger_seconds": t_ledger}
+                "crashed": crashed, "seconds": wall, "ledger_seconds": t_ledger,
+                "interrupted": stop.requested, "not_started": len(todo) - ran}
     except sqlite3.Error as exc:  # (a lock held too long, a full disk: the ledger is intact)
         raise database_error(db, exc) from None
     finally:
@@ -215,6 +268,15 @@ class _bar:
         if self._t is not None:
             self._t.update(n)
             self._t.set_postfix_str(f"success {100 * landed / max(ran, 1):.1f} % this run")
+
+    def say(self, text: str) -> None:
+        """A line on stderr, above the bar (shown with or without one)."""
+        import sys
+
+        if self._t is not None:
+            self._t.write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self._t is not None:
