@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from scipy.stats import fisher_exact, mannwhitneyu
 
-from mpc_landing.cli.common import Parser, count, scenario
+from mpc_landing.cli.common import Parser, Stages, count, scenario
 from mpc_landing.trials.simulated import run_landing
 from mpc_landing.stats import wilson_interval
 
@@ -34,8 +34,8 @@ def main(argv: list[str]) -> int:
     sc, seeds, workers = args.scenario, args.seeds, args.workers
     name = sc.name
     jobs = [(sc, cam, s) for cam in ("model", "render") for s in range(seeds)]
-    with ProcessPoolExecutor(workers) as pool:
-        rows = list(pool.map(_one, jobs))
+    with ProcessPoolExecutor(workers) as pool:  # (a bar with its ETA on a terminal)
+        rows = list(Stages().bar(pool.map(_one, jobs), len(jobs), "landings"))
     out = {}
     for cam in ("model", "render"):
         rs = [r for r in rows if r[0] == cam]

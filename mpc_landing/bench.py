@@ -235,8 +235,11 @@ def _do_mpc_controller(mpc: LandingMPC):
     return step
 
 
-def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0) -> dict:
-    """Closed-loop per-step solve times of the three formulations (see module docstring)."""
+def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0,
+              progress=None) -> dict:
+    """Closed-loop per-step solve times of the three formulations (see module docstring);
+    ``progress(text)`` is told each one as it starts."""
+    say = progress or (lambda text: None)
     settings = MPCSettings()
     mpc = LandingMPC(settings)
     qp_times = []
@@ -246,6 +249,7 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
         qp_times.append(mpc.diagnostics.solve_time)
         return cmd
 
+    say(f"ours (CasADi, {settings.qp_solver}), {steps} closed-loop steps")
     t_ours, u_ours = approach_states(ours, steps, seed)
     out = {"mpc": Timing.of(t_ours).__dict__, "mpc_qp_call": Timing.of(qp_times).__dict__,
            "problem": {"horizon_s": settings.horizon, "steps": settings.steps,
@@ -257,6 +261,7 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
     except ImportError:
         out["osqp"] = {"missing": "osqp is not installed (pip install osqp)"}
     else:
+        say(f"OSQP on the same QP, {steps} steps")
         t_osqp, u_osqp = approach_states(osqp_ctl, steps, seed)
         out["osqp"] = Timing.of(t_osqp).__dict__
         out["osqp"]["max_abs_du_first_step"] = float(np.max(np.abs(u_osqp[0] - u_ours[0])))
@@ -264,6 +269,7 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
     if dm is None:
         out["do_mpc"] = {"missing": "do-mpc is not installed (pip install do-mpc)"}
     else:
+        say(f"do-mpc (IPOPT) on the same problem, {do_mpc_steps or steps} steps (the slowest)")
         t_dm, _ = approach_states(dm, do_mpc_steps or steps, seed)
         out["do_mpc"] = Timing.of(t_dm).__dict__
     for key in ("osqp", "do_mpc"):
@@ -272,7 +278,7 @@ def mpc_bench(steps: int = 1200, do_mpc_steps: int | None = None, seed: int = 0)
     return out
 
 
-def vision_bench(frames: int = 480, seed: int = 0) -> dict:
+def vision_bench(frames: int = 480, seed: int = 0, progress=None) -> dict:
     """Each detector against OpenCV's ArUco detector with its default parameters, side by
     side on the same frames: landings (3 m -> 0.3 m, 40 frames each) over the real
     photographs (:mod:`.vision.photos`).  Each detector keeps its state along a landing (it
@@ -286,6 +292,8 @@ def vision_bench(frames: int = 480, seed: int = 0) -> dict:
     from .vision import photos
     from .vision.detect import DETECTORS
 
+    say = progress or (lambda text: None)
+    say(f"composing {40 * max(1, -(-frames // 40))} frames over the real photographs")
     landings = [photos.descent(np.random.default_rng([seed, i]), 40,
                                photo=photos.PHOTOS[i % len(photos.PHOTOS)])
                 for i in range(max(1, -(-frames // 40)))]
@@ -295,6 +303,7 @@ def vision_bench(frames: int = 480, seed: int = 0) -> dict:
     whole = {name: [] for name in DETECTORS}
     found = {name: 0 for name in DETECTORS}
     in_view = 0
+    say(f"timing OpenCV ArUco and both detectors on {sum(map(len, landings))} frames")
     for frames_ in landings:
         dets = {name: D() for name, D in DETECTORS.items()}
         for f in frames_:  # in turn on each frame, each with the frame in cache (a frame
@@ -396,7 +405,7 @@ def loop_bench_setup(seconds: float = 60.0):
                                                                                math.inf))
 
 
-def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
+def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5, progress=None) -> dict:
     """Simulated seconds per wall second of a landing on the driving robot (model camera,
     in-process heliport, the centering surrogate), with the MPC and with LQ (K3 = 1).  The
     sequencer is held in APPROACH (tracking the driving pad at approach height with the camera,
@@ -405,9 +414,11 @@ def loop_bench(seconds: float = 60.0, seed: int = 0, repeats: int = 5) -> dict:
     the median and the best wall time are reported (this machine is shared)."""
     from .trials.simulated import run_landing
 
+    say = progress or (lambda text: None)
     sc, hold = loop_bench_setup(seconds)
     out = {}
     for ctl in ("mpc", "lqr-k3"):
+        say(f"{ctl}: {repeats + 1} runs of {seconds:g} simulated s (the first a warm-up)")
         # warm up (one untimed run): imports, OpenCV and CasADi start-up, the MPC's problem,
         # the processor's caches and clock
         run_landing(sc, ctl, seed, mechanics="surrogate", sequencer=hold)

@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from . import bench, drone, heliport, land, study, thesis, vision
-from .common import UsageError, Parser
+from .common import DefaultsFormatter, Parser, UsageError
 
 
 DESCRIPTION = """\
@@ -28,11 +28,15 @@ start here:
 `mpc-landing COMMAND --help` gives each command's options and defaults."""
 
 
+class Raw(argparse.RawDescriptionHelpFormatter, DefaultsFormatter):
+    """The top level's description and examples as written."""
+
+
 def build_parser():
     from .. import __version__
 
     p = Parser(prog="mpc-landing", description=DESCRIPTION, epilog=EPILOG,
-               formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=Raw)
     p.add_argument("--version", action="version", version=f"mpc-landing {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     for module in (thesis, bench, vision, heliport, land, study, drone):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .common import UsageError, _emit, count, number
+from .common import Stages, UsageError, _emit, count, number
 
 
 def cmd_bench_mpc(args) -> int:
@@ -12,7 +12,7 @@ def cmd_bench_mpc(args) -> int:
 
     if args.steps < 10:
         raise UsageError(f"--steps: need at least 10 closed-loop steps, got {args.steps}")
-    out = mpc_bench(args.steps, args.do_mpc_steps)
+    out = mpc_bench(args.steps, args.do_mpc_steps, progress=Stages(not args.json, 3))
     if args.json:
         print(json.dumps(out))
         return 0
@@ -33,7 +33,7 @@ def cmd_bench_mpc(args) -> int:
 def cmd_bench_vision(args) -> int:
     from ..bench import vision_bench
 
-    out = vision_bench(args.frames)
+    out = vision_bench(args.frames, progress=Stages(not args.json, 2))
     lines = [f"{out['frames']['frames']} frames (640x360) of {out['frames']['landings']} "
              f"landings over real photographs; {out['frames']['machine']}"]
     for k, v in out.items():
@@ -63,7 +63,7 @@ def cmd_bench_estimator(args) -> int:
 def cmd_bench_loop(args) -> int:
     from ..bench import loop_bench
 
-    out = loop_bench(args.seconds)
+    out = loop_bench(args.seconds, progress=Stages(not args.json, 2))
     _emit(out, args.json, [f"{k:<7} {v['simulated_s']:.1f} s simulated in {v['wall_s']:.3f} s "
                            f"(median of {v['repeats']}, {v['us_per_step']:.0f} us per step): "
                            f"{v['realtime_factor']:.0f}x real time (best run "
@@ -90,7 +90,10 @@ def add_parsers(sub) -> None:
             ("loop", "simulated seconds per wall second of the full loop", "--seconds",
              number(1.0, 3600.0, "s", low_open=False), 60.0, cmd_bench_loop)):
         b = bsub.add_parser(name, help=helptext)
-        b.add_argument(opt, type=kind, default=default)
+        b.add_argument(opt, type=kind, default=default, help={
+            "--frames": "frames to time, the same frames for each detector",
+            "--steps": "filter steps to time",
+            "--seconds": "simulated seconds of landing to time"}[opt])
         b.add_argument("--json", action="store_true")
         b.set_defaults(func=func)
 

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +121,33 @@ def readable_file(text: str) -> Path:
     return p
 
 
+class Stages:
+    """A long command's progress: one line per stage on stderr, numbered and timed, only on a
+    terminal and not in ``--json`` mode (a pipe or a log gets the result alone)."""
+
+    def __init__(self, enabled: bool = True, total: int | None = None, stream=None):
+        self._out = stream or sys.stderr
+        self.on = enabled and self._out.isatty()
+        self.total = total
+        self._i = 0
+        self._t0 = time.monotonic()
+
+    def __call__(self, text: str) -> None:
+        if not self.on:
+            return
+        self._i += 1
+        n = f"[{self._i}/{self.total}] " if self.total else ""
+        print(f"{n}{text} ({time.monotonic() - self._t0:.0f} s)", file=self._out, flush=True)
+
+    def bar(self, iterable, total: int, desc: str):
+        """``iterable`` with a tqdm bar (ETA) when on."""
+        if not self.on:
+            return iterable
+        from tqdm import tqdm
+
+        return tqdm(iterable, total=total, desc=desc, file=self._out, dynamic_ncols=True)
+
+
 def _emit(obj: dict, as_json: bool, lines: list[str]) -> None:
     if as_json:
         print(json.dumps(obj))
@@ -127,8 +155,33 @@ def _emit(obj: dict, as_json: bool, lines: list[str]) -> None:
         print("\n".join(lines))
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Help with each option's default appended (unless it says its own, or has none)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if ("default" in text or d is None or d is argparse.SUPPRESS or isinstance(d, bool)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: {d})"
+
+
+JSON_HELP = "print one JSON object instead of text (and no progress bar)"
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message."""
+    """argparse with a one-line error message, defaults shown in the help, and ``--json``
+    explained once."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args, **kwargs):
+        if args == ("--json",) and "help" not in kwargs:
+            kwargs["help"] = JSON_HELP
+        return super().add_argument(*args, **kwargs)
 
     def error(self, message):
         print(f"{self.prog}: error: {message}", file=sys.stderr)

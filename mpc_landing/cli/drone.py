@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from .common import UsageError, _emit, _floats, count, folder_out, image_out, number, \
-    readable_file, seed
+from .common import (Stages, UsageError, _emit, _floats, count, folder_out, image_out,
+                     number, readable_file, seed)
 from .vehicles import build_emulator, host_port, load_scenario, mavlink_vehicle
 
 
@@ -228,8 +228,13 @@ def cmd_rehearse(args) -> int:
     elif args.sitl is not None:
         raise UsageError("--sitl: only with --vehicle ardupilot-sitl or px4-sitl")
     runs = []
+    say = Stages(not args.json, args.runs)
+    t0 = time.monotonic()
     for i in range(args.runs):
         sd = args.seed + i
+        eta = "" if not i else \
+            f"; about {(time.monotonic() - t0) / i * (args.runs - i) / 60:.1f} min to go"
+        say(f"rehearsal, seed {sd}: {args.vehicle} / {args.controller} / {args.mode}{eta}")
         try:
             if sitl:
                 r = rehearse_sitl(args.vehicle, args.scenario, sd, args.controller, args.mode,
@@ -324,7 +329,8 @@ def cmd_replay(args) -> int:
 def _trial_options(p) -> None:
     from ..control.registry import CONTROLLERS
 
-    p.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS))
+    p.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
+                   help="the landing controller")
     p.add_argument("--max-height", type=number(0, 100, "m"), default=3.0,
                    help="geofence: land when higher above the pad (m)")
     p.add_argument("--max-distance", type=number(0, 1000, "m"), default=4.0,
@@ -396,7 +402,7 @@ def add_parsers(sub) -> None:
     em.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="loopback address to serve")
     em.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
-    em.add_argument("--seed", type=seed, default=0)
+    em.add_argument("--seed", type=seed, default=0, help="the emulated world's seed")
     em.add_argument("--no-video", action="store_true", help="no camera stream")
     em.add_argument("--console", action="store_true",
                     help="read faults from stdin: unplug, plug, silence, speak, battery F, "
@@ -438,7 +444,8 @@ def add_parsers(sub) -> None:
                         "heliport firmware on the simulated MCU, through the real links")
     rh.add_argument("--scenario", default="s0_calm", help="experiments/NAME.toml or a path")
     rh.add_argument("--seed", type=seed, default=0, help="the first run's seed")
-    rh.add_argument("--runs", type=count(1, 10000), default=1)
+    rh.add_argument("--runs", type=count(1, 10000), default=1,
+                    help="rehearsals, seeds SEED .. SEED + RUNS - 1")
     rh.add_argument("--address", type=loopback, default="127.0.0.2",
                     help="the emulator's loopback address")
     rh.add_argument("--vehicle", choices=("ardrone", "px4", "ardupilot", "ardupilot-sitl",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .common import UsageError, _emit, number
+from .common import Stages, UsageError, _emit, number
 
 
 def cmd_heliport_sim(args) -> int:
@@ -78,7 +78,10 @@ def cmd_heliport_workspace(args) -> int:
     from ..heliport.mechanics import MechanicsParams
     from ..heliport.study import workspace_table
 
+    say = Stages(not args.json, 2)
+    say("the thesis's closing sequence at yaw 0, 10, 20, 30 deg (MuJoCo)")
     rows = workspace_table(MechanicsParams(), sequence="thesis")
+    say("our improved sequence (M 1) at the same yaws")
     rows += workspace_table(MechanicsParams(), sequence="improved")
     if args.json:
         print(json.dumps(rows))
@@ -106,6 +109,7 @@ def add_parsers(sub) -> None:
         if action == "set":
             ha.add_argument("values", nargs="*", help="four positions 0 (open) .. 255 (closed)")
         ha.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-        ha.add_argument("--timeout", type=number(0.0, 3600.0, "s"), default=2.0)
+        ha.add_argument("--timeout", type=number(0.0, 3600.0, "s"), default=2.0,
+                        help="seconds to wait for the heliport's reply")
         ha.add_argument("--json", action="store_true")
         ha.set_defaults(func=cmd_heliport, action=action)

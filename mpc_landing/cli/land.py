@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import UsageError, _emit, count, image_out, seed
+from .common import Stages, UsageError, _emit, count, image_out, seed
 
 
 def cmd_land(args) -> int:
@@ -48,6 +48,8 @@ def cmd_land(args) -> int:
             "failures: " + ("; ".join(f"{n} x {why}" for why, n in out["failures"].items())
                             or "none")])
         return 130 if stopped else 0
+    Stages(not args.json)(f"flying {scenario.name} / {args.controller} / seed {args.seed} "
+                          f"(camera {args.camera}, heliport {args.heliport})")
     try:
         if args.heliport == "firmware":
             speed = 4.0
@@ -98,9 +100,14 @@ def add_parsers(sub) -> None:
     ld.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
                     help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     ld.add_argument("--scenario", default="moving", help="experiments/NAME.toml or a path")
-    ld.add_argument("--seed", type=seed, default=0)
-    ld.add_argument("--camera", choices=("model", "render"), default="model")
-    ld.add_argument("--heliport", choices=("model", "firmware"), default="model")
+    ld.add_argument("--seed", type=seed, default=0,
+                    help="the landing's seed (noise, wind, the robot's path)")
+    ld.add_argument("--camera", choices=("model", "render"), default="model",
+                    help="pad fixes from the calibrated fix model, or rendered frames through "
+                    "the detector (slower)")
+    ld.add_argument("--heliport", choices=("model", "firmware"), default="model",
+                    help="the heliport's firmware model in Python, or its C firmware on the "
+                    "simulated ATmega8 (simavr) over a serial pty")
     ld.add_argument("--plot", type=image_out, help="write the figure here (.png)")
     ld.add_argument("--seeds", type=count(1, 10**6),
                     help="fly seeds 0..N-1 and print the statistics")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import UsageError, _emit, _floats, folder_out, readable_file, seed
+from .common import Stages, UsageError, _emit, _floats, folder_out, readable_file, seed
 
 
 WEIGHT_MAX = 1e8  # LQ weights (navdata units): beyond, the Riccati solve is ill-conditioned
@@ -72,7 +72,7 @@ def cmd_tune_takahashi(args) -> int:
 
 def cmd_reproduce(args) -> int:
     from ..heliport.study import TablesError, read_tables_5_6
-    from ..thesis.reproduce import TABLES_5_6, reproduce
+    from ..thesis.reproduce import STAGES, TABLES_5_6, reproduce
 
     tables = Path(args.tables) if args.tables else TABLES_5_6
     try:  # read before the minute of work that needs it (and before --out is made)
@@ -87,7 +87,7 @@ def cmd_reproduce(args) -> int:
         probe.unlink()
     except OSError as exc:
         raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
-    entries = reproduce(out, tables)
+    entries = reproduce(out, tables, progress=Stages(not args.json, STAGES))
     n_match = sum(e.match is True for e in entries)
     differ = [e for e in entries if e.match is False]
     summary = {"out": str(out), "entries": len(entries), "match": n_match,
@@ -114,6 +114,8 @@ def cmd_compare(args) -> int:
             plots.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UsageError(f"--plots: cannot create {plots}: {exc.strerror}") from None
+    Stages(not args.json)(f"every controller on {len(chosen or known)} scenarios of the truth "
+                          f"plant")
     results, runs = compare(scenario_names=chosen, seed=args.seed)
     if plots is not None:
         import math
@@ -132,12 +134,15 @@ def add_parsers(sub) -> None:
     lqr.add_argument("--json", action="store_true")
     lqr.set_defaults(func=cmd_tune_lqr)
     tk = tsub.add_parser("takahashi", help="critical parameters and Takahashi PID (eq. 25)")
-    tk.add_argument("--model", required=True, choices=("drone", "drone-2nd", "plant32"))
+    tk.add_argument("--model", required=True, choices=("drone", "drone-2nd", "plant32"),
+                    help="the identified drone axis (Sect. 4.2), its 2nd-order reduction, or "
+                    "the thesis's 3rd-order test plant")
     tk.add_argument("--json", action="store_true")
     tk.set_defaults(func=cmd_tune_takahashi)
 
     rep = sub.add_parser("reproduce", help="recompute the thesis's tables and figures")
-    rep.add_argument("--out", type=folder_out, default="report", help="output folder (default: report)")
+    rep.add_argument("--out", type=folder_out, default="report",
+                     help="output folder for REPORT.md, reproduction.json and the figures")
     rep.add_argument("--tables", type=readable_file,
                      help="Tables 5-6 CSV (default: the copy in the package, mpc_landing/data/)")
     rep.add_argument("--json", action="store_true")
@@ -147,6 +152,6 @@ def add_parsers(sub) -> None:
     cmp_.add_argument("--json", action="store_true")
     cmp_.add_argument("--plots", type=folder_out, help="folder for the figures")
     cmp_.add_argument("--scenario", action="append", help="run only this scenario (repeat)")
-    cmp_.add_argument("--seed", type=seed, default=0)
+    cmp_.add_argument("--seed", type=seed, default=0, help="the truth plant's noise seed")
     cmp_.set_defaults(func=cmd_compare)
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import UsageError, _emit, _floats, count, image_out, number, readable_file, seed
+from .common import (Stages, UsageError, _emit, _floats, count, image_out, number,
+                     readable_file, seed)
 
 
 def _pose(text: str):
@@ -90,6 +91,7 @@ def cmd_vision_detect(args) -> int:
 def cmd_vision_calibrate(args) -> int:
     from ..vision.fixmodel import calibrate
 
+    Stages(not args.json)(f"rendering {args.frames} frames per height and detecting the pad")
     out = calibrate(args.detector, args.frames, seed=args.seed)
     lines = [f"{args.detector}: {args.frames} rendered frames per height (seed {args.seed})",
              "  height m  detected  rms px  p99 px  outliers"]
@@ -105,24 +107,26 @@ def add_parsers(sub) -> None:
     vsub = vis.add_subparsers(dest="what", required=True)
     vr = vsub.add_parser("render", help="render a synthetic bottom-camera image")
     vr.add_argument("--pose", required=True, help="x,y,z,yaw of the drone over the pad (m, rad)")
-    vr.add_argument("--out", type=image_out, required=True)
-    vr.add_argument("--camera", default="ardrone2-bottom")
+    vr.add_argument("--out", type=image_out, required=True, help="the image file to write")
+    vr.add_argument("--camera", default="ardrone2-bottom", help="the camera model's name")
     vr.add_argument("--gain", type=number(0.0, 10.0), default=1.0, help="lighting gain")
     vr.add_argument("--noise", type=number(0.0, 255.0, low_open=False), default=0.0,
                     help="sensor noise, grey levels")
-    vr.add_argument("--seed", type=seed, default=0)
+    vr.add_argument("--seed", type=seed, default=0, help="the noise's seed")
     vr.add_argument("--json", action="store_true")
     vr.set_defaults(func=cmd_vision_render)
     vd = vsub.add_parser("detect", help="find the pad in an image")
-    vd.add_argument("image", type=readable_file)
-    vd.add_argument("--detector", choices=("fiducial", "blob", "both"), default="both")
-    vd.add_argument("--camera", default="ardrone2-bottom")
+    vd.add_argument("image", type=readable_file, help="a bottom-camera image (PNG, JPEG)")
+    vd.add_argument("--detector", choices=("fiducial", "blob", "both"), default="both",
+                    help="the ArUco fiducial detector, the coloured-blob detector, or both")
+    vd.add_argument("--camera", default="ardrone2-bottom", help="the camera model's name")
     vd.add_argument("--json", action="store_true")
     vd.set_defaults(func=cmd_vision_detect)
     vc = vsub.add_parser("calibrate", help="fit the fast camera model on rendered frames")
-    vc.add_argument("--detector", choices=("fiducial", "blob"), default="fiducial")
+    vc.add_argument("--detector", choices=("fiducial", "blob"), default="fiducial",
+                    help="the detector whose errors are fitted")
     vc.add_argument("--frames", type=count(1, 10**4), default=40, help="frames per height")
-    vc.add_argument("--seed", type=seed, default=0)
+    vc.add_argument("--seed", type=seed, default=0, help="the rendering's seed")
     vc.add_argument("--json", action="store_true")
     vc.set_defaults(func=cmd_vision_calibrate)
 

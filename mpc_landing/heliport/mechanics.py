@@ -140,6 +140,24 @@ def _yaw_of(q) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+@lru_cache(maxsize=16)
+def _closing(p: MechanicsParams, sequence: bytes) -> tuple[float, tuple[tuple[float, ...], ...]]:
+    """The servo commands of ``sequence`` sent from the open state: the open angle and one
+    tuple of four flap angles (rad) per 20 ms frame until the firmware is idle.  The model
+    firmware here has no feedback from the hull (the mechanics stop a flap, not the pulses),
+    so the schedule is the same for every touchdown: computed once."""
+    fw = FirmwareModel()
+    fw.write(b"O")
+    fw.settle()
+    open_a = _angle(p, PULSE_MIN_US)
+    fw.write(sequence)
+    frames = []
+    while fw.status == "B" and len(frames) < 1000:
+        fw.advance(0.02)
+        frames.append(tuple(_angle(p, w) for w in fw.pulse_widths))
+    return open_a, tuple(frames)
+
+
 def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsParams(),
            settle: float = 0.8, sequence: bytes = b"C") -> CenteringResult:
     """Put the hull down at (x, y, yaw) on the open pad, run the firmware's closing, and
@@ -154,27 +172,16 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
     data.qpos[4:7] = (x, y, hz + 0.02)
     data.qpos[7:11] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     # joints: f1..f4 at qpos[0:4] (declared before the hull's freejoint)
-    fw = FirmwareModel()
-    fw.write(b"O")
-    fw.settle()
-    open_a = _angle(p, PULSE_MIN_US)
+    open_a, frames = _closing(p, sequence)
     data.qpos[0:4] = open_a
     data.ctrl[:] = open_a
     steps_frame = int(round(0.02 / p.timestep))
-    for _ in range(int(0.3 / p.timestep)):  # the drone lands and settles on the open pad
-        mujoco.mj_step(model, data)
-    fw.write(sequence)
-    t = 0.0
-    frames = 0
-    while fw.status == "B" and frames < 1000:
-        fw.advance(0.02)
-        frames += 1
-        data.ctrl[:] = [_angle(p, w) for w in fw.pulse_widths]
-        for _ in range(steps_frame):
-            mujoco.mj_step(model, data)
-        t += 0.02
-    for _ in range(int(settle / p.timestep)):
-        mujoco.mj_step(model, data)
+    mujoco.mj_step(model, data, nstep=int(0.3 / p.timestep))  # it lands, settles on the open pad
+    for angles in frames:  # the firmware's closing, frame by frame
+        data.ctrl[:] = angles
+        mujoco.mj_step(model, data, nstep=steps_frame)
+    t = 0.02 * len(frames)
+    mujoco.mj_step(model, data, nstep=int(settle / p.timestep))
     hx, hy, hzz = data.qpos[4:7]
     q = data.qpos[7:11]
     yaw_f = _yaw_of(q)
@@ -192,18 +199,34 @@ def working_space(yaw: float, params: MechanicsParams = MechanicsParams(),
                   sequence: bytes = b"C") -> float:
     """Side (m) of the largest centred square of touchdown points (hull centre) from which
     centering succeeds at this yaw at the first attempt: every point of a ``grid`` x
-    ``grid`` lattice over the square (its boundary included) must succeed; bisected to
-    ``tol``."""
-    def ok(d):
-        g = np.linspace(-d, d, grid)
-        # the boundary first: it fails first
-        pts = sorted(((px, py) for px in g for py in g), key=lambda q: -max(map(abs, q)))
-        return all(centre(px, py, yaw, params, sequence=sequence).success for px, py in pts)
+    ``grid`` lattice over the square must succeed; bisected to ``tol``.
 
-    lo, hi = 0.0, d_max
-    if not ok(lo):
-        return 0.0
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    The bisection tries the lattice's boundary only (it fails first: farthest from the
+    centre); the square it ends on is then checked whole, and should an inner point fail
+    there, the bisection is redone on whole lattices (the definition above)."""
+    memo: dict = {}
+
+    def centred(px, py):
+        if (px, py) not in memo:
+            memo[px, py] = centre(px, py, yaw, params, sequence=sequence).success
+        return memo[px, py]
+
+    def lattice(d, inner):
+        g = np.linspace(-d, d, grid)
+        pts = [(px, py) for px in g for py in g]
+        return sorted(pts, key=lambda q: -max(map(abs, q))) if inner else \
+            [q for q in pts if max(map(abs, q)) >= d]
+
+    def side(inner):
+        lo, hi = 0.0, d_max
+        if not all(centred(*q) for q in lattice(lo, inner)):
+            return 0.0
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if all(centred(*q) for q in lattice(mid, inner)) else (lo, mid)
+        return lo
+
+    lo = side(inner=False)
+    if not all(centred(*q) for q in lattice(lo, inner=True)):
+        lo = side(inner=True)
     return 2.0 * lo

@@ -3,7 +3,7 @@
 A row per *finished* trial -- its outcome (``landed``, ``failed``: a landing that did not
 succeed, ``crashed``: an exception, with its traceback), the landing's summary as JSON -- and
 the study's fingerprint.  Nothing is stored as running: a trial that is not recorded is not
-done, so a kill leaves nothing stuck (docs/architecture.md, studies).  A damaged ledger (another schema,
+done, so a kill leaves nothing stuck (docs/architecture.md).  A damaged ledger (another schema,
 bad JSON, a summary that is not a landing's) is one :class:`StudyError` naming what is wrong;
 so is a ledger locked by another process, or a disk that is full.
 """

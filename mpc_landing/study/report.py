@@ -293,9 +293,10 @@ def figures(df, swept, mode: str = "grid") -> dict[str, tuple[bytes, str]]:
         ax.set_ylim(-4, 104)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+        side = " Controllers side by side within each value." if cat else ""
         figs[f"success_by_{key}.png"] = (
             _fig_to_png(fig), f"Landed share per controller and {key}, with the Wilson 95 % "
-            f"interval of each (its bar). {'Controllers side by side within each value.' if cat else ''}")
+            f"interval of each (its bar).{side}")
         plt.close(fig)
     comps = groups(df, swept, mode)[:8]
     ncol = min(4, len(comps))

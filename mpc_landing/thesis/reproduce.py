@@ -388,20 +388,34 @@ def heliport_section(tables: Path = TABLES_5_6):
     return entries, ws, placements
 
 
-def reproduce(out: Path | None = None, tables: Path = TABLES_5_6) -> list[Entry]:
+STAGES = 9  # the sections below and the figures, for a progress display
+
+
+def reproduce(out: Path | None = None, tables: Path = TABLES_5_6, progress=None
+              ) -> list[Entry]:
     """Recompute everything; write figures, ``reproduction.json`` and ``REPORT.md`` to
-    ``out`` if given.  Returns the entries."""
+    ``out`` if given.  Returns the entries.  ``progress(text)`` is told each stage."""
+    say = progress or (lambda text: None)
+    say("identification (Sect. 4.2, Figs. 13-15)")
     ident_entries, ident = identification_section()
+    say("LQ designs (Sect. 6.2, Figs. 18-19)")
     lq_entries, lq_resp, designs = lq_section()
+    say("critical parameters and Takahashi PID (eq. 24-25, Fig. 17)")
     tk_entries, fig17, _ = takahashi_section()
+    say("heuristic adaptive PID (Alg. 1)")
     adaptive = adaptive_section()
+    say("self-tuning regulator (Alg. 2)")
     stc = stc_section()
+    say("delay margins")
     delay = delay_section()
+    say("lighting step (Fig. 27)")
     glitch_entries, glitch, _ = glitch_section()
+    say("heliport: working space (Table 2) and Tables 5-6 in MuJoCo (the longest stage)")
     heli_entries, ws, placements = heliport_section(tables)
     entries = (ident_entries + lq_entries + tk_entries + table3_section(tables) + delay[0]
                + glitch_entries + heli_entries)
     if out is not None:
+        say("figures and REPORT.md")
         out.mkdir(parents=True, exist_ok=True)
         figs = figures(out, ident, lq_resp, fig17, adaptive, stc, delay, glitch,
                         (ws, placements))

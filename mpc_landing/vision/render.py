@@ -195,8 +195,11 @@ def render(pose: Pose, settings: RenderSettings = RenderSettings(), *,
                                   if pose.z > 1.0 else cv2.INTER_LINEAR)
         mask = cv2.warpPerspective(np.full(ptex.shape[:2], 255, np.uint8), Hp, size,
                                    flags=cv2.INTER_LINEAR)
-        a = (mask.astype(np.float32) / 255.0)[..., None]
-        img = (a * pad + (1 - a) * img).astype(np.uint8)
+        x0, y0, w, h = cv2.boundingRect(mask)  # (outside it the blend is the floor, exactly)
+        if w and h:
+            win = np.s_[y0:y0 + h, x0:x0 + w]
+            a = (mask[win].astype(np.float32) / 255.0)[..., None]
+            img[win] = (a * pad[win] + (1 - a) * img[win]).astype(np.uint8)
     mx, my = _distortion_maps(cam)
     img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     out = img.astype(np.float32)
