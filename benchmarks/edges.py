@@ -1,10 +1,10 @@
 """Success edges of the landing (issue 12): success rate (Wilson 95 %) against pad speed,
 camera latency, gust strength and steady cross wind, one at a time from the straight-driving
-pad of ``experiments/moving.toml`` (camera model).  Writes ``docs/edges.csv`` and
-``docs/edges.png``.
+pad of ``experiments/moving.toml`` (camera model).  Writes ``edges.csv`` and ``edges.png``
+into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committed ones).
 
-    .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...]
-    .venv/bin/python benchmarks/edges.py --plot     # redraw the figure from the CSV
+    .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...] [--out DIR]
+    .venv/bin/python benchmarks/edges.py --plot docs/edges.csv   # redraw a CSV's figure
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from mpc_landing.cli.common import Parser, controller, count
+from mpc_landing.cli.common import Parser, controller, count, folder_out, readable_file
 from mpc_landing.study.seeds import seed_statistics
 from mpc_landing.world.scenario import Scenario
 
@@ -31,11 +31,15 @@ def main(argv: list[str]) -> int:
     ap.add_argument("seeds", type=count(), nargs="?", default=100)
     ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
     ap.add_argument("controllers", type=controller, nargs="*", metavar="CONTROLLER")
-    ap.add_argument("--plot", action="store_true", help="redraw the figure from the CSV")
+    ap.add_argument("--plot", type=readable_file, metavar="CSV",
+                    help="only redraw the figure of this CSV (into --out)")
+    ap.add_argument("--out", type=folder_out, default=Path("out/edges"),
+                    help="folder for edges.csv and edges.png")
     args = ap.parse_args(argv)
-    docs = Path(__file__).resolve().parents[1] / "docs"
-    if args.plot:  # redraw docs/edges.png from docs/edges.csv
-        with open(docs / "edges.csv") as f:
+    docs = args.out
+    docs.mkdir(parents=True, exist_ok=True)
+    if args.plot:
+        with open(args.plot) as f:
             rows = [{**r, "value": float(r["value"]), "seeds": int(r["seeds"]),
                      "success": int(r["success"]), "wilson_low": float(r["wilson_low"]),
                      "wilson_high": float(r["wilson_high"])} for r in csv.DictReader(f)]

@@ -95,3 +95,25 @@ def test_bad_tables_are_named(tmp_path, body, message):
     f.write_text(body)
     with pytest.raises(TablesError, match=message):
         read_tables_5_6(f)
+
+
+def test_default_outputs_are_git_ignored(tmp_path):
+    """What the commands write by default (reproduce's report/, a study's ledger beside its
+    config, out/ of the benchmarks, the README's landing.png, a trial's trials/) is ignored, so
+    no default run dirties the tree or writes over a tracked file."""
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    paths = ["report/REPORT.md", "experiments/studies/thesis_controllers.sqlite",
+             "experiments/studies/thesis_controllers.sqlite-wal",
+             "experiments/studies/thesis_controllers.sqlite.lock", "experiments/x.sqlite",
+             "out/edges/edges.png", "out/study/index.html", "landing.png", "trials/log.jsonl",
+             "test-output/study_report.png"]
+    p = subprocess.run(["git", "check-ignore", "--no-index", *paths], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert sorted(p.stdout.split()) == sorted(paths)
+    tracked = subprocess.run(["git", "ls-files", "-ci", "--exclude-standard"], cwd=ROOT,
+                             capture_output=True, text=True).stdout.split()
+    assert tracked == []  # (no tracked file matches an ignore rule)
