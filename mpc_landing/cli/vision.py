@@ -79,11 +79,15 @@ def cmd_vision_detect(args) -> int:
             lines.append(f"{name}: no pad")
             continue
         lines.append(f"{name}: centre ({fix.center_px[0]:.2f}, {fix.center_px[1]:.2f}) px, "
-                     f"yaw {'-' if fix.yaw is None else f'{fix.yaw:.4f} rad'}, markers "
+                     f"pad yaw {'-' if fix.yaw is None else f'{fix.yaw:.4f} rad'}, markers "
                      f"{', '.join(fix.markers)}")
         if not result["found"]:
             result = fix.to_dict()
         result.setdefault("detections", {})[name] = fix.to_dict()
+    if any(" rad, " in ln for ln in lines):
+        lines.append("(pad yaw: the pad's yaw relative to the drone, pad yaw - drone yaw, "
+                     "REP-103, counter-clockwise seen from above: a drone at yaw +0.3 over a "
+                     "pad at 0, as `vision render --pose x,y,z,0.3` draws, sees -0.3)")
     _emit(result, args.json, lines)
     return 0
 
@@ -115,7 +119,8 @@ def add_parsers(sub) -> None:
     vr.add_argument("--seed", type=seed, default=0, help="the noise's seed")
     vr.add_argument("--json", action="store_true")
     vr.set_defaults(func=cmd_vision_render)
-    vd = vsub.add_parser("detect", help="find the pad in an image")
+    vd = vsub.add_parser("detect", help="find the pad in an image: its centre (px) and its "
+                         "yaw relative to the drone (rad, pad yaw - drone yaw)")
     vd.add_argument("image", type=readable_file, help="a bottom-camera image (PNG, JPEG)")
     vd.add_argument("--detector", choices=("fiducial", "blob", "both"), default="both",
                     help="the ArUco fiducial detector, the coloured-blob detector, or both")

@@ -72,8 +72,9 @@ class STCDiagnostics:
     K_P: float
     T_I: float  # s
     T_D: float  # s
-    tuned: bool  # gains were recomputed at this sample
+    tuned: bool  # the PID runs on gains of the estimate (its critical parameters were found)
     u: float
+    retuned: bool = False  # the critical parameters were recomputed at this sample
 
 
 class SelfTuningRegulator:
@@ -136,8 +137,9 @@ class SelfTuningRegulator:
         self.y_hist.append(y)
         theta = self.rls.theta
         last = self._tuned_theta
-        if last is None or np.max(np.abs(theta - last)) > s.retune_tol * max(
-                float(np.max(np.abs(last))), 1e-12):
+        retuned = last is None or np.max(np.abs(theta - last)) > s.retune_tol * max(
+            float(np.max(np.abs(last))), 1e-12)
+        if retuned:
             self._tuned_theta = theta.copy()
             self._tuned_gains = gains = self._gains(theta)
         else:
@@ -152,5 +154,6 @@ class SelfTuningRegulator:
             self.u_hist = self.u_hist[-keep:]
         ps = self.pid.settings
         self._diag = STCDiagnostics(self.rls.theta.copy(), err, self.crit[0], self.crit[1],
-                                    ps.K_P, ps.T_I, ps.T_D, gains is not None, u)
+                                    ps.K_P, ps.T_I, ps.T_D, gains is not None, u,
+                                    bool(retuned))
         return u

@@ -174,25 +174,38 @@ def critical_parameters(A, B, T0: float, grid: int = 20_000) -> CriticalParamete
     if not T0 > 0:
         raise ValueError("T0 must be > 0 s")
 
+    b_rev, a_rev = B[::-1], A[::-1]
+
     def G(w):
         zinv = np.exp(-1j * w)
-        return np.polyval(B[::-1], zinv) / np.polyval(A[::-1], zinv)
+        return np.polyval(b_rev, zinv) / np.polyval(a_rev, zinv)
+
+    def G1(w):  # one frequency: np.polyval's Horner steps on 0-d arrays (bit for bit the
+        zinv = np.asarray(np.exp(-1j * w))  # same numbers), without its per-call set-up
+        num = den = np.zeros_like(zinv)
+        for b, a in zip(b_rev, a_rev):
+            num = num * zinv + b
+            den = den * zinv + a
+        return num / den
+
+    def radius(K):
+        return float(np.max(np.abs(np.roots(A + K * B))))
 
     w = np.concatenate([np.geomspace(1e-7, 1e-2, grid // 4), np.linspace(1e-2, math.pi, grid)])
     g = G(w)
     im = np.imag(g)
     candidates = []
     for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
-        wc = scipy.optimize.brentq(lambda x: np.imag(G(x)), w[i], w[i + 1], xtol=1e-14)
+        wc = scipy.optimize.brentq(lambda x: np.imag(G1(x)), w[i], w[i + 1], xtol=1e-14)
         candidates.append(wc)
     candidates.append(math.pi)
     found = []
     for wc in candidates:
-        gc = G(wc)
+        gc = G1(wc)
         if not np.isfinite(gc) or np.real(gc) >= 0:
             continue
         K = -1.0 / np.real(gc)
-        if spectral_radius(A, B, K * (1 - 1e-6)) < 1.0 <= spectral_radius(A, B, K * (1 + 1e-6)):
+        if radius(K * (1 - 1e-6)) < 1.0 <= radius(K * (1 + 1e-6)):
             found.append((K, wc))
     if not found:
         raise ValueError("no positive critical gain: the loop is not stable for small positive "

@@ -48,9 +48,15 @@ def figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, heli
     def step_responses(responses, name, caption):
         """Position and pitch command of 1 m step responses, one line per controller."""
         fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        drawn = []
         for label, r in responses.items():
-            ax[0].plot(r.t, r.y, label=label)
-            ax[1].plot(r.t, r.u, label=label)
+            same = next((k for k, q in drawn if len(q.y) == len(r.y)
+                         and np.allclose(q.y, r.y) and np.allclose(q.u, r.u)), None)
+            style = {} if same is None else {"ls": (0, (4, 3)), "lw": 2.2}  # (dashed on top)
+            shown = label if same is None else f"{label} (the same response as {same})"
+            ax[0].plot(r.t, r.y, label=shown, **style)
+            ax[1].plot(r.t, r.u, label=shown, **style)
+            drawn.append((label, r))
         ax[0].set_ylabel("position [mm]")
         ax[1].set_ylabel("pitch command [mdeg]")
         ax[1].set_xlabel("t [s]")

@@ -405,10 +405,15 @@ def trial_result(path):
     rel = a[:, 7:9]
     pad = drone[:, :2] - rel
     ls, out = m["lander"], m.get("outcome", {})
+    states = [(e[0], e[1], e[2]) for e in events]
+    start = m.get("start", {}).get("t")  # (Lander.start's TAKEOFF precedes the first step's
+    if start is not None and (not states or states[0][1] != "takeoff"):  # events: not logged)
+        states.insert(0, (float(start), "takeoff", "start"))
     return LandingResult(
         scenario=Path(path).stem, scenario_values={}, controller=ls["controller"], seed=0,
         t=t, drone=drone, pad=pad, rel_est=rel, tilt=a[:, 5:7], height=a[:, 4] - ls["pad_height"],
-        states=[(e[0], e[1], e[2]) for e in events], success=bool(out.get("success")),
+        states=states, success=bool(out.get("success")),
         centered=bool(out.get("success")), touchdown_error_m=None, yaw_offset_deg=None,
         duration_s=float(t[-1]), failure=out.get("failure"), tilt_max=ls["tilt_max"],
-        centering=out.get("centering"))
+        centering=out.get("centering"),
+        tracks=("pad (the lander's estimate)", "drone (dead-reckoned from navdata)"))

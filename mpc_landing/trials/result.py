@@ -45,6 +45,7 @@ class LandingResult:
     latencies_s: tuple = ()  # frame arrival -> the command after its fix was sent
     command_periods_s: tuple = ()  # between datagrams while the lander flew
     navdata_rate_hz: float | None = None  # pre-flight
+    tracks: tuple[str, str] = ("pad (truth)", "drone (truth)")  # the top view's two labels
     frames: int | None = None  # decoded
     control_state: str | None = None  # the vehicle's state at the end
 
@@ -96,32 +97,39 @@ class LandingResult:
 
         fig, ax = plt.subplots(2, 2, figsize=(11, 8))
         a = ax[0, 0]
-        a.plot(self.pad[:, 0], self.pad[:, 1], "k-", label="pad")
-        a.plot(self.drone[:, 0], self.drone[:, 1], "-", label="drone")
+        a.plot(self.pad[:, 0], self.pad[:, 1], "k-", label=self.tracks[0])
+        a.plot(self.drone[:, 0], self.drone[:, 1], "-", color="C0", label=self.tracks[1])
+        a.plot(*self.drone[0, :2], "o", color="C0", ms=5, label="take-off")
+        a.plot(*self.drone[-1, :2], "x", color="C3", ms=8, label="end")
         a.set_aspect("equal", adjustable="datalim")
-        a.set_title("top view (world, m)")
-        a.legend(fontsize=8)
+        a.set_xlabel("x east (m)")
+        a.set_ylabel("y north (m)")
+        a.set_title("top view (world frame)")
+        a.legend(fontsize=8, loc="best")
         a = ax[0, 1]
         a.plot(self.t, self.height)
-        a.set_ylabel("height above the pad [m]")
+        a.set_ylabel("height above the pad (m)")
         a = ax[1, 0]
-        a.plot(self.t, np.degrees(self.tilt[:, 0]), label="pitch cmd")
-        a.plot(self.t, np.degrees(self.tilt[:, 1]), label="roll cmd")
+        a.plot(self.t, np.degrees(self.tilt[:, 0]), lw=0.9, label="pitch command")
+        a.plot(self.t, np.degrees(self.tilt[:, 1]), lw=0.9, label="roll command")
+        lim = math.degrees(self.tilt_max)
         for sg in (1, -1):
-            a.axhline(sg * math.degrees(self.tilt_max), color="k", ls=":", lw=0.8)
-        a.set_ylabel("tilt [deg]")
-        a.legend(fontsize=8)
+            a.axhline(sg * lim, color="k", ls=":", lw=0.8,
+                      label=f"tilt limit \u00b1{lim:.0f}\u00b0" if sg > 0 else None)
+        a.set_ylim(-1.45 * lim, 1.45 * lim)  # (room above the limit for the legend)
+        a.set_ylabel("tilt (deg)")
+        a.legend(fontsize=8, loc="upper center", ncol=3, frameon=False)
         a = ax[1, 1]
         order = [s.value for s in State]
         ts = [e[0] for e in self.states] + [self.duration_s]
         for i, (t0, s, _) in enumerate(self.states):
             a.barh(order.index(s), ts[i + 1] - t0, left=t0)
         a.set_yticks(range(len(order)), order, fontsize=7)
-        a.set_xlabel("t [s]")
         a.set_title("state timeline")
-        for a in ax.flat:
-            if a is not ax[0, 0]:
-                a.set_xlabel("t [s]")
+        for a in (ax[0, 1], ax[1, 0], ax[1, 1]):  # one time axis for the three time panels
+            a.set_xlabel("t (s)")
+            a.set_xlim(min([float(self.t[0])] + [e[0] for e in self.states[:1]]),
+                       self.duration_s)
         fig.suptitle(f"{self.scenario} / {self.controller}: "
                      f"{'centered' if self.centered else self.failure or 'not centered'}")
         fig.tight_layout()
