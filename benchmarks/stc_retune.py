@@ -3,6 +3,7 @@ recomputed at every sample against when the RLS estimate has moved (``retune_tol
 figure of why the first fails: the PID gain that every-sample retuning dithers.
 
     .venv/bin/python benchmarks/stc_retune.py [SEEDS] [--out DIR] [--tols 0,1e-4]
+    .venv/bin/python benchmarks/stc_retune.py 20 --scales 0.9,0.95,1,1.05,1.1   # frozen gains
 
 Per tolerance: landed (Wilson 95 %), the touchdown error, the CPU seconds per landing (median,
 max: ``time.process_time``, one process, one landing at a time) and the retunes per landing.
@@ -67,15 +68,42 @@ def landing(sc, seed: int, tol: float):
     return r, cpu, list(rec.traces.values())
 
 
+def frozen(sc, seeds: int, scale: float) -> int:
+    """Landings with the gains computed once (on the prior) and K_P times ``scale``."""
+    gains, init = stc_module.SelfTuningRegulator._gains, stc_module.SelfTuningRegulator.__init__
+
+    def scaled(reg, theta):
+        g = gains(reg, theta)
+        return None if g is None else (g[0] * scale, g[1], g[2])
+
+    stc_module.SelfTuningRegulator._gains = scaled
+    stc_module.SelfTuningRegulator.__init__ = lambda reg, st: init(reg, replace(
+        st, retune_tol=0.5))
+    try:
+        return sum(run_landing(sc, "stc", s, mechanics="surrogate").success
+                   for s in range(seeds))
+    finally:
+        stc_module.SelfTuningRegulator._gains = gains
+        stc_module.SelfTuningRegulator.__init__ = init
+
+
 def main(argv: list[str]) -> int:
     ap = Parser(prog="stc_retune", description=__doc__.splitlines()[0])
     ap.add_argument("seeds", type=count(), nargs="?", default=30, help="seeds 0..N-1")
     ap.add_argument("--tols", default="0,1e-4", help="retune tolerances, comma-separated")
     ap.add_argument("--out", type=folder_out, default=Path("out/stc"), help="output folder")
     ap.add_argument("--trace-seed", type=int, default=1, help="the seed whose gains are drawn")
+    ap.add_argument("--scales", help="instead: frozen gains, K_P times each of these")
     args = ap.parse_args(argv)
-    tols = [float(x) for x in args.tols.split(",")]
     sc = Scenario.load("s0_calm")
+    if args.scales:
+        for f in (float(x) for x in args.scales.split(",")):
+            ok = frozen(sc, args.seeds, f)
+            lo, hi = wilson_interval(ok, args.seeds)
+            print(f"frozen gains, K_P x {f:g}: {ok}/{args.seeds} landed "
+                  f"({100 * lo:.1f}-{100 * hi:.1f} %)", flush=True)
+        return 0
+    tols = [float(x) for x in args.tols.split(",")]
     say = Stages(True, len(tols))
     rows, traces = {}, {}
     for tol in tols:
@@ -114,6 +142,14 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def drift(K_P: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """What the gain changes put into the incremental (Takahashi, eq. 24) command: ``u(k) =
+    u(k-1) + K_P(k) b(k)`` sums to ``u(0) + sum K_P(j) b(j)``; at a fixed gain it would be
+    ``u(0) + K_P(0) sum b(j)``.  Returns the difference (the regulator's u is not clipped)."""
+    b = np.diff(u) / K_P[1:]
+    return np.concatenate([[0.0], np.cumsum((K_P[1:] - K_P[0]) * b)])
+
+
 def plot(traces, seed: int, path: Path) -> None:
     import matplotlib
 
@@ -127,6 +163,11 @@ def plot(traces, seed: int, path: Path) -> None:
         label = f"{how}: {'landed' if r.success else r.failure}"
         ax[0].plot(x[:, 0], x[:, 2], color=f"C{i}", lw=0.8, label=label)
         ax[1].plot(x[:, 0], np.degrees(x[:, 4]), color=f"C{i}", lw=0.6, alpha=0.8)
+        if tol == 0:  # the incremental law's sum of K_P(k) x bracket(k) at a fixed K_P
+            ax[1].plot(x[:, 0], np.degrees(drift(x[:, 1], x[:, 4])), color="k", lw=1.2,
+                       ls="--", label="its drift: the command minus the same increments at "
+                       "the first K_P")
+            ax[1].legend(fontsize=8, loc="lower right")
         dist = np.hypot(*(r.drone[:, :2] - r.pad).T)
         ax[2].plot(r.t, dist, color=f"C{i}", lw=1.0)
     ax[0].set_ylabel("critical gain K_PK of\nthe RLS estimate (rad/m)")

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,27 @@ def test_the_critical_parameters_are_recomputed_only_when_the_estimate_moved():
 def test_a_retune_tolerance_out_of_range_is_refused():
     with pytest.raises(ValueError, match="retune_tol"):
         STCSettings(T0=1.0, theta0=(-1.0, 0.1), retune_tol=1.5)
+
+
+def test_a_gain_change_stays_in_the_incremental_command():
+    """The mechanism behind every-sample retuning's failures (docs/results.md): eq. (24) is
+    incremental, u(k) = u(k-1) + K_P(k) b(k), so a one-sample gain blip at a sample with a large
+    bracket b leaves (K_P' - K_P) b in the command for good, while at a fixed gain the same measurement
+    history returns the command to where it was (closed form: the sums telescope)."""
+    from mpc_landing.control.pid import PID, PIDSettings
+
+    y = np.zeros(40)
+    y[10:12] = 1.0  # a 2-sample jump of the measurement (a bracket of size ~1 and back)
+    runs = {}
+    for change in (False, True):
+        pid = PID(PIDSettings(0.5, math.inf, 0.0, 0.1, form="takahashi"))
+        pid.reset(0.0, 0.0, 0.0)
+        u = []
+        for k, yk in enumerate(y):
+            if change and k in (10, 11):  # +0.1 on the jump's sample only (a K_PK spike)
+                pid.set_parameters(0.6 if k == 10 else 0.5, math.inf, 0.0)
+            u.append(pid.step(0.1 * k, yk, 0.0))
+        runs[change] = np.array(u)
+    assert runs[False][-1] == pytest.approx(0.0, abs=1e-15)  # (P only: back to zero)
+    b10 = -(y[10] - y[9])  # the bracket -(y(k) - y(k-1)) at k = 10 (no I, no D)
+    assert runs[True][-1] == pytest.approx((0.6 - 0.5) * b10, rel=1e-12)
