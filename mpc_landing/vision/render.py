@@ -211,7 +211,9 @@ def render(pose: Pose, settings: RenderSettings = RenderSettings(), *,
         out = cv2.GaussianBlur(out, (0, 0), blur_sigma)
     if noise_std > 0:
         rng = rng if rng is not None else np.random.default_rng(0)
-        out = out + rng.normal(0.0, noise_std, out.shape).astype(np.float32)
+        # (standard_normal x std: rng.normal(0, std)'s numbers bit for bit, without its
+        # per-element loop)
+        out = out + (rng.standard_normal(out.shape) * noise_std).astype(np.float32)
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
