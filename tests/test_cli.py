@@ -104,3 +104,29 @@ def test_version_is_the_installed_distributions(capsys):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"mpc-landing {version('mpc_landing')}"
+
+
+def test_every_option_has_help_and_its_default_is_shown():
+    import argparse
+
+    from mpc_landing.cli import build_parser
+
+    missing, shown = [], 0
+    def walk(p, path):
+        nonlocal shown
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sp in a.choices.items():
+                    walk(sp, path + [name])
+            elif not isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+                if not a.help:
+                    missing.append(f"{' '.join(path)} {a.option_strings or a.dest}")
+        text = p.format_help()
+        shown += text.count("(default: ")
+    parser = build_parser()
+    walk(parser, ["mpc-landing"])
+    assert missing == []
+    assert shown > 40
+    top = parser.format_help()
+    assert "Land a small quadcopter" in top and "start here:" in top
+    assert "argument parsing only" not in top  # (the module's developer note)
