@@ -68,3 +68,32 @@ def test_the_climb_rate_thrust_is_arducopters_mapping():
     with pytest.raises(ValueError):
         ClimbRateThrust(0.0, 1.0)
     assert math.isfinite(m.hover)
+
+
+def test_the_take_off_wait_runs_on_the_vehicle_s_clock_within_a_wall_bound():
+    """Seen in a CI run: ArduCopter SITL on a loaded 2-core machine climbed slower than its
+    speed-up, and the take-off wait, on the wall, gave up (then landed it). The wait now runs
+    on the vehicle's clock (simulated time), bounded by 4 x the timeout on the wall (a silent
+    link stops that clock)."""
+    import time
+
+    from mpc_landing.messages import ControlState
+    from mpc_landing.trials.live import _wait_taken_off
+
+    class Slow:  # a simulated clock at half the wall's speed; airborne at 0.8 s of it
+        def __init__(self, rate):
+            self.t0, self.rate = time.monotonic(), rate
+
+        def now(self):
+            return self.rate * (time.monotonic() - self.t0)
+
+        @property
+        def control_state(self):
+            return ControlState.FLYING if self.now() >= 0.8 else ControlState.LANDED
+
+    t0 = time.monotonic()
+    assert _wait_taken_off(Slow(0.5), "offboard", 1.0)  # (1.6 s of wall for 0.8 s of its time)
+    assert time.monotonic() - t0 >= 1.5  # (past the 1 s a wall-clock wait would have given)
+    t0 = time.monotonic()
+    assert not _wait_taken_off(Slow(0.0), "offboard", 0.5)  # (a stopped clock: the wall bound)
+    assert time.monotonic() - t0 >= 1.9

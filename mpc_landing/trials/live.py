@@ -175,23 +175,42 @@ _ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)
 def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
     """Wait for the take-off: offboard, the vehicle leaving the ground; target mode, the
     autopilot's own take-off done (FLYING, and at 80 % of its take-off altitude: PX4
-    reports IN_AIR as it leaves the ground, and a land request during the climb ends it)."""
-    deadline = time.monotonic() + timeout
-    if not _wait_state(drone, _TAKEN_OFF[mode], timeout):
+    reports IN_AIR as it leaves the ground, and a land request during the climb ends it).
+    ``timeout`` is on the vehicle's clock (a SITL's simulated time, which a loaded machine
+    slows), within a wall-clock bound of 4 x ``timeout`` (a silent link stops that clock)."""
+    clock = _Deadline(drone, timeout)
+    while clock.left():
+        if drone.control_state in _TAKEN_OFF[mode]:
+            break
+        time.sleep(0.02)
+    else:
         return False
     target = getattr(drone, "takeoff_altitude", None)
     if mode != "target" or target is None:
         return True
-    while time.monotonic() < deadline:
+    while clock.left():
         if drone.navdata().altitude >= 0.8 * target:
             return True
         time.sleep(0.02)
     return False
 
 
+class _Deadline:
+    """``timeout`` seconds of the vehicle's clock (``drone.now``), at most 4 x ``timeout`` of
+    the wall's."""
+
+    def __init__(self, drone, timeout: float):
+        self._now = drone.now
+        self._end = drone.now() + timeout
+        self._wall = time.monotonic() + 4.0 * timeout
+
+    def left(self) -> bool:
+        return self._now() < self._end and time.monotonic() < self._wall
+
+
 def _wait_state(drone, states, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    clock = _Deadline(drone, timeout)
+    while clock.left():
         if drone.control_state in states:
             return True
         time.sleep(0.02)
