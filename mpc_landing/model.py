@@ -185,13 +185,15 @@ def arx_polynomials(model: AxisModel):
     """ARX polynomials ``(A, B)`` in z^-1 (eq. 20) of a SISO state-space model.
 
     ``A = [1, a1, ..., an]`` and ``B = [0, b1, ..., bn]`` so that ``A(z^-1) y = B(z^-1) u``.
+    For one input and one output ``C (zI - F)^-1 G + D = (det(zI - F + G C) + (D - 1)
+    det(zI - F)) / det(zI - F)`` (scipy's ``ss2tf``; python-control's conversion is the
+    tests' reference).
     """
-    import control
-
-    sys = control.ss(model.F, model.G, model.C, model.D, model.Ts)
-    tf = control.tf(sys)
-    num = np.atleast_1d(np.squeeze(tf.num[0][0]))
-    den = np.atleast_1d(np.squeeze(tf.den[0][0]))
+    F, G = np.atleast_2d(model.F), np.atleast_2d(model.G)
+    C, D = np.atleast_2d(model.C), float(np.squeeze(model.D))
+    den = np.poly(F)
+    num = np.poly(F - G @ C) + (D - 1.0) * den
+    num = np.trim_zeros(np.where(np.abs(num) < 1e-14 * np.max(np.abs(den)), 0.0, num), "f")
     num = num / den[0]
     den = den / den[0]
     n = len(den) - 1

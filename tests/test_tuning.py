@@ -23,15 +23,37 @@ def test_scalar_lqr_closed_form():
 
 
 def test_python_control_scipy_and_riccati_iteration_agree():
+    import control
+
     m = thesis_axis_model()
     for q, r in (((1, 1, 1), 10), ((10, 10, 10), 10), ((1, 50, 50), 10), ((100, 100, 100), 1)):
         Q, R = np.diag(q), np.array([[r]])
-        K1, _, _ = T.dlqr(m.F, m.G, Q, R)
-        K2, _ = T.dlqr_scipy(m.F, m.G, Q, R)
+        K1, P1, E1 = T.dlqr(m.F, m.G, Q, R)
+        K2, P2, E2 = control.dlqr(m.F, m.G, Q, R)  # (an independent implementation: slycot)
         K3, _, steps = T.riccati_iteration(m.F, m.G, Q, R)
         np.testing.assert_allclose(K1, K2, rtol=1e-8)
+        np.testing.assert_allclose(P1, P2, rtol=1e-8)
+        np.testing.assert_allclose(np.sort_complex(E1), np.sort_complex(E2), rtol=1e-8)
         np.testing.assert_allclose(K3, K2, rtol=1e-6)
         assert steps > 10
+
+
+def test_arx_polynomials_match_python_control():
+    import control
+
+    from mpc_landing.model import AxisModel, arx_polynomials, vertical_model, x_axis_model
+
+    t = thesis_axis_model()
+    sub = AxisModel(t.F[:2, :2], t.G[:2], [[0.0, 1.0]], [[0.0]], t.Ts, "navdata")
+    for m in (t, sub, x_axis_model(), vertical_model()):
+        A, B = arx_polynomials(m)
+        tf = control.tf(control.ss(m.F, m.G, m.C, m.D, m.Ts))
+        den = np.squeeze(tf.den[0][0])
+        num = np.atleast_1d(np.squeeze(tf.num[0][0])) / den[0]
+        np.testing.assert_allclose(A, den / den[0], rtol=1e-10, atol=1e-14)
+        # (python-control leaves 1e-15 of rounding where a coefficient is 0: atol 1e-12)
+        np.testing.assert_allclose(B[len(B) - len(num):], num, rtol=1e-9, atol=1e-12)
+        assert np.all(B[:len(B) - len(num)] == 0.0)
 
 
 def test_thesis_sect_6_2_gains():

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model import THESIS_P, THESIS_TS, AxisModel, si_gain_from_navdata, thesis_axis_model
 from .base import check_limits, clip
-from .tuning import dlqr, dlqr_scipy, pole_placement_baseline
+from .tuning import dlqr, pole_placement_baseline
 
 
 @dataclass(frozen=True)
@@ -149,7 +149,7 @@ class IntegralStateFeedback:
         Fa[n, :n] = model.Ts * np.asarray(model.C, dtype=float).ravel()
         Fa[n, n] = 1.0
         Ga = np.vstack([np.asarray(model.G, dtype=float).reshape(n, 1), [[0.0]]])
-        K, _ = dlqr_scipy(Fa, Ga, np.diag([*q, q_int]), [[r]])
+        K, _, _ = dlqr(Fa, Ga, np.diag([*q, q_int]), [[r]])
         self.K = K
         self._k = tuple(float(v) for v in K[0])
         self.Ts, self.u_limit = model.Ts, u_limit

@@ -13,7 +13,7 @@ import scipy.sparse
 
 from ..model import first_order_model, x_axis_model, y_axis_model
 from .mpc_settings import MPCSettings
-from .tuning import dlqr_scipy
+from .tuning import dlqr
 
 NX, NU = 10, 4  # stacked state [tx, vx, ex, ty, vy, ey, vz, h, r, psi], inputs [px, py, vz, r]
 _BIG = 1e6
@@ -59,7 +59,7 @@ def lq_gains(s: MPCSettings, F, G):
     K = np.zeros((NU, NX))
     P = np.zeros((NX, NX))
     for xs, us in _axis_slices():
-        Ka, Pa = dlqr_scipy(F[xs, xs], G[xs, us], Q[xs, xs], R[np.ix_(us, us)])
+        Ka, Pa, _ = dlqr(F[xs, xs], G[xs, us], Q[xs, xs], R[np.ix_(us, us)])
         K[np.ix_(us, range(NX)[xs])] = Ka
         P[xs, xs] = Pa
     return K, P

@@ -1,8 +1,8 @@
 """Design routines as plain functions: LQ, pole placement, critical parameters, PID tuning.
 
-* :func:`dlqr` -- infinite-horizon discrete LQ (eq. 26-31) by python-control, with
-  :func:`dlqr_scipy` (scipy's DARE) and :func:`riccati_iteration` (the thesis's eq. 30 iterated
-  from P(N) = Q, eq. 31) as independent cross-checks.
+* :func:`dlqr` -- infinite-horizon discrete LQ (eq. 26-31) by scipy's DARE, with
+  python-control's ``dlqr`` (in the tests) and :func:`riccati_iteration` (the thesis's eq. 30
+  iterated from P(N) = Q, eq. 31) as independent cross-checks.
 * :func:`acker` -- single-input pole placement (Ackermann), which unlike scipy's
   ``place_poles`` also places repeated poles; :func:`pole_placement_baseline` -- the lab's
   existing position controller (Sect. 4.2) with K1 raised to 10.
@@ -44,20 +44,12 @@ def _check_lq(F, G, Q, R):
 
 
 def dlqr(F, G, Q, R):
-    """Discrete LQ gain by python-control: returns ``(K, P, closed_loop_poles)``."""
-    import control
-
-    F, G, Q, R = _check_lq(F, G, Q, R)
-    K, P, E = control.dlqr(F, G, Q, R)
-    return np.asarray(K), np.asarray(P), np.asarray(E)
-
-
-def dlqr_scipy(F, G, Q, R):
-    """The same gain from scipy's DARE: ``K = (R + G'PG)^-1 G'PF``."""
+    """Discrete LQ gain from scipy's DARE: ``K = (R + G'PG)^-1 G'PF`` (eq. 29); returns
+    ``(K, P, closed_loop_poles)``, the poles the eigenvalues of ``F - G K``."""
     F, G, Q, R = _check_lq(F, G, Q, R)
     P = scipy.linalg.solve_discrete_are(F, G, Q, R)
     K = np.linalg.solve(R + G.T @ P @ G, G.T @ P @ F)
-    return K, P
+    return K, P, np.linalg.eigvals(F - G @ K)
 
 
 def riccati_iteration(F, G, Q, R, max_steps: int = 200_000, tol: float = 1e-12):

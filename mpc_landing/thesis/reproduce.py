@@ -97,8 +97,8 @@ def lq_section():
                                     ("K3", 8.0, g.K3, 0)):
         entries.append(Entry(f"LQ {name}, Q = 100 I, R = 1 (Sect. 6.2)", thesis,
                              round(ours, 4), "navdata", _printed(thesis, ours, dec),
-                             "python-control dlqr on the thesis model; equals scipy DARE "
-                             "and the eq. (30) iteration"))
+                             "scipy's DARE on the thesis model; equals python-control's "
+                             "dlqr and the eq. (30) iteration (tests/test_tuning.py)"))
     base = thesis_baseline_gains(10.0, model)
     steps = int(round(20.0 / THESIS_TS))
     responses = {}
