@@ -71,3 +71,27 @@ def test_surrogate_agrees_with_the_physics_on_held_out_poses():
     s = fit_surrogate(MechanicsParams(), n=9, yaws=(0, 15, 30, 45))
     v = validate_surrogate(s, MechanicsParams(), n=80, seed=3)
     assert v["agreement"] >= 0.8, v
+
+
+def test_the_working_space_cache_keeps_a_result_only_for_the_same_inputs(tmp_path, monkeypatch):
+    """reproduce's cache (issue 33): a second call with the same code and inputs reads the
+    table; another tolerance, sequence or a damaged file recomputes."""
+    from mpc_landing.heliport import study
+
+    calls = []
+
+    def fake(yaw, params, tol, sequence):
+        calls.append((yaw, tol, sequence))
+        return 0.1 + yaw + tol
+
+    monkeypatch.setattr(study, "working_space", fake)
+    first = study.workspace_table(tol=0.004, cache=tmp_path)
+    assert len(calls) == 4
+    assert study.workspace_table(tol=0.004, cache=tmp_path) == first and len(calls) == 4
+    study.workspace_table(tol=0.002, cache=tmp_path)
+    study.workspace_table(tol=0.004, sequence="improved", cache=tmp_path)
+    assert len(calls) == 12
+    for f in tmp_path.glob("workspace-*.json"):
+        f.write_text("{damaged")
+    assert study.workspace_table(tol=0.004, cache=tmp_path) == first and len(calls) == 16
+    assert study.workspace_table(tol=0.004) == first and len(calls) == 20  # (no cache)

@@ -71,7 +71,7 @@ def cmd_tune_takahashi(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from ..heliport.study import TablesError, read_tables_5_6
+    from ..heliport.study import TablesError, default_cache, read_tables_5_6
     from ..thesis.reproduce import STAGES, TABLES_5_6, reproduce
 
     tables = Path(args.tables) if args.tables else TABLES_5_6
@@ -87,7 +87,8 @@ def cmd_reproduce(args) -> int:
         probe.unlink()
     except OSError as exc:
         raise UsageError(f"--out: cannot write to {out}: {exc.strerror}") from None
-    entries = reproduce(out, tables, progress=Stages(not args.json, STAGES))
+    cache = None if args.no_cache else default_cache()
+    entries = reproduce(out, tables, progress=Stages(not args.json, STAGES), cache=cache)
     n_match = sum(e.match is True for e in entries)
     differ = [e for e in entries if e.match is False]
     summary = {"out": str(out), "entries": len(entries), "match": n_match,
@@ -145,6 +146,9 @@ def add_parsers(sub) -> None:
                      help="output folder for REPORT.md, reproduction.json and the figures")
     rep.add_argument("--tables", type=readable_file,
                      help="Tables 5-6 CSV (default: the copy in the package, mpc_landing/data/)")
+    rep.add_argument("--no-cache", action="store_true",
+                     help="recompute the working space (Table 2) even if this code's result "
+                     "is in ~/.cache/mpc_landing (12 s of MuJoCo)")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=cmd_reproduce)
 

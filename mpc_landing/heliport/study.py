@@ -12,6 +12,7 @@ and foot 2 at (0, 225) mm.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,12 +29,55 @@ PAD_CENTRE_FIG24 = np.array([0.1125, 0.1125])  # m, pad centre in the Fig. 24 fr
 
 
 def workspace_table(params: MechanicsParams = MechanicsParams(), tol: float = 0.004,
-                    sequence: str = "thesis") -> list:
-    """Table 2 recomputed: ``[{"sequence", "yaw_deg", "side_mm", "thesis_mm"}]``."""
-    return [{"sequence": sequence, "yaw_deg": y,
+                    sequence: str = "thesis", cache: Path | None = None) -> list:
+    """Table 2 recomputed: ``[{"sequence", "yaw_deg", "side_mm", "thesis_mm"}]``.
+
+    ``cache``: a folder keeping the table under a hash of everything it depends on (the
+    centering's source, MuJoCo's version, ``params``, ``tol``, ``sequence``): a run of the same
+    code reads it instead of recomputing (a 12 s MuJoCo bisection); any change misses."""
+    path = None
+    if cache is not None:
+        path = Path(cache) / f"workspace-{_workspace_key(params, tol, sequence)}.json"
+        try:
+            rows = json.loads(path.read_text())
+            if isinstance(rows, list) and len(rows) == len(THESIS_TABLE2):
+                return rows
+        except (OSError, ValueError):
+            pass  # (missing or damaged: recompute)
+    rows = [{"sequence": sequence, "yaw_deg": y,
              "side_mm": round(1000 * working_space(math.radians(y), params, tol=tol,
                                                    sequence=SEQUENCES[sequence]), 1),
              "thesis_mm": t} for y, t in THESIS_TABLE2.items()]
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(rows))
+            tmp.replace(path)  # (atomic: a reader sees all or nothing)
+        except OSError:
+            pass  # (an unwritable cache: the result stands)
+    return rows
+
+
+def _workspace_key(params: MechanicsParams, tol: float, sequence: str) -> str:
+    import hashlib
+
+    import mujoco
+
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for path in (here / "mechanics.py", here / "emulator.py", here / "study.py",
+                 here / "protocol.py", here.parent / "units.py"):  # (what centre() runs)
+        h.update(path.read_bytes())
+    h.update(f"{mujoco.__version__}|{params!r}|{tol!r}|{sequence}".encode())
+    return h.hexdigest()[:20]
+
+
+def default_cache() -> Path:
+    """``$XDG_CACHE_HOME/mpc_landing`` (``~/.cache/mpc_landing``)."""
+    import os
+
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mpc_landing"
 
 
 def feet_to_pose(f1, f2) -> tuple[float, float, float]:

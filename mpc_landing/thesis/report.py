@@ -37,10 +37,16 @@ def figures(out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, heli
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with plt.rc_context({"figure.constrained_layout.use": True}):  # (laid out in the one draw
+        return _figures(plt, out, ident, lq_resp, fig17, adaptive, stc, delay, glitch,  # the
+                        heliport)  # PNG needs; tight_layout drew each figure twice)
+
+
+def _figures(plt, out: Path, ident, lq_resp, fig17, adaptive, stc, delay, glitch, heliport
+             ) -> list[tuple[str, str]]:
     figs = []
 
     def save(fig, name, caption):
-        fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
         figs.append((name, caption))

@@ -355,14 +355,16 @@ def glitch_section(seed: int = 0):
     return entries, cols, summary
 
 
-def heliport_section(tables: Path = TABLES_5_6):
-    """Table 2 (working space) and Tables 5-6 / 3 (precision) in the MuJoCo simulation."""
+def heliport_section(tables: Path = TABLES_5_6, cache: Path | None = None):
+    """Table 2 (working space) and Tables 5-6 / 3 (precision) in the MuJoCo simulation;
+    ``cache``: where the working-space tables of the same code are kept
+    (:func:`~mpc_landing.heliport.study.workspace_table`)."""
     from ..heliport.mechanics import MechanicsParams
     from ..heliport.study import simulate_tables_5_6, table3, workspace_table
 
     params = MechanicsParams()
-    ws = workspace_table(params)
-    improved = workspace_table(params, sequence="improved")
+    ws = workspace_table(params, cache=cache)
+    improved = workspace_table(params, sequence="improved", cache=cache)
     entries = [Entry(f"Table 2 working space at {r['yaw_deg']} deg (simulated)", r["thesis_mm"],
                      r["side_mm"], "mm", _relative(r["thesis_mm"], r["side_mm"], 0.10),
                      "MuJoCo, dimensions and frictions calibrated to Table 2 "
@@ -391,10 +393,11 @@ def heliport_section(tables: Path = TABLES_5_6):
 STAGES = 9  # the sections below and the figures, for a progress display
 
 
-def reproduce(out: Path | None = None, tables: Path = TABLES_5_6, progress=None
-              ) -> list[Entry]:
+def reproduce(out: Path | None = None, tables: Path = TABLES_5_6, progress=None,
+              cache: Path | None = None) -> list[Entry]:
     """Recompute everything; write figures, ``reproduction.json`` and ``REPORT.md`` to
-    ``out`` if given.  Returns the entries.  ``progress(text)`` is told each stage."""
+    ``out`` if given.  Returns the entries.  ``progress(text)`` is told each stage; ``cache``:
+    a folder for the working-space tables of the same code (None: always recomputed)."""
     say = progress or (lambda text: None)
     say("identification (Sect. 4.2, Figs. 13-15)")
     ident_entries, ident = identification_section()
@@ -411,7 +414,7 @@ def reproduce(out: Path | None = None, tables: Path = TABLES_5_6, progress=None
     say("lighting step (Fig. 27)")
     glitch_entries, glitch, _ = glitch_section()
     say("heliport: working space (Table 2) and Tables 5-6 in MuJoCo (the longest stage)")
-    heli_entries, ws, placements = heliport_section(tables)
+    heli_entries, ws, placements = heliport_section(tables, cache)
     entries = (ident_entries + lq_entries + tk_entries + table3_section(tables) + delay[0]
                + glitch_entries + heli_entries)
     if out is not None:
