@@ -283,3 +283,28 @@ def test_a_committed_descent_below_the_camera_does_not_lose_the_target():
     seq.step(1.0, inp(height=0.6))
     seq.step(1.1, inp(height=0.5, tracking=False))
     assert seq.state == State.ACQUIRE and "target lost" in seq.events[-1].reason
+
+
+def test_acquire_times_out_when_the_chase_stops_closing_not_while_it_closes():
+    """Issue 34's pad-speed and wind cliffs: a chase closing at 0.1 m/s (the pad 3 m/s away
+    from a drone at its 12-degree top speed) is not a timeout; one that stops closing times out
+    30 s after its last 0.5 m of progress; no ACQUIRE outlasts acquire_max."""
+    def acquire(distance, until, s=S):
+        seq = Sequencer(s)
+        seq.state, seq.entered = State.ACQUIRE, 0.0
+        t = 0.0
+        while t < until and seq.state == State.ACQUIRE:
+            seq.step(t, inp(tracking=False, rel=(distance(t), 0.0)))
+            t += 0.1
+        return seq, t
+
+    seq, t = acquire(lambda t: 12.0 - 0.1 * t, 100.0)  # (closing 0.5 m every 5 s)
+    assert seq.state == State.ACQUIRE
+    seq, t = acquire(lambda t: max(12.0 - 0.1 * t, 9.0), 100.0)  # closes for 30 s, then stalls
+    assert seq.state == State.FAILED and "without closing on the pad" in seq.failure
+    assert t == pytest.approx(25.5 + 30.0, abs=0.25)  # (its 5th 0.5 m of progress at 25.5 s)
+    seq, t = acquire(lambda t: 12.0 - 0.1 * t, 200.0, SequencerSettings(acquire_max=60.0))
+    assert seq.state == State.FAILED and "still chasing" in seq.failure
+    assert t == pytest.approx(60.0, abs=0.25)
+    with pytest.raises(ValueError, match="acquire_progress"):
+        SequencerSettings(acquire_progress=-1.0)

@@ -71,6 +71,7 @@ class Sequencer:
         self._hold_height: float | None = None
         self._yaw_target = 0.0
         self._committed = False
+        self._closest = None
         self._now = 0.0
         self.centering: str | None = None  # "measured" or "unverified" once DONE
 
@@ -83,8 +84,20 @@ class Sequencer:
         self.events.append(Event(t, state, reason))
         self._since = {}
         self._committed = False  # a committed descent belongs to one DESCEND
+        self._closest = None  # ACQUIRE: (distance, t) of its last progress
         if state == State.FAILED:
             self.failure = reason
+
+    def _clock_from(self, st: State, inp: Inputs) -> float:
+        """Where a state's timeout counts from: its entry; for ACQUIRE, the last time the
+        estimated distance to the pad shrank by ``acquire_progress`` (a chase that closes is
+        not timed out)."""
+        if st != State.ACQUIRE:
+            return self.entered
+        d = math.hypot(*inp.rel)
+        if self._closest is None or d < self._closest[0] - self.s.acquire_progress:
+            self._closest = (d, self._now)
+        return max(self.entered, self._closest[1])
 
     def _held(self, key: str, cond: bool, t: float, duration: float) -> bool:
         """``cond`` has held continuously for ``duration`` s."""
@@ -138,9 +151,12 @@ class Sequencer:
                 self._go(t, State.FAILED, f"heliport: {inp.heliport_error}")
             elif inp.battery < s.min_battery and st not in _ON_PAD:
                 self._go(t, State.FAILED, f"battery low ({100 * inp.battery:.0f} %)")
-            elif st in self._timeouts and t - self.entered > self._timeouts[st]:
+            elif st in self._timeouts and t - self._clock_from(st, inp) > self._timeouts[st]:
                 self._go(t, State.FAILED, f"timeout in {st.value} after "
-                         f"{self._timeouts[st]:.0f} s")
+                         f"{self._timeouts[st]:.0f} s" + (" without closing on the pad"
+                                                          if st == State.ACQUIRE else ""))
+            elif st == State.ACQUIRE and t - self.entered > s.acquire_max:
+                self._go(t, State.FAILED, f"still chasing the pad after {s.acquire_max:.0f} s")
         if inp.on_ground and self.state in _CONTACT_IS_TOUCHDOWN:
             self._go(t, State.TOUCHDOWN, f"contact in {self.state.value}")
         transition = self._transitions.get(self.state)

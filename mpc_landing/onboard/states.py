@@ -49,6 +49,10 @@ class SequencerSettings:
     final_sink_depth: float = 1.0  # m below the pad the FINAL height reference sits (a
     # reference that far keeps the sink at the drone's limit: blind for ~0.6 s, not ~1.5 s)
     acquire_fixes_time: float = 1.0  # s of continuous tracking to call the target acquired
+    acquire_progress: float = 0.5  # m: ACQUIRE's timeout counts from the last time the estimated
+    # distance to the pad shrank by this much (a fast pad or a head wind: a chase closing at
+    # 0.5 m/s is progress, not a timeout), >= 0 ...
+    acquire_max: float = 120.0  # s, ... but no ACQUIRE lasts longer than this, > 0
     approach_radius: float = 0.25  # m, horizontal error to leave APPROACH ... (>= 0)
     approach_hold: float = 1.0  # s ... held that long, >= 0
     align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN, (0, pi/4]
@@ -91,6 +95,8 @@ class SequencerSettings:
              "an integer >= 0")
         need("min_battery", 0 <= self.min_battery < 1, "in [0, 1)")
         need("target_align_timeout", 0 < self.target_align_timeout < math.inf, "finite and > 0")
+        need("acquire_progress", 0 <= self.acquire_progress < math.inf, "finite and >= 0")
+        need("acquire_max", 0 < self.acquire_max <= math.inf, "> 0 s (inf: none)")
         need("timeouts", isinstance(self.timeouts, tuple) and all(
             isinstance(st, State) and v > 0 for st, v in self.timeouts),
             "a tuple of (State, seconds > 0) pairs")
