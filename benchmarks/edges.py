@@ -5,6 +5,7 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
 
     .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...] [--out DIR]
     .venv/bin/python benchmarks/edges.py --plot docs/edges.csv   # redraw a CSV's figure
+    .venv/bin/python benchmarks/edges.py 100 2 --sweep robot_speed:2.5,3,3.5   # chosen points
 """
 
 from __future__ import annotations
@@ -35,7 +36,20 @@ def main(argv: list[str]) -> int:
                     help="only redraw the figure of this CSV (into --out)")
     ap.add_argument("--out", type=folder_out, default=Path("out/edges"),
                     help="folder for edges.csv and edges.png")
+    ap.add_argument("--sweep", action="append", metavar="KEY:V1,V2,...",
+                    help=f"only these points of a sweep (repeat; keys {', '.join(SWEEPS)})")
     args = ap.parse_args(argv)
+    sweeps = SWEEPS
+    if args.sweep:
+        sweeps = {}
+        for item in args.sweep:
+            key, _, vals = item.partition(":")
+            if key not in SWEEPS:
+                ap.error(f"--sweep: unknown key {key!r} (one of {', '.join(SWEEPS)})")
+            try:
+                sweeps[key] = (SWEEPS[key][0], tuple(float(v) for v in vals.split(",")))
+            except ValueError:
+                ap.error(f"--sweep {item!r}: values must be numbers")
     docs = args.out
     docs.mkdir(parents=True, exist_ok=True)
     if args.plot:
@@ -48,7 +62,7 @@ def main(argv: list[str]) -> int:
     controllers = args.controllers or ["mpc", "lqr-i"]
     base = Scenario.load("moving")
     rows = []
-    for key, (label, values) in SWEEPS.items():
+    for key, (label, values) in sweeps.items():
         for v in values:
             sc = replace(base, name=f"edge-{key}-{v}",
                          **{key: (0.0, v) if key == "wind_mean" else v})

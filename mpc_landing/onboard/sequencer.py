@@ -126,7 +126,9 @@ class Sequencer:
             self._since["search"] = None
             return (0.0, 0.0), (0.0, 0.0)
         since = self._since.get("search")
-        if since is None:
+        if since is None:  # (its clock starts over the expected pad, not during a chase)
+            if math.hypot(*inp.rel) > s.search_near:
+                return (0.0, 0.0), (0.0, 0.0)
             since = self._since["search"] = self._now
         dt = self._now - since - s.search_delay
         if dt <= 0:

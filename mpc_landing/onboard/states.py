@@ -39,7 +39,8 @@ class SequencerSettings:
 
     approach_height: float = 1.5  # m above the pad, > 0
     search_height: float = 2.7  # m above the pad, where ACQUIRE looks for it (camera: 3 m), > 0
-    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0
+    search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0,
+    search_near: float = 1.0  # m, ... counted from when the drone is this near the expected pad
     search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
     search_rate: float = 0.4  # rad/s, angular rate around the spiral
     search_climb: float = 0.7  # m, climb on target loss, >= 0 ...
@@ -78,7 +79,8 @@ class SequencerSettings:
                      "max_search_height", "final_sink_depth"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 < v < 10, "in (0, 10) m")
-        for name in ("search_delay", "search_growth", "search_climb", "acquire_fixes_time",
+        for name in ("search_delay", "search_near", "search_growth", "search_climb",
+                     "acquire_fixes_time",
                      "approach_radius", "approach_hold", "go_around_time", "miss_hold",
                      "miss_floor"):
             v = getattr(self, name)
