@@ -6,6 +6,13 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
     .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...] [--out DIR]
     .venv/bin/python benchmarks/edges.py --plot docs/edges.csv   # redraw a CSV's figure
     .venv/bin/python benchmarks/edges.py 100 2 --sweep robot_speed:2.5,3,3.5   # chosen points
+    .venv/bin/python benchmarks/edges.py 100 2 mpc --oracle    # what the plant allows
+
+``--oracle`` flies the same plant with the lander reading the true wind (the plant's air
+velocity, as in ``s1_budget.py``) and ideal sensing (no camera latency, drop-outs or
+outliers, 30 Hz; exact plant gain; noise-free navdata): a diagnostic only a simulation can
+run, whose edge is what the plant and the 12 deg tilt limit allow.  (Its camera latency is 0,
+so it has no latency curve.)
 """
 
 from __future__ import annotations
@@ -38,6 +45,8 @@ def main(argv: list[str]) -> int:
                     help="folder for edges.csv and edges.png")
     ap.add_argument("--sweep", action="append", metavar="KEY:V1,V2,...",
                     help=f"only these points of a sweep (repeat; keys {', '.join(SWEEPS)})")
+    ap.add_argument("--oracle", action="store_true",
+                    help="the lander reads the true wind, the sensing is ideal (see above)")
     args = ap.parse_args(argv)
     sweeps = SWEEPS
     if args.sweep:
@@ -61,6 +70,15 @@ def main(argv: list[str]) -> int:
     seeds, workers = args.seeds, args.workers
     controllers = args.controllers or ["mpc", "lqr-i"]
     base = Scenario.load("moving")
+    if args.oracle:
+        import s1_budget  # (the oracle lander and world: patched in before the pools fork)
+        import mpc_landing.trials.simulated as loop
+
+        loop.SimWorld = s1_budget._RecordedWorld
+        loop.Lander = s1_budget._OracleLander
+        base = replace(base, **s1_budget.IDEAL)
+        sweeps = {k: v for k, v in sweeps.items() if k != "camera_latency"}
+    suffix = " oracle" if args.oracle else ""
     rows = []
     for key, (label, values) in sweeps.items():
         for v in values:
@@ -69,7 +87,7 @@ def main(argv: list[str]) -> int:
             for c in controllers:
                 out = seed_statistics(sc, c, seeds, workers=workers)
                 lo, hi = out["success_wilson95"]
-                rows.append({"parameter": key, "value": v, "controller": c, "seeds": seeds,
+                rows.append({"parameter": key, "value": v, "controller": c + suffix, "seeds": seeds,
                              "success": out["success"], "wilson_low": lo, "wilson_high": hi,
                              "error_p95_m": out["touchdown_error_p95_m"]})
                 print(f"{key} = {v:g}  {c:7s} {out['success']}/{seeds} "
@@ -78,7 +96,7 @@ def main(argv: list[str]) -> int:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    return plot(rows, docs, controllers, seeds)
+    return plot(rows, docs, [c + suffix for c in controllers], seeds)
 
 
 def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
