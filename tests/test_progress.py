@@ -1,10 +1,13 @@
 """Long commands show their stages on a terminal and keep quiet when piped or in --json."""
 
+import fcntl
 import json
 import os
 import pty
+import struct
 import subprocess
 import sys
+import termios
 
 from mpc_landing.cli.common import Stages
 
@@ -12,7 +15,8 @@ from mpc_landing.cli.common import Stages
 def _run_with_terminal_stderr(argv, timeout=120):
     """Run the CLI with stderr on a pseudo-terminal (as in a shell), stdout piped."""
     master, slave = pty.openpty()
-    try:
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # (a terminal's
+    try:  # size: tqdm draws to its width)
         p = subprocess.run([sys.executable, "-m", "mpc_landing.cli", *argv], stdout=subprocess.PIPE,
                            stderr=slave, timeout=timeout, text=True)
         os.close(slave)
@@ -44,6 +48,15 @@ def test_stages_on_a_terminal_and_quiet_in_json_or_a_pipe():
     p = subprocess.run([sys.executable, "-m", "mpc_landing.cli", "bench", "loop", "--seconds",
                         "2"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stderr == ""  # (piped: the result alone)
+
+
+def test_the_seed_runner_s_bar_only_on_a_terminal():
+    argv = ["land", "--scenario", "s0_calm", "--seeds", "2", "--workers", "1"]
+    code, out, err = _run_with_terminal_stderr(argv)
+    assert code == 0 and "trial" in err and "%|" in err  # (tqdm's bar)
+    p = subprocess.run([sys.executable, "-m", "mpc_landing.cli", *argv], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0 and p.stderr == "" and "2/2 landed" in p.stdout
 
 
 def test_stages_count_and_time(capsys):

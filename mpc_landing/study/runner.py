@@ -255,11 +255,13 @@ def status(study: Study, db: str | Path) -> list[dict]:
 
 
 class _bar:
-    """tqdm's bar with the running success rate, or nothing."""
+    """tqdm's bar with the running success rate on a terminal, or nothing."""
 
     def __init__(self, total: int, done: int, show: bool):
+        import sys
+
         self._t = None
-        if show:
+        if show and sys.stderr.isatty():  # (piped or logged: the result alone)
             from tqdm import tqdm
 
             self._t = tqdm(total=total, initial=done, unit="trial", dynamic_ncols=True)
