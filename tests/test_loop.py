@@ -110,13 +110,15 @@ def test_seed_statistics_on_two_processes_equal_one():
 
 
 def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
-    # S1 seed 373: a gust in the last 0.35 m holds the tilt at its 12 deg limit; without the
-    # miss go-around the drone drifts off the pad, with it it climbs, comes back and lands
+    # S1 seed 58: a gust in the blind descent holds the tilt at its 12 deg limit; without the
+    # miss go-around the hull comes down outside the working space (a flap jams on it), with
+    # it the drone climbs, comes back and lands.  (Seed 373 showed it until the search spiral
+    # began near the pad, issue 34; scanned: seeds 58, 70, 171, 262, 277 of 0-599 show it now.)
     sc = Scenario.load("s1_wind")
-    blind = run_landing(sc, "mpc", seed=373, mechanics="surrogate",
+    blind = run_landing(sc, "mpc", seed=58, mechanics="surrogate",
                         sequencer=SequencerSettings(miss_margin=1e9))
-    assert blind.failure == "touched down off the pad"
-    r = run_landing(sc, "mpc", seed=373, mechanics="surrogate")
+    assert blind.failure and "the hull is not centred" in blind.failure
+    r = run_landing(sc, "mpc", seed=58, mechanics="surrogate")
     reasons = [reason for _, _, reason in r.states]
     assert any(x.startswith("touchdown would miss") for x in reasons), reasons
     assert r.success and r.touchdown_error_m < 0.197
