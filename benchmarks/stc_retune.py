@@ -87,23 +87,40 @@ def frozen(sc, seeds: int, scale: float) -> int:
         stc_module.SelfTuningRegulator.__init__ = init
 
 
+def _numbers(text: str) -> list[float]:
+    """Comma-separated numbers >= 0 (the tolerances, the gain factors)."""
+    import argparse
+    import math
+
+    try:
+        out = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") \
+            from None
+    if not out or not all(math.isfinite(x) and x >= 0 for x in out):
+        raise argparse.ArgumentTypeError(f"numbers must be finite and >= 0, got {text!r}")
+    return out
+
+
 def main(argv: list[str]) -> int:
     ap = Parser(prog="stc_retune", description=__doc__.splitlines()[0])
     ap.add_argument("seeds", type=count(), nargs="?", default=30, help="seeds 0..N-1")
-    ap.add_argument("--tols", default="0,1e-4", help="retune tolerances, comma-separated")
+    ap.add_argument("--tols", type=_numbers, default=[0.0, 1e-4],
+                    help="retune tolerances, comma-separated")
     ap.add_argument("--out", type=folder_out, default=Path("out/stc"), help="output folder")
     ap.add_argument("--trace-seed", type=int, default=1, help="the seed whose gains are drawn")
-    ap.add_argument("--scales", help="instead: frozen gains, K_P times each of these")
+    ap.add_argument("--scales", type=_numbers,
+                    help="instead: frozen gains, K_P times each of these")
     args = ap.parse_args(argv)
     sc = Scenario.load("s0_calm")
     if args.scales:
-        for f in (float(x) for x in args.scales.split(",")):
+        for f in args.scales:
             ok = frozen(sc, args.seeds, f)
             lo, hi = wilson_interval(ok, args.seeds)
             print(f"frozen gains, K_P x {f:g}: {ok}/{args.seeds} landed "
                   f"({100 * lo:.1f}-{100 * hi:.1f} %)", flush=True)
         return 0
-    tols = [float(x) for x in args.tols.split(",")]
+    tols = args.tols
     say = Stages(True, len(tols))
     rows, traces = {}, {}
     for tol in tols:
