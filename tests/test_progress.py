@@ -9,6 +9,8 @@ import subprocess
 import sys
 import termios
 
+import pytest
+
 from mpc_landing.cli.common import Stages
 
 
@@ -38,18 +40,19 @@ def _run_with_terminal_stderr(argv, timeout=120):
 
 
 def test_stages_on_a_terminal_and_quiet_in_json_or_a_pipe():
-    code, out, err = _run_with_terminal_stderr(["bench", "loop", "--seconds", "2"])
+    code, out, err = _run_with_terminal_stderr(["bench", "loop", "--seconds", "1"])
     assert code == 0, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 2 and lines[0].startswith("[1/2] mpc: ") and \
         lines[1].startswith("[2/2] lqr-k3: ") and lines[1].rstrip().endswith(" s)"), err
-    code, out, err = _run_with_terminal_stderr(["bench", "loop", "--seconds", "2", "--json"])
+    code, out, err = _run_with_terminal_stderr(["bench", "loop", "--seconds", "1", "--json"])
     assert code == 0 and err.strip() == "" and set(json.loads(out)) == {"mpc", "lqr-k3"}
     p = subprocess.run([sys.executable, "-m", "mpc_landing.cli", "bench", "loop", "--seconds",
-                        "2"], capture_output=True, text=True, timeout=120)
+                        "1"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stderr == ""  # (piped: the result alone)
 
 
+@pytest.mark.pool
 def test_the_seed_runner_s_bar_only_on_a_terminal():
     argv = ["land", "--scenario", "s0_calm", "--seeds", "2", "--workers", "1"]
     code, out, err = _run_with_terminal_stderr(argv)
