@@ -72,6 +72,7 @@ class Sequencer:
         self._yaw_target = 0.0
         self._committed = False
         self._closest = None
+        self._seen = False  # the camera has tracked the pad (a retry searches at once)
         self._now = 0.0
         self.centering: str | None = None  # "measured" or "unverified" once DONE
 
@@ -124,10 +125,11 @@ class Sequencer:
         s = self.s
         if inp.tracking:
             self._since["search"] = None
+            self._seen = True
             return (0.0, 0.0), (0.0, 0.0)
         since = self._since.get("search")
-        if since is None:  # (its clock starts over the expected pad, not during a chase)
-            if math.hypot(*inp.rel) > s.search_near:
+        if since is None:  # (before the first fix its clock starts over the expected pad, not
+            if not self._seen and math.hypot(*inp.rel) > s.search_near:  # during the chase)
                 return (0.0, 0.0), (0.0, 0.0)
             since = self._since["search"] = self._now
         dt = self._now - since - s.search_delay

@@ -40,7 +40,8 @@ class SequencerSettings:
     approach_height: float = 1.5  # m above the pad, > 0
     search_height: float = 2.7  # m above the pad, where ACQUIRE looks for it (camera: 3 m), > 0
     search_delay: float = 3.0  # s in ACQUIRE without a fix before the spiral search, >= 0,
-    search_near: float = 1.0  # m, ... counted from when the drone is this near the expected pad
+    search_near: float = 1.0  # m, ... counted, before the first fix, from when the drone is this
+    # near the expected pad (a chase to a far or fast pad is no search)
     search_growth: float = 0.08  # m/s, growth of the search spiral's radius, >= 0
     search_rate: float = 0.4  # rad/s, angular rate around the spiral
     search_climb: float = 0.7  # m, climb on target loss, >= 0 ...
