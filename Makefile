@@ -27,7 +27,8 @@ browser:
 	@command -v chromium >/dev/null || { echo "installing chromium (headless, for the report test)"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
-	    --no-install-recommends chromium >/dev/null; }
+	    --no-install-recommends chromium >/dev/null || \
+	  echo "chromium could not be installed: the report's browser check will skip" >&2; }
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
