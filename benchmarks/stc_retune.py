@@ -15,8 +15,10 @@ from __future__ import annotations
 import json
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
+from unittest.mock import patch
 
 import numpy as np
 
@@ -50,41 +52,36 @@ class Recorder:
         stc_module.SelfTuningRegulator.step = self._step
 
 
-def landing(sc, seed: int, tol: float):
-    """One landing with ``retune_tol = tol``; (result, CPU s, traces)."""
-    init = stc_module.SelfTuningRegulator.__init__
-
-    def with_tol(reg, settings):
-        init(reg, replace(settings, retune_tol=tol))
-
-    stc_module.SelfTuningRegulator.__init__ = with_tol
-    try:
-        with Recorder() as rec:
-            t0 = time.process_time()
-            r = run_landing(sc, "stc", seed, mechanics="surrogate")
-            cpu = time.process_time() - t0
-    finally:
-        stc_module.SelfTuningRegulator.__init__ = init
-    return r, cpu, list(rec.traces.values())
-
-
-def frozen(sc, seeds: int, scale: float) -> int:
-    """Landings with the gains computed once (on the prior) and K_P times ``scale``."""
-    gains, init = stc_module.SelfTuningRegulator._gains, stc_module.SelfTuningRegulator.__init__
+@contextmanager
+def stc_variant(tol: float, scale: float = 1.0):
+    """Every SelfTuningRegulator built inside with ``retune_tol = tol`` and its K_P times
+    ``scale`` (the eq. (25) gains otherwise as computed)."""
+    cls = stc_module.SelfTuningRegulator
+    init, gains = cls.__init__, cls._gains
 
     def scaled(reg, theta):
         g = gains(reg, theta)
         return None if g is None else (g[0] * scale, g[1], g[2])
 
-    stc_module.SelfTuningRegulator._gains = scaled
-    stc_module.SelfTuningRegulator.__init__ = lambda reg, st: init(reg, replace(
-        st, retune_tol=0.5))
-    try:
+    with patch.object(cls, "__init__", lambda reg, st: init(reg, replace(st, retune_tol=tol))), \
+            patch.object(cls, "_gains", scaled):
+        yield
+
+
+def landing(sc, seed: int, tol: float):
+    """One landing with ``retune_tol = tol``; (result, CPU s, traces)."""
+    with stc_variant(tol), Recorder() as rec:
+        t0 = time.process_time()
+        r = run_landing(sc, "stc", seed, mechanics="surrogate")
+        cpu = time.process_time() - t0
+    return r, cpu, list(rec.traces.values())
+
+
+def frozen(sc, seeds: int, scale: float) -> int:
+    """Landings with the gains computed once (on the prior) and K_P times ``scale``."""
+    with stc_variant(0.5, scale):
         return sum(run_landing(sc, "stc", s, mechanics="surrogate").success
                    for s in range(seeds))
-    finally:
-        stc_module.SelfTuningRegulator._gains = gains
-        stc_module.SelfTuningRegulator.__init__ = init
 
 
 def _numbers(text: str) -> list[float]:

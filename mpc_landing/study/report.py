@@ -145,11 +145,12 @@ def _value(v) -> str:
 ALPHA = 0.05  # the summary's significance level (McNemar, the bootstrap's 95 % interval)
 
 
-def summarise(df, swept, rng, mode: str = "grid") -> list[dict]:
-    """Per comparison: the best controller (the highest success, then the lowest median
-    error), the others against it on paired trials, and the failure modes of each."""
+def summarise(df, swept, rng, mode: str = "grid", comps=None) -> list[dict]:
+    """Per comparison (``comps``: :func:`groups`' list, made here if not given): the best
+    controller (the highest success, then the lowest median error), the others against it on
+    paired trials, and the failure modes of each."""
     out = []
-    for label, g in groups(df, swept, mode):
+    for label, g in comps if comps is not None else groups(df, swept, mode):
         ctls = list(dict.fromkeys(g["controller"]))
         per = {}
         for c in ctls:
@@ -249,8 +250,8 @@ def _categorical(v) -> bool:
     return not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
 
 
-def figures(df, swept, mode: str = "grid") -> dict[str, tuple[bytes, str]]:
-    """The report's figures: name -> (PNG, caption)."""
+def figures(df, swept, mode: str = "grid", comps=None) -> dict[str, tuple[bytes, str]]:
+    """The report's figures: name -> (PNG, caption); ``comps`` as for :func:`summarise`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -298,7 +299,7 @@ def figures(df, swept, mode: str = "grid") -> dict[str, tuple[bytes, str]]:
             _fig_to_png(fig), f"Landed share per controller and {key}, with the Wilson 95 % "
             f"interval of each (its bar).{side}")
         plt.close(fig)
-    comps = groups(df, swept, mode)[:8]
+    comps = (comps if comps is not None else groups(df, swept, mode))[:8]
     ncol = min(4, len(comps))
     nrow = math.ceil(len(comps) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.5 * nrow + 0.6), squeeze=False,
@@ -408,9 +409,10 @@ def write(db, out: str | Path) -> dict:
     mode = (config.get("study") or {}).get("mode", "grid")
     cells = cell_table(df, swept)
     rng = np.random.default_rng(0)
-    summary = summarise(df, swept, rng, mode)
+    comps = groups(df, swept, mode)
+    summary = summarise(df, swept, rng, mode, comps)
     pairs = [p for s in summary for p in s["pairs"]]
-    figs = figures(df, swept, mode)
+    figs = figures(df, swept, mode, comps)
     for name, (png, _) in figs.items():
         (out / name).write_bytes(png)
     df.to_parquet(out / "trials.parquet", index=False)
@@ -444,11 +446,7 @@ def write(db, out: str | Path) -> dict:
             f"version's trials only).")
     head = (["controller"] + ["success (Wilson 95 %)", "error mm med / p95 / max",
                               "yaw p95 deg", "time to land s (median)", "failures"])
-    by_comp: dict[str, list] = {}
-    labels = dict(groups(df, swept, mode))
-    for label, g in labels.items():
-        mine = set(g["cell"])
-        by_comp[label] = [c for c in cells if c["cell"] in mine]
+    by_comp = {label: [c for c in cells if c["cell"] in set(g["cell"])] for label, g in comps}
     pref = None if mode == "grid" else swept
 
     def cell_row(c):
