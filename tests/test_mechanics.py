@@ -95,3 +95,59 @@ def test_the_working_space_cache_keeps_a_result_only_for_the_same_inputs(tmp_pat
         f.write_text("{damaged")
     assert study.workspace_table(tol=0.004, cache=tmp_path) == first and len(calls) == 16
     assert study.workspace_table(tol=0.004) == first and len(calls) == 20  # (no cache)
+
+
+def test_the_batched_centering_is_the_frame_by_frame_one_bit_for_bit():
+    """centre() runs the closing schedule computed once and MuJoCo's steps in batches; the
+    reference here steps the firmware model and MuJoCo one step at a time, as before."""
+    import mujoco
+
+    from mpc_landing.heliport import mechanics as m
+    from mpc_landing.heliport.protocol import PULSE_MIN_US
+
+    p = MechanicsParams()
+    x, y, yaw = 0.12, -0.07, math.radians(17.0)
+    model = m._model(p)
+    data = mujoco.MjData(model)
+    data.qpos[4:7] = (x, y, p.hull_height / 2 + 0.02)
+    data.qpos[7:11] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    fw = m.FirmwareModel()
+    fw.write(b"O")
+    fw.settle()
+    data.qpos[0:4] = data.ctrl[:] = m._angle(p, PULSE_MIN_US)
+    for _ in range(int(0.3 / p.timestep)):
+        mujoco.mj_step(model, data)
+    fw.write(b"C")
+    while fw.status == "B":
+        fw.advance(0.02)
+        data.ctrl[:] = [m._angle(p, w) for w in fw.pulse_widths]
+        for _ in range(int(round(0.02 / p.timestep))):
+            mujoco.mj_step(model, data)
+    for _ in range(int(0.8 / p.timestep)):
+        mujoco.mj_step(model, data)
+    got = m.centre(x, y, yaw, p)
+    assert got.final[:2] == (float(data.qpos[4]), float(data.qpos[5]))
+    assert got.final[2] == m._yaw_of(data.qpos[7:11])
+
+
+def test_the_boundary_first_bisection_gives_the_whole_lattice_bisection():
+    """working_space bisects on the lattice's boundary and checks the result whole; the
+    definition bisects on whole lattices. Same answer (a coarse lattice and tolerance: the
+    definition's cost), at a yaw where success is not monotone in the square's size."""
+    from mpc_landing.heliport.mechanics import centre, working_space
+
+    def definition(yaw, grid, tol, d_max=0.30):
+        def ok(d):
+            g = np.linspace(-d, d, grid)
+            return all(centre(px, py, yaw).success for px in g for py in g)
+
+        lo, hi = 0.0, d_max
+        if not ok(lo):
+            return 0.0
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        return 2.0 * lo
+
+    for yaw in (math.radians(30.0), math.radians(10.0)):
+        assert working_space(yaw, grid=3, tol=0.02) == definition(yaw, 3, 0.02)

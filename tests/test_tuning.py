@@ -199,3 +199,53 @@ def test_delay_margin_brackets_integer_result():
     tau = T.delay_margin(A_c, B_c, m.Ts, K)
     # Integer-sample search (above): stable at 6 samples, unstable at 7.
     assert 6 * m.Ts < tau < 7 * m.Ts
+
+
+def test_critical_parameters_single_frequency_path_is_np_polyval_bit_for_bit():
+    """critical_parameters evaluates G at one frequency by Horner steps on 0-d arrays instead
+    of np.polyval (its per-call set-up); against the same method written with np.polyval,
+    the critical gain and period are equal to the last bit."""
+    import math
+
+    import scipy.optimize
+
+    def reference(A, B, T0, grid):
+        def G(w):
+            zinv = np.exp(-1j * w)
+            return np.polyval(B[::-1], zinv) / np.polyval(A[::-1], zinv)
+
+        def radius(K):
+            return float(np.max(np.abs(np.roots(A + K * B))))
+
+        w = np.concatenate([np.geomspace(1e-7, 1e-2, grid // 4),
+                            np.linspace(1e-2, math.pi, grid)])
+        im = np.imag(G(w))
+        cands = [scipy.optimize.brentq(lambda x: np.imag(G(x)), w[i], w[i + 1], xtol=1e-14)
+                 for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]] + [math.pi]
+        found = []
+        for wc in cands:
+            gc = G(wc)
+            if np.isfinite(gc) and np.real(gc) < 0:
+                K = -1.0 / np.real(gc)
+                if radius(K * (1 - 1e-6)) < 1.0 <= radius(K * (1 + 1e-6)):
+                    found.append((K, wc))
+        K, wc = min(found)
+        return float(K), float(2.0 * math.pi * T0 / wc)
+
+    from mpc_landing.control.registry import _stc_si
+
+    st = _stc_si().settings  # (the STC's prior: the landings' own ARX(3,3) estimate)
+    rng = np.random.default_rng(2)
+    compared = 0
+    for _ in range(10):
+        th = np.asarray(st.theta0) * (1 + 3e-6 * rng.normal(size=6))
+        A = np.concatenate([[1.0], th[:3]])
+        B = st.action * np.concatenate([[0.0], th[3:]])
+        try:
+            want = reference(A, B, st.T0, 2000)
+        except ValueError:  # (min of nothing: no critical gain for this draw)
+            continue
+        cp = T.critical_parameters(A, B, st.T0, grid=2000)
+        assert (cp.K_PK, cp.T_K) == want
+        compared += 1
+    assert compared >= 5

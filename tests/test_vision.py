@@ -261,3 +261,25 @@ def test_blob_detector_survives_the_photographs_failure_kinds(kind, check):
         fixes.append(BlobDetector(D.CAM).detect(D._fault(kind, img, pose, rng)))
     r = D._score(kind, fixes, poses)
     assert check(r), r
+
+
+def test_render_s_shortcuts_give_the_full_frame_image_bit_for_bit(monkeypatch):
+    """The pad is blended within its bounding box only, and the noise drawn as standard_normal
+    x std: the same image as blending the whole frame (boundingRect made the whole frame) and
+    adding rng.normal(0, std) to the noise-free render."""
+    import cv2
+
+    from mpc_landing.vision import render as R
+    from mpc_landing.vision.camera import Pose
+
+    poses = [Pose(0.1, 0.05, 2.0, 0.0, 0.05, 0.3), Pose(0.0, 0.0, 0.25, 0.02, 0.0, 1.0),
+             Pose(2.5, 0.0, 1.0)]  # (far, filling the frame, the pad out of view)
+    fast = [R.render(p) for p in poses]
+    noisy = R.render(poses[0], noise_std=3.0, rng=np.random.default_rng(4))
+    monkeypatch.setattr(R.cv2, "boundingRect", lambda m: (0, 0, m.shape[1], m.shape[0]))
+    for p, img in zip(poses, fast):
+        assert np.array_equal(img, R.render(p))
+    ref = R.render(poses[0]).astype(np.float32) + np.random.default_rng(4).normal(
+        0.0, 3.0, fast[0].shape).astype(np.float32)
+    assert np.array_equal(noisy, np.clip(ref, 0, 255).astype(np.uint8))
+    assert cv2 is R.cv2
