@@ -46,7 +46,7 @@ demo: $(STAMP) avr
 # its loopback addresses stay in one process).  `make test` is the full suite CI runs;
 # `make quick` leaves out the slow kinds (pyproject.toml's markers).
 PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile
-SLOW   := rehearsal or simavr or pool or study or photos or sitl
+SLOW   := rehearsal or simavr or pool or study or photos or sitl or stats or benchmarks
 
 test: $(STAMP) avr browser
 	$(PYTEST)

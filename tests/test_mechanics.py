@@ -65,6 +65,7 @@ def test_bad_params():
         MechanicsParams(base=0.5)
 
 
+@pytest.mark.stats
 def test_surrogate_agrees_with_the_physics_on_held_out_poses():
     from mpc_landing.heliport.study import fit_surrogate, validate_surrogate
 

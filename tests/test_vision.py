@@ -46,6 +46,7 @@ def test_fiducial_yaw():
     assert blob.yaw == pytest.approx(-0.8, abs=math.radians(2.0))
 
 
+@pytest.mark.stats
 def test_no_pad_no_fix_on_1000_frames():
     rng = np.random.default_rng(7)
     fid, blob = FiducialDetector(), BlobDetector()
