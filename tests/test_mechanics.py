@@ -152,3 +152,18 @@ def test_the_boundary_first_bisection_gives_the_whole_lattice_bisection():
 
     for yaw in (math.radians(30.0), math.radians(10.0)):
         assert working_space(yaw, grid=3, tol=0.02) == definition(yaw, 3, 0.02)
+
+
+def test_a_centering_starts_no_subprocess_of_its_own():
+    """MuJoCo's default GL probe (glfw) forks a Python child that shares the terminal's
+    process group: a Ctrl-C or a terminated pool worker printed that child's traceback (the
+    second-Ctrl-C study test, on CI).  A centering imports MuJoCo without it."""
+    import subprocess
+    import sys
+
+    code = ("import os, sys; os.environ.pop('MUJOCO_GL', None)\n"
+            "from mpc_landing.heliport.mechanics import centre\n"
+            "centre(0.0, 0.0, 0.0)\n"
+            "assert 'glfw' not in sys.modules, 'glfw imported'\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr

@@ -122,10 +122,22 @@ def _mjcf(p: MechanicsParams) -> str:
 </mujoco>"""
 
 
-@lru_cache(maxsize=16)
-def _model(p: MechanicsParams):
+def mujoco_module():
+    """MuJoCo without its OpenGL probe: by default ``import mujoco`` imports glfw, which
+    starts a Python subprocess to read the library's version; that child shares the
+    terminal's process group and stderr, so a Ctrl-C or a terminated pool worker printed its
+    traceback.  Nothing here renders with MuJoCo (``MUJOCO_GL=disable``, unless set)."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "disable")
     import mujoco
 
+    return mujoco
+
+
+@lru_cache(maxsize=16)
+def _model(p: MechanicsParams):
+    mujoco = mujoco_module()
     return mujoco.MjModel.from_xml_string(_mjcf(p))
 
 
@@ -162,7 +174,7 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
            settle: float = 0.8, sequence: bytes = b"C") -> CenteringResult:
     """Put the hull down at (x, y, yaw) on the open pad, run the firmware's closing, and
     report where it ends up."""
-    import mujoco
+    mujoco = mujoco_module()
 
     p = params
     model = _model(p)

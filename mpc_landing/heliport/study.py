@@ -62,7 +62,9 @@ def workspace_table(params: MechanicsParams = MechanicsParams(), tol: float = 0.
 def _workspace_key(params: MechanicsParams, tol: float, sequence: str) -> str:
     import hashlib
 
-    import mujoco
+    from .mechanics import mujoco_module
+
+    mujoco = mujoco_module()
 
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
