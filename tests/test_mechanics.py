@@ -126,9 +126,29 @@ def test_the_batched_centering_is_the_frame_by_frame_one_bit_for_bit():
             mujoco.mj_step(model, data)
     for _ in range(int(0.8 / p.timestep)):
         mujoco.mj_step(model, data)
-    got = m.centre(x, y, yaw, p)
+    got = m.centre(x, y, yaw, p, rest_speed=None)
     assert got.final[:2] == (float(data.qpos[4]), float(data.qpos[5]))
     assert got.final[2] == m._yaw_of(data.qpos[7:11])
+
+
+@pytest.mark.parametrize("sequence", [b"C", b"M\x01C"])
+def test_ending_the_settle_at_rest_moves_no_outcome(sequence):
+    """centre() stops settling once the hull is at rest; against the whole 0.8 s settle on
+    touchdowns over the working space and past its edge, every success is the same and the
+    end within 1e-6 m and 1e-5 rad."""
+    rng = np.random.default_rng(7)
+    diffs = 0
+    for x, y, yaw_deg in zip(rng.uniform(-0.26, 0.26, 12), rng.uniform(-0.26, 0.26, 12),
+                             rng.uniform(0, 45, 12)):
+        yaw = math.radians(yaw_deg)
+        a = centre(x, y, yaw, sequence=sequence)
+        b = centre(x, y, yaw, sequence=sequence, rest_speed=None)
+        assert a.success == b.success
+        assert np.allclose(a.final[:2], b.final[:2], rtol=0, atol=1e-6)
+        assert abs(a.final[2] - b.final[2]) < 1e-5 and abs(a.tilt - b.tilt) < 1e-5
+        assert a.duration <= b.duration
+        diffs += a.duration < b.duration
+    assert diffs >= 6  # (it does end early)
 
 
 def test_the_boundary_first_bisection_gives_the_whole_lattice_bisection():

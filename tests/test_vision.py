@@ -265,7 +265,8 @@ def test_blob_detector_survives_the_photographs_failure_kinds(kind, check):
 
 
 def test_render_s_shortcuts_give_the_full_frame_image_bit_for_bit(monkeypatch):
-    """The pad is blended within its bounding box only, and the noise drawn as standard_normal
+    """The pad is blended within its bounding box only, the lighting applied per grey level and
+    the noise drawn as standard_normal
     x std: the same image as blending the whole frame (boundingRect made the whole frame) and
     adding rng.normal(0, std) to the noise-free render."""
     import cv2
@@ -283,4 +284,9 @@ def test_render_s_shortcuts_give_the_full_frame_image_bit_for_bit(monkeypatch):
     ref = R.render(poses[0]).astype(np.float32) + np.random.default_rng(4).normal(
         0.0, 3.0, fast[0].shape).astype(np.float32)
     assert np.array_equal(noisy, np.clip(ref, 0, 255).astype(np.uint8))
+    for light in (R.Lighting(gain=1.7), R.Lighting(gain=0.6, offset=-8.0, gamma=1.4)):
+        out = fast[0].astype(np.float32)  # (the lighting per grey level: the formula's values)
+        out = light.gain * 255.0 * (out / 255.0) ** light.gamma + light.offset
+        assert np.array_equal(R.render(poses[0], lighting=light),
+                              np.clip(out, 0, 255).astype(np.uint8))
     assert cv2 is R.cv2

@@ -171,9 +171,16 @@ def _closing(p: MechanicsParams, sequence: bytes) -> tuple[float, tuple[tuple[fl
 
 
 def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsParams(),
-           settle: float = 0.8, sequence: bytes = b"C") -> CenteringResult:
+           settle: float = 0.8, sequence: bytes = b"C",
+           rest_speed: float | None = 1e-6) -> CenteringResult:
     """Put the hull down at (x, y, yaw) on the open pad, run the firmware's closing, and
-    report where it ends up."""
+    report where it ends up.
+
+    After the closing the hull settles for up to ``settle`` s; it ends sooner once every
+    velocity of the hull (m/s, rad/s) is below ``rest_speed`` (None: the whole ``settle``).
+    A hull at rest stays where it is (the flaps pressing on it chatter, it does not move:
+    on Table 2's 639 centerings the end moved by <= 3e-8 m), and the settle was a sixth of
+    the steps."""
     mujoco = mujoco_module()
 
     p = params
@@ -193,7 +200,16 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
         data.ctrl[:] = angles
         mujoco.mj_step(model, data, nstep=steps_frame)
     t = 0.02 * len(frames)
-    mujoco.mj_step(model, data, nstep=int(settle / p.timestep))
+    n_settle, done = int(settle / p.timestep), 0
+    if rest_speed is None:
+        mujoco.mj_step(model, data, nstep=n_settle)
+        done = n_settle
+    while done < n_settle:  # (hull's qvel: 6 of the freejoint after the four hinges)
+        n = min(steps_frame, n_settle - done)
+        mujoco.mj_step(model, data, nstep=n)
+        done += n
+        if max(abs(v) for v in data.qvel[4:10]) < rest_speed:
+            break
     hx, hy, hzz = data.qpos[4:7]
     q = data.qpos[7:11]
     yaw_f = _yaw_of(q)
@@ -202,8 +218,8 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
     tilt = math.acos(max(-1.0, min(1.0, R[8])))
     ok = (math.hypot(hx, hy) <= p.tolerance and abs(fold_quarter(yaw_f)) <= p.yaw_tolerance
           and tilt < math.radians(3.0) and abs(hzz - hz) < 0.01)
-    return CenteringResult(bool(ok), (float(hx), float(hy), float(yaw_f)), t + settle,
-                           float(tilt))
+    return CenteringResult(bool(ok), (float(hx), float(hy), float(yaw_f)),
+                           t + done * p.timestep, float(tilt))
 
 
 def working_space(yaw: float, params: MechanicsParams = MechanicsParams(),

@@ -164,6 +164,12 @@ def _plane_homography(camera: CameraModel, pose: Pose, plane_z: float) -> np.nda
     return camera.K @ R_cw @ A
 
 
+@lru_cache(maxsize=16)
+def _lighting_table(lighting: Lighting) -> np.ndarray:
+    levels = np.arange(256, dtype=np.float32)
+    return lighting.gain * 255.0 * (levels / 255.0) ** lighting.gamma + lighting.offset
+
+
 def render(pose: Pose, settings: RenderSettings = RenderSettings(), *,
            pad_world: tuple[float, float, float] = (0.0, 0.0, 0.0), with_pad: bool = True,
            lighting: Lighting = Lighting(), blur_sigma: float = 0.0, noise_std: float = 0.0,
@@ -202,9 +208,10 @@ def render(pose: Pose, settings: RenderSettings = RenderSettings(), *,
             img[win] = (a * pad[win] + (1 - a) * img[win]).astype(np.uint8)
     mx, my = _distortion_maps(cam)
     img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    out = img.astype(np.float32)
-    if lighting != Lighting():
-        out = lighting.gain * 255.0 * (out / 255.0) ** lighting.gamma + lighting.offset
+    if lighting != Lighting():  # (per grey level, a table: the same float32 values)
+        out = _lighting_table(lighting)[img]
+    else:
+        out = img.astype(np.float32)
     for (u0, v0, u1, v1) in occlusions:
         out[int(v0 * cam.height):int(v1 * cam.height), int(u0 * cam.width):int(u1 * cam.width)] *= 0.15
     if blur_sigma > 0:
