@@ -13,7 +13,7 @@ import numpy as np
 from .camera import AR_DRONE2_BOTTOM, CameraModel
 from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs,
                       homography, median, plane_yaw)
-from .padfix import PadFix, _check_image
+from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
 
 
@@ -83,7 +83,7 @@ class BlobDetector:
         self.camera, self.layout, self.settings = camera, layout, settings
         self._state = _Adaptation()
         self._track = None  # (window, scale) where to look first in the next frame
-        self._K, self._dist = camera.K, np.array(camera.dist, dtype=np.float64)
+        self._normalise = Undistorter(camera)
         self._discs = {d.colour: d for d in layout.discs}
         # per disc colour: index, centre in image-oriented pad axes (complex), radius
         self._colour_index = {c: n for n, c in enumerate(self._discs)}
@@ -211,13 +211,6 @@ class BlobDetector:
                                          float(area[labs[j]]) * k * k)
                                   for j in sel.tolist()]
         return out
-
-    def _normalise(self, px: np.ndarray) -> np.ndarray:
-        """Pixels (N, 2) -> ideal normalised coordinates: OpenCV's undistortion (its five
-        fixed-point steps leave < 1e-4 px for this lens; a third of the camera model's
-        table lookup's time on a contour's points)."""
-        px = np.asarray(px, dtype=np.float64).reshape(-1, 1, 2)
-        return cv2.undistortPoints(px, self._K, self._dist).reshape(-1, 2)
 
     def _next_track(self, centre: np.ndarray, extent: float):
         """Where to look in the next frame: a window around the pad (its extent, grown for

@@ -10,7 +10,7 @@ import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
 from .fitting import apply_homography, homography, plane_yaw
-from .padfix import PadFix, _check_image
+from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
 
 
@@ -22,6 +22,8 @@ CORNER_STD_PX = 0.5
 CORNER_PRIOR_DOF = 8
 CENTRE_FLOOR_PX = 0.15
 YAW_FLOOR = math.radians(0.5)
+# While tracking, markers seen larger than this (px) are sought at half resolution first
+HALF_ABOVE_PX = 40.0
 
 
 class FiducialDetector:
@@ -43,6 +45,7 @@ class FiducialDetector:
         dic = cv2.aruco.getPredefinedDictionary(layout.dictionary)
         self._detector = cv2.aruco.ArucoDetector(dic, params)
         self._corners = {m.id: layout.marker_corners(m) for m in layout.markers}
+        self._normalise = Undistorter(camera)
         self._side = 0.0  # px, smallest marker side seen in the last frame
         self._roi = None  # where to look first in the next frame
 
@@ -71,19 +74,20 @@ class FiducialDetector:
 
     def detect(self, image: np.ndarray, t: float = 0.0) -> PadFix | None:
         _check_image(image, self.camera)
-        full = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        grey_of = (lambda a: a) if image.ndim == 2 else \
+            (lambda a: cv2.cvtColor(a, cv2.COLOR_BGR2GRAY))
         # Search first where the pad was in the last frame (a disc around it, so any yaw
         # fits), at half resolution when the markers were large; else the whole frame, at
         # half resolution first (the search costs in proportion to the area searched; the
         # corners are refined at full resolution).
-        corners, ids, half, off, grey = None, None, False, (0, 0), full
-        if self._roi is not None:
+        corners, ids, half, off = None, None, False, (0, 0)
+        if self._roi is not None:  # (only the window made grey)
             x0, y0, x1, y1 = self._roi
-            grey = full[y0:y1, x0:x1]
-            corners, ids, half = self._find(grey, self._side > 40.0)
+            grey = grey_of(image[y0:y1, x0:x1])
+            corners, ids, half = self._find(grey, self._side > HALF_ABOVE_PX)
             off = (x0, y0)
         if ids is None:
-            grey, off = full, (0, 0)
+            grey, off = grey_of(image), (0, 0)
             corners, ids, half = self._find(grey, True)
         if ids is None:
             self._side, self._roi = 0.0, None
@@ -107,7 +111,7 @@ class FiducialDetector:
         side = img_px[1::4] - img_px[0::4]
         self._side = math.sqrt(float(np.min(side[:, 0] ** 2 + side[:, 1] ** 2)))
         self._set_roi(img_px, image.shape)
-        xn = self.camera.pixel_to_normalized(img_px)
+        xn = self._normalise(img_px)
         H = homography(obj, xn)
         proj = apply_homography(H, obj)
         centre = self.camera.normalized_to_pixel(apply_homography(H, np.zeros((1, 2))))[0]
@@ -140,7 +144,8 @@ class FiducialDetector:
 def _roi_around(points: np.ndarray, shape, grow: float = 1.4, pad: float = 24.0):
     """A square window (x0, y0, x1, y1) holding a disc around the points' centre."""
     c = points.mean(0)
-    r = grow * float(np.max(np.linalg.norm(points - c, axis=1))) + pad
+    d = points - c
+    r = grow * math.sqrt(float(np.max(np.einsum("ij,ij->i", d, d)))) + pad
     h, w = shape[:2]
     x0, y0 = max(0, int(c[0] - r)), max(0, int(c[1] - r))
     x1, y1 = min(w, int(c[0] + r) + 1), min(h, int(c[1] + r) + 1)

@@ -88,14 +88,13 @@ def homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
     null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
     the smallest eigenvalue (well conditioned after the normalisation)."""
-    def norm(p):
-        c = p.mean(0)
-        d = p - c
-        s = math.sqrt(2.0) / max(float(np.mean(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2))), 1e-12)
-        return d * s, s, c
-
-    a, sa, ca_ = norm(src)
-    b, sb, cb = norm(dst)
+    src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
+    ca_, cb = src.mean(0), dst.mean(0)
+    a, b = src - ca_, dst - cb
+    sa = math.sqrt(2.0) / max(float(np.sqrt(np.einsum("ij,ij->i", a, a)).mean()), 1e-12)
+    sb = math.sqrt(2.0) / max(float(np.sqrt(np.einsum("ij,ij->i", b, b)).mean()), 1e-12)
+    a *= sa
+    b *= sb
     n = len(a)
     M = np.zeros((2 * n, 9))
     M[0::2, 0:2], M[0::2, 2] = a, 1.0
