@@ -74,11 +74,12 @@ def booted(proc, drone, truth):
 def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = "mpc",
                   mode: str = "offboard", sitl=None, speedup: float = 5.0, instance: int = 0,
                   log_dir=None, settings=None, install_signals: bool = False,
-                  mechanics: str = "physics", model=None) -> RehearsalResult:
+                  mechanics: str = "physics", model=None, observe=None) -> RehearsalResult:
     """One landing on a SITL autopilot (``vehicle``: "ardupilot-sitl" or "px4-sitl"; ``sitl``:
     its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``; ``model``: the
     vehicle's identified :class:`~mpc_landing.model.VehicleModel` (its delay is the command
-    delay the controllers model), else the AR.Drone's with the scenario's delay."""
+    delay the controllers model), else the AR.Drone's with the scenario's delay.
+    ``observe(sample)`` sees every truth sample (on the truth link's thread)."""
     from ..heliport.client import HeliportClient
     from ..heliport.firmware import SimulatedHeliport
     from ..heliport.link import SerialHeliport
@@ -111,7 +112,9 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                                clock="autopilot",
                                takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0)
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
-        truth = SitlTruth(proc.truth_endpoint, k.autopilot, world.on_sample, proc.truth_peer)
+        on_sample = world.on_sample if observe is None else \
+            (lambda sample: (observe(sample), world.on_sample(sample)))
+        truth = SitlTruth(proc.truth_endpoint, k.autopilot, on_sample, proc.truth_peer)
         log = path = None
         with booted(proc, drone, truth):
             wait_for(lambda: truth.latest is not None, 10.0, "truth from the simulation", proc)
