@@ -52,11 +52,21 @@ def gaps(truth: np.ndarray, steps: np.ndarray) -> dict:
     return out
 
 
+def _speedup(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 < v < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
+    return v
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", choices=VEHICLES, default="px4-sitl")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--speedup", type=float, default=5.0)
+    ap.add_argument("--speedup", type=_speedup, default=5.0)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     from mpc_landing.model import VehicleModel

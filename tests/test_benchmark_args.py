@@ -42,6 +42,8 @@ CASES = [
     ("safety_stops.py", ["3", "glider"], "invalid choice: 'glider'"),
     ("study_bench.py", ["x"], "argument n: expected an integer"),
     ("study_kill_resume.py", ["0"], "argument kills: must be 1"),
+    ("sitl_truth_gap.py", ["--vehicle", "glider"], "invalid choice: 'glider'"),
+    ("sitl_truth_gap.py", ["--speedup", "0"], "argument --speedup: must be finite and > 0"),
 ]
 
 
