@@ -13,7 +13,6 @@ correlated over seconds, against a pad estimator that assumes 0.05 m/s of white 
 
 from __future__ import annotations
 
-import argparse
 import json
 import sqlite3
 import sys
@@ -21,6 +20,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from mpc_landing.cli.common import Parser, number
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "experiments" / "sitl_standing.toml"
@@ -52,21 +53,11 @@ def gaps(truth: np.ndarray, steps: np.ndarray) -> dict:
     return out
 
 
-def _speedup(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 < v < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
-    return v
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(prog="sitl_truth_gap", description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", choices=VEHICLES, default="px4-sitl")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--speedup", type=_speedup, default=5.0)
+    ap.add_argument("--speedup", type=number(0.0, 100.0), default=5.0)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     from mpc_landing.model import VehicleModel

@@ -43,7 +43,7 @@ CASES = [
     ("study_bench.py", ["x"], "argument n: expected an integer"),
     ("study_kill_resume.py", ["0"], "argument kills: must be 1"),
     ("sitl_truth_gap.py", ["--vehicle", "glider"], "invalid choice: 'glider'"),
-    ("sitl_truth_gap.py", ["--speedup", "0"], "argument --speedup: must be finite and > 0"),
+    ("sitl_truth_gap.py", ["--speedup", "0"], "argument --speedup: must be finite and in (0, 100]"),
 ]
 
 
