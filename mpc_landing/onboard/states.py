@@ -66,7 +66,10 @@ class SequencerSettings:
     miss_hold: float = 0.1  # s ... that long ...
     miss_floor: float = 0.12  # m ... above this height (below it, contact comes first)
     final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
-    max_retries: int = 3  # target-lost climbs and go-arounds together, >= 0
+    # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
+    # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; the battery's
+    # min_battery bounds them too)
+    max_retries: int = 4
     timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
     target_align_timeout: float = 8.0  # s, target mode: turning longer, land as it is, > 0
