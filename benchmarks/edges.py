@@ -5,6 +5,7 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
 
     .venv/bin/python benchmarks/edges.py [SEEDS] [WORKERS] [CONTROLLER ...] [--out DIR]
     .venv/bin/python benchmarks/edges.py --plot docs/edges.csv   # redraw a CSV's figure
+    .venv/bin/python benchmarks/edges.py --plot A.csv B.csv --out docs   # join runs, draw
     .venv/bin/python benchmarks/edges.py 100 2 --sweep robot_speed:2.5,3,3.5   # chosen points
     .venv/bin/python benchmarks/edges.py 100 2 mpc --oracle    # what the plant allows
 
@@ -12,7 +13,9 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
 velocity, as in ``s1_budget.py``) and ideal sensing (no camera latency, drop-outs or
 outliers, 30 Hz; exact plant gain; noise-free navdata): a diagnostic only a simulation can
 run, whose edge is what the plant and the 12 deg tilt limit allow.  (Its camera latency is 0,
-so it has no latency curve.)
+so it has no latency curve.)  The figure draws the steady speed the 12 deg tilt holds against
+the drag (the identified 17.2 m/s per rad x 0.209 rad = 3.6 m/s) on the pad-speed and wind
+panels.
 """
 
 from __future__ import annotations
@@ -26,11 +29,11 @@ from mpc_landing.cli.common import Parser, controller, count, folder_out, readab
 from mpc_landing.study.seeds import seed_statistics
 from mpc_landing.world.scenario import Scenario
 
-SWEEPS = {
-    "robot_speed": ("pad speed (m/s)", (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)),
-    "camera_latency": ("camera latency (s)", (0.1, 0.3, 0.5, 0.7, 1.0)),
-    "gust_std": ("gust std (m/s)", (0.0, 0.5, 1.0, 1.5, 2.0)),
-    "wind_mean": ("steady cross wind (m/s)", (0.0, 1.0, 2.0, 3.0, 4.0)),
+SWEEPS = {  # (0.25 m/s and 0.1 s steps around each cliff, issue 34)
+    "robot_speed": ("pad speed (m/s)", (0.5, 1.0, 1.5, 2.0, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)),
+    "camera_latency": ("camera latency (s)", (0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 1.0, 1.1)),
+    "gust_std": ("gust std (m/s)", (0.0, 0.5, 1.0, 1.25, 1.5, 1.75, 2.0)),
+    "wind_mean": ("steady cross wind (m/s)", (0.0, 1.0, 2.0, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)),
 }
 
 
@@ -39,8 +42,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("seeds", type=count(), nargs="?", default=100)
     ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
     ap.add_argument("controllers", type=controller, nargs="*", metavar="CONTROLLER")
-    ap.add_argument("--plot", type=readable_file, metavar="CSV",
-                    help="only redraw the figure of this CSV (into --out)")
+    ap.add_argument("--plot", type=readable_file, metavar="CSV", nargs="+",
+                    help="only redraw the figure of these CSVs, joined (into --out, with the "
+                         "joined edges.csv)")
     ap.add_argument("--out", type=folder_out, default=Path("out/edges"),
                     help="folder for edges.csv and edges.png")
     ap.add_argument("--sweep", action="append", metavar="KEY:V1,V2,...",
@@ -62,11 +66,18 @@ def main(argv: list[str]) -> int:
     docs = args.out
     docs.mkdir(parents=True, exist_ok=True)
     if args.plot:
-        with open(args.plot) as f:
-            rows = [{**r, "value": float(r["value"]), "seeds": int(r["seeds"]),
-                     "success": int(r["success"]), "wilson_low": float(r["wilson_low"]),
-                     "wilson_high": float(r["wilson_high"])} for r in csv.DictReader(f)]
-        return plot(rows, docs, sorted({r["controller"] for r in rows}), rows[0]["seeds"])
+        rows = []
+        for path in args.plot:
+            with open(path) as f:
+                rows += [{**r, "value": float(r["value"]), "seeds": int(r["seeds"]),
+                          "success": int(r["success"]), "wilson_low": float(r["wilson_low"]),
+                          "wilson_high": float(r["wilson_high"])} for r in csv.DictReader(f)]
+        if not rows:
+            ap.error("--plot: the CSVs hold no rows")
+        if len(args.plot) > 1:
+            write_csv(rows, docs / "edges.csv")
+        return plot(rows, docs, list(dict.fromkeys(r["controller"] for r in rows)),
+                    rows[0]["seeds"])
     seeds, workers = args.seeds, args.workers
     controllers = args.controllers or ["mpc", "lqr-i"]
     base = Scenario.load("moving")
@@ -92,11 +103,25 @@ def main(argv: list[str]) -> int:
                              "error_p95_m": out["touchdown_error_p95_m"]})
                 print(f"{key} = {v:g}  {c:7s} {out['success']}/{seeds} "
                       f"({100 * lo:.1f}-{100 * hi:.1f} %)", flush=True)
-    with open(docs / "edges.csv", "w", newline="") as f:
+    write_csv(rows, docs / "edges.csv")
+    return plot(rows, docs, [c + suffix for c in controllers], seeds)
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    return plot(rows, docs, [c + suffix for c in controllers], seeds)
+
+
+def tilt_limit_speed() -> float:
+    """The steady speed (m/s) the plant's 12 deg tilt limit holds against drag: the pad speed
+    a chase can match, the wind it can stand (the identified speed per radian of tilt, x
+    axis, times the limit: 17.2 x 0.209 = 3.6 m/s)."""
+    from mpc_landing.model import AR_DRONE
+    from mpc_landing.world.plant import PlantConfig
+
+    return AR_DRONE.speed_per_tilt * PlantConfig().tilt_max
 
 
 def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
@@ -113,8 +138,14 @@ def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
             p = [r["success"] / r["seeds"] for r in rs]
             err = [[max(pi - r["wilson_low"], 0.0) for pi, r in zip(p, rs)],
                    [max(r["wilson_high"] - pi, 0.0) for pi, r in zip(p, rs)]]
-            ax.errorbar(x, p, yerr=err, marker="o", capsize=3, label=c)
+            ax.errorbar(x, p, yerr=err, marker="o", capsize=3, label=c,
+                        ls=":" if c.endswith("oracle") else "-")
         ax.axhline(0.95, color="grey", lw=0.8, ls="--")
+        if key in ("robot_speed", "wind_mean"):
+            v = tilt_limit_speed()
+            ax.axvline(v, color="black", lw=1.0, ls="-.")
+            ax.text(v, 0.5, f" 12 deg tilt\n holds {v:.2f} m/s", fontsize=8, va="center",
+                    ha="right")
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"success ({seeds} seeds, Wilson 95 %)")

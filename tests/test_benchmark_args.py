@@ -57,3 +57,26 @@ def test_bad_argument_one_line_exit_2(script, argv, needle):
     assert len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert needle in p.stderr, p.stderr
     assert p.stdout == ""  # nothing ran
+
+
+def test_edges_plot_joins_csvs_and_refuses_empty_ones(tmp_path):
+    """``edges.py --plot A.csv B.csv`` draws both (the oracle's run beside the controllers')
+    and writes the joined CSV; CSVs with no rows are one line and exit 2."""
+    head = "parameter,value,controller,seeds,success,wilson_low,wilson_high,error_p95_m\n"
+    a, b, empty = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "e.csv"
+    a.write_text(head + "robot_speed,1.0,mpc,10,10,0.72,1.0,0.05\n")
+    b.write_text(head + "robot_speed,1.0,mpc oracle,10,9,0.6,0.98,0.04\n")
+    empty.write_text(head)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "edges.py"), "--plot", str(a),
+                        str(b), "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    rows = (out / "edges.csv").read_text().splitlines()
+    assert rows[0] == head.strip() and len(rows) == 3 and "mpc oracle" in rows[2]
+    assert (out / "edges.png").stat().st_size > 10_000
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "edges.py"), "--plot",
+                        str(empty), "--out", str(out)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "hold no rows" in p.stderr
