@@ -27,11 +27,17 @@ def test_a_seeded_run_is_bit_for_bit_repeatable():
     assert np.array_equal(a.drone, b.drone) and a.states == b.states
 
 
-def test_camera_blackout_at_1_m_never_reports_success():
-    sc = replace(Scenario.load("static"), blackout=(1.0, -1.0))
+def test_camera_blackout_above_the_blind_sink_never_reports_success():
+    """No camera from 1.5 m down: the estimate goes stale before the committed sink (0.7 m),
+    the target is lost, and no landing is reported.  (From 1.0 m down, a descent under way
+    reaches the commit on the estimate of under a second before and lands blind on the
+    standing pad, centred as measured: seeds 0-2, 27-64 mm.)"""
+    sc = replace(Scenario.load("static"), blackout=(1.5, -1.0))
     r = run_landing(sc, "mpc", seed=2, mechanics="surrogate")
     assert not r.success and not r.centered
     assert "target lost" in r.failure or "timeout" in r.failure
+    low = run_landing(replace(sc, blackout=(1.0, -1.0)), "mpc", seed=2, mechanics="surrogate")
+    assert low.success == low.centered and (not low.success or low.touchdown_error_m < 0.1)
 
 
 def test_silent_heliport_is_reported():
@@ -110,15 +116,16 @@ def test_seed_statistics_on_two_processes_equal_one():
 
 
 def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
-    # S1 seed 58: a gust in the blind descent holds the tilt at its 12 deg limit; without the
+    # S1 seed 40: a gust in the blind descent holds the tilt at its 12 deg limit; without the
     # miss go-around the hull comes down outside the working space (a flap jams on it), with
-    # it the drone climbs, comes back and lands.  (Seed 373 showed it until the search spiral
-    # began near the pad, issue 34; scanned: seeds 58, 70, 171, 262, 277 of 0-599 show it now.)
+    # it the drone climbs, comes back and lands.  (Seeds 373, then 58, showed it until the
+    # sequencer's changes of issue 34; scanned after the descent's hysteresis: seeds 40, 177,
+    # 185, 247, 262, 267, 473, 540 of 0-599.)
     sc = Scenario.load("s1_wind")
-    blind = run_landing(sc, "mpc", seed=58, mechanics="surrogate",
+    blind = run_landing(sc, "mpc", seed=40, mechanics="surrogate",
                         sequencer=SequencerSettings(miss_margin=1e9))
     assert blind.failure and "the hull is not centred" in blind.failure
-    r = run_landing(sc, "mpc", seed=58, mechanics="surrogate")
+    r = run_landing(sc, "mpc", seed=40, mechanics="surrogate")
     reasons = [reason for _, _, reason in r.states]
     assert any(x.startswith("touchdown would miss") for x in reasons), reasons
     assert r.success and r.touchdown_error_m < 0.197

@@ -181,6 +181,30 @@ def test_retry_climbs_stop_below_the_cameras_range():
         SequencerSettings(search_height=2.3, max_search_height=2.0)
 
 
+def test_a_descent_under_way_holds_on_within_the_hold_margin():
+    """Hysteresis: the go starts a sink at go_margin x the working space; once sinking, it goes
+    on while the predicted error stays under go_hold_margin x (an error between the two holds
+    only a descent that has not begun), and stops above it.  Without it, at 0.9 s of camera
+    latency the go came on single steps and the MPC held at 1.7 m for 30 s."""
+    half = workspace_half_side(0.0)
+    s = SequencerSettings(go_margin=0.7, go_hold_margin=0.85)
+    between = inp(height=1.5, rel=(0.78 * half - 0.02, 0.0))  # 2 sigma 0.02: 0.78 x
+    above = inp(height=1.4, rel=(0.9 * half - 0.02, 0.0))
+    seq = Sequencer(s)
+    seq.state, seq.entered = State.DESCEND, 0.0
+    assert seq.step(1.0, between).height_ref == pytest.approx(1.5)  # not begun: holds
+    assert seq.step(1.1, inp(height=1.5)).height_ref == pytest.approx(1.0)  # the go
+    assert seq.step(1.2, between).height_ref == pytest.approx(1.0)  # goes on
+    assert seq.step(1.3, above).height_ref == pytest.approx(1.4)  # past the hold margin
+    assert seq.step(1.4, between).height_ref == pytest.approx(1.5)  # a new go is needed
+    same = Sequencer(SequencerSettings(go_margin=0.7, go_hold_margin=0.7))
+    same.state, same.entered = State.DESCEND, 0.0
+    same.step(1.0, inp(height=1.5))
+    assert same.step(1.1, between).height_ref == pytest.approx(1.5)  # (no hysteresis)
+    with pytest.raises(ValueError, match="go_hold_margin"):
+        SequencerSettings(go_margin=0.8, go_hold_margin=0.75)
+
+
 def test_committed_descent_sinks_through_the_blind_zone():
     s = SequencerSettings(final_height=0.35, final_sink_depth=1.0)
     seq = Sequencer(s)

@@ -19,6 +19,12 @@ def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:
     return predicted_touchdown_error(inp) < s.go_margin * workspace_half_side(inp.yaw_offset)
 
 
+def descent_holds(inp: Inputs, s: SequencerSettings) -> bool:
+    """A descent under way goes on: the predicted error within the (wider) hold margin."""
+    return predicted_touchdown_error(inp) < s.go_hold_margin * workspace_half_side(
+        inp.yaw_offset)
+
+
 def predicted_contact_error(inp: Inputs, s: SequencerSettings) -> float:
     """Where the drone meets the pad if drone and pad keep their velocities (m from its
     centre): the time to contact is the height over the sink (at least ``final_sink``)."""

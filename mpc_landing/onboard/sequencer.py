@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import math
 from .states import Event, Inputs, Outputs, SequencerSettings, State
-from .guards import (aligned, go_for_descent, judge_centering, nearest_alignment,
-                     pad_ran_away, predicted_touchdown_error, touchdown_would_miss)
+from .guards import (aligned, descent_holds, go_for_descent, judge_centering,
+                     nearest_alignment, pad_ran_away, predicted_touchdown_error,
+                     touchdown_would_miss)
 
 
 # state groups (module constants: the step runs every plant step)
@@ -71,6 +72,7 @@ class Sequencer:
         self._hold_height: float | None = None
         self._yaw_target = 0.0
         self._committed = False
+        self._sinking = False  # DESCEND: the go came and the error stays within the hold margin
         self._closest = None
         self._seen = False  # the camera has tracked the pad (a retry searches at once)
         self._now = 0.0
@@ -85,6 +87,7 @@ class Sequencer:
         self.events.append(Event(t, state, reason))
         self._since = {}
         self._committed = False  # a committed descent belongs to one DESCEND
+        self._sinking = False
         self._closest = None  # ACQUIRE: (distance, t) of its last progress
         if state == State.FAILED:
             self.failure = reason
@@ -301,9 +304,12 @@ class Sequencer:
         go = go_for_descent(inp, s)
         if go and inp.height < 2.0 * s.final_height:
             self._committed = True  # sink through the blind zone: no stopping halfway
+        # (hysteresis: once the go came, the sink goes on while the predicted error stays
+        # under the hold margin; a go that flickers on single steps made no progress)
+        self._sinking = go or (self._sinking and descent_holds(inp, s))
         if self._committed:
             h = -s.final_sink_depth
-        elif not go:
+        elif not self._sinking:
             h = inp.height  # hold until the predicted touchdown error allows
         else:
             h = max(s.final_height - 0.05, inp.height - 0.5)

@@ -59,6 +59,9 @@ class SequencerSettings:
     approach_hold: float = 1.0  # s ... held that long, >= 0
     align_tolerance: float = math.radians(8.0)  # rad, yaw offset to leave ALIGN, (0, pi/4]
     go_margin: float = 0.7  # descend while predicted error < margin x working space, (0, 1]
+    # ... and, once descending, while below this, [go_margin, 1]: hysteresis (at 0.9 s of
+    # camera latency the go flickered on single steps and the MPC held at 1.7 m, issue 34)
+    go_hold_margin: float = 0.85
     go_around_factor: float = 2.0  # go around when the error exceeds this x working space ...
     go_around_time: float = 1.5  # s ... that long
     miss_margin: float = 1.0  # FINAL (blind): go around when the predicted contact point is
@@ -94,6 +97,8 @@ class SequencerSettings:
              f">= search_height ({self.search_height} m)")
         need("align_tolerance", 0 < self.align_tolerance <= math.pi / 4, "in (0, pi/4] rad")
         need("go_margin", 0 < self.go_margin <= 1, "in (0, 1]")
+        need("go_hold_margin", self.go_margin <= self.go_hold_margin <= 1,
+             f"in [go_margin ({self.go_margin}), 1]")
         need("miss_margin", 0 < self.miss_margin < math.inf, "finite and > 0")
         need("final_sink", 0 < self.final_sink <= 2, "in (0, 2] m/s")
         need("go_around_factor", 1 <= self.go_around_factor < math.inf, "finite and >= 1")
