@@ -1,6 +1,6 @@
 """Issue 34's sequencer changes side by side on the same seeds: before (ACQUIRE timed from its
 start, the search spiral's delay from ACQUIRE's start), the ACQUIRE fix alone, both (each with
-3 retries, as then), and today's settings (both, and 4 retries).
+3 retries, as then), both with 4 retries, and today's settings (also the descent's hysteresis).
 
     .venv/bin/python benchmarks/sequencer_ab.py [SCENARIO] [SEEDS] [WORKERS]
 
@@ -21,7 +21,9 @@ from mpc_landing.trials.simulated import run_landing
 
 VARIANTS = {"before": SequencerSettings(acquire_progress=1e9, search_near=1e9, max_retries=3),
             "acquire fix": SequencerSettings(search_near=1e9, max_retries=3),
-            "both": SequencerSettings(max_retries=3), "4 retries": SequencerSettings()}
+            "both": SequencerSettings(max_retries=3),
+            "4 retries": SequencerSettings(go_hold_margin=SequencerSettings().go_margin),
+            "hysteresis": SequencerSettings()}
 
 
 def _fly(job):
@@ -45,7 +47,7 @@ def main(argv: list[str]) -> int:
         lo, hi = wilson_interval(n, a.seeds)
         bad = [(s, why) for vv, s, k, why in rows if vv == v and not k]
         print(f"{v:12s} {n}/{a.seeds} ({100 * lo:.1f}-{100 * hi:.1f} %)  failed: {bad}")
-    for new, old in (("both", "before"), ("4 retries", "both")):
+    for new, old in (("both", "before"), ("4 retries", "both"), ("hysteresis", "4 retries")):
         b = sum(ok[old][s] and not ok[new][s] for s in range(a.seeds))
         c = sum(ok[new][s] and not ok[old][s] for s in range(a.seeds))
         print(f"{new} vs {old}: {b} seeds lost, {c} gained, McNemar p = {mcnemar_exact(b, c):.2g}")
