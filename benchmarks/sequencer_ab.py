@@ -19,10 +19,13 @@ from mpc_landing.stats import wilson_interval
 from mpc_landing.study.report import mcnemar_exact
 from mpc_landing.trials.simulated import run_landing
 
-VARIANTS = {"before": SequencerSettings(acquire_progress=1e9, search_near=1e9, max_retries=3),
-            "acquire fix": SequencerSettings(search_near=1e9, max_retries=3),
-            "both": SequencerSettings(max_retries=3),
-            "4 retries": SequencerSettings(go_hold_margin=SequencerSettings().go_margin),
+_NO_HYSTERESIS = SequencerSettings().go_margin  # (go_hold_margin = go_margin: none)
+VARIANTS = {"before": SequencerSettings(acquire_progress=1e9, search_near=1e9, max_retries=3,
+                                        go_hold_margin=_NO_HYSTERESIS),
+            "acquire fix": SequencerSettings(search_near=1e9, max_retries=3,
+                                             go_hold_margin=_NO_HYSTERESIS),
+            "both": SequencerSettings(max_retries=3, go_hold_margin=_NO_HYSTERESIS),
+            "4 retries": SequencerSettings(go_hold_margin=_NO_HYSTERESIS),
             "hysteresis": SequencerSettings()}
 
 
