@@ -201,14 +201,12 @@ def centre(x: float, y: float, yaw: float, params: MechanicsParams = MechanicsPa
         mujoco.mj_step(model, data, nstep=steps_frame)
     t = 0.02 * len(frames)
     n_settle, done = int(settle / p.timestep), 0
-    if rest_speed is None:
-        mujoco.mj_step(model, data, nstep=n_settle)
-        done = n_settle
+    chunk = n_settle if rest_speed is None else steps_frame
     while done < n_settle:  # (hull's qvel: 6 of the freejoint after the four hinges)
-        n = min(steps_frame, n_settle - done)
+        n = min(chunk, n_settle - done)
         mujoco.mj_step(model, data, nstep=n)
         done += n
-        if max(abs(v) for v in data.qvel[4:10]) < rest_speed:
+        if rest_speed is not None and max(abs(v) for v in data.qvel[4:10]) < rest_speed:
             break
     hx, hy, hzz = data.qpos[4:7]
     q = data.qpos[7:11]

@@ -65,7 +65,6 @@ def _workspace_key(params: MechanicsParams, tol: float, sequence: str) -> str:
     from .mechanics import mujoco_module
 
     mujoco = mujoco_module()
-
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
     for path in (here / "mechanics.py", here / "emulator.py", here / "study.py",

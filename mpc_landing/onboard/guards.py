@@ -15,14 +15,17 @@ def predicted_touchdown_error(inp: Inputs) -> float:
     return 2.0 * inp.rel_std + math.hypot(*inp.rel)
 
 
+def _within(inp: Inputs, margin: float) -> bool:
+    return predicted_touchdown_error(inp) < margin * workspace_half_side(inp.yaw_offset)
+
+
 def go_for_descent(inp: Inputs, s: SequencerSettings) -> bool:
-    return predicted_touchdown_error(inp) < s.go_margin * workspace_half_side(inp.yaw_offset)
+    return _within(inp, s.go_margin)
 
 
 def descent_holds(inp: Inputs, s: SequencerSettings) -> bool:
     """A descent under way goes on: the predicted error within the (wider) hold margin."""
-    return predicted_touchdown_error(inp) < s.go_hold_margin * workspace_half_side(
-        inp.yaw_offset)
+    return _within(inp, s.go_hold_margin)
 
 
 def predicted_contact_error(inp: Inputs, s: SequencerSettings) -> float:
