@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs,
-                      homography, median, plane_yaw)
+from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs, median,
+                      plane_yaw)
 from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
 
@@ -90,6 +90,11 @@ class BlobDetector:
         self._obj_z = np.array([complex(-d.center[1], -d.center[0])
                                 for d in self._discs.values()])
         self._radius = np.array([d.radius for d in self._discs.values()])
+        q = layout.size / 2  # the pad's centre and corners
+        self._reach = max(math.hypot(*d.center) + d.radius for d in layout.discs) / (
+            q * math.sqrt(2))  # of the pad's extent, the share its discs reach
+        self._outline = np.array([[0.0, 0.0], [q, q], [q, -q], [-q, -q], [-q, q]])
+        self._obj = {c: np.array([-d.center[1], -d.center[0]]) for c, d in self._discs.items()}
         lut = np.zeros(256, np.uint8)
         for index, (_, lo, hi) in enumerate(settings.hues, start=1):
             h = np.arange(256)
@@ -154,15 +159,15 @@ class BlobDetector:
         ok = (area >= s.min_area_px) & (2 * bw > bh) & (2 * bh > bw) & (disc_like | (fill < 0.6))
         ok[0] = False  # the background
         labs = np.nonzero(ok)[0]
-        cu = np.clip(np.rint(cents[labs, 0]).astype(int), 0, W - 1)
-        cv = np.clip(np.rint(cents[labs, 1]).astype(int), 0, H - 1)
+        cuv = np.rint(cents[labs]).astype(np.intp)  # (a centroid lies inside the frame)
+        cu, cv = cuv[:, 0], cuv[:, 1]
         on = labels[cv, cu] == labs
         colour_of = np.where(on, self._lut[hue[cv, cu]], 0).astype(int)
         for j in np.nonzero(~on & (fill[labs] < 0.6))[0].tolist():
             # a ring-like blob: the colour of its first pixel in raster order (its top row)
             lab = int(labs[j])
-            top, left = int(by[lab]), int(bx[lab])
-            first = left + int(np.argmax(labels[top, left:left + int(bw[lab])] == lab))
+            top, left, width = int(by[lab]), int(bx[lab]), int(bw[lab])
+            first = left + labels[top, left:left + width].tolist().index(lab)
             colour_of[j] = self._lut[hue[top, first]]
         magenta = self._magenta
         found: dict = {}
@@ -203,25 +208,27 @@ class BlobDetector:
 
     def _candidates(self, labs, colours, rank, n, cents, area, k, origin) -> dict:
         """Per colour name, the ``n`` best-ranked blobs: (centre px, area px)."""
-        out = {}
-        for ci in np.unique(colours).tolist():
-            sel = np.nonzero(colours == ci)[0]
-            sel = sel[np.argsort(rank[sel], kind="stable")][:n]
-            out[self._names[ci - 1]] = [(cents[labs[j]] * k + origin,
-                                         float(area[labs[j]]) * k * k)
-                                  for j in sel.tolist()]
+        order = np.lexsort((rank, colours))  # by colour, then rank (a stable sort)
+        cs = colours[order].tolist()
+        centres = (cents[labs[order]] * k + origin).tolist()
+        areas = (area[labs[order]] * float(k * k)).tolist()
+        out: dict = {}
+        for c, px, a in zip(cs, centres, areas):
+            got = out.setdefault(self._names[c - 1], [])
+            if len(got) < n:
+                got.append((np.array(px), a))
         return out
 
     def _next_track(self, centre: np.ndarray, extent: float):
-        """Where to look in the next frame: a window around the pad (its extent, grown for
-        the motion between frames), at the coarsest scale that leaves the ring's band 1.75
+        """Where to look in the next frame: a window around the pad's discs (the share of its
+        extent they reach, grown for the motion between frames), at the coarsest scale that leaves the ring's band 1.75
         working px wide (the settings' scale to 4); None when that is the full search."""
         if not self.settings.strict:
             return None
         band = extent * (self.layout.ring[1] - self.layout.ring[0]) / (
             self.layout.size / 2 * math.sqrt(2))
         k = int(min(4, max(self.settings.scale, band // 1.75)))
-        r = 1.15 * extent + 12.0
+        r = 1.15 * self._reach * extent + 12.0
         W, H = self.camera.width, self.camera.height
         x0, y0 = max(0, int(centre[0] - r)), max(0, int(centre[1] - r))
         x1, y1 = min(W, int(centre[0] + r) + 1), min(H, int(centre[1] + r) + 1)
@@ -388,7 +395,7 @@ class BlobDetector:
         cam = self.camera
         # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
         # after which pad -> image is a proper similarity.
-        obj = {c: np.array([-d.center[1], -d.center[0]]) for c, d in self._discs.items()}
+        obj = self._obj
         flat = [(c, px, area) for c in self._discs if c in found for px, area in found[c]]
         if len(flat) < 2:
             return None
@@ -435,7 +442,9 @@ class BlobDetector:
         # camera (~3 px at 2 m and 11 deg) needs more: an affine map from three discs, the
         # plane's homography from four (each exact: no dof is left to average noise).
         if len(colours) == 4:
-            H = homography(o, q)
+            H = cv2.findHomography(o, q, 0)[0]
+            if H is None:  # (degenerate: three of the four in a line)
+                return None
         elif len(colours) == 3:
             A = np.linalg.solve(np.column_stack([o, np.ones(3)]), q).T
             H = np.vstack([A, [0.0, 0.0, 1.0]])
@@ -527,10 +536,11 @@ class BlobDetector:
                     and value[mv, mu] < 0.6 * self._state.level)
             if cam.in_image(c_px, 10.0)[0] or not dark:
                 discs = None
+        corners = None  # the pad's corners in the image (px)
         if discs is not None:
             H, colours = discs
-            # (image-oriented pad axes: the pad's +x is (0, -1))
-            centre_px = cam.normalized_to_pixel(apply_homography(H, np.zeros((1, 2))))[0]
+            # (image-oriented pad axes: the pad's +x is (0, -1)); its centre and corners
+            centre_px, *corners = cam.normalized_to_pixel(apply_homography(H, self._outline))
             yaw = plane_yaw(H, (0.0, -1.0))
             used = colours
         if "ring" in found:
@@ -547,11 +557,8 @@ class BlobDetector:
         if centre_px is None:
             return None
         # the pad's extent in the image (px, from its centre to its farthest corner)
-        if discs is not None:
-            q = self.layout.size / 2
-            corners = cam.normalized_to_pixel(apply_homography(
-                discs[0], np.array([[q, q], [q, -q], [-q, -q], [-q, q]])))
-            extent = float(np.max(np.hypot(*(corners - centre_px).T)))
+        if corners is not None:
+            extent = float(np.max(np.hypot(*(np.array(corners) - centre_px).T)))
         else:
             extent = ring[1] * self.layout.size / 2 * math.sqrt(2) / self.layout.ring[1]
         self._track = self._next_track(np.asarray(centre_px, float), extent)

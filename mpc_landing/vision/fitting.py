@@ -1,5 +1,5 @@
 """The detectors' geometry: the centre of concentric rings from conics, circles and arcs
-fitted to their edges (least squares, numpy), and plane homographies."""
+fitted to their edges (least squares, numpy), and points through plane homographies."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def fit_circle(points: np.ndarray):
     """Algebraic (Kasa) least-squares circle through points (N, 2): centre, radius.
     In coordinates centred on the points' mean its normal equations for the centre are 2x2,
     ``[Suu Suv; Suv Svv] c = (Suuu + Suvv, Svvv + Svuu) / 2``, solved by Cramer's rule."""
-    m = points.mean(0)
+    m = points.sum(0) / len(points)
     u, v = points[:, 0] - m[0], points[:, 1] - m[1]
     uu, vv = u * u, v * v
     suu, svv, suv = float(uu.sum()), float(vv.sum()), float(u @ v)
@@ -82,33 +82,6 @@ def fit_two_arcs(outer: np.ndarray, inner: np.ndarray, ratio: float):
     a, b, d, e = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
     r2 = e / (1.0 - ratio * ratio) if len(inner) else d + a * a + b * b
     return np.array([a + m[0], b + m[1]]), math.sqrt(max(r2, 0.0))
-
-
-def homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Normalised DLT homography ``dst ~ H src`` from N >= 4 point pairs (N, 2): the
-    null vector of the (Hartley-normalised) DLT system, from the eigenvector of ``M'M`` of
-    the smallest eigenvalue (well conditioned after the normalisation)."""
-    src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
-    ca_, cb = src.mean(0), dst.mean(0)
-    a, b = src - ca_, dst - cb
-    sa = math.sqrt(2.0) / max(float(np.sqrt(np.einsum("ij,ij->i", a, a)).mean()), 1e-12)
-    sb = math.sqrt(2.0) / max(float(np.sqrt(np.einsum("ij,ij->i", b, b)).mean()), 1e-12)
-    a *= sa
-    b *= sb
-    n = len(a)
-    M = np.zeros((2 * n, 9))
-    M[0::2, 0:2], M[0::2, 2] = a, 1.0
-    M[0::2, 6:8] = -b[:, :1] * a
-    M[0::2, 8] = -b[:, 0]
-    M[1::2, 3:5], M[1::2, 5] = a, 1.0
-    M[1::2, 6:8] = -b[:, 1:] * a
-    M[1::2, 8] = -b[:, 1]
-    H = np.linalg.eigh(M.T @ M)[1][:, 0].reshape(3, 3)
-    # undo the normalisations: H = Td^-1 H Ts, Ts = [[sa, 0, -sa ca], [0, sa, ...], [0, 0, 1]]
-    Ts = np.array([[sa, 0.0, -sa * ca_[0]], [0.0, sa, -sa * ca_[1]], [0.0, 0.0, 1.0]])
-    Td_inv = np.array([[1.0 / sb, 0.0, cb[0]], [0.0, 1.0 / sb, cb[1]], [0.0, 0.0, 1.0]])
-    H = Td_inv @ H @ Ts
-    return H / H[2, 2]
 
 
 def apply_homography(H: np.ndarray, p: np.ndarray) -> np.ndarray:
