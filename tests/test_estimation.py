@@ -124,7 +124,9 @@ def test_late_fixes_cost_no_accuracy():
     for k in range(2, 301, 2):
         t = k * DT
         fixes[k] = _fix(t, np.array([0.8 - 0.3 * t, 0.1 * t]), 0.02, rng)
-    on_time, late = PadEstimator(), PadEstimator()
+    fixed = EstimatorSettings(pad_accel_std_min=EstimatorSettings().pad_accel_std)
+    on_time, late = PadEstimator(fixed), PadEstimator(fixed)  # (a late fix moves the
+    # adjustable level's change by its lateness; the replay itself is exact)
     delay = 3  # steps (100 ms)
     for k in range(1, 301 + delay):
         t = k * DT
@@ -263,8 +265,9 @@ def test_a_fix_older_than_the_history_is_refused():
 
 def test_nees_and_nis_within_95_percent_bounds():
     """Truth drawn from the filter's own model: a consistent filter has E[NEES] = 6 and
-    E[NIS] = dof; averaged over M seeded runs the means fall in the chi^2 95 % bounds."""
-    s = EstimatorSettings()
+    E[NIS] = dof; averaged over M seeded runs the means fall in the chi^2 95 % bounds.
+    (The level fixed: the model's truth is white acceleration, which no manoeuvre shows.)"""
+    s = EstimatorSettings(pad_accel_std_min=EstimatorSettings().pad_accel_std)
     M, steps, sigma = 40, 240, 0.03
     nees, nis = [], []
     for run in range(M):
@@ -357,7 +360,7 @@ def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
     estimate of filterpy's full-matrix filter fed every measurement in time order.  (Before,
     a late odometry message replayed from a record that did not hold the camera fixes fused
     since, and dropped them: with an on-time camera most fixes were lost.)"""
-    s = EstimatorSettings(gate=False)
+    s = EstimatorSettings(gate=False, pad_accel_std_min=EstimatorSettings().pad_accel_std)
     rng = np.random.default_rng(4)
     est = PadEstimator(s)
     for t in (0.0, DT, 2 * DT):  # acquired from three fixes on time; the reference starts here
@@ -413,3 +416,38 @@ def test_measurements_out_of_order_agree_with_a_filter_fed_in_time_order():
     assert late > 100
     np.testing.assert_allclose(est.x, x_ref, atol=1e-9)
     np.testing.assert_allclose(est.P, P_ref, atol=1e-9)
+
+
+def _level_after(accel, seconds=6.0, odometry_jump=None):
+    """The adjustable level after a pad accelerating at ``accel`` (m/s^2, along x) seen by
+    camera fixes at 15 Hz and the robot's odometry at 10 Hz (optionally jumping by
+    ``odometry_jump`` m/s at the end)."""
+    est = PadEstimator()
+    rng = np.random.default_rng(4)
+    v0 = 0.5
+    for k in range(1, int(seconds / DT) + 1):
+        t = k * DT
+        est.predict(t, (0.0, 0.0), 0.0)
+        pos = (1.0 + v0 * t + 0.5 * accel * t * t, 0.2)
+        if k % 2 == 0:
+            est.update_camera(Measurement(t, np.array(pos) + rng.normal(0, 0.01, 2),
+                                          np.eye(2) * 1e-4))
+        if k % 3 == 0:
+            est.update_robot_odometry(t, (v0 + accel * t + rng.normal(0, 0.02), 0.0))
+    if odometry_jump is not None:
+        est.update_robot_odometry(seconds, (v0 + accel * seconds + odometry_jump, 0.0))
+    return est._accel_std
+
+
+def test_the_process_noise_follows_the_pads_acceleration():
+    """Bar-Shalom's adjustable level: a pad driving straight is predicted with the least
+    white acceleration, one accelerating at a with manoeuvre_gain x a (clipped), and a robot
+    odometry the gate refuses (a manoeuvre) puts the level at its most."""
+    s = EstimatorSettings()
+    assert _level_after(0.0) == pytest.approx(s.pad_accel_std_min)
+    # 0.12 m/s^2: the estimated velocity's change over the 1 s window, within its noise
+    assert _level_after(0.12) == pytest.approx(s.manoeuvre_gain * 0.12, rel=0.25)
+    assert _level_after(1.0) == s.pad_accel_std
+    assert _level_after(0.0, odometry_jump=1.0) == s.pad_accel_std
+    with pytest.raises(ValueError, match="pad_accel_std_min"):
+        EstimatorSettings(pad_accel_std_min=0.6)

@@ -55,7 +55,13 @@ from .kalman import GATE_CHI2, NX, blocks_to_matrix, cv_predict, cv_update, swap
 class EstimatorSettings:
     """Noise and timing settings (SI)."""
 
-    pad_accel_std: float = 0.5  # m/s^2, white acceleration of the pad (robot)
+    pad_accel_std: float = 0.5  # m/s^2, white acceleration of the pad (robot), at most
+    # ... and at least (the level follows the pad's estimated acceleration in between:
+    # Bar-Shalom's adjustable process noise; = pad_accel_std: a fixed level)
+    pad_accel_std_min: float = 0.25  # m/s^2
+    manoeuvre_window: float = 1.0  # s, the estimated velocity's change over it: the level
+    manoeuvre_gain: float = 2.5  # level / estimated acceleration (a white-acceleration model
+    # following a sustained one: 2.5 makes S2's curves consistent, NEES 2.04 on 2 dof)
     pad_yaw_accel_std: float = 0.2  # rad/s^2
     odometry_velocity_std: float = 0.05  # m/s, drone velocity (navdata) error
     odometry_yaw_rate_std: float = 0.02  # rad/s
@@ -76,6 +82,13 @@ class EstimatorSettings:
                      "init_yaw_rate_std"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.pad_accel_std_min <= self.pad_accel_std:
+            raise ValueError(f"pad_accel_std_min must be > 0 and <= pad_accel_std, got "
+                             f"{self.pad_accel_std_min}")
+        if not 0 < self.manoeuvre_window < math.inf:
+            raise ValueError(f"manoeuvre_window must be > 0 s, got {self.manoeuvre_window}")
+        if not 0 < self.manoeuvre_gain < math.inf:
+            raise ValueError(f"manoeuvre_gain must be > 0, got {self.manoeuvre_gain}")
         if not 0 < self.lost_after <= self.lost_after_max < math.inf:
             raise ValueError(f"lost_after must be > 0 s and <= lost_after_max, got "
                              f"{self.lost_after}, {self.lost_after_max}")
@@ -146,6 +159,8 @@ class PadEstimator:
         self._candidates: list = []  # the fixes of a (re-)acquisition so far
         self._rejections = 0  # camera fixes gated out in a row
         self._hist: deque[_Record] = deque()
+        self._accel_std = self.settings.pad_accel_std  # m/s^2, the process noise's level
+        self._velocities: deque = deque()  # (newest measurement time fused, v) per update
 
     @property
     def x(self) -> np.ndarray:
@@ -171,19 +186,41 @@ class PadEstimator:
     # --- model ----------------------------------------------------------------------
     def _q(self, dt: float) -> tuple:
         """Process noise of a prediction over ``dt``: white acceleration ``G G' sigma^2``,
-        ``G = [dt^2/2, dt]``, plus the odometry's noise on r and psi (cached per dt)."""
-        hit = self._q_cache.get(dt)
+        ``G = [dt^2/2, dt]`` (sigma the present level), plus the odometry's noise on r and
+        psi (cached per dt and level)."""
+        key = (dt, self._accel_std)
+        hit = self._q_cache.get(key)
         if hit is not None:
             return hit
         s = self.settings
         g1, g2 = 0.5 * dt * dt, dt
-        qa, qy = s.pad_accel_std ** 2, s.pad_yaw_accel_std ** 2
+        qa, qy = self._accel_std ** 2, s.pad_yaw_accel_std ** 2
         q = (g1 * g1 * qa + (dt * s.odometry_velocity_std) ** 2, g1 * g2 * qa, g2 * g2 * qa,
              g1 * g1 * qy + (dt * s.odometry_yaw_rate_std) ** 2, g1 * g2 * qy, g2 * g2 * qy)
         if len(self._q_cache) > 64:
             self._q_cache.clear()
-        self._q_cache[dt] = q
+        self._q_cache[key] = q
         return q
+
+    def _adjust_level(self, t: float) -> None:
+        """After an accepted update at ``t``: the white-acceleration level from how fast the
+        estimated pad velocity changed over the last ``manoeuvre_window`` of measurement time
+        (a pad seen driving straight is predicted as such over a long camera latency; one
+        seen turning gets the noise its acceleration needs), clipped to the settings' range."""
+        s, vs = self.settings, self._velocities
+        if s.pad_accel_std_min == s.pad_accel_std:
+            return
+        newest = max(t, vs[-1][0]) if vs else t
+        v = (self.mean[2], self.mean[3])
+        vs.append((newest, v))
+        while len(vs) > 2 and vs[1][0] <= newest - s.manoeuvre_window:
+            vs.popleft()
+        t0, v0 = vs[0]
+        if newest - t0 < s.manoeuvre_window:  # not yet a window of it: the most
+            self._accel_std = s.pad_accel_std
+            return
+        a = math.hypot(v[0] - v0[0], v[1] - v0[1]) / (newest - t0)
+        self._accel_std = min(s.pad_accel_std, max(s.pad_accel_std_min, s.manoeuvre_gain * a))
 
     # --- public API -----------------------------------------------------------------
     def predict(self, t: float, drone_velocity_world, drone_yaw_rate: float) -> None:
@@ -328,6 +365,8 @@ class PadEstimator:
              math.pi ** 2 if psi is None else var_psi, 0.0, iw)
         self.initialised = True
         self.last_accepted = self.t
+        self._velocities.clear()  # (the velocity starts unknown: the level at its most)
+        self._accel_std = s.pad_accel_std
         # The fix describes time t: replay the odometry stored since then, and restart the
         # history there.
         later = [r for r in self._hist if r.t > t + 1e-9]
@@ -367,8 +406,12 @@ class PadEstimator:
                 base.x, base.p = xu, pu
                 base.fused = [*(base.fused or ()), fuse]
             self._replay(xu, pu, hist[idx].t, [hist[i] for i in range(idx + 1, len(hist))])
+            self._adjust_level(t)
             if kind == "camera":
                 self.last_accepted = max(self.last_accepted or t, t)
+        elif kind == "odometry":  # the robot's velocity off the model: a manoeuvre, the
+            self._velocities.clear()  # level at its most for a window
+            self._accel_std = self.settings.pad_accel_std
         d = UpdateDiagnostics(t, kind, y, nis, len(y), accepted, delay)
         self.diagnostics.append(d)
         return d
