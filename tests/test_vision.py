@@ -141,6 +141,25 @@ def test_similarity_fit_matches_umeyama():
         np.testing.assert_allclose(c2, ic - scale * oc @ R.T, atol=1e-10)
 
 
+def test_homography_matches_opencv():
+    """The pad's corners (m) -> normalised image coordinates, exact and with corner noise."""
+    import cv2
+
+    from mpc_landing.vision.fitting import apply_homography, homography
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        n = int(rng.integers(4, 30))
+        src = rng.uniform(-0.3, 0.3, (n, 2))
+        H0 = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+        dst = apply_homography(H0, src)
+        np.testing.assert_allclose(homography(src, dst), H0 / H0[2, 2], atol=1e-7)
+        noisy = dst + 1e-4 * rng.normal(size=(n, 2))
+        ref = cv2.findHomography(src, noisy, 0)[0]
+        np.testing.assert_allclose(apply_homography(homography(src, noisy), src),
+                                   apply_homography(ref, src), atol=2e-5)
+
+
 def test_points_through_a_homography_match_opencv():
     import cv2
 

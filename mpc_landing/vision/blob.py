@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs, median,
-                      plane_yaw)
+from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs,
+                      homography, median, plane_yaw)
 from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
 
@@ -442,8 +442,8 @@ class BlobDetector:
         # camera (~3 px at 2 m and 11 deg) needs more: an affine map from three discs, the
         # plane's homography from four (each exact: no dof is left to average noise).
         if len(colours) == 4:
-            H = cv2.findHomography(o, q, 0)[0]
-            if H is None:  # (degenerate: three of the four in a line)
+            H = homography(o, q)
+            if H is None:
                 return None
         elif len(colours) == 3:
             A = np.linalg.solve(np.column_stack([o, np.ones(3)]), q).T

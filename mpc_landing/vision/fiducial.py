@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .fitting import apply_homography, plane_yaw
+from .fitting import apply_homography, homography, plane_yaw
 from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
 
@@ -124,8 +124,8 @@ class FiducialDetector:
         r = img_px - mean
         r2 = np.einsum("ij,ij->i", r, r)
         xn = self._normalise(img_px)
-        H = cv2.findHomography(obj, xn, 0)[0]  # least squares over all corners
-        if H is None:  # degenerate corners (collinear): no pose
+        H = homography(obj, xn)  # least squares over all corners
+        if H is None:  # degenerate corners: no pose
             self._side, self._roi = 0.0, None
             return None
         proj = apply_homography(H, obj)
