@@ -15,7 +15,7 @@ outliers, 30 Hz; exact plant gain; noise-free navdata): a diagnostic only a simu
 run, whose edge is what the plant and the 12 deg tilt limit allow.  (Its camera latency is 0,
 so it has no latency curve.)  The figure draws the steady speed the 12 deg tilt holds against
 the drag (the identified 17.2 m/s per rad x 0.209 rad = 3.6 m/s) on the pad-speed and wind
-panels.
+panels, and the pad filter's history (fixes later than it are refused) on the latency panel.
 """
 
 from __future__ import annotations
@@ -26,12 +26,14 @@ from dataclasses import replace
 from pathlib import Path
 
 from mpc_landing.cli.common import Parser, controller, count, folder_out, readable_file
+from mpc_landing.onboard.estimation import EstimatorSettings
 from mpc_landing.study.seeds import seed_statistics
 from mpc_landing.world.scenario import Scenario
 
 SWEEPS = {  # (0.25 m/s and 0.1 s steps around each cliff, issue 34)
     "robot_speed": ("pad speed (m/s)", (0.5, 1.0, 1.5, 2.0, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)),
-    "camera_latency": ("camera latency (s)", (0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 1.0, 1.1)),
+    "camera_latency": ("camera latency (s)", (0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3,
+                                              1.4, 1.5, 1.6)),
     "gust_std": ("gust std (m/s)", (0.0, 0.5, 1.0, 1.25, 1.5, 1.75, 2.0)),
     "wind_mean": ("steady cross wind (m/s)", (0.0, 1.0, 2.0, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75)),
 }
@@ -145,6 +147,11 @@ def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
             v = tilt_limit_speed()
             ax.axvline(v, color="black", lw=1.0, ls="-.")
             ax.text(v, 0.5, f" 12 deg tilt\n holds {v:.2f} m/s", fontsize=8, va="center",
+                    ha="right")
+        if key == "camera_latency":  # fixes older than the filter's history are refused
+            h = EstimatorSettings().history
+            ax.axvline(h, color="black", lw=1.0, ls="-.")
+            ax.text(h, 0.5, f"filter history\n{h:.1f} s ", fontsize=8, va="center",
                     ha="right")
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
