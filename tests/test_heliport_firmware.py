@@ -291,11 +291,9 @@ def test_pulses_stay_exact_and_in_range_under_a_uart_flood():
 
 
 def _framed(h):
-    from mpc_landing.heliport.protocol import FRAME_LEN, FRAMED_QUERY, decode_framed
-
-    h._s.reset_input_buffer()
-    h._s.write(FRAMED_QUERY)
-    return decode_framed(h._s.read(FRAME_LEN))
+    # (through the client's read, which waits for the whole frame: a bare read with the
+    # port's last timeout returned 7 of 8 bytes on a loaded machine)
+    return h.framed_status()
 
 
 def _settle_framed(h, timeout=20.0):
