@@ -11,7 +11,11 @@ Prediction over ``dt`` with the drone's odometry as input (navdata velocity rota
 yaw, and its yaw rate): ``r += dt (v - v_drone)``, ``psi += dt (omega - r_drone)``; the pad's
 velocity and yaw rate are random walks driven by white acceleration noise (process noise
 ``G G' sigma^2`` with ``G = [dt^2/2, dt]``, as PX4's landing-target estimator), plus the
-odometry's own noise on ``r`` and ``psi``.
+odometry's own noise on ``r`` and ``psi``.  The acceleration's level ``sigma`` adjusts
+(Bar-Shalom's adjustable process noise): ``manoeuvre_gain`` x the pad's acceleration the
+estimate shows over ``manoeuvre_window``, within ``pad_accel_std_min`` .. ``pad_accel_std``,
+and at its most after a robot odometry the gate refuses -- a pad seen driving straight is
+predicted as such over a long camera latency, one seen turning keeps the noise it needs.
 
 Updates:
 
