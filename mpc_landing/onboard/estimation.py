@@ -413,8 +413,10 @@ class PadEstimator:
             self._adjust_level(t)
             if kind == "camera":
                 self.last_accepted = max(self.last_accepted or t, t)
-        elif kind == "odometry":  # the robot's velocity off the model: a manoeuvre, the
-            self._velocities.clear()  # level at its most for a window
+        elif kind == "odometry":
+            # the robot's velocity off the model: a manoeuvre; the level at its most for a
+            # window
+            self._velocities.clear()
             self._accel_std = self.settings.pad_accel_std
         d = UpdateDiagnostics(t, kind, y, nis, len(y), accepted, delay)
         self.diagnostics.append(d)
