@@ -451,3 +451,125 @@ def test_the_process_noise_follows_the_pads_acceleration():
     assert _level_after(0.0, odometry_jump=1.0) == s.pad_accel_std
     with pytest.raises(ValueError, match="pad_accel_std_min"):
         EstimatorSettings(pad_accel_std_min=0.6)
+
+
+# --- the filter with the odometry's correlated velocity error (issue 32) -----------------
+def _random_cov8(rng):
+    M = rng.normal(size=(8, 8))
+    P = M @ M.T + 0.1 * np.eye(8)
+    return P
+
+
+def test_biased_predict_agrees_with_filterpy():
+    """cvb_predict against filterpy's predict with r' = v + b - u and b' = phi b."""
+    from mpc_landing.onboard.kalman import cvb_predict
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        x = tuple(float(v) for v in rng.normal(scale=0.5, size=8))
+        P = _random_cov8(rng)
+        dt = float(rng.uniform(0.01, 0.2))
+        u = tuple(float(v) for v in rng.normal(size=3))
+        q = tuple(float(v) for v in rng.uniform(0.001, 0.01, 6))
+        phi, qbb = math.exp(-dt / 2.0), float(rng.uniform(0.001, 0.01))
+        F = np.eye(8)
+        F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
+        F[6, 6] = F[7, 7] = phi
+        Q = np.zeros((8, 8))
+        for i, j in ((0, 2), (1, 3)):
+            Q[i, i], Q[i, j], Q[j, i], Q[j, j] = q[0], q[1], q[1], q[2]
+        Q[4, 4], Q[4, 5], Q[5, 4], Q[5, 5] = q[3], q[4], q[4], q[5]
+        Q[6, 6] = Q[7, 7] = qbb
+        Bu = -dt * np.array([u[0], u[1], 0.0, 0.0, u[2], 0.0, 0.0, 0.0])
+        xr, Pr = fp_predict(np.array(x), P, F, Q, u=Bu)
+        x1, P1 = cvb_predict(x, P, dt, u, (*q, phi, qbb))
+        np.testing.assert_allclose(x1, xr, atol=1e-12)
+        np.testing.assert_allclose(P1, Pr, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["position", "position+yaw", "velocity"])
+def test_biased_updates_agree_with_filterpy(kind):
+    from mpc_landing.onboard.kalman import cvb_update, cvb_update_velocity
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = tuple(float(v) for v in rng.normal(scale=0.5, size=8))
+        P = _random_cov8(rng)
+        z = tuple(float(v) for v in rng.normal(scale=0.5, size=2))
+        if kind == "velocity":
+            var = float(rng.uniform(0.001, 0.01))
+            rows, R = [2, 3], np.eye(2) * var
+            x1, P1, y1, nis = cvb_update_velocity(x, P, z, var)
+            zz = list(z)
+        else:
+            M = rng.normal(size=(2, 2))
+            Rr = M @ M.T * 0.1 + 0.01 * np.eye(2)
+            yaw = kind.endswith("yaw")
+            zp, vp = float(rng.normal(scale=0.3)), float(rng.uniform(0.01, 0.1))
+            rows = [0, 1, 4] if yaw else [0, 1]
+            R = np.zeros((len(rows), len(rows)))
+            R[:2, :2] = Rr
+            zz = list(z) + ([zp] if yaw else [])
+            if yaw:
+                R[2, 2] = vp
+            x1, P1, y1, nis = cvb_update(x, P, z, (Rr[0, 0], Rr[0, 1], Rr[1, 1]),
+                                         zp if yaw else None, vp if yaw else None)
+        xr, Pr, y, _, S, _ = fp_update(np.array(x), P, np.array(zz), R, np.eye(8)[rows],
+                                       return_all=True)
+        if kind.endswith("yaw"):  # (the filter wraps psi; these stay inside [-pi, pi))
+            assert abs(xr[4]) < math.pi
+        np.testing.assert_allclose(x1, xr, atol=1e-12)
+        np.testing.assert_allclose(P1, Pr, atol=1e-10)
+        np.testing.assert_allclose(y1, y, atol=1e-12)
+        assert nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
+
+
+def _biased_flight(settings, seed, n=900):
+    """A standing pad (the robot reports 0 m/s at 10 Hz), the drone's odometry off its true
+    velocity by a Gauss-Markov error (0.25 m/s, 2 s), 15 Hz fixes of 3 cm: per step the
+    position error, its covariance, and the odometry's error."""
+    rng = np.random.default_rng(seed)
+    est = PadEstimator(settings)
+    r = np.array([0.8, -0.4])
+    est.prior(0.0, r, r_std=0.3)
+    b, phi = np.zeros(2), math.exp(-DT / 2.0)
+    out = []
+    for k in range(1, n + 1):
+        t = k * DT
+        v_true = 0.3 * np.array([math.sin(0.7 * t), math.cos(0.5 * t)])
+        b = phi * b + 0.25 * math.sqrt(1 - phi * phi) * rng.standard_normal(2)
+        r = r - DT * v_true
+        est.predict(t, v_true + b, 0.0)
+        if k % 2 == 0:
+            est.update_camera(_fix(t, r, 0.03, rng))
+        if k % 3 == 0:
+            est.update_robot_odometry(t, rng.normal(0.0, 0.02, 2))
+        if k > 150:
+            e = est.x[:2] - r
+            out.append((float(e @ np.linalg.solve(est.P[:2, :2], e)), b.copy(),
+                        est.x[6:8].copy() if est.biased else None))
+    return out
+
+
+def test_the_odometrys_correlated_error_as_states_keeps_the_filter_consistent():
+    """Against a Gauss-Markov odometry error (PX4 SIH's EKF, issue 32) the plain filter's
+    position NEES is far above its 2 degrees of freedom; with the error as states it is near
+    2 and the states follow the error (an independent check: the simulated error itself)."""
+    plain = [e[0] for s in range(3) for e in _biased_flight(EstimatorSettings(), s)]
+    rows = [e for s in range(3) for e in _biased_flight(
+        EstimatorSettings(odometry_bias_std=0.25, odometry_bias_tau=2.0), s)]
+    nees = np.mean([e[0] for e in rows])
+    assert np.mean(plain) > 5.0, np.mean(plain)
+    assert 1.2 < nees < 3.0, nees
+    b = np.array([e[1] for e in rows])
+    be = np.array([e[2] for e in rows])
+    assert np.sqrt(np.mean((be - b) ** 2)) < 0.5 * np.sqrt(np.mean(b ** 2))
+
+
+def test_the_biased_filter_has_eight_states_and_the_odometrys_view_of_the_pad():
+    est = PadEstimator(EstimatorSettings(odometry_bias_std=0.2))
+    assert est.biased and est.x.shape == (8,) and est.P.shape == (8, 8)
+    est.prior(0.0, (0.5, 0.0), (0.1, 0.0))
+    est.mean = est.mean[:6] + (0.05, -0.02)
+    assert est.apparent_velocity == pytest.approx((0.15, -0.02))
+    assert PadEstimator().apparent_velocity == (0.0, 0.0)
+    with pytest.raises(ValueError, match="odometry_bias_tau"):
+        EstimatorSettings(odometry_bias_std=0.2, odometry_bias_tau=0.0)

@@ -52,7 +52,8 @@ import numpy as np
 
 from ..vision.camera import Pose
 
-from .kalman import GATE_CHI2, NX, blocks_to_matrix, cv_predict, cv_update, swap_rv
+from .kalman import (GATE_CHI2, NX, NXB, bias_from_blocks, blocks_to_matrix, cv_predict,
+                     cv_update, cvb_predict, cvb_update, cvb_update_velocity, swap_rv)
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,11 @@ class EstimatorSettings:
     pad_yaw_accel_std: float = 0.2  # rad/s^2
     odometry_velocity_std: float = 0.05  # m/s, drone velocity (navdata) error
     odometry_yaw_rate_std: float = 0.02  # rad/s
+    # the odometry's correlated velocity error (an autopilot's EKF: PX4 SIH's is ~0.2 m/s,
+    # correlated over seconds): a Gauss-Markov state per axis of this stationary 1-sigma and
+    # correlation time, which the camera calibrates against a pad of known velocity; 0: none
+    odometry_bias_std: float = 0.0  # m/s
+    odometry_bias_tau: float = 5.0  # s
     robot_odometry_std: float = 0.05  # m/s, the robot's own velocity measurement
     init_velocity_std: float = 1.0  # m/s, velocity uncertainty at (re-)initialisation
     init_yaw_rate_std: float = 0.5  # rad/s
@@ -86,6 +92,10 @@ class EstimatorSettings:
                      "init_yaw_rate_std"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.odometry_bias_std < math.inf:
+            raise ValueError(f"odometry_bias_std must be >= 0 m/s, got {self.odometry_bias_std}")
+        if not 0 < self.odometry_bias_tau < math.inf:
+            raise ValueError(f"odometry_bias_tau must be > 0 s, got {self.odometry_bias_tau}")
         if not 0 < self.pad_accel_std_min <= self.pad_accel_std:
             raise ValueError(f"pad_accel_std_min must be > 0 and <= pad_accel_std, got "
                              f"{self.pad_accel_std_min}")
@@ -151,12 +161,17 @@ class PadEstimator:
     def __init__(self, settings: EstimatorSettings = EstimatorSettings()):
         self.settings = settings
         self._q_cache: dict = {}
+        self.biased = settings.odometry_bias_std > 0  # the 8-state filter (numpy), else blocks
+        self._predict = cvb_predict if self.biased else cv_predict
+        self._fix = cvb_update if self.biased else cv_update
         self.reset()
 
     def reset(self, t: float = 0.0) -> None:
         self.t = t
-        self.mean: tuple = (0.0,) * NX  # (rx, ry, vx, vy, psi, omega)
-        self._p: tuple = (1e6, 0.0, 1e6, 0.0, 0.0, 0.0, 0.0, 1e6, 0.0, 1e6, 1e6, 0.0, 1e6)
+        self.mean: tuple = (0.0,) * (NXB if self.biased else NX)  # (rx, ry, vx, vy, psi,
+        # omega(, bx, by))
+        self._p = self._with_bias((1e6, 0.0, 1e6, 0.0, 0.0, 0.0, 0.0, 1e6, 0.0, 1e6, 1e6, 0.0,
+                                   1e6))
         self.initialised = False
         self.last_accepted: float | None = None
         self.diagnostics: list[UpdateDiagnostics] = []
@@ -166,23 +181,43 @@ class PadEstimator:
         self._accel_std = self.settings.pad_accel_std  # m/s^2, the process noise's level
         self._velocities: deque = deque()  # (newest measurement time fused, v) per update
 
+    def _with_bias(self, p: tuple, mean=None, cov=None):
+        """The blocks ``p`` as this filter keeps its covariance: the 8x8 matrix with the bias
+        of ``mean``/``cov`` (uncorrelated; its stationary prior if none) when biased."""
+        if not self.biased:
+            return p
+        P = bias_from_blocks(p, self.settings.odometry_bias_std ** 2)
+        if cov is not None:
+            P[6:, 6:] = cov[6:, 6:]
+        return P
+
     @property
     def x(self) -> np.ndarray:
         return np.array(self.mean)
 
     @property
     def P(self) -> np.ndarray:
-        return blocks_to_matrix(self._p)
+        return self._p.copy() if self.biased else blocks_to_matrix(self._p)
 
     @property
     def position_cov(self) -> tuple[float, float, float]:
         """``(var rx, cov rx ry, var ry)`` (m^2)."""
-        return self._p[0], self._p[1], self._p[2]
+        p = self._p
+        if self.biased:
+            return float(p[0, 0]), float(p[0, 1]), float(p[1, 1])
+        return p[0], p[1], p[2]
+
+    @property
+    def apparent_velocity(self) -> tuple[float, float]:
+        """The pad's velocity as the drone's odometry sees it (m/s, world): ``v + b``, what the
+        drone's measured velocity is compared with (= ``v`` without the bias state)."""
+        x = self.mean
+        return (x[2] + x[6], x[3] + x[7]) if self.biased else (x[2], x[3])
 
     @property
     def position_std(self) -> float:
         """Horizontal 1-sigma of the position (m): the root of cov(r)'s largest eigenvalue."""
-        a, b, c = self._p[0], self._p[1], self._p[2]
+        a, b, c = self.position_cov
         d = a - c
         lam = 0.5 * (a + c) + math.sqrt(0.25 * d * d + b * b)
         return math.sqrt(lam) if lam > 0.0 else 0.0
@@ -201,6 +236,9 @@ class PadEstimator:
         qa, qy = self._accel_std ** 2, s.pad_yaw_accel_std ** 2
         q = (g1 * g1 * qa + (dt * s.odometry_velocity_std) ** 2, g1 * g2 * qa, g2 * g2 * qa,
              g1 * g1 * qy + (dt * s.odometry_yaw_rate_std) ** 2, g1 * g2 * qy, g2 * g2 * qy)
+        if self.biased:
+            phi = math.exp(-dt / s.odometry_bias_tau)
+            q += (phi, s.odometry_bias_std ** 2 * (1.0 - phi * phi))
         if len(self._q_cache) > 64:
             self._q_cache.clear()
         self._q_cache[key] = q
@@ -235,7 +273,7 @@ class PadEstimator:
         u = (float(drone_velocity_world[0]), float(drone_velocity_world[1]),
              float(drone_yaw_rate))
         if self.initialised and dt > 0:
-            self.mean, self._p = cv_predict(self.mean, self._p, dt, u, self._q(dt))
+            self.mean, self._p = self._predict(self.mean, self._p, dt, u, self._q(dt))
         self.t = t
         hist = self._hist
         hist.append(_Record(t, self.mean, self._p, u))
@@ -255,7 +293,8 @@ class PadEstimator:
         if self._rejections >= self.settings.reinit_after:
             return self._acquire(m.t, z, Rb, psi, var, f"re-acquired after "
                                  f"{self._rejections} rejections in a row")
-        d = self._update(m.t, "camera", lambda x, p: cv_update(x, p, z, Rb, psi, var))
+        fix = self._fix
+        d = self._update(m.t, "camera", lambda x, p: fix(x, p, z, Rb, psi, var))
         if d.note != "too old":
             self._rejections = 0 if d.accepted else self._rejections + 1
         return d
@@ -270,6 +309,8 @@ class PadEstimator:
             return d
 
         def fuse(x, p):
+            if self.biased:
+                return cvb_update_velocity(x, p, z, var)
             xs, ps = swap_rv(x, p)
             xs, ps, y, nis = cv_update(xs, ps, z, (var, 0.0, var))
             return (*swap_rv(xs, ps), y, nis)
@@ -281,10 +322,11 @@ class PadEstimator:
         the filter predicts from it, but the target counts as not yet seen (``searching``),
         and the first camera fix re-initialises it."""
         self.reset(t)
-        self.mean = (float(r[0]), float(r[1]), float(v[0]), float(v[1]), 0.0, 0.0)
+        self.mean = (float(r[0]), float(r[1]), float(v[0]), float(v[1]), 0.0, 0.0) + \
+            ((0.0, 0.0) if self.biased else ())
         rv, vv = r_std ** 2, v_std ** 2
-        self._p = (rv, 0.0, rv, 0.0, 0.0, 0.0, 0.0, vv, 0.0, vv, math.pi ** 2, 0.0,
-                   self.settings.init_yaw_rate_std ** 2)
+        self._p = self._with_bias((rv, 0.0, rv, 0.0, 0.0, 0.0, 0.0, vv, 0.0, vv, math.pi ** 2,
+                                   0.0, self.settings.init_yaw_rate_std ** 2))
         self.initialised = True
         self._hist.append(_Record(t, self.mean, self._p))
 
@@ -330,11 +372,12 @@ class PadEstimator:
                  self.initialised, self.last_accepted)
         n_diagnostics = len(self.diagnostics)  # the trial's own entries are replaced by one
         self._initialise(*cands[0])
+        fix = self._fix
         for c in cands[1:]:
             _, cz, cR, cpsi, cvar = c
             d = self._update(c[0], "camera",
                              lambda x, p, cz=cz, cR=cR, cpsi=cpsi, cvar=cvar:
-                             cv_update(x, p, cz, cR, cpsi, cvar))
+                             fix(x, p, cz, cR, cpsi, cvar))
             if not d.accepted:
                 break
         del self.diagnostics[n_diagnostics:]
@@ -354,7 +397,7 @@ class PadEstimator:
         the updates each holds (a measurement older than some already fused must not undo
         them), and store the results in them."""
         for rec in records:
-            x, p = cv_predict(x, p, rec.t - t, rec.u, self._q(rec.t - t))
+            x, p = self._predict(x, p, rec.t - t, rec.u, self._q(rec.t - t))
             if rec.fused:
                 for fuse in rec.fused:
                     x, p = fuse(x, p)[:2]
@@ -367,6 +410,9 @@ class PadEstimator:
         x = (z[0], z[1], 0.0, 0.0, 0.0 if psi is None else psi, 0.0)
         p = (R[0], R[1], R[2], 0.0, 0.0, 0.0, 0.0, iv, 0.0, iv,
              math.pi ** 2 if psi is None else var_psi, 0.0, iw)
+        if self.biased:  # (the odometry's error outlives the pad's loss: it is kept)
+            p = self._with_bias(p, cov=self._p)
+            x += self.mean[6:]
         self.initialised = True
         self.last_accepted = self.t
         self._velocities.clear()  # (the velocity starts unknown: the level at its most)
@@ -397,7 +443,7 @@ class PadEstimator:
         inside = t - base.t > 1e-9 and idx + 1 < len(hist)  # within the next interval
         if inside:
             u = hist[idx + 1].u
-            x, p = cv_predict(base.x, base.p, t - base.t, u, self._q(t - base.t))
+            x, p = self._predict(base.x, base.p, t - base.t, u, self._q(t - base.t))
         else:
             x, p = base.x, base.p
         xu, pu, y, nis = fuse(x, p)

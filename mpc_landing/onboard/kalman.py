@@ -114,3 +114,73 @@ def blocks_to_matrix(p: tuple) -> np.ndarray:
     return np.array([[a0, a1, b00, b01, 0.0, 0.0], [a1, a2, b10, b11, 0.0, 0.0],
                      [b00, b10, c0, c1, 0.0, 0.0], [b01, b11, c1, c2, 0.0, 0.0],
                      [0.0, 0.0, 0.0, 0.0, y0, y1], [0.0, 0.0, 0.0, 0.0, y1, y2]])
+
+
+# The filter with the drone odometry's own velocity error (issue 32: PX4's EKF velocity is off
+# the truth by ~0.2 m/s, correlated over seconds): two more states, full-matrix, numpy.
+#   x = (rx, ry, vx, vy, psi, omega, bx, by), b = odometry's velocity - the drone's true one,
+#   so r' = v + b - u; b a first-order Gauss-Markov process, b(k+1) = phi b(k) + noise.
+NXB = 8
+_R, _V, _B = [0, 1], [2, 3], [6, 7]
+
+
+def bias_from_blocks(p: tuple, b_var: float) -> np.ndarray:
+    """The 8x8 covariance of the blocks ``p`` with an uncorrelated bias of variance ``b_var``
+    per axis."""
+    P = np.zeros((NXB, NXB))
+    P[:6, :6] = blocks_to_matrix(p)
+    P[6, 6] = P[7, 7] = b_var
+    return P
+
+
+def cvb_predict(x: tuple, P: np.ndarray, dt: float, u: tuple, q: tuple) -> tuple:
+    """:func:`cv_predict` with the bias: ``r += dt (v + b - u)``, ``b *= phi``; ``q`` as there
+    plus ``(phi, qbb)``, ``qbb`` the bias's driving noise over ``dt``."""
+    rx, ry, vx, vy, psi, om, bx, by = x
+    qrr, qrv, qvv, qyy, qyw, qww, phi, qbb = q
+    F = np.eye(NXB)
+    F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
+    F[6, 6] = F[7, 7] = phi
+    P = F @ P @ F.T
+    for i, j, v in ((0, 0, qrr), (1, 1, qrr), (0, 2, qrv), (1, 3, qrv), (2, 2, qvv),
+                    (3, 3, qvv), (4, 4, qyy), (4, 5, qyw), (5, 5, qww), (6, 6, qbb),
+                    (7, 7, qbb)):
+        P[i, j] += v
+        if i != j:
+            P[j, i] += v
+    x = (rx + dt * (vx + bx - u[0]), ry + dt * (vy + by - u[1]), vx, vy,
+         wrap_angle(psi + dt * (om - u[2])), om, phi * bx, phi * by)
+    return x, P
+
+
+def _linear_update(x: tuple, P: np.ndarray, idx: list, y: np.ndarray, R: np.ndarray):
+    """Update observing the states ``idx`` with innovation ``y``, noise ``R``; Joseph form."""
+    S = P[np.ix_(idx, idx)] + R
+    Si = np.linalg.inv(S)
+    K = P[:, idx] @ Si
+    IKH = np.eye(NXB)
+    IKH[:, idx] -= K
+    P = IKH @ P @ IKH.T + K @ R @ K.T
+    return tuple(np.asarray(x) + K @ y), 0.5 * (P + P.T), float(y @ Si @ y)
+
+
+def cvb_update(x: tuple, P: np.ndarray, z: tuple, R: tuple, z_psi: float | None = None,
+               var_psi: float | None = None) -> tuple:
+    """:func:`cv_update` on the biased state."""
+    r0, r1, r2 = R
+    if z_psi is None or var_psi is None:
+        y = np.array([z[0] - x[0], z[1] - x[1]])
+        xu, P, nis = _linear_update(x, P, _R, y, np.array([[r0, r1], [r1, r2]]))
+    else:
+        y = np.array([z[0] - x[0], z[1] - x[1], wrap_angle(z_psi - x[4])])
+        xu, P, nis = _linear_update(x, P, [0, 1, 4], y, np.array(
+            [[r0, r1, 0.0], [r1, r2, 0.0], [0.0, 0.0, var_psi]]))
+        xu = (*xu[:4], wrap_angle(xu[4]), *xu[5:])
+    return tuple(float(v) for v in xu), P, tuple(float(v) for v in y), nis
+
+
+def cvb_update_velocity(x: tuple, P: np.ndarray, z: tuple, var: float) -> tuple:
+    """The pad's velocity observed (the robot's odometry), each axis with variance ``var``."""
+    y = np.array([z[0] - x[2], z[1] - x[3]])
+    xu, P, nis = _linear_update(x, P, _V, y, np.diag([var, var]))
+    return tuple(float(v) for v in xu), P, tuple(float(v) for v in y), nis
