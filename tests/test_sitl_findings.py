@@ -45,6 +45,21 @@ def test_a_distance_sensor_outside_its_range_is_no_height():
     assert tel.nav.altitude == pytest.approx(1.84)  # in flight: the rangefinder's
 
 
+def test_the_height_falls_back_on_the_local_position_shifted_to_the_last_range():
+    # PX4 1.17 SIH, touchdown on the pad (seed 0): the rangefinder's last reading 4 cm while
+    # the EKF's local height said 0.58 m; then 0 cm on the ground.  The bare local position
+    # told the lander it was 0.58 m up half a second after the touchdown.
+    tel = Telemetry()
+    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.58, 0.0, 0.0, 0.6), 1.0)
+    tel.take(MAV.distance_sensor_encode(0, 0, 10000, 4, 0, 0, 25, 0), 1.0)
+    tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0)
+    assert tel.nav.altitude == pytest.approx(0.04)
+    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.57, 0.0, 0.0, 0.0), 1.7)
+    tel.take(MAV.distance_sensor_encode(0, 0, 10000, 0, 0, 0, 25, 0), 1.7)  # (out of range)
+    tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.7)
+    assert tel.nav.altitude == pytest.approx(0.03)  # the local height less 0.54 m
+
+
 def test_ardupilot_gets_every_body_rate_and_the_emulator_drops_a_partial_mask():
     # ArduPilot 4.6 ignores a SET_ATTITUDE_TARGET that ignores some rates but not all
     assert ATTITUDE_MASK["ardupilot"] & 7 in (0, 7)

@@ -3,8 +3,9 @@
 :class:`Telemetry` takes the decoded messages of the vehicle's system and keeps the latest
 :class:`~mpc_landing.messages.Navdata`, made on each ``ATTITUDE`` from it and the latest
 ``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one in the sensor's own
-range came within 0.5 s; else
-the local position's), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
+range came within 0.5 s; else the local position's, shifted by its offset from the last such
+reading: PX4 SIH's EKF put the ground 0.2-0.6 m below the pad, and its rangefinder reads 0 on
+the ground), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
 accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
 0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted
 (:attr:`Telemetry.bad`), and so is a local position beyond 10 km and a navdata sample out of
@@ -42,6 +43,7 @@ class Telemetry:
         self.bad = 0  # messages dropped for a non-finite value
         self._att = None  # (roll, pitch, yaw, yaw rate), FRD
         self._dist: tuple[float, float] | None = None  # (arrival, m)
+        self._dist_offset = 0.0  # m, the last in-range reading - the local position's height
         self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
         self._landed_state = 0
         self._battery = 1.0
@@ -75,6 +77,8 @@ class Telemetry:
             if msg.min_distance <= msg.current_distance <= msg.max_distance and \
                     msg.current_distance > 0:
                 self._dist = (t, msg.current_distance / 100.0)
+                if self.position_ned is not None:
+                    self._dist_offset = self._dist[1] + self.position_ned[2]
         elif kind == "EXTENDED_SYS_STATE":
             self._landed_state = msg.landed_state
         elif kind == "SYS_STATUS":
@@ -92,7 +96,8 @@ class Telemetry:
         if self._dist is not None and t - self._dist[0] < FRESH:
             altitude = self._dist[1]
         else:
-            altitude = -self.position_ned[2] if self.position_ned is not None else 0.0
+            altitude = -self.position_ned[2] + self._dist_offset \
+                if self.position_ned is not None else 0.0
         state = LANDED_STATES.get(self._landed_state, ControlState.DEFAULT)
         a = self._accel
         accel = (a[1], a[2]) if a is not None and t - a[0] < FRESH else None
