@@ -332,3 +332,33 @@ def test_acquire_times_out_when_the_chase_stops_closing_not_while_it_closes():
     assert t == pytest.approx(60.0, abs=0.25)
     with pytest.raises(ValueError, match="acquire_progress"):
         SequencerSettings(acquire_progress=-1.0)
+
+
+def test_a_final_descent_held_at_the_pads_height_is_a_contact_before_the_vehicle_says_so():
+    # PX4 1.17 SITL: the rangefinder read 0.03 m on the pad for 0.4 s while the EKF said -0.7
+    # m/s and PX4's land detector said nothing; then the fallback height drifted to -0.87 m
+    seq = Sequencer()
+    seq.state, seq.entered = State.FINAL, 0.0
+    seq.step(0.05, inp(height=0.03, vz=-0.7, tracking=False))
+    seq.step(0.15, inp(height=0.03, vz=-0.7, tracking=False))
+    assert seq.state == State.FINAL  # (0.1 s of 0.2)
+    seq.step(0.20, inp(height=0.2, vz=-0.6, tracking=False))  # a bounce: the hold restarts
+    seq.step(0.30, inp(height=0.02, vz=-0.7, tracking=False))
+    seq.step(0.45, inp(height=0.02, vz=-0.7, tracking=False))
+    assert seq.state == State.FINAL
+    out = seq.step(0.50, inp(height=0.03, vz=-0.7, tracking=False))
+    assert seq.state == State.TOUCHDOWN and out.mode == "land"
+    assert seq.events[-1].reason == "contact (0.03 m above the pad for 0.2 s)"
+    out = seq.step(0.6, inp(height=0.0, on_ground=True))  # the autopilot's LAND: landed
+    assert seq.state == State.CENTER and out.heliport == "close"
+
+
+def test_a_descent_or_a_climb_held_at_the_pads_height_is_a_contact_too():
+    for state, why, tracking in ((State.DESCEND, "contact during the committed descent", True),
+                                 (State.ACQUIRE, "contact in acquire", False)):
+        seq = Sequencer()
+        seq.state, seq.entered = state, 0.0
+        for t in (0.05, 0.15, 0.25, 0.3):
+            seq.step(t, inp(height=0.01, vz=0.3, tracking=tracking, rel_std=0.5))
+        assert seq.state == State.TOUCHDOWN, state
+        assert seq.events[-1].reason == why + " (0.01 m above the pad for 0.2 s)"

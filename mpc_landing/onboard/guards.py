@@ -43,6 +43,11 @@ def touchdown_would_miss(inp: Inputs, s: SequencerSettings) -> bool:
         s.miss_margin * workspace_half_side(inp.yaw_offset)
 
 
+def at_the_pad(inp: Inputs, s: SequencerSettings) -> bool:
+    """The height is the pad's (a contact when it holds)."""
+    return inp.height <= s.contact_height
+
+
 def pad_ran_away(inp: Inputs, s: SequencerSettings) -> bool:
     return math.hypot(*inp.rel) > s.go_around_factor * max(
         workspace_half_side(inp.yaw_offset), 0.1)

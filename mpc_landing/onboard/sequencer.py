@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from .states import Event, Inputs, Outputs, SequencerSettings, State
-from .guards import (aligned, descent_holds, go_for_descent, judge_centering,
+from .guards import (aligned, at_the_pad, descent_holds, go_for_descent, judge_centering,
                      nearest_alignment, pad_ran_away, predicted_touchdown_error,
                      touchdown_would_miss)
 
@@ -72,6 +72,7 @@ class Sequencer:
         self._hold_height: float | None = None
         self._yaw_target = 0.0
         self._committed = False
+        self._contact, self._contact_how = False, ""  # (this step's contact, and how it came)
         self._sinking = False  # DESCEND: the go came and the error stays within the hold margin
         self._closest = None
         self._seen = False  # the camera has tracked the pad (a retry searches at once)
@@ -164,8 +165,14 @@ class Sequencer:
                                                           if st == State.ACQUIRE else ""))
             elif st == State.ACQUIRE and t - self.entered > s.acquire_max:
                 self._go(t, State.FAILED, f"still chasing the pad after {s.acquire_max:.0f} s")
-        if inp.on_ground and self.state in _CONTACT_IS_TOUCHDOWN:
-            self._go(t, State.TOUCHDOWN, f"contact in {self.state.value}")
+        # contact: the vehicle says it landed, or its height stayed at the pad's (PX4's land
+        # detector waits for a thrust the sink's hold never reaches: seen on PX4 1.17 SITL)
+        held = self._held("contact", at_the_pad(inp, s), t, s.contact_hold)
+        self._contact = inp.on_ground or held
+        self._contact_how = "" if inp.on_ground or not held else \
+            f" ({inp.height:.2f} m above the pad for {s.contact_hold:g} s)"
+        if self._contact and self.state in _CONTACT_IS_TOUCHDOWN:
+            self._go(t, State.TOUCHDOWN, f"contact in {self.state.value}{self._contact_how}")
         transition = self._transitions.get(self.state)
         req = transition(self, t, inp) if transition is not None else None
         return self._outputs.get(self.state, Sequencer._out_land)(self, inp, req)
@@ -206,8 +213,9 @@ class Sequencer:
 
     def _descend(self, t: float, inp: Inputs) -> None:
         s = self.s
-        if inp.on_ground:  # a committed sink reached the pad
-            self._go(t, State.TOUCHDOWN, "contact during the committed descent")
+        if self._contact:  # a committed sink reached the pad
+            self._go(t, State.TOUCHDOWN, "contact during the committed descent" +
+                     self._contact_how)
         elif not inp.tracking and not (self._committed and inp.height <= s.final_height):
             self._retry(t, "target lost", inp)  # (committed below the camera: blind, as FINAL)
         elif self._held("away", pad_ran_away(inp, s), t, s.go_around_time):
@@ -217,8 +225,8 @@ class Sequencer:
                      f"{predicted_touchdown_error(inp):.3f} m")
 
     def _final(self, t: float, inp: Inputs) -> None:
-        if inp.on_ground:
-            self._go(t, State.TOUCHDOWN, "contact")
+        if self._contact:
+            self._go(t, State.TOUCHDOWN, "contact" + self._contact_how)
         elif self._held("miss", touchdown_would_miss(inp, self.s), t, self.s.miss_hold):
             self._retry(t, "touchdown would miss: go around", inp)
 

@@ -28,9 +28,10 @@ class State(Enum):
     __hash__ = object.__hash__
 
 
+# (TOUCHDOWN: an autopilot's land detector, after its LAND took over at contact, PX4 1.17 SITL)
 _TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
              (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
-             (State.FINAL, 8.0), (State.TOUCHDOWN, 2.0), (State.CENTER, 12.0))
+             (State.FINAL, 8.0), (State.TOUCHDOWN, 6.0), (State.CENTER, 12.0))
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,12 @@ class SequencerSettings:
     miss_hold: float = 0.1  # s ... that long ...
     miss_floor: float = 0.12  # m ... above this height (below it, contact comes first)
     final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
+    # FINAL: contact when the height stays at most contact_height for contact_hold, before
+    # the vehicle says it landed: PX4's land detector waits for a thrust the sink's hold
+    # never reaches, and on the ground PX4 SIH's EKF then drifts at +-0.25-0.7 m/s (a
+    # go-around from the pad, seen; its vertical speed is no evidence of contact)
+    contact_height: float = 0.06  # m
+    contact_hold: float = 0.2  # s
     # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
     # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; the battery's
     # min_battery bounds them too)
@@ -89,7 +96,7 @@ class SequencerSettings:
         for name in ("search_delay", "search_near", "search_growth", "search_climb",
                      "acquire_fixes_time",
                      "approach_radius", "approach_hold", "go_around_time", "miss_hold",
-                     "miss_floor"):
+                     "miss_floor", "contact_height", "contact_hold"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
