@@ -229,6 +229,12 @@ class VehicleModel:
     delay: float = 0.1  # s, command -> response, in [0, 1]
     Ts: float = THESIS_TS  # s, the sample period of p
     source: str = "thesis Sect. 4.2 (Krajnik et al. 2011); Engel et al. 2012"
+    # how far its odometry's velocity is from the truth: a correlated error of this 1-sigma
+    # (m/s) and correlation time (s), which the pad filter carries as states (0: white only,
+    # the AR.Drone's); and whether the wind filter reads its accelerometer
+    odometry_bias_std: float = 0.0
+    odometry_bias_tau: float = 5.0
+    accelerometer: bool = True
 
     def __post_init__(self):
         p = tuple(float(v) for v in self.p)
@@ -244,7 +250,10 @@ class VehicleModel:
                   ("yaw_rate_time_constant", 0 < self.yaw_rate_time_constant < 60,
                    "in (0, 60) s"),
                   ("delay", 0 <= self.delay <= 1, "in [0, 1] s"),
-                  ("Ts", 0 < self.Ts <= 1, "in (0, 1] s"))
+                  ("Ts", 0 < self.Ts <= 1, "in (0, 1] s"),
+                  ("odometry_bias_std", 0 <= self.odometry_bias_std <= 5, "in [0, 5] m/s"),
+                  ("odometry_bias_tau", 0 < self.odometry_bias_tau <= 600, "in (0, 600] s"),
+                  ("accelerometer", isinstance(self.accelerometer, bool), "true or false"))
         for name, ok, what in checks:
             if not ok:
                 value = dict(zip(("p0", "p1", "p2", "p3"), p)).get(name, getattr(self, name, None))
@@ -280,6 +289,9 @@ class VehicleModel:
                  f"Ts = {self.Ts!r}  # s", f"vz_time_constant = {self.vz_time_constant!r}  # s",
                  f"yaw_rate_time_constant = {self.yaw_rate_time_constant!r}  # s",
                  f"delay = {self.delay!r}  # s",
+                 f"odometry_bias_std = {self.odometry_bias_std!r}  # m/s",
+                 f"odometry_bias_tau = {self.odometry_bias_tau!r}  # s",
+                 f"accelerometer = {str(self.accelerometer).lower()}",
                  f"# derived: {self.speed_per_tilt:.2f} m/s per rad of tilt, tilt time constant "
                  f"{self.tilt_time_constant:.3f} s, velocity time constant "
                  f"{self.velocity_time_constant:.2f} s"]
@@ -297,7 +309,7 @@ class VehicleModel:
 
         data = read_toml(path, ModelFileError)
         known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
-                 "delay"}
+                 "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer"}
         unknown = sorted(set(data) - known - {"identification"})
         if unknown:
             raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "
@@ -309,6 +321,10 @@ class VehicleModel:
             if k in ("name", "source"):
                 if not isinstance(v, str):
                     raise ModelFileError(f"{path}: {k} must be a string, got {v!r}")
+            elif k == "accelerometer":
+                if not isinstance(v, bool):
+                    raise ModelFileError(f"{path}: accelerometer must be true or false, got "
+                                         f"{v!r}")
             elif k == "p":
                 if not (isinstance(v, list) and all(isinstance(x, (int, float))
                                                     and not isinstance(x, bool) for x in v)):

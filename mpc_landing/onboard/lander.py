@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from math import isfinite
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..control.base import LandingReference, LandingState
 from ..control.registry import landing_controller, spec
@@ -95,7 +95,13 @@ class Lander:
 
     def __init__(self, settings: LanderSettings = LanderSettings()):
         self.settings = s = settings
-        self.estimator = PadEstimator(s.estimator)
+        est, m = s.estimator, s.model
+        if m.odometry_bias_std > 0 and est.odometry_bias_std == 0:  # (the model's, unless
+            # the estimator's settings give their own)
+            est = replace(est, odometry_bias_std=m.odometry_bias_std,
+                          odometry_bias_tau=m.odometry_bias_tau)
+        self.estimator = PadEstimator(est)
+        self._accelerometer = m.accelerometer  # (else the wind filter goes without it)
         # the air velocity, estimated for the controllers that use it (the offset-free MPC)
         self.wind = WindEstimator(s.wind, s.model.p) if spec(s.controller).uses_wind else None
         self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
@@ -139,7 +145,8 @@ class Lander:
         while hist[0][0] < t - s.navdata_history:
             hist.popleft()
         if self.wind is not None:
-            self.wind.update(nav)
+            self.wind.update(nav if self._accelerometer or nav.accel_body is None
+                             else nav._replace(accel_body=None))
         self.velocity = v = body_to_world(nav.yaw, *nav.velocity_body)  # m/s, world
         est.predict(t, v, nav.yaw_rate)
         for fix in sensors.fixes:
@@ -170,10 +177,11 @@ class Lander:
             seq.fail(t, f"touched down off the pad: {nav.altitude:.2f} m above the floor, "
                         f"the pad's top is at {s.pad_height:.2f} m")
         # (positional: the two per-step records below cost 2 % of a step by keyword)
+        pv = est.apparent_velocity  # (the pad's, as the drone's odometry sees it)
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
                                  on_ground, nav.battery, rep.status, rep.positions, rep.error,
                                  rep.framed, rep.framed_unsupported,
-                                 (v[0] - x[2], v[1] - x[3]), nav.vz))
+                                 (v[0] - pv[0], v[1] - pv[1]), nav.vz))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.target:
             return Decision(self._target_setpoint(t, nav, x, yaw_offset, out, on_ground),
@@ -184,7 +192,7 @@ class Lander:
             (ox, oy), (ovx, ovy) = out.offset, out.offset_velocity
             st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
                               (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
-                              nav.yaw_rate, (x[2] + ovx, x[3] + ovy), x[5], yaw_offset,
+                              nav.yaw_rate, (pv[0] + ovx, pv[1] + ovy), x[5], yaw_offset,
                               self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
