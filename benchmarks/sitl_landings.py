@@ -41,7 +41,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
         t0 = time.monotonic()
         try:
             r = rehearse_sitl(kind, SCENARIO, seed0 + i, controller, mode, speedup=speedup,
-                              model=model if mode == "offboard" else None)
+                              model=model)  # (target mode: its estimator)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)

@@ -188,8 +188,10 @@ def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
     target = getattr(drone, "takeoff_altitude", None)
     if mode != "target" or target is None:
         return True
+    # (in the autopilot's own height: PX4 SIH's EKF flew its 2 m take-off 0.5 m low)
+    height = getattr(drone, "own_altitude", None) or (lambda: drone.navdata().altitude)
     while clock.left():
-        if drone.navdata().altitude >= 0.8 * target:
+        if height() >= 0.8 * target:
             return True
         time.sleep(0.02)
     return False

@@ -482,6 +482,13 @@ class MavlinkVehicle(LinkHealth):
         """The autopilot's hover thrust (fraction), read at :meth:`setup`."""
         return self._thrust.hover
 
+    def own_altitude(self) -> float:
+        """The autopilot's own height (m, its local position: what its take-off altitude
+        is flown in; the navdata's prefers the rangefinder)."""
+        with self._lock:
+            p = self.telemetry.position_ned
+        return self.navdata().altitude if p is None else -p[2]
+
     @property
     def navdata_times(self):
         """When the latest navdata samples came (s, :meth:`now`; the last 600)."""
