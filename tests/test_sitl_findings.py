@@ -33,13 +33,20 @@ def test_px4_integer_parameters_travel_bytewise():
     assert _encode_param(0.25, mavlink2.MAV_PARAM_TYPE_REAL32) == 0.25
 
 
-def test_a_distance_sensor_outside_its_range_is_no_height():
-    # PX4 SIH on the ground: current_distance 0 cm, min 0, max 10000
+def test_a_distance_sensor_is_the_height_within_its_own_range_zero_included():
+    # PX4 1.17 SIH spinning up for its take-off: current_distance 0 cm, min 0, max 10000,
+    # while its EKF's local height climbed to 0.99 m and the truth stayed 0.00 m
     tel = Telemetry()
-    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.21, 0.0, 0.0, 0.0), 1.0)
+    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.99, 0.0, 0.0, -0.2), 1.0)
     tel.take(MAV.distance_sensor_encode(0, 0, 10000, 0, 0, 0, 25, 0), 1.0)
     tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0)
-    assert tel.nav.altitude == pytest.approx(0.21)  # the local position's, not 0
+    assert tel.nav.altitude == 0.0  # the rangefinder's, not the EKF's
+    # (ArduPilot's RNGFND1_MIN 0.2 m: 10 cm is outside its range, no height)
+    tel = Telemetry()
+    tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.21, 0.0, 0.0, 0.0), 1.0)
+    tel.take(MAV.distance_sensor_encode(0, 20, 1000, 10, 0, 0, 25, 0), 1.0)
+    tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0)
+    assert tel.nav.altitude == pytest.approx(0.21)  # the local position's
     tel.take(MAV.distance_sensor_encode(0, 0, 10000, 184, 0, 0, 25, 0), 1.1)
     tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.1)
     assert tel.nav.altitude == pytest.approx(1.84)  # in flight: the rangefinder's
@@ -47,7 +54,7 @@ def test_a_distance_sensor_outside_its_range_is_no_height():
 
 def test_the_height_falls_back_on_the_local_position_shifted_to_the_last_range():
     # PX4 1.17 SIH, touchdown on the pad (seed 0): the rangefinder's last reading 4 cm while
-    # the EKF's local height said 0.58 m; then 0 cm on the ground.  The bare local position
+    # the EKF's local height said 0.58 m; then no reading in range.  The bare local position
     # told the lander it was 0.58 m up half a second after the touchdown.
     tel = Telemetry()
     tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.58, 0.0, 0.0, 0.6), 1.0)
@@ -55,7 +62,7 @@ def test_the_height_falls_back_on_the_local_position_shifted_to_the_last_range()
     tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0)
     assert tel.nav.altitude == pytest.approx(0.04)
     tel.take(MAV.local_position_ned_encode(0, 0.0, 0.0, -0.57, 0.0, 0.0, 0.0), 1.7)
-    tel.take(MAV.distance_sensor_encode(0, 0, 10000, 0, 0, 0, 25, 0), 1.7)  # (out of range)
+    tel.take(MAV.distance_sensor_encode(0, 5, 10000, 0, 0, 0, 25, 0), 1.7)  # (out of range)
     tel.take(MAV.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.7)
     assert tel.nav.altitude == pytest.approx(0.03)  # the local height less 0.54 m
 

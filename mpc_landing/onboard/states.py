@@ -31,7 +31,7 @@ class State(Enum):
 # (TOUCHDOWN: an autopilot's land detector, after its LAND took over at contact, PX4 1.17 SITL)
 _TIMEOUTS = ((State.TAKEOFF, 10.0), (State.OPEN, 10.0), (State.ACQUIRE, 30.0),
              (State.APPROACH, 30.0), (State.ALIGN, 10.0), (State.DESCEND, 30.0),
-             (State.FINAL, 8.0), (State.TOUCHDOWN, 6.0), (State.CENTER, 12.0))
+             (State.FINAL, 8.0), (State.TOUCHDOWN, 15.0), (State.CENTER, 12.0))
 
 
 @dataclass(frozen=True)

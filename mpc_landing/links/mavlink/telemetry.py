@@ -4,8 +4,7 @@
 :class:`~mpc_landing.messages.Navdata`, made on each ``ATTITUDE`` from it and the latest
 ``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one in the sensor's own
 range came within 0.5 s; else the local position's, shifted by its offset from the last such
-reading: PX4 SIH's EKF put the ground 0.2-0.6 m below the pad, and its rangefinder reads 0 on
-the ground), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
+reading: PX4 SIH's EKF put the pad 0.54 m below the vehicle on it), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
 accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
 0.5 s).  A message with a non-finite float is no measurement: it is dropped and counted
 (:attr:`Telemetry.bad`), and so is a local position beyond 10 km and a navdata sample out of
@@ -73,9 +72,9 @@ class Telemetry:
             x, y, _ = frd_to_flu(msg.xacc * MS2_PER_MG, msg.yacc * MS2_PER_MG, 0.0)
             self._accel = (t, x, y)
         elif kind == "DISTANCE_SENSOR":
-            # a reading outside the sensor's own range is none (PX4's SIH sends 0 cm)
-            if msg.min_distance <= msg.current_distance <= msg.max_distance and \
-                    msg.current_distance > 0:
+            # a reading outside the sensor's own range is none; within it, 0 cm is a height
+            # (PX4 SIH's, min 0 cm, on the ground: its EKF said 1 m as the motors spun up)
+            if msg.min_distance <= msg.current_distance <= msg.max_distance:
                 self._dist = (t, msg.current_distance / 100.0)
                 if self.position_ned is not None:
                     self._dist_offset = self._dist[1] + self.position_ned[2]
