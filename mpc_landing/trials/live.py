@@ -188,10 +188,11 @@ def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
     target = getattr(drone, "takeoff_altitude", None)
     if mode != "target" or target is None:
         return True
-    # (in the autopilot's own height: PX4 SIH's EKF flew its 2 m take-off 0.5 m low)
-    height = getattr(drone, "own_altitude", None) or (lambda: drone.navdata().altitude)
+    # (in the autopilot's own height, which its take-off flies: PX4 SIH's EKF flew 2 m 0.5 m
+    # low; and half of it measured: its EKF said 0.99 m on the ground as the motors spun up)
+    own = getattr(drone, "own_altitude", None) or (lambda: drone.navdata().altitude)
     while clock.left():
-        if height() >= 0.8 * target:
+        if own() >= 0.8 * target and drone.navdata().altitude >= 0.5 * target:
             return True
         time.sleep(0.02)
     return False

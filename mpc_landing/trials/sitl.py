@@ -98,8 +98,10 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     sc = Scenario.load(scenario_path)
     k = kind_of(vehicle)
     s = settings or TrialSettings()
-    # (the pad lies on SITL's ground; the take-off and landing wait in the autopilot's time)
+    # (the pad lies on SITL's ground; the take-off and landing wait in the autopilot's time,
+    # the take-off up to 20 s: PX4 SIH spun its motors up for 6 s before it left the ground)
     s = replace(s, controller=controller, pad_height=0.0, mode=mode, min_frames=0,
+                takeoff_timeout=max(s.takeoff_timeout, 20.0),
                 command_delay=sc.command_delay if model is None else model.delay,
                 **({} if model is None else {"model": model}))
     proc = SitlProcess(vehicle, sitl, speedup, instance, sitl_params(vehicle, sc))
