@@ -192,10 +192,13 @@ class FakeVehicle:
     """A PX4-like vehicle written with pymavlink: heartbeats and fixed telemetry, acks every
     command, echoes parameters, and keeps what it receives."""
 
-    def __init__(self, port: int, attitude=(0.1, 0.2, 0.3), velocity=(1.0, 0.0, -0.5)):
+    def __init__(self, port: int, attitude=(0.1, 0.2, 0.3), velocity=(1.0, 0.0, -0.5),
+                 vfr_hud: bool = False, unanswered_reads: int = 0):
         self.c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                             source_component=1)
         self.attitude, self.velocity = attitude, velocity
+        self.vfr_hud = vfr_hud  # (a stream the client does not read, until it is turned off)
+        self.unanswered_reads = unanswered_reads  # PARAM_REQUEST_READs left unanswered first
         self.received: list = []
         self.params = {"MPC_THR_HOVER": 0.42}
         self._stop = threading.Event()
@@ -223,6 +226,8 @@ class FakeVehicle:
             mav.local_position_ned_send(k, 1.0, 2.0, -1.5, *self.velocity)
             mav.distance_sensor_send(k, 2, 700, 150, 1, 0, 25, 0)
             mav.highres_imu_send(1000 * k, 0.3, 0.2, -9.8, *[0.0] * 10, 7)  # FRD
+            if self.vfr_hud:
+                mav.vfr_hud_send(0.0, 0.0, 0, 50, 1.5, 0.0)
             while True:
                 m = self.c.recv_match(blocking=False)
                 if m is None:
@@ -231,9 +236,13 @@ class FakeVehicle:
                 kind = m.get_type()
                 if kind == "COMMAND_LONG":
                     mav.command_ack_send(m.command, 0)
+                    if m.command == 511 and m.param1 == 74 and m.param2 == -1:
+                        self.vfr_hud = False
                 elif kind == "PARAM_SET":
                     self.params[m.param_id] = m.param_value
                     mav.param_value_send(m.param_id.encode(), m.param_value, 9, 1, 0)
+                elif kind == "PARAM_REQUEST_READ" and self.unanswered_reads > 0:
+                    self.unanswered_reads -= 1
                 elif kind == "PARAM_REQUEST_READ":
                     mav.param_value_send(m.param_id.encode(), self.params.get(m.param_id, 0.0),
                                          9, 1, 0)
@@ -698,3 +707,21 @@ def test_vertical_speed_thrust_follows_its_closed_form():
     assert th.thrust(5.0, 0.5, 0.1, 0.1) == pytest.approx(0.4 * (1 + (K_VZ * 0.4 + i) / G) / 0.5)
     assert th.thrust(5.1, 10.0, -10.0, 1.0) == 0.95
     assert VerticalSpeedThrust(0.4).thrust(0.0, -10.0, 10.0, 1.0) == 0.05
+
+
+def test_the_stream_pruner_asks_three_times_two_seconds_apart_and_never_for_answers():
+    from mpc_landing.protocols.mavlink import StreamPruner, mavlink_module
+
+    now = [0.0]
+    pruner = StreamPruner(clock=lambda: now[0])
+    mav = mavlink_module().MAVLink(None, srcSystem=1, srcComponent=1)
+    hud = mav.vfr_hud_encode(0.0, 0.0, 0, 50, 1.5, 0.0)
+    answers = (mav.heartbeat_encode(2, 12, 1, 0, 3), mav.command_ack_encode(511, 0),
+               mav.param_value_encode(b"X", 1.0, 9, 1, 0), mav.statustext_encode(6, b"hi"))
+    asked = []
+    for _ in range(100):  # 10 s of a 10 Hz stream
+        asked.append(pruner.unread(hud))
+        assert all(pruner.unread(m) is None for m in answers)
+        now[0] += 0.1
+    assert [i for i, a in enumerate(asked) if a is not None] == [0, 20, 40]
+    assert {a for a in asked if a is not None} == {74}

@@ -91,6 +91,39 @@ def test_one_junk_datagram_costs_no_telemetry_after_it():
         vehicle.close()
 
 
+def test_a_stream_the_client_does_not_read_is_turned_off_and_nothing_it_reads():
+    # PX4 SITL at speed-up 5 sent ~2000 messages/s a link; parsing the unread ones starved
+    # the lander's loop (its steps came 0.1-0.4 s late)
+    client, fake = _connected(14687, vfr_hud=True)
+    try:
+        def off():
+            return [(m.param1, m.param2) for m in fake.of("COMMAND_LONG") if m.command == 511
+                    and m.param2 == -1]
+        assert _until(lambda: (74.0, -1.0) in off(), 3.0)
+        assert _until(lambda: not fake.vfr_hud, 1.0)  # (the fake obeyed)
+        time.sleep(0.3)
+        # what the client reads stays on: ATTITUDE, LOCAL_POSITION_NED, DISTANCE_SENSOR,
+        # EXTENDED_SYS_STATE, SYS_STATUS, HIGHRES_IMU, HEARTBEAT
+        assert not {30, 32, 132, 245, 1, 105, 0} & {int(mid) for mid, _ in off()}
+        assert client.navdata().altitude == pytest.approx(1.5)
+    finally:
+        _close(client, fake)
+
+
+def test_a_parameter_read_left_unanswered_is_asked_again():
+    # PX4 SITL starting up under load left single PARAM_REQUEST_READs unanswered: the set-up
+    # then failed with "the autopilot has no parameter MPC_TILTMAX_AIR"
+    client, fake = _connected(14688, unanswered_reads=2)
+    try:
+        assert client.get_param("MPC_THR_HOVER", timeout=0.5) == pytest.approx(0.42)
+        assert len(fake.of("PARAM_REQUEST_READ")) == 3
+        fake.unanswered_reads = 3
+        with pytest.raises(MavlinkError, match="no parameter MPC_THR_HOVER"):
+            client.get_param("MPC_THR_HOVER", timeout=0.3)
+    finally:
+        _close(client, fake)
+
+
 def test_telemetry_from_another_host_is_not_taken_and_its_heartbeat_is_logged():
     # 30cb691: a spoofed altitude of 42 m from another address with the vehicle's id was taken
     client, fake = _connected(14681)
@@ -304,3 +337,20 @@ def test_mavsdk_flies_the_emulator_velocity_and_attitude_offboard_then_lands():
     finally:
         m.destroy()
         em.stop()
+
+
+def test_without_the_accelerometer_the_imu_stream_is_turned_off():
+    client = MavlinkVehicle("udpin:127.0.0.1:14689", accelerometer=False)
+    t = threading.Thread(target=lambda: client.connect(5.0), daemon=True)
+    t.start()
+    time.sleep(0.2)
+    fake = FakeVehicle(14689).start()
+    t.join(6.0)
+    try:
+        assert _until(lambda: any(m.command == 511 and m.param1 == 105 and m.param2 == -1
+                                  for m in fake.of("COMMAND_LONG")), 3.0)
+        assert not any(m.command == 511 and m.param1 == 105 and m.param2 > 0
+                       for m in fake.of("COMMAND_LONG"))  # (never asked for)
+        assert client.navdata().accel_body is None
+    finally:
+        _close(client, fake)

@@ -44,6 +44,38 @@ class Encoder:
         return buf
 
 
+# messages that are no telemetry stream and stay on: HEARTBEAT, PARAM_VALUE, COMMAND_ACK,
+# TIMESYNC, STATUSTEXT (and the other answers a request gets: they come once)
+NOT_STREAMS = frozenset({0, 22, 77, 111, 253, 39, 40, 44, 47, 51, 148, 245, 300})
+PRUNE_TRIES, PRUNE_EVERY = 3, 2.0  # asks per message id, and s between them
+
+
+class StreamPruner:
+    """The telemetry streams a link does not read, turned off
+    (``MAV_CMD_SET_MESSAGE_INTERVAL``, interval -1): PX4 SITL at speed-up 5 sent ~2000
+    messages a second on each of its links, and parsing what nobody read starved the lander
+    of the CPU (its 30 Hz step came 0.1-0.4 s late).  :meth:`unread` takes each message that
+    no reader took and returns its id when it is time to ask again (up to
+    :data:`PRUNE_TRIES` times, :data:`PRUNE_EVERY` s apart, wall clock); None otherwise."""
+
+    def __init__(self, clock=None):
+        import time
+
+        self._clock = clock or time.monotonic
+        self._asked: dict[int, tuple[int, float]] = {}  # id -> (asks, when last)
+
+    def unread(self, msg) -> int | None:
+        mid = msg.get_msgId()
+        if mid in NOT_STREAMS or mid < 0:
+            return None
+        n, last = self._asked.get(mid, (0, -math.inf))
+        now = self._clock()
+        if n >= PRUNE_TRIES or now - last < PRUNE_EVERY:
+            return None
+        self._asked[mid] = (n + 1, now)
+        return mid
+
+
 def param_int(value: float, default: int) -> int:
     """A command parameter that holds an integer; NaN (MAVLink: "unused", as MAVSDK sends
     it) or an infinity is ``default``."""

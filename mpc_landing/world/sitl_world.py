@@ -30,7 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..protocols.mavlink import Encoder, mavlink_module, parse_datagram, parse_endpoint
+from ..protocols.mavlink import (Encoder, StreamPruner, mavlink_module, parse_datagram,
+                                 parse_endpoint)
 from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, wrap_angle
 from ..vision.camera import AR_DRONE2_BOTTOM, Pose
 from ..vision.fixmodel import CameraFixModel
@@ -77,6 +78,7 @@ class SitlTruth:
         self._encoder = Encoder(255, 190)
         self._origin = None  # (lat, lon, alt) of the first sample, deg, deg, m
         self._boot_ms = None  # ArduPilot: the truth link's latest ATTITUDE time
+        self._pruner = StreamPruner()  # (PX4's GCS link streams ~2000 messages/s at 5x)
         self._peer = peer  # (host, port) to speak to first (PX4's GCS link), else learnt
         self._system = 1  # the autopilot's system id (PX4 instance N: N + 1), from its heartbeat
         self._stop = threading.Event()
@@ -162,6 +164,11 @@ class SitlTruth:
             t = msg.time_usec * 1e-6 if msg.time_usec else self._boot_ms / 1000.0
             self._sample(t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
                          roll, pitch, yaw, msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+        elif kind not in ("HEARTBEAT", "SIM_STATE", "HIL_STATE_QUATERNION", "BAD_DATA"):
+            mid = self._pruner.unread(msg)
+            if mid is not None:
+                self._send(self._encoder.mav.command_long_encode(self._system, 1, 511, 0, mid,
+                                                                 -1, 0, 0, 0, 0, 0))
 
     def _sample(self, t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd) -> None:
         if not all(map(math.isfinite, (t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd))):

@@ -38,8 +38,8 @@ from ...units import (enu_to_ned, euler_flu_to_frd, ned_to_enu, ned_to_frd,
 from ..camera import VideoFixes
 from ...messages import Command, ControlState, Limits, Navdata, TargetSetpoint
 from ...protocols.mavlink_flavours import GUID_OPTIONS_THRUST
-from ...protocols.mavlink import (Encoder, MavlinkError, mavlink_module, parse_datagram,
-                                  parse_endpoint)
+from ...protocols.mavlink import (Encoder, MavlinkError, StreamPruner, mavlink_module,
+                                  parse_datagram, parse_endpoint)
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
 from .telemetry import KINDS as TELEMETRY, Telemetry
 from ..gates import LinkHealth, finite_command
@@ -48,6 +48,7 @@ from .thrust import ClimbRateThrust, VerticalSpeedThrust
 TELEMETRY_HOLD = 0.25  # s of silent telemetry: hold
 TELEMETRY_LAND = 2.0  # s of silent telemetry: land
 RETRY_EVERY, RETRIES = 0.25, 4
+PARAM_TRIES = 3  # a parameter read or set is sent up to this many times
 SETPOINTS_BEFORE_OFFBOARD = 3
 HOVER_RANGE = (0.1, 0.9)  # the hover thrust a set-up accepts (a fraction of full)
 MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
@@ -62,6 +63,7 @@ ATTITUDE_MASK = {"px4": 1 | 2, "ardupilot": 0}
 # only when asked): ATTITUDE, LOCAL_POSITION_NED, EXTENDED_SYS_STATE, SYS_STATUS, the IMU
 STREAMS = {30: 50.0, 32: 50.0, 245: 10.0, 1: 2.0}
 IMU_STREAM = {"px4": (105, 50.0), "ardupilot": (26, 50.0)}  # HIGHRES_IMU, SCALED_IMU
+IMU_KINDS = ("HIGHRES_IMU", "SCALED_IMU")
 CLOCKS = ("wall", "autopilot")
 POSITION_ONLY = 0x0DF8  # SET_POSITION_TARGET_LOCAL_NED: ignore velocity, acceleration, yaw
 
@@ -76,7 +78,8 @@ class MavlinkVehicle(LinkHealth):
 
     def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
                  source: tuple[int, int] = (1, 191), target_mode: bool = False,
-                 takeoff_altitude: float = 1.0, clock: str = "wall"):
+                 takeoff_altitude: float = 1.0, clock: str = "wall",
+                 accelerometer: bool = True):
         if clock not in CLOCKS:
             raise ValueError(f"clock: one of {', '.join(CLOCKS)}, got {clock!r}")
         self.clock = clock
@@ -85,6 +88,8 @@ class MavlinkVehicle(LinkHealth):
         self.kind, self.host, self.port = parse_endpoint(endpoint)
         self.camera, self.target_mode = camera, target_mode
         self.takeoff_altitude = takeoff_altitude
+        self.accelerometer = accelerometer  # (else no IMU stream: the model's wind filter
+        # goes without it, and PX4 SITL's at 5x was 250 messages a second)
         self._t0 = time.monotonic()
         self.feed = camera.video if camera is not None else VideoFixes(None, self.now)
         self._encoder = Encoder(*source)
@@ -110,6 +115,7 @@ class MavlinkVehicle(LinkHealth):
         self._acks: dict[int, int] = {}  # command -> MAV_RESULT
         self._pending: dict[int, list] = {}  # command -> [params, sent at, tries]
         self._params: dict[str, float] = {}
+        self._pruner = StreamPruner()  # (the streams nobody here reads are turned off)
         self._param_types: dict[str, int] = {}  # MAV_PARAM_TYPE, as the autopilot reports
         self._setpoints = 0
         self._wanted_mode: str | None = None  # what the loop asked the autopilot for
@@ -231,12 +237,12 @@ class MavlinkVehicle(LinkHealth):
                 with self._lock:
                     kind = self._param_types.get(name, 9)
         wire = _encode_param(float(value), kind) if self.autopilot == "px4" else float(value)
-        for _ in range(3):
+        for _ in range(PARAM_TRIES):
             with self._lock:
                 self._params.pop(name, None)
             self._send(self._tx.param_set_encode(self.system or 1, 1, name.encode(), wire,
                                                  kind))
-            deadline = time.monotonic() + timeout / 3
+            deadline = time.monotonic() + timeout
             with self._lock:
                 while name not in self._params and time.monotonic() < deadline:
                     self._changed.wait(deadline - time.monotonic())
@@ -245,17 +251,20 @@ class MavlinkVehicle(LinkHealth):
         raise MavlinkError(f"the autopilot did not take parameter {name}={value:g}")
 
     def get_param(self, name: str, timeout: float = 1.0) -> float:
-        with self._lock:
-            self._params.pop(name, None)
-        self._send(self._tx.param_request_read_encode(self.system or 1, 1, name.encode(), -1))
-        deadline = time.monotonic() + timeout
-        with self._lock:
-            while name not in self._params:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise MavlinkError(f"the autopilot has no parameter {name}")
-                self._changed.wait(left)
-            return self._params[name]
+        """``PARAM_REQUEST_READ``, up to :data:`PARAM_TRIES` times ``timeout`` s (UDP: PX4
+        SITL starting up under load left single requests unanswered)."""
+        for _ in range(PARAM_TRIES):
+            with self._lock:
+                self._params.pop(name, None)
+            self._send(self._tx.param_request_read_encode(self.system or 1, 1, name.encode(),
+                                                          -1))
+            deadline = time.monotonic() + timeout
+            with self._lock:
+                while name not in self._params and time.monotonic() < deadline:
+                    self._changed.wait(deadline - time.monotonic())
+                if name in self._params:
+                    return self._params[name]
+        raise MavlinkError(f"the autopilot has no parameter {name}")
 
     # --- set-up and flight ---------------------------------------------------------------
     def setup(self, limits: Limits, timeout: float = 1.0) -> None:
@@ -553,7 +562,7 @@ class MavlinkVehicle(LinkHealth):
             return
         if self.system is None or msg.get_srcSystem() != self.system:
             return
-        if kind in TELEMETRY:
+        if kind in TELEMETRY and (self.accelerometer or kind not in IMU_KINDS):
             if kind == "ATTITUDE":
                 self._wall_telemetry = time.monotonic()
             self.telemetry.take(msg, t)
@@ -566,10 +575,14 @@ class MavlinkVehicle(LinkHealth):
             self._param_types[name] = msg.param_type
             self._params[name] = _decode_param(msg.param_value, msg.param_type) \
                 if self.autopilot == "px4" else float(msg.param_value)
+        else:
+            mid = self._pruner.unread(msg)
+            if mid is not None:
+                self._send_command(511, [float(mid), -1.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0)
 
     def _ask_streams(self) -> None:
         """Ask for the telemetry (``MAV_CMD_SET_MESSAGE_INTERVAL``; not waited for)."""
-        imu = IMU_STREAM.get(self.autopilot)
+        imu = IMU_STREAM.get(self.autopilot) if self.accelerometer else None
         for mid, hz in (*STREAMS.items(), *([imu] if imu else [])):
             self._send_command(511, [float(mid), 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0], 0)
 
