@@ -349,3 +349,29 @@ def test_fly_command_lands_the_emulator_on_the_simulated_mcu(tmp_path, capsys):
     assert any(e.get("event") == "touchdown" and e["centred"] for e in events)
     r = replay(out["log"])
     assert r.identical == r.steps and r.events_identical
+
+
+def test_the_autopilot_clock_after_a_stall_starts_again_without_a_burst():
+    # PX4 SITL at 5x: behind from its take-off, the loop ran steps 16 ms of simulated time
+    # apart for seconds, each of which the controllers took as 33 ms
+    from mpc_landing.trials.wallclock import AutopilotClock
+
+    class Vehicle:  # the autopilot's time: it passes while the loop waits
+        t = 100.0
+
+        def now(self):
+            return self.t
+
+        def wait_until(self, t, timeout):
+            self.t = max(self.t, t)
+            return True
+
+    v = Vehicle()
+    clock = AutopilotClock(0.033, v)
+    times = [clock.tick(k) for k in range(5)]
+    v.t += 0.5  # a stall of 15 steps
+    times += [clock.tick(k) for k in range(5, 12)]
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert gaps[:4] == pytest.approx([0.033] * 4)
+    assert gaps[4] == pytest.approx(0.5)  # the stall, once
+    assert gaps[5:] == pytest.approx([0.033] * 6)  # then dt again, not back-to-back steps

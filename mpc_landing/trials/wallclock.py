@@ -91,7 +91,9 @@ class AutopilotClock:
     ``"autopilot"``): step ``k`` waits until the vehicle's :meth:`now` reaches the first
     step's time plus ``k dt``, at most ``timeout`` wall seconds (a silent autopilot: the link's
     own stops then act).  A step computed late (the loop slower than the simulation) starts at
-    once, at its late time."""
+    once, at its late time; late by a whole step, the schedule starts again from it: no burst
+    of steps to catch up (PX4 SITL at 5x: the loop, behind from its take-off, ran steps 16 ms
+    of simulated time apart for seconds, each taken by the controllers as 33 ms)."""
 
     def __init__(self, dt: float, vehicle, timeout: float = 1.0):
         self.dt, self.vehicle, self.timeout = dt, vehicle, timeout
@@ -99,8 +101,10 @@ class AutopilotClock:
 
     def tick(self, k: int) -> float:
         v = self.vehicle
-        if self._t0 is None:
-            self._t0 = v.now() - k * self.dt
+        now = v.now()
+        if self._t0 is None or now > self._t0 + (k + 1) * self.dt:
+            self._t0 = now - k * self.dt
+            return now
         v.wait_until(self._t0 + k * self.dt, self.timeout)
         return v.now()
 
