@@ -196,13 +196,28 @@ def test_a_descent_under_way_holds_on_within_the_hold_margin():
     assert seq.step(1.1, inp(height=1.5)).height_ref == pytest.approx(1.0)  # the go
     assert seq.step(1.2, between).height_ref == pytest.approx(1.0)  # goes on
     assert seq.step(1.3, above).height_ref == pytest.approx(1.4)  # past the hold margin
-    assert seq.step(1.4, between).height_ref == pytest.approx(1.5)  # a new go is needed
+    # a new go is needed; meanwhile it holds where the pause began
+    assert seq.step(1.4, between).height_ref == pytest.approx(1.4)
     same = Sequencer(SequencerSettings(go_margin=0.7, go_hold_margin=0.7))
     same.state, same.entered = State.DESCEND, 0.0
     same.step(1.0, inp(height=1.5))
     assert same.step(1.1, between).height_ref == pytest.approx(1.5)  # (no hysteresis)
     with pytest.raises(ValueError, match="go_hold_margin"):
         SequencerSettings(go_margin=0.8, go_hold_margin=0.75)
+
+
+def test_a_paused_descent_holds_the_height_it_paused_at_while_the_height_drifts():
+    # PX4 SITL: the pause held the present height, so nothing held it; under the EKF's biased
+    # vertical speed the vehicle climbed 2.1 -> 2.9 m and the geofence landed it
+    seq = Sequencer(SequencerSettings())
+    seq.state, seq.entered = State.DESCEND, 0.0
+    far = (0.3, 0.0)  # no go
+    refs = [seq.step(1.0 + 0.1 * k, inp(height=2.1 + 0.1 * k, rel=far)).height_ref
+            for k in range(8)]
+    assert refs == pytest.approx([2.1] * 8)
+    assert seq.step(2.0, inp(height=2.8)).height_ref == pytest.approx(2.3)  # the go: 0.5 m down
+    seq.step(2.1, inp(height=2.5, rel=far))  # paused again: holds there
+    assert seq.step(2.2, inp(height=2.7, rel=far)).height_ref == pytest.approx(2.5)
 
 
 def test_committed_descent_sinks_through_the_blind_zone():

@@ -74,6 +74,7 @@ class Sequencer:
         self._committed = False
         self._contact, self._contact_how = False, ""  # (this step's contact, and how it came)
         self._sinking = False  # DESCEND: the go came and the error stays within the hold margin
+        self._paused_at: float | None = None  # m, DESCEND: the height a pause holds
         self._closest = None
         self._seen = False  # the camera has tracked the pad (a retry searches at once)
         self._now = 0.0
@@ -89,6 +90,7 @@ class Sequencer:
         self._since = {}
         self._committed = False  # a committed descent belongs to one DESCEND
         self._sinking = False
+        self._paused_at = None
         self._closest = None  # ACQUIRE: (distance, t) of its last progress
         if state == State.FAILED:
             self.failure = reason
@@ -318,9 +320,15 @@ class Sequencer:
         if self._committed:
             h = -s.final_sink_depth
         elif not self._sinking:
-            h = inp.height  # hold until the predicted touchdown error allows
+            # hold until the predicted touchdown error allows, at the height the pause began
+            # (the present height held nothing: PX4's EKF-biased vertical speed climbed 0.8 m)
+            if self._paused_at is None:
+                self._paused_at = inp.height
+            h = self._paused_at
         else:
             h = max(s.final_height - 0.05, inp.height - 0.5)
+        if self._sinking or self._committed:
+            self._paused_at = None
         return Outputs("track", h, self._yaw_target, True, True, req)
 
     def _out_final(self, inp: Inputs, req: str | None) -> Outputs:
