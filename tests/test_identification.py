@@ -92,3 +92,29 @@ def test_nrmse_fit():
     y = np.array([0.0, 1.0, 2.0, 3.0])
     assert nrmse_fit(y, y) == pytest.approx(100.0)
     assert nrmse_fit(y, np.full(4, y.mean())) == pytest.approx(0.0)
+
+
+def test_the_odometrys_error_against_a_truth_gives_its_size_and_correlation_time():
+    """odometry_error on a record whose velocity is the truth's plus a Gauss-Markov error of
+    known size (0.25 m/s) and correlation time (1.5 s), in a turning body frame."""
+    from mpc_landing.trials.identify import StepRecord, odometry_error
+
+    rng = np.random.default_rng(5)
+    dt, n = 0.033, 3000
+    t = np.arange(n) * dt
+    phi = math.exp(-dt / 1.5)
+    e = np.zeros((n, 2))
+    for k in range(1, n):
+        e[k] = phi * e[k - 1] + 0.25 * math.sqrt(1 - phi * phi) * rng.standard_normal(2)
+    vt = np.column_stack([np.sin(0.3 * t), np.cos(0.2 * t)])  # m/s, ENU
+    yaw = 0.5 * np.sin(0.1 * t)
+    vw = vt + e
+    c, s = np.cos(yaw), np.sin(yaw)
+    vb = np.column_stack([c * vw[:, 0] + s * vw[:, 1], -s * vw[:, 0] + c * vw[:, 1]])
+    z = np.zeros(n)
+    rec = StepRecord(t, np.array(["level"] * n), np.zeros((n, 4)), np.zeros((n, 2)), vb, z, z,
+                     yaw)
+    rms, tau = odometry_error(rec, np.column_stack([t, vt]))
+    assert rms == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-9)
+    assert rms == pytest.approx(0.25, rel=0.2)
+    assert tau == pytest.approx(1.5, rel=0.35)

@@ -124,3 +124,11 @@ def test_identify_gives_a_quadrotor_unlike_the_ar_drone(kind):
     assert min(fits["pitch_fit_tilt_pct"], fits["roll_fit_tilt_pct"]) > 80
     assert 0 <= model.delay <= 0.2 and 0.1 < model.vz_time_constant < 2
     assert len(rec.t) > 300
+    # the odometry against SITL's own truth: PX4 SIH's EKF velocity is off by tenths of a m/s
+    # (the pad filter then carries it as states), ArduCopter's within the white noise
+    from mpc_landing.trials.identify import ODOMETRY_WHITE
+    rms = fits["odometry_error_rms_m_s"]
+    if kind == "px4-sitl":
+        assert rms > ODOMETRY_WHITE and model.odometry_bias_std == pytest.approx(rms)
+    else:
+        assert rms < ODOMETRY_WHITE and model.odometry_bias_std == 0.0

@@ -6,6 +6,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from .common import (Stages, UsageError, _emit, _floats, count, folder_out, image_out,
@@ -373,12 +374,16 @@ def cmd_identify(args) -> int:
                 drone.close()
     except (SitlError, MavlinkError, IdentifyError, ValueError) as exc:
         raise UsageError(str(exc)) from None
+    if args.no_accelerometer:
+        model = replace(model, accelerometer=False)
     model.save(args.out, fits)
     out = {"model": str(args.out), "p": list(model.p), "speed_per_tilt": model.speed_per_tilt,
            "tilt_time_constant": model.tilt_time_constant,
            "velocity_time_constant": model.velocity_time_constant,
            "vz_time_constant": model.vz_time_constant,
            "yaw_rate_time_constant": model.yaw_rate_time_constant, "delay": model.delay,
+           "odometry_bias_std": model.odometry_bias_std,
+           "odometry_bias_tau": model.odometry_bias_tau, "accelerometer": model.accelerometer,
            "fits": fits}
     _emit(out, args.json, [
         f"{model.name}: p = {', '.join(f'{v:.4g}' for v in model.p)}",
@@ -389,6 +394,10 @@ def cmd_identify(args) -> int:
         f"  fits: pitch {fits['pitch_fit_tilt_pct']:.0f} / {fits['pitch_fit_velocity_pct']:.0f} %,"
         f" roll {fits['roll_fit_tilt_pct']:.0f} / {fits['roll_fit_velocity_pct']:.0f} %, "
         f"vz {fits['vz_fit_pct']:.0f} %, yaw {fits['yaw_fit_pct']:.0f} %",
+        *([f"  odometry against SITL's truth: {fits['odometry_error_rms_m_s']:.3f} m/s rms, "
+           f"correlated over {fits['odometry_error_tau_s']:.1f} s"
+           + (" (the pad filter carries it as states)" if model.odometry_bias_std > 0 else "")]
+          if "odometry_error_rms_m_s" in fits else []),
         f"model file: {args.out} (fly it: --model {args.out})"])
     return 0
 
@@ -485,6 +494,9 @@ def add_parsers(sub) -> None:
                      help="where the steps are flown (m)")
     idp.add_argument("--tilt", type=number(0, 17, "deg"), default=6.0,
                      help="the tilt steps (deg)")
+    idp.add_argument("--no-accelerometer", action="store_true",
+                     help="the wind filter goes without the vehicle's accelerometer (PX4 SIH's "
+                     "made the MPC's tilt commands chatter)")
     idp.add_argument("--json", action="store_true")
     idp.set_defaults(func=cmd_identify)
 

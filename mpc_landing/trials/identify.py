@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -76,6 +76,7 @@ class StepRecord(NamedTuple):
     velocity: np.ndarray  # (n, 2) body x, y
     vz: np.ndarray
     yaw_rate: np.ndarray
+    yaw: np.ndarray | None = None  # rad, ENU (the navdata's)
 
 
 def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float = 120.0
@@ -104,7 +105,7 @@ def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float 
                                          0.8 * (s.altitude - nav.altitude)), cmd.yaw_rate)
                 vehicle.send(hold)
                 rows.append((t, axis, cmd.pitch, cmd.roll, cmd.vz, cmd.yaw_rate, nav.pitch,
-                             nav.roll, *nav.velocity_body, nav.vz, nav.yaw_rate))
+                             nav.roll, *nav.velocity_body, nav.vz, nav.yaw_rate, nav.yaw))
                 if vehicle.fault is not None:
                     raise IdentifyError(f"the link stopped the flight: {vehicle.fault}")
                 if time.monotonic() > deadline:
@@ -113,7 +114,7 @@ def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float 
         vehicle.land()
     a = np.array([r[2:] for r in rows], dtype=float)
     return StepRecord(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
-                      a[:, 0:4], a[:, 4:6], a[:, 6:8], a[:, 8], a[:, 9])
+                      a[:, 0:4], a[:, 4:6], a[:, 6:8], a[:, 8], a[:, 9], a[:, 10])
 
 
 def _first_order(u, y, max_lag: int):
@@ -192,6 +193,32 @@ def fit_model(rec: StepRecord, s: IdentifySettings = IdentifySettings(),
     return model, fits
 
 
+ODOMETRY_WHITE = 0.1  # m/s: an odometry error below this the pad filter's white noise covers
+
+
+def odometry_error(rec: StepRecord, truth: np.ndarray) -> tuple[float, float]:
+    """The navdata's world velocity against the truth's (``truth`` rows ``t, vx, vy``, ENU,
+    the same clock) over the step flight: the error's rms per axis (m/s) and its correlation
+    time (s: the lag where its autocorrelation falls to 1/e, from 0.1 s up to a third of the
+    flight)."""
+    if rec.yaw is None or len(truth) < 2:
+        raise IdentifyError("no truth to measure the odometry against")
+    c, s = np.cos(rec.yaw), np.sin(rec.yaw)
+    vb = rec.velocity
+    e = np.stack([c * vb[:, 0] - s * vb[:, 1] - np.interp(rec.t, truth[:, 0], truth[:, 1]),
+                  s * vb[:, 0] + c * vb[:, 1] - np.interp(rec.t, truth[:, 0], truth[:, 2])])
+    rms = float(np.sqrt(np.mean(e ** 2)))
+    dt = float(np.median(np.diff(rec.t)))
+    n = e.shape[1]
+    var = np.mean(e ** 2)
+    tau = n // 3 * dt
+    for lag in range(1, n // 3):
+        if np.mean(e[:, lag:] * e[:, :-lag]) < var / math.e:
+            tau = lag * dt
+            break
+    return rms, max(0.1, float(tau))
+
+
 def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "vehicle",
              source: str = "mpc-landing identify") -> tuple:
     """Set up ``vehicle``, fly the steps, fit: ``(model, fits, record)``."""
@@ -217,7 +244,17 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
 
     proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
     drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot")
-    truth = SitlTruth(proc.truth_endpoint, kind_of(kind).autopilot, peer=proc.truth_peer)
+    samples: list = []
+    truth = SitlTruth(proc.truth_endpoint, kind_of(kind).autopilot,
+                      lambda x: samples.append((x.t, x.vx, x.vy)), proc.truth_peer)
     with booted(proc, drone, truth):
-        return identify(drone, s, name=f"{kind} (SITL, quadrotor)",
-                        source=f"mpc-landing identify --vehicle {kind}, speed-up {speedup:g}")
+        model, fits, rec = identify(drone, s, name=f"{kind} (SITL, quadrotor)",
+                                    source=f"mpc-landing identify --vehicle {kind}, speed-up "
+                                           f"{speedup:g}")
+    # (SITL has the truth: the odometry's own error, which the pad filter then carries as
+    # states when white noise would not cover it -- PX4 SIH's EKF)
+    rms, tau = odometry_error(rec, np.array(sorted(samples), dtype=float))
+    fits.update(odometry_error_rms_m_s=rms, odometry_error_tau_s=tau)
+    if rms > ODOMETRY_WHITE:
+        model = replace(model, odometry_bias_std=rms, odometry_bias_tau=tau)
+    return model, fits, rec
