@@ -103,7 +103,11 @@ class Lander:
         self.estimator = PadEstimator(est)
         self._accelerometer = m.accelerometer  # (else the wind filter goes without it)
         # the air velocity, estimated for the controllers that use it (the offset-free MPC)
-        self.wind = WindEstimator(s.wind, s.model.p) if spec(s.controller).uses_wind else None
+        wind = s.wind
+        if m.odometry_bias_std > 0:  # (the odometry's own error is in its velocity too: PX4
+            # SIH's EKF made a windless SITL's air velocity swing +-0.9 m/s in seconds)
+            wind = replace(wind, velocity_std=math.hypot(wind.velocity_std, m.odometry_bias_std))
+        self.wind = WindEstimator(wind, m.p) if spec(s.controller).uses_wind else None
         self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
         self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay,

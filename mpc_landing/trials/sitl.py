@@ -102,6 +102,9 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     # the take-off up to 20 s: PX4 SIH spun its motors up for 6 s before it left the ground)
     s = replace(s, controller=controller, pad_height=0.0, mode=mode, min_frames=0,
                 takeoff_timeout=max(s.takeoff_timeout, 20.0),
+                # (the search flies up to 2.85 m: a 3 m fence left PX4's height loop 0.15 m
+                # of overshoot, and 15 of 20 PX4 landings tripped it)
+                max_height=max(s.max_height, 3.5),
                 command_delay=sc.command_delay if model is None else model.delay,
                 **({} if model is None else {"model": model}))
     proc = SitlProcess(vehicle, sitl, speedup, instance, sitl_params(vehicle, sc))
@@ -111,7 +114,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         # (target mode: the autopilot's take-off to the approach height, where its precision
         # landing has room to close on the target before it touches down)
         drone = MavlinkVehicle(proc.lander_endpoint, target_mode=mode == "target",
-                               clock="autopilot",
+                               clock="autopilot", accelerometer=s.model.accelerometer,
                                takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0)
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
         on_sample = world.on_sample if observe is None else \
