@@ -121,7 +121,7 @@ def blocks_to_matrix(p: tuple) -> np.ndarray:
 #   x = (rx, ry, vx, vy, psi, omega, bx, by), b = odometry's velocity - the drone's true one,
 #   so r' = v + b - u; b a first-order Gauss-Markov process, b(k+1) = phi b(k) + noise.
 NXB = 8
-_R, _V, _B = [0, 1], [2, 3], [6, 7]
+_R, _V, _B = slice(0, 2), slice(2, 4), slice(6, 8)
 
 
 def bias_from_blocks(p: tuple, b_var: float) -> np.ndarray:
@@ -153,14 +153,21 @@ def cvb_predict(x: tuple, P: np.ndarray, dt: float, u: tuple, q: tuple) -> tuple
     return x, P
 
 
-def _linear_update(x: tuple, P: np.ndarray, idx: list, y: np.ndarray, R: np.ndarray):
-    """Update observing the states ``idx`` with innovation ``y``, noise ``R``; Joseph form."""
-    S = P[np.ix_(idx, idx)] + R
-    Si = np.linalg.inv(S)
-    K = P[:, idx] @ Si
-    IKH = np.eye(NXB)
-    IKH[:, idx] -= K
-    P = IKH @ P @ IKH.T + K @ R @ K.T
+def _linear_update(x: tuple, P: np.ndarray, idx, y: np.ndarray, R: np.ndarray):
+    """Update observing the states ``idx`` (a slice or a list) with innovation ``y``, noise
+    ``R``; Joseph form, written out: (I-KH) P (I-KH)' + K R K' = P - K HP - (K HP)' + K S K'
+    (HP: the observed rows)."""
+    HP = P[idx]
+    S = HP[:, idx] + R
+    if len(S) == 2:  # (closed form: numpy's inv is most of a 2x2 update's time)
+        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        det = a * d - b * c
+        Si = np.array([[d, -b], [-c, a]]) / det
+    else:
+        Si = np.linalg.inv(S)
+    K = HP.T @ Si
+    KHP = K @ HP
+    P = P - KHP - KHP.T + K @ S @ K.T
     return tuple(np.asarray(x) + K @ y), 0.5 * (P + P.T), float(y @ Si @ y)
 
 
