@@ -725,3 +725,12 @@ def test_the_stream_pruner_asks_three_times_two_seconds_apart_and_never_for_answ
         now[0] += 0.1
     assert [i for i, a in enumerate(asked) if a is not None] == [0, 20, 40]
     assert {a for a in asked if a is not None} == {74}
+    # two streams at once: their asks 0.1 s apart at least (21 at once froze PX4 SITL's link)
+    pruner = StreamPruner(clock=lambda: now[0])
+    gps = mav.gps_raw_int_encode(0, 3, 0, 0, 0, 0, 0, 0, 0, 10)
+    first = [(pruner.unread(hud), pruner.unread(gps)) for _ in range(1)]
+    now[0] += 0.05
+    second = (pruner.unread(gps),)
+    now[0] += 0.06
+    third = (pruner.unread(gps),)
+    assert first == [(74, None)] and second == (None,) and third == (24,)

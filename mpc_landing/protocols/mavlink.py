@@ -48,6 +48,7 @@ class Encoder:
 # TIMESYNC, STATUSTEXT (and the other answers a request gets: they come once)
 NOT_STREAMS = frozenset({0, 22, 77, 111, 253, 39, 40, 44, 47, 51, 148, 245, 300})
 PRUNE_TRIES, PRUNE_EVERY = 3, 2.0  # asks per message id, and s between them
+PRUNE_SPACING = 0.1  # s between any two asks (21 asks within 0.3 s froze PX4 SITL's link)
 
 
 class StreamPruner:
@@ -56,13 +57,15 @@ class StreamPruner:
     messages a second on each of its links, and parsing what nobody read starved the lander
     of the CPU (its 30 Hz step came 0.1-0.4 s late).  :meth:`unread` takes each message that
     no reader took and returns its id when it is time to ask again (up to
-    :data:`PRUNE_TRIES` times, :data:`PRUNE_EVERY` s apart, wall clock); None otherwise."""
+    :data:`PRUNE_TRIES` times, :data:`PRUNE_EVERY` s apart, and no two asks closer than
+    :data:`PRUNE_SPACING`, wall clock); None otherwise."""
 
     def __init__(self, clock=None):
         import time
 
         self._clock = clock or time.monotonic
         self._asked: dict[int, tuple[int, float]] = {}  # id -> (asks, when last)
+        self._last = -math.inf  # the latest ask, of any id
 
     def unread(self, msg) -> int | None:
         mid = msg.get_msgId()
@@ -70,9 +73,10 @@ class StreamPruner:
             return None
         n, last = self._asked.get(mid, (0, -math.inf))
         now = self._clock()
-        if n >= PRUNE_TRIES or now - last < PRUNE_EVERY:
+        if n >= PRUNE_TRIES or now - last < PRUNE_EVERY or now - self._last < PRUNE_SPACING:
             return None
         self._asked[mid] = (n + 1, now)
+        self._last = now
         return mid
 
 
