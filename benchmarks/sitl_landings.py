@@ -2,20 +2,24 @@
 offboard on the vehicle's identified model, and the autopilot's own precision landing fed by
 the same estimator (target mode), on the standing pad; each cell seeded landings with its
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
-land and the failures counted.
+land, the failures counted, and the loop's command period (p95, in the autopilot's time: 33 ms
+when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on 2 cores it did not).
 
     ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
         .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
         [--json docs/sitl_landings.json]
 
 The autopilots run side by side (one process each, their own ports); a cell's landings one
-after the other.  The models are experiments/models/<autopilot>.toml (``mpc-landing identify``).
+after the other.  On a 2-core machine run one autopilot at a time, and PX4 at ``--speedup 2``:
+at 5 its SIH took 0.6-0.9 of a core and the lander's loop fell behind (8 MPC landings: 0
+landed at 5, 6 at 3, 7 at 2).  The models are experiments/models/<autopilot>.toml (``mpc-landing identify``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections import Counter
@@ -47,10 +51,13 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
             t_start = states[0][0] if states else None
             dur = None if t_land is None or t_start is None else t_land - t_start
+            per = r.trial.command_periods_s  # (in the autopilot's time: the loop kept up?)
+            period = float(np.percentile(per, 95)) if len(per) else None
         except Exception as exc:  # noqa: BLE001 - a landing that could not run counts, named
             ok, err, fail, dur = False, None, f"{type(exc).__name__}: {exc}", None
+            period = None
         rows.append({"seed": seed0 + i, "success": bool(ok), "error_m": err,
-                     "time_to_land_s": dur, "failure": fail,
+                     "time_to_land_s": dur, "failure": fail, "command_period_p95_s": period,
                      "wall_s": time.monotonic() - t0})
         print(f"{kind} {controller} {mode} seed {seed0 + i}: {'ok' if ok else 'FAIL'} "
               f"err {'-' if err is None else f'{1000 * err:.0f} mm'} "
@@ -61,12 +68,14 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     lo, hi = wilson_interval(n_ok, len(rows))
     errs = [r["error_m"] for r in rows if r["success"] and r["error_m"] is not None]
     times = [r["time_to_land_s"] for r in rows if r["success"] and r["time_to_land_s"]]
+    periods = [r["command_period_p95_s"] for r in rows if r["command_period_p95_s"]]
     return {"autopilot": kind, "controller": controller if mode == "offboard" else
             "autopilot precision landing", "mode": mode, "runs": len(rows), "success": n_ok,
             "wilson95": [lo, hi],
             "error_median_m": float(np.median(errs)) if errs else None,
             "error_p95_m": float(np.percentile(errs, 95)) if errs else None,
             "time_to_land_median_s": float(np.median(times)) if times else None,
+            "command_period_p95_median_s": float(np.median(periods)) if periods else None,
             "failures": dict(Counter(failure_kind(r["failure"]) for r in rows
                                      if not r["success"])),
             "wall_s": sum(r["wall_s"] for r in rows), "landings": rows}
@@ -107,10 +116,11 @@ def main(argv=None) -> int:
                    for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
-          f"{a.speedup:g}, standing pad ({SCENARIO.name}); {time.monotonic() - t0:.0f} s wall")
+          f"{a.speedup:g}, standing pad ({SCENARIO.name}); {time.monotonic() - t0:.0f} s wall; "
+          f"{os.cpu_count()} cores")
     print("| autopilot | lander | success | Wilson 95 % | error median | p95 | time to land "
-          "| failures |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| command period p95 | failures |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for c in cells:
         def mm(v):
             return "-" if v is None else f"{1000 * v:.0f} mm"
@@ -119,9 +129,11 @@ def main(argv=None) -> int:
         t = "-" if c["time_to_land_median_s"] is None else f"{c['time_to_land_median_s']:.1f} s"
         who = c["controller"] + (" (offboard, identified model)" if c["mode"] == "offboard"
                                  else "")
+        per = c["command_period_p95_median_s"]
+        per = "-" if per is None else f"{1000 * per:.0f} ms"
         print(f"| {c['autopilot']} | {who} | {c['success']}/{c['runs']} | "
               f"{100 * lo:.0f}-{100 * hi:.0f} % | {mm(c['error_median_m'])} | "
-              f"{mm(c['error_p95_m'])} | {t} | {fails} |")
+              f"{mm(c['error_p95_m'])} | {t} | {per} | {fails} |")
     if a.json:
         a.json.write_text(json.dumps({"runs": a.runs, "seed": a.seed, "speedup": a.speedup,
                                       "cells": cells}, indent=1))
