@@ -223,7 +223,9 @@ class FakeVehicle:
                 mav.extended_sys_state_send(0, 1)
                 mav.sys_status_send(0, 0, 0, 0, 12000, 0, 87, 0, 0, 0, 0, 0, 0)
             mav.attitude_send(k, *self.attitude, 0.0, 0.0, 0.05)
-            mav.local_position_ned_send(k, 1.0, 2.0, -1.5, *self.velocity)
+            vn, ve, _ = self.velocity  # (a position consistent with it: time_boot_ms k)
+            mav.local_position_ned_send(k, 1.0 + vn * k / 1000, 2.0 + ve * k / 1000, -1.5,
+                                        *self.velocity)
             mav.distance_sensor_send(k, 2, 700, 150, 1, 0, 25, 0)
             mav.highres_imu_send(1000 * k, 0.3, 0.2, -9.8, *[0.0] * 10, 7)  # FRD
             if self.vfr_hud:
@@ -345,6 +347,16 @@ def test_mavsdk_decodes_the_clients_landing_target():
         assert (f["x"], f["y"], f["z"]) == pytest.approx((-1.25, 3.0, -0.35), abs=1e-6)
         assert f["frame"] == 1 and f["position_valid"] == 1 and f["type"] == 2
         assert f["time_usec"] == 12500000
+        # with a local position, the pad's height is the vehicle's less its measured height
+        # above the pad (PX4 SIH's EKF height stood 0.6 m off the floor): -1.9 + (1.2 - 0.35)
+        client.telemetry.position_ned = (-1.0, 2.5, -1.9)
+        got.clear()
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:
+            client.landing_target(13.0, (3.0, -1.25), (0.5, 0.25), 0.35)
+            time.sleep(0.1)
+        f = json.loads(got[-1].fields_json)
+        assert (f["x"], f["y"], f["z"]) == pytest.approx((-1.25, 3.0, -1.05), abs=1e-6)
     finally:
         m.destroy()
         s = client._sock

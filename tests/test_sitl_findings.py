@@ -119,3 +119,60 @@ def test_the_take_off_wait_runs_on_the_vehicle_s_clock_within_a_wall_bound():
     t0 = time.monotonic()
     assert not _wait_taken_off(Slow(0.0), "offboard", 0.5)  # (a stopped clock: the wall bound)
     assert time.monotonic() - t0 >= 1.9
+
+
+def _aided_flight(tau: float, bias, seconds: float = 30.0, step_at: float | None = None):
+    """A vehicle flying east at 1 m/s (then north), its EKF's velocity off by ``bias(t)``
+    (m/s, north, east), its local position the truth (a jump of 5 m north at ``step_at``: an
+    EKF reset); 30 Hz.  -> (the navdata's world velocities, the truth's, the dead-reckoned
+    displacement's error at the end, m)."""
+    tel = Telemetry(velocity_tau=tau)
+    dt, n, e = 1.0 / 30.0, 0.0, 0.0
+    got, true, reckoned = [], [], [0.0, 0.0]
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        vn, ve = (0.0, 1.0) if t < seconds / 2 else (1.0, 0.0)
+        n, e = n + vn * dt, e + ve * dt
+        jump = 5.0 if step_at is not None and t >= step_at else 0.0
+        bn, be = bias(t)
+        tel.take(MAV.local_position_ned_encode(int(1000 * t), n + jump, e, -2.0, vn + bn,
+                                               ve + be, 0.0), t)
+        tel.take(MAV.attitude_encode(int(1000 * t), 0.0, 0.0, 0.3, 0.0, 0.0, 0.0), t)
+        c, s = math.cos(tel.nav.yaw), math.sin(tel.nav.yaw)
+        vx, vy = tel.nav.velocity_body
+        w = (c * vx - s * vy, s * vx + c * vy)  # (world ENU)
+        got.append(w)
+        true.append((ve, vn))
+        reckoned[0] += w[0] * dt
+        reckoned[1] += w[1] * dt
+    err = math.hypot(reckoned[0] - e, reckoned[1] - n)
+    return got, true, err
+
+
+def test_the_velocity_is_aided_by_the_local_positions_rate():
+    # PX4 1.17 SIH: its EKF's velocity 0.25 m/s rms off SITL's truth, correlated over
+    # 2.5 s (identify), where its position's rate was 0.10 m/s off; flying on the velocity
+    # alone, the dead-reckoned search drifted 2-5 m from the pad in 30 s (ACQUIRE timeouts)
+    def bias(t):  # a slow error of 0.3-0.4 m/s
+        return 0.3 + 0.1 * math.sin(0.5 * t), -0.25
+
+    _, _, raw = _aided_flight(0.0, bias)
+    got, true, aided = _aided_flight(1.0, bias)
+    assert raw > 10.0  # the velocity's own integral (30 s of 0.4 m/s)
+    # the position's: no drift, only the filter's lag, tau x the error (0.5 m/s here)
+    assert aided < 0.55
+    late = [math.hypot(g[0] - w[0], g[1] - w[1]) for g, w in zip(got[300:], true[300:])]
+    assert max(late) < 0.2  # the slow error taken out (the fast turn at 15 s: the filter's lag)
+    # a consistent EKF (ArduCopter SITL: position and velocity agree) is left as it is
+    got, true, err = _aided_flight(1.0, lambda t: (0.0, 0.0))
+    assert max(math.hypot(g[0] - w[0], g[1] - w[1]) for g, w in zip(got, true)) < 0.04
+    # an EKF reset (a 5 m step of the position) is no rate: no spike in the velocity
+    got, true, _ = _aided_flight(1.0, lambda t: (0.0, 0.0), step_at=7.0)
+    assert max(math.hypot(g[0] - w[0], g[1] - w[1]) for g, w in zip(got, true)) < 0.04
+
+
+def test_the_velocity_aid_refuses_a_bad_time_constant():
+    with pytest.raises(ValueError, match="velocity_tau"):
+        Telemetry(velocity_tau=float("nan"))
+    with pytest.raises(ValueError, match="velocity_tau"):
+        Telemetry(velocity_tau=-1.0)

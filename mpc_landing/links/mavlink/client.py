@@ -41,7 +41,7 @@ from ...protocols.mavlink_flavours import GUID_OPTIONS_THRUST
 from ...protocols.mavlink import (Encoder, MavlinkError, StreamPruner, mavlink_module,
                                   parse_datagram, parse_endpoint)
 from .settings import ARDUPILOT_MODES, PX4_MODES, autopilot_params
-from .telemetry import KINDS as TELEMETRY, Telemetry
+from .telemetry import KINDS as TELEMETRY, VELOCITY_TAU, Telemetry
 from ..gates import LinkHealth, finite_command
 from .thrust import ClimbRateThrust, VerticalSpeedThrust
 
@@ -74,12 +74,14 @@ class MavlinkVehicle(LinkHealth):
     of :mod:`mpc_landing.links.camera` (its :attr:`video` is the loop's camera), or None.
     Times are seconds of :meth:`now`: with ``clock="wall"`` the wall clock since the link was
     made, with ``clock="autopilot"`` the autopilot's ``time_boot_ms`` (a SITL at a speed-up:
-    the lander steps on simulated time; the link's silence stops stay in wall seconds)."""
+    the lander steps on simulated time; the link's silence stops stay in wall seconds).
+    ``velocity_tau``: the navdata's velocity is the EKF's with its error slower than this
+    taken out by its local position's rate (s; 0: the EKF's alone; :mod:`.telemetry`)."""
 
     def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
                  source: tuple[int, int] = (1, 191), target_mode: bool = False,
                  takeoff_altitude: float = 1.0, clock: str = "wall",
-                 accelerometer: bool = True):
+                 accelerometer: bool = True, velocity_tau: float = VELOCITY_TAU):
         if clock not in CLOCKS:
             raise ValueError(f"clock: one of {', '.join(CLOCKS)}, got {clock!r}")
         self.clock = clock
@@ -107,7 +109,7 @@ class MavlinkVehicle(LinkHealth):
         self._fault: str | None = None
         self.rejected: dict[str, int] = {}  # what the link dropped, by reason
         self.foreign: dict[tuple[str, int], int] = {}  # heartbeats from other hosts
-        self.telemetry = Telemetry()
+        self.telemetry = Telemetry(velocity_tau)
         self.armed = False
         self.system_status = 0
         self.custom_mode = 0
@@ -468,7 +470,13 @@ class MavlinkVehicle(LinkHealth):
         if nav is None:
             return
         if self.autopilot == "px4":
-            x, y, z = enu_to_ned(pad_world[0], pad_world[1], pad_height)
+            # (the pad's height in the local frame: the vehicle's, less its measured height
+            # above the pad; PX4 SIH's EKF height stood 0.6 m off the floor after its
+            # take-off, and its final approach compares the target's height with its own)
+            x, y, _ = enu_to_ned(pad_world[0], pad_world[1], 0.0)
+            position = self.telemetry.position_ned
+            z = -pad_height if position is None else \
+                position[2] + max(nav.altitude - pad_height, 0.0)
             frame = 1
         else:
             roll, pitch, yaw = euler_flu_to_frd(nav.roll, nav.pitch, nav.yaw)

@@ -2,7 +2,8 @@
 
 :class:`Telemetry` takes the decoded messages of the vehicle's system and keeps the latest
 :class:`~mpc_landing.messages.Navdata`, made on each ``ATTITUDE`` from it and the latest
-``LOCAL_POSITION_NED`` (velocity), ``DISTANCE_SENSOR`` (height, when one in the sensor's own
+``LOCAL_POSITION_NED`` (velocity, its slow error taken out by the same message's position:
+:class:`PositionAidedVelocity`), ``DISTANCE_SENSOR`` (height, when one in the sensor's own
 range came within 0.5 s; else the local position's, shifted by its offset from the last such
 reading: PX4 SIH's EKF put the pad 0.54 m below the vehicle on it), ``EXTENDED_SYS_STATE`` (landed state), ``SYS_STATUS`` (battery) and the
 accelerometer (PX4's ``HIGHRES_IMU`` or ArduPilot's ``SCALED_IMU``, when one came within
@@ -26,14 +27,49 @@ _FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
                  "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
                  "HIGHRES_IMU": ("xacc", "yacc")}
 FRESH = 0.5  # s: a height or accelerometer reading this recent goes into the navdata
+VELOCITY_TAU = 1.0  # s, below which frequency the local position's rate corrects the velocity
+POSITION_GAP = 0.5  # s: local positions farther apart than this are no rate
+POSITION_STEP = 3.0  # m/s: a rate this far off the velocity is a reset of the position
+
+
+class PositionAidedVelocity:
+    """The EKF's horizontal velocity, its error slower than ``tau`` taken out by the rate of
+    the EKF's own (GNSS-aided) position: a complementary filter, ``v + LP_tau(dp/dt - v)``.
+    Its integral follows the local position (drift bounded by the position's error) where
+    the velocity's own integral drifts: PX4 1.17 SIH's velocity was 0.28 m/s rms off
+    SITL's truth and correlated over seconds, its position's rate 0.10 m/s (docs/sitl.md).
+    ``tau`` 0: the velocity as it comes.  Times: the autopilot's (``time_boot_ms``)."""
+
+    def __init__(self, tau: float = VELOCITY_TAU):
+        if not tau >= 0.0:
+            raise ValueError(f"velocity_tau: a time constant >= 0 s, got {tau!r}")
+        self.tau = tau
+        self.correction = (0.0, 0.0)  # m/s, north, east
+        self._last: tuple[float, float, float] | None = None  # (s, north m, east m)
+
+    def __call__(self, t: float, north: float, east: float, vn: float, ve: float):
+        """One local position and velocity at autopilot time ``t`` -> (vn, ve) aided."""
+        if self.tau <= 0.0:
+            return vn, ve
+        last, self._last = self._last, (t, north, east)
+        if last is not None and 0.0 < t - last[0] <= POSITION_GAP:
+            dt = t - last[0]
+            dn, de = (north - last[1]) / dt - vn, (east - last[2]) / dt - ve
+            if math.hypot(dn, de) <= POSITION_STEP:  # (else a reset: no rate)
+                a = min(1.0, dt / self.tau)
+                cn, ce = self.correction
+                self.correction = (cn + a * (dn - cn), ce + a * (de - ce))
+        cn, ce = self.correction
+        return vn + cn, ve + ce
 KINDS = frozenset({*_FLOAT_FIELDS, "SCALED_IMU", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE",
                    "SYS_STATUS"})
 
 
 class Telemetry:
-    """The latest navdata from a vehicle's telemetry messages (times: the link's clock)."""
+    """The latest navdata from a vehicle's telemetry messages (times: the link's clock);
+    ``velocity_tau``: :class:`PositionAidedVelocity`'s time constant (0: the EKF's velocity)."""
 
-    def __init__(self):
+    def __init__(self, velocity_tau: float = VELOCITY_TAU):
         self.nav: Navdata | None = None  # the latest sample, None before an ATTITUDE
         self.t = -math.inf  # s, when the latest ATTITUDE came
         self.times: deque[float] = deque(maxlen=600)  # s, the ATTITUDE arrivals
@@ -46,6 +82,7 @@ class Telemetry:
         self._accel: tuple[float, float, float] | None = None  # (arrival, m/s^2 x, y FLU)
         self._landed_state = 0
         self._battery = 1.0
+        self._aided = PositionAidedVelocity(velocity_tau)
 
     def take(self, msg, t: float) -> None:
         """Fuse one message of a kind in :data:`KINDS` that came at ``t`` (s)."""
@@ -63,7 +100,8 @@ class Telemetry:
             if not all(abs(v) <= LOCAL_POSITION_MAX for v in (msg.x, msg.y, msg.z)):
                 self.bad += 1
                 return
-            self.velocity_ned = (msg.vx, msg.vy, msg.vz)
+            vn, ve = self._aided(msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.vx, msg.vy)
+            self.velocity_ned = (vn, ve, msg.vz)
             self.position_ned = (msg.x, msg.y, msg.z)
         elif kind == "HIGHRES_IMU":  # PX4: m/s^2, body FRD
             x, y, _ = frd_to_flu(msg.xacc, msg.yacc, 0.0)
