@@ -377,3 +377,38 @@ def test_a_descent_or_a_climb_held_at_the_pads_height_is_a_contact_too():
             seq.step(t, inp(height=0.01, vz=0.3, tracking=tracking, rel_std=0.5))
         assert seq.state == State.TOUCHDOWN, state
         assert seq.events[-1].reason == why + " (0.01 m above the pad for 0.2 s)"
+
+
+def test_target_mode_keeps_landing_until_the_pad_is_well_off():
+    # PX4 1.17 SITL starts its precision landing afresh on every mode change: flipping
+    # between "land" and "goto" at 0.3 m, it hovered 120 s and never descended
+    from types import SimpleNamespace
+
+    from mpc_landing.messages import Navdata
+    from mpc_landing.onboard.lander import Lander, LanderSettings
+
+    lander = Lander(LanderSettings(mode="target"))
+    lander.start(0.0, (0.0, 0.0))
+    est, seq = lander.estimator, lander.sequencer
+    seq._go(0.0, State.APPROACH, "test")
+    nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 1.5)
+    out = SimpleNamespace(offset=(0.0, 0.0), yaw_offset_ref=0.0)
+
+    def action(x, seen=True):
+        est.last_accepted = est.t if seen else None  # (a fix just now, or none yet)
+        return lander._target_setpoint(0.0, nav, (x, 0.0), 0.0, out, False).action
+
+    assert action(0.5) == "goto"  # over the estimate first
+    assert action(0.2) == "land"  # within target_land_radius: land
+    assert action(0.5) == "land"  # and it goes on landing ...
+    assert action(0.9) == "land"
+    assert action(1.1) == "goto"  # ... until the pad is target_leave_radius off
+    assert action(0.5) == "goto"
+    assert action(0.2) == "land"
+    assert action(0.2, seen=False) == "goto"  # or lost
+    assert action(0.2) == "land"
+    low = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 0.2)  # (below the camera's view)
+    est.last_accepted = None
+    assert lander._target_setpoint(0.0, low, (0.2, 0.0), 0.0, out, False).action == "land"
+    with pytest.raises(ValueError, match="target_leave_radius"):
+        LanderSettings(target_land_radius=0.5, target_leave_radius=0.4)

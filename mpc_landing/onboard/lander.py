@@ -65,6 +65,10 @@ class LanderSettings:
     # land (ArduPilot's LAND sinks while it closes on the target: from an estimate that never
     # put the pad in the camera's narrow view it lands beside it)
     target_land_radius: float = 0.3
+    # m, target mode: once landing, the autopilot is asked to fly over the estimate again only
+    # when the pad is lost or this far off (PX4 starts its precision landing afresh on every
+    # mode change: flipping at 0.3 m, it never descended in 120 s)
+    target_leave_radius: float = 1.0
     # m above the pad the "goto" flies at: the camera sees +-1.0 x +-0.56 m of floor there, and
     # an autopilot's overshoot stays under the trial's 3 m ceiling (the search height, 2.7 m,
     # did not: 3.01 m)
@@ -83,6 +87,8 @@ class LanderSettings:
                   ("navdata_history", 0 < self.navdata_history < 60, "in (0, 60) s"),
                   ("target_std", 0 < self.target_std < math.inf, "finite and > 0 m"),
                   ("target_land_radius", 0 < self.target_land_radius <= 5, "in (0, 5] m"),
+                  ("target_leave_radius", self.target_land_radius <= self.target_leave_radius
+                   <= 10, "in [target_land_radius, 10] m"),
                   ("target_goto_height", 0.3 <= self.target_goto_height <= 10,
                    "in [0.3, 10] m"))
         for name, ok, what in checks:
@@ -110,6 +116,7 @@ class Lander:
         self.wind = WindEstimator(wind, m.p) if spec(s.controller).uses_wind else None
         self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
         self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
+        self._landing = False  # target mode: APPROACH asked the autopilot to land
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay,
                                              s.model)
         self._nav: deque[tuple[float, Navdata]] = deque()
@@ -220,9 +227,16 @@ class Lander:
         drone, world) while the estimate is good to ``target_std`` and the vehicle flies."""
         est, seq = self.estimator, self.sequencer
         action = _TARGET_ACTIONS.get(seq.state, "land")
-        if seq.state == State.APPROACH and (
-                est.lost or math.hypot(x[0], x[1]) >= self.settings.target_land_radius):
-            action = "goto"
+        if seq.state == State.APPROACH:
+            radius = self.settings.target_leave_radius if self._landing else \
+                self.settings.target_land_radius
+            # (below final_height the camera sees the pad no more: the landing goes on blind;
+            # PX4 SITL lost it at 0.1 m, and the goto climbed it back to 2 m)
+            blind = self._landing and \
+                nav.altitude - self.settings.pad_height <= self.settings.sequencer.final_height
+            if (est.lost and not blind) or math.hypot(x[0], x[1]) >= radius:
+                action = "goto"
+            self._landing = action == "land"
         if action == "turn":
             if self._heading is None:  # (fixed on entering ALIGN: the hull's nearest heading)
                 self._heading = wrap_angle(nav.yaw - yaw_offset + out.yaw_offset_ref)

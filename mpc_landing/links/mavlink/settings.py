@@ -16,6 +16,11 @@ ARDUPILOT_MODES = {"hold": 5, "offboard": 20, "land": 9, "guided": 4}
 # PLD_HACC_RAD, ArduPilot PLND_XY_DIST_MAX; both default to 0.2 m, the edge of the hull's
 # working space at 0 deg, 0.197 m): half of that space, so that it lands where the flaps centre
 PRECLAND_RADIUS = 0.1
+# m, PX4: its precision landing descends once within PLD_HACC_RAD on each axis for 2 s, and
+# then follows the target down (ArduPilot's PLND_XY_DIST_MAX holds the descent all the way
+# down): its default, as PX4 1.17 SIH's position hold wandered +-0.1-0.3 m over the truth
+PX4_PRECLAND_RADIUS = 0.2
+PX4_SEARCH_ALTITUDE = 2.2  # m (the lander's own target-mode search flies at 2.2 m)
 
 
 def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
@@ -32,7 +37,9 @@ def autopilot_params(autopilot: str, limits: Limits, target_mode: bool) -> dict:
              "COM_OBL_RC_ACT": 5.0, "COM_DL_LOSS_T": 2.0, "NAV_DLL_ACT": 3.0}
         if target_mode:
             p["LTEST_MODE"] = 1.0  # the landing target moves
-            p["PLD_HACC_RAD"] = PRECLAND_RADIUS
+            p["PLD_HACC_RAD"] = PX4_PRECLAND_RADIUS
+            # its search climbs to this above home (default 10 m: the trial's ceiling)
+            p["PLD_SRCH_ALT"] = PX4_SEARCH_ALTITUDE
         return p
     # (WPNAV_SPEED_UP / _DN, cm/s: the climb rate the attitude target's thrust field spans)
     p = {"ANGLE_MAX": 100.0 * math.degrees(limits.tilt_max),
