@@ -29,7 +29,7 @@ HEIGHT = 2.0  # m
 def main(argv=None) -> int:
     ap = Parser(prog="sitl_position_hold", description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", choices=VEHICLES, default="px4-sitl")
-    ap.add_argument("--speedup", type=number(0.0, 50.0), default=2.0)
+    ap.add_argument("--speedup", type=number(1.0, 50.0, low_open=False), default=2.0)
     ap.add_argument("--instance", type=int, default=4)
     ap.add_argument("--step", type=number(0.1, 10.0), default=1.0, help="m east")
     ap.add_argument("--seconds", type=number(5.0, 120.0), default=24.0,

@@ -44,6 +44,10 @@ CASES = [
     ("study_kill_resume.py", ["0"], "argument kills: must be 1"),
     ("sitl_truth_gap.py", ["--vehicle", "glider"], "invalid choice: 'glider'"),
     ("sitl_truth_gap.py", ["--speedup", "0"], "argument --speedup: must be finite and in (0, 100]"),
+    ("sitl_truth_gap.py", ["--velocity-tau", "-1"], "argument --velocity-tau: must be finite"),
+    ("sitl_position_hold.py", ["--vehicle", "glider"], "invalid choice: 'glider'"),
+    ("sitl_position_hold.py", ["--speedup", "0.5"], "argument --speedup: must be finite"),
+    ("sitl_position_hold.py", ["--step", "nan"], "argument --step: must be finite"),
 ]
 
 

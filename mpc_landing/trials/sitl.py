@@ -74,12 +74,14 @@ def booted(proc, drone, truth):
 def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = "mpc",
                   mode: str = "offboard", sitl=None, speedup: float = 5.0, instance: int = 0,
                   log_dir=None, settings=None, install_signals: bool = False,
-                  mechanics: str = "physics", model=None, observe=None) -> RehearsalResult:
+                  mechanics: str = "physics", model=None, observe=None,
+                  velocity_tau: float | None = None) -> RehearsalResult:
     """One landing on a SITL autopilot (``vehicle``: "ardupilot-sitl" or "px4-sitl"; ``sitl``:
     its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``; ``model``: the
     vehicle's identified :class:`~mpc_landing.model.VehicleModel` (its delay is the command
     delay the controllers model), else the AR.Drone's with the scenario's delay.
-    ``observe(sample)`` sees every truth sample (on the truth link's thread)."""
+    ``observe(sample)`` sees every truth sample (on the truth link's thread);
+    ``velocity_tau``: the link's velocity aid (s; None: its default, :mod:`..links.mavlink.telemetry`)."""
     from ..heliport.client import HeliportClient
     from ..heliport.firmware import SimulatedHeliport
     from ..heliport.link import SerialHeliport
@@ -115,7 +117,8 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         # landing has room to close on the target before it touches down)
         drone = MavlinkVehicle(proc.lander_endpoint, target_mode=mode == "target",
                                clock="autopilot", accelerometer=s.model.accelerometer,
-                               takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0)
+                               takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0,
+                               **({} if velocity_tau is None else {"velocity_tau": velocity_tau}))
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
         on_sample = world.on_sample if observe is None else \
             (lambda sample: (observe(sample), world.on_sample(sample)))
