@@ -58,6 +58,7 @@ def main(argv=None) -> int:
     ap.add_argument("--vehicle", choices=VEHICLES, default="px4-sitl")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--speedup", type=number(0.0, 100.0), default=5.0)
+    ap.add_argument("--instance", type=int, default=0, help="the SITL's instance (its ports)")
     ap.add_argument("--velocity-tau", type=number(0.0, 10.0, "s", low_open=False), default=None,
                     help="the link's velocity aid (s; 0: the EKF's velocity alone)")
     ap.add_argument("--json", type=Path)
@@ -72,6 +73,7 @@ def main(argv=None) -> int:
         try:
             r = rehearse_sitl(args.vehicle, SCENARIO, seed=args.seed, speedup=args.speedup,
                               model=model, log_dir=logs, velocity_tau=args.velocity_tau,
+                              instance=args.instance,
                               observe=lambda s: rows.append(
                                   (s.t, s.x, s.y, s.z, s.roll, s.pitch, s.yaw, s.vx, s.vy,
                                    s.vz)))

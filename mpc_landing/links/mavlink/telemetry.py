@@ -27,7 +27,7 @@ _FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
                  "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
                  "HIGHRES_IMU": ("xacc", "yacc")}
 FRESH = 0.5  # s: a height or accelerometer reading this recent goes into the navdata
-VELOCITY_TAU = 0.2  # s: the local position's rate corrects the velocity's error slower than this
+VELOCITY_TAU = 1.0  # s: the local position's rate corrects the velocity's error slower than this
 POSITION_GAP = 0.5  # s: local positions farther apart than this are no rate
 POSITION_STEP = 3.0  # m/s: a rate this far off the velocity is a reset of the position
 
@@ -39,8 +39,10 @@ class PositionAidedVelocity:
     the velocity's own integral drifts: PX4 1.17 SIH's velocity was 0.26-0.31 m/s rms off
     SITL's truth (east), the filter's with ``tau`` 1 s 0.20-0.21, 0.2 s 0.14-0.15, 0.1 s
     0.13 (three offboard landings' local positions; `benchmarks/sitl_truth_gap.py
-    --velocity-tau`).  ``tau`` 0: the velocity as it comes.  Times: the autopilot's
-    (``time_boot_ms``)."""
+    --velocity-tau`).  1 s, not less: the controllers fly on this velocity too, and with
+    0.2 s the position's faster noise moved the MPC's touchdowns on PX4 SITL from a median
+    of 29 mm (14/20 landed) to 96 mm (9/11).  ``tau`` 0: the velocity as it comes.  Times:
+    the autopilot's (``time_boot_ms``)."""
 
     def __init__(self, tau: float = VELOCITY_TAU):
         if not tau >= 0.0:
