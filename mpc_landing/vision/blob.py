@@ -147,9 +147,13 @@ class BlobDetector:
         # pixel count, box and centroid.  A disc's colour is the hue class (a LUT) at its
         # centroid; a blob whose centroid is not on it (a ring) takes its first pixel's.
         mask = cv2.inRange(hsv, (0, s.min_saturation, vmin), (179, 255, 255))
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        hue = hsv[..., 0]
+        # (16-bit labels, a fifth faster: 8-connected components are at most a quarter of
+        # the pixels, isolated ones every other row and column)
         H, W = mask.shape
+        ltype = cv2.CV_16U if ((H + 1) // 2) * ((W + 1) // 2) < 65535 else cv2.CV_32S
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8,
+                                                                   ltype=ltype)
+        hue = hsv[..., 0]
         bx, by, bw, bh, area = stats.T
         fill = area / (bw * bh)
         # the largest disc a pad shows (at 0.3 m, with the size check's 1.6 tolerance)
@@ -171,11 +175,11 @@ class BlobDetector:
             colour_of[j] = self._lut[hue[top, first]]
         magenta = self._magenta
         found: dict = {}
-        rings = [(-area[lab], lab) for lab, ci in zip(labs.tolist(), colour_of.tolist())
-                 if ci == magenta and fill[lab] < 0.6]  # a ring (the thesis: a blob)
+        ring_labs = labs[(colour_of == magenta) & (fill[labs] < 0.6)]  # (the thesis: a blob)
+        rings = sorted(zip((-area[ring_labs]).tolist(), ring_labs.tolist()))
         if rings and s.strict:
             # the largest first; a whole ring before a broken one
-            for _, lab in sorted(rings)[:s.candidates]:
+            for _, lab in rings[:s.candidates]:
                 ring = self._ring(*self._boundaries(labels, stats[lab], lab), (W, H), k,
                                   origin)
                 if ring is not None and ("ring" not in found or not ring[2]):
