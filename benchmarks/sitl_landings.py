@@ -34,7 +34,7 @@ CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells
 
 
 def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
-             speedup: float) -> dict:
+             speedup: float, instance: int = 0) -> dict:
     from mpc_landing.model import VehicleModel
     from mpc_landing.stats import failure_kind
     from mpc_landing.trials.sitl import rehearse_sitl
@@ -45,7 +45,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
         t0 = time.monotonic()
         try:
             r = rehearse_sitl(kind, SCENARIO, seed0 + i, controller, mode, speedup=speedup,
-                              model=model)  # (target mode: its estimator)
+                              model=model, instance=instance)  # (target mode: its estimator)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
@@ -81,8 +81,9 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
             "wall_s": sum(r["wall_s"] for r in rows), "landings": rows}
 
 
-def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells) -> list[dict]:
-    return [run_cell(kind, c, m, runs, seed0, speedup) for c, m in cells]
+def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells,
+                  instance: int = 0) -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup, instance) for c, m in cells]
 
 
 def main(argv=None) -> int:
@@ -93,6 +94,8 @@ def main(argv=None) -> int:
     ap.add_argument("--autopilots", default="ardupilot-sitl,px4-sitl")
     ap.add_argument("--cells", default=",".join(f"{c}:{m}" for c, m in CELLS),
                     help="controller:mode pairs (mode offboard or target)")
+    ap.add_argument("--instance", type=int, default=0, choices=range(10),
+                    help="the SITLs' instance (their ports): two runs side by side")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     cells = []
@@ -112,7 +115,7 @@ def main(argv=None) -> int:
             return 2
     t0 = time.monotonic()
     with ProcessPoolExecutor(len(kinds)) as pool:
-        futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells)
+        futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance)
                    for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
