@@ -235,6 +235,10 @@ class VehicleModel:
     odometry_bias_std: float = 0.0
     odometry_bias_tau: float = 5.0
     accelerometer: bool = True
+    # rad, 1-sigma of its attitude estimate against the truth, per axis: how far a camera fix
+    # cast with it is off (height x this; the AR.Drone's assumed 0.005, PX4 1.17 SIH's EKF
+    # measured 0.02-0.03 rad against SITL's truth)
+    attitude_std: float = 0.005
 
     def __post_init__(self):
         p = tuple(float(v) for v in self.p)
@@ -253,7 +257,8 @@ class VehicleModel:
                   ("Ts", 0 < self.Ts <= 1, "in (0, 1] s"),
                   ("odometry_bias_std", 0 <= self.odometry_bias_std <= 5, "in [0, 5] m/s"),
                   ("odometry_bias_tau", 0 < self.odometry_bias_tau <= 600, "in (0, 600] s"),
-                  ("accelerometer", isinstance(self.accelerometer, bool), "true or false"))
+                  ("accelerometer", isinstance(self.accelerometer, bool), "true or false"),
+                  ("attitude_std", 0 < self.attitude_std <= 0.5, "in (0, 0.5] rad"))
         for name, ok, what in checks:
             if not ok:
                 value = dict(zip(("p0", "p1", "p2", "p3"), p)).get(name, getattr(self, name, None))
@@ -292,6 +297,7 @@ class VehicleModel:
                  f"odometry_bias_std = {self.odometry_bias_std!r}  # m/s",
                  f"odometry_bias_tau = {self.odometry_bias_tau!r}  # s",
                  f"accelerometer = {str(self.accelerometer).lower()}",
+                 f"attitude_std = {self.attitude_std!r}  # rad",
                  f"# derived: {self.speed_per_tilt:.2f} m/s per rad of tilt, tilt time constant "
                  f"{self.tilt_time_constant:.3f} s, velocity time constant "
                  f"{self.velocity_time_constant:.2f} s"]
@@ -309,7 +315,8 @@ class VehicleModel:
 
         data = read_toml(path, ModelFileError)
         known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
-                 "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer"}
+                 "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer",
+                 "attitude_std"}
         unknown = sorted(set(data) - known - {"identification"})
         if unknown:
             raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "

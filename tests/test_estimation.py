@@ -573,3 +573,28 @@ def test_the_biased_filter_has_eight_states_and_the_odometrys_view_of_the_pad():
     assert PadEstimator().apparent_velocity == (0.0, 0.0)
     with pytest.raises(ValueError, match="odometry_bias_tau"):
         EstimatorSettings(odometry_bias_std=0.2, odometry_bias_tau=0.0)
+
+
+def test_a_fix_is_as_uncertain_as_the_vehicles_attitude():
+    # PX4 1.17 SIH's attitude 0.02-0.03 rad off SITL's truth (the AR.Drone's assumed 0.005):
+    # at 2.5 m a fix is off by ~6 cm, which the filter must expect, not gate out
+    from mpc_landing.messages import PadFix
+    from mpc_landing.onboard.lander import Lander, LanderSettings
+    from mpc_landing.model import VehicleModel
+    from mpc_landing.vision.camera import AR_DRONE2_BOTTOM
+
+    cam = AR_DRONE2_BOTTOM
+    fix = PadFix(0.0, np.array([cam.cx, cam.cy]), None, np.eye(2) * 0.5, None, ("ring",), "t")
+    tight = fix_to_measurement(fix, cam, 2.5, 0.0, 0.0, 0.0)
+    loose = fix_to_measurement(fix, cam, 2.5, 0.0, 0.0, 0.0, attitude_std=0.025)
+    # (the attitude's share: (height x std)^2 per axis, the rest unchanged)
+    assert loose.R_r[0][0] - tight.R_r[0][0] == pytest.approx((2.5 * 0.025) ** 2 - (2.5 * 0.005) ** 2)
+    # and the lander casts its fixes with its model's
+    model = VehicleModel("quad", (0.17, 0.83, -0.0055, 0.99), attitude_std=0.025)
+    lander = Lander(LanderSettings(model=model, pad_height=0.0))
+    got = []
+    lander.estimator.update_camera = lambda m: got.append(m)
+    from mpc_landing.messages import Navdata, Sensors
+    nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 2.5)
+    lander.track(0.0, Sensors(0.0, nav, (fix,)))
+    assert got and got[0].R_r[0][0] == pytest.approx(loose.R_r[0][0])

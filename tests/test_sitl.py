@@ -117,7 +117,10 @@ def test_identify_gives_a_quadrotor_unlike_the_ar_drone(kind):
     from mpc_landing.trials.identify import identify_sitl
 
     binary = _binary(kind)
-    model, fits, rec = identify_sitl(kind, binary, 5.0, instance=4)
+    # (on the EKF's own velocity: with the link's aid from the local position, PX4 SIH's
+    # roll-velocity fit at speed-up 5 fell to 18-27 % and its acceleration per tilt spread
+    # over 10.8-12.1 m/s^2, 7.2-8.1 at 2; the physics is checked on the plain signal)
+    model, fits, rec = identify_sitl(kind, binary, 5.0, instance=4, velocity_tau=0.0)
     assert 0.05 < model.tilt_time_constant < 0.5 < AR_DRONE.tilt_time_constant
     accel_per_tilt = model.speed_per_tilt / model.velocity_time_constant  # m/s^2 per rad
     assert accel_per_tilt == pytest.approx(9.81, rel=0.25)
@@ -132,3 +135,11 @@ def test_identify_gives_a_quadrotor_unlike_the_ar_drone(kind):
         assert rms > ODOMETRY_WHITE and model.odometry_bias_std == pytest.approx(rms)
     else:
         assert rms < ODOMETRY_WHITE and model.odometry_bias_std == 0.0
+    # and its attitude's (a camera fix is cast with it): PX4 SIH's EKF 0.02-0.03 rad off,
+    # ArduCopter's within the AR.Drone's assumed 0.005
+    from mpc_landing.trials.identify import ATTITUDE_STD
+    att = fits["attitude_error_rms_rad"]
+    if kind == "px4-sitl":
+        assert att > 2 * ATTITUDE_STD and model.attitude_std == pytest.approx(att)
+    else:
+        assert att < ATTITUDE_STD and model.attitude_std == ATTITUDE_STD

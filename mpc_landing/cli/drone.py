@@ -361,7 +361,8 @@ def cmd_identify(args) -> int:
         if args.vehicle is not None:
             binary = sitl_binary(args.vehicle, args.sitl)
             print(f"identify: {args.vehicle} at speed-up {args.speedup:g} ...", flush=True)
-            model, fits, _ = identify_sitl(args.vehicle, binary, args.speedup, s)
+            model, fits, _ = identify_sitl(args.vehicle, binary, args.speedup, s,
+                                           instance=args.instance)
         else:
             from ..links.mavlink.client import MavlinkVehicle
 
@@ -398,6 +399,9 @@ def cmd_identify(args) -> int:
            f"correlated over {fits['odometry_error_tau_s']:.1f} s"
            + (" (the pad filter carries it as states)" if model.odometry_bias_std > 0 else "")]
           if "odometry_error_rms_m_s" in fits else []),
+        *([f"  attitude against SITL's truth: {fits['attitude_error_rms_rad']:.4f} rad rms"
+           + (" (the camera fixes' covariance takes it)" if model.attitude_std > 0.005 else "")]
+          if "attitude_error_rms_rad" in fits else []),
         f"model file: {args.out} (fly it: --model {args.out})"])
     return 0
 
@@ -488,6 +492,8 @@ def add_parsers(sub) -> None:
     idp.add_argument("--sitl", help="the SITL binary")
     idp.add_argument("--speedup", type=number(1, 50, low_open=False), default=5.0,
                      help="SITL: simulated seconds per wall second")
+    idp.add_argument("--instance", type=count(0, 9), default=0,
+                     help="SITL: the instance (its own ports: beside another run)")
     idp.add_argument("--out", type=Path, required=True, help="the model file to write (TOML)")
     idp.add_argument("--name", default="vehicle", help="the model's name (with --mavlink)")
     idp.add_argument("--altitude", type=number(0.5, 10, "m"), default=2.0,

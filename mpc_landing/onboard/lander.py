@@ -164,7 +164,7 @@ class Lander:
             nv = self._navdata_at(fix.t)
             est.update_camera(fix_to_measurement(
                 fix, s.camera, max(nv.altitude - s.pad_height, 0.05), nv.roll, nv.pitch,
-                nv.yaw))
+                nv.yaw, attitude_std=s.model.attitude_std))
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
 

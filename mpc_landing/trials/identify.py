@@ -219,6 +219,20 @@ def odometry_error(rec: StepRecord, truth: np.ndarray) -> tuple[float, float]:
     return rms, max(0.1, float(tau))
 
 
+ATTITUDE_STD = 0.005  # rad: the attitude error a fix's covariance assumes unless measured more
+
+
+def attitude_error(rec: StepRecord, truth: np.ndarray) -> float:
+    """The navdata's pitch and roll against the truth's (``truth`` rows ``t, pitch, roll``,
+    the same clock) over the step flight: the error's rms per axis (rad, its mean included: a
+    fix cast with a biased attitude is off by it too)."""
+    if len(truth) < 2:
+        raise IdentifyError("no truth to measure the attitude against")
+    e = np.stack([rec.attitude[:, 0] - np.interp(rec.t, truth[:, 0], truth[:, 1]),
+                  rec.attitude[:, 1] - np.interp(rec.t, truth[:, 0], truth[:, 2])])
+    return float(np.sqrt(np.mean(e ** 2)))
+
+
 def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "vehicle",
              source: str = "mpc-landing identify") -> tuple:
     """Set up ``vehicle``, fly the steps, fit: ``(model, fits, record)``."""
@@ -234,8 +248,11 @@ def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "veh
 
 
 def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySettings =
-                  IdentifySettings(), instance: int = 0) -> tuple:
-    """:func:`identify` on a SITL autopilot (``kind``: "ardupilot-sitl" or "px4-sitl")."""
+                  IdentifySettings(), instance: int = 0, velocity_tau: float | None = None
+                  ) -> tuple:
+    """:func:`identify` on a SITL autopilot (``kind``: "ardupilot-sitl" or "px4-sitl");
+    ``velocity_tau``: the link's velocity aid (None: its default; 0: the EKF's velocity as it
+    comes, :mod:`..links.mavlink.telemetry`)."""
     from ..links.mavlink.client import MavlinkVehicle
     from ..world.scenario import Scenario
     from ..world.sitl import SitlProcess, kind_of
@@ -243,18 +260,26 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
     from .sitl import booted, sitl_params
 
     proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
-    drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot")
+    drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot",
+                           **({} if velocity_tau is None else {"velocity_tau": velocity_tau}))
     samples: list = []
     truth = SitlTruth(proc.truth_endpoint, kind_of(kind).autopilot,
-                      lambda x: samples.append((x.t, x.vx, x.vy)), proc.truth_peer)
+                      lambda x: samples.append((x.t, x.vx, x.vy, x.pitch, x.roll)),
+                      proc.truth_peer)
     with booted(proc, drone, truth):
         model, fits, rec = identify(drone, s, name=f"{kind} (SITL, quadrotor)",
                                     source=f"mpc-landing identify --vehicle {kind}, speed-up "
                                            f"{speedup:g}")
     # (SITL has the truth: the odometry's own error, which the pad filter then carries as
     # states when white noise would not cover it -- PX4 SIH's EKF)
-    rms, tau = odometry_error(rec, np.array(sorted(samples), dtype=float))
+    truth_rows = np.array(sorted(samples), dtype=float)
+    rms, tau = odometry_error(rec, truth_rows[:, :3])
     fits.update(odometry_error_rms_m_s=rms, odometry_error_tau_s=tau)
     if rms > ODOMETRY_WHITE:
         model = replace(model, odometry_bias_std=rms, odometry_bias_tau=tau)
+    # (and the attitude's: a camera fix is cast with it, off by height x its error)
+    att = attitude_error(rec, truth_rows[:, [0, 3, 4]])
+    fits.update(attitude_error_rms_rad=att)
+    if att > ATTITUDE_STD:
+        model = replace(model, attitude_std=att)
     return model, fits, rec
