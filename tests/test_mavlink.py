@@ -417,13 +417,18 @@ def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
 
 
 @pytest.mark.rehearsal
-def test_target_trial_lands_the_ardupilot_emulator_on_the_streamed_target():
-    r, ap, events = _trial("target", "ardupilot", S0, 1, "127.0.0.15", 14622, 14623)
+@pytest.mark.parametrize("flavour, address, ports", [
+    ("ardupilot", "127.0.0.15", (14622, 14623)),
+    # (PX4: the goto is an OFFBOARD position setpoint, which the emulator ignored until PX4
+    # 1.17 SITL was seen flying it: every PX4 target rehearsal then failed, 0/20)
+    ("px4", "127.0.0.27", (14624, 14625))])
+def test_target_trial_lands_the_emulator_on_the_streamed_target(flavour, address, ports):
+    r, ap, events = _trial("target", flavour, S0, 1, address, *ports)
     assert r.success and r.centering == "measured", r.failure
     states = [state for _, state, _ in r.states]
     assert states[:3] == ["takeoff", "open", "approach"], states
     assert states[-3:] == ["touchdown", "center", "done"], states
-    assert any(e["event"] == "state" and e["mode"] == "land" for e in events)
+    assert any(e["event"] == "state" and e["mode"] in ("land", "precland") for e in events)
     assert len(ap.targets) > 50
     errors = sorted(math.hypot(dx, dy) for _, dx, dy, _ in ap.targets)
     assert errors[len(errors) // 2] < 0.15  # median error of the stream against the truth

@@ -122,6 +122,7 @@ class EmulatedAutopilot:
         self.precision = False  # the land command asked for precision landing (PX4)
         self._setpoint = None  # (t, type_mask, roll, pitch, yaw, yaw_rate, thrust)
         self._velocity_setpoint = None  # (world velocity (e, n), up, yaw or None, rate or None)
+        self._position_setpoint = None  # PX4 OFFBOARD: ((e, n, up) held, heading or None)
         self._setpoint_count = 0
         self._target: Target | None = None
         # (t, target - truth x, y, the vehicle's true horizontal distance from the pad), m
@@ -278,7 +279,7 @@ class EmulatedAutopilot:
         roll, pitch, yaw = units.euler_frd_from_quaternion(q) if any(q) else (0.0, 0.0, 0.0)
         self._setpoint = (t, int(type_mask), roll, pitch, yaw, body_yaw_rate,
                           min(max(thrust, 0.0), 1.0))
-        self._velocity_setpoint = None
+        self._velocity_setpoint = self._position_setpoint = None
         self._setpoint_count += 1
 
     def position_target(self, t: float, frame: int, type_mask: int, velocity_ned,
@@ -286,13 +287,29 @@ class EmulatedAutopilot:
         """A ``SET_POSITION_TARGET_LOCAL_NED`` with a velocity (MAVSDK's own offboard:
         ``set_velocity_ned``, ``set_velocity_body``), flown by the autopilot's velocity loop;
         in ArduPilot's GUIDED a position alone (local NED, the velocity ignored), held as the
-        hold point.  Other combinations are not flown: such a setpoint is ignored."""
+        hold point; in PX4's OFFBOARD a position alone flown by its position loop (a stream,
+        as an attitude target is).  Other combinations are not flown: such a setpoint is
+        ignored."""
         if (self.flavour is ARDUPILOT and self.mode == "guided" and frame == MAV_FRAME_LOCAL_NED
                 and position_ned is not None and all(map(math.isfinite, position_ned))
                 and type_mask & POSITION_TARGET_IGNORE_VELOCITY == POSITION_TARGET_IGNORE_VELOCITY
                 and not type_mask & POSITION_TARGET_IGNORE_POSITION):
             n, e, d = position_ned
             self._hold = (e, n, -d)
+            return
+        if (self.flavour is PX4 and frame == MAV_FRAME_LOCAL_NED and position_ned is not None
+                and all(map(math.isfinite, position_ned))
+                and type_mask & POSITION_TARGET_IGNORE_VELOCITY == POSITION_TARGET_IGNORE_VELOCITY
+                and not type_mask & POSITION_TARGET_IGNORE_POSITION):
+            # PX4's OFFBOARD flies a position alone with its position loop (seen on PX4 1.17
+            # SITL: the lander's target-mode goto), the heading with it unless ignored
+            n, e, d = position_ned
+            heading = None if type_mask & POSITION_TARGET_IGNORE_YAW or not math.isfinite(yaw) \
+                else units.yaw_ned_to_enu(yaw)
+            self._setpoint = (t, int(type_mask), 0.0, 0.0, 0.0, 0.0, 0.0)  # (the stream)
+            self._velocity_setpoint = None
+            self._position_setpoint = ((e, n, -d), heading)
+            self._setpoint_count += 1
             return
         if type_mask & POSITION_TARGET_IGNORE_VELOCITY or \
                 (type_mask & POSITION_TARGET_IGNORE_POSITION) != POSITION_TARGET_IGNORE_POSITION:
@@ -311,6 +328,7 @@ class EmulatedAutopilot:
         rate = None if type_mask & POSITION_TARGET_IGNORE_YAW_RATE or \
             not math.isfinite(yaw_rate) else -yaw_rate
         self._setpoint = (t, int(type_mask), 0.0, 0.0, 0.0, 0.0, 0.0)  # (its time: the stream)
+        self._position_setpoint = None
         self._velocity_setpoint = ((ve, vn), -d, heading, rate)
         self._setpoint_count += 1
 
@@ -463,6 +481,14 @@ class EmulatedAutopilot:
         return vz
 
     def _offboard(self, s) -> Command:
+        if self._position_setpoint is not None:  # (PX4: its position loop)
+            (px, py, pz), heading = self._position_setpoint
+            if heading is not None:
+                self._yaw_target = heading
+            nav = self.world.navdata()
+            return self._velocity(s, (HOLD_POSITION_GAIN * (px - s.position[0]),
+                                      HOLD_POSITION_GAIN * (py - s.position[1])),
+                                  ALTITUDE_GAIN * (pz - nav.altitude))
         if self._velocity_setpoint is not None:
             v_world, vz, heading, rate = self._velocity_setpoint
             if heading is not None:
