@@ -348,7 +348,8 @@ def _trial_options(p) -> None:
 
 def cmd_identify(args) -> int:
     from ..protocols.mavlink import MavlinkError
-    from ..trials.identify import IdentifyError, IdentifySettings, identify, identify_sitl
+    from ..trials.identify import (ATTITUDE_STD, IdentifyError, IdentifySettings, identify,
+                                   identify_sitl)
     from ..world.sitl import SitlError, sitl_binary
 
     try:
@@ -400,7 +401,7 @@ def cmd_identify(args) -> int:
            + (" (the pad filter carries it as states)" if model.odometry_bias_std > 0 else "")]
           if "odometry_error_rms_m_s" in fits else []),
         *([f"  attitude against SITL's truth: {fits['attitude_error_rms_rad']:.4f} rad rms"
-           + (" (the camera fixes' covariance takes it)" if model.attitude_std > 0.005 else "")]
+           + (" (the camera fixes' covariance takes it)" if model.attitude_std > ATTITUDE_STD else "")]
           if "attitude_error_rms_rad" in fits else []),
         f"model file: {args.out} (fly it: --model {args.out})"])
     return 0

@@ -219,7 +219,7 @@ def odometry_error(rec: StepRecord, truth: np.ndarray) -> tuple[float, float]:
     return rms, max(0.1, float(tau))
 
 
-ATTITUDE_STD = 0.005  # rad: the attitude error a fix's covariance assumes unless measured more
+ATTITUDE_STD = VehicleModel.attitude_std  # rad: what a fix assumes unless measured more
 
 
 def attitude_error(rec: StepRecord, truth: np.ndarray) -> float:
@@ -254,6 +254,7 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
     ``velocity_tau``: the link's velocity aid (None: its default; 0: the EKF's velocity as it
     comes, :mod:`..links.mavlink.telemetry`)."""
     from ..links.mavlink.client import MavlinkVehicle
+    from ..links.mavlink.telemetry import VELOCITY_TAU
     from ..world.scenario import Scenario
     from ..world.sitl import SitlProcess, kind_of
     from ..world.sitl_world import SitlTruth
@@ -261,7 +262,7 @@ def identify_sitl(kind: str, sitl=None, speedup: float = 5.0, s: IdentifySetting
 
     proc = SitlProcess(kind, sitl, speedup, instance, sitl_params(kind, Scenario()))
     drone = MavlinkVehicle(proc.lander_endpoint, clock="autopilot",
-                           **({} if velocity_tau is None else {"velocity_tau": velocity_tau}))
+                           velocity_tau=VELOCITY_TAU if velocity_tau is None else velocity_tau)
     samples: list = []
     truth = SitlTruth(proc.truth_endpoint, kind_of(kind).autopilot,
                       lambda x: samples.append((x.t, x.vx, x.vy, x.pitch, x.roll)),

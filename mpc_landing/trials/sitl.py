@@ -87,6 +87,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     from ..heliport.link import SerialHeliport
     from ..heliport.protocol import Status
     from ..links.mavlink.client import MavlinkVehicle
+    from ..links.mavlink.telemetry import VELOCITY_TAU
     from ..world.scenario import Scenario
     from ..world.sitl import SitlProcess, kind_of, wait_for
     from ..world.sitl_world import SitlTruth, SitlWorld
@@ -118,7 +119,8 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         drone = MavlinkVehicle(proc.lander_endpoint, target_mode=mode == "target",
                                clock="autopilot", accelerometer=s.model.accelerometer,
                                takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0,
-                               **({} if velocity_tau is None else {"velocity_tau": velocity_tau}))
+                               velocity_tau=VELOCITY_TAU if velocity_tau is None else
+                               velocity_tau)
         world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
         on_sample = world.on_sample if observe is None else \
             (lambda sample: (observe(sample), world.on_sample(sample)))

@@ -26,6 +26,8 @@ from ..gates import LOCAL_POSITION_MAX, MULTICOPTER
 _FLOAT_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
                  "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
                  "HIGHRES_IMU": ("xacc", "yacc")}
+KINDS = frozenset({*_FLOAT_FIELDS, "SCALED_IMU", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE",
+                   "SYS_STATUS"})
 FRESH = 0.5  # s: a height or accelerometer reading this recent goes into the navdata
 VELOCITY_TAU = 1.0  # s: the local position's rate corrects the velocity's error slower than this
 POSITION_GAP = 0.5  # s: local positions farther apart than this are no rate
@@ -65,8 +67,6 @@ class PositionAidedVelocity:
                 self.correction = (cn + a * (dn - cn), ce + a * (de - ce))
         cn, ce = self.correction
         return vn + cn, ve + ce
-KINDS = frozenset({*_FLOAT_FIELDS, "SCALED_IMU", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE",
-                   "SYS_STATUS"})
 
 
 class Telemetry:

@@ -290,17 +290,16 @@ class EmulatedAutopilot:
         hold point; in PX4's OFFBOARD a position alone flown by its position loop (a stream,
         as an attitude target is).  Other combinations are not flown: such a setpoint is
         ignored."""
-        if (self.flavour is ARDUPILOT and self.mode == "guided" and frame == MAV_FRAME_LOCAL_NED
-                and position_ned is not None and all(map(math.isfinite, position_ned))
-                and type_mask & POSITION_TARGET_IGNORE_VELOCITY == POSITION_TARGET_IGNORE_VELOCITY
-                and not type_mask & POSITION_TARGET_IGNORE_POSITION):
+        position_only = (frame == MAV_FRAME_LOCAL_NED and position_ned is not None
+                         and all(map(math.isfinite, position_ned))
+                         and type_mask & POSITION_TARGET_IGNORE_VELOCITY
+                         == POSITION_TARGET_IGNORE_VELOCITY
+                         and not type_mask & POSITION_TARGET_IGNORE_POSITION)
+        if position_only and self.flavour is ARDUPILOT and self.mode == "guided":
             n, e, d = position_ned
             self._hold = (e, n, -d)
             return
-        if (self.flavour is PX4 and frame == MAV_FRAME_LOCAL_NED and position_ned is not None
-                and all(map(math.isfinite, position_ned))
-                and type_mask & POSITION_TARGET_IGNORE_VELOCITY == POSITION_TARGET_IGNORE_VELOCITY
-                and not type_mask & POSITION_TARGET_IGNORE_POSITION):
+        if position_only and self.flavour is PX4:
             # PX4's OFFBOARD flies a position alone with its position loop (seen on PX4 1.17
             # SITL: the lander's target-mode goto), the heading with it unless ignored
             n, e, d = position_ned
