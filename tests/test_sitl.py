@@ -8,6 +8,7 @@ Every socket is on loopback, every wait bounded (the rehearsal's own timeouts).
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from mpc_landing.world.sitl import KINDS, SitlError, SitlProcess, sitl_binary
 
 pytestmark = pytest.mark.sitl
 SCENARIO = Path(__file__).parent.parent / "experiments" / "sitl_standing.toml"
+DECK = SCENARIO.with_name("sitl_deck.toml")  # ArduPilot's moving deck (SIM_SHIP_*)
 
 
 def _binary(kind: str):
@@ -86,20 +88,30 @@ def _alive(pid: int) -> bool:
 MODELS = Path(__file__).parent.parent / "experiments" / "models"
 
 
+@pytest.mark.parametrize("pad", ["standing", "deck"])
 @pytest.mark.parametrize("mode", ["offboard", "target"])
-def test_ardupilot_sitl_lands_and_centres(mode):
+def test_ardupilot_sitl_lands_and_centres(mode, pad):
     """ArduCopter 4.6 SITL: the MPC on the vehicle's identified model (offboard), or
-    ArduPilot's own precision landing on the streamed pad (target), lands on the standing pad:
-    the touchdown from SITL's truth within the centering's working space, the flaps' positions
-    measured by the firmware on the simulated MCU."""
+    ArduPilot's own precision landing on the streamed pad (target), lands on the standing pad
+    and on ArduPilot's moving deck: the touchdown from SITL's truth within the centering's
+    working space, the flaps' positions measured by the firmware on the simulated MCU."""
     from mpc_landing.model import VehicleModel
     from mpc_landing.trials.sitl import rehearse_sitl
 
     binary = _binary("ardupilot-sitl")
     model = VehicleModel.load(MODELS / "ardupilot-sitl.toml") if mode == "offboard" else None
-    r = rehearse_sitl("ardupilot-sitl", SCENARIO, seed=1, controller="mpc", mode=mode,
-                      sitl=binary, speedup=5.0, instance=3, mechanics="surrogate", model=model)
+    samples = []
+    r = rehearse_sitl("ardupilot-sitl", SCENARIO if pad == "standing" else DECK, seed=1,
+                      controller="mpc", mode=mode, sitl=binary, speedup=5.0, instance=3,
+                      mechanics="surrogate", model=model, observe=samples.append)
     assert r.trial.success, (r.trial.failure, r.trial.states)
+    if pad == "deck":
+        # the deck carried the vehicle before its take-off (0.5 m/s from the boot), and the
+        # vehicle came down moving with it (SITL's truth)
+        assert math.hypot(samples[0].x - samples[-1].x, samples[0].y - samples[-1].y) > 10.0
+        down = next(s for s in samples if s.t >= r.touchdown["t"])
+        assert math.hypot(down.vx, down.vy) == pytest.approx(0.5, abs=0.1)
+        assert r.touchdown["speed"] < 0.2  # m/s, relative to the deck
     assert r.trial.centering == "measured"
     assert r.touchdown is not None and r.touchdown["centred"]
     assert r.error_m < 0.1  # m: half the working space at 0 deg (Table 2: 0.197 m)

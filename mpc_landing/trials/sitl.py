@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import closing, contextmanager, nullcontext
 from dataclasses import replace
 from pathlib import Path
 
@@ -31,13 +31,47 @@ ARDUPILOT_DEFAULTS = {  # precision landing from MAVLink LANDING_TARGET (PLND_TY
     "RNGFND1_TYPE": 100, "RNGFND1_MIN": 0.2, "RNGFND1_MAX": 10.0, "RNGFND1_ORIENT": 25}
 
 
+STRAIGHT_PATH = 10000.0  # m: the ship's circle for a straight drive (curvature 2e-4 / m)
+
+
+def deck_params(scenario) -> dict:
+    """ArduPilot's moving deck (``SIM_SHIP_*``) for the scenario's robot: its speed, the
+    circle it drives (the ship turns clockwise only: ``turn`` with ``robot_yaw_rate`` < 0, or
+    ``constant_velocity`` on a circle 10 km across), and the pad at the deck's centre, where
+    the scenario puts it relative to the vehicle's start (``SIM_SHIP_OFS_X`` north,
+    ``_Y`` east).  The ship's heading at the autopilot's boot is north, whatever the
+    scenario's ``robot_heading``."""
+    from ..world.sitl_world import SHIP_SYSID
+
+    sc = scenario
+    if sc.robot not in ("turn", "constant_velocity") or not sc.robot_speed > 0:
+        raise RehearsalError(f"robot {sc.robot!r}: ArduPilot's deck drives a circle at a "
+                             f"steady speed: robot = \"turn\" (robot_yaw_rate < 0, "
+                             f"clockwise) or \"constant_velocity\", robot_speed > 0")
+    if sc.robot == "turn" and not sc.robot_yaw_rate < 0:
+        raise RehearsalError(f"robot_yaw_rate {sc.robot_yaw_rate!r} rad/s: ArduPilot's ship "
+                             f"turns clockwise only (< 0)")
+    path = STRAIGHT_PATH if sc.robot == "constant_velocity" else \
+        2.0 * sc.robot_speed / -sc.robot_yaw_rate
+    return {"SIM_SHIP_ENABLE": 1, "SIM_SHIP_SPEED": sc.robot_speed, "SIM_SHIP_PSIZE": path,
+            "SIM_SHIP_OFS_X": -sc.start[1], "SIM_SHIP_OFS_Y": -sc.start[0],
+            "SIM_SHIP_SYSID": SHIP_SYSID}
+
+
 def sitl_params(kind: str, scenario) -> dict:
-    """The boot-time parameters of a SITL rehearsal: precision landing (ArduPilot) and the
+    """The boot-time parameters of a SITL rehearsal: precision landing (ArduPilot), the
     scenario's steady wind as SITL's own (``SIM_WIND_SPD`` m/s, ``SIM_WIND_DIR`` deg, where the
-    wind comes from)."""
+    wind comes from) and a moving pad as ArduPilot's deck (:func:`deck_params`; PX4's SIH has
+    no moving platform)."""
     import math
 
+    if scenario.robot != "standing" and kind != "ardupilot-sitl":
+        raise RehearsalError(f"robot {scenario.robot!r}: a moving pad needs ardupilot-sitl "
+                             f"(its SIM_SHIP_* deck); {kind}'s simulation has no moving "
+                             f"platform")
     p = dict(ARDUPILOT_DEFAULTS) if kind == "ardupilot-sitl" else {}
+    if scenario.robot != "standing":
+        p.update(deck_params(scenario))
     wx, wy = scenario.wind_mean
     speed = math.hypot(wx, wy)
     if kind == "ardupilot-sitl" and speed > 0:
@@ -90,7 +124,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     from ..links.mavlink.telemetry import VELOCITY_TAU
     from ..world.scenario import Scenario
     from ..world.sitl import SitlProcess, kind_of, wait_for
-    from ..world.sitl_world import SitlTruth, SitlWorld
+    from ..world.sitl_world import SitlDeck, SitlTruth, SitlWorld
     from .flightlog import FlightLog
     from .live import TrialSettings, run_trial
 
@@ -126,8 +160,14 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
             (lambda sample: (observe(sample), world.on_sample(sample)))
         truth = SitlTruth(proc.truth_endpoint, k.autopilot, on_sample, proc.truth_peer)
         log = path = None
-        with booted(proc, drone, truth):
+        # (a moving pad rides ArduPilot's deck: its ship simulator reports to this server)
+        world.deck = None if sc.robot == "standing" else SitlDeck(truth.enu).start()
+        with (nullcontext() if world.deck is None else closing(world.deck)), \
+                booted(proc, drone, truth):
             wait_for(lambda: truth.latest is not None, 10.0, "truth from the simulation", proc)
+            if world.deck is not None:
+                wait_for(lambda: world.pad(truth.latest.t) is not None, 20.0,
+                         "deck reports (ArduPilot's ship simulator, SIM_SHIP_ENABLE)", proc)
 
             def prior():  # (the robot's report when the landing starts: it drives from then)
                 world.start_motion(drone.now())
@@ -153,6 +193,8 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                     log.close()
             if truth.error is not None:
                 raise RehearsalError(f"the SITL truth link failed: {truth.error}")
+            if world.deck is not None and world.deck.error is not None:
+                raise RehearsalError(f"the SITL deck link failed: {world.deck.error}")
     td = world.touchdown
     touchdown = None if td is None else {**{k: float(v) if k != "centred" else bool(v)
                                             for k, v in td._asdict().items()},

@@ -36,6 +36,8 @@ from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, 
 from ..vision.camera import AR_DRONE2_BOTTOM, Pose
 from ..vision.fixmodel import CameraFixModel
 from .camera import scenario_fix_params
+from .platform import PlatformState
+from .sitl import SitlError
 from .world import PAD_BASE, PadPrior, Touchdown, centred
 
 EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial (the flat-earth step of a few metres)
@@ -170,18 +172,132 @@ class SitlTruth:
                 self._send(self._encoder.mav.command_long_encode(self._system, 1, 511, 0, mid,
                                                                  -1, 0, 0, 0, 0, 0))
 
+    def enu(self, lat: float, lon: float) -> tuple[float, float] | None:
+        """Metres east, north of the first sample (deg in), or None before it."""
+        if self._origin is None:
+            return None
+        lat0, lon0, _ = self._origin
+        k = math.pi / 180.0 * EARTH_RADIUS
+        return (lon - lon0) * k * math.cos(math.radians(lat0)), (lat - lat0) * k
+
     def _sample(self, t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd) -> None:
         if not all(map(math.isfinite, (t, lat, lon, alt, roll, pitch, yaw, vn, ve, vd))):
             return
         if self._origin is None:
             self._origin = (lat, lon, alt)
-        lat0, lon0, alt0 = self._origin
-        k = math.pi / 180.0 * EARTH_RADIUS
-        s = TruthSample(t, (lon - lon0) * k * math.cos(math.radians(lat0)), (lat - lat0) * k,
-                        alt - alt0, roll, pitch, yaw, ve, vn, -vd)
+        x, y = self.enu(lat, lon)
+        s = TruthSample(t, x, y, alt - self._origin[2], roll, pitch, yaw, ve, vn, -vd)
         self.latest = s
         self.samples += 1
         self.on_sample(s)
+
+
+SHIP_PORT = 5762  # ArduPilot's ship simulator connects here (TCP), whatever the instance
+SHIP_SYSID = 17  # SIM_SHIP_SYSID
+SHIP_STALE = 2.0  # s of autopilot time without a deck report: the deck link is lost
+
+
+class SitlDeck:
+    """ArduPilot SITL's moving deck (``SIM_SHIP_*``), read from the ship simulator itself.
+
+    The ship (``SIM_Ship.cpp``) drives a circle of ``SIM_SHIP_PSIZE`` at ``SIM_SHIP_SPEED``
+    from the autopilot's boot and carries whatever stands within ``SIM_SHIP_DSIZE`` of its
+    centre.  It reports over MAVLink as system ``SIM_SHIP_SYSID``: ``GLOBAL_POSITION_INT``
+    (its centre, its velocity in cm/s, its heading) and ``ATTITUDE`` (its yaw rate), every
+    0.2 s of autopilot time, to a TCP server at 127.0.0.1:5762, whatever the instance.  This
+    is that server: the autopilot's own serial ports stay on UDP clients (``--serial2 none``),
+    so only one deck trial runs at a time on a host.  The pad is the deck's centre, its x axis
+    along the ship's heading.  ``enu(lat, lon)``: the truth's frame (:meth:`SitlTruth.enu`)."""
+
+    def __init__(self, enu, port: int = SHIP_PORT, sysid: int = SHIP_SYSID):
+        self.enu, self.sysid = enu, sysid
+        self.reports = 0
+        self.error: str | None = None
+        self._fix = None  # (t, lat, lon, v_east, v_north, yaw ENU) of the latest report
+        self._yaw_rate = 0.0  # rad/s, ENU (counter-clockwise)
+        self._mav = mavlink_module().MAVLink(None, 255, 190)
+        self._mav.robust_parsing = True
+        self._stop = threading.Event()
+        self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self._server.bind(("127.0.0.1", port))
+        except OSError as exc:
+            self._server.close()
+            raise SitlError(f"the deck link cannot listen on 127.0.0.1:{port} ({exc}): "
+                          f"ArduPilot's ship simulator connects there, whatever the instance, "
+                          f"so one deck trial runs at a time") from None
+        self._server.listen(1)
+        self._server.settimeout(0.1)
+        self._thread = threading.Thread(target=self._run, name="sitl-deck", daemon=True)
+
+    def start(self) -> "SitlDeck":
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._server.close()
+
+    def _run(self) -> None:
+        conn = None
+        try:
+            while not self._stop.is_set():
+                if conn is None:
+                    try:
+                        conn, _ = self._server.accept()
+                    except (TimeoutError, socket.timeout):
+                        continue
+                    conn.settimeout(0.1)
+                try:
+                    data = conn.recv(4096)
+                except (TimeoutError, socket.timeout):
+                    continue
+                if not data:  # (the ship reconnects after the autopilot's restart)
+                    conn.close()
+                    conn = None
+                    continue
+                self.take(data)
+        except Exception as exc:  # noqa: BLE001 - reported by the trial, never dies silently
+            self.error = f"{type(exc).__name__}: {exc}"
+        finally:
+            if conn is not None:
+                conn.close()
+
+    def take(self, data: bytes) -> None:
+        """Bytes of the ship's stream (whole frames or not: the parser keeps a partial one)."""
+        try:
+            messages = self._mav.parse_buffer(bytes(data)) or []
+        except Exception:  # noqa: BLE001 - pymavlink raises its own and struct errors
+            self._mav.buf, self._mav.buf_index = bytearray(), 0
+            return
+        for m in messages:
+            if m.get_type() == "BAD_DATA" or m.get_srcSystem() != self.sysid:
+                continue
+            if m.get_type() == "GLOBAL_POSITION_INT":
+                self._fix = (m.time_boot_ms / 1000.0, m.lat * 1e-7, m.lon * 1e-7,
+                             m.vy / 100.0, m.vx / 100.0, math.pi / 2 - math.radians(m.hdg / 100.0))
+                self.reports += 1
+            elif m.get_type() == "ATTITUDE" and math.isfinite(m.yawspeed):
+                self._yaw_rate = -float(m.yawspeed)  # (the ship's is clockwise, NED)
+
+    def state(self, t: float) -> PlatformState | None:
+        """The deck's centre at autopilot time ``t`` (the latest report moved on by its
+        velocity and yaw rate), or None before the first report and the truth's origin."""
+        fix = self._fix
+        if fix is None:
+            return None
+        t0, lat, lon, ve, vn, yaw = fix
+        xy = self.enu(lat, lon)
+        if xy is None:
+            return None
+        if t - t0 > SHIP_STALE and self.error is None:
+            self.error = f"no deck report for {t - t0:.1f} s (ArduPilot's ship simulator)"
+        dt = t - t0
+        return PlatformState(t, (xy[0] + ve * dt, xy[1] + vn * dt),
+                             wrap_angle(yaw + self._yaw_rate * dt), (ve, vn), self._yaw_rate)
 
 
 class SitlWorld:
@@ -213,9 +329,14 @@ class SitlWorld:
         self.touchdown_t: float | None = None
         self.fixes = 0
         self.truth: TruthSample | None = None
+        self.deck: SitlDeck | None = None  # the pad rides ArduPilot's deck, else the ground
 
     def pad(self, t: float):
-        """The pad's state at autopilot time ``t`` (position in SITL's ENU frame)."""
+        """The pad's state at autopilot time ``t`` (position in SITL's ENU frame): the
+        deck's (:class:`SitlDeck`, None before its first report) or the robot's on the
+        ground."""
+        if self.deck is not None:
+            return self.deck.state(t)
         s = self.robot.state(max(0.0, t - (self._t0 if self._t0 is not None else t)))
         return s._replace(position=tuple(np.asarray(s.position) + self.offset))
 
@@ -251,6 +372,8 @@ class SitlWorld:
         """One truth sample (the truth thread): camera frames, arrivals, contact."""
         self.truth = s
         pad = self.pad(s.t)
+        if pad is None:  # (the deck has not reported yet: the vehicle stands on it)
+            return
         with self._lock:
             if s.z > AIRBORNE:
                 self.flown = True
