@@ -1,6 +1,7 @@
 """Landings on real autopilots in SITL (issue 32): per autopilot, the MPC and the LQ flying
 offboard on the vehicle's identified model, and the autopilot's own precision landing fed by
-the same estimator (target mode), on the standing pad; each cell seeded landings with its
+the same estimator (target mode), on the standing pad or on ArduPilot's moving deck
+(``--scenario experiments/sitl_deck.toml``); each cell seeded landings with its
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
 land, the failures counted, and the loop's command period (p95, in the autopilot's time: 33 ms
 when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on 2 cores it did not).
@@ -34,7 +35,7 @@ CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells
 
 
 def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
-             speedup: float, instance: int = 0) -> dict:
+             speedup: float, instance: int = 0, scenario: Path = SCENARIO) -> dict:
     from mpc_landing.model import VehicleModel
     from mpc_landing.stats import failure_kind
     from mpc_landing.trials.sitl import rehearse_sitl
@@ -44,7 +45,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     for i in range(runs):
         t0 = time.monotonic()
         try:
-            r = rehearse_sitl(kind, SCENARIO, seed0 + i, controller, mode, speedup=speedup,
+            r = rehearse_sitl(kind, scenario, seed0 + i, controller, mode, speedup=speedup,
                               model=model, instance=instance)  # (target mode: its estimator)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
@@ -69,7 +70,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     errs = [r["error_m"] for r in rows if r["success"] and r["error_m"] is not None]
     times = [r["time_to_land_s"] for r in rows if r["success"] and r["time_to_land_s"]]
     periods = [r["command_period_p95_s"] for r in rows if r["command_period_p95_s"]]
-    return {"autopilot": kind, "controller": controller if mode == "offboard" else
+    return {"autopilot": kind, "scenario": scenario.stem, "controller": controller if mode == "offboard" else
             "autopilot precision landing", "mode": mode, "runs": len(rows), "success": n_ok,
             "wilson95": [lo, hi],
             "error_median_m": float(np.median(errs)) if errs else None,
@@ -82,8 +83,8 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
 
 
 def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells,
-                  instance: int = 0) -> list[dict]:
-    return [run_cell(kind, c, m, runs, seed0, speedup, instance) for c, m in cells]
+                  instance: int = 0, scenario: Path = SCENARIO) -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario) for c, m in cells]
 
 
 def main(argv=None) -> int:
@@ -96,8 +97,14 @@ def main(argv=None) -> int:
                     help="controller:mode pairs (mode offboard or target)")
     ap.add_argument("--instance", type=int, default=0, choices=range(10),
                     help="the SITLs' instance (their ports): two runs side by side")
+    ap.add_argument("--scenario", type=Path, default=SCENARIO,
+                    help="the pad: experiments/sitl_standing.toml, or sitl_deck.toml "
+                         "(ArduPilot's moving deck, one run at a time on a host)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
+    from mpc_landing.trials.rehearsal import RehearsalError
+    from mpc_landing.trials.sitl import sitl_params
+    from mpc_landing.world.scenario import Scenario, ScenarioError
     cells = []
     for item in a.cells.split(","):
         c, _, m = item.strip().partition(":")
@@ -113,13 +120,18 @@ def main(argv=None) -> int:
         except SitlError as exc:
             print(f"sitl_landings: {exc}", file=sys.stderr)
             return 2
+        try:  # (the scenario and what the autopilot can carry, before any landing)
+            sitl_params(k, Scenario.load(a.scenario))
+        except (OSError, ScenarioError, RehearsalError) as exc:
+            print(f"sitl_landings: {a.scenario}: {exc}", file=sys.stderr)
+            return 2
     t0 = time.monotonic()
     with ProcessPoolExecutor(len(kinds)) as pool:
-        futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance)
-                   for k in kinds]
+        futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance,
+                               a.scenario) for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
-          f"{a.speedup:g}, standing pad ({SCENARIO.name}); {time.monotonic() - t0:.0f} s wall; "
+          f"{a.speedup:g}, {a.scenario.name}; {time.monotonic() - t0:.0f} s wall; "
           f"{os.cpu_count()} cores")
     print("| autopilot | lander | success | Wilson 95 % | error median | p95 | time to land "
           "| command period p95 | failures |")
@@ -139,7 +151,7 @@ def main(argv=None) -> int:
               f"{mm(c['error_p95_m'])} | {t} | {per} | {fails} |")
     if a.json:
         a.json.write_text(json.dumps({"runs": a.runs, "seed": a.seed, "speedup": a.speedup,
-                                      "cells": cells}, indent=1))
+                                      "scenario": a.scenario.stem, "cells": cells}, indent=1))
     return 0
 
 
