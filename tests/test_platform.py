@@ -48,3 +48,32 @@ def test_constant_turn_is_a_circle():
 def test_bad_profile():
     with pytest.raises(ValueError, match="times"):
         P.SpeedProfile(times=(1.0,), speeds=(0.0,))
+
+
+def test_an_emulated_drones_robot_drives_from_its_take_off():
+    """An emulator's drone rests on the floor through its pre-flight (seconds: parameters,
+    modes): the robot waits for the take-off, as the SITL world's waits for the landing's
+    start.  (It drove from the emulator's boot, and a 3.4 s pre-flight left the moving pad
+    4 m off by the first step: 12 of 20 PX4 target rehearsals ended at the geofence.)  The
+    simulated closed loop, whose drone starts in the air, drives from t = 0."""
+    from mpc_landing.messages import Command
+    from mpc_landing.world.scenario import Scenario
+    from mpc_landing.world.world import SimWorld
+
+    sc = Scenario.load("target_moving")  # (0.5 m/s east)
+    floor = SimWorld(Scenario(**{**sc.values(), "start": (-1.0, 0.6, 0.0)}), 0, None,
+                     "surrogate", floor=True)
+    for _ in range(60):
+        floor.send(Command())
+    assert floor.pad.position == pytest.approx((0.0, 0.0)) and floor.t > 1.0
+    assert floor.pad_at(floor.t).velocity == (0.0, 0.0)  # (its odometry says so too)
+    t0 = floor.t
+    floor.lift_off()
+    for _ in range(30):
+        floor.send(Command())
+    assert floor.pad.position[0] == pytest.approx(0.5 * (floor.t - t0))
+    assert floor.pad.velocity == pytest.approx((0.5, 0.0))
+    air = SimWorld(sc, 0, None, "surrogate")
+    for _ in range(30):
+        air.send(Command())
+    assert air.pad.position[0] == pytest.approx(0.5 * air.t) and air.pad.t == air.t

@@ -112,6 +112,10 @@ class SimWorld:
         self.on_pad = False
         self.floor = floor
         self.on_floor = floor and sc.start[2] <= 0.0
+        # the robot drives from the landing's start: at t = 0, or, for a drone resting on the
+        # floor (an emulator's), from its take-off (a pre-flight of seconds would otherwise
+        # leave the moving pad metres away before the drone left the ground)
+        self.robot_start: float | None = None if self.on_floor else 0.0
         self.touchdown: Touchdown | None = None
         self.fault: str | None = None  # the world ended the flight (came down off the pad)
         self.log: list = []  # (t, drone position, pad position, height above the pad)
@@ -128,14 +132,24 @@ class SimWorld:
             self._nav = self.plant.step(command)
         self._k += 1
         self.t = self._k * self.dt
-        self.pad = self.robot.state(self.t)
+        self.pad = self.pad_at(self.t)
         if not resting:
             self._contact()
 
     def lift_off(self) -> None:
-        """The motors start: the drone leaves the pad or the floor it rests on (at rest)."""
+        """The motors start: the drone leaves the pad or the floor it rests on (at rest);
+        the first time, the robot starts driving."""
         self.plant.rest()
         self.on_pad = self.on_floor = False
+        if self.robot_start is None:
+            self.robot_start = self.t
+
+    def pad_at(self, t: float):
+        """The pad's state at world time ``t`` (held where it stands until the robot
+        starts)."""
+        if self.robot_start is None:
+            return self.robot.state(0.0)._replace(t=t, velocity=(0.0, 0.0), yaw_rate=0.0)
+        return self.robot.state(max(0.0, t - self.robot_start))._replace(t=t)
 
     # --- truth ------------------------------------------------------------------------------
     @property

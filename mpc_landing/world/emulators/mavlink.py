@@ -96,8 +96,10 @@ class MavlinkEmulator(EmulatorBase):
 
             from ..odometry import SimRobotOdometry
 
+            from types import SimpleNamespace
+
             self._robot = RobotOdometryServer(self._robot_sock, SimRobotOdometry(
-                self.ap.world.robot, sc.robot_odometry_rate, sc.robot_odometry_latency,
+                SimpleNamespace(state=self.ap.world.pad_at), sc.robot_odometry_rate, sc.robot_odometry_latency,
                 sc.robot_odometry_noise, np.random.default_rng(self.ap.world.odometry_seed)),
                 muted=lambda: self.unplugged)
         if self.video:
