@@ -35,7 +35,8 @@ CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells
 
 
 def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
-             speedup: float, instance: int = 0, scenario: Path = SCENARIO) -> dict:
+             speedup: float, instance: int = 0, scenario: Path = SCENARIO,
+             camera: str = "model") -> dict:
     from mpc_landing.model import VehicleModel
     from mpc_landing.stats import failure_kind
     from mpc_landing.trials.sitl import rehearse_sitl
@@ -46,7 +47,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
         t0 = time.monotonic()
         try:
             r = rehearse_sitl(kind, scenario, seed0 + i, controller, mode, speedup=speedup,
-                              model=model, instance=instance)  # (target mode: its estimator)
+                              model=model, instance=instance, camera=camera)  # (target mode: its estimator)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
@@ -70,7 +71,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     errs = [r["error_m"] for r in rows if r["success"] and r["error_m"] is not None]
     times = [r["time_to_land_s"] for r in rows if r["success"] and r["time_to_land_s"]]
     periods = [r["command_period_p95_s"] for r in rows if r["command_period_p95_s"]]
-    return {"autopilot": kind, "scenario": scenario.stem, "controller": controller if mode == "offboard" else
+    return {"autopilot": kind, "scenario": scenario.stem, "camera": camera, "controller": controller if mode == "offboard" else
             "autopilot precision landing", "mode": mode, "runs": len(rows), "success": n_ok,
             "wilson95": [lo, hi],
             "error_median_m": float(np.median(errs)) if errs else None,
@@ -83,8 +84,10 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
 
 
 def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells,
-                  instance: int = 0, scenario: Path = SCENARIO) -> list[dict]:
-    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario) for c, m in cells]
+                  instance: int = 0, scenario: Path = SCENARIO,
+                  camera: str = "model") -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario, camera)
+            for c, m in cells]
 
 
 def main(argv=None) -> int:
@@ -100,8 +103,14 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", type=Path, default=SCENARIO,
                     help="the pad: experiments/sitl_standing.toml, or sitl_deck.toml "
                          "(ArduPilot's moving deck, one run at a time on a host)")
+    ap.add_argument("--camera", choices=("model", "render"), default="model",
+                    help="the fix model, or frames rendered from SITL's truth (--speedup 2 "
+                         "at most)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
+    if a.camera == "render" and a.speedup > 2:
+        ap.error("--camera render: --speedup 2 at most (each frame is rendered in the "
+                 "lander's process)")
     from mpc_landing.trials.rehearsal import RehearsalError
     from mpc_landing.trials.sitl import sitl_params
     from mpc_landing.world.scenario import Scenario, ScenarioError
@@ -128,10 +137,10 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     with ProcessPoolExecutor(len(kinds)) as pool:
         futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance,
-                               a.scenario) for k in kinds]
+                               a.scenario, a.camera) for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
-          f"{a.speedup:g}, {a.scenario.name}; {time.monotonic() - t0:.0f} s wall; "
+          f"{a.speedup:g}, {a.scenario.name}, camera {a.camera}; {time.monotonic() - t0:.0f} s wall; "
           f"{os.cpu_count()} cores")
     print("| autopilot | lander | success | Wilson 95 % | error median | p95 | time to land "
           "| command period p95 | failures |")

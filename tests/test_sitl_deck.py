@@ -1,7 +1,7 @@
-"""ArduPilot SITL's moving deck (``SIM_SHIP_*``) without a SITL: the deck link reads the ship
-simulator's own MAVLink (encoded here by pymavlink, as ArduPilot's ``SIM_Ship.cpp`` sends it:
-system 17, ``GLOBAL_POSITION_INT`` and ``ATTITUDE``) over its TCP stream, and the scenario's
-robot becomes the ship's parameters."""
+"""ArduPilot SITL's moving deck (``SIM_SHIP_*``) and the SITL world's rendered camera, without a
+SITL: the deck link reads the ship simulator's own MAVLink (encoded here by pymavlink, as
+ArduPilot's ``SIM_Ship.cpp`` sends it: system 17, ``GLOBAL_POSITION_INT`` and ``ATTITUDE``)
+over its TCP stream, and the scenario's robot becomes the ship's parameters."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import math
 import socket
 import time
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pymavlink")
@@ -149,3 +150,41 @@ def test_a_robot_the_ship_cannot_drive_is_refused(change, match):
 def test_px4_has_no_moving_platform():
     with pytest.raises(RehearsalError, match="needs ardupilot-sitl"):
         sitl_params("px4-sitl", DECK)
+
+
+def test_the_sitl_camera_renders_frames_from_the_truth():
+    """``camera="render"``: the frame rendered from SITL's truth and read by the fiducial
+    detector puts the pad where the camera's projection does (an independent path: the
+    camera model's own ground-point projection)."""
+    from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
+    from mpc_landing.world.sitl_world import SitlWorld, TruthSample
+
+    class Feed(list):
+        def put(self, fix, arrival):
+            self.append((fix, arrival))
+
+    sc = Scenario.load("experiments/sitl_standing.toml")
+    feed = Feed()
+    world = SitlWorld(sc, 3, feed, camera="render")
+    world.start_motion(10.0)
+    pad = world.pad(10.0).position
+    for i in range(12):  # (a frame at 15 Hz, each arriving after the scenario's latency)
+        t = 10.0 + 0.02 * i
+        world.on_sample(TruthSample(t, pad[0] - 0.3, pad[1] + 0.2, 1.8, 0.02, -0.03, 1.7,
+                                    0.0, 0.0, 0.0))
+    assert feed, "no rendered fix"
+    fix, arrival = feed[0]
+    want = AR_DRONE2_BOTTOM.ground_point_to_pixel(
+        pad[0], pad[1], Pose(pad[0] - 0.3, pad[1] + 0.2, 1.8, 0.02, -0.03, 1.7), 0.0)
+    assert np.hypot(*(np.asarray(fix.center_px) - want)) < 2.0  # px
+    assert arrival > fix.t and fix.markers  # (late, and from the detector's markers)
+
+
+def test_rendered_frames_need_a_slow_sitl():
+    from mpc_landing.trials.sitl import rehearse_sitl
+
+    with pytest.raises(RehearsalError, match="at most 2"):
+        rehearse_sitl("ardupilot-sitl", "experiments/sitl_standing.toml", camera="render",
+                      speedup=5.0)
+    with pytest.raises(RehearsalError, match="model or render"):
+        rehearse_sitl("ardupilot-sitl", "experiments/sitl_standing.toml", camera="photo")

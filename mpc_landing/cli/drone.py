@@ -228,6 +228,9 @@ def cmd_rehearse(args) -> int:
             raise UsageError(str(exc)) from None
     elif args.sitl is not None:
         raise UsageError("--sitl: only with --vehicle ardupilot-sitl or px4-sitl")
+    elif args.camera != "model":
+        raise UsageError("--camera: only with --vehicle ardupilot-sitl or px4-sitl (the "
+                         "emulators stream video their pad camera reads)")
     runs = []
     say = Stages(not args.json, args.runs)
     t0 = time.monotonic()
@@ -241,7 +244,8 @@ def cmd_rehearse(args) -> int:
                 r = rehearse_sitl(args.vehicle, args.scenario, sd, args.controller, args.mode,
                                   binary, args.speedup, args.instance, args.log, s,
                                   install_signals=args.runs == 1,
-                                  model=None if s.model == AR_DRONE else s.model)
+                                  model=None if s.model == AR_DRONE else s.model,
+                                  camera=args.camera)
             else:
                 r = rehearse(args.scenario, sd, args.controller, args.address, args.log, s,
                              install_signals=args.runs == 1, vehicle=args.vehicle,
@@ -478,6 +482,9 @@ def add_parsers(sub) -> None:
                     "autopilot lands on LANDING_TARGET)")
     rh.add_argument("--port", type=count(1024, 65535), default=14540,
                     help="with a MAVLink vehicle: the companion's UDP port on 127.0.0.1")
+    rh.add_argument("--camera", choices=("model", "render"), default="model",
+                    help="SITL: the camera's fixes from the fix model, or frames rendered from "
+                    "SITL's truth and read by the fiducial detector")
     rh.add_argument("--log", type=folder_out, help="write each run's flight log here")
     rh.set_defaults(func=cmd_rehearse, command_delay=0.1)
     _trial_options(rh)

@@ -21,6 +21,7 @@ from .rehearsal import RehearsalError, RehearsalResult, file_name
 
 SITL_VEHICLES = ("ardupilot-sitl", "px4-sitl")
 TARGET_TAKEOFF = 2.0  # m, target mode's take-off altitude
+RENDER_SPEEDUP = 2.0  # the fastest SITL for rendered frames (15 Hz x 25 ms of the GIL each)
 BOOT_TIMEOUT = 60.0  # wall s: heartbeat, attitude and local position
 READY_TIMEOUT = 120.0  # wall s: the pre-arm checks pass (ArduPilot's EKF: ~50 s simulated)
 ARDUPILOT_DEFAULTS = {  # precision landing from MAVLink LANDING_TARGET (PLND_TYPE 1), its
@@ -109,13 +110,15 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                   mode: str = "offboard", sitl=None, speedup: float = 5.0, instance: int = 0,
                   log_dir=None, settings=None, install_signals: bool = False,
                   mechanics: str = "physics", model=None, observe=None,
-                  velocity_tau: float | None = None) -> RehearsalResult:
+                  velocity_tau: float | None = None, camera: str = "model") -> RehearsalResult:
     """One landing on a SITL autopilot (``vehicle``: "ardupilot-sitl" or "px4-sitl"; ``sitl``:
     its binary, else ``ARDUPILOT_SITL`` / ``PX4_SITL``) at ``speedup``; ``model``: the
     vehicle's identified :class:`~mpc_landing.model.VehicleModel` (its delay is the command
     delay the controllers model), else the AR.Drone's with the scenario's delay.
     ``observe(sample)`` sees every truth sample (on the truth link's thread);
-    ``velocity_tau``: the link's velocity aid (s; None: its default, :mod:`..links.mavlink.telemetry`)."""
+    ``velocity_tau``: the link's velocity aid (s; None: its default, :mod:`..links.mavlink.telemetry`);
+    ``camera``: "model" (the fix model) or "render" (frames rendered from SITL's truth, read by
+    the fiducial detector)."""
     from ..heliport.client import HeliportClient
     from ..heliport.firmware import SimulatedHeliport
     from ..heliport.link import SerialHeliport
@@ -132,6 +135,12 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
         raise RehearsalError(f"vehicle: one of {', '.join(SITL_VEHICLES)}, got {vehicle!r}")
     if mode not in ("offboard", "target"):
         raise RehearsalError(f"mode {mode!r}: offboard or target")
+    if camera not in ("model", "render"):
+        raise RehearsalError(f"camera {camera!r}: model or render")
+    if camera == "render" and speedup > RENDER_SPEEDUP:
+        raise RehearsalError(f"--camera render at --speedup {speedup:g}: at most "
+                             f"{RENDER_SPEEDUP:g} (each frame is rendered in the lander's "
+                             f"process, ~25 ms: at 5 the lander's loop starved and lost the pad)")
     sc = Scenario.load(scenario_path)
     k = kind_of(vehicle)
     s = settings or TrialSettings()
@@ -155,7 +164,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                                takeoff_altitude=TARGET_TAKEOFF if mode == "target" else 1.0,
                                velocity_tau=VELOCITY_TAU if velocity_tau is None else
                                velocity_tau)
-        world = SitlWorld(sc, seed, drone.feed, sim, mechanics)
+        world = SitlWorld(sc, seed, drone.feed, sim, mechanics, camera)
         on_sample = world.on_sample if observe is None else \
             (lambda sample: (observe(sample), world.on_sample(sample)))
         truth = SitlTruth(proc.truth_endpoint, k.autopilot, on_sample, proc.truth_peer)
@@ -182,7 +191,7 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
                 log = FlightLog(path)
                 log.put("trial", {"kind": "rehearsal", "vehicle": vehicle, "mode": mode,
                                   "scenario": sc.name, "seed": seed, "speedup": speedup,
-                                  "heliport": sim.port})
+                                  "camera": camera, "heliport": sim.port})
             link = SerialHeliport(hc, speedup, sim)
             try:
                 result = run_trial(drone, link, s, prior=prior, log=log,

@@ -11,8 +11,8 @@ Latitude/longitude become metres east/north of the first sample (flat earth: the
 metres), the height is above the ground the vehicle stood on at the start.
 
 **Camera** (:class:`SitlWorld`): frames at the scenario's frame rate in the autopilot's time,
-each through :class:`~mpc_landing.vision.fixmodel.CameraFixModel` from the true pose relative
-to the pad (latency, jitter, noise, outliers, drop-outs of the scenario), handed to the
+each through :class:`~mpc_landing.vision.fixmodel.CameraFixModel` (or rendered and read by the
+fiducial detector, ``camera="render"``) from the true pose relative to the pad (latency, jitter, noise, outliers, drop-outs of the scenario), handed to the
 lander's camera feed (``put(fix, arrival)``) when they arrive.  **Touchdown**: the first sample
 at most 3 cm above the ground after the vehicle flew higher than 0.3 m, judged in the pad's
 frame; the centering by the heliport's mechanics (MuJoCo), a not-centred hull jams a flap of
@@ -25,6 +25,7 @@ import math
 import socket
 import threading
 import time
+from dataclasses import replace
 from types import SimpleNamespace
 from typing import NamedTuple
 
@@ -35,7 +36,7 @@ from ..protocols.mavlink import (Encoder, StreamPruner, mavlink_module, parse_da
 from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, wrap_angle
 from ..vision.camera import AR_DRONE2_BOTTOM, Pose
 from ..vision.fixmodel import CameraFixModel
-from .camera import scenario_fix_params
+from .camera import CAMERAS, RenderedFixes, scenario_fix_params
 from .platform import PlatformState
 from .sitl import SitlError
 from .world import PAD_BASE, PadPrior, Touchdown, centred
@@ -308,7 +309,10 @@ class SitlWorld:
     ``feed``: the lander's camera (``put(fix, arrival)``); ``heliport``: the simulated MCU
     (``jam(flap, us)``) or None; ``mechanics``: "physics" (MuJoCo) or "surrogate"."""
 
-    def __init__(self, scenario, seed: int, feed, heliport=None, mechanics: str = "physics"):
+    def __init__(self, scenario, seed: int, feed, heliport=None, mechanics: str = "physics",
+                 camera: str = "model"):
+        if camera not in CAMERAS:
+            raise ValueError(f"camera: one of {', '.join(CAMERAS)}, got {camera!r}")
         self.scenario, self.feed, self.heliport = scenario, feed, heliport
         self.mechanics = mechanics
         rng = np.random.default_rng([seed, 32])
@@ -318,7 +322,11 @@ class SitlWorld:
         self.robot = scenario.robot_profile()
         self.offset = -np.asarray(scenario.start[:2], dtype=float)  # pad world -> SITL's
         params = scenario_fix_params(scenario)
-        self.source = CameraFixModel(params, AR_DRONE2_BOTTOM, rng)
+        # the fix model, or frames rendered from the truth through the fiducial detector
+        # (its own errors: not the model's outliers), as the simulated loop's camera
+        self.source = CameraFixModel(params, AR_DRONE2_BOTTOM, rng) if camera == "model" else \
+            RenderedFixes(replace(params, outlier_rate=0.0), AR_DRONE2_BOTTOM, rng,
+                          lighting=scenario.lighting)
         self._period = 1.0 / params.frame_rate
         self._lock = threading.Lock()
         self._t0: float | None = None  # autopilot time the pad's motion starts
