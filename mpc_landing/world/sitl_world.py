@@ -64,7 +64,25 @@ class TruthSample(NamedTuple):
     vz: float  # m/s up
 
 
-class SitlTruth:
+class _Reader:
+    """A socket read by a daemon thread (``_run``) until ``close``."""
+
+    _sock: socket.socket
+    _stop: threading.Event
+    _thread: threading.Thread
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._sock.close()
+
+
+class SitlTruth(_Reader):
     """The truth link of one SITL autopilot (``autopilot``: "ardupilot" or "px4"), read by a
     thread; ``on_sample(sample)`` sees each sample (on that thread).  ``peer``: where to speak
     first (PX4's GCS link streams to its first loopback peer); else the first sender."""
@@ -90,16 +108,6 @@ class SitlTruth:
         self._sock.settimeout(0.1)
         self._thread = threading.Thread(target=self._run, name="sitl-truth", daemon=True)
         self.error: str | None = None
-
-    def start(self) -> "SitlTruth":
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
-        self._sock.close()
 
     def _send(self, msg) -> None:
         if self._peer is not None:
@@ -198,7 +206,7 @@ SHIP_SYSID = 17  # SIM_SHIP_SYSID
 SHIP_STALE = 2.0  # s of autopilot time without a deck report: the deck link is lost
 
 
-class SitlDeck:
+class SitlDeck(_Reader):
     """ArduPilot SITL's moving deck (``SIM_SHIP_*``), read from the ship simulator itself.
 
     The ship (``SIM_Ship.cpp``) drives a circle of ``SIM_SHIP_PSIZE`` at ``SIM_SHIP_SPEED``
@@ -219,28 +227,18 @@ class SitlDeck:
         self._mav = mavlink_module().MAVLink(None, 255, 190)
         self._mav.robust_parsing = True
         self._stop = threading.Event()
-        self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            self._server.bind(("127.0.0.1", port))
+            self._sock.bind(("127.0.0.1", port))
         except OSError as exc:
-            self._server.close()
+            self._sock.close()
             raise SitlError(f"the deck link cannot listen on 127.0.0.1:{port} ({exc}): "
                           f"ArduPilot's ship simulator connects there, whatever the instance, "
                           f"so one deck trial runs at a time") from None
-        self._server.listen(1)
-        self._server.settimeout(0.1)
+        self._sock.listen(1)
+        self._sock.settimeout(0.1)
         self._thread = threading.Thread(target=self._run, name="sitl-deck", daemon=True)
-
-    def start(self) -> "SitlDeck":
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
-        self._server.close()
 
     def _run(self) -> None:
         conn = None
@@ -248,7 +246,7 @@ class SitlDeck:
             while not self._stop.is_set():
                 if conn is None:
                     try:
-                        conn, _ = self._server.accept()
+                        conn, _ = self._sock.accept()
                     except (TimeoutError, socket.timeout):
                         continue
                     conn.settimeout(0.1)
