@@ -36,6 +36,11 @@ def test_tune_takahashi_json(capsys, model, expect):
     (("tune", "lqr", "--q", "a,b,c"), "--q: expected comma-separated numbers"),
     (("tune", "takahashi", "--model", "nope"), "invalid choice"),
     (("reproduce", "--out", "/proc/forbidden/x"), "--out: cannot write"),
+    (("rehearse", "--camera", "render"), "--camera: only with --vehicle ardupilot-sitl"),
+    (("rehearse", "--vehicle", "ardupilot-sitl", "--sitl", "/bin/true", "--camera",
+      "render"), "at most 2"),
+    (("rehearse", "--vehicle", "px4-sitl", "--sitl", "/bin/true", "--scenario",
+      "sitl_deck"), "a moving pad needs ardupilot-sitl"),
 ])
 def test_bad_input_one_line_exit_2(capsys, argv, needle):
     code, out, err = run(capsys, *argv)
