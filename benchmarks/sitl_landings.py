@@ -36,9 +36,10 @@ CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells
 
 def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
              speedup: float, instance: int = 0, scenario: Path = SCENARIO,
-             camera: str = "model") -> dict:
+             camera: str = "model", gust_std: float | None = None) -> dict:
     from mpc_landing.model import VehicleModel
     from mpc_landing.stats import failure_kind
+    from mpc_landing.trials.live import TrialSettings
     from mpc_landing.trials.sitl import rehearse_sitl
 
     model = VehicleModel.load(ROOT / "experiments" / "models" / f"{kind}.toml")
@@ -47,7 +48,9 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
         t0 = time.monotonic()
         try:
             r = rehearse_sitl(kind, scenario, seed0 + i, controller, mode, speedup=speedup,
-                              model=model, instance=instance, camera=camera)  # (target mode: its estimator)
+                              model=model, instance=instance, camera=camera,
+                              settings=None if gust_std is None else
+                              TrialSettings(wind_gust_std=gust_std))  # (target mode: its estimator)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
@@ -71,7 +74,8 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     errs = [r["error_m"] for r in rows if r["success"] and r["error_m"] is not None]
     times = [r["time_to_land_s"] for r in rows if r["success"] and r["time_to_land_s"]]
     periods = [r["command_period_p95_s"] for r in rows if r["command_period_p95_s"]]
-    return {"autopilot": kind, "scenario": scenario.stem, "camera": camera, "controller": controller if mode == "offboard" else
+    return {"autopilot": kind, "scenario": scenario.stem, "camera": camera,
+            "wind_gust_std": gust_std, "controller": controller if mode == "offboard" else
             "autopilot precision landing", "mode": mode, "runs": len(rows), "success": n_ok,
             "wilson95": [lo, hi],
             "error_median_m": float(np.median(errs)) if errs else None,
@@ -85,8 +89,8 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
 
 def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells,
                   instance: int = 0, scenario: Path = SCENARIO,
-                  camera: str = "model") -> list[dict]:
-    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario, camera)
+                  camera: str = "model", gust_std: float | None = None) -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario, camera, gust_std)
             for c, m in cells]
 
 
@@ -106,8 +110,13 @@ def main(argv=None) -> int:
     ap.add_argument("--camera", choices=("model", "render"), default="model",
                     help="the fix model, or frames rendered from SITL's truth (--speedup 2 "
                          "at most)")
+    ap.add_argument("--wind-gust-std", type=float, default=None,
+                    help="the gusts the lander's wind filter expects (m/s; default the "
+                         "trial's, 1.0)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
+    if a.wind_gust_std is not None and not 0 < a.wind_gust_std <= 10:
+        ap.error(f"--wind-gust-std: in (0, 10] m/s, got {a.wind_gust_std:g}")
     if a.camera == "render" and a.speedup > 2:
         ap.error("--camera render: --speedup 2 at most (each frame is rendered in the "
                  "lander's process)")
@@ -137,7 +146,7 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     with ProcessPoolExecutor(len(kinds)) as pool:
         futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance,
-                               a.scenario, a.camera) for k in kinds]
+                               a.scenario, a.camera, a.wind_gust_std) for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
           f"{a.speedup:g}, {a.scenario.name}, camera {a.camera}; {time.monotonic() - t0:.0f} s wall; "

@@ -375,3 +375,24 @@ def test_the_autopilot_clock_after_a_stall_starts_again_without_a_burst():
     assert gaps[:4] == pytest.approx([0.033] * 4)
     assert gaps[4] == pytest.approx(0.5)  # the stall, once
     assert gaps[5:] == pytest.approx([0.033] * 6)  # then dt again, not back-to-back steps
+
+
+def test_the_trials_expected_gusts_reach_the_wind_filter(capsys):
+    """``--wind-gust-std``: the site's gusts as the lander's wind filter models them (its
+    Gauss-Markov air velocity), the rest of the filter's noise model kept."""
+    from mpc_landing.onboard.lander import Lander
+    from mpc_landing.onboard.wind import WindSettings
+
+    assert trial.lander_settings(TrialSettings()).wind == WindSettings()
+    lander = Lander(trial.lander_settings(TrialSettings(wind_gust_std=0.2)))
+    assert lander.wind.settings == WindSettings(gust_std=0.2)
+    with pytest.raises(ValueError, match="wind_gust_std must be in"):
+        TrialSettings(wind_gust_std=0.0)
+    # the flight log keeps it for the replay (a log without it: the default)
+    from mpc_landing.trials.flightlog import lander_from
+
+    meta = {"lander": {"controller": "mpc", "pad_height": 0.35, "tilt_max": 0.21,
+                       "command_delay": 0.1, "wind_gust_std": 0.2}, "start": {"t": 0.0}}
+    assert lander_from(meta).wind.settings.gust_std == 0.2
+    del meta["lander"]["wind_gust_std"]
+    assert lander_from(meta).wind.settings.gust_std == WindSettings().gust_std

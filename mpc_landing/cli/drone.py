@@ -118,7 +118,8 @@ def _settings(args):
         s = TrialSettings(controller=args.controller, max_height=args.max_height,
                           max_distance=args.max_distance, land_battery=args.land_battery,
                           duration=args.duration, command_delay=args.command_delay,
-                          mode=args.mode, **({} if model is None else {"model": model}))
+                          mode=args.mode, wind_gust_std=args.wind_gust_std,
+                          **({} if model is None else {"model": model}))
         if model is not None:  # (a controller with no design on this model: say so now)
             landing_controller(s.controller, s.limits.tilt_max, s.command_delay, model)
     except ValueError as exc:
@@ -347,6 +348,9 @@ def _trial_options(p) -> None:
     p.add_argument("--model", type=readable_file,
                    help="the vehicle's identified model (mpc-landing identify); default: the "
                    "AR.Drone's (thesis Sect. 4.2)")
+    p.add_argument("--wind-gust-std", type=number(0, 10, "m/s"), default=1.0,
+                   help="the gusts the wind filter expects (m/s, 1-sigma): lower on a calm "
+                   "site")
     p.add_argument("--json", action="store_true")
 
 

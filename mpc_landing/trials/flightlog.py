@@ -310,6 +310,7 @@ def recorded_inputs(db):
 
 def lander_from(m: dict):
     from ..onboard.lander import Lander, LanderSettings
+    from ..onboard.wind import WindSettings
 
     ls = m.get("lander")
     start = m.get("start")
@@ -319,7 +320,9 @@ def lander_from(m: dict):
     try:
         lander = Lander(LanderSettings(controller=ls["controller"], pad_height=ls["pad_height"],
                                        tilt_max=ls["tilt_max"],
-                                       command_delay=ls["command_delay"]))
+                                       command_delay=ls["command_delay"],
+                                       wind=WindSettings(gust_std=float(
+                                           ls.get("wind_gust_std", WindSettings().gust_std)))))
         prior = start.get("prior_rel")
         lander.start(float(start["t"]), None if prior is None else tuple(prior),
                      tuple(start.get("prior_velocity", (0.0, 0.0))),

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..heliport.client import HeliportError
@@ -25,6 +25,7 @@ from ..heliport.workspace import PAD_HEIGHT
 from ..heliport.protocol import Status
 from .loop import fly
 from ..onboard.lander import MODES, Lander, LanderSettings
+from ..onboard.wind import WindSettings
 from ..onboard.sequencer import State
 from ..messages import ControlState, Limits
 from ..model import AR_DRONE, VehicleModel
@@ -61,6 +62,9 @@ class TrialSettings:
     heliport_timeout: float = 8.0  # s for the flaps to report O
     takeoff_timeout: float = 10.0  # s to leave the ground
     landed_timeout: float = 15.0  # s to be down after a land command
+    # m/s, the gusts the lander's wind filter expects (1-sigma of the air velocity's
+    # Gauss-Markov motion): the AR.Drone's S1 weather by default; a calm site's is lower
+    wind_gust_std: float = WindSettings().gust_std
 
     def __post_init__(self):
         checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
@@ -77,12 +81,21 @@ class TrialSettings:
                   ("preflight_window", 0.1 <= self.preflight_window <= 60, "in [0.1, 60] s"),
                   ("heliport_timeout", 0 < self.heliport_timeout <= 120, "in (0, 120] s"),
                   ("takeoff_timeout", 0 < self.takeoff_timeout <= 120, "in (0, 120] s"),
-                  ("landed_timeout", 0 < self.landed_timeout <= 120, "in (0, 120] s"))
+                  ("landed_timeout", 0 < self.landed_timeout <= 120, "in (0, 120] s"),
+                  ("wind_gust_std", 0 < self.wind_gust_std <= 10, "in (0, 10] m/s"))
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+
+
+def lander_settings(s: TrialSettings) -> LanderSettings:
+    """The lander a trial with settings ``s`` flies."""
+    return LanderSettings(controller=s.controller, pad_height=s.pad_height,
+                          tilt_max=s.limits.tilt_max, command_delay=s.command_delay,
+                          mode=s.mode, model=s.model,
+                          wind=replace(WindSettings(), gust_std=s.wind_gust_std))
 
 
 # --- the heliport, logged --------------------------------------------------------------------
@@ -237,9 +250,7 @@ def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
     drone.setup(s.limits)
     link = LoggedHeliport(heliport, log, drone.now)
     rate = preflight(drone, link, s)
-    lander = Lander(LanderSettings(controller=s.controller, pad_height=s.pad_height,
-                                   tilt_max=s.limits.tilt_max, command_delay=s.command_delay,
-                                   mode=s.mode, model=s.model))
+    lander = Lander(lander_settings(s))
     guard = SafetyGuard(drone, s, record)
     restore = install(guard) if install_signals else None
     return link, rate, lander, guard, restore, stops
@@ -284,7 +295,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
         if log is not None:
             log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
                                "tilt_max": s.limits.tilt_max,
-                               "command_delay": s.command_delay, "mode": s.mode})
+                               "command_delay": s.command_delay, "mode": s.mode,
+                               "wind_gust_std": s.wind_gust_std})
             log.put("start", {"t": t_prior, "prior_rel": None if rel is None else list(rel),
                               "prior_velocity": list(vel), "prior_std": std})
         sent_from = len(drone.sent)
