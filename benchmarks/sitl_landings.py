@@ -115,14 +115,19 @@ def main(argv=None) -> int:
                          "trial's, 1.0)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
-    if a.wind_gust_std is not None and not 0 < a.wind_gust_std <= 10:
-        ap.error(f"--wind-gust-std: in (0, 10] m/s, got {a.wind_gust_std:g}")
-    if a.camera == "render" and a.speedup > 2:
-        ap.error("--camera render: --speedup 2 at most (each frame is rendered in the "
-                 "lander's process)")
+    from mpc_landing.trials.live import TrialSettings
     from mpc_landing.trials.rehearsal import RehearsalError
-    from mpc_landing.trials.sitl import sitl_params
+    from mpc_landing.trials.sitl import RENDER_SPEEDUP, sitl_params
     from mpc_landing.world.scenario import Scenario, ScenarioError
+
+    if a.wind_gust_std is not None:
+        try:  # (the trial's own range)
+            TrialSettings(wind_gust_std=a.wind_gust_std)
+        except ValueError as exc:
+            ap.error(f"--wind-gust-std: {exc}")
+    if a.camera == "render" and a.speedup > RENDER_SPEEDUP:
+        ap.error(f"--camera render: --speedup {RENDER_SPEEDUP:g} at most (each frame is "
+                 f"rendered in the lander's process)")
     cells = []
     for item in a.cells.split(","):
         c, _, m = item.strip().partition(":")

@@ -24,6 +24,14 @@ class PlatformState(NamedTuple):
     yaw_rate: float  # rad/s
 
 
+def started(profile, start: float | None, t: float) -> PlatformState:
+    """``profile``'s state at time ``t`` when it starts at ``start`` (None: not yet):
+    standing where it begins until then."""
+    if start is None or t < start:
+        return profile.state(0.0)._replace(t=t, velocity=(0.0, 0.0), yaw_rate=0.0)
+    return profile.state(t - start)._replace(t=t)
+
+
 @dataclass(frozen=True)
 class SpeedProfile:
     """Straight-line motion along ``yaw`` with a piecewise-linear speed ``v(t)``.

@@ -37,7 +37,7 @@ from ..units import euler_frd_from_quaternion, euler_frd_to_flu, world_to_body, 
 from ..vision.camera import AR_DRONE2_BOTTOM, Pose
 from ..vision.fixmodel import CameraFixModel
 from .camera import CAMERAS, RenderedFixes, scenario_fix_params
-from .platform import PlatformState
+from .platform import PlatformState, started
 from .sitl import SitlError
 from .world import PAD_BASE, PadPrior, Touchdown, centred
 
@@ -343,7 +343,7 @@ class SitlWorld:
         ground."""
         if self.deck is not None:
             return self.deck.state(t)
-        s = self.robot.state(max(0.0, t - (self._t0 if self._t0 is not None else t)))
+        s = started(self.robot, self._t0, t)
         return s._replace(position=tuple(np.asarray(s.position) + self.offset))
 
     def start_motion(self, t: float) -> None:

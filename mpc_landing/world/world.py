@@ -17,6 +17,7 @@ from ..units import body_to_world, fold_quarter, world_to_body, wrap_angle
 from ..messages import Command, ControlState
 from ..vision.camera import Pose
 from .plant import PlantConfig, TruthPlant
+from .platform import started
 from .scenario import Scenario
 
 PAD_BASE = MechanicsParams().base  # m, side of the heliport's base
@@ -147,9 +148,7 @@ class SimWorld:
     def pad_at(self, t: float):
         """The pad's state at world time ``t`` (held where it stands until the robot
         starts)."""
-        if self.robot_start is None:
-            return self.robot.state(0.0)._replace(t=t, velocity=(0.0, 0.0), yaw_rate=0.0)
-        return self.robot.state(max(0.0, t - self.robot_start))._replace(t=t)
+        return started(self.robot, self.robot_start, t)
 
     # --- truth ------------------------------------------------------------------------------
     @property
