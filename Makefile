@@ -36,7 +36,14 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-demo: $(STAMP) avr
+# The blob detector's numba kernels, compiled once into their cache (~20 s on 2 cores), so
+# that neither the demo nor each test process compiles them on its first frame.
+KERNELS := $(VENV)/.kernels
+$(KERNELS): $(STAMP) mpc_landing/vision/kernels.py mpc_landing/vision/fitting.py
+	$(PY) -m mpc_landing.vision.kernels
+	touch $(KERNELS)
+
+demo: $(KERNELS) avr
 	@mkdir -p $(OUT)
 	$(VENV)/bin/mpc-landing land --scenario moving --heliport firmware --plot $(OUT)/landing.png
 	$(VENV)/bin/mpc-landing reproduce --out $(OUT)
@@ -48,10 +55,10 @@ demo: $(STAMP) avr
 PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile
 SLOW   := rehearsal or simavr or pool or study or photos or sitl or stats or benchmarks
 
-test: $(STAMP) avr browser
+test: $(KERNELS) avr browser
 	$(PYTEST)
 
-quick: $(STAMP) avr
+quick: $(KERNELS) avr
 	$(PYTEST) -m "not ($(SLOW))"
 
 clean:

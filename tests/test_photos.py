@@ -111,3 +111,27 @@ def test_a_missing_scikit_image_is_one_clear_message(monkeypatch):
     with pytest.raises(ValueError, match="kind"):
         photos.frame("floor", np.random.default_rng(0))
     assert math.isfinite(photos.PHOTOS[0].metres_per_px)
+
+
+def test_the_compiled_blob_detector_gives_the_fixes_of_the_numpy_one():
+    """Issue 31's kernels (numba) replaced numpy code without changing a fix: on 7 tracked
+    descents over the photographs (280 frames, the windowed search and the whole frame), the
+    fixes of the numpy detector at a253a0f (tests/golden/blob_descents.json) to 1e-6 px."""
+    import json
+    from pathlib import Path
+
+    golden = json.loads((Path(__file__).parent / "golden" / "blob_descents.json").read_text())
+    got = []
+    for i, photo in enumerate(photos.PHOTOS):
+        det = BlobDetector()
+        got += [det.detect(f.image)
+                for f in photos.descent(np.random.default_rng([0, i]), 40, photo=photo)]
+    assert len(got) == len(golden["frames"]) == 280
+    for n, (fix, ref) in enumerate(zip(got, golden["frames"])):
+        assert (fix is None) == (ref is None), n
+        if fix is not None:
+            np.testing.assert_allclose(fix.center_px, ref["center_px"], atol=1e-6, err_msg=n)
+            assert list(fix.markers) == ref["markers"], n
+            assert (fix.yaw is None) == (ref["yaw"] is None), n
+            if fix.yaw is not None:
+                assert fix.yaw == pytest.approx(ref["yaw"], abs=1e-9), n

@@ -124,8 +124,9 @@ def test_fix_model_draws_the_same_numbers_per_frame_whatever_its_fate():
 
 def test_similarity_fit_matches_umeyama():
     """The closed-form complex least-squares similarity against Umeyama's SVD solution."""
+    from mpc_landing.vision.fitting import similarity
+
     rng = np.random.default_rng(5)
-    det = BlobDetector(AR_DRONE2_BOTTOM)
     for _ in range(50):
         n = int(rng.integers(2, 6))
         obj = rng.normal(size=(n, 2))
@@ -135,10 +136,10 @@ def test_similarity_fit_matches_umeyama():
         D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
         R = U @ D @ Vt
         scale = np.trace(np.diag(S) @ D) / np.sum((obj - oc) ** 2)
-        s2, R2, c2 = det._similarity(obj, img)
-        np.testing.assert_allclose([s2], [scale], rtol=1e-10)
-        np.testing.assert_allclose(R2, R, atol=1e-10)
-        np.testing.assert_allclose(c2, ic - scale * oc @ R.T, atol=1e-10)
+        H = similarity(obj, img)
+        np.testing.assert_allclose(H[:2, :2], scale * R, atol=1e-10)
+        np.testing.assert_allclose(H[:2, 2], ic - scale * oc @ R.T, atol=1e-10)
+        np.testing.assert_allclose(H[2], [0.0, 0.0, 1.0])
 
 
 def test_homography_matches_opencv():

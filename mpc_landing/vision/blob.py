@@ -1,26 +1,20 @@
 """The thesis's colour-blob detector: concentric colour rings found by contours and fitted
-by conics, with an adaptive threshold for changing light (OpenCV)."""
+by conics, with an adaptive threshold for changing light (OpenCV; the per-blob work in
+numba kernels, :mod:`.kernels`)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import cv2
 import numpy as np
 
 from .camera import AR_DRONE2_BOTTOM, CameraModel
-from .fitting import (apply_homography, concentric_centre, fit_circle, fit_two_arcs,
-                      homography, median, plane_yaw)
+from .fitting import apply_homography, plane_yaw
+from .kernels import BROKEN, NONE, classify, discs_fit, ring_test
 from .padfix import PadFix, Undistorter, _check_image
 from .render import PadLayout
-
-
-@lru_cache(maxsize=64)
-def _pairs(n: int):
-    """The index pairs (i < j) of n candidates."""
-    return np.triu_indices(n, 1)
 
 
 @dataclass
@@ -84,9 +78,10 @@ class BlobDetector:
         self._state = _Adaptation()
         self._track = None  # (window, scale) where to look first in the next frame
         self._normalise = Undistorter(camera)
+        self._cam = np.array([camera.fx, camera.fy, camera.cx, camera.cy, *camera.dist], float)
         self._discs = {d.colour: d for d in layout.discs}
-        # per disc colour: index, centre in image-oriented pad axes (complex), radius
-        self._colour_index = {c: n for n, c in enumerate(self._discs)}
+        # per disc (layout index): colour, centre in image-oriented pad axes (complex), radius
+        self._disc_names = list(self._discs)
         self._obj_z = np.array([complex(-d.center[1], -d.center[0])
                                 for d in self._discs.values()])
         self._radius = np.array([d.radius for d in self._discs.values()])
@@ -94,14 +89,16 @@ class BlobDetector:
         self._reach = max(math.hypot(*d.center) + d.radius for d in layout.discs) / (
             q * math.sqrt(2))  # of the pad's extent, the share its discs reach
         self._outline = np.array([[0.0, 0.0], [q, q], [q, -q], [-q, -q], [-q, q]])
-        self._obj = {c: np.array([-d.center[1], -d.center[0]]) for c, d in self._discs.items()}
         lut = np.zeros(256, np.uint8)
         for index, (_, lo, hi) in enumerate(settings.hues, start=1):
             h = np.arange(256)
             lut[((h >= lo) | (h <= hi)) if lo > hi else ((h >= lo) & (h <= hi))] = index
         self._lut = lut
-        self._names = [c for c, _, _ in settings.hues]
-        self._magenta = self._names.index("magenta") + 1
+        names = [c for c, _, _ in settings.hues]
+        self._magenta = names.index("magenta") + 1
+        # hue class (1-5; 0: none) -> layout index of its disc (-1: no disc)
+        self._layout_of = np.array([-1] + [self._disc_names.index(c) if c in self._discs
+                                           else -1 for c in names], np.int64)
 
     def reset(self):
         self._state = _Adaptation()
@@ -153,29 +150,15 @@ class BlobDetector:
         ltype = cv2.CV_16U if ((H + 1) // 2) * ((W + 1) // 2) < 65535 else cv2.CV_32S
         n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8,
                                                                    ltype=ltype)
-        hue = hsv[..., 0]
-        bx, by, bw, bh, area = stats.T
-        fill = area / (bw * bh)
+        area = stats[:, 4]
         # the largest disc a pad shows (at 0.3 m, with the size check's 1.6 tolerance)
         max_disc = math.pi * (1.6 * max(self._radius) * self.camera.fx / 0.3 / k) ** 2
-        cut = (bx == 0) | (by == 0) | (bx + bw >= W) | (by + bh >= H)
-        disc_like = (fill >= s.min_fill) & ~cut & ((area <= max_disc) | (not s.strict))
-        ok = (area >= s.min_area_px) & (2 * bw > bh) & (2 * bh > bw) & (disc_like | (fill < 0.6))
-        ok[0] = False  # the background
-        labs = np.nonzero(ok)[0]
-        cuv = np.rint(cents[labs]).astype(np.intp)  # (a centroid lies inside the frame)
-        cu, cv = cuv[:, 0], cuv[:, 1]
-        on = labels[cv, cu] == labs
-        colour_of = np.where(on, self._lut[hue[cv, cu]], 0).astype(int)
-        for j in np.nonzero(~on & (fill[labs] < 0.6))[0].tolist():
-            # a ring-like blob: the colour of its first pixel in raster order (its top row)
-            lab = int(labs[j])
-            top, left, width = int(by[lab]), int(bx[lab]), int(bw[lab])
-            first = left + labels[top, left:left + width].tolist().index(lab)
-            colour_of[j] = self._lut[hue[top, first]]
+        labs, colour_of, fill, disc_like = classify(stats, cents, labels, hsv, self._lut,
+                                                    s.min_area_px, s.min_fill, max_disc,
+                                                    s.strict)
         magenta = self._magenta
         found: dict = {}
-        ring_labs = labs[(colour_of == magenta) & (fill[labs] < 0.6)]  # (the thesis: a blob)
+        ring_labs = labs[(colour_of == magenta) & (fill < 0.6)]  # (the thesis: a blob)
         rings = sorted(zip((-area[ring_labs]).tolist(), ring_labs.tolist()))
         if rings and s.strict:
             # the largest first; a whole ring before a broken one
@@ -193,12 +176,12 @@ class BlobDetector:
         # the ring, also those of its size (the layout's ratio, +-60 %) within reach of it,
         # the nearest in size first, which the fit tries first (clutter of the discs'
         # colours, round as they are, crowds them out of the roundest).
-        d = (colour_of > 0) & (colour_of != magenta) & disc_like[labs]
+        d = (colour_of > 0) & (colour_of != magenta) & disc_like
         dl, dc = labs[d], colour_of[d]
-        rank = np.abs(fill[dl] - math.pi / 4) if s.strict else -area[dl].astype(float)
+        rank = np.abs(fill[d] - math.pi / 4) if s.strict else -area[dl].astype(float)
         n_keep = s.candidates if s.strict else 1
         discs = self._candidates(dl, dc, rank, n_keep, cents, area, k, origin)
-        near = {}
+        near = None
         if "ring" in found:
             (ru, rv), rr, _ = found["ring"]
             r_disc = rr * float(np.max(self._radius)) / self.layout.ring[1] / k
@@ -210,18 +193,14 @@ class BlobDetector:
                                     n_keep, cents, area, k, origin)
         return self._fit(found, near, discs, t, hsv[..., 2], k, origin)
 
-    def _candidates(self, labs, colours, rank, n, cents, area, k, origin) -> dict:
-        """Per colour name, the ``n`` best-ranked blobs: (centre px, area px)."""
+    def _candidates(self, labs, colours, rank, n, cents, area, k, origin):
+        """The ``n`` best-ranked blobs of each colour, by colour (hue class) then rank: their
+        colours (layout index), centres (px) and areas (px^2)."""
         order = np.lexsort((rank, colours))  # by colour, then rank (a stable sort)
-        cs = colours[order].tolist()
-        centres = (cents[labs[order]] * k + origin).tolist()
-        areas = (area[labs[order]] * float(k * k)).tolist()
-        out: dict = {}
-        for c, px, a in zip(cs, centres, areas):
-            got = out.setdefault(self._names[c - 1], [])
-            if len(got) < n:
-                got.append((np.array(px), a))
-        return out
+        cs = colours[order]
+        order = order[np.arange(len(cs)) - np.searchsorted(cs, cs) < n]  # (cs is sorted)
+        return (self._layout_of[colours[order]], cents[labs[order]] * k + origin,
+                area[labs[order]] * float(k * k))
 
     def _next_track(self, centre: np.ndarray, extent: float):
         """Where to look in the next frame: a window around the pad's discs (the share of its
@@ -262,200 +241,35 @@ class BlobDetector:
     def _ring(self, outer: np.ndarray, holes: list, size, k: int, origin: np.ndarray):
         """A ring from its outer boundary: its centre (px, full resolution), its radius and
         whether it is broken (no hole: a C, which only discs that agree make our ring), or
-        None."""
-        w, h = size
-        outer = outer.reshape(-1, 2)
-        u, v = outer[:, 0], outer[:, 1]
-        inside = (u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)
-        pts = outer[inside]  # not on the image border
-        if len(pts) < 12:
-            return None
-        if len(pts) > 120:  # a large ring: a subsample of its contour fits as well
-            pts = pts[:: len(pts) // 120 + 1]
-        # Fit in undistorted normalised coordinates (the lens bends the circle), in units of
-        # focal length scaled to pixels so the tolerances below stay in pixels.
-        xn = self._normalise(pts * float(k) + origin) * self.camera.fx
-        inner, outer_r = self.layout.ring
-        centre, radius = fit_circle(xn)
-        dist = np.hypot(*(xn - centre).T)
-        # a glare or a reflection bulges part of the rim: refit on the points on the circle
-        for _ in range(3):
-            off = np.abs(dist - radius)
-            keep = off <= max(float(k), 2.0 * float(median(off)))
-            if keep.all() or keep.sum() < 12:
-                break
-            centre, radius = fit_circle(xn[keep])
-            dist = np.hypot(*(xn - centre).T)
-        outer_arc = xn
-        opened = False  # the image cuts the ring's hole open: its inner arc is seen
-        arcs = self._arcs(outer, inside, k, origin)
-        if len(arcs) >= 2:
-            # A ring the image cuts open has one boundary along both its arcs (the runs of
-            # boundary between the image's edges): each run's own circle says which it is;
-            # the two kinds are fitted as concentric circles of the layout's ratio.
-            radii = [fit_circle(a)[1] for a in arcs]
-            cut = math.sqrt(max(radii) * min(radii))
-            outs = [a for a, r in zip(arcs, radii) if r >= cut]
-            ins = [a for a, r in zip(arcs, radii) if r < cut]
-            if max(radii) > 1.1 * min(radii) and sum(map(len, outs)) >= 12:
-                centre, radius = fit_two_arcs(np.vstack(outs), np.vstack(ins) if ins else
-                                               np.empty((0, 2)), inner / outer_r)
-                outer_arc = np.vstack(outs)
-                dist = np.hypot(*(outer_arc - centre).T)
-                opened = bool(ins)
-        # the ring's hole, not pinholes of noise: a quarter of the layout's inner circle
-        least = 0.25 * math.pi * (radius * inner / outer_r / k) ** 2
-        holes = [hl for hl in holes if cv2.contourArea(hl) >= least]
-        broken = False
-        if not holes and not opened:
-            # no hole: the image cuts it without its inner arc (a disc), or a thin ring a
-            # shadow breaks (a C around most of its circle)
-            a = np.arctan2(*(xn - centre).T[::-1])
-            turn = np.count_nonzero(np.bincount(((a + math.pi) / (2 * math.pi) * 12)
-                                                .astype(int) % 12, minlength=12))
-            if not inside.all() or turn < 10:
-                return None
-            broken = True
-        # the outer boundary of a ring is a circle (no smaller than the ring at 3.2 m, the
-        # camera's range); anything else is not our ring
-        if len(outer_arc) < 12 or (radius < 0.8 * outer_r * self.camera.fx / 3.2
-                or median(np.abs(dist - radius)) > 0.1 * radius + 1.0):
-            return None
-        # ... and its closed hole is the layout's inner circle: a round logo with a hole of
-        # another size is not our ring (the ratio survives the perspective of a small tilt)
-        # (one round hole: a logo's word across its centre splits the hole in parts)
-        big_hole = max(holes, key=len).reshape(-1, 2) if holes else ()
-        if len(big_hole) > 120:
-            big_hole = big_hole[:: len(big_hole) // 120 + 1]
-        if len(big_hole) >= 12 and radius >= 12.0:
-            hole_areas = [cv2.contourArea(hl) for hl in holes]
-            xh = self._normalise(big_hole * float(k) + origin) * self.camera.fx
-            c_hole, r_hole = fit_circle(xh)
-            if (abs(r_hole / radius - inner / outer_r) > 0.05 + 1.0 * k / radius
-                    or max(hole_areas) < 0.8 * sum(hole_areas)
-                    or median(np.abs(np.hypot(*(xh - c_hole).T) - r_hole))
-                    > 0.1 * r_hole + 1.0):
-                return None
-        # With its hole, the two concentric boundaries give the image of the ring's centre
-        # under any tilt, where a circle's centre is off by the perspective (~1.5 px at
-        # 0.3 m and 5 deg of tilt, growing with the radius squared).  Only for a large ring:
-        # a small one's conics are too noisy (and its circle is good); a ring cut open
-        # leaves two short arcs, too little for two conics: its circle stands.
-        hole = max(holes, key=len).reshape(-1, 2) if holes and radius >= 60.0 else ()
-        if len(hole) >= 24:
-            hole = hole[:: len(hole) // 120 + 1]
-            c2 = concentric_centre(
-                outer_arc,
-                self._normalise(hole * float(k) + origin) * self.camera.fx)
-            if c2 is not None and np.hypot(*(c2 - centre)) < 0.1 * radius + 2.0:
-                centre = c2
-        centre = self.camera.normalized_to_pixel(centre / self.camera.fx)[0]
-        # a ring has a hole: the centre is not on the blob (inside a hole, or outside the
-        # outer boundary when the image cuts the ring open)
-        c = (float(centre[0] - origin[0]) / k, float(centre[1] - origin[1]) / k)
-        if (cv2.pointPolygonTest(outer, c, False) > 0
-                and not any(cv2.pointPolygonTest(hl, c, False) > 0 for hl in holes)):
-            return None
-        return centre, radius, broken
-
-    def _arcs(self, outer: np.ndarray, inside: np.ndarray, k: int, origin: np.ndarray) -> list:
-        """The runs of a boundary between its stretches on the image border (each of at
-        least 8 points), in the fitting coordinates of :meth:`_ring`."""
-        if inside.all() or not inside.any():
-            return []
-        start = int(np.argmin(inside))  # a border point: the runs do not wrap around it
-        order = np.roll(np.arange(len(outer)), -start)
-        runs, run = [], []
-        for i in order:
-            if inside[i]:
-                run.append(i)
-            elif run:
-                runs.append(run)
-                run = []
-        if run:
-            runs.append(run)
-        cam = self.camera
-        return [self._normalise(outer[r] * float(k) + origin) * cam.fx
-                for r in runs if len(r) >= 8]
-
-    def _similarity(self, obj, img):
-        """Least-squares similarity ``img = scale R obj + c`` (proper rotation): in complex
-        numbers ``img = z obj + c``, whose least-squares ``z`` is closed form."""
-        o = obj[:, 0] + 1j * obj[:, 1]
-        q = img[:, 0] + 1j * img[:, 1]
-        om, qm = o.mean(), q.mean()
-        z = complex(np.vdot(o - om, q - qm) / np.vdot(o - om, o - om).real)
-        scale, cz, sz = abs(z), z.real / abs(z), z.imag / abs(z)
-        c = qm - z * om
-        return scale, np.array([[cz, -sz], [sz, cz]]), np.array([c.real, c.imag])
-
-    def _discs_fit(self, found: dict, ring_n=None):
-        """Choose one candidate per colour consistent with the layout: every pair of
-        candidates of two colours proposes a similarity, the one that explains most
-        candidates (position and apparent size) wins, refitted on its inliers.  With the
-        ring's centre ``ring_n`` (normalised), a hypothesis must put the pad's centre there
-        (within 3 cm); without it, hypotheses that tie on the colours they explain but
-        disagree on the yaw (a red object on the floor read as a disc) give no fit."""
-        cam = self.camera
-        # Pad (x fwd, y left) -> image-oriented axes (right, down) = (-y, -x): a reflection,
-        # after which pad -> image is a proper similarity.
-        obj = self._obj
-        flat = [(c, px, area) for c in self._discs if c in found for px, area in found[c]]
-        if len(flat) < 2:
-            return None
-        xns = self._normalise(np.array([px for _, px, _ in flat]))
-        # Pair hypotheses in complex form: img = z obj + c0 (z = scale e^{i angle}), all
-        # pairs of candidates of two colours at once.
-        ci = np.array([self._colour_index[c] for c, _, _ in flat])
-        oz = self._obj_z[ci]
-        iz = xns[:, 0] + 1j * xns[:, 1]
-        rr = np.sqrt(np.array([a for _, _, a in flat]) / math.pi) / cam.fx
-        rad = self._radius[ci]
-        I, J = _pairs(len(flat))
-        keep = ci[I] != ci[J]
-        I, J = I[keep], J[keep]
-        if not len(I):
-            return None
-        z = (iz[J] - iz[I]) / (oz[J] - oz[I])
-        scale = np.abs(z)[:, None]
-        err = np.abs(z[:, None] * oz + (iz[I] - z * oz[I])[:, None] - iz)  # (pairs, cands)
-        ok = (err < 0.05 * scale) & (rr > 0.6 * scale * rad) & (rr < 1.6 * scale * rad)
-        # colours explained by each pair; the first pair explaining the most wins
-        n_col = ((ok @ (ci[:, None] == np.arange(len(self._colour_index)))) > 0).sum(1)
-        if ring_n is not None:  # the pad's centre (the similarity's translation) at the ring
-            c0 = iz[I] - z * oz[I]
-            at_ring = np.abs(c0 - complex(ring_n[0], ring_n[1])) < 0.06 * np.abs(z)
-            n_col = np.where(at_ring, n_col, 0)
-        p_best = int(np.argmax(n_col))
-        if n_col[p_best] < 2:
-            return None
-        if ring_n is None:
-            tied = np.nonzero(n_col == n_col[p_best])[0]
-            turn = np.angle(z[tied] / z[p_best])
-            if np.max(np.abs(turn)) > math.radians(10.0):
-                return None  # two readings of the colours: no yaw rather than a wrong one
-        best: dict = {}
-        for k_ in np.nonzero(ok[p_best])[0]:
-            c = flat[k_][0]
-            if c not in best or err[p_best, k_] < best[c][1]:
-                best[c] = (xns[k_], err[p_best, k_])
-        colours = list(best)
-        o = np.array([obj[c] for c in colours])
-        q = np.array([best[c][0] for c in colours])
-        # The map pad -> image: a similarity from two discs; the perspective of a tilted
-        # camera (~3 px at 2 m and 11 deg) needs more: an affine map from three discs, the
-        # plane's homography from four (each exact: no dof is left to average noise).
-        if len(colours) == 4:
-            H = homography(o, q)
-            if H is None:
-                return None
-        elif len(colours) == 3:
-            A = np.linalg.solve(np.column_stack([o, np.ones(3)]), q).T
-            H = np.vstack([A, [0.0, 0.0, 1.0]])
+        None.  The tests and fits are :func:`.kernels.ring_test`'s (compiled)."""
+        if holes:
+            lens = [len(hl) for hl in holes]
+            flat = np.concatenate(holes).reshape(-1, 2)
         else:
-            scale, R, c = self._similarity(o, q)
-            H = np.vstack([np.column_stack([scale * R, c]), [0.0, 0.0, 1.0]])
-        return H, colours
+            lens, flat = [], np.empty((0, 2), np.int32)
+        starts = np.zeros(len(lens) + 1, np.int64)
+        np.cumsum(lens, out=starts[1:])
+        kind, u, v, radius = ring_test(outer.reshape(-1, 2), flat, starts, size[0], size[1],
+                                       float(k), float(origin[0]), float(origin[1]),
+                                       self._cam, *self.layout.ring)
+        if kind == NONE:
+            return None
+        return np.array([u, v]), radius, kind == BROKEN
+
+    def _discs_fit(self, cands, ring_n=None):
+        """Choose one candidate per colour consistent with the layout (:func:`.kernels.discs_fit`):
+        every pair of candidates of two colours proposes a similarity, the one that explains
+        most candidates (position and apparent size) wins, refitted on its inliers.  With the
+        ring's centre ``ring_n`` (normalised), a hypothesis must put the pad's centre there
+        (within 6 cm); without it, hypotheses that tie on the colours they explain but
+        disagree on the yaw (a red object on the floor read as a disc) give no fit.  The map
+        pad -> image-oriented pad axes (right, down) = (-y, -x) is a reflection, after which
+        pad -> image is a proper similarity."""
+        colours, px, area = cands
+        at = (0.0, 0.0) if ring_n is None else (float(ring_n[0]), float(ring_n[1]))
+        ok, H, used = discs_fit(colours, px, area, self._obj_z, self._radius, self._cam, *at,
+                                ring_n is not None)
+        return (H, [self._disc_names[c] for c in used.tolist()]) if ok else None
 
     @staticmethod
     def _centred(fit, ring_n: np.ndarray) -> bool:
@@ -474,15 +288,14 @@ class BlobDetector:
         scale = ring_px / self.camera.fx / (0.5 * (inner + outer) if broken else outer)
         r0 = complex(ring_n[0], ring_n[1])
         fits = []
-        for colour, cands in near.items():
-            i = self._colour_index[colour]
+        colours, pxs, areas = near
+        for i, px, area in zip(colours.tolist(), pxs, areas.tolist()):
             oz, rad = self._obj_z[i], self._radius[i]
-            for px, area in cands:
-                q = self._normalise(px)[0]
-                z = (complex(q[0], q[1]) - r0) / oz
-                rr = math.sqrt(area / math.pi) / self.camera.fx
-                if abs(abs(z) / scale - 1.0) < 0.12 and 0.6 < rr / (scale * rad) < 1.6:
-                    fits.append((colour, z))
+            q = self._normalise(px)[0]
+            z = (complex(q[0], q[1]) - r0) / oz
+            rr = math.sqrt(area / math.pi) / self.camera.fx
+            if abs(abs(z) / scale - 1.0) < 0.12 and 0.6 < rr / (scale * rad) < 1.6:
+                fits.append((self._disc_names[i], z))
         if not fits or any(abs(np.angle(z / fits[0][1])) > math.radians(10.0)
                            for _, z in fits):
             return None
@@ -497,11 +310,12 @@ class BlobDetector:
         cam = self.camera
         if not self.settings.strict:
             # The thesis: the centre pixel of the blobs found, no model of the pattern.
-            found = {**found, **cands}
-            if not found:
+            colours, pxs, _ = cands
+            names = [*found, *(self._disc_names[c] for c in colours.tolist())]
+            if not names:
                 return None
-            centre_px = np.mean([c[0][0] for c in found.values()], axis=0)
-            return PadFix(t, centre_px, None, np.eye(2), None, tuple(found), self.name)
+            centre_px = np.mean([c[0][0] for c in found.values()] + list(pxs), axis=0)
+            return PadFix(t, centre_px, None, np.eye(2), None, tuple(names), self.name)
         centre_px = yaw = None
         used: list[str] = []
         found = dict(found)
