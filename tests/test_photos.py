@@ -135,3 +135,14 @@ def test_the_compiled_blob_detector_gives_the_fixes_of_the_numpy_one():
             assert (fix.yaw is None) == (ref["yaw"] is None), n
             if fix.yaw is not None:
                 assert fix.yaw == pytest.approx(ref["yaw"], abs=1e-9), n
+
+
+def test_a_purple_logo_alone_is_not_the_ring():
+    """The held-out seed 7's one false fix before: a purple logo 1.4 m below, its blurred
+    white centre read as the ring's hole (ratio 0.67 against 0.8, within the tolerance at
+    24 px).  With nothing of the discs' size near it, where whatever the pad's yaw one of its
+    discs would be in view, a ring alone is not the pad."""
+    rng = np.random.default_rng([7, photos.KINDS.index("clutter")])
+    frames = [photos.frame("clutter", rng, photo=photos.PHOTOS[n % len(photos.PHOTOS)])
+              for n in range(42)]
+    assert BlobDetector().detect(frames[41].image) is None

@@ -85,6 +85,11 @@ class BlobDetector:
         self._obj_z = np.array([complex(-d.center[1], -d.center[0])
                                 for d in self._discs.values()])
         self._radius = np.array([d.radius for d in self._discs.values()])
+        # the discs around the centre: their distance (m), their directions, their size (m)
+        self._disc_reach = float(np.mean([math.hypot(*d.center) for d in layout.discs]))
+        self._corners = np.array([math.atan2(-d.center[0], -d.center[1]) for d in layout.discs])
+        self._disc_size = float(max(self._radius))
+        self._yaws = np.linspace(0.0, 2 * math.pi, 73)[:-1]  # yaws every 5 deg
         q = layout.size / 2  # the pad's centre and corners
         self._reach = max(math.hypot(*d.center) + d.radius for d in layout.discs) / (
             q * math.sqrt(2))  # of the pad's extent, the share its discs reach
@@ -278,6 +283,18 @@ class BlobDetector:
         c = apply_homography(H, np.zeros((1, 2)))[0]
         return float(np.hypot(*(c - ring_n))) < 0.06 * float(np.hypot(*H[:2, 0]))
 
+    def _discs_in_view(self, ring) -> bool:
+        """Whether, for every yaw of the pad, one of its discs would lie wholly in the image
+        (6 px inside its edge) around this ring (its centre px, its radius: the scale)."""
+        scale = ring[1] / self.layout.ring[1]  # px per m
+        (u, v), reach = ring[0], self._disc_reach * scale
+        margin = self._disc_size * scale + 6.0
+        a = self._yaws[:, None] + self._corners[None, :]  # (yaws, discs)
+        du, dv = u + reach * np.cos(a), v + reach * np.sin(a)
+        inside = ((du >= margin) & (du <= self.camera.width - 1 - margin)
+                  & (dv >= margin) & (dv <= self.camera.height - 1 - margin))
+        return bool(inside.any(axis=1).all())
+
     def _one_disc(self, near: dict, ring_n: np.ndarray, ring_px: float, broken: bool):
         """With the ring, one disc can tell the pad (near the image's edge the others are out
         of view): a disc of its colour's corner's distance from the ring's centre and of the
@@ -331,10 +348,13 @@ class BlobDetector:
             elif discs is None:
                 discs = self._one_disc(near, ring_n, ring[1], ring[2])
             if ring is not None and discs is None and (
-                    ring[2] or ring[1] < self.layout.ring[1] * cam.fx / 1.5):
+                    ring[2] or ring[1] < self.layout.ring[1] * cam.fx / 1.5
+                    or (not len(near[0]) and self._discs_in_view(ring))):
                 # a broken ring needs discs that agree with it; a whole ring this small
-                # means 1.5 m or higher, where the discs around it would be in view: alone,
-                # it is a round thing on the floor
+                # means 1.5 m or higher, where the discs around it would be in view; and a
+                # ring with nothing of the discs' size near it where, whatever the pad's
+                # yaw, one of its discs would be in view: alone, it is a round thing on the
+                # floor
                 ring = None
                 discs = other
         else:
