@@ -25,7 +25,7 @@ import numpy as np
 import mpc_landing.trials.simulated as loop
 from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.control import registry
-from mpc_landing.control.mpc import LandingMPC, MPCSettings
+from mpc_landing.control.mpc import LandingMPC
 from mpc_landing.onboard.lander import Lander
 from mpc_landing.world.world import SimWorld
 from mpc_landing.stats import wilson_interval
@@ -93,8 +93,8 @@ def _fly(job):
     loop.SimWorld = _RecordedWorld
     loop.Lander = _OracleLander if oracle else Lander
     registry.CONTROLLERS["mpc"] = dataclasses.replace(
-        _MPC, landing=lambda tilt, delay: LandingMPC(
-            MPCSettings(tilt_max=tilt, command_delay=delay, **mpc)))
+        _MPC, landing=lambda tilt, delay, model: LandingMPC(
+            dataclasses.replace(registry._mpc_settings(tilt, delay, model), **mpc)))
     r = loop.run_landing(scenario, "mpc", seed)
     if not r.success:
         return False, None, None, None

@@ -84,3 +84,14 @@ def test_edges_plot_joins_csvs_and_refuses_empty_ones(tmp_path):
                        text=True, timeout=120)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert "hold no rows" in p.stderr
+
+
+def test_s1_budget_flies_its_rungs():
+    """The budget's rungs fly (the oracle's lander and the MPC with changed weights): 2 seeds
+    of rungs 1 and 12, each a row with its success and errors."""
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "s1_budget.py"), "2", "1",
+                        "--rungs", "1,12"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
+    assert len(rows) == 2 and all("/2" in r for r in rows), p.stdout
