@@ -157,7 +157,7 @@ class BlobDetector:
                                                                    ltype=ltype)
         area = stats[:, 4]
         # the largest disc a pad shows (at 0.3 m, with the size check's 1.6 tolerance)
-        max_disc = math.pi * (1.6 * max(self._radius) * self.camera.fx / 0.3 / k) ** 2
+        max_disc = math.pi * (1.6 * self._disc_size * self.camera.fx / 0.3 / k) ** 2
         labs, colour_of, fill, disc_like = classify(stats, cents, labels, hsv, self._lut,
                                                     s.min_area_px, s.min_fill, max_disc,
                                                     s.strict)
@@ -189,7 +189,7 @@ class BlobDetector:
         near = None
         if "ring" in found:
             (ru, rv), rr, _ = found["ring"]
-            r_disc = rr * float(np.max(self._radius)) / self.layout.ring[1] / k
+            r_disc = rr * self._disc_size / self.layout.ring[1] / k
             reach = rr * self.layout.size / math.sqrt(2) / self.layout.ring[1]
             size = np.sqrt(area[dl] / math.pi) / r_disc
             by_ring = (np.hypot(cents[dl, 0] * k + x0 - ru, cents[dl, 1] * k + y0 - rv)

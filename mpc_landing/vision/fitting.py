@@ -11,8 +11,8 @@ import numpy as np
 from numba import njit
 
 # Small dense linear algebra and the median by hand: numba's numpy.linalg, matmul and
-# median took most of these kernels' compile time (tests/test_vision.py checks each against
-# numpy).
+# median took most of these kernels' compile time (tests/test_vision_kernels.py checks each
+# against numpy).
 
 @njit(cache=True)
 def gram(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The blob detector's compiled kernels (numba): the blobs' shape and colour
 (:func:`classify`), the test and fit of the magenta ring (:func:`ring_test`) and the choice
-of one disc per colour (:func:`discs_fit`), each in one call, where numpy's per-call cost on a few hundred contour points or a few dozen candidates
-was most of a frame's time (issue 31).  The undistortion is OpenCV's ``undistortPoints``
+of one disc per colour (:func:`discs_fit`), each in one call, where numpy's per-call cost on
+a few hundred contour points or a few dozen candidates was most of a frame's time (issue
+31).  The undistortion is OpenCV's ``undistortPoints``
 (its five fixed-point steps, tested against it), the point test ``pointPolygonTest``'s and
 the area ``contourArea``'s."""
 
@@ -123,7 +124,8 @@ def ring_test(outer, holes, starts, w, h, k, ox, oy, cam, inner, outer_r):
     """A ring from its outer boundary (integer contour (N, 2), working pixels) and its holes
     (``holes[starts[i]:starts[i + 1]]``): ``(kind, u, v, radius)``, the centre in full-resolution
     pixels, ``kind`` :data:`NONE` (not our ring), :data:`WHOLE` or :data:`BROKEN` (no hole: a C,
-    which only discs that agree make our ring).  The checks are :meth:`BlobDetector._ring`'s."""
+    which only discs that agree make our ring).  The checks are those the
+    :class:`~.blob.BlobDetector` docstring lists for a ring."""
     fx = cam[0]
     n = outer.shape[0]
     inside = np.empty(n, np.bool_)
