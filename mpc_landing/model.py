@@ -239,6 +239,10 @@ class VehicleModel:
     # cast with it is off (height x this; the AR.Drone's assumed 0.005, PX4 1.17 SIH's EKF
     # measured 0.02-0.03 rad against SITL's truth)
     attitude_std: float = 0.005
+    # m, how near the pad its altitude reads when it rests there, for the sequencer's contact
+    # by height (None: the sequencer's own, the AR.Drone sonar's 0.02 m; an autopilot's EKF
+    # read 0.03 m on the pad in PX4 1.17 SITL: 0.06)
+    contact_height: float | None = None
 
     def __post_init__(self):
         p = tuple(float(v) for v in self.p)
@@ -258,7 +262,10 @@ class VehicleModel:
                   ("odometry_bias_std", 0 <= self.odometry_bias_std <= 5, "in [0, 5] m/s"),
                   ("odometry_bias_tau", 0 < self.odometry_bias_tau <= 600, "in (0, 600] s"),
                   ("accelerometer", isinstance(self.accelerometer, bool), "true or false"),
-                  ("attitude_std", 0 < self.attitude_std <= 0.5, "in (0, 0.5] rad"))
+                  ("attitude_std", 0 < self.attitude_std <= 0.5, "in (0, 0.5] rad"),
+                  ("contact_height", self.contact_height is None or
+                   (not isinstance(self.contact_height, bool)
+                    and 0 < self.contact_height <= 0.5), "in (0, 0.5] m"))
         for name, ok, what in checks:
             if not ok:
                 value = dict(zip(("p0", "p1", "p2", "p3"), p)).get(name, getattr(self, name, None))
@@ -298,6 +305,8 @@ class VehicleModel:
                  f"odometry_bias_tau = {self.odometry_bias_tau!r}  # s",
                  f"accelerometer = {str(self.accelerometer).lower()}",
                  f"attitude_std = {self.attitude_std!r}  # rad",
+                 *([] if self.contact_height is None else
+                   [f"contact_height = {self.contact_height!r}  # m"]),
                  f"# derived: {self.speed_per_tilt:.2f} m/s per rad of tilt, tilt time constant "
                  f"{self.tilt_time_constant:.3f} s, velocity time constant "
                  f"{self.velocity_time_constant:.2f} s"]
@@ -316,7 +325,7 @@ class VehicleModel:
         data = read_toml(path, ModelFileError)
         known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
                  "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer",
-                 "attitude_std"}
+                 "attitude_std", "contact_height"}
         unknown = sorted(set(data) - known - {"identification"})
         if unknown:
             raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "

@@ -1,4 +1,5 @@
 import math
+from pathlib import Path
 
 import pytest
 
@@ -352,7 +353,8 @@ def test_acquire_times_out_when_the_chase_stops_closing_not_while_it_closes():
 def test_a_final_descent_held_at_the_pads_height_is_a_contact_before_the_vehicle_says_so():
     # PX4 1.17 SITL: the rangefinder read 0.03 m on the pad for 0.4 s while the EKF said -0.7
     # m/s and PX4's land detector said nothing; then the fallback height drifted to -0.87 m
-    seq = Sequencer()
+    # (its model's contact height, experiments/models/px4-sitl.toml)
+    seq = Sequencer(SequencerSettings(contact_height=0.06))
     seq.state, seq.entered = State.FINAL, 0.0
     seq.step(0.05, inp(height=0.03, vz=-0.7, tracking=False))
     seq.step(0.15, inp(height=0.03, vz=-0.7, tracking=False))
@@ -366,6 +368,31 @@ def test_a_final_descent_held_at_the_pads_height_is_a_contact_before_the_vehicle
     assert seq.events[-1].reason == "contact (0.03 m above the pad for 0.2 s)"
     out = seq.step(0.6, inp(height=0.0, on_ground=True))  # the autopilot's LAND: landed
     assert seq.state == State.CENTER and out.heliport == "close"
+
+
+def test_a_hover_a_few_centimetres_over_the_pad_is_no_contact():
+    # FINAL's cone holds the drone 3-5 cm over a driving pad while it corrects: at the old
+    # 0.06 m that was a contact, "land" levelled the drone and the pad drove out from under it
+    seq = Sequencer()
+    seq.state, seq.entered = State.FINAL, 0.0
+    for k in range(1, 31):
+        out = seq.step(0.05 * k, inp(height=0.04, vz=0.0, tracking=False))
+    assert seq.state == State.FINAL and out.mode == "track" and out.cone
+    for t in (1.6, 1.7, 1.85):  # resting: the sonar reads the pad's top
+        seq.step(t, inp(height=0.005, vz=0.0, tracking=False))
+    assert seq.state == State.TOUCHDOWN
+
+
+def test_the_vehicle_models_contact_height_reaches_the_sequencer():
+    from mpc_landing.model import VehicleModel
+    from mpc_landing.onboard.lander import Lander, LanderSettings
+
+    assert Lander().sequencer.s.contact_height == SequencerSettings().contact_height == 0.02
+    px4 = VehicleModel.load(Path(__file__).parents[1] / "experiments/models/px4-sitl.toml")
+    assert px4.contact_height == 0.06
+    assert Lander(LanderSettings(model=px4)).sequencer.s.contact_height == 0.06
+    with pytest.raises(ValueError, match="contact_height"):
+        VehicleModel(contact_height=0.0)
 
 
 def test_a_descent_or_a_climb_held_at_the_pads_height_is_a_contact_too():

@@ -114,7 +114,9 @@ class Lander:
             # SIH's EKF made a windless SITL's air velocity swing +-0.9 m/s in seconds)
             wind = replace(wind, velocity_std=math.hypot(wind.velocity_std, m.odometry_bias_std))
         self.wind = WindEstimator(wind, m.p) if spec(s.controller).uses_wind else None
-        self.sequencer = Sequencer(s.sequencer, target=s.mode == "target")
+        seq = s.sequencer if m.contact_height is None else \
+            replace(s.sequencer, contact_height=m.contact_height)
+        self.sequencer = Sequencer(seq, target=s.mode == "target")
         self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
         self._landing = False  # target mode: APPROACH asked the autopilot to land
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay,

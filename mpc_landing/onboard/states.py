@@ -73,13 +73,17 @@ class SequencerSettings:
     # FINAL: contact when the height stays at most contact_height for contact_hold, before
     # the vehicle says it landed: PX4's land detector waits for a thrust the sink's hold
     # never reaches, and on the ground PX4 SIH's EKF then drifts at +-0.25-0.7 m/s (a
-    # go-around from the pad, seen; its vertical speed is no evidence of contact)
-    contact_height: float = 0.06  # m
+    # go-around from the pad, seen; its vertical speed is no evidence of contact).  At rest
+    # the AR.Drone's sonar reads the pad within its 1 cm noise; a hover 3-5 cm over the pad
+    # (FINAL's cone correcting) is no contact.  An autopilot's model gives its own (its
+    # EKF's height: 0.06 m, experiments/models/)
+    contact_height: float = 0.02  # m
     contact_hold: float = 0.2  # s
     # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
-    # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; the battery's
-    # min_battery bounds them too)
-    max_retries: int = 4
+    # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; 6: FINAL's cone
+    # goes around where a plain sink landed far off, 16 % of S1's landings once, and at 4 the
+    # unluckiest 0.7 % used them up; the battery's min_battery bounds them too)
+    max_retries: int = 6
     timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
     target_align_timeout: float = 8.0  # s, target mode: turning longer, land as it is, > 0

@@ -244,6 +244,7 @@ def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "veh
                          altitude_max=s.altitude + 2.0))
     rec = fly_steps(vehicle, s)
     model, fits = fit_model(rec, s, name, source)
+    model = replace(model, contact_height=getattr(vehicle, "contact_height", None))
     return model, fits, rec
 
 

@@ -78,6 +78,10 @@ class MavlinkVehicle(LinkHealth):
     ``velocity_tau``: the navdata's velocity is the EKF's with its error slower than this
     taken out by its local position's rate (s; 0: the EKF's alone; :mod:`.telemetry`)."""
 
+    # m: how near the pad an autopilot's EKF height reads at rest there (PX4 1.17 SITL: 0.03
+    # m), the contact by height its identified model carries (VehicleModel.contact_height)
+    contact_height = 0.06
+
     def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
                  source: tuple[int, int] = (1, 191), target_mode: bool = False,
                  takeoff_altitude: float = 1.0, clock: str = "wall",
