@@ -30,7 +30,8 @@ def test_a_model_file_round_trips(tmp_path):
     m.save(tmp_path / "m.toml", {"pitch_fit_tilt_pct": 95.0, "note": "x"})
     assert VehicleModel.load(tmp_path / "m.toml") == m
     px4 = VehicleModel("px4", (0.17, 0.83, -0.0055, 0.99), odometry_bias_std=0.3,
-                       odometry_bias_tau=1.0, accelerometer=False, attitude_std=0.022)
+                       odometry_bias_tau=1.0, accelerometer=False, attitude_std=0.022,
+                       contact_height=0.06)
     px4.save(tmp_path / "px4.toml")
     assert VehicleModel.load(tmp_path / "px4.toml") == px4
 
@@ -44,7 +45,9 @@ def test_a_model_file_round_trips(tmp_path):
     ("p = [0.1, 0.9, -0.003, 0.99]\naccelerometer = 1", "accelerometer must be true or false"),
     ("p = [0.1, 0.9, -0.003, 0.99]\nodometry_bias_std = -0.1", "odometry_bias_std must be"),
     ("p = [0.1, 0.9, -0.003, 0.99]\nodometry_bias_tau = 0", "odometry_bias_tau must be"),
-    ("p = [0.1, 0.9, -0.003, 0.99]\nattitude_std = 0", "attitude_std must be"), ("name = 'x'", "no p"), ("p = [", "not valid TOML")])
+    ("p = [0.1, 0.9, -0.003, 0.99]\nattitude_std = 0", "attitude_std must be"),
+    ("p = [0.1, 0.9, -0.003, 0.99]\ncontact_height = 0.9", "contact_height must be"),
+    ("p = [0.1, 0.9, -0.003, 0.99]\ncontact_height = true", "contact_height must be a number"), ("name = 'x'", "no p"), ("p = [", "not valid TOML")])
 def test_a_bad_model_file_names_what_is_wrong(tmp_path, text, what):
     f = tmp_path / "m.toml"
     f.write_text(text)
@@ -67,7 +70,7 @@ def test_any_bytes_are_a_model_or_one_clear_error(tmp_path, data):
 @settings(max_examples=100, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.dictionaries(st.sampled_from(["p", "delay", "Ts", "name", "vz_time_constant",
-                                        "odometry_bias_std", "odometry_bias_tau",
+                                        "odometry_bias_std", "odometry_bias_tau", "contact_height",
                                         "accelerometer", "attitude_std"]),
                        st.one_of(st.floats(allow_nan=True), st.integers(), st.text(max_size=5),
                                  st.lists(st.floats(allow_nan=True), max_size=5),
