@@ -116,15 +116,15 @@ def test_seed_statistics_on_two_processes_equal_one():
 
 
 def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
-    # S1 seed 577: a gust in the blind descent holds the tilt at its 12 deg limit; without the
+    # S1 seed 323: a gust in the blind descent holds the tilt at its 12 deg limit; without the
     # miss go-around the hull comes down outside the working space (a flap jams on it), with
     # it the drone climbs, comes back and lands.  (Seeds 373, 58, 40, then 473 showed it until
     # the sequencer's changes; 473 lands without it since FINAL keeps the descent cone.)
     sc = Scenario.load("s1_wind")
-    blind = run_landing(sc, "mpc", seed=577, mechanics="surrogate",
+    blind = run_landing(sc, "mpc", seed=323, mechanics="surrogate",
                         sequencer=SequencerSettings(miss_margin=1e9))
     assert blind.failure and "the hull is not centred" in blind.failure
-    r = run_landing(sc, "mpc", seed=577, mechanics="surrogate")
+    r = run_landing(sc, "mpc", seed=323, mechanics="surrogate")
     reasons = [reason for _, _, reason in r.states]
     assert any(x.startswith("touchdown would miss") for x in reasons), reasons
     assert r.success and r.touchdown_error_m < 0.197

@@ -204,7 +204,7 @@ def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
           "descent in the cone": [0.0, 0.1, 0.15, 0.0, 0.0, -0.1, -0.3, 0.6, 0.0, 0.0]}[case]
     args = [np.array(x0, dtype=float), np.tile([0.02, -0.01, -0.1, 0.0], 3),
             np.array([0.5, 0.1]), np.array([0.05]), np.array([0.2]), np.array([0.1]),
-            np.array([1.0, 1.0]), np.array([0.1, 0.9])]
+            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1])]
     z = np.array(p.function(*args, np.zeros(p._n))[0]).ravel()
     g, uba = (np.array(v).ravel() for v in p.qp_data(*args))
     n = len(z)
@@ -217,6 +217,28 @@ def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
     grad = p.H @ z + g
     lam, res = nnls(C[binding].T, -grad)  # H z + g + C_b' lam = 0, lam >= 0
     assert res <= 1e-7 * np.linalg.norm(grad)
+
+
+def test_the_references_cone_radius_moves_only_the_cone_rows():
+    """The cone's radius at the pad is a parameter (the sequencer narrows it in FINAL): it
+    shifts the bounds of the cone rows by exactly its change and leaves the FOV rows; None is
+    the settings' radius; a narrower cone over an offset drone slows the sink."""
+    from mpc_landing.control.mpc_qp import _problem
+
+    s = MPCSettings(command_delay=0.1)
+    p = _problem(s)
+    args = [np.array([0.0, 0.1, 0.1, 0.0, 0.0, -0.05, -0.5, 0.15, 0.0, 0.0]),
+            np.tile([0.0, 0.0, -0.5, 0.0], 3), np.array([0.5, 0.0]), np.array([0.0]),
+            np.array([-1.0]), np.array([0.0]), np.array([1.0, 1.0]), np.array([0.0, 0.5])]
+    wide, narrow = (np.array(p.qp_data(*args, np.array([r]))[1]).ravel() for r in (0.1, 0.03))
+    cone = p._A[:, -1] != 0  # (the rows of the cone's slack)
+    np.testing.assert_allclose(wide[cone] - narrow[cone], 0.07, atol=1e-12)
+    np.testing.assert_array_equal(wide[~cone], narrow[~cone])
+    state = LandingState(tilt=(0.0, 0.0), velocity_body=(0.6, 0.0), rel_position=(0.1, -0.05),
+                         height=0.15, vz=-0.5, pad_velocity=(0.5, 0.0))
+    sinks = {r: LandingMPC(s).step(0.0, state, LandingReference(-1.0, 0.0, False, True, r)).vz
+             for r in (None, 0.1, 0.03)}
+    assert sinks[None] == sinks[0.1] and sinks[0.03] > sinks[0.1] + 0.05
 
 
 def test_qpoases_gets_the_qp_as_posed_and_agrees_with_daqp():

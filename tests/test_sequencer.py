@@ -378,6 +378,7 @@ def test_a_hover_a_few_centimetres_over_the_pad_is_no_contact():
     for k in range(1, 31):
         out = seq.step(0.05 * k, inp(height=0.04, vz=0.0, tracking=False))
     assert seq.state == State.FINAL and out.mode == "track" and out.cone
+    assert out.cone_radius == SequencerSettings().final_cone_radius == 0.03
     for t in (1.6, 1.7, 1.85):  # resting: the sonar reads the pad's top
         seq.step(t, inp(height=0.005, vz=0.0, tracking=False))
     assert seq.state == State.TOUCHDOWN

@@ -58,6 +58,7 @@ class LandingReference(NamedTuple):
     yaw_offset: float = 0.0  # rad, target drone yaw - pad yaw
     fov: bool = True  # impose the field-of-view rows
     cone: bool = True  # impose the descent-cone rows
+    cone_radius: float | None = None  # m, the cone's radius at the pad (None: the controller's)
 
 
 @runtime_checkable

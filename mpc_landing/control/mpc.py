@@ -31,7 +31,8 @@ Constraints:
   combination, so ``|u| <= L`` and ``|x(0)| <= L`` give ``|x(k)| <= L`` for all k;
 * field of view: ``|e_x|, |e_y| <= tan(fov/2) h - margin`` (the pad stays in the bottom camera's
   image) and the descent cone ``|e_x|, |e_y| <= r0 + slope h`` (the drone comes down only as
-  fast as the horizontal error shrinks), at a few points of the horizon, each family softened
+  fast as the horizontal error shrinks; ``r0`` the reference's, else the settings'), at a few
+  points of the horizon, each family softened
   by one slack variable (an L-infinity exact penalty) so that the QP is always feasible.
 
 If the solver fails, the command comes from the LQ gains of the same weights (saturated), and
@@ -76,7 +77,8 @@ class LandingMPC:
         n, d = p._n, s.delay_steps
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
-                    np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(n)]
+                    np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(1),
+                    np.zeros(n)]
         self._out = [np.zeros(n), np.zeros(2), np.zeros(NX)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
@@ -94,7 +96,7 @@ class LandingMPC:
         """Forget the plan; the commands in flight are taken to equal ``command``."""
         if self.settings.delay_steps:
             self._in[1][:] = np.tile(np.array(command, dtype=float), self.settings.delay_steps)
-        self._in[8][:] = 0.0
+        self._in[9][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
     @property
@@ -136,6 +138,7 @@ class LandingMPC:
         psi = float(x0[9])
         inp[5][0] = psi + wrap_angle(reference.yaw_offset - psi)
         inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
+        inp[8][0] = s.cone_radius if reference.cone_radius is None else reference.cone_radius
         dwx, dwy = world_to_body(yaw, *state.wind)
         inp[7][0], inp[7][1] = dwx, dwy
         t0 = time.perf_counter()
@@ -147,8 +150,8 @@ class LandingMPC:
         if math.isfinite(total) and viol <= 1e-5:
             u0, u1, u2, u3 = z[:NU].tolist()
             u = (clip_abs(u0, tl), clip_abs(u1, tl), clip_abs(u2, zl), clip_abs(u3, rl))
-            inp[8][:] = z  # warm start for solvers that take one
-            self._last = (True, dt, inp[8])  # the solution, kept until the next step
+            inp[9][:] = z  # warm start for solvers that take one
+            self._last = (True, dt, inp[9])  # the solution, kept until the next step
         else:
             kx, ky = self.steady_tilt_per_speed()
             x_ref = np.array([kx * (vpx - dwx), vpx, 0, ky * (vpy - dwy), vpy, 0, 0,

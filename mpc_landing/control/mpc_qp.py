@@ -145,8 +145,10 @@ def _build(s: MPCSettings) -> _Problem:
     A = np.zeros((m, n))
     A[:, :nb * NU] = S @ GT
     A[np.arange(m), nb * NU + np.array(sl)] = -1.0
-    # Row bounds: S (Phi x0 + Gw w) + A u <= c_row
-    c_row = np.array([-s.fov_margin if f == 0 else s.cone_radius for f in sl])
+    # Row bounds: S (Phi x0 + Gw w) + A u <= c_row (+ the cone's radius r0 on its rows, a
+    # parameter: the sequencer narrows it for the final centimetres)
+    c_row = np.array([-s.fov_margin if f == 0 else 0.0 for f in sl])
+    cone_rows = np.array([float(f == 1) for f in sl])
     p._pts, p._m, p._n = pts, m, n
     p._A, p._S = A, S
 
@@ -220,6 +222,7 @@ def _build(s: MPCSettings) -> _Problem:
     href = ca.MX.sym("href")
     yref = ca.MX.sym("yref")
     enable = ca.MX.sym("enable", 2)  # fov, cone
+    r0 = ca.MX.sym("r0")  # m, the cone's radius at the pad
     dw = ca.MX.sym("dw", 2)  # air velocity (the drag's disturbance), yaw-aligned frame
     xd = ca.mtimes(_sparse(Fd), x0)
     if d:
@@ -237,7 +240,7 @@ def _build(s: MPCSettings) -> _Problem:
     g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
     fam = np.array(sl)
     relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
-    uba = ca.densify(ca.DM(c_row) - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
+    uba = ca.densify(ca.DM(c_row) + ca.DM(cone_rows) * r0 - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
                      - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp
                      - ca.mtimes(_sparse(Sd), dw) + relax)
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
@@ -274,11 +277,11 @@ def _build(s: MPCSettings) -> _Problem:
     # bound, and a sum that is finite only when every element is
     viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
     p.function = ca.Function("landing_mpc",
-                             [x0, pend, vp, rp, href, yref, enable, dw, z0],
+                             [x0, pend, vp, rp, href, yref, enable, dw, r0, z0],
                              [z, ca.vertcat(viol, ca.sum1(z)), xd])
     # the QP as posed (daqp gets its least-distance form), for checks: the same parameters
     # -> gradient g and row bounds uba of min 1/2 z'Hz + g'z, A z <= uba, lbx <= z <= ubx
-    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw],
+    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw, r0],
                             [g, uba])
     p.H, p.lbx, p.ubx = H, lbx, ubx
     return p

@@ -52,7 +52,7 @@ class MPCSettings:
     fov_half_angles: tuple[float, float] = (math.radians(17.3), math.radians(24.6))
     fov_margin: float = 0.02  # m, keep the pad this far inside the image edge, >= 0
     cone_slope: float = 0.5  # m/m, descent cone: |e| <= cone_radius + slope h, > 0
-    cone_radius: float = 0.03  # m, allowed |e| at touchdown, >= 0 (FINAL keeps the cone)
+    cone_radius: float = 0.1  # m, allowed |e| at touchdown unless the reference says, >= 0
     constraint_points: int = 8  # horizon points where the FOV and cone rows are imposed, >= 1
     slack_weight: float = 1e4  # quadratic slack weight, > 0
     slack_linear: float = 1e3  # linear slack weight (exact penalty), >= 0

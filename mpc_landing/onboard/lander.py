@@ -209,7 +209,7 @@ class Lander:
                               self.wind.wind if self.wind is not None else (0.0, 0.0))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
-                                                               out.cone))
+                                                               out.cone, out.cone_radius))
             if not (isfinite(cmd[0]) and isfinite(cmd[1]) and isfinite(cmd[2])
                     and isfinite(cmd[3])):  # (never sent: the trial holds or lands)
                 seq.fail(t, f"the {s.controller} controller commanded a non-finite value "

@@ -333,9 +333,10 @@ class Sequencer:
 
     def _out_final(self, inp: Inputs, req: str | None) -> Outputs:
         # below the camera: down at the sink limit (short blind time), tracking the estimate;
-        # the descent cone stays on: the last centimetres come down only as fast as the error
-        # shrinks (S1's p95 136 -> 111 mm, docs/results.md)
-        return Outputs("track", -self.s.final_sink_depth, self._yaw_target, False, True, req)
+        # the descent cone stays on, narrowed: the last centimetres come down only as fast as
+        # the error shrinks (S1's p95 136 -> 113 mm, docs/results.md)
+        return Outputs("track", -self.s.final_sink_depth, self._yaw_target, False, True, req,
+                       cone_radius=self.s.final_cone_radius)
 
     def _out_land(self, inp: Inputs, req: str | None) -> Outputs:
         return Outputs("land", 0.0, self._yaw_target, False, False, req)

@@ -70,6 +70,10 @@ class SequencerSettings:
     miss_hold: float = 0.1  # s ... that long ...
     miss_floor: float = 0.12  # m ... above this height (below it, contact comes first)
     final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
+    # m, FINAL keeps the descent cone with this radius at the pad: the last centimetres come
+    # down only as fast as the error shrinks (DESCEND's is the controller's own, the MPC's 0.1
+    # m: 0.03 there too cost S1's moving pad in 1.5 m/s gusts 65 -> 48 % of landings), >= 0
+    final_cone_radius: float = 0.03
     # FINAL: contact when the height stays at most contact_height for contact_hold, before
     # the vehicle says it landed: PX4's land detector waits for a thrust the sink's hold
     # never reaches, and on the ground PX4 SIH's EKF then drifts at +-0.25-0.7 m/s (a
@@ -100,7 +104,7 @@ class SequencerSettings:
         for name in ("search_delay", "search_near", "search_growth", "search_climb",
                      "acquire_fixes_time",
                      "approach_radius", "approach_hold", "go_around_time", "miss_hold",
-                     "miss_floor", "contact_height", "contact_hold"):
+                     "miss_floor", "contact_height", "contact_hold", "final_cone_radius"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
@@ -160,6 +164,7 @@ class Outputs(NamedTuple):
     heliport: str | None = None  # request: "open", "close", "status", "positions"
     offset: tuple[float, float] = (0.0, 0.0)  # m, fly this far from the pad estimate (search)
     offset_velocity: tuple[float, float] = (0.0, 0.0)  # m/s, how fast that offset moves
+    cone_radius: float | None = None  # m, the cone's radius at the pad (None: the controller's)
 
 
 class Event(NamedTuple):
