@@ -116,15 +116,16 @@ def test_seed_statistics_on_two_processes_equal_one():
 
 
 def test_a_gust_in_the_blind_descent_is_flown_out_by_a_go_around():
-    # S1 seed 323: a gust in the blind descent holds the tilt at its 12 deg limit; without the
-    # miss go-around the hull comes down outside the working space (a flap jams on it), with
-    # it the drone climbs, comes back and lands.  (Seeds 373, 58, 40, then 473 showed it until
-    # the sequencer's changes; 473 lands without it since FINAL keeps the descent cone.)
+    # S1 seed 449: a gust in the blind descent holds the tilt at its 12 deg limit; without the
+    # miss go-around FINAL's cone holds the drone over the pad, blind, until FINAL's timeout,
+    # with it the drone climbs, comes back and lands.  (Seeds 373, 58, 40, 473, 577, then 323
+    # showed it as a hull come down outside the working space, a flap jammed on it, until the
+    # sequencer's changes: FINAL's cone now keeps those up.)
     sc = Scenario.load("s1_wind")
-    blind = run_landing(sc, "mpc", seed=323, mechanics="surrogate",
+    blind = run_landing(sc, "mpc", seed=449, mechanics="surrogate",
                         sequencer=SequencerSettings(miss_margin=1e9))
-    assert blind.failure and "the hull is not centred" in blind.failure
-    r = run_landing(sc, "mpc", seed=323, mechanics="surrogate")
+    assert blind.failure == "timeout in final after 8 s"
+    r = run_landing(sc, "mpc", seed=449, mechanics="surrogate")
     reasons = [reason for _, _, reason in r.states]
     assert any(x.startswith("touchdown would miss") for x in reasons), reasons
     assert r.success and r.touchdown_error_m < 0.197

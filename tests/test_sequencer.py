@@ -375,10 +375,13 @@ def test_a_hover_a_few_centimetres_over_the_pad_is_no_contact():
     # 0.06 m that was a contact, "land" levelled the drone and the pad drove out from under it
     seq = Sequencer()
     seq.state, seq.entered = State.FINAL, 0.0
-    for k in range(1, 31):
-        out = seq.step(0.05 * k, inp(height=0.04, vz=0.0, tracking=False))
-    assert seq.state == State.FINAL and out.mode == "track" and out.cone
+    out = seq.step(0.05, inp(height=0.2, vz=-0.3, tracking=False))
+    assert out.mode == "track" and out.cone  # the cone, narrowed ...
     assert out.cone_radius == SequencerSettings().final_cone_radius == 0.03
+    for k in range(2, 31):
+        out = seq.step(0.05 * k, inp(height=0.04, vz=0.0, tracking=False))
+    assert seq.state == State.FINAL and out.mode == "track"
+    assert not out.cone  # ... down to its floor (0.05 m): below it a plain sink
     for t in (1.6, 1.7, 1.85):  # resting: the sonar reads the pad's top
         seq.step(t, inp(height=0.005, vz=0.0, tracking=False))
     assert seq.state == State.TOUCHDOWN

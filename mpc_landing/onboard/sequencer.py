@@ -333,10 +333,11 @@ class Sequencer:
 
     def _out_final(self, inp: Inputs, req: str | None) -> Outputs:
         # below the camera: down at the sink limit (short blind time), tracking the estimate;
-        # the descent cone stays on, narrowed: the last centimetres come down only as fast as
-        # the error shrinks (S1's p95 136 -> 113 mm, docs/results.md)
-        return Outputs("track", -self.s.final_sink_depth, self._yaw_target, False, True, req,
-                       cone_radius=self.s.final_cone_radius)
+        # the descent cone stays on, narrowed, down to its floor: the last centimetres come down
+        # only as fast as the error shrinks (S1's p95 136 -> 107-119 mm, docs/results.md)
+        s = self.s
+        return Outputs("track", -s.final_sink_depth, self._yaw_target, False,
+                       inp.height > s.final_cone_floor, req, cone_radius=s.final_cone_radius)
 
     def _out_land(self, inp: Inputs, req: str | None) -> Outputs:
         return Outputs("land", 0.0, self._yaw_target, False, False, req)

@@ -74,6 +74,10 @@ class SequencerSettings:
     # down only as fast as the error shrinks (DESCEND's is the controller's own, the MPC's 0.1
     # m: 0.03 there too cost S1's moving pad in 1.5 m/s gusts 65 -> 48 % of landings), >= 0
     final_cone_radius: float = 0.03
+    # m: below this height FINAL's last centimetres are a plain sink.  A drone does not hover
+    # 1-3 cm over a pad (ground effect, a sonar's near range), and the simulated one skimming
+    # there overshot its corrections (S1 seed 2248: touched down off the pad), >= 0
+    final_cone_floor: float = 0.05
     # FINAL: contact when the height stays at most contact_height for contact_hold, before
     # the vehicle says it landed: PX4's land detector waits for a thrust the sink's hold
     # never reaches, and on the ground PX4 SIH's EKF then drifts at +-0.25-0.7 m/s (a
@@ -104,7 +108,8 @@ class SequencerSettings:
         for name in ("search_delay", "search_near", "search_growth", "search_climb",
                      "acquire_fixes_time",
                      "approach_radius", "approach_hold", "go_around_time", "miss_hold",
-                     "miss_floor", "contact_height", "contact_hold", "final_cone_radius"):
+                     "miss_floor", "contact_height", "contact_hold", "final_cone_radius",
+                     "final_cone_floor"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
