@@ -1,6 +1,7 @@
 """S1's error budget: which error source costs the landings and the touchdown precision.
 
     .venv/bin/python benchmarks/s1_budget.py [SEEDS] [WORKERS] [--scenario s1_wind]
+        [--rungs 1,11] [--first-seed 1000]
 
 Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
 without the accelerometer and with it worse or miscalibrated, then with one error source
@@ -126,17 +127,21 @@ def main() -> None:
     ap.add_argument("--scenario", type=scenario, default="s1_wind")
     ap.add_argument("--rungs", type=rung_numbers, default=None,
                     help="comma-separated rung numbers (1-based) to fly; default all")
+    ap.add_argument("--first-seed", type=count(0), default=0,
+                    help="the seeds are FIRST .. FIRST + SEEDS - 1 (default 0)")
     args = ap.parse_args()
     chosen = range(1, len(RUNGS) + 1) if args.rungs is None else args.rungs
     base = args.scenario
-    print(f"{base.name}, MPC, {args.seeds} seeds a rung (camera model)")
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print(f"{base.name}, MPC, {args.seeds} seeds a rung ({seeds.start}-{seeds.stop - 1}, "
+          f"camera model)")
     print(f"{'rung':55s} {'success (Wilson 95 %)':>26s} {'error median / p95':>19s}"
           f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}")
     with ProcessPoolExecutor(args.workers) as pool:
         for i in chosen:
             label, changes, oracle, mpc = RUNGS[i - 1]
             sc = dataclasses.replace(base, **changes)
-            rows = list(pool.map(_fly, [(sc, s, oracle, mpc) for s in range(args.seeds)],
+            rows = list(pool.map(_fly, [(sc, s, oracle, mpc) for s in seeds],
                                  chunksize=4))
             ok = [r for r in rows if r[0]]
             lo, hi = wilson_interval(len(ok), args.seeds)

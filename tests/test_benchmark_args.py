@@ -22,6 +22,7 @@ CASES = [
     ("s1_budget.py", ["--rungs", "1,99"], "rungs are 1 .. "),
     ("s1_budget.py", ["--rungs", "one"], "expected comma-separated integers"),
     ("s1_budget.py", ["--scenario", "nope"], "scenario 'nope' not found"),
+    ("s1_budget.py", ["--first-seed", "-1"], "argument --first-seed: must be"),
     ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
     ("edges.py", ["0"], "argument seeds: must be 1"),
     ("edges.py", ["10", "2", "nope"], "unknown controller 'nope'"),
@@ -90,8 +91,9 @@ def test_s1_budget_flies_its_rungs():
     """The budget's rungs fly (the oracle's lander and the MPC with changed weights): 2 seeds
     of rungs 1 and 12, each a row with its success and errors."""
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "s1_budget.py"), "2", "1",
-                        "--rungs", "1,12"], cwd=ROOT, capture_output=True, text=True,
-                       timeout=300)
+                        "--rungs", "1,12", "--first-seed", "1000"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
+    assert "2 seeds a rung (1000-1001," in p.stdout, p.stdout
     rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
     assert len(rows) == 2 and all("/2" in r for r in rows), p.stdout
