@@ -32,8 +32,8 @@ Constraints:
 * field of view: ``|e_x|, |e_y| <= tan(fov/2) h - margin`` (the pad stays in the bottom camera's
   image) and the descent cone ``|e_x|, |e_y| <= r0 + slope h`` (the drone comes down only as
   fast as the horizontal error shrinks; ``r0`` the reference's, else the settings'), at a few
-  points of the horizon, each family softened
-  by one slack variable (an L-infinity exact penalty) so that the QP is always feasible.
+  points of the horizon, each family softened by one slack variable (an L-infinity exact
+  penalty) so that the QP is always feasible.
 
 If the solver fails, the command comes from the LQ gains of the same weights (saturated), and
 the diagnostics say so.

@@ -148,7 +148,6 @@ def _build(s: MPCSettings) -> _Problem:
     # Row bounds: S (Phi x0 + Gw w) + A u <= c_row (+ the cone's radius r0 on its rows, a
     # parameter: the sequencer narrows it for the final centimetres)
     c_row = np.array([-s.fov_margin if f == 0 else 0.0 for f in sl])
-    cone_rows = np.array([float(f == 1) for f in sl])
     p._pts, p._m, p._n = pts, m, n
     p._A, p._S = A, S
 
@@ -240,7 +239,8 @@ def _build(s: MPCSettings) -> _Problem:
     g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
     fam = np.array(sl)
     relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
-    uba = ca.densify(ca.DM(c_row) + ca.DM(cone_rows) * r0 - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
+    uba = ca.densify(ca.DM(c_row) + ca.DM((fam == 1).astype(float)) * r0
+                     - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
                      - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp
                      - ca.mtimes(_sparse(Sd), dw) + relax)
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)

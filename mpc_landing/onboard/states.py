@@ -72,7 +72,7 @@ class SequencerSettings:
     final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
     # m, FINAL keeps the descent cone with this radius at the pad: the last centimetres come
     # down only as fast as the error shrinks (DESCEND's is the controller's own, the MPC's 0.1
-    # m: 0.03 there too cost S1's moving pad in 1.5 m/s gusts 65 -> 48 % of landings), >= 0
+    # m: 0.03 there too cost the moving pad in 1.5 m/s gusts 65 -> 48 % of landings), >= 0
     final_cone_radius: float = 0.03
     # m: below this height FINAL's last centimetres are a plain sink.  A drone does not hover
     # 1-3 cm over a pad (ground effect, a sonar's near range), and the simulated one skimming
@@ -89,8 +89,8 @@ class SequencerSettings:
     contact_hold: float = 0.2  # s
     # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
     # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; 6: FINAL's cone
-    # goes around where a plain sink landed far off, 16 % of S1's landings once, and at 4 the
-    # unluckiest 0.7 % used them up; the battery's min_battery bounds them too)
+    # goes around where a plain sink landed far off, ~156 times in S1's 1000 landings, and at
+    # 4 the unluckiest 0.7 % used them up; the battery's min_battery bounds them too)
     max_retries: int = 6
     timeouts: tuple[tuple[State, float], ...] = _TIMEOUTS  # (state, s > 0 or inf)
     min_battery: float = 0.15  # fraction: below it, fail safe (land where it is), [0, 1)
