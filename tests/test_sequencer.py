@@ -210,7 +210,7 @@ def test_a_descent_under_way_holds_on_within_the_hold_margin():
 def test_a_paused_descent_holds_the_height_it_paused_at_while_the_height_drifts():
     # PX4 SITL: the pause held the present height, so nothing held it; under the EKF's biased
     # vertical speed the vehicle climbed 2.1 -> 2.9 m and the geofence landed it
-    seq = Sequencer(SequencerSettings())
+    seq = Sequencer(SequencerSettings(approach_height=3.0))
     seq.state, seq.entered = State.DESCEND, 0.0
     far = (0.3, 0.0)  # no go
     refs = [seq.step(1.0 + 0.1 * k, inp(height=2.1 + 0.1 * k, rel=far)).height_ref
@@ -219,6 +219,18 @@ def test_a_paused_descent_holds_the_height_it_paused_at_while_the_height_drifts(
     assert seq.step(2.0, inp(height=2.8)).height_ref == pytest.approx(2.3)  # the go: 0.5 m down
     seq.step(2.1, inp(height=2.5, rel=far))  # paused again: holds there
     assert seq.step(2.2, inp(height=2.7, rel=far)).height_ref == pytest.approx(2.5)
+
+
+def test_a_descent_paused_above_the_approach_height_holds_the_approach_height():
+    # ALIGN can end while the drone still comes down from a search (2.7 m); holding there, at
+    # 1.4 s of camera latency, LQI paused 30 s at 2 m (edges: 99 -> 29 of 100, c095142)
+    seq = Sequencer(SequencerSettings(approach_height=1.5))
+    seq.state, seq.entered = State.DESCEND, 0.0
+    far = (0.3, 0.0)
+    assert seq.step(1.0, inp(height=2.1, rel=far)).height_ref == pytest.approx(1.5)
+    assert seq.step(1.1, inp(height=1.9, rel=far)).height_ref == pytest.approx(1.5)
+    seq.step(1.2, inp(height=1.5))  # the go, then a pause below: that height holds
+    assert seq.step(1.3, inp(height=1.2, rel=far)).height_ref == pytest.approx(1.2)
 
 
 def test_committed_descent_sinks_through_the_blind_zone():

@@ -322,8 +322,9 @@ class Sequencer:
         elif not self._sinking:
             # hold until the predicted touchdown error allows, at the height the pause began
             # (the present height held nothing: PX4's EKF-biased vertical speed climbed 0.8 m)
+            # (and never above the approach height: an ALIGN ended high goes on down to it)
             if self._paused_at is None:
-                self._paused_at = inp.height
+                self._paused_at = min(inp.height, s.approach_height)
             h = self._paused_at
         else:
             h = max(s.final_height - 0.05, inp.height - 0.5)
