@@ -9,6 +9,7 @@ from scipy.stats import chi2
 from mpc_landing.onboard.estimation import (EstimatorSettings, Measurement, PadEstimator,
                                             fix_to_measurement)
 from mpc_landing.onboard.kalman import GATE_CHI2, blocks_to_matrix, cv_predict, cv_update
+from mpc_landing.units import wrap_angle
 from mpc_landing.vision.camera import AR_DRONE2_BOTTOM, Pose
 from mpc_landing.messages import PadFix
 
@@ -28,7 +29,8 @@ def _random_blocks(rng):
 
 
 def test_predict_agrees_with_filterpy():
-    """cv_predict against filterpy's full-matrix predict with F = I + dt E, B u, Q."""
+    """cv_predict against filterpy's full-matrix predict with F = I + dt E, the velocity block
+    the rotation by omega dt (omega = x[5], as known over the step), B u, Q."""
     rng = np.random.default_rng(0)
     for _ in range(20):
         x = tuple(float(v) for v in rng.normal(scale=0.5, size=6))
@@ -38,6 +40,8 @@ def test_predict_agrees_with_filterpy():
         q = tuple(float(v) for v in rng.uniform(0.001, 0.01, 6))
         F = np.eye(6)
         F[0, 2] = F[1, 3] = F[4, 5] = dt
+        th = x[5] * dt
+        F[2:4, 2:4] = [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
         Q = np.zeros((6, 6))
         for i, j in ((0, 2), (1, 3)):
             Q[i, i], Q[i, j], Q[j, i], Q[j, j] = q[0], q[1], q[1], q[2]
@@ -116,6 +120,29 @@ def test_tracks_a_constant_velocity_pad():
     assert np.linalg.norm(est.x[2:4] - v_pad) < 0.1
     assert est.x[4] == pytest.approx(0.3, abs=0.01)
     assert est.status == "tracking"
+
+
+def test_a_turning_pad_is_tracked_without_lag():
+    """A pad on S2's circle (1.5 m/s, 0.15 rad/s): its velocity turns with the estimated yaw
+    rate (the coordinated turn), so the estimate keeps up with it.  As random walks the
+    velocity lagged the turn, 0.095 m/s outward here (on S2 0.07 m/s, which held the drone
+    8 cm outside the turn)."""
+    rng = np.random.default_rng(4)
+    speed, om = 1.5, 0.15
+    est = PadEstimator()
+    cross = []
+    for k in range(1, 901):
+        t = k * DT
+        est.predict(t, (0.0, 0.0), 0.0)
+        th = om * t
+        if k % 2 == 0:  # 15 Hz fixes of the position and the heading (the drone at yaw 0)
+            r = np.array([math.sin(th), 1.0 - math.cos(th)]) * speed / om
+            est.update_camera(_fix(t, r, 0.03, rng, psi=wrap_angle(th)))
+        if k > 600:  # the last 10 s: the velocity error across the track (+ inward)
+            v_true = speed * np.array([math.cos(th), math.sin(th)])
+            cross.append((est.x[2:4] - v_true) @ np.array([-math.sin(th), math.cos(th)]))
+    assert est.x[5] == pytest.approx(om, abs=0.01)
+    assert abs(np.mean(cross)) < 0.01  # no lag (its noise: 0.03 m/s rms)
 
 
 def test_late_fixes_cost_no_accuracy():
@@ -461,7 +488,8 @@ def _random_cov8(rng):
 
 
 def test_biased_predict_agrees_with_filterpy():
-    """cvb_predict against filterpy's predict with r' = v + b - u and b' = phi b."""
+    """cvb_predict against filterpy's predict with r' = v + b - u, v' = R(omega dt) v and
+    b' = phi b."""
     from mpc_landing.onboard.kalman import cvb_predict
     rng = np.random.default_rng(2)
     for _ in range(20):
@@ -474,6 +502,8 @@ def test_biased_predict_agrees_with_filterpy():
         F = np.eye(8)
         F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
         F[6, 6] = F[7, 7] = phi
+        th = x[5] * dt
+        F[2:4, 2:4] = [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
         Q = np.zeros((8, 8))
         for i, j in ((0, 2), (1, 3)):
             Q[i, i], Q[i, j], Q[j, i], Q[j, j] = q[0], q[1], q[1], q[2]

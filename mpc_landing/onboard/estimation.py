@@ -9,7 +9,10 @@ State (world frame REP-103, SI)::
 
 Prediction over ``dt`` with the drone's odometry as input (navdata velocity rotated by its
 yaw, and its yaw rate): ``r += dt (v - v_drone)``, ``psi += dt (omega - r_drone)``; the pad's
-velocity and yaw rate are random walks driven by white acceleration noise (process noise
+velocity turns with its estimated yaw rate, ``v = R(omega dt) v`` (a robot drives along its
+heading: Bar-Shalom's coordinated turn, omega taken as known over a step so that the yaw pair
+stays apart; as a random walk the velocity lagged S2's turn by 0.07 m/s, docs/results.md).
+The velocity and the yaw rate are driven by white acceleration noise (process noise
 ``G G' sigma^2`` with ``G = [dt^2/2, dt]``, as PX4's landing-target estimator), plus the
 odometry's own noise on ``r`` and ``psi``.  The acceleration's level ``sigma`` adjusts
 (Bar-Shalom's adjustable process noise): ``manoeuvre_gain`` x the pad's acceleration the
@@ -33,8 +36,8 @@ position's 1-sigma exceeds ``lost_std`` (predicting on odometry -- the drone's, 
 robot's when it reports -- keeps an estimate good for a while), and after ``lost_after_max``
 in any case; three consistent fixes (``acquire_fixes``) re-initialise.
 
-The state splits exactly: the yaw pair ``(psi, omega)`` never correlates with the position
-quartet (no model term or measurement couples them), so the covariance is kept as its blocks
+The state splits: the yaw pair ``(psi, omega)`` does not correlate with the position quartet
+(no measurement couples them, and the turn takes omega's estimate as known), so the covariance is kept as its blocks
 -- ``A = cov(r)``, ``B = cov(r, v)``, ``C = cov(v)`` and the yaw pair's ``Y`` -- in plain
 floats.  The math (:mod:`.kalman`: ``cv_predict``, ``cv_update``) is pure and stays apart from the
 bookkeeping (DESIGN.md, after PX4's KalmanFilter / LandingTargetEstimator split); tests check
@@ -261,7 +264,11 @@ class PadEstimator:
         if newest - t0 < s.manoeuvre_window:  # not yet a window of it: the most
             self._accel_std = s.pad_accel_std
             return
-        a = math.hypot(v[0] - v0[0], v[1] - v0[1]) / (newest - t0)
+        # (what the turn at the estimated yaw rate does not explain)
+        th = self.mean[5] * (newest - t0)
+        c, sn = math.cos(th), math.sin(th)
+        a = math.hypot(v[0] - (c * v0[0] - sn * v0[1]), v[1] - (sn * v0[0] + c * v0[1])) \
+            / (newest - t0)
         self._accel_std = min(s.pad_accel_std, max(s.pad_accel_std_min, s.manoeuvre_gain * a))
 
     # --- public API -----------------------------------------------------------------

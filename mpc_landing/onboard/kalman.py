@@ -1,9 +1,10 @@
-"""The pad filter's pure math (:mod:`.estimation` keeps the bookkeeping): the constant-
-velocity prediction and the gated update on the covariance kept as its blocks, in plain
+"""The pad filter's pure math (:mod:`.estimation` keeps the bookkeeping): the constant-speed
+prediction (the velocity turning with the estimated yaw rate) and the gated update on the covariance kept as its blocks, in plain
 floats.  Checked against filterpy's full-matrix filter (tests/test_estimation.py)."""
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
@@ -22,18 +23,27 @@ NX = 6
 
 
 def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
-    """``x = F x - dt [u0, u1, 0, 0, u2, 0]``, ``P = F P F' + Q`` with ``F = I + dt E``
-    (``E`` adds v to r and omega to psi): the constant-velocity model, by blocks."""
+    """``x = F x - dt [u0, u1, 0, 0, u2, 0]``, ``P = F P F' + Q``: ``r += dt (v - u)``, the
+    velocity turned by the estimated yaw rate, ``v = R(omega dt) v`` (a robot drives along its
+    heading: the coordinated turn, with omega taken as known over the step, so the yaw pair
+    stays apart), ``psi += dt (omega - u2)``; by blocks."""
     rx, ry, vx, vy, psi, om = x
     a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
     qrr, qrv, qvv, qyy, qyw, qww = q
     d2 = dt * dt
-    x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), vx, vy,
+    th = om * dt
+    cs, sn = math.cos(th), math.sin(th)
+    x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), cs * vx - sn * vy, sn * vx + cs * vy,
          wrap_angle(psi + dt * (om - u[2])), om)
+    # B+ = (B + dt C) R', C+ = R C R'
+    m00, m01, m10, m11 = b00 + dt * c0, b01 + dt * c1, b10 + dt * c1, b11 + dt * c2
+    rc0, rc1 = cs * c0 - sn * c1, cs * c1 - sn * c2  # (R C) row 0
+    rc2, rc3 = sn * c0 + cs * c1, sn * c1 + cs * c2  # (R C) row 1
     p = (a0 + 2.0 * dt * b00 + d2 * c0 + qrr, a1 + dt * (b01 + b10) + d2 * c1,
          a2 + 2.0 * dt * b11 + d2 * c2 + qrr,
-         b00 + dt * c0 + qrv, b01 + dt * c1, b10 + dt * c1, b11 + dt * c2 + qrv,
-         c0 + qvv, c1, c2 + qvv,
+         cs * m00 - sn * m01 + qrv, sn * m00 + cs * m01, cs * m10 - sn * m11,
+         sn * m10 + cs * m11 + qrv,
+         rc0 * cs - rc1 * sn + qvv, rc0 * sn + rc1 * cs, rc2 * sn + rc3 * cs + qvv,
          y0 + 2.0 * dt * y1 + d2 * y2 + qyy, y1 + dt * y2 + qyw, y2 + qww)
     return x, p
 
@@ -141,6 +151,8 @@ def cvb_predict(x: tuple, P: np.ndarray, dt: float, u: tuple, q: tuple) -> tuple
     F = np.eye(NXB)
     F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
     F[6, 6] = F[7, 7] = phi
+    cs, sn = math.cos(om * dt), math.sin(om * dt)  # the coordinated turn, as cv_predict
+    F[2, 2], F[2, 3], F[3, 2], F[3, 3] = cs, -sn, sn, cs
     P = F @ P @ F.T
     for i, j, v in ((0, 0, qrr), (1, 1, qrr), (0, 2, qrv), (1, 3, qrv), (2, 2, qvv),
                     (3, 3, qvv), (4, 4, qyy), (4, 5, qyw), (5, 5, qww), (6, 6, qbb),
@@ -148,8 +160,8 @@ def cvb_predict(x: tuple, P: np.ndarray, dt: float, u: tuple, q: tuple) -> tuple
         P[i, j] += v
         if i != j:
             P[j, i] += v
-    x = (rx + dt * (vx + bx - u[0]), ry + dt * (vy + by - u[1]), vx, vy,
-         wrap_angle(psi + dt * (om - u[2])), om, phi * bx, phi * by)
+    x = (rx + dt * (vx + bx - u[0]), ry + dt * (vy + by - u[1]), cs * vx - sn * vy,
+         sn * vx + cs * vy, wrap_angle(psi + dt * (om - u[2])), om, phi * bx, phi * by)
     return x, P
 
 
