@@ -28,9 +28,27 @@ def _random_blocks(rng):
     return tuple(float(v) for v in p)
 
 
+def _shrunk(om, var):
+    """The turn's yaw rate: the estimate weighted by its significance at 2 sigma."""
+    return om * (om ** 2 / (om ** 2 + 4.0 * var))
+
+
+def test_the_turn_counts_a_yaw_rate_by_its_significance():
+    from mpc_landing.onboard.kalman import turn
+    dt = 0.1
+    assert turn(0.15, 0.0, dt) == pytest.approx((math.cos(0.015), math.sin(0.015)))
+    c, s = turn(0.15, 0.027 ** 2, dt)  # S2's turn as the filter sees it: 89 % of it
+    assert math.atan2(s, c) / dt == pytest.approx(0.15 * 0.0225 / (0.0225 + 4 * 0.027 ** 2))
+    assert math.atan2(s, c) / dt > 0.85 * 0.15
+    c, s = turn(-0.04, 0.1 ** 2, dt)  # a yaw rate within its noise: almost no turn
+    assert abs(math.atan2(s, c) / dt) < 0.04 * 0.05
+    assert turn(0.0, 0.0, dt) == (1.0, 0.0)
+
+
 def test_predict_agrees_with_filterpy():
     """cv_predict against filterpy's full-matrix predict with F = I + dt E, the velocity block
-    the rotation by omega dt (omega = x[5], as known over the step), B u, Q."""
+    the rotation by w dt (w the yaw rate x[5] shrunk by its variance, as known over the
+    step), B u, Q."""
     rng = np.random.default_rng(0)
     for _ in range(20):
         x = tuple(float(v) for v in rng.normal(scale=0.5, size=6))
@@ -40,7 +58,7 @@ def test_predict_agrees_with_filterpy():
         q = tuple(float(v) for v in rng.uniform(0.001, 0.01, 6))
         F = np.eye(6)
         F[0, 2] = F[1, 3] = F[4, 5] = dt
-        th = x[5] * dt
+        th = _shrunk(x[5], blocks_to_matrix(p)[5, 5]) * dt
         F[2:4, 2:4] = [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
         Q = np.zeros((6, 6))
         for i, j in ((0, 2), (1, 3)):
@@ -502,7 +520,7 @@ def test_biased_predict_agrees_with_filterpy():
         F = np.eye(8)
         F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
         F[6, 6] = F[7, 7] = phi
-        th = x[5] * dt
+        th = _shrunk(x[5], P[5, 5]) * dt
         F[2:4, 2:4] = [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
         Q = np.zeros((8, 8))
         for i, j in ((0, 2), (1, 3)):

@@ -9,9 +9,10 @@ State (world frame REP-103, SI)::
 
 Prediction over ``dt`` with the drone's odometry as input (navdata velocity rotated by its
 yaw, and its yaw rate): ``r += dt (v - v_drone)``, ``psi += dt (omega - r_drone)``; the pad's
-velocity turns with its estimated yaw rate, ``v = R(omega dt) v`` (a robot drives along its
-heading: Bar-Shalom's coordinated turn, omega taken as known over a step so that the yaw pair
-stays apart; as a random walk the velocity lagged S2's turn by 0.07 m/s, docs/results.md).
+velocity turns with its estimated yaw rate, ``v = R(w dt) v`` (a robot drives along its
+heading: Bar-Shalom's coordinated turn, ``w`` the yaw rate shrunk by its uncertainty,
+:func:`.kalman.turn`, taken as known over a step so that the yaw pair stays apart; as a random
+walk the velocity lagged S2's turn by 0.07 m/s, docs/results.md).
 The velocity and the yaw rate are driven by white acceleration noise (process noise
 ``G G' sigma^2`` with ``G = [dt^2/2, dt]``, as PX4's landing-target estimator), plus the
 odometry's own noise on ``r`` and ``psi``.  The acceleration's level ``sigma`` adjusts
@@ -56,7 +57,7 @@ import numpy as np
 from ..vision.camera import Pose
 
 from .kalman import (GATE_CHI2, NX, NXB, bias_from_blocks, blocks_to_matrix, cv_predict,
-                     cv_update, cvb_predict, cvb_update, cvb_update_velocity, swap_rv)
+                     cv_update, cvb_predict, cvb_update, cvb_update_velocity, swap_rv, turn)
 
 
 @dataclass(frozen=True)
@@ -264,9 +265,9 @@ class PadEstimator:
         if newest - t0 < s.manoeuvre_window:  # not yet a window of it: the most
             self._accel_std = s.pad_accel_std
             return
-        # (what the turn at the estimated yaw rate does not explain)
-        th = self.mean[5] * (newest - t0)
-        c, sn = math.cos(th), math.sin(th)
+        # (what the predicted turn does not explain)
+        var_om = float(self._p[5, 5]) if self.biased else self._p[12]
+        c, sn = turn(self.mean[5], var_om, newest - t0)
         a = math.hypot(v[0] - (c * v0[0] - sn * v0[1]), v[1] - (sn * v0[0] + c * v0[1])) \
             / (newest - t0)
         self._accel_std = min(s.pad_accel_std, max(s.pad_accel_std_min, s.manoeuvre_gain * a))

@@ -22,17 +22,31 @@ NX = 6
 # q = (qrr, qrv, qvv, qyy, qyw, qww): the process noise of one prediction, per axis.
 
 
+TURN_SIGMAS = 2.0  # the turn's yaw rate is shrunk by its uncertainty at this many sigma
+
+
+def turn(om: float, var_om: float, dt: float) -> tuple[float, float]:
+    """``(cos, sin)`` of the velocity's turn over ``dt``: the estimated yaw rate shrunk towards
+    0 by its uncertainty, ``om * om^2 / (om^2 + (2 sigma)^2)``.  A turn seen well (S2: 0.15
+    rad/s at sigma 0.027) counts 89 %; a yaw rate within its noise, or one left over
+    from a lost track while the uncertainty grows, hardly turns the prediction (unshrunk, a
+    -0.04 rad/s left by a re-acquisition turned a straight 3.25 m/s pad's predicted path off
+    the real one, and the drone chased it: pad speed 3.25 m/s, LQI 92 -> 38 of 100)."""
+    k2 = TURN_SIGMAS * TURN_SIGMAS * var_om
+    w = om * om * om / (om * om + k2) if k2 > 0.0 else om
+    return math.cos(w * dt), math.sin(w * dt)
+
+
 def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
     """``x = F x - dt [u0, u1, 0, 0, u2, 0]``, ``P = F P F' + Q``: ``r += dt (v - u)``, the
-    velocity turned by the estimated yaw rate, ``v = R(omega dt) v`` (a robot drives along its
-    heading: the coordinated turn, with omega taken as known over the step, so the yaw pair
-    stays apart), ``psi += dt (omega - u2)``; by blocks."""
+    velocity turned by the estimated yaw rate, ``v = R(w dt) v`` (a robot drives along its
+    heading: the coordinated turn, ``w`` the yaw rate by :func:`turn`, taken as known over the
+    step, so the yaw pair stays apart), ``psi += dt (omega - u2)``; by blocks."""
     rx, ry, vx, vy, psi, om = x
     a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
     qrr, qrv, qvv, qyy, qyw, qww = q
     d2 = dt * dt
-    th = om * dt
-    cs, sn = math.cos(th), math.sin(th)
+    cs, sn = turn(om, y2, dt)
     x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), cs * vx - sn * vy, sn * vx + cs * vy,
          wrap_angle(psi + dt * (om - u[2])), om)
     # B+ = (B + dt C) R', C+ = R C R'
@@ -151,7 +165,7 @@ def cvb_predict(x: tuple, P: np.ndarray, dt: float, u: tuple, q: tuple) -> tuple
     F = np.eye(NXB)
     F[0, 2] = F[1, 3] = F[0, 6] = F[1, 7] = F[4, 5] = dt
     F[6, 6] = F[7, 7] = phi
-    cs, sn = math.cos(om * dt), math.sin(om * dt)  # the coordinated turn, as cv_predict
+    cs, sn = turn(om, float(P[5, 5]), dt)  # the coordinated turn, as cv_predict
     F[2, 2], F[2, 3], F[3, 2], F[3, 3] = cs, -sn, sn, cs
     P = F @ P @ F.T
     for i, j, v in ((0, 0, qrr), (1, 1, qrr), (0, 2, qrv), (1, 3, qrv), (2, 2, qvv),
