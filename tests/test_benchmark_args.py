@@ -24,6 +24,8 @@ CASES = [
     ("s1_budget.py", ["--scenario", "nope"], "scenario 'nope' not found"),
     ("s1_budget.py", ["--first-seed", "-1"], "argument --first-seed: must be"),
     ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
+    ("track_bias.py", ["nope"], "scenario 'nope' not found"),
+    ("track_bias.py", ["s2_curves", "0"], "argument seeds: must be 1"),
     ("edges.py", ["0"], "argument seeds: must be 1"),
     ("edges.py", ["10", "2", "nope"], "unknown controller 'nope'"),
     ("edges.py", ["10", "--sweep", "warp:1,2"], "--sweep: unknown key 'warp'"),
@@ -97,3 +99,14 @@ def test_s1_budget_flies_its_rungs():
     assert "2 seeds a rung (1000-1001," in p.stdout, p.stdout
     rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
     assert len(rows) == 2 and all("/2" in r for r in rows), p.stdout
+
+
+def test_track_bias_reports_the_offsets_on_the_track():
+    """One S2 landing: the true offset, the estimate's error and the pad velocity's error,
+    along and across the track (the coordinated turn keeps the mean offset across it small)."""
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "track_bias.py"), "s2_curves",
+                        "1", "1"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "1 of 1 landings" in p.stdout, p.stdout
+    across = float(p.stdout.split("drone - pad, true")[1].split()[1])
+    assert abs(across) < 40.0, p.stdout  # mm (82 outside the turn before it)
