@@ -32,9 +32,12 @@ def turn(om: float, var_om: float, dt: float) -> tuple[float, float]:
     from a lost track while the uncertainty grows, hardly turns the prediction (unshrunk, a
     -0.04 rad/s left by a re-acquisition turned a straight 3.25 m/s pad's predicted path off
     the real one, and the drone chased it: pad speed 3.25 m/s, LQI 92 -> 38 of 100)."""
-    k2 = TURN_SIGMAS * TURN_SIGMAS * var_om
-    w = om * om * om / (om * om + k2) if k2 > 0.0 else om
-    return math.cos(w * dt), math.sin(w * dt)
+    w = om * om * om / (om * om + _K2 * var_om) if var_om > 0.0 else om
+    return _cos(w * dt), _sin(w * dt)
+
+
+_K2 = TURN_SIGMAS * TURN_SIGMAS
+_cos, _sin = math.cos, math.sin
 
 
 def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
@@ -46,18 +49,21 @@ def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple
     a0, a1, a2, b00, b01, b10, b11, c0, c1, c2, y0, y1, y2 = p
     qrr, qrv, qvv, qyy, qyw, qww = q
     d2 = dt * dt
-    cs, sn = turn(om, y2, dt)
+    oo = om * om  # (turn(), inlined: this runs on every step and replay)
+    th = dt * om * oo / (oo + _K2 * y2) if y2 > 0.0 else dt * om
+    cs, sn = _cos(th), _sin(th)
     x = (rx + dt * (vx - u[0]), ry + dt * (vy - u[1]), cs * vx - sn * vy, sn * vx + cs * vy,
          wrap_angle(psi + dt * (om - u[2])), om)
-    # B+ = (B + dt C) R', C+ = R C R'
+    # B+ = (B + dt C) R'; C+ = R C R' by the double angle (C symmetric)
     m00, m01, m10, m11 = b00 + dt * c0, b01 + dt * c1, b10 + dt * c1, b11 + dt * c2
-    rc0, rc1 = cs * c0 - sn * c1, cs * c1 - sn * c2  # (R C) row 0
-    rc2, rc3 = sn * c0 + cs * c1, sn * c1 + cs * c2  # (R C) row 1
+    c2t, s2t = cs * cs - sn * sn, 2.0 * cs * sn
+    mc, dc = 0.5 * (c0 + c2), 0.5 * (c0 - c2)
+    dr = dc * c2t - c1 * s2t
     p = (a0 + 2.0 * dt * b00 + d2 * c0 + qrr, a1 + dt * (b01 + b10) + d2 * c1,
          a2 + 2.0 * dt * b11 + d2 * c2 + qrr,
          cs * m00 - sn * m01 + qrv, sn * m00 + cs * m01, cs * m10 - sn * m11,
          sn * m10 + cs * m11 + qrv,
-         rc0 * cs - rc1 * sn + qvv, rc0 * sn + rc1 * cs, rc2 * sn + rc3 * cs + qvv,
+         mc + dr + qvv, dc * s2t + c1 * c2t, mc - dr + qvv,
          y0 + 2.0 * dt * y1 + d2 * y2 + qyy, y1 + dt * y2 + qyw, y2 + qww)
     return x, p
 
