@@ -84,9 +84,11 @@ def main() -> None:
     off, est, vel = (np.array([r[i] for r in rows]) for i in range(3))
     print(f"{args.scenario.name}{' (oracle)' if args.oracle else ''}, MPC, {len(rows)} of "
           f"{args.seeds} landings, means over DESCEND, (along, across +left):")
-    print(f"  drone - pad, true       {1000 * off[:, 0].mean():7.1f} {1000 * off[:, 1].mean():7.1f} mm")
-    print(f"  its estimate's error    {1000 * est[:, 0].mean():7.1f} {1000 * est[:, 1].mean():7.1f} mm")
-    print(f"  pad velocity's error    {vel[:, 0].mean():7.3f} {vel[:, 1].mean():7.3f} m/s")
+    for label, (a, b), unit in (("drone - pad, true", 1000 * off.mean(0), "mm"),
+                                ("its estimate's error", 1000 * est.mean(0), "mm")):
+        print(f"  {label:22s} {a:7.1f} {b:7.1f} {unit}")
+    a, b = vel.mean(0)
+    print(f"  pad velocity's error   {a:7.3f} {b:7.3f} m/s")
     print(f"  yaw rate: the pad's estimate {np.mean([r[3] for r in rows]):.3f}, the drone's "
           f"{np.mean([r[4] for r in rows]):.3f} rad/s")
 

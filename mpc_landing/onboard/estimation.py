@@ -38,11 +38,12 @@ robot's when it reports -- keeps an estimate good for a while), and after ``lost
 in any case; three consistent fixes (``acquire_fixes``) re-initialise.
 
 The state splits: the yaw pair ``(psi, omega)`` does not correlate with the position quartet
-(no measurement couples them, and the turn takes omega's estimate as known), so the covariance is kept as its blocks
--- ``A = cov(r)``, ``B = cov(r, v)``, ``C = cov(v)`` and the yaw pair's ``Y`` -- in plain
-floats.  The math (:mod:`.kalman`: ``cv_predict``, ``cv_update``) is pure and stays apart from the
-bookkeeping (DESIGN.md, after PX4's KalmanFilter / LandingTargetEstimator split); tests check
-it against filterpy's full-matrix filter.
+(no measurement couples them, and the turn takes omega's estimate as known), so the
+covariance is kept as its blocks -- ``A = cov(r)``, ``B = cov(r, v)``, ``C = cov(v)`` and the
+yaw pair's ``Y`` -- in plain floats.  The math (:mod:`.kalman`: ``cv_predict``,
+``cv_update``) is pure and stays apart from the bookkeeping (DESIGN.md, after PX4's
+KalmanFilter / LandingTargetEstimator split); tests check it against filterpy's full-matrix
+filter.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """The pad filter's pure math (:mod:`.estimation` keeps the bookkeeping): the constant-speed
-prediction (the velocity turning with the estimated yaw rate) and the gated update on the covariance kept as its blocks, in plain
-floats.  Checked against filterpy's full-matrix filter (tests/test_estimation.py)."""
+prediction (the velocity turning with the estimated yaw rate) and the gated update on the
+covariance kept as its blocks, in plain floats.  Checked against filterpy's full-matrix
+filter (tests/test_estimation.py)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ NX = 6
 
 
 TURN_SIGMAS = 2.0  # the turn's yaw rate is shrunk by its uncertainty at this many sigma
+_K2 = TURN_SIGMAS * TURN_SIGMAS
+_cos, _sin = math.cos, math.sin  # (module-level names: the prediction runs every step)
 
 
 def turn(om: float, var_om: float, dt: float) -> tuple[float, float]:
@@ -34,10 +37,6 @@ def turn(om: float, var_om: float, dt: float) -> tuple[float, float]:
     the real one, and the drone chased it: pad speed 3.25 m/s, LQI 92 -> 38 of 100)."""
     w = om * om * om / (om * om + _K2 * var_om) if var_om > 0.0 else om
     return _cos(w * dt), _sin(w * dt)
-
-
-_K2 = TURN_SIGMAS * TURN_SIGMAS
-_cos, _sin = math.cos, math.sin
 
 
 def cv_predict(x: tuple, p: tuple, dt: float, u: tuple, q: tuple) -> tuple[tuple, tuple]:
