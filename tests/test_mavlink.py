@@ -405,10 +405,21 @@ def _trial(mode, flavour, scenario, seed, address, port, peer):
     return r, ap, events
 
 
+def _story(r) -> str:
+    """A failed trial's failure, transitions and stops (what a CI log needs to tell why)."""
+    lines = [str(r.failure)] + [f"{t:7.2f} {s:10s} {why}" for t, s, why in r.states]
+    lines += [f"stop {t:7.2f} {kind}: {detail}" for t, kind, detail in r.stops]
+    lat = sorted(r.latencies_s)
+    if lat:
+        lines.append(f"latency median {lat[len(lat) // 2]:.3f} s, max {lat[-1]:.3f} s, "
+                     f"{r.frames} frames")
+    return "\n".join(lines)
+
+
 @pytest.mark.rehearsal
 def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
     r, ap, events = _trial("offboard", "px4", S0, 0, "127.0.0.14", 14620, 14621)
-    assert r.success and r.centering == "measured", r.failure
+    assert r.success and r.centering == "measured", _story(r)
     td = next(e for e in events if e["event"] == "touchdown")
     assert math.hypot(td["x"], td["y"]) < 0.1
     assert any(e["event"] == "state" and e["mode"] == "offboard" for e in events)
@@ -424,7 +435,7 @@ def test_offboard_trial_lands_the_px4_emulator_with_measured_centering():
     ("px4", "127.0.0.27", (14624, 14625))])
 def test_target_trial_lands_the_emulator_on_the_streamed_target(flavour, address, ports):
     r, ap, events = _trial("target", flavour, S0, 1, address, *ports)
-    assert r.success and r.centering == "measured", r.failure
+    assert r.success and r.centering == "measured", _story(r)
     states = [state for _, state, _ in r.states]
     assert states[:3] == ["takeoff", "open", "approach"], states
     assert states[-3:] == ["touchdown", "center", "done"], states
