@@ -25,6 +25,10 @@ CASES = [
     ("s1_budget.py", ["--first-seed", "-1"], "argument --first-seed: must be"),
     ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
     ("track_bias.py", ["nope"], "scenario 'nope' not found"),
+    ("latency_mismatch.py", ["nope"], "scenario 'nope' not found"),
+    ("latency_mismatch.py", ["s0_calm", "0"], "argument seeds: must be 1"),
+    ("latency_mismatch.py", ["--errors", "0,x"], "expected comma-separated numbers"),
+    ("latency_mismatch.py", ["--errors", "1.5"], "errors must be in [0, 1] s"),
     ("track_bias.py", ["s2_curves", "0"], "argument seeds: must be 1"),
     ("edges.py", ["0"], "argument seeds: must be 1"),
     ("edges.py", ["10", "2", "nope"], "unknown controller 'nope'"),
@@ -110,3 +114,12 @@ def test_track_bias_reports_the_offsets_on_the_track():
     assert "1 of 1 landings" in p.stdout, p.stdout
     across = float(p.stdout.split("drone - pad, true")[1].split()[1])
     assert abs(across) < 40.0, p.stdout  # mm (82 outside the turn before it)
+
+
+def test_latency_mismatch_flies_a_late_camera():
+    """Two S0 landings with fixes 0.3 s later than stamped, the latency searched: one line."""
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "latency_mismatch.py"),
+                        "s0_calm", "2", "1", "--errors", "0.3", "--search"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "the latency searched" in p.stdout and "0.30 s" in p.stdout, p.stdout

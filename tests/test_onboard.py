@@ -227,7 +227,11 @@ def test_the_lander_uses_the_navdata_yaw_rate():
 
 @pytest.mark.parametrize("field, value", [("controller", "nope"), ("pad_height", -1.0),
                                           ("tilt_max", 0.0), ("command_delay", math.nan),
-                                          ("navdata_history", 0.0)])
+                                          ("navdata_history", 0.0),
+                                          ("latency_search", (0.2, 0.1)),
+                                          ("latency_search", (0.0, 0.0)),
+                                          ("latency_search", (0.0, 2.5)),
+                                          ("latency_search", (0.0, math.nan))])
 def test_lander_settings_name_the_bad_field(field, value):
     with pytest.raises(ValueError, match=field if field != "controller" else "unknown"):
         LanderSettings(**{field: value})

@@ -396,3 +396,28 @@ def test_the_trials_expected_gusts_reach_the_wind_filter(capsys):
     assert lander_from(meta).wind.settings.gust_std == 0.2
     del meta["lander"]["wind_gust_std"]
     assert lander_from(meta).wind.settings.gust_std == WindSettings().gust_std
+
+
+def test_a_trial_searches_the_cameras_latency_and_its_log_replays_the_search():
+    """A live trial's lander searches 0 .. 0.5 s of unmodelled camera latency (a simulation's
+    takes its exact stamps); the flight log keeps the candidates for the replay, a log from
+    before the search replays without it, and a damaged list is named."""
+    from mpc_landing.onboard.lander import Lander, LanderSettings
+    from mpc_landing.onboard.latency import default_extras
+    from mpc_landing.trials.flightlog import FlightLogError, lander_from
+
+    assert Lander(trial.lander_settings(TrialSettings())).latency.extras == default_extras()
+    assert Lander(LanderSettings()).latency is None
+    assert Lander(trial.lander_settings(TrialSettings(latency_search=()))).latency is None
+    with pytest.raises(ValueError, match="latency_search"):
+        TrialSettings(latency_search=(0.3, 0.1))
+    meta = {"lander": {"controller": "mpc", "pad_height": 0.35, "tilt_max": 0.21,
+                       "command_delay": 0.1, "latency_search": [0.0, 0.1, 0.2]},
+            "start": {"t": 0.0}}
+    assert lander_from(meta).latency.extras == (0.0, 0.1, 0.2)
+    for bad in ("x", 3, [0.2, 0.1]):
+        meta["lander"]["latency_search"] = bad
+        with pytest.raises(FlightLogError, match="lander settings or start are damaged"):
+            lander_from(meta)
+    del meta["lander"]["latency_search"]
+    assert lander_from(meta).latency is None

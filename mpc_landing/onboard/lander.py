@@ -29,6 +29,7 @@ from ..messages import Command, ControlState, Decision, Navdata, Sensors, Target
 from ..model import AR_DRONE, VehicleModel
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
+from .latency import LatencySearch
 from .sequencer import Inputs, Sequencer, SequencerSettings, State
 from .wind import WindEstimator, WindSettings
 
@@ -73,6 +74,10 @@ class LanderSettings:
     # an autopilot's overshoot stays under the trial's 3 m ceiling (the search height, 2.7 m,
     # did not: 3.01 m)
     target_goto_height: float = 2.2
+    # s, the camera's unmodelled extra latencies the lander chooses among, from the fixes
+    # (onboard/latency.py; distinct, ascending, in [0, 2); empty: the configured latency is
+    # taken as exact, as in a simulation, whose stamps are)
+    latency_search: tuple[float, ...] = ()
 
     def __post_init__(self):
         spec(self.controller)  # a ValueError naming the known ones
@@ -94,6 +99,11 @@ class LanderSettings:
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
+        if self.latency_search:
+            LatencySearch(self.latency_search)  # (a ValueError naming what is wrong)
+            if self.latency_search[-1] >= self.navdata_history:
+                raise ValueError(f"latency_search must stay below navdata_history "
+                                 f"({self.navdata_history} s), got {self.latency_search!r}")
 
 
 class Lander:
@@ -121,8 +131,10 @@ class Lander:
         self._landing = False  # target mode: APPROACH asked the autopilot to land
         self.controller = landing_controller(s.controller, s.tilt_max, s.command_delay,
                                              s.model)
-        self._nav: deque[tuple[float, Navdata]] = deque()
+        # (t, navdata, x, y): x, y the drone's dead-reckoned world position (m)
+        self._nav: deque[tuple[float, Navdata, float, float]] = deque()
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
+        self.latency = LatencySearch(s.latency_search) if s.latency_search else None
 
     @property
     def done(self) -> bool:
@@ -140,12 +152,29 @@ class Lander:
         """An outside failure (the vehicle came down, the link was lost, the operator)."""
         self.sequencer.fail(t, reason)
 
-    def _navdata_at(self, t: float) -> Navdata:
-        """The navdata received last at or before ``t`` (the oldest kept, if none)."""
-        for tr, nav in reversed(self._nav):
-            if tr <= t + 1e-9:
-                return nav
-        return self._nav[0][1]
+    def _record_at(self, t: float) -> tuple:
+        """The navdata record received last at or before ``t`` (the oldest kept, if none)."""
+        for rec in reversed(self._nav):
+            if rec[0] <= t + 1e-9:
+                return rec
+        return self._nav[0]
+
+    def _cast(self, fix, nv: Navdata):
+        s = self.settings
+        return fix_to_measurement(fix, s.camera, max(nv.altitude - s.pad_height, 0.05),
+                                  nv.roll, nv.pitch, nv.yaw, attitude_std=s.model.attitude_std)
+
+    def _extra_latency(self, fix) -> float:
+        """The latency search's choice for ``fix`` (it scores every candidate on it)."""
+        oldest, points = self._nav[0][0], []
+        for c in self.latency.extras:
+            if fix.t - c < oldest:
+                points.append(None)
+                continue
+            _, nv, x, y = self._record_at(fix.t - c)
+            r = self._cast(fix, nv).r  # (pad - drone, world)
+            points.append((x + r[0], y + r[1]))
+        return self.latency.observe(fix.t, points)
 
     def track(self, t: float, sensors: Sensors) -> None:
         """The estimation half of a step: the navdata history, the wind, the pad filter
@@ -154,7 +183,12 @@ class Lander:
         s, est = self.settings, self.estimator
         nav = sensors.navdata
         hist = self._nav
-        hist.append((t, nav))
+        if hist:  # (dead reckoning: the last velocity held over the interval)
+            t0, _, x, y = hist[-1]
+            vx, vy = self.velocity
+            hist.append((t, nav, x + (t - t0) * vx, y + (t - t0) * vy))
+        else:
+            hist.append((t, nav, 0.0, 0.0))
         while hist[0][0] < t - s.navdata_history:
             hist.popleft()
         if self.wind is not None:
@@ -163,10 +197,11 @@ class Lander:
         self.velocity = v = body_to_world(nav.yaw, *nav.velocity_body)  # m/s, world
         est.predict(t, v, nav.yaw_rate)
         for fix in sensors.fixes:
-            nv = self._navdata_at(fix.t)
-            est.update_camera(fix_to_measurement(
-                fix, s.camera, max(nv.altitude - s.pad_height, 0.05), nv.roll, nv.pitch,
-                nv.yaw, attitude_std=s.model.attitude_std))
+            if self.latency is not None:
+                c = self._extra_latency(fix)
+                if c:
+                    fix = fix._replace(t=fix.t - c)
+            est.update_camera(self._cast(fix, self._record_at(fix.t)[1]))
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
 

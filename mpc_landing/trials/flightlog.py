@@ -322,7 +322,10 @@ def lander_from(m: dict):
                                        tilt_max=ls["tilt_max"],
                                        command_delay=ls["command_delay"],
                                        wind=WindSettings(gust_std=float(
-                                           ls.get("wind_gust_std", WindSettings().gust_std)))))
+                                           ls.get("wind_gust_std", WindSettings().gust_std))),
+                                       # (a log from before the search: none)
+                                       latency_search=tuple(float(c) for c in
+                                                            ls.get("latency_search", ()))))
         prior = start.get("prior_rel")
         lander.start(float(start["t"]), None if prior is None else tuple(prior),
                      tuple(start.get("prior_velocity", (0.0, 0.0))),

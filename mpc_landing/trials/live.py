@@ -25,6 +25,7 @@ from ..heliport.workspace import PAD_HEIGHT
 from ..heliport.protocol import Status
 from .loop import fly
 from ..onboard.lander import MODES, Lander, LanderSettings
+from ..onboard.latency import LatencySearch, default_extras
 from ..onboard.wind import WindSettings
 from ..onboard.sequencer import State
 from ..messages import ControlState, Limits
@@ -65,6 +66,10 @@ class TrialSettings:
     # m/s, the gusts the lander's wind filter expects (1-sigma of the air velocity's
     # Gauss-Markov motion): the AR.Drone's S1 weather by default; a calm site's is lower
     wind_gust_std: float = WindSettings().gust_std
+    # s, the camera's extra latencies the lander chooses among (a link's frame stamps are its
+    # arrival less a configured latency; a loaded machine's video pipeline adds more; ()
+    # takes the stamps as exact: LanderSettings.latency_search)
+    latency_search: tuple[float, ...] = default_extras()
 
     def __post_init__(self):
         checks = (("pad_height", 0 <= self.pad_height < 5, "in [0, 5) m"),
@@ -88,6 +93,8 @@ class TrialSettings:
                 raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.latency_search:
+            LatencySearch(self.latency_search)  # (a ValueError naming what is wrong)
 
 
 def lander_settings(s: TrialSettings) -> LanderSettings:
@@ -95,7 +102,8 @@ def lander_settings(s: TrialSettings) -> LanderSettings:
     return LanderSettings(controller=s.controller, pad_height=s.pad_height,
                           tilt_max=s.limits.tilt_max, command_delay=s.command_delay,
                           mode=s.mode, model=s.model,
-                          wind=replace(WindSettings(), gust_std=s.wind_gust_std))
+                          wind=replace(WindSettings(), gust_std=s.wind_gust_std),
+                          latency_search=s.latency_search)
 
 
 # --- the heliport, logged --------------------------------------------------------------------
@@ -296,7 +304,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
             log.put("lander", {"controller": s.controller, "pad_height": s.pad_height,
                                "tilt_max": s.limits.tilt_max,
                                "command_delay": s.command_delay, "mode": s.mode,
-                               "wind_gust_std": s.wind_gust_std})
+                               "wind_gust_std": s.wind_gust_std,
+                               "latency_search": list(s.latency_search)})
             log.put("start", {"t": t_prior, "prior_rel": None if rel is None else list(rel),
                               "prior_velocity": list(vel), "prior_std": std})
         sent_from = len(drone.sent)

@@ -1,0 +1,83 @@
+"""The camera's unmodelled latency, searched from the fixes (onboard/latency.py): on tracks made
+here from a closed-form tilt wobble, and in a simulated landing whose fixes come late."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpc_landing.onboard.latency import LatencySearch, default_extras
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fixes(true_extra, n=600, rate=15.0, h=1.5, seed=0, pad_velocity=(0.0, 0.0)):
+    """Fix stamps and, per candidate extra c, the pad position the fix implies: the pad's
+    own, plus h x (the tilt at the frame's real time - the tilt at t - c), plus the drone's
+    path between the two instants (dead reckoning makes it the pad's: no error), plus pixel
+    noise common to all candidates."""
+    rng = np.random.default_rng(seed)
+    tilt = lambda t: (0.06 * np.sin(2.1 * t) + 0.03 * np.sin(5.3 * t + 1.0),
+                      0.05 * np.cos(1.7 * t) + 0.02 * np.sin(4.1 * t))
+    extras = default_extras()
+    for k in range(n):
+        t = 2.0 + k / rate
+        real = t - true_extra
+        pad = (1.0 + pad_velocity[0] * real, 2.0 + pad_velocity[1] * real)
+        noise = rng.normal(0.0, 0.01, 2)
+        pts = []
+        for c in extras:
+            a, b = tilt(real), tilt(t - c)
+            pts.append((pad[0] + h * (a[0] - b[0]) + noise[0],
+                        pad[1] + h * (a[1] - b[1]) + noise[1]))
+        yield t, pts
+
+
+@pytest.mark.parametrize("true_extra", [0.15, 0.3, 0.45])
+def test_the_search_finds_the_missing_latency(true_extra):
+    ls = LatencySearch(default_extras())
+    chosen = [ls.observe(t, pts) for t, pts in _fixes(true_extra, pad_velocity=(0.5, -0.2))]
+    # within a step of the grid (0.05 s: neighbours differ by less than the noise shows)
+    first = next(i for i, c in enumerate(chosen) if c == pytest.approx(true_extra, abs=0.051))
+    assert first < 150  # fixes: 10 s at 15 Hz
+    assert all(c == pytest.approx(true_extra, abs=0.051) for c in chosen[first:])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_exact_stamps_keep_the_configured_latency(seed):
+    ls = LatencySearch(default_extras())
+    assert {ls.observe(t, pts) for t, pts in _fixes(0.0, n=1500, seed=seed)} == {0.0}
+
+
+def test_a_gap_or_missing_navdata_is_no_evidence():
+    ls = LatencySearch((0.0, 0.3))
+    for k in range(100):  # the older candidate never reaches back: nothing is scored on it
+        assert ls.observe(k / 15, [(0.1 * math.sin(k), 0.0), None]) == 0.0
+    assert ls.observe(1000.0, [(5.0, 5.0), (9.0, 9.0)]) == 0.0  # (after a gap: a new track)
+
+
+@pytest.mark.parametrize("extras", [(), (0.1, 0.05), (0.0, 0.0), (-0.1, 0.0), (0.0, 2.0),
+                                    (0.0, math.nan)])
+def test_bad_candidates_are_named(extras):
+    with pytest.raises(ValueError, match="latency_search"):
+        LatencySearch(extras)
+
+
+def _landing(error, search, seed):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import latency_mismatch as lm
+    finally:
+        sys.path.pop(0)
+    return lm._fly((lm.scenario("s0_calm"), seed, "mpc", error, search))
+
+
+def test_a_late_camera_costs_the_landing_unless_the_lander_searches_its_latency():
+    # S0 seed 2 with fixes 0.3 s later than stamped: taken as exact, the drone loses the pad;
+    # searched, it lands (benchmarks/latency_mismatch.py: 7 / 100 -> 67 / 100)
+    ok, _, where = _landing(0.3, False, 2)
+    assert not ok and where == "acquire"
+    ok, err, _ = _landing(0.3, True, 2)
+    assert ok and err < 0.05
