@@ -3,6 +3,7 @@ loopback, the heliport firmware on the simulated MCU): N runs, seeds 0..N-1.
 
     .venv/bin/python benchmarks/rehearsal.py [N] [SCENARIO] [LOGDIR]
         [--vehicle ardrone|px4|ardupilot] [--mode offboard|target]      (the issues': N = 20)
+        [--video-late S] [--no-latency-search]
 
 Prints one JSON line per run and the totals: landings with measured centering (Wilson 95 %),
 the touchdown error from the emulator's truth, frame arrival -> command sent (median, p99,
@@ -39,15 +40,21 @@ def main() -> None:
     ap.add_argument("--vehicle", default="ardrone", choices=("ardrone", "px4", "ardupilot"))
     ap.add_argument("--mode", default="offboard", choices=("offboard", "target"))
     ap.add_argument("--max-distance", type=number(0.0, 100.0, "m"), default=4.0)
+    ap.add_argument("--video-late", type=number(0.0, 1.0, "s", low_open=False), default=0.0,
+                    help="the emulator's camera this much later than the scenario's latency, "
+                         "which the link assumes (the lander's latency search finds it)")
+    ap.add_argument("--no-latency-search", action="store_true",
+                    help="the lander takes the link's frame stamps as exact")
     args = ap.parse_args()
     n, address = args.n, "127.0.0.2" if args.vehicle == "ardrone" else "127.0.0.3"
-    settings = TrialSettings(max_distance=args.max_distance)
+    settings = TrialSettings(max_distance=args.max_distance,
+                             **({"latency_search": ()} if args.no_latency_search else {}))
     ok, errors, lat, per, replays, targets = 0, [], [], [], 0, []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = args.logdir or tmp
         for seed in range(n):
             r = rehearse(args.scenario, seed, address=address, log_dir=tmp, settings=settings,
-                         vehicle=args.vehicle, mode=args.mode)
+                         vehicle=args.vehicle, mode=args.mode, video_late=args.video_late)
             t = r.trial
             good = t.success and t.centering == "measured"
             ok += good
@@ -79,7 +86,8 @@ def main() -> None:
         return round(float(np.percentile(v, q)), 2) if len(v) else None
 
     out = {"machine": f"{os.cpu_count()} cores", "vehicle": args.vehicle, "mode": args.mode,
-           "scenario": args.scenario, "runs": n, "landed_measured": ok,
+           "scenario": args.scenario, "video_late_s": args.video_late,
+           "latency_search": not args.no_latency_search, "runs": n, "landed_measured": ok,
            "wilson95": [round(lo, 3), round(hi, 3)],
            "touchdown_error_median_mm": pct(1e3 * np.array(errors), 50),
            "touchdown_error_p95_mm": pct(1e3 * np.array(errors), 95),

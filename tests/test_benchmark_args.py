@@ -45,6 +45,7 @@ CASES = [
     ("mpc_ldp.py", ["--rounds", "x"], "argument --rounds: expected an integer"),
     ("rehearsal.py", ["5", "nope"], "scenario 'nope' not found"),
     ("rehearsal.py", ["5", "s0_calm", "--max-distance", "-2"], "argument --max-distance"),
+    ("rehearsal.py", ["5", "s0_calm", "--video-late", "2"], "argument --video-late"),
     ("detector_faults.py", ["0"], "argument n: must be 1"),
     ("safety_stops.py", ["3", "glider"], "invalid choice: 'glider'"),
     ("study_bench.py", ["x"], "argument n: expected an integer"),

@@ -421,3 +421,20 @@ def test_a_trial_searches_the_cameras_latency_and_its_log_replays_the_search():
             lander_from(meta)
     del meta["lander"]["latency_search"]
     assert lander_from(meta).latency is None
+
+
+def test_a_rehearsals_late_camera_changes_the_emulators_latency_only(tmp_path):
+    """``rehearse(video_late=...)``: the emulator's scenario is a copy with the camera's latency
+    raised, every other value as it was (the link keeps the scenario's latency)."""
+    import dataclasses
+
+    from mpc_landing.trials.rehearsal import RehearsalError, _later_camera, rehearse
+    from mpc_landing.world.scenario import Scenario
+
+    for name in ("s0_calm", "s1_wind"):
+        sc = Scenario.load(name)
+        late = Scenario.load(str(_later_camera(name, sc.camera_latency + 0.4, tmp_path)))
+        assert late.camera_latency == pytest.approx(sc.camera_latency + 0.4)
+        assert dataclasses.replace(late, camera_latency=sc.camera_latency) == sc
+    with pytest.raises(RehearsalError, match="video_late must be in"):
+        rehearse("s0_calm", video_late=-0.1)

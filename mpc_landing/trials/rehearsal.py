@@ -17,6 +17,7 @@ import json
 import math
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -132,10 +133,52 @@ VEHICLES = ("ardrone", "px4", "ardupilot")
 def rehearse(scenario_path, seed: int = 0, controller: str = "mpc",
              address: str = "127.0.0.2", log_dir=None, settings=None,
              install_signals: bool = False, vehicle: str = "ardrone", mode: str = "offboard",
-             port: int = 14540) -> RehearsalResult:
+             port: int = 14540, video_late: float = 0.0) -> RehearsalResult:
     """One rehearsed landing: emulator + simulated MCU, through the real links.  ``vehicle``
     is "ardrone" or a MAVLink autopilot ("px4", "ardupilot"; telemetry to 127.0.0.1:``port``,
-    ``mode`` "offboard" or "target")."""
+    ``mode`` "offboard" or "target").  ``video_late`` (s): the emulator's camera is that much
+    later than the scenario's latency, which the link still assumes (an unmodelled latency)."""
+    from ..world.scenario import Scenario
+
+    if vehicle not in VEHICLES:
+        raise RehearsalError(f"vehicle: one of {', '.join(VEHICLES)}, got {vehicle!r}")
+    if mode not in ("offboard", "target") or (mode == "target" and vehicle == "ardrone"):
+        raise RehearsalError(f"mode {mode!r}: offboard, or target with a MAVLink vehicle")
+    sc = Scenario.load(scenario_path)
+    if not 0.0 <= video_late <= 1.0:
+        raise RehearsalError(f"video_late must be in [0, 1] s, got {video_late!r}")
+    with tempfile.TemporaryDirectory() as tmp:
+        world_path = scenario_path if video_late == 0.0 else \
+            _later_camera(scenario_path, sc.camera_latency + video_late, Path(tmp))
+        return _rehearse(sc, world_path, seed, controller, address, log_dir, settings,
+                         install_signals, vehicle, mode, port)
+
+
+def _later_camera(path, latency: float, folder: Path) -> Path:
+    """A copy of the scenario file at ``path`` with the camera's latency set to ``latency``."""
+    import tomllib
+
+    from ..world.scenario import EXPERIMENTS
+
+    src = Path(path) if Path(path).suffix else EXPERIMENTS / f"{path}.toml"
+    with open(src, "rb") as f:
+        values = tomllib.load(f)
+    values["camera_latency"] = latency
+
+    def toml(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(toml(x) for x in v) + "]"
+        return json.dumps(v)  # (numbers; strings as TOML basic strings)
+
+    out = folder / src.name
+    out.write_text("".join(f"{k} = {toml(v)}\n" for k, v in values.items()))
+    return out
+
+
+def _rehearse(sc, scenario_path, seed, controller, address, log_dir, settings,
+              install_signals, vehicle, mode, port) -> RehearsalResult:
     from dataclasses import replace
 
     from .flightlog import FlightLog
@@ -143,15 +186,9 @@ def rehearse(scenario_path, seed: int = 0, controller: str = "mpc",
     from ..heliport.firmware import SimulatedHeliport
     from ..heliport.link import SerialHeliport
     from ..heliport.protocol import Status
-    from ..world.scenario import Scenario
     from ..heliport.workspace import PAD_HEIGHT
     from .live import TrialSettings, run_trial
 
-    if vehicle not in VEHICLES:
-        raise RehearsalError(f"vehicle: one of {', '.join(VEHICLES)}, got {vehicle!r}")
-    if mode not in ("offboard", "target") or (mode == "target" and vehicle == "ardrone"):
-        raise RehearsalError(f"mode {mode!r}: offboard, or target with a MAVLink vehicle")
-    sc = Scenario.load(scenario_path)
     s = settings or TrialSettings()
     s = replace(s, controller=controller, pad_height=PAD_HEIGHT, command_delay=sc.command_delay,
                 mode=mode)
