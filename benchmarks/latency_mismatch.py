@@ -62,7 +62,10 @@ def _fly(job):
     loop.SimCamera = _LateCamera
     loop.LanderSettings = functools.partial(_SETTINGS, latency_search=default_extras()) \
         if search else _SETTINGS
-    r = loop.run_landing(sc, controller, seed)
+    try:
+        r = loop.run_landing(sc, controller, seed)
+    finally:  # (a caller in this process, e.g. a test, flies the plain world after)
+        loop.SimCamera, loop.LanderSettings = SimCamera, _SETTINGS
     last = None if r.success else \
         next((st for _, st, _ in reversed(r.states) if st != "failed"), "-")
     return r.success, r.touchdown_error_m, last

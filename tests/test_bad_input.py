@@ -112,6 +112,8 @@ OPTIONS = [
     (["fly", "--heliport", "/dev/null", "--duration", "inf"], "--duration"),
     (["fly", "--heliport", "/dev/null", "--max-distance", "-1"], "--max-distance"),
     (["fly", "--heliport", "/dev/null", "--video-latency", "nan"], "--video-latency"),
+    (["fly", "--heliport", "/dev/null", "--latency-search", "2"], "--latency-search"),
+    (["rehearse", "--latency-search", "-0.1"], "--latency-search"),
     (["fly", "--heliport", "/dev/null", "--log", "{tmp}/binary.toml"], "--log"),
     (["fly", "--heliport", "/nonexistent/tty"], "serial port"),
     (["fly"], "--heliport"),

@@ -81,3 +81,9 @@ def test_a_late_camera_costs_the_landing_unless_the_lander_searches_its_latency(
     assert not ok and where == "acquire"
     ok, err, _ = _landing(0.3, True, 2)
     assert ok and err < 0.05
+    # and the simulation this process flies next is the plain one again
+    import mpc_landing.trials.simulated as loop
+    from mpc_landing.onboard.lander import LanderSettings
+    from mpc_landing.world.camera import SimCamera
+
+    assert loop.SimCamera is SimCamera and loop.LanderSettings is LanderSettings

@@ -421,6 +421,16 @@ def test_a_trial_searches_the_cameras_latency_and_its_log_replays_the_search():
             lander_from(meta)
     del meta["lander"]["latency_search"]
     assert lander_from(meta).latency is None
+    # the command line's --latency-search: the largest extra latency looked for, 0 for none
+    from argparse import Namespace
+
+    from mpc_landing.cli.drone import _settings
+
+    args = Namespace(controller="mpc", max_height=3.0, max_distance=4.0, land_battery=0.2,
+                     duration=60.0, command_delay=0.1, mode="offboard", wind_gust_std=1.0,
+                     model=None, latency_search=0.2)
+    assert _settings(args).latency_search == (0.0, 0.05, 0.1, 0.15, 0.2)
+    assert _settings(Namespace(**{**vars(args), "latency_search": 0.0})).latency_search == ()
 
 
 def test_a_rehearsals_late_camera_changes_the_emulators_latency_only(tmp_path):

@@ -111,6 +111,7 @@ def _vehicle_model(args):
 
 def _settings(args):
     from ..control.registry import landing_controller
+    from ..onboard.latency import default_extras
     from ..trials.live import TrialSettings
 
     model = _vehicle_model(args)
@@ -119,6 +120,8 @@ def _settings(args):
                           max_distance=args.max_distance, land_battery=args.land_battery,
                           duration=args.duration, command_delay=args.command_delay,
                           mode=args.mode, wind_gust_std=args.wind_gust_std,
+                          latency_search=default_extras(largest=args.latency_search)
+                          if args.latency_search > 0 else (),
                           **({} if model is None else {"model": model}))
         if model is not None:  # (a controller with no design on this model: say so now)
             landing_controller(s.controller, s.limits.tilt_max, s.command_delay, model)
@@ -351,6 +354,9 @@ def _trial_options(p) -> None:
     p.add_argument("--wind-gust-std", type=number(0, 10, "m/s"), default=1.0,
                    help="the gusts the wind filter expects (m/s, 1-sigma): lower on a calm "
                    "site")
+    p.add_argument("--latency-search", type=number(0, 1.5, "s", low_open=False), default=0.5,
+                   help="the most camera latency beyond the link's the lander looks for, in "
+                   "0.05 s steps (s; 0: the frame stamps are taken as exact)")
     p.add_argument("--json", action="store_true")
 
 
