@@ -8,12 +8,14 @@ when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on 2 cores it
 
     ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
         .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
-        [--json docs/sitl_landings.json]
+        [--json docs/sitl_landings.json] [--latency-search S]
 
 The autopilots run side by side (one process each, their own ports); a cell's landings one
 after the other.  On a 2-core machine run one autopilot at a time, and PX4 at ``--speedup 2``:
 at 5 its SIH took 0.6-0.9 of a core and the lander's loop fell behind (8 MPC landings: 0
 landed at 5, 6 at 3, 7 at 2).  The models are experiments/models/<autopilot>.toml (``mpc-landing identify``).
+``--latency-search S``: the most camera latency beyond the fixes' stamps the lander looks for
+(the trial's 0.5 s by default; 0 takes the stamps as exact).
 """
 
 from __future__ import annotations
@@ -36,21 +38,27 @@ CELLS = (("mpc", "offboard"), ("lqr", "offboard"), ("mpc", "target"))  # --cells
 
 def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
              speedup: float, instance: int = 0, scenario: Path = SCENARIO,
-             camera: str = "model", gust_std: float | None = None) -> dict:
+             camera: str = "model", gust_std: float | None = None,
+             latency_search: float | None = None) -> dict:
     from mpc_landing.model import VehicleModel
     from mpc_landing.stats import failure_kind
     from mpc_landing.trials.live import TrialSettings
     from mpc_landing.trials.sitl import rehearse_sitl
 
+    from mpc_landing.onboard.latency import default_extras
+
     model = VehicleModel.load(ROOT / "experiments" / "models" / f"{kind}.toml")
+    changes = {} if gust_std is None else {"wind_gust_std": gust_std}
+    if latency_search is not None:
+        changes["latency_search"] = default_extras(largest=latency_search) \
+            if latency_search > 0 else ()
     rows = []
     for i in range(runs):
         t0 = time.monotonic()
         try:
             r = rehearse_sitl(kind, scenario, seed0 + i, controller, mode, speedup=speedup,
                               model=model, instance=instance, camera=camera,
-                              settings=None if gust_std is None else
-                              TrialSettings(wind_gust_std=gust_std))  # (target mode: its estimator)
+                              settings=TrialSettings(**changes) if changes else None)
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
@@ -89,9 +97,10 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
 
 def run_autopilot(kind: str, runs: int, seed0: int, speedup: float, cells,
                   instance: int = 0, scenario: Path = SCENARIO,
-                  camera: str = "model", gust_std: float | None = None) -> list[dict]:
-    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario, camera, gust_std)
-            for c, m in cells]
+                  camera: str = "model", gust_std: float | None = None,
+                  latency_search: float | None = None) -> list[dict]:
+    return [run_cell(kind, c, m, runs, seed0, speedup, instance, scenario, camera, gust_std,
+                     latency_search) for c, m in cells]
 
 
 def main(argv=None) -> int:
@@ -113,6 +122,9 @@ def main(argv=None) -> int:
     ap.add_argument("--wind-gust-std", type=float, default=None,
                     help="the gusts the lander's wind filter expects (m/s; default the "
                          "trial's, 1.0)")
+    ap.add_argument("--latency-search", type=float, default=None,
+                    help="the most camera latency beyond the stamps' the lander looks for (s; "
+                         "0: none; default the trial's, 0.5)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     from mpc_landing.trials.live import TrialSettings
@@ -125,6 +137,8 @@ def main(argv=None) -> int:
             TrialSettings(wind_gust_std=a.wind_gust_std)
         except ValueError as exc:
             ap.error(f"--wind-gust-std: {exc}")
+    if a.latency_search is not None and not 0 <= a.latency_search <= 1.5:
+        ap.error(f"--latency-search: must be in [0, 1.5] s, got {a.latency_search}")
     if a.camera == "render" and a.speedup > RENDER_SPEEDUP:
         ap.error(f"--camera render: --speedup {RENDER_SPEEDUP:g} at most (each frame is "
                  f"rendered in the lander's process)")
@@ -151,7 +165,8 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     with ProcessPoolExecutor(len(kinds)) as pool:
         futures = [pool.submit(run_autopilot, k, a.runs, a.seed, a.speedup, cells, a.instance,
-                               a.scenario, a.camera, a.wind_gust_std) for k in kinds]
+                               a.scenario, a.camera, a.wind_gust_std, a.latency_search)
+                   for k in kinds]
         cells = [c for f in futures for c in f.result()]
     print(f"\n{a.runs} landings a cell, seeds {a.seed}-{a.seed + a.runs - 1}, speed-up "
           f"{a.speedup:g}, {a.scenario.name}, camera {a.camera}; {time.monotonic() - t0:.0f} s wall; "
