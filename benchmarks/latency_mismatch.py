@@ -13,8 +13,8 @@ is the only place the mismatch is flown.
 ``--search``: the lander chooses the extra latency among 0, 0.05, .., 0.5 s from the fixes
 (``LanderSettings.latency_search``, as a live trial does; ``mpc_landing/onboard/latency.py``).
 
-Per error: success with its Wilson 95 % interval, the touchdown error's p95, and the states the
-failures ended in.
+Per error: success with its Wilson 95 % interval, the touchdown error's median and p95, and the
+states the failures ended in.
 """
 
 from __future__ import annotations
@@ -98,7 +98,8 @@ def main() -> None:
     print(f"{sc.name}, {args.controller}, seeds 0-{args.seeds - 1}, the scenario's camera "
           f"latency {sc.camera_latency:g} s, "
           f"{'the latency searched' if args.search else 'the latency taken as exact'}")
-    print(f"{'unmodelled':>10s} {'success (Wilson 95 %)':>26s} {'p95':>8s}  failures ended in")
+    print(f"{'unmodelled':>10s} {'success (Wilson 95 %)':>26s} {'median / p95':>15s}  "
+          f"failures ended in")
     with ProcessPoolExecutor(args.workers) as pool:
         for e in args.errors:
             rows = list(pool.map(_fly, [(sc, s, args.controller, e, args.search)
@@ -106,7 +107,8 @@ def main() -> None:
                                  chunksize=2))
             ok = [err for success, err, _ in rows if success]
             lo, hi = wilson_interval(len(ok), args.seeds)
-            p95 = f"{1000 * np.percentile(ok, 95):6.0f} mm" if ok else "     - mm"
+            p95 = f"{1000 * np.median(ok):5.0f} / {1000 * np.percentile(ok, 95):4.0f} mm" \
+                if ok else "    - /    - mm"
             where = Counter(st for success, _, st in rows if not success)
             print(f"{e:8.2f} s {len(ok):>6d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %) "
                   f"{p95}  {', '.join(f'{k} {n}' for k, n in where.most_common()) or '-'}",
