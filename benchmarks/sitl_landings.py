@@ -3,7 +3,8 @@ offboard on the vehicle's identified model, and the autopilot's own precision la
 the same estimator (target mode), on the standing pad or on ArduPilot's moving deck
 (``--scenario experiments/sitl_deck.toml``); each cell seeded landings with its
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
-land, the failures counted, and the loop's command period (p95, in the autopilot's time: 33 ms
+land, the failures counted, each landing's error beside what the lander believed at its
+contact (and whether FINAL came first), and the loop's command period (p95, in the autopilot's time: 33 ms
 when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on 2 cores it did not).
 
     ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
@@ -66,14 +67,22 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
             dur = None if t_land is None or t_start is None else t_land - t_start
             per = r.trial.command_periods_s  # (in the autopilot's time: the loop kept up?)
             period = float(np.percentile(per, 95)) if len(per) else None
+            # what the lander believed at its contact, and whether FINAL came before it
+            believed = None if t_land is None or not len(r.trial.t) else float(np.hypot(
+                *r.trial.rel_est[min(int(np.searchsorted(r.trial.t, t_land)),
+                                     len(r.trial.t) - 1)]))
+            final = any(st == "final" for _, st, _ in states)
         except Exception as exc:  # noqa: BLE001 - a landing that could not run counts, named
             ok, err, fail, dur = False, None, f"{type(exc).__name__}: {exc}", None
-            period = None
+            period, believed, final = None, None, False
         rows.append({"seed": seed0 + i, "success": bool(ok), "error_m": err,
+                     "believed_at_contact_m": believed, "via_final": final,
                      "time_to_land_s": dur, "failure": fail, "command_period_p95_s": period,
                      "wall_s": time.monotonic() - t0})
         print(f"{kind} {controller} {mode} seed {seed0 + i}: {'ok' if ok else 'FAIL'} "
               f"err {'-' if err is None else f'{1000 * err:.0f} mm'} "
+              f"(believed {'-' if believed is None else f'{1000 * believed:.0f} mm'}"
+              f"{', via FINAL' if final else ''}) "
               f"{'' if ok else fail}", flush=True)
     n_ok = sum(r["success"] for r in rows)
     from mpc_landing.stats import wilson_interval
