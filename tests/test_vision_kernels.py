@@ -7,7 +7,7 @@ import math
 import cv2
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mpc_landing.vision import fitting as F
@@ -153,6 +153,7 @@ def _numpy_conic(points):
 
 @settings(max_examples=200, deadline=None)
 @given(seeds)
+@example(20511)  # (two nearly equal conics: a "centre" 8e4 px away, matched to 2.7e-7)
 def test_conics_and_their_concentric_centre_match_numpy_linalg(seed):
     """Noisy ring edges (a tilted ring's two ellipses, 0.3 px noise): the conic fit by Jacobi
     rotations and the centre from the characteristic cubic against numpy.linalg's eigh and
@@ -186,7 +187,9 @@ def test_conics_and_their_concentric_centre_match_numpy_linalg(seed):
         return
     i = int(np.argmax([abs(w[j] - 0.5 * (w[(j + 1) % 3] + w[(j + 2) % 3])) for j in range(3)]))
     v = V[:, i].real
-    np.testing.assert_allclose(got, v[:2] / v[2], atol=1e-6)
+    # (relative too: where the two conics nearly coincide the centre runs to 1e4-1e5 px, and
+    # both computations agree there to double precision's conditioning, not to 1e-6 px)
+    np.testing.assert_allclose(got, v[:2] / v[2], rtol=1e-6, atol=1e-6)
 
 
 def test_the_warm_up_compiles_what_the_detectors_call():
