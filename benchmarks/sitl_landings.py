@@ -72,15 +72,18 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
                 *r.trial.rel_est[min(int(np.searchsorted(r.trial.t, t_land)),
                                      len(r.trial.t) - 1)]))
             final = any(st == "final" for _, st, _ in states)
+            td = r.touchdown  # (SITL's truth: where the hull came down, m)
+            at = None if not td else (float(td["x"]), float(td["y"]))
         except Exception as exc:  # noqa: BLE001 - a landing that could not run counts, named
             ok, err, fail, dur = False, None, f"{type(exc).__name__}: {exc}", None
-            period, believed, final = None, None, False
+            period, believed, final, at = None, None, False, None
         rows.append({"seed": seed0 + i, "success": bool(ok), "error_m": err,
-                     "believed_at_contact_m": believed, "via_final": final,
+                     "touchdown_xy_m": at, "believed_at_contact_m": believed, "via_final": final,
                      "time_to_land_s": dur, "failure": fail, "command_period_p95_s": period,
                      "wall_s": time.monotonic() - t0})
         print(f"{kind} {controller} {mode} seed {seed0 + i}: {'ok' if ok else 'FAIL'} "
-              f"err {'-' if err is None else f'{1000 * err:.0f} mm'} "
+              f"err {'-' if err is None else f'{1000 * err:.0f} mm'}"
+              f"{'' if at is None else f' at ({at[0]:+.2f}, {at[1]:+.2f}) m'} "
               f"(believed {'-' if believed is None else f'{1000 * believed:.0f} mm'}"
               f"{', via FINAL' if final else ''}) "
               f"{'' if ok else fail}", flush=True)
