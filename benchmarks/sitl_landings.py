@@ -4,8 +4,9 @@ the same estimator (target mode), on the standing pad or on ArduPilot's moving d
 (``--scenario experiments/sitl_deck.toml``); each cell seeded landings with its
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
 land, the failures counted, each landing's error beside what the lander believed at its
-contact (and whether FINAL came first), and the loop's command period (p95, in the autopilot's time: 33 ms
-when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on 2 cores it did not).
+contact (and whether FINAL came first), and the loop's command period (p95, in the
+autopilot's time: 33 ms when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on
+2 cores it did not).
 
     ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
         .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
@@ -42,11 +43,10 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
              camera: str = "model", gust_std: float | None = None,
              latency_search: float | None = None) -> dict:
     from mpc_landing.model import VehicleModel
+    from mpc_landing.onboard.latency import default_extras
     from mpc_landing.stats import failure_kind
     from mpc_landing.trials.live import TrialSettings
     from mpc_landing.trials.sitl import rehearse_sitl
-
-    from mpc_landing.onboard.latency import default_extras
 
     model = VehicleModel.load(ROOT / "experiments" / "models" / f"{kind}.toml")
     changes = {} if gust_std is None else {"wind_gust_std": gust_std}

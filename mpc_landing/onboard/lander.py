@@ -164,17 +164,25 @@ class Lander:
         return fix_to_measurement(fix, s.camera, max(nv.altitude - s.pad_height, 0.05),
                                   nv.roll, nv.pitch, nv.yaw, attitude_std=s.model.attitude_std)
 
-    def _extra_latency(self, fix) -> float:
-        """The latency search's choice for ``fix`` (it scores every candidate on it)."""
-        oldest, points = self._nav[0][0], []
+    def _cast_searched(self, fix):
+        """``fix`` cast at the extra latency the search chooses on it (it scores every
+        candidate's cast; the chosen one's is the measurement)."""
+        oldest, points, casts = self._nav[0][0], [], []
         for c in self.latency.extras:
             if fix.t - c < oldest:
                 points.append(None)
+                casts.append(None)
                 continue
             _, nv, x, y = self._record_at(fix.t - c)
-            r = self._cast(fix, nv).r  # (pad - drone, world)
+            m = self._cast(fix, nv)
+            r = m.r  # (pad - drone, world)
             points.append((x + r[0], y + r[1]))
-        return self.latency.observe(fix.t, points)
+            casts.append(m)
+        c = self.latency.observe(fix.t, points)
+        m = casts[self.latency.extras.index(c)]
+        if m is None:  # (the chosen one reaches back beyond the navdata kept)
+            return self._cast(fix._replace(t=fix.t - c), self._record_at(fix.t - c)[1])
+        return m._replace(t=fix.t - c) if c else m
 
     def track(self, t: float, sensors: Sensors) -> None:
         """The estimation half of a step: the navdata history, the wind, the pad filter
@@ -197,11 +205,8 @@ class Lander:
         self.velocity = v = body_to_world(nav.yaw, *nav.velocity_body)  # m/s, world
         est.predict(t, v, nav.yaw_rate)
         for fix in sensors.fixes:
-            if self.latency is not None:
-                c = self._extra_latency(fix)
-                if c:
-                    fix = fix._replace(t=fix.t - c)
-            est.update_camera(self._cast(fix, self._record_at(fix.t)[1]))
+            est.update_camera(self._cast(fix, self._record_at(fix.t)[1]) if self.latency is None
+                              else self._cast_searched(fix))
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
 

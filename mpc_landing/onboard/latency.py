@@ -15,8 +15,8 @@ wrong one carries the drone's tilt changes.  A candidate's residual is its newes
 distance from the straight line fitted to its last ``window`` points; the residuals are
 compared in pairs with the chosen candidate's (the same fix: the pixel's noise is common), and
 the choice moves, to the candidate with the least mean squared residual, only when one's is
-below the chosen one's by ``sigmas`` standard errors over at least ``warmup`` fixes (forgotten at ``forget`` a fix: a
-latency that changes is followed).
+below the chosen one's by ``sigmas`` standard errors over at least ``warmup`` fixes (forgotten
+at ``forget`` a fix: a latency that changes is followed).
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ class LatencySearch:
 
     def _reset_stats(self) -> None:
         k = len(self.extras)
-        self._n, self._s, self._ss = 0.0, [0.0] * k, [0.0] * k  # differences to the chosen,
-        # forgotten sums (n the effective count)
+        # the forgotten sums of the differences to the chosen (n: the effective count)
+        self._n, self._s, self._ss = 0.0, [0.0] * k, [0.0] * k
 
     def _residual(self, k: int, tc: float, p) -> float | None:
         tr = self._track[k]
