@@ -10,7 +10,11 @@ estimate replaced by the plant's true air velocity (also with the MPC's position
 raised), then with the tilt limit raised from 12 to 20 deg, and last at 12 deg with all of
 that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10).  The "oracle" rungs
 are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
-cannot); they bound what a better wind estimator could buy.
+cannot); they bound what a better wind estimator could buy.  The oracle reads the air as it was
+when the navdata in hand was measured: the freshest a sensor on the drone could report.  The
+rungs "oracle wind now" read it as it is, ahead of every sensor by the navdata's delay (one
+33 ms step, in which a 1 m/s, 2 s gust moves 0.18 m/s, 1-sigma); that was the oracle before
+the twentieth session.
 
 Per rung: success with its Wilson 95 % interval, the touchdown error median / p95 of the
 landings, and where the p95 comes from -- the estimate's error at touchdown (|estimated -
@@ -19,6 +23,7 @@ true drone - pad|) and the true horizontal error on entering FINAL (the camera's
 
 import argparse
 import dataclasses
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -38,7 +43,8 @@ CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
                      yaw_rate_noise=0.0)
 IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
 TILT20 = dict(tilt_max=0.35)  # rad: control:euler_angle_max raised from 0.21
-# (label, scenario changes, oracle wind, MPC settings changed)
+# (label, scenario changes, oracle wind (True: as sensed, "now": as it is), MPC settings
+# changed)
 RUNGS = (("as it is", {}, False, {}),
          ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
           False, {}),
@@ -58,7 +64,14 @@ RUNGS = (("as it is", {}, False, {}),
          ("tilt limit 20 deg, oracle wind, all three, q_pos x4", {**TILT20, **IDEAL}, True,
           dict(q_pos=64.0)),
          ("oracle wind, all three, q_pos x16 (256)", IDEAL, True, dict(q_pos=256.0)),
-         ("oracle wind, all three, r_tilt / 10 (1)", IDEAL, True, dict(r_tilt=1.0)))
+         ("oracle wind, all three, r_tilt / 10 (1)", IDEAL, True, dict(r_tilt=1.0)),
+         ("oracle wind now (ahead of the navdata by its delay)", {}, "now", {}),
+         ("oracle wind now, all three (the bound before the twentieth session)", IDEAL,
+          "now", {}),
+         ("oracle wind, exact plant gain", EXACT_GAIN, True, {}),
+         ("the oracle of the same plant: ideal camera and navdata, the true wind and gain",
+          {**IDEAL_CAMERA, **CLEAN_NAVDATA}, True, {}),
+         ("the same, the wind now", {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "now", {}))
 
 
 _MPC = registry.CONTROLLERS["mpc"]
@@ -73,14 +86,30 @@ class _RecordedWorld(SimWorld):
 
 
 class _TrueAir:
-    """The plant's true air velocity in place of the lander's estimate (the oracle)."""
+    """The plant's true air velocity in place of the lander's estimate (the oracle): as it
+    was when the navdata in hand was measured (the measurement delay; a perfect sensor on the
+    drone reports no later air), or, with ``now``, as it is (a look-ahead no sensor has)."""
+
+    now = False  # (set in the worker, before the lander is built)
+
+    def __init__(self):
+        self._seen = None
 
     def update(self, nav) -> None:
-        pass
+        plant = _RecordedWorld.last.plant
+        if self._seen is None:
+            lag = 0 if self.now else plant.config.measurement_delay_steps
+            self._seen = deque([plant.wind] * (lag + 1), maxlen=lag + 1)
+        self._seen.append(plant.wind)
 
     @property
     def wind(self):
-        return _RecordedWorld.last.plant.wind
+        return self._seen[0]
+
+    @property
+    def gain(self) -> complex:  # the plant's own tilt coupling (its draw and its battery)
+        plant = _RecordedWorld.last.plant
+        return complex(plant.config.gain_mismatch * plant.battery_gain())
 
 
 class _OracleLander(Lander):
@@ -93,6 +122,7 @@ def _fly(job):
     scenario, seed, oracle, mpc = job
     loop.SimWorld = _RecordedWorld
     loop.Lander = _OracleLander if oracle else Lander
+    _TrueAir.now = oracle == "now"
     registry.CONTROLLERS["mpc"] = dataclasses.replace(
         _MPC, landing=lambda tilt, delay, model: LandingMPC(
             dataclasses.replace(registry._mpc_settings(tilt, delay, model), **mpc)))

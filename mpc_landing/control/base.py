@@ -48,7 +48,8 @@ class LandingState(NamedTuple):
     pad_yaw_rate: float = 0.0  # rad/s
     yaw_offset: float = 0.0  # rad, drone yaw - pad yaw (modulo the hull's 90 deg symmetry)
     wind: tuple[float, float] = (0.0, 0.0)  # m/s, world: the air velocity the drag pulls the
-    # drone towards (estimated; it also absorbs a gain mismatch of the tilt -> velocity model)
+    # drone towards (estimated)
+    gain: float = 1.0  # the tilt -> velocity coupling against the design model's (estimated)
 
 
 class LandingReference(NamedTuple):

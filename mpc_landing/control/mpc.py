@@ -95,7 +95,9 @@ class LandingMPC:
     def reset(self, t: float, state: LandingState, command: Command = Command()) -> None:
         """Forget the plan; the commands in flight are taken to equal ``command``."""
         if self.settings.delay_steps:
-            self._in[1][:] = np.tile(np.array(command, dtype=float), self.settings.delay_steps)
+            c = np.array(command, dtype=float)
+            c[:2] *= state.gain  # (in the model's tilt)
+            self._in[1][:] = np.tile(c, self.settings.delay_steps)
         self._in[9][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
@@ -119,8 +121,9 @@ class LandingMPC:
     @staticmethod
     def _frame_state_into(x: np.ndarray, state: LandingState) -> None:
         ex, ey = world_to_body(state.yaw, *state.rel_position)
-        x[0], x[1], x[2] = state.tilt[0], state.velocity_body[0], ex
-        x[3], x[4], x[5] = state.tilt[1], state.velocity_body[1], ey
+        k = state.gain  # (the model's tilt is the airframe's scaled by its gain: exact)
+        x[0], x[1], x[2] = k * state.tilt[0], state.velocity_body[0], ex
+        x[3], x[4], x[5] = k * state.tilt[1], state.velocity_body[1], ey
         x[6], x[7], x[8], x[9] = (state.vz, state.height, state.yaw_rate,
                                   wrap_angle(float(state.yaw_offset)))
 
@@ -147,9 +150,10 @@ class LandingMPC:
         z = self._out[0]
         viol, total = self._out[1]
         tl, _, zl, rl = self._lim
+        k = state.gain
         if math.isfinite(total) and viol <= 1e-5:
             u0, u1, u2, u3 = z[:NU].tolist()
-            u = (clip_abs(u0, tl), clip_abs(u1, tl), clip_abs(u2, zl), clip_abs(u3, rl))
+            u = (clip_abs(u0 / k, tl), clip_abs(u1 / k, tl), clip_abs(u2, zl), clip_abs(u3, rl))
             inp[9][:] = z  # warm start for solvers that take one
             self._last = (True, dt, inp[9])  # the solution, kept until the next step
         else:
@@ -158,6 +162,7 @@ class LandingMPC:
                               reference.height, state.pad_yaw_rate, inp[5][0]])
             u_ref = np.array([kx * (vpx - dwx), ky * (vpy - dwy), 0.0, state.pad_yaw_rate])
             u = u_ref - self.K_lq @ (self._out[2] - x_ref)
+            u[:2] /= k
             u = tuple(clip_abs(float(v), m) for v, m in zip(u, self._lim))
             self._last = (False, dt, np.concatenate([np.tile(u, self.n_blocks),
                                                       [math.nan, math.nan]]))
@@ -165,4 +170,6 @@ class LandingMPC:
             pend = inp[1]
             pend[:-NU] = pend[NU:]
             pend[-NU:] = u
+            pend[-NU] *= k  # (in the model's tilt)
+            pend[1 - NU] *= k
         return Command(pitch=u[0], roll=u[1], vz=u[2], yaw_rate=u[3])
