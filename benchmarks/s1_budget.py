@@ -107,9 +107,13 @@ class _TrueAir:
         return self._seen[0]
 
     @property
-    def gain(self) -> complex:  # the plant's own tilt coupling (its draw and its battery)
+    def gain(self) -> float:  # the plant's own tilt coupling (its draw and its battery)
         plant = _RecordedWorld.last.plant
-        return complex(plant.config.gain_mismatch * plant.battery_gain())
+        return plant.config.gain_mismatch * plant.battery_gain()
+
+    @property
+    def mean(self):  # the steady wind (the gust is the rest)
+        return _RecordedWorld.last.plant.config.wind_mean
 
 
 class _OracleLander(Lander):

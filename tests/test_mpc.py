@@ -204,7 +204,7 @@ def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
           "descent in the cone": [0.0, 0.1, 0.15, 0.0, 0.0, -0.1, -0.3, 0.6, 0.0, 0.0]}[case]
     args = [np.array(x0, dtype=float), np.tile([0.02, -0.01, -0.1, 0.0], 3),
             np.array([0.5, 0.1]), np.array([0.05]), np.array([0.2]), np.array([0.1]),
-            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1])]
+            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1]), np.array([0.2, -0.3])]
     z = np.array(p.function(*args, np.zeros(p._n))[0]).ravel()
     g, uba = (np.array(v).ravel() for v in p.qp_data(*args))
     n = len(z)
@@ -230,7 +230,8 @@ def test_the_references_cone_radius_moves_only_the_cone_rows():
     args = [np.array([0.0, 0.1, 0.1, 0.0, 0.0, -0.05, -0.5, 0.15, 0.0, 0.0]),
             np.tile([0.0, 0.0, -0.5, 0.0], 3), np.array([0.5, 0.0]), np.array([0.0]),
             np.array([-1.0]), np.array([0.0]), np.array([1.0, 1.0]), np.array([0.0, 0.5])]
-    wide, narrow = (np.array(p.qp_data(*args, np.array([r]))[1]).ravel() for r in (0.1, 0.03))
+    wide, narrow = (np.array(p.qp_data(*args, np.array([r]), np.zeros(2))[1]).ravel()
+                    for r in (0.1, 0.03))
     cone = p._A[:, -1] != 0  # (the rows of the cone's slack)
     np.testing.assert_allclose(wide[cone] - narrow[cone], 0.07, atol=1e-12)
     np.testing.assert_array_equal(wide[~cone], narrow[~cone])

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 from filterpy.kalman import KalmanFilter
 
 from mpc_landing.model import THESIS_TS, x_axis_model, y_axis_model
@@ -111,25 +110,23 @@ def test_the_plants_accelerometer_reads_its_velocity_change_at_zero_tilt():
 
 
 def _reference(navs, s=WindSettings(), Ts=THESIS_TS):
-    """The same model as a real 8-state filter: [vx, vy, wx, wy, bx, by, gr, gi], body frame,
-    g the gain error as a rotation-scaling of the tilt's force (the complex filter's)."""
+    """The same model as a real 6-state filter: [vx, vy, wx, wy, bx, by], body frame."""
     mx, my = x_axis_model().resample(Ts), y_axis_model().resample(Ts)
     f = float(mx.F[1, 1])
     g, c1 = 1.0 - f, (1.0 - f) / Ts
-    fx, fy = float(mx.F[1, 0]), float(my.F[1, 0])
-    eye, zero = np.eye(2), np.zeros((2, 2))
-    kf = KalmanFilter(dim_x=8, dim_z=2, dim_u=2)
-    kf.B = np.zeros((8, 2))
-    kf.B[0, 0], kf.B[1, 1] = fx, fy
+    eye = np.eye(2)
+    kf = KalmanFilter(dim_x=6, dim_z=2, dim_u=2)
+    kf.F = np.block([[f * eye, g * eye, 0 * eye], [0 * eye, eye, 0 * eye],
+                     [0 * eye, 0 * eye, eye]])
+    kf.B = np.zeros((6, 2))
+    kf.B[0, 0], kf.B[1, 1] = float(mx.F[1, 0]), float(my.F[1, 0])
     kf.Q = np.diag(np.repeat([s.model_std ** 2, s.gust_std ** 2 * 2 * Ts / s.gust_tau,
-                              s.bias_walk ** 2 * Ts,
-                              s.gain_walk ** 2 * Ts if s.gain_std else 0.0], 2))
-    hv = np.hstack([eye, zero, zero, zero])
-    ha = np.hstack([-c1 * eye, c1 * eye, eye, zero])
+                              s.bias_walk ** 2 * Ts], 2))
+    hv = np.hstack([eye, 0 * eye, 0 * eye])
+    ha = np.hstack([-c1 * eye, c1 * eye, eye])
     first = navs[0]
-    kf.x = np.array([*first.velocity_body, 0, 0, 0, 0, 0, 0], float)
-    kf.P = np.diag(np.repeat([s.velocity_std ** 2, s.initial_std ** 2, s.bias_std ** 2,
-                              s.gain_std ** 2], 2))
+    kf.x = np.array([*first.velocity_body, 0, 0, 0, 0], float)
+    kf.P = np.diag(np.repeat([s.velocity_std ** 2, s.initial_std ** 2, s.bias_std ** 2], 2))
     yaw, out = first.yaw, []
     for i, nav in enumerate(navs):
         if i:
@@ -137,34 +134,29 @@ def _reference(navs, s=WindSettings(), Ts=THESIS_TS):
             k = round((nav.t - last.t) / Ts)
             for j in range(k):
                 a = j / k
-                tilt = np.array([last.pitch + a * (nav.pitch - last.pitch),
-                                 last.roll + a * (nav.roll - last.roll)])
-                ux, uy = fx * tilt[0], fy * tilt[1]
-                kf.F = np.block([[f * eye, g * eye, zero, np.array([[ux, -uy], [uy, ux]])],
-                                 [zero, eye, zero, zero], [zero, zero, eye, zero],
-                                 [zero, zero, zero, eye]])
-                kf.predict(u=tilt)
+                kf.predict(u=np.array([last.pitch + a * (nav.pitch - last.pitch),
+                                       last.roll + a * (nav.roll - last.roll)]))
             c, sn = math.cos(nav.yaw - yaw), math.sin(nav.yaw - yaw)
             rot = np.array([[c, sn], [-sn, c]])  # world-fixed vectors, body components
-            T = scipy.linalg.block_diag(rot, rot, eye, eye)
+            T = np.block([[rot, 0 * eye, 0 * eye], [0 * eye, rot, 0 * eye],
+                          [0 * eye, 0 * eye, eye]])
             kf.x, kf.P, yaw = T @ kf.x, T @ kf.P @ T.T, nav.yaw
         kf.update(np.array(nav.velocity_body), R=s.velocity_std ** 2 * eye, H=hv)
         if nav.accel_body is not None:
             kf.update(np.array(nav.accel_body), R=s.accel_std ** 2 * eye, H=ha)
         c, sn = math.cos(yaw), math.sin(yaw)
         out.append((c * kf.x[2] - sn * kf.x[3], sn * kf.x[2] + c * kf.x[3],
-                    math.sqrt(kf.P[2, 2]), 1.0 + kf.x[6] + 1j * kf.x[7]))
+                    math.sqrt(kf.P[2, 2])))
     return out
 
 
 @pytest.mark.parametrize("accelerometer", [True, False])
-@pytest.mark.parametrize("gain_std", [0.0, 0.15])
-def test_the_complex_filter_agrees_with_a_full_matrix_filter(accelerometer, gain_std):
+def test_the_complex_filter_agrees_with_a_full_matrix_filter(accelerometer):
     # (without the accelerometer the bias is unobservable and this is the 2-state filter of
-    # the velocity alone; gain_std 0: the identified gain taken as exact)
+    # the velocity alone)
     cfg = PlantConfig(gust_std=1.0, velocity_noise=0.03, attitude_noise=0.002,
                       accelerometer=accelerometer, accel_noise=0.1, accel_bias=(0.1, -0.1),
-                      gain_mismatch=0.85, seed=6)
+                      seed=6)
     plant = TruthPlant(cfg, position=(0.0, 0.0, 1.0), yaw=0.4)
     rng = np.random.default_rng(6)
     navs = [plant.measure()]
@@ -173,33 +165,11 @@ def test_the_complex_filter_agrees_with_a_full_matrix_filter(accelerometer, gain
                                  yaw_rate=0.8 * math.sin(0.02 * k)))
         if k % 3 != 1:  # one sample in three missing: gaps of two periods
             navs.append(nav)
-    settings = WindSettings(gain_std=gain_std)
-    est = WindEstimator(settings)
-    for nav, (wx, wy, sw, gain) in zip(navs, _reference(navs, settings)):
+    est = WindEstimator()
+    for nav, (wx, wy, sw) in zip(navs, _reference(navs)):
         est.update(nav)
         assert est.wind == pytest.approx((wx, wy), abs=1e-9)
         assert est.wind_std == pytest.approx(sw, abs=1e-12)
-        assert abs(est.gain - gain) < 1e-9
-
-
-def test_the_gain_is_found():
-    # S1's plant gains (0.8 .. 1.2), in gusts, with a biased accelerometer: within 7 % after
-    # 60 s of a pitch wobble (4 s period) and a steady roll; with no tilt at all it stays at
-    # its prior, exactly
-    for gain in (0.8, 1.2):
-        for seed in (7, 8, 9):
-            cfg = PlantConfig(gust_std=1.0, gust_tau=2.0, velocity_noise=0.03,
-                              wind_mean=(0.0, 1.0), accel_noise=0.1, accel_bias=(0.15, -0.2),
-                              gain_mismatch=gain, seed=seed)
-            for wobble, expected, tol in ((0.05, gain, 0.07), (0.0, 1.0, 0.0)):
-                plant = TruthPlant(cfg, position=(0.0, 0.0, 1.0))
-                est = WindEstimator(WindSettings(gain_std=0.15))
-                nav = plant.measure()
-                for k in range(1800):
-                    est.update(nav)
-                    nav = plant.step(Command(pitch=wobble * math.sin(2 * math.pi * k / 120),
-                                             roll=wobble))
-                assert abs(est.gain - expected) <= tol, (gain, seed, wobble, est.gain)
 
 
 def test_settings_are_checked():

@@ -246,8 +246,8 @@ class Lander:
             st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
                               (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
                               nav.yaw_rate, (pv[0] + ovx, pv[1] + ovy), x[5], yaw_offset,
-                              *((self.wind.wind, self.wind.gain.real) if self.wind is not None
-                                else ((0.0, 0.0), 1.0)))
+                              *((self.wind.wind, self.wind.gain, self.wind.mean) if self.wind is not None
+                                else ()))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,
                                                                out.cone, out.cone_radius))

@@ -46,18 +46,13 @@ class WindSettings:
     accel_std: float = 0.1  # m/s^2, the accelerometer's noise per sample
     bias_std: float = 0.3  # m/s^2, its bias before any data
     bias_walk: float = 0.02  # m/s^2 per sqrt(s), how fast the bias may wander
-    # the tilt coupling's relative error (the airframe's gain against the identified one, per
-    # component of the complex gain), before any data; 0: the identified gain is taken as
-    # exact (the filter before the gain state; old flight logs replay with it)
-    gain_std: float = 0.0
-    gain_walk: float = 0.005  # 1 per sqrt(s), how fast it may wander (the battery's drift)
+    mean_tau: float = 20.0  # s, the time constant of the air velocity's slow part (its mean)
 
     def __post_init__(self):
         for name in ("velocity_std", "model_std", "gust_std", "gust_tau", "initial_std",
-                     "accel_std", "bias_std", "bias_walk", "gain_std", "gain_walk"):
+                     "accel_std", "bias_std", "bias_walk", "mean_tau"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 < v < math.inf) \
-                    and not (name.startswith("gain_") and v == 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 < v < math.inf):
                 raise ValueError(f"{name} must be > 0 and finite, got {v!r}")
 
 
@@ -73,19 +68,17 @@ class WindEstimator:
             raise ValueError("the x and y velocity poles differ: one complex filter for both "
                              "axes needs them equal")
         self._c1 = (1.0 - self._f11) / Ts  # 1/s, the drag coefficient
-        gain = s.gain_std > 0  # (without it the gain error stays 0, with no variance)
         self._q = (s.model_std ** 2, s.gust_std ** 2 * 2.0 * Ts / s.gust_tau,
-                   s.bias_walk ** 2 * Ts, s.gain_walk ** 2 * Ts if gain else 0.0)
+                   s.bias_walk ** 2 * Ts)
         self._r = s.velocity_std ** 2
         self._ra = s.accel_std ** 2
         self._last: Navdata | None = None
+        self._mean = (0.0, 0.0)  # m/s, world
         self._yaw = 0.0  # rad, the body frame the state is in
-        # v (m/s), w (m/s), b (m/s^2), body frame, x + i y; the gain error (complex, -)
-        self._x = (0j, 0j, 0j, 0j)
-        # the covariance per axis: the diagonal (real) p00, p11, p22, p33 and the upper
-        # triangle (complex) p01, p02, p03, p12, p13, p23
-        self._p = (1.0, s.initial_std ** 2, s.bias_std ** 2, s.gain_std ** 2,
-                   0j, 0j, 0j, 0j, 0j, 0j)
+        self._x = (0j, 0j, 0j)  # v (m/s), w (m/s), b (m/s^2), body frame, x + i y
+        # the covariance per axis: the diagonal (real) p00, p11, p22 and the upper triangle
+        # (complex) p01, p02, p12
+        self._p = (1.0, s.initial_std ** 2, s.bias_std ** 2, 0j, 0j, 0j)
 
     @property
     def wind(self) -> tuple[float, float]:
@@ -93,16 +86,19 @@ class WindEstimator:
         w = self._x[1]
         return body_to_world(self._yaw, w.real, w.imag)
 
+    gain = 1.0  # the tilt coupling against the identified model's: taken as exact (an
+    # estimated gain state bought S1 nothing, docs/results.md; the budget's oracle knows it)
+
+    @property
+    def mean(self) -> tuple[float, float]:
+        """The air velocity's slow part (m/s, world): its average over the last ``mean_tau``
+        (a first-order filter of :attr:`wind`; the rest is the gust)."""
+        return self._mean
+
     @property
     def wind_std(self) -> float:
         """1-sigma of the air velocity (m/s, per axis)."""
         return math.sqrt(self._p[1])
-
-    @property
-    def gain(self) -> complex:
-        """The tilt coupling against the identified one (1: as identified; the imaginary part
-        turns the force, e.g. an airframe mounted at a yaw to its IMU)."""
-        return 1.0 + self._x[3]
 
     @property
     def accel_bias(self) -> tuple[float, float]:
@@ -122,82 +118,73 @@ class WindEstimator:
             return
         self._last = nav
         k = 0 if last is None else round((nav.t - last.t) / self.Ts)
-        f10x, f10y = self._f10
         if not 1 <= k <= self.MAX_PERIODS:
             if last is None:
                 self._yaw = nav.yaw
             self._turn(nav.yaw)
-            _, w, b, th = self._x
-            _, p11, p22, p33, _, _, _, p12, p13, p23 = self._p
-            v, p00, p01, p02, p03 = complex(*nav.velocity_body), self._r, 0j, 0j, 0j
+            _, w, b = self._x
+            _, p11, p22, _, _, p12 = self._p
+            v, p00, p01, p02 = complex(*nav.velocity_body), self._r, 0j, 0j
         else:
             f = self._f11
             g = 1.0 - f
-            qv, qw, qb, qg = self._q
-            v, w, b, th = self._x
-            p00, p11, p22, p33, p01, p02, p03, p12, p13, p23 = self._p
+            qv, qw, qb = self._q
+            v, w, b = self._x
+            p00, p11, p22, p01, p02, p12 = self._p
+            f10x, f10y = self._f10
             # predict over the last k periods, in the last sample's body frame, the tilt
             # interpolated between the two samples (k = 1: the last sample's)
             for j in range(k):
                 a = j / k
-                u = complex(f10x * (last.pitch + a * (nav.pitch - last.pitch)),
-                            f10y * (last.roll + a * (nav.roll - last.roll)))
-                v = f * v + g * w + u * (1.0 + th)
-                # P <- F P F^H + Q, F = [[f, g, 0, u], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
-                uc = u.conjugate()
-                p00 = (f * f * p00 + g * g * p11 + (u * uc).real * p33
-                       + 2.0 * (f * g * p01.real + f * (p03 * uc).real + g * (p13 * uc).real)
-                       + qv)
-                p01, p02, p03 = (f * p01 + g * p11 + u * p13.conjugate(),
-                                 f * p02 + g * p12 + u * p23.conjugate(),
-                                 f * p03 + g * p13 + u * p33)
+                v = f * v + g * w + complex(f10x * (last.pitch + a * (nav.pitch - last.pitch)),
+                                            f10y * (last.roll + a * (nav.roll - last.roll)))
+                # P <- F P F' + Q, F = [[f, g, 0], [0, 1, 0], [0, 0, 1]]
+                p00 = f * f * p00 + 2.0 * f * g * p01.real + g * g * p11 + qv
+                p01 = f * p01 + g * p11
+                p02 = f * p02 + g * p12
                 p11 += qw
                 p22 += qb
-                p33 += qg
-            self._x = (v, w, b, th)
-            self._p = (p00, p11, p22, p33, p01, p02, p03, p12, p13, p23)
+            self._x, self._p = (v, w, b), (p00, p11, p22, p01, p02, p12)
             self._turn(nav.yaw)
-            v, w, b, th = self._x
-            p00, p11, p22, p33, p01, p02, p03, p12, p13, p23 = self._p
-        # Each measurement z = h x + n (var r per axis, h real): y = P h', s = h P h' + r,
-        # x += y (z - h x) / s, P -= y y^H / s.  The velocity, h = (1, 0, 0, 0):
-        y1, y2, y3 = p01.conjugate(), p02.conjugate(), p03.conjugate()
+            v, w, b = self._x
+            p00, p11, p22, p01, p02, p12 = self._p
+        # Each measurement z = h x + n (var r per axis): y = P h', s = h P h' + r,
+        # x += y (z - h x) / s, P -= y y^H / s.  The velocity, h = (1, 0, 0):
+        y1, y2 = p01.conjugate(), p02.conjugate()
         sv = p00 + self._r
         e = (complex(*nav.velocity_body) - v) / sv
-        v, w, b, th = v + p00 * e, w + y1 * e, b + y2 * e, th + y3 * e
-        p00, p11, p22, p33, p01, p02, p03, p12, p13, p23 = (
-            p00 - p00 * p00 / sv, p11 - abs(y1) ** 2 / sv, p22 - abs(y2) ** 2 / sv,
-            p33 - abs(y3) ** 2 / sv, p01 - p00 * p01 / sv, p02 - p00 * p02 / sv,
-            p03 - p00 * p03 / sv, p12 - y1 * p02 / sv, p13 - y1 * p03 / sv,
-            p23 - y2 * p03 / sv)
-        if nav.accel_body is not None:  # the accelerometer, h = (-c1, c1, 1, 0)
+        v, w, b = v + p00 * e, w + y1 * e, b + y2 * e
+        p00, p11, p22, p01, p02, p12 = (p00 - p00 * p00 / sv, p11 - abs(y1) ** 2 / sv,
+                                        p22 - abs(y2) ** 2 / sv, p01 - p00 * p01 / sv,
+                                        p02 - p00 * p02 / sv, p12 - y1 * p02 / sv)
+        if nav.accel_body is not None:  # the accelerometer, h = (-c1, c1, 1)
             c = self._c1
             y0 = c * (p01 - p00) + p02
             y1 = c * (p11 - p01.conjugate()) + p12
             y2 = c * (p12.conjugate() - p02.conjugate()) + p22
-            y3 = c * (p13.conjugate() - p03.conjugate()) + p23.conjugate()
             sa = (c * (y1 - y0) + y2).real + self._ra
             e = (complex(*nav.accel_body) - (c * (w - v) + b)) / sa
-            v, w, b, th = v + y0 * e, w + y1 * e, b + y2 * e, th + y3 * e
-            c0, c1, c2, c3 = (y0.conjugate(), y1.conjugate(), y2.conjugate(),
-                              y3.conjugate())
-            p00, p11, p22, p33 = (p00 - (y0 * c0).real / sa, p11 - (y1 * c1).real / sa,
-                                  p22 - (y2 * c2).real / sa, p33 - (y3 * c3).real / sa)
-            p01, p02, p03 = p01 - y0 * c1 / sa, p02 - y0 * c2 / sa, p03 - y0 * c3 / sa
-            p12, p13, p23 = p12 - y1 * c2 / sa, p13 - y1 * c3 / sa, p23 - y2 * c3 / sa
-        self._x = (v, w, b, th)
-        self._p = (p00, p11, p22, p33, p01, p02, p03, p12, p13, p23)
+            v, w, b = v + y0 * e, w + y1 * e, b + y2 * e
+            p00, p11, p22 = (p00 - abs(y0) ** 2 / sa, p11 - abs(y1) ** 2 / sa,
+                             p22 - abs(y2) ** 2 / sa)
+            p01, p02, p12 = (p01 - y0 * y1.conjugate() / sa, p02 - y0 * y2.conjugate() / sa,
+                             p12 - y1 * y2.conjugate() / sa)
+        self._x = (v, w, b)
+        self._p = (p00, p11, p22, p01, p02, p12)
+        if last is not None:
+            a = min(1.0, (nav.t - last.t) / self.settings.mean_tau)
+            (mx, my), (wx, wy) = self._mean, self.wind
+            self._mean = (mx + a * (wx - mx), my + a * (wy - my))
 
     def _turn(self, yaw: float) -> None:
         """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
         are world-fixed, so their body components turn by the opposite of the yaw change
-        (``exp(-i d)``, and with them their covariance with the bias and the gain error,
-        which are the airframe's, body-fixed)."""
+        (``exp(-i d)``, and with them their covariance with the bias, which is the sensor's,
+        body-fixed)."""
         dy = yaw - self._yaw
         self._yaw = yaw
         if dy != 0.0:
             r = complex(math.cos(dy), -math.sin(dy))
-            (v, w, b, th), p = self._x, self._p
-            self._x = (v * r, w * r, b, th)
-            p00, p11, p22, p33, p01, p02, p03, p12, p13, p23 = p
-            self._p = (p00, p11, p22, p33, p01, p02 * r, p03 * r, p12 * r, p13 * r, p23)
+            (v, w, b), p = self._x, self._p
+            self._x = (v * r, w * r, b)
+            self._p = (*p[:4], p[4] * r, p[5] * r)
