@@ -111,10 +111,6 @@ class _TrueAir:
         plant = _RecordedWorld.last.plant
         return plant.config.gain_mismatch * plant.battery_gain()
 
-    @property
-    def mean(self):  # the steady wind (the gust is the rest)
-        return _RecordedWorld.last.plant.config.wind_mean
-
 
 class _OracleLander(Lander):
     def __init__(self, settings):

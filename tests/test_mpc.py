@@ -204,7 +204,7 @@ def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
           "descent in the cone": [0.0, 0.1, 0.15, 0.0, 0.0, -0.1, -0.3, 0.6, 0.0, 0.0]}[case]
     args = [np.array(x0, dtype=float), np.tile([0.02, -0.01, -0.1, 0.0], 3),
             np.array([0.5, 0.1]), np.array([0.05]), np.array([0.2]), np.array([0.1]),
-            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1]), np.array([0.2, -0.3])]
+            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1])]
     z = np.array(p.function(*args, np.zeros(p._n))[0]).ravel()
     g, uba = (np.array(v).ravel() for v in p.qp_data(*args))
     n = len(z)
@@ -230,8 +230,7 @@ def test_the_references_cone_radius_moves_only_the_cone_rows():
     args = [np.array([0.0, 0.1, 0.1, 0.0, 0.0, -0.05, -0.5, 0.15, 0.0, 0.0]),
             np.tile([0.0, 0.0, -0.5, 0.0], 3), np.array([0.5, 0.0]), np.array([0.0]),
             np.array([-1.0]), np.array([0.0]), np.array([1.0, 1.0]), np.array([0.0, 0.5])]
-    wide, narrow = (np.array(p.qp_data(*args, np.array([r]), np.zeros(2))[1]).ravel()
-                    for r in (0.1, 0.03))
+    wide, narrow = (np.array(p.qp_data(*args, np.array([r]))[1]).ravel() for r in (0.1, 0.03))
     cone = p._A[:, -1] != 0  # (the rows of the cone's slack)
     np.testing.assert_allclose(wide[cone] - narrow[cone], 0.07, atol=1e-12)
     np.testing.assert_array_equal(wide[~cone], narrow[~cone])
@@ -251,3 +250,38 @@ def test_qpoases_gets_the_qp_as_posed_and_agrees_with_daqp():
     cmds = [LandingMPC(MPCSettings(command_delay=0.1, qp_solver=qp)).step(0.0, state, ref)
             for qp in ("daqp", "qpoases")]
     np.testing.assert_allclose(cmds[0], cmds[1], atol=1e-7)
+
+
+def _fly_gain(plant_gain: float, told: float, steps: int = 120):
+    """The MPC over the noise-free truth plant (0.1 s command delay, 0.3 m/s wind), the state
+    from the plant's truth: per step the body velocity and the commanded tilt."""
+    from mpc_landing.world.plant import PlantConfig, TruthPlant
+
+    plant = TruthPlant(PlantConfig(command_delay=0.1, gain_mismatch=plant_gain,
+                                   wind_mean=(0.0, 0.3)), position=(0.08, -0.05, 1.2))
+    mpc = LandingMPC(MPCSettings(command_delay=0.1))
+    ref = LandingReference(height=1.0, fov=False, cone=False)
+    nav, out = plant.measure(), []
+    for k in range(steps):
+        x, y, z = plant.position
+        cmd = mpc.step(k * 0.033, LandingState((nav.pitch, nav.roll), nav.velocity_body,
+                                               (x, y), nav.yaw, nav.vz, z, wind=(0.0, 0.3),
+                                               gain=told), ref)
+        out.append((*nav.velocity_body, cmd.pitch, cmd.roll))
+        nav = plant.step(cmd)
+    return np.array(out)
+
+
+def test_a_known_gain_scales_the_tilt_and_leaves_the_flight():
+    """LandingState.gain k: the model's tilt is the airframe's times k, exact for a plant of
+    gain k.  Told its plant's gain, the MPC flies a plant of gain 0.8 or 1.2 as it flies the
+    identified one: the same velocities, every tilt command divided by k (no limit reached).
+    Told nothing, it flies the 0.8 plant differently."""
+    nominal = _fly_gain(1.0, 1.0)
+    assert np.abs(nominal[:, 2:]).max() < 0.15  # (below the 12 deg limit throughout)
+    for k in (0.8, 1.2):
+        known = _fly_gain(k, k)
+        np.testing.assert_allclose(known[:, :2], nominal[:, :2], atol=1e-9)
+        np.testing.assert_allclose(known[:, 2:], nominal[:, 2:] / k, atol=1e-9)
+    unknown = _fly_gain(0.8, 1.0)
+    assert np.abs(unknown[:, :2] - nominal[:, :2]).max() > 0.01

@@ -50,8 +50,6 @@ class LandingState(NamedTuple):
     wind: tuple[float, float] = (0.0, 0.0)  # m/s, world: the air velocity the drag pulls the
     # drone towards (estimated)
     gain: float = 1.0  # the tilt -> velocity coupling against the design model's (estimated)
-    wind_mean: tuple[float, float] = (0.0, 0.0)  # m/s, world: the air velocity's slow part
-    # (estimated; the rest is the gust, which a controller may expect to pass)
 
 
 class LandingReference(NamedTuple):

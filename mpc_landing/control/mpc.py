@@ -78,7 +78,7 @@ class LandingMPC:
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
                     np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(1),
-                    np.zeros(2), np.zeros(n)]
+                    np.zeros(n)]
         self._out = [np.zeros(n), np.zeros(2), np.zeros(NX)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
@@ -98,7 +98,7 @@ class LandingMPC:
             c = np.array(command, dtype=float)
             c[:2] *= state.gain  # (in the model's tilt)
             self._in[1][:] = np.tile(c, self.settings.delay_steps)
-        self._in[10][:] = 0.0
+        self._in[9][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
     @property
@@ -142,12 +142,7 @@ class LandingMPC:
         inp[5][0] = psi + wrap_angle(reference.yaw_offset - psi)
         inp[6][0], inp[6][1] = float(reference.fov), float(reference.cone)
         inp[8][0] = s.cone_radius if reference.cone_radius is None else reference.cone_radius
-        if s.gust_tau > 0:  # (the mean held, the gust decaying)
-            mx, my = state.wind_mean
-            dwx, dwy = world_to_body(yaw, mx, my)
-            inp[9][0], inp[9][1] = world_to_body(yaw, state.wind[0] - mx, state.wind[1] - my)
-        else:
-            dwx, dwy = world_to_body(yaw, *state.wind)
+        dwx, dwy = world_to_body(yaw, *state.wind)
         inp[7][0], inp[7][1] = dwx, dwy
         t0 = time.perf_counter()
         self._trigger()
@@ -159,11 +154,10 @@ class LandingMPC:
         if math.isfinite(total) and viol <= 1e-5:
             u0, u1, u2, u3 = z[:NU].tolist()
             u = (clip_abs(u0 / k, tl), clip_abs(u1 / k, tl), clip_abs(u2, zl), clip_abs(u3, rl))
-            inp[10][:] = z  # warm start for solvers that take one
-            self._last = (True, dt, inp[10])  # the solution, kept until the next step
+            inp[9][:] = z  # warm start for solvers that take one
+            self._last = (True, dt, inp[9])  # the solution, kept until the next step
         else:
             kx, ky = self.steady_tilt_per_speed()
-            dwx, dwy = world_to_body(yaw, *state.wind)  # (all of the air, held)
             x_ref = np.array([kx * (vpx - dwx), vpx, 0, ky * (vpy - dwy), vpy, 0, 0,
                               reference.height, state.pad_yaw_rate, inp[5][0]])
             u_ref = np.array([kx * (vpx - dwx), ky * (vpy - dwy), 0.0, state.pad_yaw_rate])

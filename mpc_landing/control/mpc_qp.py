@@ -204,17 +204,8 @@ def _build(s: MPCSettings) -> _Problem:
     Ud = np.zeros((N * NU, 2))
     Ud[0::NU, 0], Ud[1::NU, 1] = -kx, -ky
     Gdw = Mq @ (Gd - Xd) - Mr @ Ud
-    # the gust part dg of the air velocity, a^j dg at step j from now (a = 1: as dw)
-    a_g = math.exp(-s.Ts / s.gust_tau) if s.gust_tau > 0 else 1.0
-    Gdg, Xg, Ug = np.zeros((N * NX, 2)), np.zeros((N * NX, 2)), np.zeros((N * NU, 2))
-    for i in range(N):
-        for j in range(i + 1):
-            Gdg[i * NX:(i + 1) * NX] += a_g ** (d + j) * (powers[i - j] @ Ed)
-        Xg[i * NX, 0], Xg[i * NX + 3, 1] = -kx * a_g ** (d + i + 1), -ky * a_g ** (d + i + 1)
-        Ug[i * NU, 0], Ug[i * NU + 1, 1] = -kx * a_g ** (d + i), -ky * a_g ** (d + i)
-    Gdgu = Mq @ (Gdg - Xg) - Mr @ Ug
     Sx, Svx, Svy, Srp = S @ Phi, S @ Gw @ Wx, S @ Gw @ Wy, S @ Gw @ Wr
-    Sd, Sg = S @ Gd, S @ Gdg
+    Sd = S @ Gd
     # Delay: x_d = F^d x0 + sum_j F^(d-1-j) (G u_j + E w_j), pad velocity rotating.
     Fd = np.linalg.matrix_power(p.F, d)
     Dp = np.hstack([np.linalg.matrix_power(p.F, d - 1 - j) @ p.G for j in range(d)]) \
@@ -222,8 +213,6 @@ def _build(s: MPCSettings) -> _Problem:
     De = [np.linalg.matrix_power(p.F, d - 1 - j) @ p.E for j in range(d)]
     Dd = sum((np.linalg.matrix_power(p.F, d - 1 - j) @ Ed for j in range(d)),
              np.zeros((NX, 2)))
-    Ddg = sum((a_g ** j * (np.linalg.matrix_power(p.F, d - 1 - j) @ Ed) for j in range(d)),
-              np.zeros((NX, 2)))
 
     x0 = ca.MX.sym("x0", NX)  # measured state in the yaw-aligned frame
     pend = ca.MX.sym("pending", max(d, 1) * NU)  # commands sent but not yet applied
@@ -234,11 +223,9 @@ def _build(s: MPCSettings) -> _Problem:
     enable = ca.MX.sym("enable", 2)  # fov, cone
     r0 = ca.MX.sym("r0")  # m, the cone's radius at the pad
     dw = ca.MX.sym("dw", 2)  # air velocity (the drag's disturbance), yaw-aligned frame
-    dg = ca.MX.sym("dg", 2)  # its gust part, decaying (gust_tau), yaw-aligned frame
     xd = ca.mtimes(_sparse(Fd), x0)
     if d:
-        xd = (xd + ca.mtimes(_sparse(Dp), pend) + ca.mtimes(_sparse(Dd), dw)
-              + ca.mtimes(_sparse(Ddg), dg))
+        xd = xd + ca.mtimes(_sparse(Dp), pend) + ca.mtimes(_sparse(Dd), dw)
         for j in range(d):
             c_, s_ = ca.cos(rp * s.Ts * j), ca.sin(rp * s.Ts * j)
             w = ca.vertcat(c_ * vp[0] - s_ * vp[1], s_ * vp[0] + c_ * vp[1], rp)
@@ -248,14 +235,14 @@ def _build(s: MPCSettings) -> _Problem:
     vy = ca.sin(ang) * vp[0] + ca.cos(ang) * vp[1]
     g_u = (ca.mtimes(_sparse(Gx), xd) + ca.mtimes(_sparse(Gvx), vx)
            + ca.mtimes(_sparse(Gvy), vy) + _sparse(Grp) * rp + _sparse(Gh) * href
-           + _sparse(Gyaw) * yref + ca.mtimes(_sparse(Gdw), dw) + ca.mtimes(_sparse(Gdgu), dg))
+           + _sparse(Gyaw) * yref + ca.mtimes(_sparse(Gdw), dw))
     g = ca.densify(ca.vertcat(g_u, ca.DM([s.slack_linear, s.slack_linear])))
     fam = np.array(sl)
     relax = ca.mtimes(ca.DM(np.eye(2)[fam] * _BIG), 1 - enable)
     uba = ca.densify(ca.DM(c_row) + ca.DM((fam == 1).astype(float)) * r0
                      - ca.mtimes(_sparse(Sx), xd) - ca.mtimes(_sparse(Svx), vx)
                      - ca.mtimes(_sparse(Svy), vy) - _sparse(Srp) * rp
-                     - ca.mtimes(_sparse(Sd), dw) - ca.mtimes(_sparse(Sg), dg) + relax)
+                     - ca.mtimes(_sparse(Sd), dw) + relax)
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
     lbx = np.concatenate([-lim, [0.0, 0.0]])
     ubx = np.concatenate([lim, [np.inf, np.inf]])
@@ -290,12 +277,11 @@ def _build(s: MPCSettings) -> _Problem:
     # bound, and a sum that is finite only when every element is
     viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
     p.function = ca.Function("landing_mpc",
-                             [x0, pend, vp, rp, href, yref, enable, dw, r0, dg, z0],
+                             [x0, pend, vp, rp, href, yref, enable, dw, r0, z0],
                              [z, ca.vertcat(viol, ca.sum1(z)), xd])
     # the QP as posed (daqp gets its least-distance form), for checks: the same parameters
     # -> gradient g and row bounds uba of min 1/2 z'Hz + g'z, A z <= uba, lbx <= z <= ubx
-    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw, r0,
-                                               dg],
+    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw, r0],
                             [g, uba])
     p.H, p.lbx, p.ubx = H, lbx, ubx
     return p

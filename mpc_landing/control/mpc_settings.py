@@ -57,10 +57,6 @@ class MPCSettings:
     slack_weight: float = 1e4  # quadratic slack weight, > 0
     slack_linear: float = 1e3  # linear slack weight (exact penalty), >= 0
     command_delay: float = 0.0  # s, known command delay to compensate, >= 0
-    # s, the gust's correlation time: the air velocity's gust part (LandingState.wind less
-    # wind_mean) decays as exp(-t / gust_tau) over the horizon (its Gauss-Markov expectation);
-    # 0: the whole air velocity is held over the horizon
-    gust_tau: float = 0.0
     terminal: str = "dare"  # "dare" (Riccati terminal weight) or "stage"
     qp_solver: str = "daqp"  # CasADi conic plugin: "daqp", "qpoases", "osqp", ...
     model_p: tuple[float, float, float, float] = THESIS_P  # p0..p3 of the design model
@@ -77,8 +73,7 @@ class MPCSettings:
         _check(self.yaw_rate_max > 0, "yaw_rate_max", f"must be > 0 rad/s, got "
                f"{self.yaw_rate_max}")
         for name in ("q_pos", "q_vel", "q_tilt", "q_height", "q_vz", "q_yaw", "q_yaw_rate",
-                     "fov_margin", "cone_radius", "slack_linear", "command_delay",
-                     "gust_tau"):
+                     "fov_margin", "cone_radius", "slack_linear", "command_delay"):
             _check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         for name in ("r_tilt", "r_vz", "r_yaw_rate", "slack_weight", "cone_slope",
                      "vz_time_constant", "yaw_rate_time_constant"):

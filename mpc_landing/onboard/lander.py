@@ -246,7 +246,7 @@ class Lander:
             st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
                               (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
                               nav.yaw_rate, (pv[0] + ovx, pv[1] + ovy), x[5], yaw_offset,
-                              *((self.wind.wind, self.wind.gain, self.wind.mean) if self.wind is not None
+                              *((self.wind.wind, self.wind.gain) if self.wind is not None
                                 else ()))
             cmd = self.controller.step(t, st, LandingReference(out.height_ref,
                                                                out.yaw_offset_ref, out.fov,

@@ -46,11 +46,10 @@ class WindSettings:
     accel_std: float = 0.1  # m/s^2, the accelerometer's noise per sample
     bias_std: float = 0.3  # m/s^2, its bias before any data
     bias_walk: float = 0.02  # m/s^2 per sqrt(s), how fast the bias may wander
-    mean_tau: float = 20.0  # s, the time constant of the air velocity's slow part (its mean)
 
     def __post_init__(self):
         for name in ("velocity_std", "model_std", "gust_std", "gust_tau", "initial_std",
-                     "accel_std", "bias_std", "bias_walk", "mean_tau"):
+                     "accel_std", "bias_std", "bias_walk"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 < v < math.inf):
                 raise ValueError(f"{name} must be > 0 and finite, got {v!r}")
@@ -73,7 +72,6 @@ class WindEstimator:
         self._r = s.velocity_std ** 2
         self._ra = s.accel_std ** 2
         self._last: Navdata | None = None
-        self._mean = (0.0, 0.0)  # m/s, world
         self._yaw = 0.0  # rad, the body frame the state is in
         self._x = (0j, 0j, 0j)  # v (m/s), w (m/s), b (m/s^2), body frame, x + i y
         # the covariance per axis: the diagonal (real) p00, p11, p22 and the upper triangle
@@ -88,12 +86,6 @@ class WindEstimator:
 
     gain = 1.0  # the tilt coupling against the identified model's: taken as exact (an
     # estimated gain state bought S1 nothing, docs/results.md; the budget's oracle knows it)
-
-    @property
-    def mean(self) -> tuple[float, float]:
-        """The air velocity's slow part (m/s, world): its average over the last ``mean_tau``
-        (a first-order filter of :attr:`wind`; the rest is the gust)."""
-        return self._mean
 
     @property
     def wind_std(self) -> float:
@@ -171,10 +163,6 @@ class WindEstimator:
                              p12 - y1 * y2.conjugate() / sa)
         self._x = (v, w, b)
         self._p = (p00, p11, p22, p01, p02, p12)
-        if last is not None:
-            a = min(1.0, (nav.t - last.t) / self.settings.mean_tau)
-            (mx, my), (wx, wy) = self._mean, self.wind
-            self._mean = (mx + a * (wx - mx), my + a * (wy - my))
 
     def _turn(self, yaw: float) -> None:
         """Carry the state to the body frame of ``yaw``: the drone's velocity and the air's
