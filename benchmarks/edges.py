@@ -10,7 +10,7 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
     .venv/bin/python benchmarks/edges.py 100 2 mpc --oracle    # what the plant allows
 
 ``--oracle`` flies the same plant with the lander reading the true wind (the plant's air
-velocity, as in ``s1_budget.py``) and ideal sensing (no camera latency, drop-outs or
+velocity as the navdata in hand sensed it, as in ``s1_budget.py``) and ideal sensing (no camera latency, drop-outs or
 outliers, 30 Hz; exact plant gain; noise-free navdata): a diagnostic only a simulation can
 run, whose edge is what the plant and the 12 deg tilt limit allow.  (Its camera latency is 0,
 so it has no latency curve.)  The figure draws the steady speed the 12 deg tilt holds against

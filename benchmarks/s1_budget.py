@@ -1,7 +1,7 @@
 """S1's error budget: which error source costs the landings and the touchdown precision.
 
     .venv/bin/python benchmarks/s1_budget.py [SEEDS] [WORKERS] [--scenario s1_wind]
-        [--rungs 1,11] [--first-seed 1000]
+        [--rungs 1,11] [--first-seed 1000] [--against 20]
 
 Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as it is, then
 without the accelerometer and with it worse or miscalibrated, then with one error source
@@ -159,8 +159,16 @@ def main() -> None:
                     help="comma-separated rung numbers (1-based) to fly; default all")
     ap.add_argument("--first-seed", type=count(0), default=0,
                     help="the seeds are FIRST .. FIRST + SEEDS - 1 (default 0)")
+    ap.add_argument("--against", type=rung_numbers, default=None, metavar="N",
+                    help="also print each rung's p95 over rung N's (flown too), with a "
+                         "bootstrap 95 %% interval over the seeds")
     args = ap.parse_args()
-    chosen = range(1, len(RUNGS) + 1) if args.rungs is None else args.rungs
+    chosen = list(range(1, len(RUNGS) + 1) if args.rungs is None else args.rungs)
+    if args.against is not None:
+        if len(args.against) != 1:
+            ap.error(f"argument --against: one rung, got {len(args.against)}")
+        chosen = [i for i in chosen if i != args.against[0]] + args.against
+    errors = {}
     base = args.scenario
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"{base.name}, MPC, {args.seeds} seeds a rung ({seeds.start}-{seeds.stop - 1}, "
@@ -174,12 +182,30 @@ def main() -> None:
             rows = list(pool.map(_fly, [(sc, s, oracle, mpc) for s in seeds],
                                  chunksize=4))
             ok = [r for r in rows if r[0]]
+            errors[i] = np.array([r[1] if r[0] else np.nan for r in rows])
             lo, hi = wilson_interval(len(ok), args.seeds)
             err, est, fin = (np.array([r[i] for r in ok]) * 1000 for i in (1, 2, 3))
             pc = (lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan"))
             print(f"{i}. {label:52s} {len(ok):>5d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %)"
                   f" {pc(err, 50):8.0f} / {pc(err, 95):4.0f} mm {pc(est, 95):16.0f} mm"
                   f" {pc(fin, 95):16.0f} mm", flush=True)
+
+    if args.against is not None:
+        ref = args.against[0]
+        for i in chosen[:-1]:
+            r, lo, hi = p95_ratio(errors[i], errors[ref])
+            print(f"p95 of rung {i} over rung {ref}: {r:.3f} (bootstrap 95 % {lo:.3f}-{hi:.3f})")
+
+
+def p95_ratio(a: np.ndarray, b: np.ndarray, resamples: int = 2000, seed: int = 0):
+    """p95(a) / p95(b) over the landings of each (NaN: a failure, left out), and its 95 %
+    percentile-bootstrap interval, the seeds resampled together (the rungs fly the same
+    seeds)."""
+    rng = np.random.default_rng(seed)
+    ratio = lambda x, y: np.nanpercentile(x, 95) / np.nanpercentile(y, 95)  # noqa: E731
+    idx = rng.integers(0, len(a), size=(resamples, len(a)))
+    boot = [ratio(a[k], b[k]) for k in idx]
+    return float(ratio(a, b)), *(float(v) for v in np.percentile(boot, [2.5, 97.5]))
 
 
 if __name__ == "__main__":

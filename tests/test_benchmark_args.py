@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.benchmarks
@@ -23,6 +24,8 @@ CASES = [
     ("s1_budget.py", ["--rungs", "one"], "expected comma-separated integers"),
     ("s1_budget.py", ["--scenario", "nope"], "scenario 'nope' not found"),
     ("s1_budget.py", ["--first-seed", "-1"], "argument --first-seed: must be"),
+    ("s1_budget.py", ["--against", "1,2"], "argument --against: one rung, got 2"),
+    ("s1_budget.py", ["--against", "0"], "rungs are 1 .. "),
     ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
     ("track_bias.py", ["nope"], "scenario 'nope' not found"),
     ("latency_mismatch.py", ["nope"], "scenario 'nope' not found"),
@@ -98,12 +101,27 @@ def test_s1_budget_flies_its_rungs():
     """The budget's rungs fly (the oracle's lander and the MPC with changed weights): 2 seeds
     of rungs 1 and 12, each a row with its success and errors."""
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "s1_budget.py"), "2", "1",
-                        "--rungs", "1,12", "--first-seed", "1000"], cwd=ROOT,
+                        "--rungs", "1", "--against", "12", "--first-seed", "1000"], cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "2 seeds a rung (1000-1001," in p.stdout, p.stdout
     rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
     assert len(rows) == 2 and all("/2" in r for r in rows), p.stdout
+    assert "p95 of rung 1 over rung 12: " in p.stdout, p.stdout
+
+
+def test_s1_budgets_ratio_and_its_interval():
+    """The p95 ratio of two rungs: twice the errors is 2 exactly, resampled or not; a
+    failure (NaN) is left out; the interval holds the ratio."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from s1_budget import p95_ratio
+
+    x = np.random.default_rng(3).gamma(2.0, 0.03, size=400)
+    x[::7] = np.nan
+    assert p95_ratio(2 * x, x) == pytest.approx((2.0, 2.0, 2.0))
+    assert p95_ratio(x, x * 0 + 1.0)[0] == pytest.approx(np.nanpercentile(x, 95))
+    r, lo, hi = p95_ratio(x + np.random.default_rng(4).normal(0.0, 0.01, size=400), x)
+    assert lo < r < hi and lo < 1.0 < hi and hi - lo < 0.3
 
 
 def test_track_bias_reports_the_offsets_on_the_track():
