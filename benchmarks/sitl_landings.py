@@ -4,9 +4,10 @@ the same estimator (target mode), on the standing pad or on ArduPilot's moving d
 (``--scenario experiments/sitl_deck.toml``); each cell seeded landings with its
 success rate (Wilson 95 %), the touchdown error median and p95 from SITL's truth, the time to
 land, the failures counted, each landing's error beside what the lander believed at its
-contact (and whether FINAL came first), and the loop's command period (p95, in the
-autopilot's time: 33 ms when the loop keeps up with the simulation; PX4 SITL at speed-up 5 on
-2 cores it did not).
+contact (and whether FINAL came first), how high the hull rose after its touchdown (SITL's
+truth; the landings that rose 0.5 m or more are counted), and the loop's command period (p95,
+in the autopilot's time: 33 ms when the loop keeps up with the simulation; PX4 SITL at
+speed-up 5 on 2 cores it did not).
 
     ARDUPILOT_SITL=/path/to/arducopter PX4_SITL=/path/to/px4-sitl/bin/px4 \\
         .venv/bin/python benchmarks/sitl_landings.py --runs 20 [--autopilots ardupilot-sitl]
@@ -56,10 +57,12 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
     rows = []
     for i in range(runs):
         t0 = time.monotonic()
+        heights = []  # (SITL's time, its truth's height), for a climb after the touchdown
         try:
             r = rehearse_sitl(kind, scenario, seed0 + i, controller, mode, speedup=speedup,
                               model=model, instance=instance, camera=camera,
-                              settings=TrialSettings(**changes) if changes else None)
+                              settings=TrialSettings(**changes) if changes else None,
+                              observe=lambda sample: heights.append((sample.t, sample.z)))
             ok, err, fail = r.trial.success, r.error_m, r.trial.failure
             states = r.trial.states
             t_land = next((t for t, st, _ in states if st == "touchdown"), None)
@@ -74,11 +77,16 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
             final = any(st == "final" for _, st, _ in states)
             td = r.touchdown  # (SITL's truth: where the hull came down, m)
             at = None if not td else (float(td["x"]), float(td["y"]))
+            # how high the hull rose after it (PX4 1.17 SIH's land mode, asked for at the
+            # impact, climbed to 12 m: VehicleModel.touchdown_settle)
+            rose = None if not td else max((z for t, z in heights if t > td["t"]),
+                                           default=0.0)
         except Exception as exc:  # noqa: BLE001 - a landing that could not run counts, named
             ok, err, fail, dur = False, None, f"{type(exc).__name__}: {exc}", None
-            period, believed, final, at = None, None, False, None
+            period, believed, final, at, rose = None, None, False, None, None
         rows.append({"seed": seed0 + i, "success": bool(ok), "error_m": err,
                      "touchdown_xy_m": at, "believed_at_contact_m": believed, "via_final": final,
+                     "rose_after_touchdown_m": rose,
                      "time_to_land_s": dur, "failure": fail, "command_period_p95_s": period,
                      "wall_s": time.monotonic() - t0})
         print(f"{kind} {controller} {mode} seed {seed0 + i}: {'ok' if ok else 'FAIL'} "
@@ -86,6 +94,7 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
               f"{'' if at is None else f' at ({at[0]:+.2f}, {at[1]:+.2f}) m'} "
               f"(believed {'-' if believed is None else f'{1000 * believed:.0f} mm'}"
               f"{', via FINAL' if final else ''}) "
+              f"{'' if rose is None or rose < 0.5 else f'ROSE to {rose:.1f} m after it '}"
               f"{'' if ok else fail}", flush=True)
     n_ok = sum(r["success"] for r in rows)
     from mpc_landing.stats import wilson_interval
@@ -102,6 +111,8 @@ def run_cell(kind: str, controller: str, mode: str, runs: int, seed0: int,
             "error_p95_m": float(np.percentile(errs, 95)) if errs else None,
             "time_to_land_median_s": float(np.median(times)) if times else None,
             "command_period_p95_median_s": float(np.median(periods)) if periods else None,
+            "rose_after_touchdown": sum(1 for r in rows
+                                        if (r["rose_after_touchdown_m"] or 0.0) >= 0.5),
             "failures": dict(Counter(failure_kind(r["failure"]) for r in rows
                                      if not r["success"])),
             "wall_s": sum(r["wall_s"] for r in rows), "landings": rows}
@@ -184,8 +195,8 @@ def main(argv=None) -> int:
           f"{a.speedup:g}, {a.scenario.name}, camera {a.camera}; {time.monotonic() - t0:.0f} s wall; "
           f"{os.cpu_count()} cores")
     print("| autopilot | lander | success | Wilson 95 % | error median | p95 | time to land "
-          "| command period p95 | failures |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| command period p95 | rose after touchdown | failures |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for c in cells:
         def mm(v):
             return "-" if v is None else f"{1000 * v:.0f} mm"
@@ -198,7 +209,7 @@ def main(argv=None) -> int:
         per = "-" if per is None else f"{1000 * per:.0f} ms"
         print(f"| {c['autopilot']} | {who} | {c['success']}/{c['runs']} | "
               f"{100 * lo:.0f}-{100 * hi:.0f} % | {mm(c['error_median_m'])} | "
-              f"{mm(c['error_p95_m'])} | {t} | {per} | {fails} |")
+              f"{mm(c['error_p95_m'])} | {t} | {per} | {c['rose_after_touchdown']} | {fails} |")
     if a.json:
         a.json.write_text(json.dumps({"runs": a.runs, "seed": a.seed, "speedup": a.speedup,
                                       "scenario": a.scenario.stem, "cells": cells}, indent=1))

@@ -243,6 +243,10 @@ class VehicleModel:
     # by height (None: the sequencer's own, the AR.Drone sonar's 0.02 m; an autopilot's EKF
     # read 0.03 m on the pad in PX4 1.17 SITL: 0.06)
     contact_height: float | None = None
+    # s, after the contact the lander sinks this long before telling the vehicle to land: an
+    # autopilot's land mode started at the impact takes its acceleration (PX4 1.17 SIH
+    # launched to 12 m; SequencerSettings.touchdown_settle); 0: at once (the AR.Drone)
+    touchdown_settle: float = 0.0
 
     def __post_init__(self):
         p = tuple(float(v) for v in self.p)
@@ -265,7 +269,9 @@ class VehicleModel:
                   ("attitude_std", 0 < self.attitude_std <= 0.5, "in (0, 0.5] rad"),
                   ("contact_height", self.contact_height is None or
                    (not isinstance(self.contact_height, bool)
-                    and 0 < self.contact_height <= 0.5), "in (0, 0.5] m"))
+                    and 0 < self.contact_height <= 0.5), "in (0, 0.5] m"),
+                  ("touchdown_settle", not isinstance(self.touchdown_settle, bool)
+                   and 0 <= self.touchdown_settle <= 5, "in [0, 5] s"))
         for name, ok, what in checks:
             if not ok:
                 value = dict(zip(("p0", "p1", "p2", "p3"), p)).get(name, getattr(self, name, None))
@@ -307,6 +313,8 @@ class VehicleModel:
                  f"attitude_std = {self.attitude_std!r}  # rad",
                  *([] if self.contact_height is None else
                    [f"contact_height = {self.contact_height!r}  # m"]),
+                 *([] if not self.touchdown_settle else
+                   [f"touchdown_settle = {self.touchdown_settle!r}  # s"]),
                  f"# derived: {self.speed_per_tilt:.2f} m/s per rad of tilt, tilt time constant "
                  f"{self.tilt_time_constant:.3f} s, velocity time constant "
                  f"{self.velocity_time_constant:.2f} s"]
@@ -325,7 +333,7 @@ class VehicleModel:
         data = read_toml(path, ModelFileError)
         known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
                  "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer",
-                 "attitude_std", "contact_height"}
+                 "attitude_std", "contact_height", "touchdown_settle"}
         unknown = sorted(set(data) - known - {"identification"})
         if unknown:
             raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "

@@ -409,6 +409,18 @@ def test_the_vehicle_models_contact_height_reaches_the_sequencer():
     assert Lander(LanderSettings(model=px4)).sequencer.s.contact_height == 0.06
     with pytest.raises(ValueError, match="contact_height"):
         VehicleModel(contact_height=0.0)
+    # and its touchdown settle (the AR.Drone's none); saved and loaded again
+    assert Lander().sequencer.s.touchdown_settle == 0.0
+    assert px4.touchdown_settle == 0.5
+    assert Lander(LanderSettings(model=px4)).sequencer.s.touchdown_settle == 0.5
+    with pytest.raises(ValueError, match=r"touchdown_settle must be in \[0, 5\] s"):
+        VehicleModel(touchdown_settle=-0.1)
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        px4.save(Path(d) / "m.toml")
+        assert VehicleModel.load(Path(d) / "m.toml") == px4
+        VehicleModel().save(Path(d) / "a.toml")
+        assert "touchdown_settle" not in (Path(d) / "a.toml").read_text()
 
 
 def test_a_descent_or_a_climb_held_at_the_pads_height_is_a_contact_too():
@@ -455,3 +467,23 @@ def test_target_mode_keeps_landing_until_the_pad_is_well_off():
     assert lander._target_setpoint(0.0, low, (0.2, 0.0), 0.0, out, False).action == "land"
     with pytest.raises(ValueError, match="target_leave_radius"):
         LanderSettings(target_land_radius=0.5, target_leave_radius=0.4)
+
+
+def test_an_autopilot_sinks_on_the_pad_before_it_is_told_to_land():
+    """touchdown_settle: PX4 1.17 SIH's land mode, asked for at the touchdown's impact, took
+    the impact's acceleration as its start and climbed to 11-12 m.  After the contact the
+    sequencer asks for a level sink ("sink") for the settle, then the vehicle's own landing;
+    a vehicle that says it landed meanwhile goes on to the centering."""
+    seq = Sequencer(SequencerSettings(contact_height=0.06, touchdown_settle=0.5))
+    seq.state, seq.entered = State.FINAL, 0.0
+    modes = [(t, seq.step(t, inp(height=0.03, vz=-0.4, tracking=False)).mode)
+             for t in (0.1, 0.2, 0.35, 0.6, 0.84, 0.86, 0.9)]
+    assert seq.state == State.TOUCHDOWN and seq.entered == pytest.approx(0.35)
+    assert [m for _, m in modes] == ["track", "track", "sink", "sink", "sink", "land", "land"]
+    out = seq.step(1.0, inp(height=0.0, on_ground=True))
+    assert seq.state == State.CENTER and out.heliport == "close"
+    # without a settle (the AR.Drone's: "land" is its motors off on the pad) at once
+    seq = Sequencer(SequencerSettings(contact_height=0.06))
+    seq.state, seq.entered = State.FINAL, 0.0
+    assert [seq.step(t, inp(height=0.03, tracking=False)).mode for t in (0.1, 0.35)] == \
+        ["track", "land"]

@@ -448,3 +448,27 @@ def test_a_rehearsals_late_camera_changes_the_emulators_latency_only(tmp_path):
         assert dataclasses.replace(late, camera_latency=sc.camera_latency) == sc
     with pytest.raises(RehearsalError, match="video_late must be in"):
         rehearse("s0_calm", video_late=-0.1)
+
+
+def test_the_guard_asks_for_the_land_mode_only_after_the_settle():
+    """Decision mode "sink" (on the pad, settling: SequencerSettings.touchdown_settle) flies the
+    lander's level sink and leaves the vehicle in its mode; "land" asks for its landing."""
+    from mpc_landing.messages import Command, Decision, Navdata, Sensors
+    from mpc_landing.trials.live import TrialSettings
+    from mpc_landing.trials.safety import SafetyGuard
+
+    class Drone:
+        landed = 0
+
+        def land(self):
+            Drone.landed += 1
+
+        def now(self):
+            return 0.0
+
+    guard = SafetyGuard(Drone(), TrialSettings(), lambda *a: None)
+    nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, 0.03)
+    sink = Command(0.0, 0.0, -0.7, 0.0)
+    for mode, landed in (("sink", 0), ("sink", 0), ("land", 1)):
+        assert guard(0.0, Sensors(0.0, nav), Decision(sink, None, (), (0.0, 0.0), mode)) == sink
+        assert Drone.landed == landed

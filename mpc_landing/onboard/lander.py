@@ -126,6 +126,8 @@ class Lander:
         self.wind = WindEstimator(wind, m.p) if spec(s.controller).uses_wind else None
         seq = s.sequencer if m.contact_height is None else \
             replace(s.sequencer, contact_height=m.contact_height)
+        if m.touchdown_settle:
+            seq = replace(seq, touchdown_settle=m.touchdown_settle)
         self.sequencer = Sequencer(seq, target=s.mode == "target")
         self._heading: float | None = None  # rad, target mode: the heading ALIGN turns to
         self._landing = False  # target mode: APPROACH asked the autopilot to land
@@ -257,7 +259,7 @@ class Lander:
                             f"{tuple(cmd)}")
                 new_events = tuple(events[n_events:])
                 cmd = Command()
-        elif out.mode == "land":
+        elif out.mode in ("land", "sink"):  # (the vehicle's own landing, or before it)
             cmd = Command(0.0, 0.0, -s.land_vz, 0.0)
         else:  # climb / hover on the drone's own loops
             vz = s.climb_gain * (out.height_ref - height)

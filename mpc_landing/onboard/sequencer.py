@@ -343,6 +343,12 @@ class Sequencer:
     def _out_land(self, inp: Inputs, req: str | None) -> Outputs:
         return Outputs("land", 0.0, self._yaw_target, False, False, req)
 
+    def _out_touchdown(self, inp: Inputs, req: str | None) -> Outputs:
+        # (on the pad, the impact's transient settling before the vehicle's own landing)
+        if self._now - self.entered < self.s.touchdown_settle:
+            return Outputs("sink", 0.0, self._yaw_target, False, False, req)
+        return self._out_land(inp, req)
+
 
 # Dispatch by state (dicts of the methods: the step runs every plant step).
 _TRANSITIONS = {State.TAKEOFF: Sequencer._takeoff, State.OPEN: Sequencer._open,
@@ -353,7 +359,8 @@ _TRANSITIONS = {State.TAKEOFF: Sequencer._takeoff, State.OPEN: Sequencer._open,
 _OUTPUTS = {State.IDLE: Sequencer._out_climb, State.TAKEOFF: Sequencer._out_climb,
             State.OPEN: Sequencer._out_open, State.ACQUIRE: Sequencer._out_acquire,
             State.APPROACH: Sequencer._out_approach, State.ALIGN: Sequencer._out_align,
-            State.DESCEND: Sequencer._out_descend, State.FINAL: Sequencer._out_final}
+            State.DESCEND: Sequencer._out_descend, State.FINAL: Sequencer._out_final,
+            State.TOUCHDOWN: Sequencer._out_touchdown}
 _TARGET_TRANSITIONS = {State.TAKEOFF: Sequencer._target_takeoff,
                        State.OPEN: Sequencer._target_open,
                        State.APPROACH: Sequencer._target_approach,

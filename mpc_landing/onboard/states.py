@@ -87,6 +87,11 @@ class SequencerSettings:
     # EKF's height: 0.06 m, experiments/models/)
     contact_height: float = 0.02  # m
     contact_hold: float = 0.2  # s
+    # s: after the contact, sink this long before the vehicle is told to land.  An autopilot's
+    # land mode starts its trajectory from the estimated acceleration: PX4 1.17 SIH, switched
+    # at the touchdown's impact, took its upward spike (-38 m/s^2, NED) as the start and
+    # climbed to 11-12 m (3 of 75 landings, docs/results.md).  The model gives it (0: none)
+    touchdown_settle: float = 0.0
     # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
     # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; 6: FINAL's cone
     # goes around where a plain sink landed far off, ~156 times in S1's 1000 landings, and at
@@ -109,7 +114,7 @@ class SequencerSettings:
                      "acquire_fixes_time",
                      "approach_radius", "approach_hold", "go_around_time", "miss_hold",
                      "miss_floor", "contact_height", "contact_hold", "final_cone_radius",
-                     "final_cone_floor"):
+                     "final_cone_floor", "touchdown_settle"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and 0 <= v < math.inf, "finite and >= 0")
         need("search_rate", math.isfinite(self.search_rate), "finite (rad/s)")
@@ -161,7 +166,8 @@ class Outputs(NamedTuple):
     """What the sequencer asks for."""
 
     mode: str  # "climb" (vertical only), "track" (MPC over the pad), "land" (motors off),
-    # "target" (target mode: the autopilot's precision landing flies)
+    # "sink" (on the pad: level, sinking, the vehicle not yet told to land), "target"
+    # (target mode: the autopilot's precision landing flies)
     height_ref: float  # m above the pad
     yaw_offset_ref: float  # rad
     fov: bool  # impose the field-of-view constraint

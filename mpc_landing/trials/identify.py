@@ -244,7 +244,8 @@ def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "veh
                          altitude_max=s.altitude + 2.0))
     rec = fly_steps(vehicle, s)
     model, fits = fit_model(rec, s, name, source)
-    model = replace(model, contact_height=getattr(vehicle, "contact_height", None))
+    model = replace(model, contact_height=getattr(vehicle, "contact_height", None),
+                    touchdown_settle=getattr(vehicle, "touchdown_settle", 0.0))
     return model, fits, rec
 
 

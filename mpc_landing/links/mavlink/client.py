@@ -82,6 +82,13 @@ class MavlinkVehicle(LinkHealth):
     # m), the contact by height its identified model carries (VehicleModel.contact_height)
     contact_height = 0.06
 
+    @property
+    def touchdown_settle(self) -> float:
+        """s: how long the lander sinks on the pad before asking for the land mode
+        (VehicleModel.touchdown_settle): PX4's land mode, started at the impact, took its
+        acceleration spike as its trajectory's start and climbed away (1.17 SIH)."""
+        return 0.5 if self.autopilot == "px4" else 0.0
+
     def __init__(self, endpoint: str = "udpin:127.0.0.1:14540", *, camera=None,
                  source: tuple[int, int] = (1, 191), target_mode: bool = False,
                  takeoff_altitude: float = 1.0, clock: str = "wall",
@@ -334,7 +341,9 @@ class MavlinkVehicle(LinkHealth):
             # lands where it is: seen on PX4 1.17 SITL, "Landing at current position")
             self.command(*self._mode_params("precland"), wait=None)
         elif mode == "land" and self.autopilot == "px4":
-            self.command(21, 0.0, 0.0, wait=None)
+            # (NaN: the present heading and position, as MAVSDK's action.land() sends)
+            nan = float("nan")
+            self.command(21, 0.0, 0.0, 0.0, nan, nan, nan, nan, wait=None)
         else:
             self.command(*self._mode_params(mode), wait=None)
 
