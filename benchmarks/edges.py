@@ -10,11 +10,11 @@ into ``--out`` (``out/edges``, git-ignored: ``--out docs`` replaces the committe
     .venv/bin/python benchmarks/edges.py 100 2 mpc --oracle    # what the plant allows
 
 ``--oracle`` flies the same plant with the lander reading the true wind (the plant's air
-velocity as the navdata in hand sensed it, as in ``s1_budget.py``) and ideal sensing (no camera latency, drop-outs or
-outliers, 30 Hz; exact plant gain; noise-free navdata): a diagnostic only a simulation can
-run, whose edge is what the plant and the 12 deg tilt limit allow.  (Its camera latency is 0,
-so it has no latency curve.)  The figure draws the steady speed the 12 deg tilt holds against
-the drag (the identified 17.2 m/s per rad x 0.209 rad = 3.6 m/s) on the pad-speed and wind
+velocity as the navdata in hand sensed it, as in ``s1_budget.py``) and ideal sensing (no
+camera latency, drop-outs or outliers, 30 Hz; exact plant gain; noise-free navdata): a
+diagnostic only a simulation can run, whose edge is what the plant and the 12 deg tilt limit
+allow.  (Its camera latency is 0, so it has no latency curve.)  The figure draws the steady
+speed the 12 deg tilt holds against the drag (the identified 17.2 m/s per rad x 0.209 rad = 3.6 m/s) on the pad-speed and wind
 panels, and the pad filter's history (fixes later than it are refused) on the latency panel.
 """
 

@@ -90,7 +90,7 @@ class SequencerSettings:
     # s: after the contact, sink this long before the vehicle is told to land.  An autopilot's
     # land mode starts its trajectory from the estimated acceleration: PX4 1.17 SIH, switched
     # at the touchdown's impact, took its upward spike (-38 m/s^2, NED) as the start and
-    # climbed to 11-12 m (3 of 75 landings, docs/results.md).  The model gives it (0: none)
+    # climbed to 11-12 m (4 of 56 landings, docs/results.md).  The model gives it (0: none)
     touchdown_settle: float = 0.0
     # target-lost climbs and go-arounds together, >= 0.  (4: on S1's 1000 seeds 3 of the 6
     # failures at 3 had used them up by 42-55 s of 90 and land at the 4th; 6: FINAL's cone
