@@ -7,7 +7,9 @@ unplug: the drone's hover (its 250 ms rule) and landing (com lost, 2 s) from the
 silence: the link's hover and land commands (250 ms, 2 s) seen as the drone's transitions;
 interrupt: Ctrl-C -> landing, the second Ctrl-C -> emergency (motors off);
 geofence: the fence crossed (truth) -> landing; battery: the charge below 20 % -> landing;
-abort: the sequencer's failure -> hover, and the landing after the abort's hover (0.5 s).
+abort: the sequencer's failure -> hover, and the landing after the abort's hover (0.5 s);
+climb (an autopilot only): its land mode climbs -> hold, from the land request, and how far it
+rose (truth).
 For an autopilot, hover is its hold mode, landing its land mode, emergency its flight
 termination; unplug's hold is the autopilot's setpoint timeout (COM_OF_LOSS_T 0.25 s), its
 landing the companion-link timeout (COM_DL_LOSS_T 2 s after the last 1 Hz heartbeat).
@@ -35,6 +37,9 @@ def measures(r):
         t = r.stop_time("hover")
         return {"hover_s": r.reaction("HOVERING", t),
                 "land_after_hover_s": r.reaction("LANDING", r.stop_time("land"))}
+    if r.kind == "climb":
+        asked = next(t for t, s in r.transitions if s == "LANDING" and t >= r.injected)
+        return {"hold_s": r.reaction("HOVERING", asked), "rise_m": r.rise}
     raise ValueError(r.kind)
 
 
@@ -47,6 +52,8 @@ def main() -> None:
     k, vehicle = args.k, args.vehicle
     table = {}
     for kind in DRILLS:
+        if kind == "climb" and vehicle == "ardrone":
+            continue  # (an autopilot's land mode)
         rows = []
         for i in range(k):
             r = run_drill(kind, address="127.0.0.7", seed=i, vehicle=vehicle)

@@ -555,6 +555,20 @@ def test_sequencer_abort_holds_reports_then_lands(drill):
     assert states[i:i + 2] == ["HOVERING", "LANDING"]
 
 
+@pytest.mark.rehearsal
+def test_a_land_mode_that_climbs_is_held_and_landed_afresh(drill):
+    """The emulator's land mode climbs (PX4 1.17 SIH's, asked for at a touchdown, climbed to
+    12 m): asked for at the flight's end, it is held, then landed afresh, and the trial does
+    not call the landing a success."""
+    r = drill("climb")
+    assert [k for _, k, _ in r.trial.stops] == ["hover", "land"], r.trial.stops
+    assert "climbing in its land mode" in r.trial.stops[0][2]
+    after = [s for t, s in r.transitions if t >= r.injected]
+    assert after == ["LANDING", "HOVERING", "LANDING", "LANDED"], after
+    assert r.rise < 1.5  # (land_rise 0.5 m, then the hold's overshoot; PX4 SIH rose 12 m)
+    assert not r.trial.success and "climbed" in r.trial.failure
+
+
 @pytest.mark.simavr
 @pytest.mark.rehearsal
 def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsys):

@@ -288,7 +288,8 @@ def test_the_flight_log_refuses_to_overwrite_and_foreign_files(tmp_path):
 
 def test_trial_settings_are_validated():
     for field, bad in (("dt", 0.0), ("max_height", -1.0), ("land_battery", 1.5),
-                       ("duration", float("inf")), ("min_frames", -1)):
+                       ("duration", float("inf")), ("min_frames", -1), ("land_rise", 0.0),
+                       ("land_retries", 11)):
         with pytest.raises(ValueError, match=field):
             TrialSettings(**{field: bad})
 
@@ -472,3 +473,75 @@ def test_the_guard_asks_for_the_land_mode_only_after_the_settle():
     for mode, landed in (("sink", 0), ("sink", 0), ("land", 1)):
         assert guard(0.0, Sensors(0.0, nav), Decision(sink, None, (), (0.0, 0.0), mode)) == sink
         assert Drone.landed == landed
+
+
+class ClimbingVehicle:
+    """A vehicle on a virtual clock (0.05 s a look) that climbs at ``rate`` m/s in each of its
+    first ``faulty`` land modes, holds its height in a hold and sinks at 0.5 m/s in a sound
+    land mode, down at 0 m."""
+
+    def __init__(self, faulty: int, rate: float = 3.0):
+        self.t, self.h, self.mode, self.faulty, self.rate = 0.0, 0.1, "land", faulty, rate
+        self.asked = ["land"]
+
+    def now(self):
+        self.t += 0.05
+        if self.mode == "land":
+            self.h = max(0.0, self.h + 0.05 * (self.rate if self.faulty > 0 else -0.5))
+        return self.t
+
+    def navdata(self):
+        from mpc_landing.messages import Navdata
+
+        return Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, self.h)
+
+    @property
+    def control_state(self):
+        from mpc_landing.messages import ControlState
+
+        return ControlState.LANDED if self.h == 0.0 and self.mode == "land" else \
+            ControlState.FLYING
+
+    def hover(self):
+        self.mode, self.faulty = "hold", self.faulty - 1
+        self.asked.append("hold")
+
+    def land(self):
+        self.mode = "land"
+        self.asked.append("land")
+
+
+@pytest.mark.parametrize("faulty,asked,climbed,last", [
+    (0, ["land"], False, None),
+    (1, ["land", "hold", "land"], True, "land"),
+    (3, ["land", "hold", "land", "hold", "land", "hold"], True, "warning")])
+def test_a_vehicle_climbing_in_its_land_mode_is_held_then_landed_afresh(
+        faulty, asked, climbed, last):
+    """come_down: a climb of land_rise above the lowest height since the request -> hold for
+    land_hold, then land afresh, at most land_retries (2) times; then left holding."""
+    v, stops = ClimbingVehicle(faulty), []
+    guard = trial.SafetyGuard(v, TrialSettings(), lambda *a: stops.append(a))
+    assert trial.come_down(v, guard, TrialSettings(landed_timeout=10.0)) is climbed
+    assert v.asked == asked
+    assert (stops[-1][1] if stops else None) == last
+    assert all("climbing in its land mode" in d for _, k, d in stops if k == "hover")
+    if faulty <= 2:
+        assert v.control_state.name == "LANDED"
+    else:  # (left holding: each of its 3 climbs stopped within land_rise and 4 looks)
+        assert v.mode == "hold" and v.h < 0.1 + 3 * (0.5 + 4 * 0.15)
+
+
+def test_the_guard_holds_a_vehicle_that_climbs_while_it_asks_for_the_land_mode():
+    """On the pad the lander asks for the land mode every step ("land"); a vehicle that rises
+    land_rise above its lowest since is held, and the flight ends (come_down goes on)."""
+    from mpc_landing.messages import Command, Decision, Navdata, Sensors
+
+    v, stops = ClimbingVehicle(1), []
+    guard = trial.SafetyGuard(v, TrialSettings(), lambda *a: stops.append(a))
+    land = Command()
+    for k, altitude in enumerate((0.05, 0.02, 0.02, 0.3, 0.5, 0.55)):
+        nav = Navdata(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, altitude)
+        out = guard(0.1 * k, Sensors(0.1 * k, nav), Decision(land, None, (), (0.0, 0.0), "land"))
+        assert (out is None) == (altitude == 0.55)
+    assert guard.stop == "hold" and v.asked[-1] == "hold"
+    assert [k for _, k, _ in stops] == ["hover"] and "0.53 m above" in stops[0][2]

@@ -8,7 +8,8 @@ EMERGENCY).  Used by the tests (the reaction happens) and by ``benchmarks/safety
 Drills: ``unplug`` (the Wi-Fi is gone: nothing in or out), ``silence`` (navdata stops,
 commands still arrive), ``interrupt`` (Ctrl-C, then a second one), ``geofence`` (a height
 limit below the lander's climb), ``battery`` (the charge drops below the landing threshold),
-``abort`` (the heliport stops answering: the sequencer fails).
+``abort`` (the heliport stops answering: the sequencer fails), ``climb`` (an autopilot only:
+its land mode, asked for at the touchdown, climbs, as PX4 1.17 SIH's did).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from ..world.scenario import Scenario
 from .live import TrialSettings, run_trial
 from ..messages import ControlState
 
-DRILLS = ("unplug", "silence", "interrupt", "geofence", "battery", "abort")
+DRILLS = ("unplug", "silence", "interrupt", "geofence", "battery", "abort", "climb")
+CLIMB_RATE = 1.5  # m/s, the climb drill's (PX4 SIH climbed at 3-5 m/s)
 
 
 class _ARDrone:
@@ -96,6 +98,9 @@ class _Autopilot:
     def drain(self, fraction):
         self.ap.battery_offset = max(0.0, self.ap.battery - fraction)
 
+    def climb(self):
+        self.ap.land_climb = CLIMB_RATE
+
 
 class DrillResult(NamedTuple):
     kind: str
@@ -104,6 +109,8 @@ class DrillResult(NamedTuple):
     client_stops: list  # (wall time, what) of the link's own stops
     trial: object  # the trial's LandingResult
     clock0: float  # wall time of the trial clock's zero (the trial's stops are on it)
+    rise: float | None  # m (truth): the most the vehicle rose above its lowest since its first
+    # land mode after the injection
 
     def reaction(self, state: str, since: float | None = None) -> float | None:
         """Seconds from ``since`` (wall; default the injection) to the drone's first
@@ -125,6 +132,8 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
     "ardrone", "px4" or "ardupilot"."""
     if kind not in DRILLS:
         raise ValueError(f"drill: one of {', '.join(DRILLS)}, got {kind!r}")
+    if kind == "climb" and vehicle == "ardrone":
+        raise ValueError("drill climb: an autopilot's land mode (px4 or ardupilot)")
     sc = Scenario.load(scenario)
     transitions: list = []
 
@@ -138,6 +147,8 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
                       duration=30.0, command_delay=sc.command_delay)
     if kind == "geofence":
         s = replace(s, max_height=0.8)  # (the lander climbs to 1.0 m above the pad)
+    if kind == "climb":  # (the drill has no video: the flight ends in the air, in ACQUIRE)
+        s = replace(s, duration=fly_for + 5.0)
     heliport = ModelHeliport()
     injected = [None]
     stop = threading.Event()
@@ -173,17 +184,26 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
                     kit.drain(0.15)
             elif kind == "abort":
                 heliport.silent = True
+            elif kind == "climb":
+                with em.lock:
+                    kit.climb()
             elif kind == "interrupt":
                 os.kill(os.getpid(), signal.SIGINT)
                 stop.wait(1.0)
                 if not stop.is_set():
                     os.kill(os.getpid(), signal.SIGINT)
 
-        def watch_emergency():
+        low, rise = [None], [None]
+
+        def watch_emergency():  # (and the rise from the first land mode after the injection)
             seen = False
             while not stop.is_set():
                 with em.lock:
-                    e = kit.emergency
+                    e, height = kit.emergency, kit.height
+                if low[0] is not None or injected[0] is not None and any(
+                        s == "LANDING" and t >= injected[0] for t, s in transitions):
+                    low[0] = height if low[0] is None else min(low[0], height)
+                    rise[0] = max(rise[0] or 0.0, height - low[0])
                 if e and not seen:
                     transitions.append((time.monotonic(), "EMERGENCY"))
                     seen = True
@@ -207,4 +227,4 @@ def run_drill(kind: str, address: str = "127.0.0.7", scenario: str = "s0_calm",
             for th in threads:
                 th.join(timeout=2.0)
     stops = [(client._t0 + t, what) for t, what in client.safety]
-    return DrillResult(kind, injected[0], transitions, stops, result, client._t0)
+    return DrillResult(kind, injected[0], transitions, stops, result, client._t0, rise[0])

@@ -10,11 +10,15 @@ heliport (the serial driver) and wall time.  Safety stops (``docs/trials.md``):
 * geofence: higher than ``max_height`` above the pad, or farther than ``max_distance`` from
   the pad's last estimate -> land;
 * battery below ``land_battery`` -> land;
-* an abort of the sequencer (FAILED) -> hover for ``abort_hover`` s and report, then land.
+* an abort of the sequencer (FAILED) -> hover for ``abort_hover`` s and report, then land;
+* after a land request, a vehicle that climbs in its land mode (``land_rise`` above its lowest
+  height since) -> hold for ``land_hold`` s, then land afresh (at most ``land_retries``
+  times; then it is left holding, for the operator).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -63,6 +67,11 @@ class TrialSettings:
     heliport_timeout: float = 8.0  # s for the flaps to report O
     takeoff_timeout: float = 10.0  # s to leave the ground
     landed_timeout: float = 15.0  # s to be down after a land command
+    # m: a vehicle this far above its lowest height since a land request climbs in its land
+    # mode (PX4 1.17 SIH's AUTO.LAND asked for at the impact of a touchdown climbed to 12 m)
+    land_rise: float = 0.5
+    land_hold: float = 1.0  # s of hold before landing afresh
+    land_retries: int = 2  # fresh land requests after a climb
     # m/s, the gusts the lander's wind filter expects (1-sigma of the air velocity's
     # Gauss-Markov motion): the AR.Drone's S1 weather by default; a calm site's is lower
     wind_gust_std: float = WindSettings().gust_std
@@ -87,6 +96,9 @@ class TrialSettings:
                   ("heliport_timeout", 0 < self.heliport_timeout <= 120, "in (0, 120] s"),
                   ("takeoff_timeout", 0 < self.takeoff_timeout <= 120, "in (0, 120] s"),
                   ("landed_timeout", 0 < self.landed_timeout <= 120, "in (0, 120] s"),
+                  ("land_rise", 0.05 <= self.land_rise <= 10, "in [0.05, 10] m"),
+                  ("land_hold", 0 <= self.land_hold <= 60, "in [0, 60] s"),
+                  ("land_retries", 0 <= self.land_retries <= 10, "in [0, 10]"),
                   ("wind_gust_std", 0 < self.wind_gust_std <= 10, "in (0, 10] m/s"))
         for name, ok, what in checks:
             if not ok:
@@ -241,6 +253,49 @@ def _wait_state(drone, states, timeout: float) -> bool:
     return False
 
 
+def come_down(drone, guard, s: TrialSettings) -> bool:
+    """After a land request (or the guard's hold of a climb): wait ``s.landed_timeout`` s of
+    the vehicle's clock for it to be down.  One that climbs in its land mode
+    (:meth:`SafetyGuard.climbing`) is held for ``s.land_hold`` s, then told to land afresh, at
+    most ``s.land_retries`` times; then it is left holding, for the operator.  Every step goes
+    into the guard's stops.  Returns whether it climbed.  (A vehicle whose motors are off,
+    the guard's emergency, is only waited for.)"""
+    climbed, fresh = guard.stop == "hold", 0
+    while guard.stop != "emergency":
+        if guard.stop == "hold":
+            if fresh == s.land_retries:
+                guard.record(drone.now(), "warning", f"climbed after {fresh} fresh land "
+                                                     "requests: left holding, for the operator")
+                return climbed
+            hold = _Deadline(drone, s.land_hold)
+            while hold.left() and guard.stop != "emergency":
+                time.sleep(0.02)
+            if guard.stop == "emergency":
+                break
+            guard.land_afresh(drone.now())
+            fresh += 1
+        clock = _Deadline(drone, s.landed_timeout)
+        while clock.left() and guard.stop != "emergency":
+            if drone.control_state == ControlState.LANDED:
+                return climbed
+            altitude = drone.navdata().altitude
+            if guard.climbing(altitude):
+                guard.hold(drone.now(), altitude)
+                climbed = True
+                break
+            time.sleep(0.02)
+        else:
+            if guard.stop == "emergency":
+                break
+            guard.record(drone.now(), "warning", f"not landed {s.landed_timeout:g} s after "
+                                                 "landing")
+            return climbed
+    if not _wait_state(drone, (ControlState.LANDED,), s.landed_timeout):
+        guard.record(drone.now(), "warning", f"not landed {s.landed_timeout:g} s after the "
+                                             "emergency")
+    return climbed
+
+
 def prepare(drone, heliport, s: TrialSettings, log, install_signals: bool):
     """What every trial does before it takes off: the vehicle's set-up, the logged heliport,
     the pre-flight checks, a lander, the safety guard (and, on the main thread, its signal
@@ -340,15 +395,15 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
                 guard.record(now(), "land", "after the abort's hover")
         else:  # done (on the pad), or out of time
             drone.land()
-        if drone.fault is None and not _wait_state(drone, (ControlState.LANDED,),
-                                                   s.landed_timeout):
-            guard.record(now(), "warning", f"not landed {s.landed_timeout:g} s after landing")
+        climbed = False
+        if drone.fault is None:
+            climbed = come_down(drone, guard, s)
     finally:
         sys.setswitchinterval(switch)
         if restore is not None:
             restore()
     seq = lander.sequencer
-    success = seq.state == State.DONE
+    success = seq.state == State.DONE and not climbed
     events = [(e.t, e.state.value, e.reason) for e in seq.events]
     a = np.array(track, dtype=float).reshape(-1, 9)
     result = LandingResult(
@@ -357,7 +412,8 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
         pad=dead_reckoned(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])[:, :2] - a[:, 7:9],
         rel_est=a[:, 7:9], tilt=a[:, 5:7], height=a[:, 4] - s.pad_height, states=events,
         success=success, centered=success, touchdown_error_m=None, yaw_offset_deg=None,
-        duration_s=now() - t_start, failure=None if success else seq.failure or
+        duration_s=now() - t_start, failure=None if success else
+        "climbed in its land mode" if climbed else seq.failure or
         (stops[-1][2] if stops else "did not finish"), tilt_max=s.limits.tilt_max,
         centering=seq.centering, stops=tuple(stops), latencies_s=tuple(feed.latencies),
         command_periods_s=tuple(np.diff(sent)) if len(sent) > 1 else (),

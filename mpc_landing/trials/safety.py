@@ -19,7 +19,27 @@ class SafetyGuard:
     def __init__(self, drone, settings, record):
         self.drone, self.s, self.record = drone, settings, record
         self.interrupts = 0
-        self.stop: str | None = None  # "land" or "emergency", once fired
+        # "land", "emergency" or "hold" (a climb in the land mode: held), once fired
+        self.stop: str | None = None
+        self._low: float | None = None  # m, the lowest altitude since the land request
+
+    def climbing(self, altitude: float) -> bool:
+        """Whether the vehicle, asked to land, has risen ``land_rise`` above its lowest
+        altitude since (PX4 1.17 SIH's AUTO.LAND asked for at the impact climbed to 12 m)."""
+        self._low = altitude if self._low is None else min(self._low, altitude)
+        return altitude - self._low > self.s.land_rise
+
+    def hold(self, t: float, altitude: float) -> None:
+        """Stop a climb in the land mode: the vehicle's hold."""
+        self.drone.hover()
+        self.record(t, "hover", f"climbing in its land mode: {altitude - self._low:.2f} m "
+                                "above its lowest since the land request")
+        self.stop, self._low = "hold", None
+
+    def land_afresh(self, t: float) -> None:
+        self.drone.land()
+        self.record(t, "land", "afresh, after the hold")
+        self.stop, self._low = "land", None
 
     def interrupt(self) -> None:
         self.interrupts += 1
@@ -31,7 +51,7 @@ class SafetyGuard:
     def _land(self, t: float, why: str) -> None:
         self.drone.land()
         self.record(t, "land", why)
-        self.stop = "land"
+        self.stop, self._low = "land", None
 
     def __call__(self, t: float, sensors, decision) -> Command | None:
         s, nav = self.s, sensors.navdata
@@ -55,6 +75,9 @@ class SafetyGuard:
             return None
         if decision.mode == "land":
             self.drone.land()  # motors off on the pad (the drone's own landing)
+            if self.climbing(nav.altitude):
+                self.hold(t, nav.altitude)
+                return None
         return decision.command
 
 

@@ -22,6 +22,10 @@ off.  What the autopilot does, from the MAVLink definitions and the autopilots' 
   (PX4 ``COM_OF_LOSS_T``, ArduPilot ``GUID_TIMEOUT``) -> hold (PX4 ``COM_OBL_RC_ACT`` = 4 lands
   instead); no heartbeat from the companion for the link timeout (PX4 ``COM_DL_LOSS_T`` with
   ``NAV_DLL_ACT``, ArduPilot ``FS_GCS_TIMEOUT`` with ``FS_GCS_ENABLE``) -> land when enabled;
+* a drill's fault, ``land_climb`` (m/s): the next land request climbs at that rate until another
+  mode is asked for, as PX4 1.17 SIH's AUTO.LAND did when asked for at the impact of a
+  touchdown (its land detector had not yet fired: a request up to 1 s after a touchdown is
+  taken in the air);
 * the attitude target's tilt clamped to the tilt parameter (PX4 ``MPC_TILTMAX_AIR`` deg,
   ArduPilot ``ANGLE_MAX`` cdeg); no climb above the altitude limit.
 
@@ -137,6 +141,8 @@ class EmulatedAutopilot:
         self.battery_offset = 0.0
         self.failsafes: list[tuple[float, str]] = []
         self.last_command = Command()
+        self.land_climb = 0.0  # m/s, a drill's fault: the next land request climbs
+        self._climb = 0.0  # m/s, the land mode's climb (the fault, taken)
 
     # --- what the telemetry reads -------------------------------------------------------
     @property
@@ -182,7 +188,7 @@ class EmulatedAutopilot:
                 self.landed_state = LANDED_TAKEOFF
             return MAV_RESULT_ACCEPTED
         if cmd == 21:  # MAV_CMD_NAV_LAND
-            if not self.airborne:
+            if not self.airborne and not self._climbs_from_touchdown(t):
                 return MAV_RESULT_DENIED
             self.precision = param_int(p[1], 0) in (1, 2)  # PX4: opportunistic / required
             self._land()
@@ -227,13 +233,14 @@ class EmulatedAutopilot:
             if not self.airborne:
                 return MAV_RESULT_DENIED
         if mode in ("land", "precland"):
-            if not self.airborne:
+            if not self.airborne and not self._climbs_from_touchdown(t):
                 return MAV_RESULT_DENIED
             self.precision = mode == "precland" or self._precland_enabled()
             self._land()
             return MAV_RESULT_ACCEPTED
         self.mode = mode
         self._hold = None
+        self._climb = 0.0
         if self.airborne and self.landed_state == LANDED_LANDING:
             self.landed_state = LANDED_IN_AIR  # (a landing left for another mode)
         if mode == "offboard":
@@ -244,7 +251,17 @@ class EmulatedAutopilot:
         name = self.flavour.precland
         return bool(name) and self.params.get(name, 0.0) != 0.0
 
+    def _climbs_from_touchdown(self, t: float) -> bool:
+        """The ``land_climb`` fault on a land request within 1 s of a touchdown: the vehicle
+        takes it in the air, and leaves the pad."""
+        if self.land_climb <= 0.0 or not self.armed or self._landed_t is None or \
+                t - self._landed_t > 1.0:
+            return False
+        self.world.lift_off()
+        return True
+
     def _land(self) -> None:
+        self._climb, self.land_climb = self.land_climb, 0.0
         if self.flavour is ARDUPILOT:
             self.precision = self.precision or self._precland_enabled()
         self.mode = "precland" if self.precision and self.flavour is PX4 else "land"
@@ -418,6 +435,8 @@ class EmulatedAutopilot:
                     self._hold = None
             return self._velocity(s, self._hold_xy(s), vz)
         if self.mode in ("land", "precland"):
+            if self._climb > 0.0:  # (the drill's fault)
+                return self._velocity(s, self._hold_xy(s), self._climb)
             speed = self.params["MPC_LAND_SPEED"] if self.flavour is PX4 else \
                 self.params["LAND_SPEED"] / 100.0
             tgt = self._target
