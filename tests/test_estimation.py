@@ -140,6 +140,35 @@ def test_tracks_a_constant_velocity_pad():
     assert est.status == "tracking"
 
 
+@pytest.mark.parametrize("bias_std", [0.0, 0.17])
+def test_a_forgotten_velocity_is_unknown_again_and_relearnt(bias_std):
+    """forget_velocity (a latency switch: the fixes it was learnt from were cast wrongly): the
+    pad's velocity 0 with the re-initialisation's variance, uncorrelated, the position and its
+    variance kept; the next fixes learn the velocity again."""
+    rng = np.random.default_rng(3)
+    v_pad, r0 = np.array([0.5, -0.2]), np.array([1.0, 0.5])
+    est = PadEstimator(EstimatorSettings(odometry_bias_std=bias_std))
+    k = 0
+    for k in range(1, 301):
+        est.predict(k * DT, (0.0, 0.0), 0.0)
+        if k % 2 == 0:
+            est.update_camera(_fix(k * DT, r0 + v_pad * k * DT, 0.03, rng, psi=0.3))
+    x0, P0 = est.x, est.P
+    est.forget_velocity()
+    x, P = est.x, est.P
+    iv = EstimatorSettings().init_velocity_std ** 2
+    assert np.all(x[2:4] == 0.0) and np.allclose(np.diag(P)[2:4], iv)
+    others = [i for i in range(len(x)) if i not in (2, 3)]
+    assert np.all(P[2:4][:, others] == 0.0) and np.all(P[others][:, 2:4] == 0.0)
+    np.testing.assert_array_equal(x[others], x0[others])
+    np.testing.assert_array_equal(P[np.ix_(others, others)], P0[np.ix_(others, others)])
+    for k in range(301, 451):
+        est.predict(k * DT, (0.0, 0.0), 0.0)
+        if k % 2 == 0:
+            est.update_camera(_fix(k * DT, r0 + v_pad * k * DT, 0.03, rng, psi=0.3))
+    assert np.linalg.norm(est.x[2:4] - v_pad) < 0.1
+
+
 def test_a_turning_pad_is_tracked_without_lag():
     """A pad on S2's circle (1.5 m/s, 0.15 rad/s): its velocity turns with the estimated yaw
     rate (the coordinated turn), so the estimate keeps up with it.  As random walks the

@@ -87,3 +87,21 @@ def test_a_late_camera_costs_the_landing_unless_the_lander_searches_its_latency(
     from mpc_landing.world.camera import SimCamera
 
     assert loop.SimCamera is SimCamera and loop.LanderSettings is LanderSettings
+
+
+def test_a_latency_switch_forgets_the_pads_velocity_learnt_from_wrong_casts():
+    """S0 seed 0, the camera 0.4 s late: the search switches to 0.35 s on the 40th fix, and the
+    pad is lost at once.  The velocity learnt from the 39 wrongly cast fixes, extrapolated,
+    led the search away (30 s in ACQUIRE); forgotten at the switch, the drone finds the pad
+    again and lands (benchmarks/latency_mismatch.py --search: 0.4 s, 42 -> 60 / 100)."""
+    from mpc_landing.onboard.estimation import PadEstimator
+
+    forget = PadEstimator.forget_velocity
+    try:
+        PadEstimator.forget_velocity = lambda self: None
+        ok, _, where = _landing(0.4, True, 0)
+        assert not ok and where == "acquire"
+    finally:
+        PadEstimator.forget_velocity = forget
+    ok, err, _ = _landing(0.4, True, 0)
+    assert ok and err < 0.05

@@ -339,6 +339,29 @@ class PadEstimator:
         self.initialised = True
         self._hist.append(_Record(t, self.mean, self._p))
 
+    def forget_velocity(self) -> None:
+        """The pad's velocity starts unknown again (its mean 0, its variance the
+        re-initialisation's, uncorrelated), from now: the fixes it was learnt from were cast
+        with a latency found wrong (:mod:`.latency`).  The position, which the next fixes
+        correct, is kept."""
+        if not self.initialised:
+            return
+        iv = self.settings.init_velocity_std ** 2
+        x = list(self.mean)
+        x[2] = x[3] = 0.0
+        if self.biased:
+            P = self._p.copy()
+            P[2:4, :] = 0.0
+            P[:, 2:4] = 0.0
+            P[2, 2] = P[3, 3] = iv
+        else:
+            a0, a1, a2, _, _, _, _, _, _, _, y0, y1, y2 = self._p
+            P = (a0, a1, a2, 0.0, 0.0, 0.0, 0.0, iv, 0.0, iv, y0, y1, y2)
+        self.mean, self._p = tuple(x), P
+        self._velocities.clear()  # (the velocity unknown: the process noise at its level)
+        self._accel_std = self.settings.pad_accel_std
+        self._hist = deque([_Record(self.t, self.mean, self._p)])  # (older fixes: too old)
+
     @property
     def lost(self) -> bool:
         """No fix yet, or none for ``lost_after_max``, or none for ``lost_after`` and the

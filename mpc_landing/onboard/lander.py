@@ -180,7 +180,10 @@ class Lander:
             r = m.r  # (pad - drone, world)
             points.append((x + r[0], y + r[1]))
             casts.append(m)
+        before = self.latency.extra
         c = self.latency.observe(fix.t, points)
+        if c != before:  # (the pad's velocity was learnt from fixes cast wrongly)
+            self.estimator.forget_velocity()
         m = casts[self.latency.extras.index(c)]
         if m is None:  # (the chosen one reaches back beyond the navdata kept)
             return self._cast(fix._replace(t=fix.t - c), self._record_at(fix.t - c)[1])
