@@ -545,3 +545,18 @@ def test_the_guard_holds_a_vehicle_that_climbs_while_it_asks_for_the_land_mode()
         assert (out is None) == (altitude == 0.55)
     assert guard.stop == "hold" and v.asked[-1] == "hold"
     assert [k for _, k, _ in stops] == ["hover"] and "0.53 m above" in stops[0][2]
+
+
+def test_the_cli_geofence_default_is_the_trials_and_clears_the_search():
+    """`fly --max-height`'s default is TrialSettings.max_height, above the sequencer's highest
+    search with room for an autopilot's overshoot (PX4 overshot a 3 m fence by 0.18 m)."""
+    import argparse
+
+    from mpc_landing.cli.drone import _trial_options
+    from mpc_landing.onboard.states import SequencerSettings
+
+    p = argparse.ArgumentParser()
+    _trial_options(p)
+    args, _ = p.parse_known_args([])
+    assert args.max_height == TrialSettings().max_height
+    assert TrialSettings().max_height >= SequencerSettings().max_search_height + 0.5

@@ -340,8 +340,9 @@ def _trial_options(p) -> None:
 
     p.add_argument("--controller", default="mpc", choices=tuple(CONTROLLERS),
                    help="the landing controller")
-    p.add_argument("--max-height", type=number(0, 100, "m"), default=3.0,
-                   help="geofence: land when higher above the pad (m)")
+    p.add_argument("--max-height", type=number(0, 100, "m"), default=3.5,
+                   help="geofence: land when higher above the pad (m; the search climbs to "
+                        "2.85 m)")
     p.add_argument("--max-distance", type=number(0, 1000, "m"), default=4.0,
                    help="geofence: land when farther from the pad's estimate (m)")
     p.add_argument("--land-battery", type=number(0, 1, low_open=False), default=0.2,

@@ -60,7 +60,9 @@ class TrialSettings:
     min_frames: int = 5  # frames decoded in the pre-flight window
     min_battery: float = 0.3  # fraction, pre-flight
     land_battery: float = 0.2  # fraction: below it in flight, land
-    max_height: float = 3.0  # m above the pad: higher, land
+    # m above the pad: higher, land (the search climbs to 2.85 m: at 3 m PX4's height loop
+    # overshot the fence in 8 of 20 SITL landings, and the PX4 emulator's in 2 of 10)
+    max_height: float = 3.5
     max_distance: float = 4.0  # m from the pad's last estimate: farther, land
     abort_hover: float = 5.0  # s of hover after a sequencer abort before landing
     preflight_window: float = 1.0  # s

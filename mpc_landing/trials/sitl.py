@@ -148,9 +148,6 @@ def rehearse_sitl(vehicle: str, scenario_path, seed: int = 0, controller: str = 
     # the take-off up to 20 s: PX4 SIH spun its motors up for 6 s before it left the ground)
     s = replace(s, controller=controller, pad_height=0.0, mode=mode, min_frames=0,
                 takeoff_timeout=max(s.takeoff_timeout, 20.0),
-                # (the search flies up to 2.85 m: a 3 m fence left PX4's height loop 0.15 m
-                # of overshoot: 8 of 20 PX4 MPC landings tripped it)
-                max_height=max(s.max_height, 3.5),
                 command_delay=sc.command_delay if model is None else model.delay,
                 **({} if model is None else {"model": model}))
     proc = SitlProcess(vehicle, sitl, speedup, instance, sitl_params(vehicle, sc))
