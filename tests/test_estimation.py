@@ -143,8 +143,8 @@ def test_tracks_a_constant_velocity_pad():
 @pytest.mark.parametrize("bias_std", [0.0, 0.17])
 def test_a_forgotten_velocity_is_unknown_again_and_relearnt(bias_std):
     """forget_velocity (a latency switch: the fixes it was learnt from were cast wrongly): the
-    pad's velocity 0 with the re-initialisation's variance, uncorrelated, the position and its
-    variance kept; the next fixes learn the velocity again."""
+    pad's velocity the one given, with the re-initialisation's variance, uncorrelated; the
+    position and its variance kept; the next fixes learn the velocity again."""
     rng = np.random.default_rng(3)
     v_pad, r0 = np.array([0.5, -0.2]), np.array([1.0, 0.5])
     est = PadEstimator(EstimatorSettings(odometry_bias_std=bias_std))
@@ -154,10 +154,10 @@ def test_a_forgotten_velocity_is_unknown_again_and_relearnt(bias_std):
         if k % 2 == 0:
             est.update_camera(_fix(k * DT, r0 + v_pad * k * DT, 0.03, rng, psi=0.3))
     x0, P0 = est.x, est.P
-    est.forget_velocity()
+    est.forget_velocity((0.1, 0.2))
     x, P = est.x, est.P
     iv = EstimatorSettings().init_velocity_std ** 2
-    assert np.all(x[2:4] == 0.0) and np.allclose(np.diag(P)[2:4], iv)
+    assert tuple(x[2:4]) == (0.1, 0.2) and np.allclose(np.diag(P)[2:4], iv)
     others = [i for i in range(len(x)) if i not in (2, 3)]
     assert np.all(P[2:4][:, others] == 0.0) and np.all(P[others][:, 2:4] == 0.0)
     np.testing.assert_array_equal(x[others], x0[others])

@@ -89,19 +89,37 @@ def test_a_late_camera_costs_the_landing_unless_the_lander_searches_its_latency(
     assert loop.SimCamera is SimCamera and loop.LanderSettings is LanderSettings
 
 
-def test_a_latency_switch_forgets_the_pads_velocity_learnt_from_wrong_casts():
-    """S0 seed 0, the camera 0.4 s late: the search switches to 0.35 s on the 40th fix, and the
-    pad is lost at once.  The velocity learnt from the 39 wrongly cast fixes, extrapolated,
-    led the search away (30 s in ACQUIRE); forgotten at the switch, the drone finds the pad
-    again and lands (benchmarks/latency_mismatch.py --search: 0.4 s, 42 -> 60 / 100)."""
+@pytest.mark.parametrize("seed,what", [(0, "a switch on the 40th fix, the pad lost at once"),
+                                       (6, "the pad lost after 13 fixes, the search unsettled")])
+def test_the_pads_velocity_learnt_from_wrong_casts_is_the_searchs_best_tracks(seed, what):
+    """S0, the camera 0.4 s late: the velocity learnt from fixes cast with a latency found
+    wrong (or not yet found), extrapolated once the pad was lost, led the search away (30 s in
+    ACQUIRE).  Taken from the search's best track instead, the drone finds the pad again and
+    lands (benchmarks/latency_mismatch.py --search: 0.4 s, 42 -> 82 / 100)."""
     from mpc_landing.onboard.estimation import PadEstimator
 
     forget = PadEstimator.forget_velocity
     try:
-        PadEstimator.forget_velocity = lambda self: None
-        ok, _, where = _landing(0.4, True, 0)
-        assert not ok and where == "acquire"
+        PadEstimator.forget_velocity = lambda self, v=(0.0, 0.0): None
+        ok, _, where = _landing(0.4, True, seed)
+        assert not ok and where == "acquire", what
     finally:
         PadEstimator.forget_velocity = forget
-    ok, err, _ = _landing(0.4, True, 0)
-    assert ok and err < 0.05
+    ok, err, _ = _landing(0.4, True, seed)
+    assert ok and err < 0.05, what
+
+
+@pytest.mark.parametrize("true_extra", [0.0, 0.3])
+def test_the_best_track_gives_the_pads_velocity_before_the_search_settles(true_extra):
+    """track_velocity: the slope of the best candidate's track, the pad's own velocity,
+    within 0.05 m/s after 20 fixes (unsettled: the search needs 30), and after 200."""
+    v = (0.4, -0.2)
+    search = LatencySearch(default_extras())
+    assert search.track_velocity() is None
+    for k, (t, pts) in enumerate(_fixes(true_extra, n=200, pad_velocity=v)):
+        search.observe(t, pts)
+        if k == 19:
+            assert not search.settled
+            assert np.allclose(search.track_velocity(), v, atol=0.05)
+    assert search.settled
+    assert np.allclose(search.track_velocity(), v, atol=0.05)

@@ -339,16 +339,16 @@ class PadEstimator:
         self.initialised = True
         self._hist.append(_Record(t, self.mean, self._p))
 
-    def forget_velocity(self) -> None:
-        """The pad's velocity starts unknown again (its mean 0, its variance the
-        re-initialisation's, uncorrelated), from now: the fixes it was learnt from were cast
-        with a latency found wrong (:mod:`.latency`).  The position, which the next fixes
-        correct, is kept."""
+    def forget_velocity(self, v=(0.0, 0.0)) -> None:
+        """The pad's velocity starts unknown again, from now: its mean ``v`` (m/s, world), its
+        variance the re-initialisation's, uncorrelated.  The fixes it was learnt from were
+        cast with a latency found wrong, or not yet found (:mod:`.latency`).  The position,
+        which the next fixes correct, is kept."""
         if not self.initialised:
             return
         iv = self.settings.init_velocity_std ** 2
         x = list(self.mean)
-        x[2] = x[3] = 0.0
+        x[2], x[3] = float(v[0]), float(v[1])
         if self.biased:
             P = self._p.copy()
             P[2:4, :] = 0.0

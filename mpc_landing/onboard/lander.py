@@ -137,6 +137,7 @@ class Lander:
         self._nav: deque[tuple[float, Navdata, float, float]] = deque()
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
         self.latency = LatencySearch(s.latency_search) if s.latency_search else None
+        self._was_lost = False  # (the pad filter lost after a fix, at the last step)
 
     @property
     def done(self) -> bool:
@@ -166,6 +167,10 @@ class Lander:
         return fix_to_measurement(fix, s.camera, max(nv.altitude - s.pad_height, 0.05),
                                   nv.roll, nv.pitch, nv.yaw, attitude_std=s.model.attitude_std)
 
+    def _velocity_from_search(self) -> None:
+        """The pad filter's velocity from the latency search's best track (0 without one)."""
+        self.estimator.forget_velocity(self.latency.track_velocity() or (0.0, 0.0))
+
     def _cast_searched(self, fix):
         """``fix`` cast at the extra latency the search chooses on it (it scores every
         candidate's cast; the chosen one's is the measurement)."""
@@ -183,7 +188,7 @@ class Lander:
         before = self.latency.extra
         c = self.latency.observe(fix.t, points)
         if c != before:  # (the pad's velocity was learnt from fixes cast wrongly)
-            self.estimator.forget_velocity()
+            self._velocity_from_search()
         m = casts[self.latency.extras.index(c)]
         if m is None:  # (the chosen one reaches back beyond the navdata kept)
             return self._cast(fix._replace(t=fix.t - c), self._record_at(fix.t - c)[1])
@@ -212,6 +217,13 @@ class Lander:
         for fix in sensors.fixes:
             est.update_camera(self._cast(fix, self._record_at(fix.t)[1]) if self.latency is None
                               else self._cast_searched(fix))
+        if self.latency is not None:
+            # (the pad lost before the search has settled: the velocity learnt from fixes of a
+            # latency not yet found is the search's best track's, not the filter's)
+            lost = est.initialised and est.lost and est.last_accepted is not None
+            if lost and not self._was_lost and not self.latency.settled:
+                self._velocity_from_search()
+            self._was_lost = lost
         for odo in sensors.robot_odometry:
             est.update_robot_odometry(odo.t, odo.velocity)
 

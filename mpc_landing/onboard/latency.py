@@ -98,6 +98,31 @@ class LatencySearch:
         return self.extra
 
 
+    @property
+    def settled(self) -> bool:
+        """Whether the choice has stood for ``warmup`` fixes (since the start or its last
+        move)."""
+        return self._n >= self.warmup
+
+    def track_velocity(self) -> tuple[float, float] | None:
+        """The pad's world velocity (m/s) by the best candidate's track so far: the slope of
+        the line fitted to its last ``window`` points (the chosen one's, or while the choice
+        is unsettled the one with the least mean residual against it); None before 3 points."""
+        ks = [i for i, tr in enumerate(self._track) if len(tr) >= 3]
+        if not ks:
+            return None
+        k = self._chosen if self._n == 0 and self._chosen in ks else \
+            min(ks, key=self._s.__getitem__)
+        tr = self._track[k]
+        n = len(tr)
+        mt, mx, my = (sum(q[i] for q in tr) / n for i in range(3))
+        stt = sum((q[0] - mt) ** 2 for q in tr)
+        if stt <= 0.0:
+            return None
+        return (sum((q[0] - mt) * (q[1] - mx) for q in tr) / stt,
+                sum((q[0] - mt) * (q[2] - my) for q in tr) / stt)
+
+
 def default_extras(step: float = 0.05, largest: float = 0.5) -> tuple[float, ...]:
     """0, 0.05, ..., 0.5 s."""
     n = int(math.floor(largest / step + 1e-9))
