@@ -14,8 +14,9 @@ velocity as the navdata in hand sensed it, as in ``s1_budget.py``) and ideal sen
 camera latency, drop-outs or outliers, 30 Hz; exact plant gain; noise-free navdata): a
 diagnostic only a simulation can run, whose edge is what the plant and the 12 deg tilt limit
 allow.  (Its camera latency is 0, so it has no latency curve.)  The figure draws the steady
-speed the 12 deg tilt holds against the drag (the identified 17.2 m/s per rad x 0.209 rad = 3.6 m/s) on the pad-speed and wind
-panels, and the pad filter's history (fixes later than it are refused) on the latency panel.
+speed the 12 deg tilt holds against the drag (the identified 17.2 m/s per rad x 0.209 rad =
+3.6 m/s) on the pad-speed and wind panels, and the pad filter's history (fixes later than it
+are refused) on the latency panel.
 """
 
 from __future__ import annotations

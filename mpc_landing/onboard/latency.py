@@ -53,17 +53,11 @@ class LatencySearch:
         if tr and tc - tr[-1][0] > self.max_gap:
             tr.clear()
         res = None
-        if len(tr) >= 3:  # the line fitted to the track so far, at tc
-            n = len(tr)
-            mt = sum(q[0] for q in tr) / n
-            mx = sum(q[1] for q in tr) / n
-            my = sum(q[2] for q in tr) / n
-            stt = sum((q[0] - mt) ** 2 for q in tr)
-            if stt > 0.0:
-                bx = sum((q[0] - mt) * (q[1] - mx) for q in tr) / stt
-                by = sum((q[0] - mt) * (q[2] - my) for q in tr) / stt
-                ex, ey = p[0] - mx - bx * (tc - mt), p[1] - my - by * (tc - mt)
-                res = min(ex * ex + ey * ey, self.clip2)
+        line = _line(tr)  # (the line fitted to the track so far, at tc)
+        if line is not None:
+            mt, mx, my, bx, by = line
+            ex, ey = p[0] - mx - bx * (tc - mt), p[1] - my - by * (tc - mt)
+            res = min(ex * ex + ey * ey, self.clip2)
         tr.append((tc, p[0], p[1]))
         if len(tr) > self.window:
             del tr[0]
@@ -97,7 +91,6 @@ class LatencySearch:
                     break
         return self.extra
 
-
     @property
     def settled(self) -> bool:
         """Whether the choice has stood for ``warmup`` fixes (since the start or its last
@@ -113,14 +106,24 @@ class LatencySearch:
             return None
         k = self._chosen if self._n == 0 and self._chosen in ks else \
             min(ks, key=self._s.__getitem__)
-        tr = self._track[k]
-        n = len(tr)
-        mt, mx, my = (sum(q[i] for q in tr) / n for i in range(3))
-        stt = sum((q[0] - mt) ** 2 for q in tr)
-        if stt <= 0.0:
-            return None
-        return (sum((q[0] - mt) * (q[1] - mx) for q in tr) / stt,
-                sum((q[0] - mt) * (q[2] - my) for q in tr) / stt)
+        line = _line(self._track[k])
+        return None if line is None else line[3:]
+
+
+def _line(tr: list) -> tuple[float, float, float, float, float] | None:
+    """The least-squares line through the track's ``(t, x, y)`` points: the means
+    ``(t, x, y)`` and the slopes ``(x, y)`` per second; None below 3 points or at one time."""
+    n = len(tr)
+    if n < 3:
+        return None
+    mt = sum(q[0] for q in tr) / n
+    mx = sum(q[1] for q in tr) / n
+    my = sum(q[2] for q in tr) / n
+    stt = sum((q[0] - mt) ** 2 for q in tr)
+    if stt <= 0.0:
+        return None
+    return (mt, mx, my, sum((q[0] - mt) * (q[1] - mx) for q in tr) / stt,
+            sum((q[0] - mt) * (q[2] - my) for q in tr) / stt)
 
 
 def default_extras(step: float = 0.05, largest: float = 0.5) -> tuple[float, ...]:
