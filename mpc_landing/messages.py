@@ -32,6 +32,9 @@ class ControlState(IntEnum):
     LOOPING = 9
 
 
+ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)  # the states of a vehicle at rest
+
+
 class Command(NamedTuple):
     """Command to the drone, REP-103, SI: the AR.Drone's four pilot inputs."""
 

@@ -21,7 +21,7 @@ from mpc_landing.messages import Command, ControlState, Limits, Navdata
 from mpc_landing.world.emulators.autopilot import EmulatedAutopilot
 from mpc_landing.links.mavlink.client import MavlinkVehicle
 from mpc_landing.world.emulators.mavlink import MavlinkEmulator
-from mpc_landing.protocols.mavlink import parse_endpoint
+from mpc_landing.protocols.mavlink import MavlinkError, parse_endpoint
 from mpc_landing.links.robot import RobotLinkError, decode
 
 pymavlink = pytest.importorskip("pymavlink")
@@ -569,6 +569,42 @@ def test_a_land_mode_that_climbs_is_held_and_landed_afresh(drill):
     assert not r.trial.success and "climbed" in r.trial.failure
 
 
+@pytest.mark.rehearsal
+def test_identify_takes_off_again_after_a_take_off_that_disarms(capsys):
+    """PX4 1.17 SIH once hopped at its take-off and disarmed ("Disarmed by landing") on a
+    loaded CI machine: the identification's climb takes off again, a bounded number of times,
+    and says so; one that disarms every time ends in one clear error."""
+    from mpc_landing.trials.identify import IdentifyError, climb_to
+
+    ap, em = _emulator(address="127.0.0.28", port=14640, peer=14641)
+    v = MavlinkVehicle("udpin:127.0.0.1:14641")
+    try:
+        v.connect(5.0)
+        ap.params["COM_DISARM_LAND"] = 0.3  # (PX4's default 2 s: a shorter test)
+        ap.takeoff_hops = 2
+        with pytest.raises(IdentifyError, match="disarmed on the ground in each of its 1 "):
+            climb_to(v, 1.0, time.monotonic() + 30.0, attempts=1)
+        assert ap.takeoff_hops == 1 and not ap.airborne
+        ap.arming_refusals = 1  # (a first refusal is the caller's to see)
+        with pytest.raises(MavlinkError, match="refused arming"):
+            climb_to(v, 1.0, time.monotonic() + 30.0)
+
+        def refuse_after_the_hop():  # (a retry's refusals are asked again, each second)
+            if _until(lambda: ap.takeoff_hops == 0 and not ap.armed, 20.0):
+                ap.arming_refusals = 2
+        watcher = threading.Thread(target=refuse_after_the_hop, daemon=True)
+        watcher.start()
+        assert climb_to(v, 1.0, time.monotonic() + 30.0) == 2
+        watcher.join(1.0)
+        assert ap.arming_refusals == 0
+        assert v.navdata().altitude >= 0.9 and v.armed and ap.takeoff_hops == 0
+        err = capsys.readouterr().err
+        assert "during take-off 1 of 1" in err and "during take-off 1 of 3" in err
+    finally:
+        v.close()
+        em.stop()
+
+
 @pytest.mark.simavr
 @pytest.mark.rehearsal
 def test_fly_command_lands_the_px4_emulator_on_the_simulated_mcu(tmp_path, capsys):
@@ -642,8 +678,6 @@ def test_capture_camera_turns_a_video_file_into_fixes(tmp_path):
 
 
 def test_connect_without_a_vehicle_names_what_is_missing():
-    from mpc_landing.protocols.mavlink import MavlinkError
-
     t0 = time.monotonic()
     with pytest.raises(MavlinkError, match="no PX4 or ArduPilot heartbeat"):
         MavlinkVehicle("udpin:127.0.0.1:14632").connect(0.5)

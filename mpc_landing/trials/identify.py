@@ -13,13 +13,14 @@ pitch, roll, vertical speed, yaw rate.  On a real vehicle fly it with room aroun
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
 
-from ..messages import Command, ControlState, Limits
+from ..messages import ON_GROUND, Command, Limits
 from ..model import THESIS_TS, VehicleModel
 from ..units import MM_PER_M, pitch_to_navdata, roll_to_navdata
 from .wallclock import loop_clock
@@ -27,6 +28,9 @@ from .wallclock import loop_clock
 
 class IdentifyError(RuntimeError):
     pass
+
+
+TAKEOFF_ATTEMPTS = 3
 
 
 @dataclass(frozen=True)
@@ -79,19 +83,50 @@ class StepRecord(NamedTuple):
     yaw: np.ndarray | None = None  # rad, ENU (the navdata's)
 
 
+def climb_to(vehicle, altitude: float, deadline: float,
+             attempts: int = TAKEOFF_ATTEMPTS) -> int:
+    """Take off to ``altitude`` (m) and wait for 90 % of it, by ``deadline`` (monotonic s).
+    A take-off that ends disarmed (PX4 1.17 SIH once hopped and disarmed on a loaded CI
+    machine: "Landing detected", "Disarmed by landing") is flown again, ``attempts`` in all;
+    an arming refused on a retry (its pre-arm checks failing again) is asked for again each
+    second.  Returns the attempts taken."""
+    from ..protocols.mavlink import MavlinkError
+
+    vehicle.takeoff_altitude = altitude
+    for attempt in range(1, attempts + 1):
+        while True:
+            try:
+                vehicle.takeoff()
+                break
+            except MavlinkError:
+                if attempt == 1 or time.monotonic() > deadline:
+                    raise
+                time.sleep(1.0)
+        armed = False
+        while vehicle.navdata().altitude < 0.9 * altitude:
+            if time.monotonic() > deadline or vehicle.fault is not None:
+                vehicle.land()
+                raise IdentifyError(f"the vehicle did not climb to {altitude:g} m "
+                                    f"({vehicle.fault or 'timeout'})")
+            now_armed = getattr(vehicle, "armed", True)
+            if armed and not now_armed and vehicle.control_state in ON_GROUND:
+                break  # (disarmed on the ground: its take-off ended)
+            armed = armed or now_armed
+            time.sleep(0.02)
+        else:
+            return attempt
+        print(f"identify: the vehicle disarmed on the ground during take-off {attempt} of "
+              f"{attempts}", file=sys.stderr, flush=True)
+    raise IdentifyError(f"the vehicle disarmed on the ground in each of its {attempts} "
+                        f"take-offs")
+
+
 def fly_steps(vehicle, s: IdentifySettings = IdentifySettings(), timeout: float = 120.0
               ) -> StepRecord:
     """Take off, fly :meth:`IdentifySettings.plan` offboard, land; the record.  ``vehicle``:
     a connected, set-up :class:`~mpc_landing.links.mavlink.client.MavlinkVehicle`."""
-    vehicle.takeoff_altitude = s.altitude
-    vehicle.takeoff()
     deadline = time.monotonic() + timeout
-    while vehicle.navdata().altitude < 0.9 * s.altitude:
-        if time.monotonic() > deadline or vehicle.fault is not None:
-            vehicle.land()
-            raise IdentifyError(f"the vehicle did not climb to {s.altitude:g} m "
-                                f"({vehicle.fault or 'timeout'})")
-        time.sleep(0.02)
+    climb_to(vehicle, s.altitude, deadline)
     clock = loop_clock(s.dt, vehicle)
     rows, k = [], 0
     try:
@@ -236,7 +271,7 @@ def attitude_error(rec: StepRecord, truth: np.ndarray) -> float:
 def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "vehicle",
              source: str = "mpc-landing identify") -> tuple:
     """Set up ``vehicle``, fly the steps, fit: ``(model, fits, record)``."""
-    if vehicle.control_state not in (ControlState.LANDED, ControlState.DEFAULT):
+    if vehicle.control_state not in ON_GROUND:
         raise IdentifyError(f"the vehicle is {vehicle.control_state.name.lower()}, not landed")
     vehicle.setup(Limits(tilt_max=max(Limits().tilt_max, 1.5 * s.tilt),
                          vz_max=max(Limits().vz_max, 1.5 * s.vz),

@@ -32,7 +32,7 @@ from ..onboard.lander import MODES, Lander, LanderSettings
 from ..onboard.latency import LatencySearch, default_extras
 from ..onboard.wind import WindSettings
 from ..onboard.sequencer import State
-from ..messages import ControlState, Limits
+from ..messages import ON_GROUND, ControlState, Limits
 from ..model import AR_DRONE, VehicleModel
 from .result import LandingResult, dead_reckoned
 from .safety import SafetyGuard, install
@@ -204,7 +204,6 @@ def preflight(drone, heliport, s: TrialSettings) -> float:
 # the states that count as taken off, by mode (target: the autopilot's take-off altitude)
 _TAKEN_OFF = {"offboard": (ControlState.TAKING_OFF, ControlState.HOVERING, ControlState.FLYING),
               "target": (ControlState.FLYING,)}
-_ON_GROUND = (ControlState.LANDED, ControlState.DEFAULT)
 
 
 def _wait_taken_off(drone, mode: str, timeout: float) -> bool:
@@ -386,7 +385,7 @@ def run_trial(drone, heliport, s: TrialSettings, prior=None, log=None,
             guard.record(now(), "land", drone.fault)
         elif guard.stop is not None:
             pass  # (landing or in emergency already)
-        elif seq.state == State.FAILED and drone.control_state not in _ON_GROUND:
+        elif seq.state == State.FAILED and drone.control_state not in ON_GROUND:
             drone.hover()
             guard.record(now(), "hover", f"sequencer abort: {seq.failure}")
             deadline = time.monotonic() + s.abort_hover

@@ -8,7 +8,7 @@ import signal
 import sys
 import threading
 
-from ..messages import Command, ControlState
+from ..messages import ON_GROUND, Command
 
 
 # --- the guard -------------------------------------------------------------------------------
@@ -60,7 +60,7 @@ class SafetyGuard:
         if self.interrupts >= 1:
             self._land(t, "operator interrupt")
             return None
-        airborne = nav.control_state not in (ControlState.LANDED, ControlState.DEFAULT)
+        airborne = nav.control_state not in ON_GROUND
         if airborne and nav.battery < s.land_battery:
             self._land(t, f"battery {100 * nav.battery:.0f} % below {100 * s.land_battery:.0f} %")
             return None

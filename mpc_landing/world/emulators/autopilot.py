@@ -16,7 +16,7 @@ off.  What the autopilot does, from the MAVLink definitions and the autopilots' 
   GUIDED_NOGPS): ``SET_ATTITUDE_TARGET`` flown;
 * arming (``MAV_CMD_COMPONENT_ARM_DISARM``) on the ground; disarm on the ground, or forced in
   the air (ArduPilot's 21196: the motors stop); ``MAV_CMD_DO_FLIGHTTERMINATION`` stops them;
-  after landing the vehicle disarms itself (PX4 ``COM_DISARM_LAND``, 2 s);
+  after landing the vehicle disarms itself (PX4 ``COM_DISARM_LAND``, 2 s; ArduPilot 2 s);
 * the switch to offboard is refused without a setpoint stream (one in the last 0.5 s);
 * failsafes, with the autopilots' own parameters: setpoints older than the setpoint timeout
   (PX4 ``COM_OF_LOSS_T``, ArduPilot ``GUID_TIMEOUT``) -> hold (PX4 ``COM_OBL_RC_ACT`` = 4 lands
@@ -25,7 +25,11 @@ off.  What the autopilot does, from the MAVLink definitions and the autopilots' 
 * a drill's fault, ``land_climb`` (m/s): the next land request climbs at that rate until another
   mode is asked for, as PX4 1.17 SIH's AUTO.LAND did when asked for at the impact of a
   touchdown (its land detector had not yet fired: a request up to 1 s after a touchdown is
-  taken in the air);
+  taken in the air); and ``takeoff_hops`` (a count): the next take-offs rise to
+  ``HOP_HEIGHT``, land and disarm, as PX4 1.17 SIH did once on a loaded CI machine
+  ("Landing detected", "Disarmed by landing" with the take-off acknowledged), and
+  ``arming_refusals`` (a count): the next arming requests are denied, as PX4 denies them
+  while its pre-arm checks fail (it printed "Preflight Fail: No valid data from Baro 0" then);
 * the attitude target's tilt clamped to the tilt parameter (PX4 ``MPC_TILTMAX_AIR`` deg,
   ArduPilot ``ANGLE_MAX`` cdeg); no climb above the altitude limit.
 
@@ -70,6 +74,7 @@ PRECLAND_GAIN = 0.5  # 1/s: closing speed per m from the target
 TARGET_VELOCITY_TAU = 0.5  # s, the smoothing of a moving target's velocity
 STREAM_WINDOW = 0.5  # s: a setpoint this recent lets offboard start
 DISARM_AFTER_LANDING = 2.0  # s
+HOP_HEIGHT = 0.3  # m, a hopping take-off's top (the ``takeoff_hops`` fault)
 PLANT_LIMITS = {"tilt_max": 0.52, "vz_max": 2.0, "yaw_rate_max": 3.5}
 
 class Target:
@@ -143,6 +148,9 @@ class EmulatedAutopilot:
         self.last_command = Command()
         self.land_climb = 0.0  # m/s, a drill's fault: the next land request climbs
         self._climb = 0.0  # m/s, the land mode's climb (the fault, taken)
+        self.takeoff_hops = 0  # a fault: this many take-offs hop, land and disarm
+        self._hop = False  # the present take-off hops
+        self.arming_refusals = 0  # a fault: this many arming requests are denied
 
     # --- what the telemetry reads -------------------------------------------------------
     @property
@@ -166,7 +174,8 @@ class EmulatedAutopilot:
             if p[0] >= 0.5:
                 if self.armed:
                     return MAV_RESULT_ACCEPTED
-                if self.airborne or self.terminated:
+                if self.airborne or self.terminated or self.arming_refusals > 0:
+                    self.arming_refusals = max(0, self.arming_refusals - 1)
                     return MAV_RESULT_DENIED
                 self.armed = True
                 return MAV_RESULT_ACCEPTED
@@ -183,6 +192,7 @@ class EmulatedAutopilot:
             self._takeoff_altitude = alt if math.isfinite(alt) and alt > 0.2 else \
                 self.params.get("MIS_TAKEOFF_ALT", 1.0)
             self.mode = "takeoff"
+            self._hop, self.takeoff_hops = self.takeoff_hops > 0, max(0, self.takeoff_hops - 1)
             if not self.airborne:
                 self.world.lift_off()
                 self.landed_state = LANDED_TAKEOFF
@@ -392,7 +402,8 @@ class EmulatedAutopilot:
         else:
             w.send(Command())  # (resting: the world's clock and the robot go on)
             if self.armed and self._landed_t is not None and \
-                    t - self._landed_t > DISARM_AFTER_LANDING:
+                    t - self._landed_t > self.params.get("COM_DISARM_LAND",
+                                                         DISARM_AFTER_LANDING):
                 self._disarm(t, None)
                 self.mode = "manual"
         self.t = t + self.dt
@@ -426,8 +437,12 @@ class EmulatedAutopilot:
         if self.mode == "offboard":
             return self._offboard(s)
         if self.mode == "takeoff":
-            alt = self._takeoff_altitude
+            alt = HOP_HEIGHT if self._hop else self._takeoff_altitude
             vz = min(TAKEOFF_VZ, ALTITUDE_GAIN * (alt - nav.altitude))
+            if self._hop and nav.altitude >= alt - 0.05:
+                self._hop = False
+                self._land()
+                return self._velocity(s, self._hold_xy(s), vz)
             if nav.altitude >= alt - 0.05:
                 self.landed_state = LANDED_IN_AIR
                 if self.flavour is PX4:
