@@ -18,7 +18,10 @@ the twentieth session.
 
 Per rung: success with its Wilson 95 % interval, the touchdown error median / p95 of the
 landings, and where the p95 comes from -- the estimate's error at touchdown (|estimated -
-true drone - pad|) and the true horizontal error on entering FINAL (the camera's last view).
+true drone - pad|), the true horizontal error on entering FINAL (the camera's last view), and
+the error the lander itself believed at touchdown (|estimated drone - pad|: near the true
+one, the drone touched down knowing it was off, a limit of the control and not of the
+estimate).
 """
 
 import argparse
@@ -128,13 +131,13 @@ def _fly(job):
             dataclasses.replace(registry._mpc_settings(tilt, delay, model), **mpc)))
     r = loop.run_landing(scenario, "mpc", seed)
     if not r.success:
-        return False, None, None, None
+        return False, None, None, None, None
     true_rel = r.drone[:, :2] - r.pad[:, :2]
     k_td = int(np.argmin(np.abs(r.height)))  # the step on the pad's top
     final = [t for t, state, _ in r.states if state == "final"]
     k_fin = int(np.searchsorted(r.t, final[0])) if final else k_td
     return (True, r.touchdown_error_m, float(np.linalg.norm(r.rel_est[k_td] - true_rel[k_td])),
-            float(np.linalg.norm(true_rel[k_fin])))
+            float(np.linalg.norm(true_rel[k_fin])), float(np.linalg.norm(r.rel_est[k_td])))
 
 
 def rung_numbers(text: str) -> list[int]:
@@ -174,7 +177,8 @@ def main() -> None:
     print(f"{base.name}, MPC, {args.seeds} seeds a rung ({seeds.start}-{seeds.stop - 1}, "
           f"camera model)")
     print(f"{'rung':55s} {'success (Wilson 95 %)':>26s} {'error median / p95':>19s}"
-          f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}")
+          f" {'estimate error p95':>19s} {'|rel| at FINAL p95':>19s}"
+          f" {'believed at touchdown p95':>26s}")
     with ProcessPoolExecutor(args.workers) as pool:
         for i in chosen:
             label, changes, oracle, mpc = RUNGS[i - 1]
@@ -184,11 +188,11 @@ def main() -> None:
             ok = [r for r in rows if r[0]]
             errors[i] = np.array([r[1] if r[0] else np.nan for r in rows])
             lo, hi = wilson_interval(len(ok), args.seeds)
-            err, est, fin = (np.array([r[i] for r in ok]) * 1000 for i in (1, 2, 3))
+            err, est, fin, own = (np.array([r[i] for r in ok]) * 1000 for i in (1, 2, 3, 4))
             pc = (lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan"))
             print(f"{i}. {label:52s} {len(ok):>5d}/{args.seeds} ({100 * lo:5.1f}-{100 * hi:5.1f} %)"
                   f" {pc(err, 50):8.0f} / {pc(err, 95):4.0f} mm {pc(est, 95):16.0f} mm"
-                  f" {pc(fin, 95):16.0f} mm", flush=True)
+                  f" {pc(fin, 95):16.0f} mm {pc(own, 95):23.0f} mm", flush=True)
 
     if args.against is not None:
         ref = args.against[0]

@@ -106,7 +106,7 @@ def test_s1_budget_flies_its_rungs():
     assert p.returncode == 0, p.stderr
     assert "2 seeds a rung (1000-1001," in p.stdout, p.stdout
     rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
-    assert len(rows) == 2 and all("/2" in r for r in rows), p.stdout
+    assert len(rows) == 2 and all("/2" in r and r.count(" mm") == 4 for r in rows), p.stdout
     assert "p95 of rung 1 over rung 12: " in p.stdout, p.stdout
 
 
