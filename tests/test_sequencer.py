@@ -389,7 +389,7 @@ def test_a_hover_a_few_centimetres_over_the_pad_is_no_contact():
     seq.state, seq.entered = State.FINAL, 0.0
     out = seq.step(0.05, inp(height=0.2, vz=-0.3, tracking=False))
     assert out.mode == "track" and out.cone  # the cone, narrowed ...
-    assert out.cone_radius == SequencerSettings().final_cone_radius == 0.03
+    assert out.cone_radius == SequencerSettings().final_cone_radius == 0.0
     for k in range(2, 31):
         out = seq.step(0.05 * k, inp(height=0.04, vz=0.0, tracking=False))
     assert seq.state == State.FINAL and out.mode == "track"

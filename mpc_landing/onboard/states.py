@@ -72,8 +72,9 @@ class SequencerSettings:
     final_sink: float = 0.6  # m/s, the sink the final descent reaches (time to contact), > 0
     # m, FINAL keeps the descent cone with this radius at the pad: the last centimetres come
     # down only as fast as the error shrinks (DESCEND's is the controller's own, the MPC's 0.1
-    # m: 0.03 there too cost the moving pad in 1.5 m/s gusts 65 -> 48 % of landings), >= 0
-    final_cone_radius: float = 0.03
+    # m: 0.03 there too cost the moving pad in 1.5 m/s gusts 65 -> 48 % of landings; 0.03 in
+    # FINAL until the twenty-second session, 0 then cut S1's p95 117 -> 108.5 mm), >= 0
+    final_cone_radius: float = 0.0
     # m: below this height FINAL's last centimetres are a plain sink.  A drone does not hover
     # 1-3 cm over a pad (ground effect, a sonar's near range), and the simulated one skimming
     # there overshot its corrections (S1 seed 2248: touched down off the pad), >= 0
