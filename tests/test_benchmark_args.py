@@ -27,6 +27,10 @@ CASES = [
     ("s1_budget.py", ["--against", "1,2"], "argument --against: one rung, got 2"),
     ("s1_budget.py", ["--against", "0"], "rungs are 1 .. "),
     ("s1_tilt_demand.py", ["--scenario", "nope"], "scenario 'nope' not found"),
+    ("cone_ab.py", ["nope"], "scenario 'nope' not found"),
+    ("cone_ab.py", ["s1_wind", "10", "2", "--variants", "0.03"], "expected RADIUS:FLOOR"),
+    ("cone_ab.py", ["s1_wind", "10", "2", "--variants", "0:x"], "'0:x': "),
+    ("cone_ab.py", ["s1_wind", "10", "2", "--variants=-1:0.05"], "final_cone_radius must be"),
     ("track_bias.py", ["nope"], "scenario 'nope' not found"),
     ("latency_mismatch.py", ["nope"], "scenario 'nope' not found"),
     ("latency_mismatch.py", ["s0_calm", "0"], "argument seeds: must be 1"),
@@ -108,6 +112,17 @@ def test_s1_budget_flies_its_rungs():
     rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
     assert len(rows) == 2 and all("/2" in r and r.count(" mm") == 4 for r in rows), p.stdout
     assert "p95 of rung 1 over rung 12: " in p.stdout, p.stdout
+
+
+def test_cone_ab_flies_its_variants_on_the_same_seeds():
+    """Two cone variants on 2 seeds: a row each, then the paired comparison."""
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cone_ab.py"), "s1_wind", "2",
+                        "1", "--variants", "0:0.05,0.03:0.05"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = [line for line in p.stdout.splitlines() if line.startswith("radius ")]
+    assert len(rows) == 3 and all("/2 (" in r for r in rows[:2]), p.stdout
+    assert "against radius 0, floor 0.05: " in rows[2] and "McNemar p = " in rows[2], p.stdout
 
 
 def test_s1_budgets_ratio_and_its_interval():
