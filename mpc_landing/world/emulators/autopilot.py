@@ -174,8 +174,10 @@ class EmulatedAutopilot:
             if p[0] >= 0.5:
                 if self.armed:
                     return MAV_RESULT_ACCEPTED
-                if self.airborne or self.terminated or self.arming_refusals > 0:
-                    self.arming_refusals = max(0, self.arming_refusals - 1)
+                if self.airborne or self.terminated:
+                    return MAV_RESULT_DENIED
+                if self.arming_refusals > 0:  # (the fault: its pre-arm checks failing)
+                    self.arming_refusals -= 1
                     return MAV_RESULT_DENIED
                 self.armed = True
                 return MAV_RESULT_ACCEPTED
@@ -439,11 +441,10 @@ class EmulatedAutopilot:
         if self.mode == "takeoff":
             alt = HOP_HEIGHT if self._hop else self._takeoff_altitude
             vz = min(TAKEOFF_VZ, ALTITUDE_GAIN * (alt - nav.altitude))
-            if self._hop and nav.altitude >= alt - 0.05:
+            if nav.altitude >= alt - 0.05 and self._hop:  # (the fault: down again)
                 self._hop = False
                 self._land()
-                return self._velocity(s, self._hold_xy(s), vz)
-            if nav.altitude >= alt - 0.05:
+            elif nav.altitude >= alt - 0.05:
                 self.landed_state = LANDED_IN_AIR
                 if self.flavour is PX4:
                     self.mode = "hold"
