@@ -123,3 +123,23 @@ def test_the_best_track_gives_the_pads_velocity_before_the_search_settles(true_e
             assert np.allclose(search.track_velocity(), v, atol=0.05)
     assert search.settled
     assert np.allclose(search.track_velocity(), v, atol=0.05)
+
+
+def test_a_line_over_ten_fixes_finds_the_latency_that_six_missed():
+    """S0 seed 1, the camera 0.4 s late: the line over the last 6 fixes followed part of the
+    wrong candidate's tilt wobble, the search never left 0 and the drone lost the pad for
+    good (ACQUIRE's timeout); over 10 it chooses 0.35 s and lands (latency_mismatch.py
+    --search, seeds 100-399: 248 -> 283 / 300)."""
+    import functools
+
+    from mpc_landing.onboard import lander
+
+    search = lander.LatencySearch
+    try:
+        lander.LatencySearch = functools.partial(search, window=6)
+        ok, _, where = _landing(0.4, True, 1)
+        assert not ok and where == "acquire"
+    finally:
+        lander.LatencySearch = search
+    ok, err, _ = _landing(0.4, True, 1)
+    assert ok and err < 0.05

@@ -28,7 +28,10 @@ class LatencySearch:
     """Choose the camera's extra latency among ``extras`` (s, ascending; the first is taken
     until the fixes show another)."""
 
-    def __init__(self, extras: tuple[float, ...], window: int = 6, warmup: int = 30,
+    # window: 10 fixes (0.67 s at 15 Hz), not 6: the line over 6 followed part of a wrong
+    # candidate's tilt wobble, and S0 with the camera 0.4 s late landed 248 -> 283 of 300
+    # (seeds 100-399, benchmarks/latency_mismatch.py --search; docs/results.md)
+    def __init__(self, extras: tuple[float, ...], window: int = 10, warmup: int = 30,
                  sigmas: float = 4.0, clip: float = 0.2, max_gap: float = 0.5,
                  forget: float = 0.99):
         extras = tuple(float(c) for c in extras)
