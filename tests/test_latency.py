@@ -98,13 +98,14 @@ def test_the_pads_velocity_learnt_from_wrong_casts_is_the_searchs_best_tracks(se
     lands (benchmarks/latency_mismatch.py --search: 0.4 s, 42 -> 82 / 100)."""
     from mpc_landing.onboard.estimation import PadEstimator
 
-    forget = PadEstimator.forget_velocity
-    try:
+    forget, spread = PadEstimator.forget_velocity, LatencySearch.spread
+    try:  # (the fixes' spread, which also saves them, left out)
         PadEstimator.forget_velocity = lambda self, v=(0.0, 0.0): None
+        LatencySearch.spread = lambda self, points: None
         ok, _, where = _landing(0.4, True, seed)
         assert not ok and where == "acquire", what
     finally:
-        PadEstimator.forget_velocity = forget
+        PadEstimator.forget_velocity, LatencySearch.spread = forget, spread
     ok, err, _ = _landing(0.4, True, seed)
     assert ok and err < 0.05, what
 
@@ -134,12 +135,45 @@ def test_a_line_over_ten_fixes_finds_the_latency_that_six_missed():
 
     from mpc_landing.onboard import lander
 
-    search = lander.LatencySearch
-    try:
+    search, spread = lander.LatencySearch, LatencySearch.spread
+    try:  # (the fixes' spread, which also saves it, left out)
+        LatencySearch.spread = lambda self, points: None
         lander.LatencySearch = functools.partial(search, window=6)
         ok, _, where = _landing(0.4, True, 1)
         assert not ok and where == "acquire"
-    finally:
         lander.LatencySearch = search
-    ok, err, _ = _landing(0.4, True, 1)
+        ok, err, _ = _landing(0.4, True, 1)
+        assert ok and err < 0.05
+    finally:
+        lander.LatencySearch, LatencySearch.spread = search, spread
+
+
+def test_an_unsettled_search_spreads_the_fix_over_its_candidates():
+    """The chosen cast's expected squared error when the true latency is any candidate with
+    equal odds: the mean outer product of the casts' differences from the chosen one's."""
+    ls = LatencySearch((0.0, 0.1, 0.2))
+    pts = [(1.0, 2.0), (1.3, 1.6), None]  # (the oldest does not reach back)
+    ls.observe(5.0, pts)
+    # (0, 0) and (0.3, -0.4) from the chosen (the first), over the two that reach back
+    assert ls.spread(pts) == pytest.approx((0.045, -0.06, 0.08))
+    assert ls.spread([None, (1.3, 1.6), (0.0, 0.0)]) is None  # the chosen one does not reach
+    ls = LatencySearch((0.0, 0.1, 0.2))
+    for t, p in _fixes(0.0, n=ls.warmup + 10):  # settled: the fixes showed the latency
+        ls.observe(t, p[:3])
+    assert ls.settled and ls.spread(pts) is None
+
+
+def test_a_fix_of_a_latency_not_yet_found_is_trusted_as_far_as_its_candidates_agree():
+    """S0 seed 15, the camera 0.4 s late: the first fixes, cast at 0 s while the drone tilts,
+    pulled the estimate along with the tilt and the drone lost the pad for good; each fix's
+    covariance widened by its candidates' spread until the search settles, it lands
+    (latency_mismatch.py --search, seeds 100-399: 283 -> 296 / 300)."""
+    spread = LatencySearch.spread
+    try:
+        LatencySearch.spread = lambda self, points: None
+        ok, _, where = _landing(0.4, True, 15)
+        assert not ok and where == "acquire"
+    finally:
+        LatencySearch.spread = spread
+    ok, err, _ = _landing(0.4, True, 15)
     assert ok and err < 0.05

@@ -192,6 +192,11 @@ class Lander:
         m = casts[self.latency.extras.index(c)]
         if m is None:  # (the chosen one reaches back beyond the navdata kept)
             return self._cast(fix._replace(t=fix.t - c), self._record_at(fix.t - c)[1])
+        spread = self.latency.spread(points)
+        if spread is not None:  # (unsettled: the fix trusted as far as the latency is known)
+            (a, b), (_, d) = m.R_r
+            xx, xy, yy = spread
+            m = m._replace(R_r=((a + xx, b + xy), (b + xy, d + yy)))
         return m._replace(t=fix.t - c) if c else m
 
     def track(self, t: float, sensors: Sensors) -> None:

@@ -16,7 +16,10 @@ distance from the straight line fitted to its last ``window`` points; the residu
 compared in pairs with the chosen candidate's (the same fix: the pixel's noise is common), and
 the choice moves, to the candidate with the least mean squared residual, only when one's is
 below the chosen one's by ``sigmas`` standard errors over at least ``warmup`` fixes (forgotten
-at ``forget`` a fix: a latency that changes is followed).
+at ``forget`` a fix: a latency that changes is followed).  Until the choice has stood for
+``warmup`` fixes, each fix's covariance is widened by the candidates' spread (:meth:`spread`):
+the first fixes of a latency not yet found, cast while the drone tilts, no longer pull the
+estimate along with the tilt.
 """
 
 from __future__ import annotations
@@ -99,6 +102,24 @@ class LatencySearch:
         """Whether the choice has stood for ``warmup`` fixes (since the start or its last
         move)."""
         return self._n >= self.warmup
+
+    def spread(self, points) -> tuple[float, float, float] | None:
+        """While the choice is unsettled, the chosen cast's expected squared error (m^2:
+        xx, xy, yy) if the true latency were any candidate with equal odds: the mean of
+        ``(p_k - p_c)(p_k - p_c)'`` over the candidates' implied positions ``points`` (None
+        where the navdata does not reach back).  None once settled, or when the chosen one
+        does not reach back.  A steady drone's casts agree (no loss of trust); a tilting one's
+        differ by the tilt it changed in the unknown latency."""
+        pc = points[self._chosen]
+        if self.settled or pc is None:
+            return None
+        xx = xy = yy = 0.0
+        n = 0
+        for p in points:
+            if p is not None:
+                dx, dy = p[0] - pc[0], p[1] - pc[1]
+                xx, xy, yy, n = xx + dx * dx, xy + dx * dy, yy + dy * dy, n + 1
+        return xx / n, xy / n, yy / n
 
     def track_velocity(self) -> tuple[float, float] | None:
         """The pad's world velocity (m/s) by the best candidate's track so far: the slope of
