@@ -36,6 +36,8 @@ CASES = [
     ("latency_mismatch.py", ["s0_calm", "0"], "argument seeds: must be 1"),
     ("latency_mismatch.py", ["--errors", "0,x"], "expected comma-separated numbers"),
     ("latency_mismatch.py", ["--errors", "1.5"], "errors must be in [0, 1] s"),
+    ("latency_mismatch.py", ["--no-spread"], "argument --no-spread: only with --search"),
+    ("latency_mismatch.py", ["--first-seed", "x"], "argument --first-seed: expected an integer"),
     ("track_bias.py", ["s2_curves", "0"], "argument seeds: must be 1"),
     ("edges.py", ["0"], "argument seeds: must be 1"),
     ("edges.py", ["10", "2", "nope"], "unknown controller 'nope'"),
@@ -157,3 +159,14 @@ def test_latency_mismatch_flies_a_late_camera():
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "the latency searched" in p.stdout and "0.30 s" in p.stdout, p.stdout
+
+
+def test_latency_mismatch_flies_its_ablation_on_the_seeds_asked_for():
+    """S0 seed 15, 0.4 s late: the spread left out, it fails in ACQUIRE (one line)."""
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "latency_mismatch.py"),
+                        "s0_calm", "1", "1", "--errors", "0.4", "--search", "--no-spread",
+                        "--first-seed", "15"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "seeds 15-15" in p.stdout and "no spread" in p.stdout, p.stdout
+    assert "0/1" in p.stdout and "acquire 1" in p.stdout, p.stdout
