@@ -136,8 +136,11 @@ def test_a_line_over_ten_fixes_finds_the_latency_that_six_missed():
     from mpc_landing.onboard import lander
 
     search, spread = lander.LatencySearch, LatencySearch.spread
-    try:  # (the fixes' spread, which also saves it, left out)
+    reset = lander.Lander._velocity_from_search
+    try:  # (the fixes' spread and the reset on a loss once settled, which also save it, left out)
         LatencySearch.spread = lambda self, points: None
+        lander.Lander._velocity_from_search = \
+            lambda self: reset(self) if not self.latency.settled else None
         lander.LatencySearch = functools.partial(search, window=6)
         ok, _, where = _landing(0.4, True, 1)
         assert not ok and where == "acquire"
@@ -146,6 +149,7 @@ def test_a_line_over_ten_fixes_finds_the_latency_that_six_missed():
         assert ok and err < 0.05
     finally:
         lander.LatencySearch, LatencySearch.spread = search, spread
+        lander.Lander._velocity_from_search = reset
 
 
 def test_an_unsettled_search_spreads_the_fix_over_its_candidates():
@@ -177,3 +181,23 @@ def test_a_fix_of_a_latency_not_yet_found_is_trusted_as_far_as_its_candidates_ag
         LatencySearch.spread = spread
     ok, err, _ = _landing(0.4, True, 15)
     assert ok and err < 0.05
+
+
+def test_a_pad_lost_after_a_wrong_settle_keeps_the_searchs_velocity():
+    """S0 seed 20, the camera 0.4 s late: the search settled on 0 s, wrongly; once the pad was
+    lost, the filter's velocity learnt from those casts carried the standing pad's estimate
+    about 10 m in 30 s (ACQUIRE's timeout).  Reset on every loss, not only while unsettled, to
+    the search's best track, it lands (latency_mismatch.py --search, seeds 0-299: 295 -> 299)."""
+    from mpc_landing.onboard.lander import Lander
+
+    reset = Lander._velocity_from_search
+    try:  # (the loss's reset as it was: only while the search is unsettled)
+        Lander._velocity_from_search = lambda self: reset(self) if not self.latency.settled \
+            else None
+        ok, _, where = _landing(0.4, True, 20)
+        assert not ok and where == "acquire"
+    finally:
+        Lander._velocity_from_search = reset
+    ok, err, _ = _landing(0.4, True, 20)
+    assert ok and err < 0.05
+

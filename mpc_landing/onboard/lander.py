@@ -223,10 +223,11 @@ class Lander:
             est.update_camera(self._cast(fix, self._record_at(fix.t)[1]) if self.latency is None
                               else self._cast_searched(fix))
         if self.latency is not None:
-            # (the pad lost before the search has settled: the velocity learnt from fixes of a
-            # latency not yet found is the search's best track's, not the filter's)
+            # (the pad lost: the velocity learnt from fixes of a latency not yet found, or
+            # found wrong, is the search's best track's, not the filter's; settled on 0 s with
+            # the camera 0.4 s late, the filter's carried a standing pad 10 m in 30 s)
             lost = est.initialised and est.lost and est.last_accepted is not None
-            if lost and not self._was_lost and not self.latency.settled:
+            if lost and not self._was_lost:
                 self._velocity_from_search()
             self._was_lost = lost
         for odo in sensors.robot_odometry:
