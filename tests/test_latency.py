@@ -172,15 +172,7 @@ def test_a_fix_of_a_latency_not_yet_found_is_trusted_as_far_as_its_candidates_ag
     pulled the estimate along with the tilt and the drone lost the pad for good; each fix's
     covariance widened by its candidates' spread until the search settles, it lands
     (latency_mismatch.py --search, seeds 100-399: 283 -> 296 / 300)."""
-    spread = LatencySearch.spread
-    try:
-        LatencySearch.spread = lambda self, points: None
-        ok, _, where = _landing(0.4, True, 15)
-        assert not ok and where == "acquire"
-    finally:
-        LatencySearch.spread = spread
-    ok, err, _ = _landing(0.4, True, 15)
-    assert ok and err < 0.05
+    _fails_without_then_lands(15, (LatencySearch, "spread", lambda self, points: None))
 
 
 def test_a_pad_lost_after_a_wrong_settle_keeps_the_searchs_velocity():
@@ -190,14 +182,24 @@ def test_a_pad_lost_after_a_wrong_settle_keeps_the_searchs_velocity():
     the search's best track, it lands (latency_mismatch.py --search, seeds 0-299: 295 -> 299)."""
     from mpc_landing.onboard.lander import Lander
 
-    reset = Lander._velocity_from_search
-    try:  # (the loss's reset as it was: only while the search is unsettled)
-        Lander._velocity_from_search = lambda self: reset(self) if not self.latency.settled \
-            else None
-        ok, _, where = _landing(0.4, True, 20)
+    reset = Lander._velocity_from_search  # (as it was: only while the search is unsettled)
+    _fails_without_then_lands(20, (Lander, "_velocity_from_search",
+                                   lambda self: reset(self) if not self.latency.settled
+                                   else None))
+
+
+def _fails_without_then_lands(seed, *patches):
+    """S0 ``seed``, the camera 0.4 s late, searched: with each (owner, name, value) of
+    ``patches`` set it fails in ACQUIRE; as the code is, it lands."""
+    saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
+    try:
+        for owner, name, value in patches:
+            setattr(owner, name, value)
+        ok, _, where = _landing(0.4, True, seed)
         assert not ok and where == "acquire"
     finally:
-        Lander._velocity_from_search = reset
-    ok, err, _ = _landing(0.4, True, 20)
+        for owner, name, value in saved:
+            setattr(owner, name, value)
+    ok, err, _ = _landing(0.4, True, seed)
     assert ok and err < 0.05
 
