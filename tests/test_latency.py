@@ -98,16 +98,10 @@ def test_the_pads_velocity_learnt_from_wrong_casts_is_the_searchs_best_tracks(se
     lands (benchmarks/latency_mismatch.py --search: 0.4 s, 42 -> 82 / 100)."""
     from mpc_landing.onboard.estimation import PadEstimator
 
-    forget, spread = PadEstimator.forget_velocity, LatencySearch.spread
-    try:  # (the fixes' spread, which also saves them, left out)
-        PadEstimator.forget_velocity = lambda self, v=(0.0, 0.0): None
-        LatencySearch.spread = lambda self, points: None
-        ok, _, where = _landing(0.4, True, seed)
-        assert not ok and where == "acquire", what
-    finally:
-        PadEstimator.forget_velocity, LatencySearch.spread = forget, spread
-    ok, err, _ = _landing(0.4, True, seed)
-    assert ok and err < 0.05, what
+    # (the fixes' spread, which also saves them, left out)
+    _fails_without_then_lands(seed, (PadEstimator, "forget_velocity",
+                                     lambda self, v=(0.0, 0.0): None),
+                              (LatencySearch, "spread", lambda self, points: None), what=what)
 
 
 @pytest.mark.parametrize("true_extra", [0.0, 0.3])
@@ -188,18 +182,18 @@ def test_a_pad_lost_after_a_wrong_settle_keeps_the_searchs_velocity():
                                    else None))
 
 
-def _fails_without_then_lands(seed, *patches):
+def _fails_without_then_lands(seed, *patches, what=None):
     """S0 ``seed``, the camera 0.4 s late, searched: with each (owner, name, value) of
-    ``patches`` set it fails in ACQUIRE; as the code is, it lands."""
+    ``patches`` set it fails in ACQUIRE; as the code is, it lands (``what``: the story)."""
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
     try:
         for owner, name, value in patches:
             setattr(owner, name, value)
         ok, _, where = _landing(0.4, True, seed)
-        assert not ok and where == "acquire"
+        assert not ok and where == "acquire", what
     finally:
         for owner, name, value in saved:
             setattr(owner, name, value)
     ok, err, _ = _landing(0.4, True, seed)
-    assert ok and err < 0.05
+    assert ok and err < 0.05, what
 
