@@ -239,6 +239,10 @@ class VehicleModel:
     # cast with it is off (height x this; the AR.Drone's assumed 0.005, PX4 1.17 SIH's EKF
     # measured 0.02-0.03 rad against SITL's truth)
     attitude_std: float = 0.005
+    # m, 1-sigma of its altitude reading's white noise, which the lander filters with the
+    # vertical speed (onboard/height.py; the AR.Drone sonar's assumed 1 cm); 0: read as it is
+    # (an autopilot's altitude is its EKF's fusion already)
+    altitude_std: float = 0.01
     # m, how near the pad its altitude reads when it rests there, for the sequencer's contact
     # by height (None: the sequencer's own, the AR.Drone sonar's 0.02 m; an autopilot's EKF
     # read 0.03 m on the pad in PX4 1.17 SITL: 0.06)
@@ -267,6 +271,8 @@ class VehicleModel:
                   ("odometry_bias_tau", 0 < self.odometry_bias_tau <= 600, "in (0, 600] s"),
                   ("accelerometer", isinstance(self.accelerometer, bool), "true or false"),
                   ("attitude_std", 0 < self.attitude_std <= 0.5, "in (0, 0.5] rad"),
+                  ("altitude_std", not isinstance(self.altitude_std, bool)
+                   and 0 <= self.altitude_std <= 0.5, "in [0, 0.5] m"),
                   ("contact_height", self.contact_height is None or
                    (not isinstance(self.contact_height, bool)
                     and 0 < self.contact_height <= 0.5), "in (0, 0.5] m"),
@@ -311,6 +317,7 @@ class VehicleModel:
                  f"odometry_bias_tau = {self.odometry_bias_tau!r}  # s",
                  f"accelerometer = {str(self.accelerometer).lower()}",
                  f"attitude_std = {self.attitude_std!r}  # rad",
+                 f"altitude_std = {self.altitude_std!r}  # m",
                  *([] if self.contact_height is None else
                    [f"contact_height = {self.contact_height!r}  # m"]),
                  *([] if not self.touchdown_settle else
@@ -333,7 +340,7 @@ class VehicleModel:
         data = read_toml(path, ModelFileError)
         known = {"name", "source", "p", "Ts", "vz_time_constant", "yaw_rate_time_constant",
                  "delay", "odometry_bias_std", "odometry_bias_tau", "accelerometer",
-                 "attitude_std", "contact_height", "touchdown_settle"}
+                 "attitude_std", "altitude_std", "contact_height", "touchdown_settle"}
         unknown = sorted(set(data) - known - {"identification"})
         if unknown:
             raise ModelFileError(f"{path}: unknown keys {', '.join(unknown)} (known: "

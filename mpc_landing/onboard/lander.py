@@ -28,6 +28,7 @@ from ..units import body_to_world, wrap_angle
 from ..messages import Command, ControlState, Decision, Navdata, Sensors, TargetSetpoint
 from ..model import AR_DRONE, VehicleModel
 from ..vision.camera import AR_DRONE2_BOTTOM, CameraModel
+from .height import HeightFilter
 from .estimation import EstimatorSettings, PadEstimator, fix_to_measurement
 from .latency import LatencySearch
 from .sequencer import Inputs, Sequencer, SequencerSettings, State
@@ -138,6 +139,8 @@ class Lander:
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
         self.latency = LatencySearch(s.latency_search) if s.latency_search else None
         self._was_lost = False  # (the pad filter lost after a fix, at the last step)
+        # (the navdata's vertical speed is as noisy as its horizontal, the wind filter's)
+        self.height = HeightFilter(m.altitude_std, s.wind.velocity_std)
 
     @property
     def done(self) -> bool:
@@ -242,7 +245,7 @@ class Lander:
         rep = sensors.heliport
         events = seq.events
         n_events = len(events)
-        height = nav.altitude - s.pad_height
+        height = self.height.update(nav.t, nav.altitude, nav.vz) - s.pad_height
         rel = (-x[0], -x[1])
         tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])

@@ -221,8 +221,9 @@ def fit_model(rec: StepRecord, s: IdentifySettings = IdentifySettings(),
         fits.update({f"{axis}_time_constant_s": out[axis], f"{axis}_gain": b / (1 - a),
                      f"{axis}_delay_s": d * s.dt, f"{axis}_fit_pct": fit})
     try:
+        # (a MAVLink vehicle's altitude is its EKF's fusion: the lander reads it as it is)
         model = VehicleModel(name, tuple(float(v) for v in p), out["vz"], out["yaw"],
-                             min(1.0, delay), s.dt, source)
+                             min(1.0, delay), s.dt, source, altitude_std=0.0)
     except ValueError as exc:
         raise IdentifyError(f"the fitted model is not a valid one: {exc}") from None
     return model, fits
