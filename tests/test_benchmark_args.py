@@ -31,6 +31,9 @@ CASES = [
     ("cone_ab.py", ["s1_wind", "10", "2", "--variants", "0.03"], "expected RADIUS:FLOOR"),
     ("cone_ab.py", ["s1_wind", "10", "2", "--variants", "0:x"], "'0:x': "),
     ("cone_ab.py", ["s1_wind", "10", "2", "--variants=-1:0.05"], "final_cone_radius must be"),
+    ("altitude_ab.py", ["s1_wind", "10", "2", "--variants", "0.01,x"], "'x': expected a number"),
+    ("altitude_ab.py", ["s1_wind", "10", "2", "--variants=-1"], "altitude_std must be in"),
+    ("altitude_ab.py", ["s1_wind", "0"], "argument seeds"),
     ("track_bias.py", ["nope"], "scenario 'nope' not found"),
     ("latency_mismatch.py", ["nope"], "scenario 'nope' not found"),
     ("latency_mismatch.py", ["s0_calm", "0"], "argument seeds: must be 1"),
@@ -124,7 +127,16 @@ def test_cone_ab_flies_its_variants_on_the_same_seeds():
     assert p.returncode == 0, p.stderr
     rows = [line for line in p.stdout.splitlines() if line.startswith("radius ")]
     assert len(rows) == 3 and all("/2 (" in r for r in rows[:2]), p.stdout
-    assert "against radius 0, floor 0.05: " in rows[2] and "McNemar p = " in rows[2], p.stdout
+    assert "against radius 0 m, floor 0.05 m: " in rows[2] and "McNemar p = " in rows[2], p.stdout
+
+
+def test_altitude_ab_flies_the_filtered_and_the_raw_altitude_on_the_same_seeds():
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "altitude_ab.py"), "s1_wind",
+                        "2", "1"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = [line for line in p.stdout.splitlines() if line.startswith("altitude_std ")]
+    assert len(rows) == 3 and all("/2 (" in r for r in rows[:2]), p.stdout
+    assert "altitude_std 0 m against altitude_std 0.01 m: " in rows[2], p.stdout
 
 
 def test_s1_budgets_ratio_and_its_interval():

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..heliport.link import ModelHeliport
 from ..heliport.workspace import PAD_HEIGHT
+from ..model import AR_DRONE, VehicleModel
 from ..onboard.lander import Lander, LanderSettings
 from ..onboard.sequencer import SequencerSettings, State
 from ..world.camera import SimCamera, scenario_fix_params
@@ -22,10 +23,11 @@ from .result import LandingResult
 def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
                 heliport=None, mechanics: str = "physics",
                 sequencer: SequencerSettings = SequencerSettings(),
-                camera: str = "model") -> LandingResult:
+                camera: str = "model", model: VehicleModel = AR_DRONE) -> LandingResult:
     """Fly one simulated landing.  ``heliport`` defaults to the in-process model; ``camera``
     is the calibrated measurement model ("model") or rendered frames through the fiducial
-    detector ("render"); ``mechanics`` the centering physics or its surrogate."""
+    detector ("render"); ``mechanics`` the centering physics or its surrogate; ``model`` the
+    lander's vehicle model (the plant is the AR.Drone's)."""
 
     sc = scenario
     link = heliport if heliport is not None else ModelHeliport()
@@ -37,7 +39,8 @@ def run_landing(scenario: Scenario, controller: str = "mpc", seed: int = 0,
         if sc.robot_odometry_rate > 0 else None
     lander = Lander(LanderSettings(controller=controller, pad_height=PAD_HEIGHT,
                                    tilt_max=world.config.tilt_max,
-                                   command_delay=sc.command_delay, sequencer=sequencer))
+                                   command_delay=sc.command_delay, sequencer=sequencer,
+                                   model=model))
     lander.start(0.0, world.prior.rel, world.prior.velocity, world.prior.std)
     rows: list = []
 
