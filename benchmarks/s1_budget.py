@@ -7,8 +7,9 @@ Flies the MPC on the scenario (default S1, ``experiments/s1_wind.toml``) once as
 without the accelerometer and with it worse or miscalibrated, then with one error source
 removed at a time, then with all the sensing errors removed, then with the lander's wind
 estimate replaced by the plant's true air velocity (also with the MPC's position weight
-raised), then with the tilt limit raised from 12 to 20 deg, and last at 12 deg with all of
-that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10).  The "oracle" rungs
+raised), then with the tilt limit raised from 12 to 20 deg, then at 12 deg with all of
+that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10), and last with a
+better accelerometer (its noise / 2 and / 10, the wind filter told).  The "oracle" rungs
 are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
 cannot); they bound what a better wind estimator could buy.  The oracle reads the air as it was
 when the navdata in hand was measured: the freshest a sensor on the drone could report.  The
@@ -47,7 +48,7 @@ CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
 IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
 TILT20 = dict(tilt_max=0.35)  # rad: control:euler_angle_max raised from 0.21
 # (label, scenario changes, oracle wind (True: as sensed, "now": as it is), MPC settings
-# changed)
+# changed[, the lander's wind filter settings changed])
 RUNGS = (("as it is", {}, False, {}),
          ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
           False, {}),
@@ -74,7 +75,11 @@ RUNGS = (("as it is", {}, False, {}),
          ("oracle wind, exact plant gain", EXACT_GAIN, True, {}),
          ("the oracle of the same plant: ideal camera and navdata, the true wind and gain",
           {**IDEAL_CAMERA, **CLEAN_NAVDATA}, True, {}),
-         ("the same, the wind now", {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "now", {}))
+         ("the same, the wind now", {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "now", {}),
+         ("accelerometer noise / 2 (0.05 m/s^2), the wind filter told", dict(accel_noise=0.05),
+          False, {}, dict(accel_std=0.05)),
+         ("accelerometer noise / 10 (0.01 m/s^2), the wind filter told",
+          dict(accel_noise=0.01), False, {}, dict(accel_std=0.01)))
 
 
 _MPC = registry.CONTROLLERS["mpc"]
@@ -115,6 +120,17 @@ class _TrueAir:
         return plant.config.gain_mismatch * plant.battery_gain()
 
 
+class _TunedLander(Lander):
+    """The lander with its wind filter's settings changed by :attr:`wind_changes` (set
+    in the worker)."""
+
+    wind_changes: dict = {}
+
+    def __init__(self, settings):
+        super().__init__(dataclasses.replace(
+            settings, wind=dataclasses.replace(settings.wind, **self.wind_changes)))
+
+
 class _OracleLander(Lander):
     def __init__(self, settings):
         super().__init__(settings)
@@ -122,9 +138,10 @@ class _OracleLander(Lander):
 
 
 def _fly(job):
-    scenario, seed, oracle, mpc = job
+    scenario, seed, oracle, mpc, *wind = job
     loop.SimWorld = _RecordedWorld
-    loop.Lander = _OracleLander if oracle else Lander
+    _TunedLander.wind_changes = wind[0] if wind else {}
+    loop.Lander = _OracleLander if oracle else _TunedLander
     _TrueAir.now = oracle == "now"
     registry.CONTROLLERS["mpc"] = dataclasses.replace(
         _MPC, landing=lambda tilt, delay, model: LandingMPC(
@@ -181,9 +198,9 @@ def main() -> None:
           f" {'believed at touchdown p95':>26s}")
     with ProcessPoolExecutor(args.workers) as pool:
         for i in chosen:
-            label, changes, oracle, mpc = RUNGS[i - 1]
+            label, changes, oracle, mpc, *wind = RUNGS[i - 1]
             sc = dataclasses.replace(base, **changes)
-            rows = list(pool.map(_fly, [(sc, s, oracle, mpc) for s in seeds],
+            rows = list(pool.map(_fly, [(sc, s, oracle, mpc, *wind) for s in seeds],
                                  chunksize=4))
             ok = [r for r in rows if r[0]]
             errors[i] = np.array([r[1] if r[0] else np.nan for r in rows])

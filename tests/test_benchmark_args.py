@@ -119,6 +119,23 @@ def test_s1_budget_flies_its_rungs():
     assert "p95 of rung 1 over rung 12: " in p.stdout, p.stdout
 
 
+def test_s1_budgets_better_accelerometer_rungs_tell_the_wind_filter():
+    """Rungs 22 and 23 make the plant's accelerometer quieter and tell the lander's wind
+    filter so; the other rungs fly the lander's own settings."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import s1_budget as b
+    from mpc_landing.onboard.lander import LanderSettings
+
+    for rung, std in ((22, 0.05), (23, 0.01)):
+        _, changes, oracle, _, wind = b.RUNGS[rung - 1]
+        assert changes == {"accel_noise": std} and wind == {"accel_std": std} and not oracle
+    b._TunedLander.wind_changes = {"accel_std": 0.05}
+    assert b._TunedLander(LanderSettings(controller="mpc")).wind.settings.accel_std == 0.05
+    b._TunedLander.wind_changes = {}
+    assert b._TunedLander(LanderSettings(controller="mpc")).wind.settings == \
+        LanderSettings().wind
+
+
 def test_cone_ab_flies_its_variants_on_the_same_seeds():
     """Two cone variants on 2 seeds: a row each, then the paired comparison."""
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cone_ab.py"), "s1_wind", "2",
