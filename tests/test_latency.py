@@ -89,8 +89,10 @@ def test_a_late_camera_costs_the_landing_unless_the_lander_searches_its_latency(
     assert loop.SimCamera is SimCamera and loop.LanderSettings is LanderSettings
 
 
-@pytest.mark.parametrize("seed,what", [(0, "a switch on the 40th fix, the pad lost at once"),
-                                       (6, "the pad lost after 13 fixes, the search unsettled")])
+@pytest.mark.parametrize("seed,what", [
+    (7, "seed 0's story (a switch on the 40th fix, the pad lost at once) until the height "
+        "filter: seed 0 then landed without the fixes, and seed 7 took its place"),
+    (6, "the pad lost after 13 fixes, the search unsettled")])
 def test_the_pads_velocity_learnt_from_wrong_casts_is_the_searchs_best_tracks(seed, what):
     """S0, the camera 0.4 s late: the velocity learnt from fixes cast with a latency found
     wrong (or not yet found), extrapolated once the pad was lost, led the search away (30 s in

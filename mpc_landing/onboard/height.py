@@ -1,62 +1,91 @@
-"""The drone's height, the navdata altitude filtered with its vertical speed.
+"""The drone's height: the navdata altitude filtered with the vertical speed command.
 
-A scalar Kalman filter: between samples the height moves by the vertical speed (the two
-samples' mean over the interval), a random walk of ``vz_std^2 dt`` per step; each sample's
-altitude measures it with ``altitude_std``.  The AR.Drone's sonar altitude carries 1 cm of
-white noise at 30 Hz, which the sequencer's cone floor and the MPC's height saw raw (S1's p95
-109 -> 103 mm filtered, docs/results.md).  An altitude that is already a fusion (an
-autopilot's EKF) is read as it is: ``altitude_std = 0``.
+A Kalman filter on (height, vertical speed): the speed follows the lander's own vertical speed
+command as the vehicle model's first-order response (``time_constant``, the command acting
+``delay`` later), with a random walk of ``speed_walk`` m/s per sqrt(s) for what the model
+misses (the battery's sag, the ground); the height integrates it and the altitude measures it
+(``altitude_std``).  It does not read the navdata's vertical speed: the real AR.Drone 2.0's
+demo navdata reports 0 there (ardrone_autonomy issues 136, 150, 230), where the simulation and
+the emulator report the truth.  The AR.Drone's sonar altitude carries 1 cm of white noise at
+30 Hz, which the sequencer's cone floor and the MPC's height saw raw (S1's p95 112.9 ->
+107.6 mm filtered, docs/results.md).  An altitude that is already a fusion (an autopilot's
+EKF) is read as it is: ``altitude_std = 0``.
 
-A sample whose altitude lies more than :attr:`GATE` sigmas off the prediction (the surface
-under a sonar changed, an EKF reset), or one after a gap of more than :attr:`MAX_GAP`, restarts
-the filter at it.
+A sample more than :attr:`GATE` sigmas off the prediction (the surface under a sonar changed,
+an EKF reset) restarts the height at it, the speed kept; one after a gap of more than
+:attr:`MAX_GAP` restarts both.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 
 class HeightFilter:
     GATE = 5.0  # sigmas
     MAX_GAP = 0.5  # s
+    SPEED_STD = 0.5  # m/s, the vertical speed on a restart
 
-    def __init__(self, altitude_std: float, vz_std: float):
-        for name, v in (("altitude_std", altitude_std), ("vz_std", vz_std)):
+    def __init__(self, altitude_std: float, time_constant: float, delay: float,
+                 speed_walk: float = 0.03):
+        for name, v in (("altitude_std", altitude_std), ("time_constant", time_constant),
+                        ("delay", delay), ("speed_walk", speed_walk)):
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v < math.inf):
                 raise ValueError(f"{name} must be >= 0 and finite, got {v!r}")
+        if time_constant == 0:
+            raise ValueError("time_constant must be > 0, got 0")
         self._r = altitude_std ** 2
-        self._q = vz_std ** 2
+        self._q = speed_walk ** 2
+        self._tau = time_constant
+        self._delay = delay
         self._t: float | None = None
-        self._h = 0.0  # m
-        self._p = 0.0  # m^2
-        self._vz = 0.0  # m/s, the last sample's
+        self._x = (0.0, 0.0)  # m, m/s
+        self._p = (0.0, 0.0, 0.0)  # p_hh, p_hv, p_vv
+        self._commands: deque = deque()  # (t, vz command)
+        self._u = 0.0  # m/s, the command in effect at the last sample
 
     @property
     def height(self) -> float:
-        """The filtered altitude (m; the last sample's own before any filtering)."""
-        return self._h
+        """The filtered altitude (m)."""
+        return self._x[0]
 
-    def update(self, t: float, altitude: float, vz: float) -> float:
+    def command(self, t: float, vz: float) -> None:
+        """The vertical speed commanded at ``t`` (it acts ``delay`` later)."""
+        self._commands.append((t, vz))
+
+    def _command_at(self, t: float) -> float:
+        c = self._commands
+        while c and c[0][0] <= t - self._delay + 1e-9:
+            self._u = c.popleft()[1]
+        return self._u
+
+    def update(self, t: float, altitude: float) -> float:
         """Fuse the sample of time ``t`` (s); the same sample again is no news.  Returns the
         filtered altitude."""
         last = self._t
         if last is not None and t == last:
-            return self._h
-        dt = math.inf if last is None else t - last
+            return self._x[0]
         self._t = t
-        if self._r == 0.0 or not 0.0 < dt <= self.MAX_GAP:
-            self._h, self._p, self._vz = altitude, self._r, vz
+        dt = math.inf if last is None else t - last
+        u = self._command_at(t)
+        if self._r == 0.0 or not 0.0 < dt <= self.MAX_GAP:  # (read as it is; a restart)
+            self._x, self._p = (altitude, 0.0), (self._r, 0.0, self.SPEED_STD ** 2)
             return altitude
-        h = self._h + 0.5 * (self._vz + vz) * dt
-        p = self._p + self._q * dt * dt
-        self._vz = vz
+        (h, v), (phh, phv, pvv) = self._x, self._p
+        # the first-order response to the command: v <- a v + (1 - a) u, h <- h + dt v
+        a = math.exp(-dt / self._tau)
+        h += dt * v
+        phh += dt * (2.0 * phv + dt * pvv)
+        phv = a * (phv + dt * pvv)
+        pvv = a * a * pvv + self._q * dt
+        v = a * v + (1.0 - a) * u
         e = altitude - h
-        s = p + self._r
-        if e * e > self.GATE ** 2 * s:
-            self._h, self._p = altitude, self._r
+        s = phh + self._r
+        if e * e > self.GATE ** 2 * s:  # (a new surface: the height restarts, the speed stays)
+            self._x, self._p = (altitude, v), (self._r, 0.0, pvv)
             return altitude
-        k = p / s
-        self._h = h + k * e
-        self._p = (1.0 - k) * p
-        return self._h
+        kh, kv = phh / s, phv / s
+        self._x = (h + kh * e, v + kv * e)
+        self._p = (phh - kh * phh, phv - kh * phv, pvv - kv * phv)
+        return self._x[0]

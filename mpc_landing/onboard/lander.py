@@ -139,8 +139,7 @@ class Lander:
         self.velocity = (0.0, 0.0)  # m/s, the drone's world velocity (the latest navdata)
         self.latency = LatencySearch(s.latency_search) if s.latency_search else None
         self._was_lost = False  # (the pad filter lost after a fix, at the last step)
-        # (the navdata's vertical speed is as noisy as its horizontal, the wind filter's)
-        self.height = HeightFilter(m.altitude_std, s.wind.velocity_std)
+        self.height = HeightFilter(m.altitude_std, m.vz_time_constant, s.command_delay)
 
     @property
     def done(self) -> bool:
@@ -245,7 +244,7 @@ class Lander:
         rep = sensors.heliport
         events = seq.events
         n_events = len(events)
-        height = self.height.update(nav.t, nav.altitude, nav.vz) - s.pad_height
+        height = self.height.update(nav.t, nav.altitude) - s.pad_height
         rel = (-x[0], -x[1])
         tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])
@@ -288,6 +287,7 @@ class Lander:
         else:  # climb / hover on the drone's own loops
             vz = s.climb_gain * (out.height_ref - height)
             cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
+        self.height.command(t, cmd.vz)
         return Decision(cmd, out.heliport, new_events, rel, out.mode)
 
     def _target_setpoint(self, t: float, nav: Navdata, x, yaw_offset: float, out,
