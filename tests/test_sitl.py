@@ -155,6 +155,8 @@ def test_identify_gives_a_quadrotor_unlike_the_ar_drone(kind):
         assert att > 2 * ATTITUDE_STD and model.attitude_std == pytest.approx(att)
     else:
         assert att < ATTITUDE_STD and model.attitude_std == ATTITUDE_STD
+    # its altitude is its EKF's fusion: the lander reads it as it is (no sonar filter)
+    assert model.altitude_std == 0.0
     # its contact by height: an autopilot's EKF height on the pad, not the AR.Drone's sonar
     from mpc_landing.links.mavlink.client import MavlinkVehicle
     assert model.contact_height == MavlinkVehicle.contact_height == 0.06

@@ -31,7 +31,7 @@ def test_a_model_file_round_trips(tmp_path):
     assert VehicleModel.load(tmp_path / "m.toml") == m
     px4 = VehicleModel("px4", (0.17, 0.83, -0.0055, 0.99), odometry_bias_std=0.3,
                        odometry_bias_tau=1.0, accelerometer=False, attitude_std=0.022,
-                       contact_height=0.06)
+                       altitude_std=0.0, contact_height=0.06)
     px4.save(tmp_path / "px4.toml")
     assert VehicleModel.load(tmp_path / "px4.toml") == px4
 
@@ -47,6 +47,8 @@ def test_a_model_file_round_trips(tmp_path):
     ("p = [0.1, 0.9, -0.003, 0.99]\nodometry_bias_tau = 0", "odometry_bias_tau must be"),
     ("p = [0.1, 0.9, -0.003, 0.99]\nattitude_std = 0", "attitude_std must be"),
     ("p = [0.1, 0.9, -0.003, 0.99]\ncontact_height = 0.9", "contact_height must be"),
+    ("p = [0.1, 0.9, -0.003, 0.99]\naltitude_std = -0.01", "altitude_std must be"),
+    ("p = [0.1, 0.9, -0.003, 0.99]\naltitude_std = true", "altitude_std must be"),
     ("p = [0.1, 0.9, -0.003, 0.99]\ncontact_height = true", "contact_height must be a number"), ("name = 'x'", "no p"), ("p = [", "not valid TOML")])
 def test_a_bad_model_file_names_what_is_wrong(tmp_path, text, what):
     f = tmp_path / "m.toml"
@@ -71,7 +73,7 @@ def test_any_bytes_are_a_model_or_one_clear_error(tmp_path, data):
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.dictionaries(st.sampled_from(["p", "delay", "Ts", "name", "vz_time_constant",
                                         "odometry_bias_std", "odometry_bias_tau", "contact_height",
-                                        "accelerometer", "attitude_std"]),
+                                        "accelerometer", "attitude_std", "altitude_std"]),
                        st.one_of(st.floats(allow_nan=True), st.integers(), st.text(max_size=5),
                                  st.lists(st.floats(allow_nan=True), max_size=5),
                                  st.booleans())))
@@ -94,6 +96,16 @@ def test_any_values_are_a_model_or_one_clear_error(tmp_path, values):
         VehicleModel.load(f)
     except ModelFileError:
         pass
+
+
+def test_the_autopilots_models_read_their_ekfs_altitude_as_it_is():
+    # (identify writes altitude_std 0; the AR.Drone's sonar is filtered, onboard/height.py)
+    from pathlib import Path
+
+    models = Path(__file__).parents[1] / "experiments" / "models"
+    for f in sorted(models.glob("*.toml")):
+        assert VehicleModel.load(f).altitude_std == 0.0, f.name
+    assert AR_DRONE.altitude_std == 0.01
 
 
 def test_the_controllers_are_designed_on_the_model_they_are_given():
