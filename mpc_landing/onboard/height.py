@@ -44,6 +44,7 @@ class HeightFilter:
         self._p = (0.0, 0.0, 0.0)  # p_hh, p_hv, p_vv
         self._commands: deque = deque()  # (t, vz command)
         self._u = 0.0  # m/s, the command in effect at the last sample
+        self._dt, self._a = 0.0, 1.0  # s, and the response's decay over it
 
     @property
     def height(self) -> float:
@@ -54,12 +55,6 @@ class HeightFilter:
         """The vertical speed commanded at ``t`` (it acts ``delay`` later)."""
         self._commands.append((t, vz))
 
-    def _command_at(self, t: float) -> float:
-        c = self._commands
-        while c and c[0][0] <= t - self._delay + 1e-9:
-            self._u = c.popleft()[1]
-        return self._u
-
     def update(self, t: float, altitude: float) -> float:
         """Fuse the sample of time ``t`` (s); the same sample again is no news.  Returns the
         filtered altitude."""
@@ -68,13 +63,18 @@ class HeightFilter:
             return self._x[0]
         self._t = t
         dt = math.inf if last is None else t - last
-        u = self._command_at(t)
+        c, due = self._commands, t - self._delay + 1e-9
+        while c and c[0][0] <= due:  # (the command in effect at t)
+            self._u = c.popleft()[1]
+        u = self._u
         if self._r == 0.0 or not 0.0 < dt <= self.MAX_GAP:  # (read as it is; a restart)
             self._x, self._p = (altitude, 0.0), (self._r, 0.0, self.SPEED_STD ** 2)
             return altitude
         (h, v), (phh, phv, pvv) = self._x, self._p
         # the first-order response to the command: v <- a v + (1 - a) u, h <- h + dt v
-        a = math.exp(-dt / self._tau)
+        if dt != self._dt:  # (the interval is nearly always the last one)
+            self._dt, self._a = dt, math.exp(-dt / self._tau)
+        a = self._a
         h += dt * v
         phh += dt * (2.0 * phv + dt * pvv)
         phv = a * (phv + dt * pvv)
