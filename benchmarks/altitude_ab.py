@@ -15,12 +15,9 @@ import argparse
 import dataclasses
 import sys
 
-import numpy as np
-
-from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.model import AR_DRONE
 from mpc_landing.trials.simulated import run_landing
-from paired import fly_side_by_side
+import paired
 
 
 def variants(text: str) -> list[float]:
@@ -37,23 +34,13 @@ def variants(text: str) -> list[float]:
 
 def _fly(job):
     sc, std, seed = job
-    r = run_landing(sc, "mpc", seed, model=dataclasses.replace(AR_DRONE, altitude_std=std))
-    return r.success, r.touchdown_error_m if r.success else np.nan
+    return paired.outcome(run_landing(sc, "mpc", seed,
+                                      model=dataclasses.replace(AR_DRONE, altitude_std=std)))
 
 
 def main(argv: list[str]) -> int:
-    ap = Parser(prog="altitude_ab", description=__doc__.splitlines()[0])
-    ap.add_argument("scenario", type=scenario, nargs="?", default="s1_wind")
-    ap.add_argument("seeds", type=count(), nargs="?", default=1000)
-    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
-    ap.add_argument("--first-seed", type=count(0), default=0,
-                    help="the seeds are FIRST .. FIRST + SEEDS - 1 (default 0)")
-    ap.add_argument("--variants", type=variants, default=variants("0.01,0"),
-                    help="comma-separated altitude_std values (m); the first is the reference")
-    a = ap.parse_args(argv)
-    fly_side_by_side(_fly, a.scenario, range(a.first_seed, a.first_seed + a.seeds), a.workers,
-                     a.variants, lambda v: f"altitude_std {v:g} m")
-    return 0
+    return paired.main(argv, "altitude_ab", __doc__, _fly, variants, "0.01,0",
+                       "altitude_std values (m)", lambda v: f"altitude_std {v:g} m")
 
 
 if __name__ == "__main__":

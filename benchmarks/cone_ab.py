@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/cone_ab.py [SCENARIO] [SEEDS] [WORKERS] [--first-seed N]
         [--variants 0:0.05,0.03:0.05]
 
-Each variant is RADIUS:FLOOR (m); the rows and the paired comparison are ``paired.py``'s.  The twenty-second session's radius 0 against the 0.03 before:
+Each variant is RADIUS:FLOOR (m); the rows and the paired comparison are ``paired.py``'s.
+The twenty-second session's radius 0 against the 0.03 before:
 ``cone_ab.py s1_wind 2000 2 --first-seed 1000 --variants 0:0.05,0.03:0.05``.
 """
 
@@ -13,12 +14,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.onboard.states import SequencerSettings
 from mpc_landing.trials.simulated import run_landing
-from paired import fly_side_by_side
+import paired
 
 
 def variants(text: str) -> list[tuple[float, float]]:
@@ -37,24 +35,13 @@ def variants(text: str) -> list[tuple[float, float]]:
 
 def _fly(job):
     sc, (radius, floor), seed = job
-    r = run_landing(sc, "mpc", seed, sequencer=SequencerSettings(final_cone_radius=radius,
-                                                                  final_cone_floor=floor))
-    return r.success, r.touchdown_error_m if r.success else np.nan
+    return paired.outcome(run_landing(sc, "mpc", seed, sequencer=SequencerSettings(
+        final_cone_radius=radius, final_cone_floor=floor)))
 
 
 def main(argv: list[str]) -> int:
-    ap = Parser(prog="cone_ab", description=__doc__.splitlines()[0])
-    ap.add_argument("scenario", type=scenario, nargs="?", default="s1_wind")
-    ap.add_argument("seeds", type=count(), nargs="?", default=1000)
-    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
-    ap.add_argument("--first-seed", type=count(0), default=0,
-                    help="the seeds are FIRST .. FIRST + SEEDS - 1 (default 0)")
-    ap.add_argument("--variants", type=variants, default=variants("0:0.05,0.03:0.05"),
-                    help="comma-separated RADIUS:FLOOR pairs (m); the first is the reference")
-    a = ap.parse_args(argv)
-    fly_side_by_side(_fly, a.scenario, range(a.first_seed, a.first_seed + a.seeds), a.workers,
-                     a.variants, lambda v: f"radius {v[0]:g} m, floor {v[1]:g} m")
-    return 0
+    return paired.main(argv, "cone_ab", __doc__, _fly, variants, "0:0.05,0.03:0.05",
+                       "RADIUS:FLOOR pairs (m)", lambda v: f"radius {v[0]:g} m, floor {v[1]:g} m")
 
 
 if __name__ == "__main__":

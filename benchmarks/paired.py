@@ -10,9 +10,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.stats import wilson_interval
 from mpc_landing.study.report import mcnemar_exact
 from s1_budget import p95_ratio
+
+
+def outcome(r) -> tuple[bool, float]:
+    """A landing's (landed, touchdown error m or NaN), what ``fly`` returns."""
+    return r.success, r.touchdown_error_m if r.success else np.nan
 
 
 def fly_side_by_side(fly, scenario, seeds: range, workers: int, variants: list, label) -> None:
@@ -41,3 +47,21 @@ def fly_side_by_side(fly, scenario, seeds: range, workers: int, variants: list, 
             ratio = "no p95 ratio (no landings)"
         print(f"{label(v)} against {label(variants[0])}: {lost} seeds lost, {gained} gained "
               f"(McNemar p = {mcnemar_exact(lost, gained):.2g}), {ratio}")
+
+
+def main(argv: list[str], prog: str, doc: str, fly, variants, default: str, what: str,
+         label) -> int:
+    """The command line of an A/B benchmark: SCENARIO SEEDS WORKERS --first-seed
+    --variants (parsed by ``variants``; ``what`` says what they are), flown by ``fly``."""
+    ap = Parser(prog=prog, description=doc.splitlines()[0])
+    ap.add_argument("scenario", type=scenario, nargs="?", default="s1_wind")
+    ap.add_argument("seeds", type=count(), nargs="?", default=1000)
+    ap.add_argument("workers", type=count(1, 256), nargs="?", default=2)
+    ap.add_argument("--first-seed", type=count(0), default=0,
+                    help="the seeds are FIRST .. FIRST + SEEDS - 1 (default 0)")
+    ap.add_argument("--variants", type=variants, default=variants(default),
+                    help=f"comma-separated {what}; the first is the reference")
+    a = ap.parse_args(argv)
+    fly_side_by_side(fly, a.scenario, range(a.first_seed, a.first_seed + a.seeds), a.workers,
+                     a.variants, label)
+    return 0
