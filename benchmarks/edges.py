@@ -117,6 +117,20 @@ def write_csv(rows: list[dict], path: Path) -> None:
         w.writerows(rows)
 
 
+def behind(rows: list[dict], a: str = "mpc", b: str = "lqr-i") -> list[tuple[str, float]]:
+    """The points (parameter, value) where ``a`` lands fewer than ``b`` or its Wilson interval
+    lies below ``b``'s (issue 34's "never behind")."""
+    at = {(r["parameter"], float(r["value"]), r["controller"]): r for r in rows}
+    out = []
+    for (key, v, c), r in at.items():
+        other = at.get((key, v, b))
+        if c == a and other is not None and (
+                int(r["success"]) < int(other["success"])
+                or float(r["wilson_high"]) < float(other["wilson_low"])):
+            out.append((key, v))
+    return out
+
+
 def tilt_limit_speed() -> float:
     """The steady speed (m/s) the plant's 12 deg tilt limit holds against drag: the pad speed
     a chase can match, the wind it can stand (the identified speed per radian of tilt, x
@@ -160,6 +174,10 @@ def plot(rows: list[dict], docs: Path, controllers, seeds: int) -> int:
     axes[0].legend()
     fig.tight_layout()
     fig.savefig(docs / "edges.png", dpi=120)
+    if "mpc" in controllers and "lqr-i" in controllers:
+        late = behind(rows)
+        print(f"mpc behind lqr-i at {len(late)} points"
+              + (": " + ", ".join(f"{k} = {v:g}" for k, v in late) if late else ""))
     print(f"wrote {docs / 'edges.csv'} and {docs / 'edges.png'}")
     return 0
 

@@ -199,3 +199,26 @@ def test_latency_mismatch_flies_its_ablation_on_the_seeds_asked_for():
     assert p.returncode == 0, p.stderr
     assert "seeds 15-15" in p.stdout and "no spread" in p.stdout, p.stdout
     assert "0/1" in p.stdout and "acquire 1" in p.stdout, p.stdout
+
+
+def test_the_edges_name_the_points_where_the_mpc_is_behind_lqi():
+    """``edges.behind``: fewer landings, or an interval below LQI's; the committed curves
+    (docs/edges.csv) have none, issue 34's "never behind"."""
+    import csv
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from edges import behind
+
+    def row(key, v, c, k, lo, hi):
+        return {"parameter": key, "value": v, "controller": c, "success": k,
+                "wilson_low": lo, "wilson_high": hi}
+    rows = [row("gust_std", 1.0, "mpc", 90, 0.83, 0.94),
+            row("gust_std", 1.0, "lqr-i", 92, 0.85, 0.96),
+            row("wind_mean", 2.0, "mpc", 99, 0.95, 1.0),
+            row("wind_mean", 2.0, "lqr-i", 99, 0.95, 1.0),
+            row("wind_mean", 2.0, "mpc oracle", 10, 0.05, 0.17)]
+    assert behind(rows) == [("gust_std", 1.0)]
+    with open(ROOT / "docs" / "edges.csv") as f:
+        committed = list(csv.DictReader(f))
+    assert sum(r["controller"] == "mpc" for r in committed) >= 39
+    assert behind(committed) == []
