@@ -29,12 +29,12 @@ class HeightFilter:
 
     def __init__(self, altitude_std: float, time_constant: float, delay: float,
                  speed_walk: float = 0.03):
-        for name, v in (("altitude_std", altitude_std), ("time_constant", time_constant),
-                        ("delay", delay), ("speed_walk", speed_walk)):
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v < math.inf):
-                raise ValueError(f"{name} must be >= 0 and finite, got {v!r}")
-        if time_constant == 0:
-            raise ValueError("time_constant must be > 0, got 0")
+        for name, v, low in (("altitude_std", altitude_std, ">= 0"),
+                             ("time_constant", time_constant, "> 0"), ("delay", delay, ">= 0"),
+                             ("speed_walk", speed_walk, ">= 0")):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v < math.inf) \
+                    or (low == "> 0" and v == 0):
+                raise ValueError(f"{name} must be {low} and finite, got {v!r}")
         self._r = altitude_std ** 2
         self._q = speed_walk ** 2
         self._tau = time_constant
@@ -52,8 +52,10 @@ class HeightFilter:
         return self._x[0]
 
     def command(self, t: float, vz: float) -> None:
-        """The vertical speed commanded at ``t`` (it acts ``delay`` later)."""
-        self._commands.append((t, vz))
+        """The vertical speed commanded at ``t`` (it acts ``delay`` later; not kept where the
+        altitude is read as it is)."""
+        if self._r:
+            self._commands.append((t, vz))
 
     def update(self, t: float, altitude: float) -> float:
         """Fuse the sample of time ``t`` (s); the same sample again is no news.  Returns the

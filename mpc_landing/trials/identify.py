@@ -221,9 +221,8 @@ def fit_model(rec: StepRecord, s: IdentifySettings = IdentifySettings(),
         fits.update({f"{axis}_time_constant_s": out[axis], f"{axis}_gain": b / (1 - a),
                      f"{axis}_delay_s": d * s.dt, f"{axis}_fit_pct": fit})
     try:
-        # (a MAVLink vehicle's altitude is its EKF's fusion: the lander reads it as it is)
         model = VehicleModel(name, tuple(float(v) for v in p), out["vz"], out["yaw"],
-                             min(1.0, delay), s.dt, source, altitude_std=0.0)
+                             min(1.0, delay), s.dt, source)
     except ValueError as exc:
         raise IdentifyError(f"the fitted model is not a valid one: {exc}") from None
     return model, fits
@@ -281,7 +280,8 @@ def identify(vehicle, s: IdentifySettings = IdentifySettings(), name: str = "veh
     rec = fly_steps(vehicle, s)
     model, fits = fit_model(rec, s, name, source)
     model = replace(model, contact_height=getattr(vehicle, "contact_height", None),
-                    touchdown_settle=getattr(vehicle, "touchdown_settle", 0.0))
+                    touchdown_settle=getattr(vehicle, "touchdown_settle", 0.0),
+                    altitude_std=getattr(vehicle, "altitude_std", model.altitude_std))
     return model, fits, rec
 
 

@@ -81,6 +81,9 @@ class MavlinkVehicle(LinkHealth):
     # m: how near the pad an autopilot's EKF height reads at rest there (PX4 1.17 SITL: 0.03
     # m), the contact by height its identified model carries (VehicleModel.contact_height)
     contact_height = 0.06
+    # m: its altitude is the EKF's fusion, which the lander reads as it is
+    # (VehicleModel.altitude_std 0; the AR.Drone's sonar is filtered, onboard/height.py)
+    altitude_std = 0.0
 
     @property
     def touchdown_settle(self) -> float:
