@@ -9,7 +9,9 @@ removed at a time, then with all the sensing errors removed, then with the lande
 estimate replaced by the plant's true air velocity (also with the MPC's position weight
 raised), then with the tilt limit raised from 12 to 20 deg, then at 12 deg with all of
 that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10), and last with a
-better accelerometer (its noise / 2 and / 10, the wind filter told).  The "oracle" rungs
+better accelerometer (its noise / 2 and / 10, the wind filter told), and last the oracle's
+sensing with the lander's own wind filter (it and the MPC told the plant's gain): what the air's
+estimate alone costs.  The "oracle" rungs
 are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
 cannot); they bound what a better wind estimator could buy.  The oracle reads the air as it was
 when the navdata in hand was measured: the freshest a sensor on the drone could report.  The
@@ -37,6 +39,7 @@ from mpc_landing.cli.common import Parser, count, scenario
 from mpc_landing.control import registry
 from mpc_landing.control.mpc import LandingMPC
 from mpc_landing.onboard.lander import Lander
+from mpc_landing.onboard.wind import WindEstimator
 from mpc_landing.world.world import SimWorld
 from mpc_landing.stats import wilson_interval
 
@@ -47,8 +50,9 @@ CLEAN_NAVDATA = dict(attitude_noise=0.0, velocity_noise=0.0, altitude_noise=0.0,
                      yaw_rate_noise=0.0)
 IDEAL = {**IDEAL_CAMERA, **EXACT_GAIN, **CLEAN_NAVDATA}
 TILT20 = dict(tilt_max=0.35)  # rad: control:euler_angle_max raised from 0.21
-# (label, scenario changes, oracle wind (True: as sensed, "now": as it is), MPC settings
-# changed[, the lander's wind filter settings changed])
+# (label, scenario changes, oracle wind (True: as sensed, "now": as it is, "gain": the
+# lander's own wind filter, it and the MPC told the plant's gain), MPC settings changed[, the
+# lander's wind filter settings changed])
 RUNGS = (("as it is", {}, False, {}),
          ("no accelerometer (the wind from the velocity alone)", dict(accelerometer=False),
           False, {}),
@@ -79,7 +83,9 @@ RUNGS = (("as it is", {}, False, {}),
          ("accelerometer noise / 2 (0.05 m/s^2), the wind filter told", dict(accel_noise=0.05),
           False, {}, dict(accel_std=0.05)),
          ("accelerometer noise / 10 (0.01 m/s^2), the wind filter told",
-          dict(accel_noise=0.01), False, {}, dict(accel_std=0.01)))
+          dict(accel_noise=0.01), False, {}, dict(accel_std=0.01)),
+         ("the oracle's sensing, the wind estimated (filter and MPC told the gain)",
+          {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "gain", {}))
 
 
 _MPC = registry.CONTROLLERS["mpc"]
@@ -91,6 +97,12 @@ class _RecordedWorld(SimWorld):
     def __init__(self, *a, **kw):
         super().__init__(*a, **kw)
         _RecordedWorld.last = self
+
+
+def _plant_gain() -> float:
+    """The plant's own tilt coupling now (its draw and its battery)."""
+    plant = _RecordedWorld.last.plant
+    return plant.config.gain_mismatch * plant.battery_gain()
 
 
 class _TrueAir:
@@ -115,9 +127,8 @@ class _TrueAir:
         return self._seen[0]
 
     @property
-    def gain(self) -> float:  # the plant's own tilt coupling (its draw and its battery)
-        plant = _RecordedWorld.last.plant
-        return plant.config.gain_mismatch * plant.battery_gain()
+    def gain(self) -> float:
+        return _plant_gain()
 
 
 class _TunedLander(Lander):
@@ -131,6 +142,30 @@ class _TunedLander(Lander):
             settings, wind=dataclasses.replace(settings.wind, **self.wind_changes)))
 
 
+class _GainToldWind(WindEstimator):
+    """The lander's wind filter with the plant's tilt coupling (its draw and its battery) in
+    its model, and handing it to the MPC: what is left of the oracle's knowledge is the air."""
+
+    def __init__(self, *a):
+        super().__init__(*a)
+        self._f10_model = self._f10
+
+    def update(self, nav) -> None:
+        k = self.gain
+        self._f10 = (self._f10_model[0] * k, self._f10_model[1] * k)
+        super().update(nav)
+
+    @property
+    def gain(self) -> float:
+        return _plant_gain()
+
+
+class _GainToldLander(Lander):
+    def __init__(self, settings):
+        super().__init__(settings)
+        self.wind = _GainToldWind(self.wind.settings, settings.model.p, self.wind.Ts)
+
+
 class _OracleLander(Lander):
     def __init__(self, settings):
         super().__init__(settings)
@@ -141,7 +176,8 @@ def _fly(job):
     scenario, seed, oracle, mpc, *wind = job
     loop.SimWorld = _RecordedWorld
     _TunedLander.wind_changes = wind[0] if wind else {}
-    loop.Lander = _OracleLander if oracle else _TunedLander
+    loop.Lander = _GainToldLander if oracle == "gain" else _OracleLander if oracle \
+        else _TunedLander
     _TrueAir.now = oracle == "now"
     registry.CONTROLLERS["mpc"] = dataclasses.replace(
         _MPC, landing=lambda tilt, delay, model: LandingMPC(

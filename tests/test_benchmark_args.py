@@ -107,15 +107,16 @@ def test_edges_plot_joins_csvs_and_refuses_empty_ones(tmp_path):
 
 
 def test_s1_budget_flies_its_rungs():
-    """The budget's rungs fly (the oracle's lander and the MPC with changed weights): 2 seeds
-    of rungs 1 and 12, each a row with its success and errors."""
+    """The budget's rungs fly (the oracle's lander, the MPC with changed weights, the lander
+    told the plant's gain): 2 seeds of rungs 1, 24 and 12, each a row with its success and
+    errors."""
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "s1_budget.py"), "2", "1",
-                        "--rungs", "1", "--against", "12", "--first-seed", "1000"], cwd=ROOT,
+                        "--rungs", "1,24", "--against", "12", "--first-seed", "1000"], cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "2 seeds a rung (1000-1001," in p.stdout, p.stdout
-    rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.")]
-    assert len(rows) == 2 and all("/2" in r and r.count(" mm") == 4 for r in rows), p.stdout
+    rows = [line for line in p.stdout.splitlines() if line[:3] in ("1. ", "12.", "24.")]
+    assert len(rows) == 3 and all("/2" in r and r.count(" mm") == 4 for r in rows), p.stdout
     assert "p95 of rung 1 over rung 12: " in p.stdout, p.stdout
 
 
@@ -222,3 +223,33 @@ def test_the_edges_name_the_points_where_the_mpc_is_behind_lqi():
         committed = list(csv.DictReader(f))
     assert sum(r["controller"] == "mpc" for r in committed) >= 39
     assert behind(committed) == []
+
+
+def test_s1_budgets_gain_told_wind_filter_finds_the_air_of_a_weaker_plant():
+    """Rung 24's wind filter predicts with the plant's own tilt coupling: on a noise-free plant
+    of gain 0.8 in a steady wind it finds the air, where the lander's filter (the identified
+    coupling) reads the tilt's missing fifth as air; it hands the gain to the MPC."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import math
+    from types import SimpleNamespace
+
+    import s1_budget as b
+    from mpc_landing.messages import Command
+    from mpc_landing.onboard.wind import WindEstimator
+    from mpc_landing.world.plant import PlantConfig, TruthPlant
+
+    assert b.RUNGS[23][2] == "gain"
+    plant = TruthPlant(PlantConfig(wind_mean=(0.7, -0.4), gain_mismatch=0.8, seed=1),
+                       position=(0.0, 0.0, 1.0))
+    b._RecordedWorld.last = SimpleNamespace(plant=plant)
+    told, own = b._GainToldWind(WindEstimator().settings), WindEstimator()
+    nav, errors = plant.measure(), []
+    for k in range(600):
+        told.update(nav)
+        own.update(nav)
+        errors.append([math.dist(f.wind, plant.wind) for f in (told, own)])
+        nav = plant.step(Command(pitch=0.08 * math.sin(0.5 * k * 0.033),
+                                 roll=0.06 * math.cos(0.4 * k * 0.033)))
+    told_err, own_err = np.max(np.array(errors[-300:]), axis=0)
+    assert told_err < 1e-3 < 0.05 < own_err
+    assert told.gain == pytest.approx(0.8 * plant.battery_gain())
