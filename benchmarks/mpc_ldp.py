@@ -63,9 +63,9 @@ def posed_function(p) -> ca.Function:
     qp = ca.conic("posed", "daqp", {"h": ca.DM(p.H).sparsity(), "a": ca.DM(p._A).sparsity()},
                   {"error_on_fail": False})
     args = p.function.mx_in()
-    g, uba = p.qp_data(*args[:-1])
-    z = qp(h=ca.DM(p.H), g=g, a=ca.DM(p._A), lba=-ca.inf, uba=uba, lbx=ca.DM(p.lbx),
-           ubx=ca.DM(p.ubx), x0=args[-1])["x"]
+    g, uba, lbx, ubx = p.qp_data(*args[:-1])
+    z = qp(h=ca.DM(p.H), g=g, a=ca.DM(p._A), lba=-ca.inf, uba=uba, lbx=lbx, ubx=ubx,
+           x0=args[-1])["x"]
     return ca.Function("posed_mpc", args, [z])
 
 

@@ -188,8 +188,9 @@ def test_on_a_steady_turn_the_first_move_is_the_inverted_model_reference():
     assert cmd.yaw_rate == pytest.approx(w, abs=1e-5)
 
 
-@pytest.mark.parametrize("case", ["far pad", "pad out of view, low", "descent in the cone"])
-def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
+@pytest.mark.parametrize("case, gain", [("far pad", 1.0), ("pad out of view, low", 1.0),
+                                        ("descent in the cone", 1.0), ("far pad", 0.8)])
+def test_qp_solution_is_optimal_for_the_qp_as_posed(case, gain):
     """The solver gets the least-distance form of the QP (mpc_qp: H = R'R, z = R^-1 y); its
     solution must solve the QP as posed, min 1/2 z'Hz + g'z s.t. A z <= uba, lbx <= z <= ubx:
     feasible, and the KKT conditions hold with multipliers >= 0 on the binding rows (found by
@@ -204,13 +205,17 @@ def test_qp_solution_is_optimal_for_the_qp_as_posed(case):
           "descent in the cone": [0.0, 0.1, 0.15, 0.0, 0.0, -0.1, -0.3, 0.6, 0.0, 0.0]}[case]
     args = [np.array(x0, dtype=float), np.tile([0.02, -0.01, -0.1, 0.0], 3),
             np.array([0.5, 0.1]), np.array([0.05]), np.array([0.2]), np.array([0.1]),
-            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1])]
+            np.array([1.0, 1.0]), np.array([0.1, 0.9]), np.array([0.1]), np.array([gain])]
     z = np.array(p.function(*args, np.zeros(p._n))[0]).ravel()
-    g, uba = (np.array(v).ravel() for v in p.qp_data(*args))
+    g, uba, lbx, ubx = (np.array(v).ravel() for v in p.qp_data(*args))
+    s = MPCSettings()  # (the tilt's bounds scale with the gain, the others' do not)
+    np.testing.assert_allclose(ubx[:4], [gain * s.tilt_max, gain * s.tilt_max, s.vz_max,
+                                         s.yaw_rate_max], rtol=1e-15)
+    np.testing.assert_array_equal(lbx[:-2], -ubx[:-2])
     n = len(z)
-    lo, hi = np.isfinite(p.lbx), np.isfinite(p.ubx)
+    lo, hi = np.isfinite(lbx), np.isfinite(ubx)
     C = np.vstack([p._A, -np.eye(n)[lo], np.eye(n)[hi]])  # C z <= d
-    d = np.concatenate([uba, -p.lbx[lo], p.ubx[hi]])
+    d = np.concatenate([uba, -lbx[lo], ubx[hi]])
     assert np.all(C @ z <= d + 1e-8)
     binding = np.abs(C @ z - d) <= 1e-7
     assert binding[:len(uba)].any() and binding[len(uba):].any()  # rows and bounds bind
@@ -230,7 +235,8 @@ def test_the_references_cone_radius_moves_only_the_cone_rows():
     args = [np.array([0.0, 0.1, 0.1, 0.0, 0.0, -0.05, -0.5, 0.15, 0.0, 0.0]),
             np.tile([0.0, 0.0, -0.5, 0.0], 3), np.array([0.5, 0.0]), np.array([0.0]),
             np.array([-1.0]), np.array([0.0]), np.array([1.0, 1.0]), np.array([0.0, 0.5])]
-    wide, narrow = (np.array(p.qp_data(*args, np.array([r]))[1]).ravel() for r in (0.1, 0.03))
+    wide, narrow = (np.array(p.qp_data(*args, np.array([r]), np.ones(1))[1]).ravel()
+                    for r in (0.1, 0.03))
     cone = p._A[:, -1] != 0  # (the rows of the cone's slack)
     np.testing.assert_allclose(wide[cone] - narrow[cone], 0.07, atol=1e-12)
     np.testing.assert_array_equal(wide[~cone], narrow[~cone])
@@ -252,14 +258,16 @@ def test_qpoases_gets_the_qp_as_posed_and_agrees_with_daqp():
     np.testing.assert_allclose(cmds[0], cmds[1], atol=1e-7)
 
 
-def _fly_gain(plant_gain: float, told: float, steps: int = 120):
+def _fly_gain(plant_gain: float, told: float, steps: int = 120, start=(0.08, -0.05),
+              tilt_max: float = MPCSettings().tilt_max):
     """The MPC over the noise-free truth plant (0.1 s command delay, 0.3 m/s wind), the state
     from the plant's truth: per step the body velocity and the commanded tilt."""
     from mpc_landing.world.plant import PlantConfig, TruthPlant
 
     plant = TruthPlant(PlantConfig(command_delay=0.1, gain_mismatch=plant_gain,
-                                   wind_mean=(0.0, 0.3)), position=(0.08, -0.05, 1.2))
-    mpc = LandingMPC(MPCSettings(command_delay=0.1))
+                                   wind_mean=(0.0, 0.3), tilt_max=tilt_max),
+                       position=(*start, 1.2))
+    mpc = LandingMPC(MPCSettings(command_delay=0.1, tilt_max=tilt_max))
     ref = LandingReference(height=1.0, fov=False, cone=False)
     nav, out = plant.measure(), []
     for k in range(steps):
@@ -285,3 +293,18 @@ def test_a_known_gain_scales_the_tilt_and_leaves_the_flight():
         np.testing.assert_allclose(known[:, 2:], nominal[:, 2:] / k, atol=1e-9)
     unknown = _fly_gain(0.8, 1.0)
     assert np.abs(unknown[:, :2] - nominal[:, :2]).max() > 0.01
+
+
+def test_a_known_gain_scales_the_tilt_limit_too():
+    """At the tilt limit: a plant of gain k whose commands saturate at L is the identified
+    plant saturating at k L (its tilt k times the command), so the MPC told k over the first
+    must fly the nominal MPC with the limit k L over the second -- the same velocities, the
+    commands divided by k.  (Before, the MPC told k kept its model's tilt within L: a plant of
+    gain 1.2 flew with 10 deg of its 12, one of gain 0.8 was planned with authority it lacks.)"""
+    L = MPCSettings().tilt_max
+    for k in (0.8, 1.2):
+        known = _fly_gain(k, k, start=(2.0, -1.5))
+        reference = _fly_gain(1.0, 1.0, start=(2.0, -1.5), tilt_max=k * L)
+        assert np.abs(known[:, 2:]).max() == pytest.approx(L)  # (the limit is reached)
+        np.testing.assert_allclose(known[:, :2], reference[:, :2], atol=1e-9)
+        np.testing.assert_allclose(known[:, 2:], reference[:, 2:] / k, atol=1e-9)

@@ -25,7 +25,8 @@ form, :mod:`.mpc_qp`), called through ``Function.buffer``.
 
 Constraints:
 
-* commanded tilt, vertical speed and yaw rate within their limits (bounds on the blocks).  The
+* commanded tilt, vertical speed and yaw rate within their limits (bounds on the blocks; the
+  tilt's in the model's tilt, ``k tilt_max`` for a plant of known gain ``k``).  The
   predicted tilt and vertical speed then stay within the limits too: each follows its command
   through a unit-gain first-order lag, ``x(k+1) = a x(k) + (1 - a) u(k)``, a convex
   combination, so ``|u| <= L`` and ``|x(0)| <= L`` give ``|x(k)| <= L`` for all k;
@@ -73,12 +74,11 @@ class LandingMPC:
         self.F, self.G, self.E, self.K_lq = p.F, p.G, p.E, p.K_lq
         self.n_blocks, self.function = p.n_blocks, p.function
         self._pts, self._m, self._n, self._A, self._S = p._pts, p._m, p._n, p._A, p._S
-        self._H, self._lbx, self._ubx = p.H, p.lbx, p.ubx
         n, d = p._n, s.delay_steps
         self._buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(NX), np.zeros(max(d, 1) * NU), np.zeros(2), np.zeros(1),
                     np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(1),
-                    np.zeros(n)]
+                    np.ones(1), np.zeros(n)]
         self._out = [np.zeros(n), np.zeros(2), np.zeros(NX)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
@@ -98,7 +98,7 @@ class LandingMPC:
             c = np.array(command, dtype=float)
             c[:2] *= state.gain  # (in the model's tilt)
             self._in[1][:] = np.tile(c, self.settings.delay_steps)
-        self._in[9][:] = 0.0
+        self._in[10][:] = 0.0
         self._last = (True, 0.0, np.zeros(self._n))  # ok, solve time, solution (or fallback)
 
     @property
@@ -144,18 +144,18 @@ class LandingMPC:
         inp[8][0] = s.cone_radius if reference.cone_radius is None else reference.cone_radius
         dwx, dwy = world_to_body(yaw, *state.wind)
         inp[7][0], inp[7][1] = dwx, dwy
+        inp[9][0] = k = state.gain
         t0 = time.perf_counter()
         self._trigger()
         dt = time.perf_counter() - t0
         z = self._out[0]
         viol, total = self._out[1]
         tl, _, zl, rl = self._lim
-        k = state.gain
         if math.isfinite(total) and viol <= 1e-5:
             u0, u1, u2, u3 = z[:NU].tolist()
             u = (clip_abs(u0 / k, tl), clip_abs(u1 / k, tl), clip_abs(u2, zl), clip_abs(u3, rl))
-            inp[9][:] = z  # warm start for solvers that take one
-            self._last = (True, dt, inp[9])  # the solution, kept until the next step
+            inp[10][:] = z  # warm start for solvers that take one
+            self._last = (True, dt, inp[10])  # the solution, kept until the next step
         else:
             kx, ky = self.steady_tilt_per_speed()
             x_ref = np.array([kx * (vpx - dwx), vpx, 0, ky * (vpy - dwy), vpy, 0, 0,

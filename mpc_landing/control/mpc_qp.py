@@ -246,6 +246,12 @@ def _build(s: MPCSettings) -> _Problem:
     lim = np.tile([s.tilt_max, s.tilt_max, s.vz_max, s.yaw_rate_max], nb)
     lbx = np.concatenate([-lim, [0.0, 0.0]])
     ubx = np.concatenate([lim, [np.inf, np.inf]])
+    # the tilt bounds in the model's tilt: a plant of known gain k turns the commanded limit
+    # into k tilt_max of the model's (the command, tilt / k, then meets the airframe's limit)
+    kt = ca.MX.sym("kt")
+    tilt = ca.DM(np.concatenate([np.tile([1.0, 1.0, 0.0, 0.0], nb), [0.0, 0.0]]))
+    scale = 1.0 + (kt - 1.0) * tilt
+    lbx_k, ubx_k = ca.DM(lbx) * scale, ca.DM(ubx) * scale
     opts = {"error_on_fail": False}
     if s.qp_solver == "qpoases":
         opts.update(printLevel="none")
@@ -264,26 +270,28 @@ def _build(s: MPCSettings) -> _Problem:
         solver = ca.conic("qp", s.qp_solver, {"h": ca.DM.eye(n).sparsity(),
                                               "a": ca.DM(A_ldp).sparsity()}, opts)
         sol = solver(h=ca.DM.eye(n), g=ca.mtimes(ca.DM(Ri.T), g), a=ca.DM(A_ldp),
-                     lba=ca.vertcat(-ca.inf * ca.DM.ones(m), ca.DM(lbx)),
-                     uba=ca.vertcat(uba, ca.DM(ubx)), lbx=-ca.inf, ubx=ca.inf,
+                     lba=ca.vertcat(-ca.inf * ca.DM.ones(m), lbx_k),
+                     uba=ca.vertcat(uba, ubx_k), lbx=-ca.inf, ubx=ca.inf,
                      x0=ca.mtimes(ca.DM(Rc), z0))
         z = ca.mtimes(ca.DM(Ri), sol["x"])
     else:
         solver = ca.conic("qp", s.qp_solver, {"h": ca.DM(H).sparsity(),
                                               "a": ca.DM(A).sparsity()}, opts)
-        z = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=ca.DM(lbx),
-                   ubx=ca.DM(ubx), x0=z0)["x"]
+        z = solver(h=ca.DM(H), g=g, a=ca.DM(A), lba=-ca.inf, uba=uba, lbx=lbx_k,
+                   ubx=ubx_k, x0=z0)["x"]
     # the checks of the solution, inside the function: the largest violation of a row or a
     # bound, and a sum that is finite only when every element is
-    viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, ca.DM(lbx) - z, z - ca.DM(ubx)))
+    viol = ca.mmax(ca.vertcat(ca.mtimes(ca.DM(A), z) - uba, lbx_k - z, z - ubx_k))
     p.function = ca.Function("landing_mpc",
-                             [x0, pend, vp, rp, href, yref, enable, dw, r0, z0],
+                             [x0, pend, vp, rp, href, yref, enable, dw, r0, kt, z0],
                              [z, ca.vertcat(viol, ca.sum1(z)), xd])
     # the QP as posed (daqp gets its least-distance form), for checks: the same parameters
-    # -> gradient g and row bounds uba of min 1/2 z'Hz + g'z, A z <= uba, lbx <= z <= ubx
-    p.qp_data = ca.Function("landing_mpc_qp", [x0, pend, vp, rp, href, yref, enable, dw, r0],
-                            [g, uba])
-    p.H, p.lbx, p.ubx = H, lbx, ubx
+    # -> gradient g, row bounds uba and bounds lbx, ubx of min 1/2 z'Hz + g'z, A z <= uba,
+    # lbx <= z <= ubx
+    p.qp_data = ca.Function("landing_mpc_qp",
+                            [x0, pend, vp, rp, href, yref, enable, dw, r0, kt],
+                            [g, uba, lbx_k, ubx_k])
+    p.H, p.lbx, p.ubx = H, lbx, ubx  # (the bounds at gain 1)
     return p
 
 
