@@ -11,7 +11,7 @@ raised), then with the tilt limit raised from 12 to 20 deg, then at 12 deg with 
 that ideal and the MPC's weights more aggressive (q_pos x16, r_tilt / 10), and last with a
 better accelerometer (its noise / 2 and / 10, the wind filter told), and last the oracle's
 sensing with the lander's own wind filter (it and the MPC told the plant's gain): what the air's
-estimate alone costs.  The "oracle" rungs
+estimate alone costs; and the lander told the gain.  The "oracle" rungs
 are a diagnostic only a simulation can run (the lander then reads the truth, which a real drone
 cannot); they bound what a better wind estimator could buy.  The oracle reads the air as it was
 when the navdata in hand was measured: the freshest a sensor on the drone could report.  The
@@ -85,7 +85,9 @@ RUNGS = (("as it is", {}, False, {}),
          ("accelerometer noise / 10 (0.01 m/s^2), the wind filter told",
           dict(accel_noise=0.01), False, {}, dict(accel_std=0.01)),
          ("the oracle's sensing, the wind estimated (filter and MPC told the gain)",
-          {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "gain", {}))
+          {**IDEAL_CAMERA, **CLEAN_NAVDATA}, "gain", {}),
+         ("the filter and MPC told the gain (the camera and navdata as they are)", {}, "gain",
+          {}))
 
 
 _MPC = registry.CONTROLLERS["mpc"]

@@ -54,21 +54,27 @@ def _plant_run(altitude_noise, n=1800, seed=4):
                        position=(0.0, 0.0, 2.0))
     f = HeightFilter(altitude_noise, TAU, 0.1)
     truth, raw, filt = [], [], []
-    hist = [plant.position[2]]
+    hist = [(plant.position[2], plant.state.vz)]
     for k, u in enumerate(_commands(n)):
         nav = plant.step(Command(0.0, 0.0, float(u), 0.0))
-        hist.append(plant.position[2])
-        filt.append(f.update(nav.t, nav.altitude))
+        hist.append((plant.position[2], plant.state.vz))
+        filt.append((f.update(nav.t, nav.altitude, vz=99.0), f.speed))  # (vz: not read)
         f.command(nav.t + TS, float(u))  # (issued with this step's navdata in hand)
         raw.append(nav.altitude)
         truth.append(hist[-2])  # (the navdata is one step late)
-    return np.array(truth), np.array(raw), np.array(filt)
+    (truth, speed), (filt, filt_speed) = np.array(truth).T, np.array(filt).T
+    return truth, np.array(raw), filt, speed, filt_speed
 
 
 def test_it_follows_the_plants_true_height_and_takes_off_most_of_its_noise():
-    truth, _, filt = _plant_run(1e-9)  # (a noise-free altimeter: the model's response alone)
+    # (a noise-free altimeter: the model's response alone, the height and the speed)
+    truth, _, filt, speed, filt_speed = _plant_run(1e-9)
     assert np.max(np.abs(filt[30:] - truth[30:])) < 1e-4
-    truth, raw, filt = _plant_run(0.01)
+    err = np.abs(filt_speed[30:] - speed[30:])
+    # (to 1e-6 but for one step in each 60, where the command flips by 0.6 m/s: the plant's
+    # speed takes the new command a step before the filter's, 0.027 m/s, the height unmoved)
+    assert np.percentile(err, 98) < 1e-6 and err.max() < 0.03 < 0.2 < np.max(np.abs(speed))
+    truth, raw, filt, _, _ = _plant_run(0.01)
     rms = lambda a: float(np.sqrt(np.mean(np.square(a))))  # noqa: E731
     assert rms(raw[30:] - truth[30:]) == pytest.approx(0.01, rel=0.1)
     assert rms(filt[30:] - truth[30:]) < 0.4 * rms(raw[30:] - truth[30:])  # (3.2 mm)
@@ -82,8 +88,10 @@ def test_the_same_sample_again_is_no_news_and_a_jump_or_a_gap_restarts():
     assert f.update(TS, 1.02) == h and 1.0 < h < 1.02  # (15 Hz navdata given again at 30 Hz)
     assert f.update(2 * TS, 1.4) == 1.4  # 0.4 m off: a new surface under the sonar
     assert f.update(2 * TS + 0.6, 0.9) == 0.9  # after a gap
-    raw = HeightFilter(0.0, TAU, 0.1)  # an autopilot's fused altitude, read as it is
-    assert [raw.update(k * TS, a) for k, a in enumerate((1.0, 1.02, 0.98))] == [1.0, 1.02, 0.98]
+    raw = HeightFilter(0.0, TAU, 0.1)  # an autopilot's fused altitude, read as it is ...
+    assert [raw.update(k * TS, a, -0.1 * k) for k, a in enumerate((1.0, 1.02, 0.98))] == \
+        [1.0, 1.02, 0.98]
+    assert raw.speed == -0.2  # ... with its vertical speed
 
 
 @pytest.mark.parametrize("name, value", [("altitude_std", -0.01), ("time_constant", 0.0),
@@ -117,3 +125,24 @@ def test_the_sequencer_sees_the_filtered_height_of_a_noisy_altimeter(model, filt
         assert np.std(seen[100:]) < 0.5 * np.std(alts[100:])
     else:
         np.testing.assert_array_equal(seen, alts)
+
+
+@pytest.mark.parametrize("model, reads_vz", [(AR_DRONE, False),
+                                             (VehicleModel(altitude_std=0.0), True)])
+def test_the_ar_drones_lander_never_reads_the_navdatas_vertical_speed(monkeypatch, model,
+                                                                       reads_vz):
+    """The real AR.Drone 2.0 reports vz = 0: with the AR.Drone's model the landing is the same
+    bit for bit whether the navdata's vz is the truth or 0 (the height filter's speed flies);
+    an autopilot's model reads its EKF's vz, so there zeroing it changes the flight."""
+    from mpc_landing.trials.simulated import run_landing
+    from mpc_landing.world.scenario import Scenario
+
+    sc = Scenario.load("s1_wind")
+    truth = run_landing(sc, "mpc", 3, model=model)
+    navdata = TruthPlant._navdata
+    monkeypatch.setattr(TruthPlant, "_navdata",
+                        lambda self, n, i: navdata(self, n, i)._replace(vz=0.0))
+    zero = run_landing(sc, "mpc", 3, model=model)
+    assert truth.success
+    same = np.array_equal(truth.drone, zero.drone) and np.array_equal(truth.tilt, zero.tilt)
+    assert same != reads_vz

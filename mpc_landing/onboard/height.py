@@ -4,12 +4,14 @@ A Kalman filter on (height, vertical speed): the speed follows the lander's own 
 command as the vehicle model's first-order response (``time_constant``, the command acting
 ``delay`` later), with a random walk of ``speed_walk`` m/s per sqrt(s) for what the model
 misses (the battery's sag, the ground); the height integrates it and the altitude measures it
-(``altitude_std``).  It does not read the navdata's vertical speed: the real AR.Drone 2.0's
-demo navdata reports 0 there (ardrone_autonomy issues 136, 150, 230), where the simulation and
-the emulator report the truth.  The AR.Drone's sonar altitude carries 1 cm of white noise at
-30 Hz, which the sequencer's cone floor and the MPC's height saw raw (S1's p95 112.9 ->
-107.6 mm filtered, docs/results.md).  An altitude that is already a fusion (an autopilot's
-EKF) is read as it is: ``altitude_std = 0``.
+(``altitude_std``).  Its speed is the lander's vertical speed, for the controller and the
+time to contact.  It does not read the navdata's vertical speed: the real AR.Drone 2.0's demo
+navdata reports 0 there (ardrone_autonomy issues 136, 150, 230), where the simulation and the
+emulator report the truth (S1 read as 0 by the lander: p95 104 -> 152 mm; the filter's speed,
+106 mm either way, docs/results.md).  The AR.Drone's sonar altitude carries 1 cm of white
+noise at 30 Hz, which the sequencer's cone floor and the MPC's height saw raw (S1's p95 112.9
+-> 107.6 mm filtered).  An altitude that is already a fusion (an autopilot's EKF) is read as it
+is, with the vertical speed beside it: ``altitude_std = 0``.
 
 A sample more than :attr:`GATE` sigmas off the prediction (the surface under a sonar changed,
 an EKF reset) restarts the height at it, the speed kept; one after a gap of more than
@@ -51,25 +53,34 @@ class HeightFilter:
         """The filtered altitude (m)."""
         return self._x[0]
 
+    @property
+    def speed(self) -> float:
+        """The vertical speed (m/s, up > 0): the filter's, or the one given beside an
+        altitude read as it is."""
+        return self._x[1]
+
     def command(self, t: float, vz: float) -> None:
         """The vertical speed commanded at ``t`` (it acts ``delay`` later; not kept where the
         altitude is read as it is)."""
         if self._r:
             self._commands.append((t, vz))
 
-    def update(self, t: float, altitude: float) -> float:
-        """Fuse the sample of time ``t`` (s); the same sample again is no news.  Returns the
-        filtered altitude."""
+    def update(self, t: float, altitude: float, vz: float = 0.0) -> float:
+        """Fuse the sample of time ``t`` (s); the same sample again is no news.  ``vz`` (m/s)
+        is read only where the altitude is read as it is.  Returns the filtered altitude."""
         last = self._t
         if last is not None and t == last:
             return self._x[0]
         self._t = t
+        if self._r == 0.0:  # (read as it is)
+            self._x = (altitude, vz)
+            return altitude
         dt = math.inf if last is None else t - last
         c, due = self._commands, t - self._delay + 1e-9
         while c and c[0][0] <= due:  # (the command in effect at t)
             self._u = c.popleft()[1]
         u = self._u
-        if self._r == 0.0 or not 0.0 < dt <= self.MAX_GAP:  # (read as it is; a restart)
+        if not 0.0 < dt <= self.MAX_GAP:  # (a restart)
             self._x, self._p = (altitude, 0.0), (self._r, 0.0, self.SPEED_STD ** 2)
             return altitude
         (h, v), (phh, phv, pvv) = self._x, self._p

@@ -244,7 +244,8 @@ class Lander:
         rep = sensors.heliport
         events = seq.events
         n_events = len(events)
-        height = self.height.update(nav.t, nav.altitude) - s.pad_height
+        height = self.height.update(nav.t, nav.altitude, nav.vz) - s.pad_height
+        vz = self.height.speed  # (not the navdata's on an AR.Drone: onboard/height.py)
         rel = (-x[0], -x[1])
         tracking = not est.lost  # (below the camera the sequencer knows it flies blind)
         yaw_offset = wrap_angle(-x[4])
@@ -259,7 +260,7 @@ class Lander:
         out = seq.step(t, Inputs(height, tracking, rel, est.position_std, yaw_offset,
                                  on_ground, nav.battery, rep.status, rep.positions, rep.error,
                                  rep.framed, rep.framed_unsupported,
-                                 (v[0] - pv[0], v[1] - pv[1]), nav.vz))
+                                 (v[0] - pv[0], v[1] - pv[1]), vz))
         new_events = tuple(events[n_events:]) if len(events) > n_events else ()
         if seq.target:
             return Decision(self._target_setpoint(t, nav, x, yaw_offset, out, on_ground),
@@ -269,7 +270,7 @@ class Lander:
         elif out.mode == "track" and (tracking or est.initialised):
             (ox, oy), (ovx, ovy) = out.offset, out.offset_velocity
             st = LandingState((nav.pitch, nav.roll), nav.velocity_body,  # tilt, velocity
-                              (rel[0] - ox, rel[1] - oy), nav.yaw, nav.vz, height,
+                              (rel[0] - ox, rel[1] - oy), nav.yaw, vz, height,
                               nav.yaw_rate, (pv[0] + ovx, pv[1] + ovy), x[5], yaw_offset,
                               *((self.wind.wind, self.wind.gain) if self.wind is not None
                                 else ()))
@@ -285,8 +286,8 @@ class Lander:
         elif out.mode in ("land", "sink"):  # (the vehicle's own landing, or before it)
             cmd = Command(0.0, 0.0, -s.land_vz, 0.0)
         else:  # climb / hover on the drone's own loops
-            vz = s.climb_gain * (out.height_ref - height)
-            cmd = Command(0.0, 0.0, min(max(vz, -s.vz_max), s.vz_max), 0.0)
+            climb = s.climb_gain * (out.height_ref - height)
+            cmd = Command(0.0, 0.0, min(max(climb, -s.vz_max), s.vz_max), 0.0)
         self.height.command(t, cmd.vz)
         return Decision(cmd, out.heliport, new_events, rel, out.mode)
 
