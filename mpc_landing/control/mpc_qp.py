@@ -291,7 +291,7 @@ def _build(s: MPCSettings) -> _Problem:
     p.qp_data = ca.Function("landing_mpc_qp",
                             [x0, pend, vp, rp, href, yref, enable, dw, r0, kt],
                             [g, uba, lbx_k, ubx_k])
-    p.H, p.lbx, p.ubx = H, lbx, ubx  # (the bounds at gain 1)
+    p.H = H
     return p
 
 
